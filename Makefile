@@ -1,0 +1,11 @@
+# The two commands of the README: `make demo` (set up + main job) and `make test` (set up + tests).
+.PHONY: setup demo test lint bench results
+setup:
+	@bash scripts/setup.sh
+demo: setup
+	.venv/bin/camarray demo
+test: setup
+	.venv/bin/ruff check simulator scenes sensors pipeline tests benchmarks
+	.venv/bin/python -m pytest -q
+bench: setup
+	.venv/bin/camarray bench render

@@ -1,0 +1,182 @@
+"""Static calibration targets at the object plane, facing the array, lit uniformly.
+
+* :func:`make_checkerboard` — black/white squares (nearest-filtered texture,
+  one texel per square) with a white border; corners from
+  :func:`checkerboard_corners_world`.
+* :func:`make_colorchecker` — the 24-patch ColorChecker (colour-science
+  reference data) on a dark board; patches from :func:`colorchecker_patches`.
+* :func:`make_white_card` — a uniform white card.
+
+Each sits in front of a plain grey wall ``WALL_BEHIND_M`` behind it. Ids:
+target 1, wall 2 (checkerboard, white card); patches 1, board 2, wall 3
+(ColorChecker).
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+from types import ModuleType
+
+import numpy as np
+
+from .backdrop import make_backdrop
+from .base import Material, Scene, SceneObject
+from .geometry import merge, rectangle
+from .lighting import uniform_lights
+
+__all__ = [
+    "CheckerboardConfig",
+    "ColorCheckerConfig",
+    "WhiteCardConfig",
+    "make_checkerboard",
+    "make_colorchecker",
+    "make_white_card",
+    "checkerboard_corners_world",
+    "colorchecker_patches",
+    "COLORCHECKER_NAME",
+]
+
+BLACK, WHITE = 0.05, 0.85  # reflectance of printed black / matte white paper (typical)
+BOARD_REFLECTANCE = 0.03  # ColorChecker's black board (X-Rite: near-black, ≈ 3 %)
+WALL_RGB = (0.3, 0.3, 0.3)  # plain grey wall behind the targets (reflectance)
+WALL_BEHIND_M = 1.5  # m, wall distance behind the target plane
+BOARD_BEHIND_M = 0.002  # m, ColorChecker board behind its patches (no z-fighting)
+TARGET_WHITE_LEVEL = 0.6  # linear radiance of a white Lambertian at the target (+ ambient)
+COLORCHECKER_NAME = "ColorChecker24 - After November 2014"  # colour-science data set
+COLORCHECKER_GRID = (6, 4)  # (columns, rows)
+
+
+def _colour() -> ModuleType:
+    """Import colour-science without its "Matplotlib not available" usage warning."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message='"Matplotlib" related API')
+        import colour
+    return colour
+
+
+def _scene(name: str, cfg_distance: float, objects: list[SceneObject]) -> Scene:
+    wall = make_backdrop(cfg_distance + WALL_BEHIND_M, textured=False, rgb=WALL_RGB,
+                         object_id=max(o.object_id for o in objects) + 1, name="wall")
+    lights = uniform_lights((0.0, 0.0, cfg_distance), TARGET_WHITE_LEVEL)
+    return Scene(name, [*objects, wall], lights, distance_m=cfg_distance)
+
+
+@dataclass(frozen=True)
+class CheckerboardConfig:
+    """``squares`` = (columns, rows); ``square_m`` side [m]; border in squares."""
+
+    squares: tuple[int, int] = (10, 7)
+    square_m: float = 0.06
+    distance_m: float = 3.0
+    border_squares: int = 1
+
+
+def checkerboard_texture(cfg: CheckerboardConfig) -> np.ndarray:
+    """(rows + 2b, cols + 2b, 3) float32 texture, one texel per square; top-left square black."""
+    nx, ny = cfg.squares
+    b = cfg.border_squares
+    i, j = np.mgrid[0:ny, 0:nx]
+    tex = np.full((ny + 2 * b, nx + 2 * b), WHITE, np.float32)
+    tex[b:b + ny, b:b + nx] = np.where((i + j) % 2 == 0, BLACK, WHITE)
+    return np.repeat(tex[:, :, None], 3, axis=2)
+
+
+def make_checkerboard(cfg: CheckerboardConfig | None = None) -> Scene:
+    """Checkerboard (id 1) centred on the axis at ``distance_m``, wall (id 2) behind."""
+    cfg = cfg or CheckerboardConfig()
+    nx, ny = cfg.squares
+    b = cfg.border_squares
+    mesh = rectangle((nx + 2 * b) * cfg.square_m, (ny + 2 * b) * cfg.square_m,
+                     (0.0, 0.0, cfg.distance_m))
+    mat = Material("diffuse", texture=checkerboard_texture(cfg), nearest=True)
+    board = SceneObject("checkerboard", 1, mesh.vertices, mesh.faces, mat, uv=mesh.uv)
+    return _scene("checkerboard", cfg.distance_m, [board])
+
+
+def checkerboard_corners_world(cfg: CheckerboardConfig) -> np.ndarray:
+    """((cols−1)·(rows−1), 3) inner-corner positions [m], OpenCV order.
+
+    Row-major from the top-left as seen from the array: x (right) fastest, then
+    y (down) — ``findChessboardCorners`` with pattern size (cols−1, rows−1).
+    """
+    nx, ny = cfg.squares
+    x = (np.arange(1, nx) - nx / 2) * cfg.square_m
+    y = (np.arange(1, ny) - ny / 2) * cfg.square_m
+    yy, xx = np.meshgrid(y, x, indexing="ij")
+    return np.stack([xx.ravel(), yy.ravel(), np.full(xx.size, cfg.distance_m)], 1)
+
+
+@dataclass(frozen=True)
+class ColorCheckerConfig:
+    """Patch side and gap [m], board depth [m]."""
+
+    patch_m: float = 0.08
+    gap_m: float = 0.015
+    distance_m: float = 3.0
+
+
+def colorchecker_patches(cfg: ColorCheckerConfig) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    """``(name, linear-sRGB reflectance (3,), centre (3,) [m])`` for the 24 patches.
+
+    Row-major from the top-left as seen from the array: 'dark skin' first; the
+    last row holds the greys, white → black. xyY (D50) from colour-science →
+    XYZ → Bradford D50 → D65 → linear sRGB, clipped to [0, 1].
+    """
+    colour = _colour()
+    data = colour.CCS_COLOURCHECKERS[COLORCHECKER_NAME]
+    names = list(data.data)
+    xyz = colour.xyY_to_XYZ(np.array([data.data[n] for n in names]))
+    rgb = colour.XYZ_to_RGB(xyz, "sRGB", illuminant=data.illuminant,
+                            chromatic_adaptation_transform="Bradford", apply_cctf_encoding=False)
+    rgb = np.clip(rgb, 0.0, 1.0)
+    nc, nr = COLORCHECKER_GRID
+    pitch = cfg.patch_m + cfg.gap_m
+    out = []
+    for k, name in enumerate(names):
+        r, c = divmod(k, nc)
+        centre = np.array([(c - (nc - 1) / 2) * pitch, (r - (nr - 1) / 2) * pitch, cfg.distance_m])
+        out.append((name, rgb[k], centre))
+    return out
+
+
+def make_colorchecker(cfg: ColorCheckerConfig | None = None) -> Scene:
+    """24 patches (id 1, one mesh, 6 × 4 nearest texture), dark board (id 2), wall (id 3)."""
+    cfg = cfg or ColorCheckerConfig()
+    nc, nr = COLORCHECKER_GRID
+    patches = colorchecker_patches(cfg)
+    tex = np.stack([p[1] for p in patches]).reshape(nr, nc, 3).astype(np.float32)
+    quads = []
+    for k, (_, _, centre) in enumerate(patches):
+        r, c = divmod(k, nc)
+        q = rectangle(cfg.patch_m, cfg.patch_m, tuple(centre))
+        # sample only the middle half of texel (r, c): immune to filtering at texel edges
+        uv = np.column_stack([(c + 0.25 + 0.5 * q.uv[:, 0]) / nc, (r + 0.25 + 0.5 * q.uv[:, 1]) / nr])
+        quads.append(q._replace(uv=uv))
+    mesh = merge(*quads)
+    patch_obj = SceneObject("colorchecker", 1, mesh.vertices, mesh.faces,
+                            Material("diffuse", texture=tex, nearest=True), uv=mesh.uv)
+    w = nc * cfg.patch_m + (nc + 1) * cfg.gap_m
+    h = nr * cfg.patch_m + (nr + 1) * cfg.gap_m
+    bm = rectangle(w, h, (0.0, 0.0, cfg.distance_m + BOARD_BEHIND_M))
+    board = SceneObject("board", 2, bm.vertices, bm.faces,
+                        Material("diffuse", rgb=(BOARD_REFLECTANCE,) * 3), uv=bm.uv)
+    return _scene("colorchecker", cfg.distance_m, [patch_obj, board])
+
+
+@dataclass(frozen=True)
+class WhiteCardConfig:
+    """Card (width, height) [m], reflectance, depth [m]."""
+
+    size_m: tuple[float, float] = (1.2, 0.9)
+    reflectance: float = 0.9
+    distance_m: float = 3.0
+
+
+def make_white_card(cfg: WhiteCardConfig | None = None) -> Scene:
+    """Uniform diffuse card (id 1) at ``distance_m``, wall (id 2) behind."""
+    cfg = cfg or WhiteCardConfig()
+    mesh = rectangle(*cfg.size_m, (0.0, 0.0, cfg.distance_m))
+    card = SceneObject("white_card", 1, mesh.vertices, mesh.faces,
+                       Material("diffuse", rgb=(cfg.reflectance,) * 3), uv=mesh.uv)
+    return _scene("white", cfg.distance_m, [card])

@@ -1,0 +1,172 @@
+"""A capture: render a scene through the whole rig, with ground truth, to a directory.
+
+Layout of a capture directory::
+
+    manifest.json                 config, seed, versions, frames, ground_truth, "complete"
+    rig.json                      true camera geometry (evaluation side only)
+    cameras/cam_CC/frame_FFFF.exr mean radiance over each row's exposure (R, G, B)
+    ground_truth/gt_KKKK.exr      reference view, global shutter: R, G, B, Z (m), id
+
+The manifest is first written with ``"complete": false`` and an empty frame
+list; only when every file is on disk is it rewritten with the full lists and
+``"complete": true`` (atomically, via a rename).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import sys
+from dataclasses import dataclass
+from importlib import metadata
+
+import numpy as np
+
+import scenes
+from simulator.config import CaptureConfig, ConfigError, to_dict
+from simulator.exr import write_exr
+from simulator.rig import Rig, build_rig
+from simulator.timing import FrameTiming, firing_order, frame_timings, high_speed_rate_hz
+
+__all__ = ["CapturePlan", "plan_capture", "render_capture", "CaptureError", "MANIFEST_KIND"]
+
+MANIFEST_KIND = "camarray-capture"
+MANIFEST_VERSION = 1
+
+
+class CaptureError(RuntimeError):
+    """A capture cannot be written or read; the message names the fix."""
+
+
+@dataclass
+class CapturePlan:
+    """What a capture will render: rig, firing order, frame timings, ground-truth times."""
+
+    cfg: CaptureConfig
+    rig: Rig
+    order: list[int]
+    frames: list[FrameTiming]
+    gt_times_s: list[float]
+    gt_exposure_s: float
+    high_speed_hz: float
+
+
+def plan_capture(cfg: CaptureConfig) -> CapturePlan:
+    """Derive rig, timings and ground-truth instants from the config (all seeded from ``cfg.seed``)."""
+    rig_seq, timing_seq = np.random.SeedSequence(cfg.seed).spawn(2)
+    rig = build_rig(cfg.rig, np.random.default_rng(rig_seq))
+    order = firing_order(cfg.timing.order, [c.hole for c in rig.cameras], rig.positions_m)
+    height = cfg.rig.resolution[1]
+    frames = frame_timings(cfg.timing, order, height, cfg.duration_s, np.random.default_rng(timing_seq))
+    h = high_speed_rate_hz(len(rig.cameras), cfg.timing.fps)
+    n_gt = max(1, math.ceil(cfg.duration_s * h - 1e-9))
+    gt_times = sorted({k / h for k in range(n_gt)} | set(cfg.gt_times_s))
+    gt_exp = cfg.render.gt_exposure_s or 1.0 / h
+    return CapturePlan(cfg, rig, order, frames, gt_times, gt_exp, h)
+
+
+def _versions() -> dict[str, str]:
+    out = {"python": sys.version.split()[0]}
+    for pkg in ("camarray", "mitsuba", "drjit", "numpy", "OpenEXR", "colour-science",
+                "opencv-python-headless", "scipy", "av"):
+        try:
+            out[pkg] = metadata.version(pkg)
+        except metadata.PackageNotFoundError:
+            out[pkg] = "not installed"
+    return out
+
+
+def prepare_output_dir(out: str) -> None:
+    """Refuse an ``out`` that exists and is not a camarray capture; clear an old capture."""
+    if os.path.exists(out):
+        if not os.path.isdir(out):
+            raise CaptureError(f"--out {out} exists and is a file; choose a new directory")
+        manifest = os.path.join(out, "manifest.json")
+        if os.listdir(out) and not _is_capture(manifest):
+            raise CaptureError(f"--out {out} exists and is not a camarray capture; choose a new directory")
+        for sub in ("cameras", "ground_truth"):
+            shutil.rmtree(os.path.join(out, sub), ignore_errors=True)
+    os.makedirs(os.path.join(out, "cameras"), exist_ok=True)
+    os.makedirs(os.path.join(out, "ground_truth"), exist_ok=True)
+
+
+def _is_capture(path: str) -> bool:
+    try:
+        with open(path) as f:
+            return json.load(f).get("kind") == MANIFEST_KIND
+    except (OSError, ValueError, AttributeError):
+        return False
+
+
+def write_json(path: str, data: dict) -> None:
+    """Write JSON atomically (temporary file + rename)."""
+    tmp = path + ".partial"
+    with open(tmp, "w") as f:
+        json.dump(data, f, indent=1, sort_keys=False)
+        f.write("\n")
+    os.replace(tmp, path)
+
+
+def render_capture(cfg: CaptureConfig, out: str, progress: bool = True, ground_truth: bool = True) -> dict:
+    """Render ``cfg`` into the directory ``out``; return the final manifest."""
+    from simulator.ground_truth import trace_depth_and_ids  # noqa: PLC0415 — imports Mitsuba
+    from simulator.render import CaptureRenderer  # noqa: PLC0415
+
+    try:
+        scene = scenes.make_scene(cfg.scene, **cfg.scene_params)
+        scene_cfg = scenes.scene_config(cfg.scene, **cfg.scene_params)
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
+    plan = plan_capture(cfg)
+    prepare_output_dir(out)
+    manifest = {
+        "kind": MANIFEST_KIND,
+        "version": MANIFEST_VERSION,
+        "complete": False,
+        "seed": cfg.seed,
+        "config": to_dict(cfg),
+        "scene_config": to_dict(scene_cfg),
+        "versions": _versions(),
+        "high_speed_hz": plan.high_speed_hz,
+        "firing_order": plan.order,
+        "reference_camera": plan.rig.reference,
+        "frames": [],
+        "ground_truth": [],
+    }
+    write_json(os.path.join(out, "manifest.json"), manifest)
+    write_json(os.path.join(out, "rig.json"), plan.rig.to_json())
+
+    renderer = CaptureRenderer(scene, plan, ground_truth=ground_truth)
+    frames, gts = [], []
+
+    def on_done(e, image):
+        attrs = {"trigger_s": e.trigger_s, "row_time_s": e.row_time_s, "exposure_s": e.exposure_s,
+                 "camera": int(e.camera), "seed": int(cfg.seed)}
+        if e.key.startswith("gt"):
+            k = int(e.key[3:])
+            rel = f"ground_truth/gt_{k:04d}.exr"
+            t = plan.gt_times_s[k]
+            depth, ids = trace_depth_and_ids(renderer.backend, plan.rig.cameras[e.camera],
+                                             cfg.rig.resolution, t + plan.gt_exposure_s / 2)
+            write_exr(os.path.join(out, rel), image, {"Z": depth, "id": ids}, {**attrs, "time_s": t})
+            gts.append({"index": k, "time_s": t, "exposure_s": plan.gt_exposure_s, "path": rel})
+        else:
+            ft = renderer.timing_of[e.key]
+            rel = f"cameras/cam_{ft.camera:02d}/frame_{ft.frame:04d}.exr"
+            os.makedirs(os.path.join(out, os.path.dirname(rel)), exist_ok=True)
+            write_exr(os.path.join(out, rel), image, None, {**attrs, "frame": ft.frame, "slot": ft.slot})
+            frames.append({"camera": ft.camera, "frame": ft.frame, "slot": ft.slot,
+                           "trigger_s": ft.trigger_s, "row_time_s": ft.row_time_s,
+                           "exposure_s": ft.exposure_s, "path": rel})
+
+    stats = renderer.run(cfg.seed, on_done, progress)
+    manifest["frames"] = sorted(frames, key=lambda f: (f["trigger_s"], f["camera"]))
+    manifest["ground_truth"] = sorted(gts, key=lambda g: g["index"])
+    manifest["object_ids"] = {str(k): v for k, v in scene.object_names().items()}
+    manifest["time_lattice_s"] = stats["dt_s"]
+    manifest["complete"] = True
+    write_json(os.path.join(out, "manifest.json"), manifest)
+    manifest["_stats"] = stats  # not written: wall times would break bit-identical output
+    return manifest

@@ -1,0 +1,155 @@
+"""The ``camarray`` command line.
+
+Every user error (bad option, unknown scene or preset, bad output directory)
+ends in one line on stderr, ``camarray: error: …``, and exit status 2 — never a
+traceback. An interrupted render leaves its manifest with ``"complete": false``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from simulator.config import CaptureConfig, ConfigError, RenderConfig, RigConfig, TimingConfig
+
+__all__ = ["main", "build_parser", "capture_config_from_args"]
+
+EXIT_USAGE = 2
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line, exit 2 (argparse prints usage too)
+        raise ConfigError(f"{message} (see {self.prog} --help)")
+
+
+def _resolution(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(x) for x in text.lower().split("x"))
+    except ValueError:
+        raise ConfigError(f"--resolution {text!r} must look like 640x480") from None
+    return w, h
+
+
+def _add_capture_options(p: argparse.ArgumentParser, defaults: CaptureConfig) -> None:
+    rig, timing, render = defaults.rig, defaults.timing, defaults.render
+    p.add_argument("scene", nargs="?", default=defaults.scene,
+                   help="scene name: fan, balloon, checkerboard, colorchecker, white (default %(default)s)")
+    p.add_argument("--rig", default=rig.preset, help="rig preset: stanford-52 or grid (default %(default)s)")
+    p.add_argument("--grid", default=None, help="ROWSxCOLS holes for --rig grid, e.g. 4x4")
+    p.add_argument("--cameras", type=int, default=rig.cameras, help="keep the N cameras nearest the centre")
+    p.add_argument("--order", default=timing.order, help="firing order: adjacent, row-major, distant")
+    p.add_argument("--shutter", default=timing.shutter, help="rolling or global (default %(default)s)")
+    p.add_argument("--duration", type=float, default=defaults.duration_s, help="seconds (default one frame)")
+    p.add_argument("--resolution", type=_resolution, default=rig.resolution, help="WxH (default 640x480)")
+    p.add_argument("--exposure", type=float, default=timing.exposure_s,
+                   help="seconds, a multiple of 205e-6 (default %(default)s)")
+    p.add_argument("--distance", type=float, default=rig.object_distance_m, help="object plane, m")
+    p.add_argument("--spp", type=int, default=render.spp, help="samples per pixel (default %(default)s)")
+    p.add_argument("--gt-spp", type=int, default=None, help="ground-truth samples per pixel (default 4×spp)")
+    p.add_argument("--no-variation", action="store_true", help="ideal cameras (no manufacturing variation)")
+    p.add_argument("--seed", type=int, default=defaults.seed, help="root seed (default %(default)s)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="scene parameter override, e.g. --set rev_per_s=10 (JSON values)")
+
+
+def capture_config_from_args(a: argparse.Namespace) -> CaptureConfig:
+    """Build and validate a :class:`CaptureConfig` from parsed options."""
+    rows, cols = 8, 8
+    if a.grid:
+        try:
+            rows, cols = (int(x) for x in a.grid.lower().split("x"))
+        except ValueError:
+            raise ConfigError(f"--grid {a.grid!r} must look like 4x4") from None
+    params = {}
+    for item in a.set:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise ConfigError(f"--set {item!r} must look like KEY=VALUE")
+        try:
+            params[key] = json.loads(value)
+        except ValueError:
+            params[key] = value
+    return CaptureConfig(
+        scene=a.scene,
+        scene_params=params,
+        duration_s=a.duration,
+        seed=a.seed,
+        rig=RigConfig(preset=a.rig, grid_rows=rows, grid_cols=cols, cameras=a.cameras,
+                      resolution=tuple(a.resolution), object_distance_m=a.distance,
+                      variation=not a.no_variation),
+        timing=TimingConfig(order=a.order, exposure_s=a.exposure, shutter=a.shutter),
+        render=RenderConfig(spp=a.spp, gt_spp=a.gt_spp),
+    )
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="camarray", description="camarray: a virtual Stanford Multi-Camera Array "
+                     "(Wilburn et al. 2004/2005), rendered row by row with Mitsuba 3.")
+    sub = parser.add_subparsers(dest="command", parser_class=_Parser, required=True)
+
+    p = sub.add_parser("render", help="render a scene through the array into a capture directory")
+    _add_capture_options(p, CaptureConfig())
+    p.add_argument("--out", required=True, help="capture directory (new, or an earlier capture)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    p = sub.add_parser("demo", help="the main job: render the fan and write pictures to results/demo/")
+    p.add_argument("--out", default="results/demo", help="where the pictures go (default %(default)s)")
+    p.add_argument("--capture", default="out/demo-capture", help="capture directory (default %(default)s)")
+    p.add_argument("--resolution", type=_resolution, default=(320, 240), help="WxH (default 320x240)")
+    p.add_argument("--spp", type=int, default=4)
+    p.add_argument("--seed", type=int, default=0)
+
+    p = sub.add_parser("bench", help="benchmarks (speed targets): camarray bench render")
+    p.add_argument("what", choices=["render"])
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.add_argument("--resolution", type=_resolution, default=(640, 480))
+    p.add_argument("--cameras", type=int, default=None, help="fewer cameras for a quick run")
+    return parser
+
+
+def _run(argv: list[str] | None) -> int:
+    args = build_parser().parse_args(argv)
+    if args.command == "render":
+        from simulator.capture import render_capture  # noqa: PLC0415 — keeps --help fast
+
+        cfg = capture_config_from_args(args)
+        manifest = render_capture(cfg, args.out, progress=not args.quiet)
+        s = manifest["_stats"]
+        print(f"camarray: wrote {len(manifest['frames'])} camera frames and "
+              f"{len(manifest['ground_truth'])} ground-truth frames to {args.out} "
+              f"({s['samples'] / 1e6:.1f} M samples in {s['wall_s']:.1f} s)")
+        return 0
+    if args.command == "demo":
+        from simulator.demo import run_demo  # noqa: PLC0415
+
+        run_demo(args.out, args.capture, tuple(args.resolution), args.spp, args.seed)
+        return 0
+    if args.command == "bench":
+        from benchmarks.render import run_render_benchmark  # noqa: PLC0415
+
+        result = run_render_benchmark(tuple(args.resolution), args.cameras)
+        print(json.dumps(result, indent=1) if args.json else _format_bench(result))
+        return 0
+    return EXIT_USAGE
+
+
+def _format_bench(r: dict) -> str:
+    return "\n".join(f"{k:>28}: {v}" for k, v in r.items())
+
+
+def main(argv: list[str] | None = None) -> int:
+    from simulator.capture import CaptureError  # noqa: PLC0415
+
+    try:
+        return _run(argv)
+    except (ConfigError, CaptureError) as exc:
+        print(f"camarray: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("camarray: interrupted; the capture is marked incomplete", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

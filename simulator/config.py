@@ -1,0 +1,185 @@
+"""Configuration: frozen dataclasses with the paper's values as defaults.
+
+Every constant taken from a paper carries its unit and source. "CVPR04" is
+Wilburn et al., *High-Speed Videography Using a Dense Camera Array*, CVPR 2004;
+"SIG05" is Wilburn et al., *High Performance Imaging Using Large Camera
+Arrays*, SIGGRAPH 2005. Configs are validated on construction: a bad value
+raises :class:`ConfigError` with a one-line message naming the fix.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+
+__all__ = [
+    "ConfigError",
+    "RigConfig",
+    "TimingConfig",
+    "RenderConfig",
+    "CaptureConfig",
+    "EXPOSURE_STEP_S",
+    "NATIVE_ROW_TIME_S",
+    "NATIVE_RESOLUTION",
+    "to_dict",
+]
+
+# --- constants from the papers -------------------------------------------------------------
+MOUNT_PITCH_M = 0.033  #: hole pitch of the acrylic mount, m (CVPR04 §3.1: 12×12 grid; SIG05 §3)
+FOCAL_LENGTH_M = 0.006  #: lens focal length, m (SIG05 §3: 6 mm lenses)
+PIXEL_PITCH_M = 6.2e-6  #: OV8610 pixel pitch, m (OmniVision OV8610 datasheet; 640×480 VGA)
+NATIVE_RESOLUTION = (640, 480)  #: sensor width × height, px (CVPR04 §3.1, SIG05 §3)
+FRAME_RATE_HZ = 30.0  #: per-camera frame rate s, frames/s (CVPR04 §3.2)
+EXPOSURE_STEP_S = 205e-6  #: exposure granularity and minimum, s (CVPR04 §3.1: "increments of 205µs")
+NATIVE_ROW_TIME_S = EXPOSURE_STEP_S / 4  #: 51.25 µs: 205 µs is "four scanlines" (CVPR04 §3.1)
+TRIGGER_ACCURACY_S = 200e-9  #: timing accurate to 200 ns across the array (CVPR04 §3.1)
+OBJECT_DISTANCE_M = 3.0  #: object (alignment) plane distance, m (CVPR04 §3.3 analysis uses 3 m)
+HIGH_SPEED_EXPOSURE_S = 3 * EXPOSURE_STEP_S  #: 615 µs: "three times the minimum" at 1560 fps (CVPR04 §6)
+
+
+class ConfigError(ValueError):
+    """A configuration value is out of range; the message names the fix."""
+
+
+@dataclass(frozen=True)
+class RigConfig:
+    """The camera array's geometry and per-camera manufacturing variation.
+
+    ``preset`` is ``'stanford-52'`` (CVPR04 figure 1: 8×8 minus three holes per
+    corner) or ``'grid'`` (``grid_rows × grid_cols`` holes). ``cameras`` keeps
+    only the N holes nearest the layout's centre. Variation defaults are this
+    project's estimates for hand-adjusted spring-screw mounts and cheap M12
+    lenses (not from the papers): they give the paper's residual retiming error of
+    "typically under two row times" in the centre third (CVPR04 §4).
+    """
+
+    preset: str = "stanford-52"
+    grid_rows: int = 8
+    grid_cols: int = 8
+    cameras: int | None = None
+    pitch_m: float = MOUNT_PITCH_M
+    focal_length_m: float = FOCAL_LENGTH_M
+    pixel_pitch_m: float = PIXEL_PITCH_M
+    resolution: tuple[int, int] = NATIVE_RESOLUTION
+    object_distance_m: float = OBJECT_DISTANCE_M
+    variation: bool = True
+    orientation_sigma_deg: float = 0.3
+    focal_sigma_rel: float = 0.005
+    principal_point_sigma_px: float = 4.0
+
+    def __post_init__(self) -> None:
+        from simulator.rig import RIG_PRESETS  # noqa: PLC0415 — avoids an import cycle
+
+        if self.preset != "grid" and self.preset not in RIG_PRESETS:
+            names = ", ".join(["grid", *RIG_PRESETS])
+            raise ConfigError(f"unknown rig preset {self.preset!r}; choose one of: {names}")
+        w, h = self.resolution
+        if w <= 0 or h <= 0:
+            raise ConfigError(f"resolution {w}x{h} must be positive, e.g. --resolution 160x120")
+        if self.grid_rows < 1 or self.grid_cols < 1 or not (1 <= self.grid_rows * self.grid_cols <= 144):
+            raise ConfigError("grid must have 1..144 holes (the mount is 12×12)")
+        if self.cameras is not None and self.cameras < 1:
+            raise ConfigError(f"--cameras {self.cameras} must be at least 1")
+        if self.object_distance_m <= 0:
+            raise ConfigError("object distance must be positive (metres)")
+
+    @property
+    def pixel_pitch_at_resolution_m(self) -> float:
+        """Pixel pitch when rendering below the native 640 px width (same field of view)."""
+        return self.pixel_pitch_m * NATIVE_RESOLUTION[0] / self.resolution[0]
+
+
+@dataclass(frozen=True)
+class TimingConfig:
+    """Triggers, exposure and the electronic rolling shutter.
+
+    ``row_time_s`` is the native sensor's (480-row) row time; rendering at a
+    lower height bins rows, so a rendered row lasts ``row_time_s·480/height``
+    and the frame still reads out over the same 24.6 ms (CVPR04 §4).
+    """
+
+    fps: float = FRAME_RATE_HZ
+    order: str = "adjacent"
+    exposure_s: float = HIGH_SPEED_EXPOSURE_S
+    row_time_s: float = NATIVE_ROW_TIME_S
+    shutter: str = "rolling"
+    trigger_jitter_s: float = TRIGGER_ACCURACY_S
+    phase_offsets_s: tuple[float, ...] = ()
+
+    def __post_init__(self) -> None:
+        from simulator.timing import FIRING_ORDERS  # noqa: PLC0415
+
+        if self.order not in FIRING_ORDERS:
+            raise ConfigError(f"unknown firing order {self.order!r}; choose one of: {', '.join(FIRING_ORDERS)}")
+        if self.shutter not in ("rolling", "global"):
+            raise ConfigError(f"unknown shutter {self.shutter!r}; choose 'rolling' or 'global'")
+        if self.fps <= 0:
+            raise ConfigError(f"fps {self.fps} must be positive")
+        steps = self.exposure_s / EXPOSURE_STEP_S
+        if self.exposure_s <= 0 or abs(steps - round(steps)) > 1e-6 or round(steps) < 1:
+            raise ConfigError(
+                f"exposure {self.exposure_s:g} s is not a positive multiple of 205 µs; "
+                f"use e.g. --exposure {max(1, round(steps)) * EXPOSURE_STEP_S:.6g}"
+            )
+        if self.exposure_s > 1.0 / self.fps + 1e-12:
+            raise ConfigError(
+                f"exposure {self.exposure_s:g} s is longer than the frame period {1 / self.fps:.6g} s"
+            )
+        if self.row_time_s < 0 or self.trigger_jitter_s < 0:
+            raise ConfigError("row time and trigger jitter must be non-negative")
+
+    @property
+    def exposure_steps(self) -> int:
+        return round(self.exposure_s / EXPOSURE_STEP_S)
+
+
+@dataclass(frozen=True)
+class RenderConfig:
+    """Monte Carlo and time-sampling settings.
+
+    ``max_motion_px`` bounds how far any image point may move between two time
+    samples of an exposure: the number of time bins adapts to the scene's speed.
+    ``gt_exposure_s`` defaults to 1/h (one high-speed frame time).
+    """
+
+    spp: int = 4
+    max_depth: int = 4
+    max_motion_px: float = 0.5
+    variant: str = "llvm_ad_rgb"
+    batch_pixels: int = 1 << 18
+    gt_exposure_s: float | None = None
+    gt_spp: int | None = None
+
+    def __post_init__(self) -> None:
+        if self.spp < 1:
+            raise ConfigError(f"--spp {self.spp} must be at least 1")
+        if self.max_motion_px <= 0:
+            raise ConfigError("max_motion_px must be positive")
+        if self.gt_exposure_s is not None and self.gt_exposure_s <= 0:
+            raise ConfigError("ground-truth exposure must be positive")
+
+
+@dataclass(frozen=True)
+class CaptureConfig:
+    """Everything one ``camarray render`` needs; saved verbatim in the manifest."""
+
+    scene: str = "fan"
+    scene_params: dict = field(default_factory=dict)
+    duration_s: float = 1.0 / FRAME_RATE_HZ
+    seed: int = 0
+    rig: RigConfig = field(default_factory=RigConfig)
+    timing: TimingConfig = field(default_factory=TimingConfig)
+    render: RenderConfig = field(default_factory=RenderConfig)
+    gt_times_s: tuple[float, ...] = ()
+
+    def __post_init__(self) -> None:
+        if not (self.duration_s > 0 and math.isfinite(self.duration_s)):
+            raise ConfigError(f"--duration {self.duration_s} must be a positive number of seconds")
+        if self.seed < 0:
+            raise ConfigError("--seed must be non-negative")
+
+
+def to_dict(cfg) -> dict:
+    """A config as plain JSON-able data."""
+    return dataclasses.asdict(cfg)

@@ -1,0 +1,75 @@
+"""``camarray demo``: the fan through the default 52-camera array, as pictures.
+
+Writes to ``results/demo/`` (by default):
+
+* ``contact_sheet.png`` — every camera's frame in firing order (the naive
+  1560 fps interleave), then ground truth, its depth and its object ids;
+* ``demo.mp4`` — ground truth | naive interleave, side by side, one high-speed
+  frame per video frame;
+* ``summary.json`` — what was rendered, with the seed and the render statistics.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+
+import numpy as np
+
+from simulator.capture import render_capture, write_json
+from simulator.config import CaptureConfig, RenderConfig, RigConfig
+from simulator.exr import read_exr
+from simulator.preview import contact_sheet, to_srgb8, write_mp4, write_png
+
+__all__ = ["run_demo"]
+
+
+def _false_colour(values: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    import cv2  # noqa: PLC0415
+
+    x = np.clip((np.nan_to_num(values, posinf=hi) - lo) / (hi - lo), 0, 1)
+    return cv2.applyColorMap((x * 255).astype(np.uint8), cv2.COLORMAP_VIRIDIS)[..., ::-1]
+
+
+def run_demo(out: str, capture_dir: str, resolution: tuple[int, int], spp: int, seed: int) -> dict:
+    """Render the demo capture and write its pictures; return the summary."""
+    cfg = CaptureConfig(scene="fan", seed=seed, rig=RigConfig(resolution=resolution),
+                        render=RenderConfig(spp=spp))
+    print(f"camarray demo: rendering the fan through {cfg.rig.preset} at "
+          f"{resolution[0]}x{resolution[1]}, {spp} spp, one frame period", file=sys.stderr)
+    manifest = render_capture(cfg, capture_dir)
+    os.makedirs(out, exist_ok=True)
+
+    def load(rel):
+        return read_exr(os.path.join(capture_dir, rel))
+
+    cams = [to_srgb8(load(f["path"])[0]) for f in manifest["frames"]]
+    labels = [f"k={f['slot']} cam {f['camera']}" for f in manifest["frames"]]
+    gts = [load(g["path"]) for g in manifest["ground_truth"]]
+    gt_rgb = [to_srgb8(g[0]) for g in gts]
+    z, ids = gts[0][1]["Z"], gts[0][1]["id"]
+    finite = z[np.isfinite(z)]
+    extra = [gt_rgb[0], _false_colour(z, float(finite.min()), float(finite.max())),
+             _false_colour(ids.astype(float), 0, max(1, int(ids.max())))]
+    sheet = contact_sheet(cams + extra, labels + ["ground truth t=0", "depth (m)", "object id"], cols=8)
+    write_png(os.path.join(out, "contact_sheet.png"), sheet)
+
+    n = min(len(cams), len(gt_rgb))
+    video = [np.concatenate([gt_rgb[k], cams[k]], axis=1) for k in range(n)]
+    write_mp4(os.path.join(out, "demo.mp4"), video, fps=15)
+
+    s = manifest["_stats"]
+    summary = {
+        "scene": "fan", "rig": cfg.rig.preset, "cameras": len(manifest["firing_order"]),
+        "resolution": list(resolution), "spp": spp, "seed": seed,
+        "high_speed_hz": manifest["high_speed_hz"], "camera_frames": len(manifest["frames"]),
+        "ground_truth_frames": len(manifest["ground_truth"]), "time_lattice_s": s["dt_s"],
+        "samples": s["samples"],
+        "files": ["contact_sheet.png", "demo.mp4"], "capture": capture_dir,
+    }
+    write_json(os.path.join(out, "summary.json"), summary)
+    print(f"camarray demo: wrote {out}/contact_sheet.png, {out}/demo.mp4 "
+          f"({len(cams)} frames, {s['wall_s']:.1f} s of rendering)", file=sys.stderr)
+    print(json.dumps(summary), file=sys.stderr)
+    return summary

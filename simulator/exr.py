@@ -1,0 +1,51 @@
+"""OpenEXR reading and writing (OpenEXR ≥ 3.2 Python API), with metadata in the header.
+
+Images are float32 'R', 'G', 'B' channels; optional extra float32 channels
+(e.g. 'Z' depth in metres) and uint32 channels (e.g. 'id'). Header attributes
+carry scalar metadata (floats, ints, strings). Files are written to a temporary
+name and renamed, so a half-written file never looks complete. ZIP compression
+is lossless and deterministic.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import OpenEXR
+
+__all__ = ["write_exr", "read_exr"]
+
+
+def write_exr(
+    path: str,
+    rgb: np.ndarray,
+    extra: dict[str, np.ndarray] | None = None,
+    attrs: dict[str, float | int | str] | None = None,
+) -> None:
+    """Write ``rgb`` (H, W, 3) and ``extra`` (H, W) channels with header ``attrs``."""
+    rgb = np.asarray(rgb, np.float32)
+    channels = {"R": rgb[..., 0].copy(), "G": rgb[..., 1].copy(), "B": rgb[..., 2].copy()}
+    for name, arr in (extra or {}).items():
+        arr = np.ascontiguousarray(arr)
+        channels[name] = arr.astype(np.uint32 if arr.dtype.kind in "iu" else np.float32)
+    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
+    for key, value in (attrs or {}).items():
+        # a 1-element float64 array is stored as a double attribute (a bare float would be float32)
+        header[key] = np.array([value], np.float64) if isinstance(value, float) else value
+    tmp = path + ".partial"
+    with OpenEXR.File(header, channels) as f:
+        f.write(tmp)
+    os.replace(tmp, path)
+
+
+def read_exr(path: str) -> tuple[np.ndarray, dict[str, np.ndarray], dict]:
+    """Read an EXR written by :func:`write_exr`: ``(rgb, extra channels, header)``."""
+    with OpenEXR.File(path, separate_channels=True) as f:
+        ch = {k: np.array(v.pixels) for k, v in f.channels().items()}
+        header = {
+            k: (float(v[0]) if isinstance(v, np.ndarray) and v.shape == (1,) else v)
+            for k, v in f.header().items()
+        }
+    rgb = np.stack([ch.pop("R"), ch.pop("G"), ch.pop("B")], axis=-1).astype(np.float32)
+    return rgb, ch, header

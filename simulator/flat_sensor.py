@@ -1,0 +1,103 @@
+"""A Mitsuba sensor that renders an arbitrary list of (camera, row, column) pixels.
+
+The film is P×1; lane ``i`` of a render (P·spp lanes, pixel-major, as Mitsuba's
+``SamplingIntegrator`` lays them out) belongs to list entry ``i // spp``, whose
+camera index and pixel coordinates are gathered from Dr.Jit arrays. Changing
+the pixel list does not recompile as long as P is fixed (pad to P).
+
+Rays follow the project's pinhole model: pixel (u, v) with u, v continuous
+pixel coordinates (pixel (0, 0) covers [0, 1)², centre (0.5, 0.5)) looks along
+``Rᵀ K⁻¹ (u, v, 1)`` from the camera centre. The sub-pixel position is drawn
+from the sensor's aperture sample (uniform in the pixel: a box filter), which
+the integrator provides because ``m_needs_sample_3`` is set.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from simulator.mitsuba_env import load_mitsuba
+
+__all__ = ["PixelListSensor", "make_pixel_list_sensor"]
+
+mi, _variant = load_mitsuba()
+import drjit as dr  # noqa: E402 — must follow load_mitsuba (sets DRJIT_LIBLLVM_PATH)
+
+
+class PixelListSensor(mi.Sensor):
+    """Sensor over a padded list of P pixels of many pinhole cameras."""
+
+    def __init__(self, props):
+        mi.Sensor.__init__(self, props)
+        self.m_needs_sample_3 = True
+        self.size = 0
+        self.cam = dr.zeros(mi.UInt32, 1)
+        self.col = dr.zeros(mi.Float, 1)
+        self.row = dr.zeros(mi.Float, 1)
+        self.centers = dr.zeros(mi.Float, 3)
+        self.q = dr.zeros(mi.Float, 9)
+
+    def set_cameras(self, centers_m: np.ndarray, q: np.ndarray) -> None:
+        """Per camera: centre (N, 3) in metres and Q = Rᵀ K⁻¹ (N, 3, 3)."""
+        self.centers = mi.Float(np.ascontiguousarray(centers_m, np.float32).ravel())
+        self.q = mi.Float(np.ascontiguousarray(q, np.float32).ravel())
+
+    def set_pixels(self, cam: np.ndarray, col: np.ndarray, row: np.ndarray) -> None:
+        """The pixel list (length must equal the film width P)."""
+        if len(cam) != self.size:
+            raise ValueError(f"pixel list has {len(cam)} entries, film expects {self.size}")
+        self.cam = mi.UInt32(np.ascontiguousarray(cam, np.uint32))
+        self.col = mi.Float(np.ascontiguousarray(col, np.float32))
+        self.row = mi.Float(np.ascontiguousarray(row, np.float32))
+
+    def _entry(self, sample2):
+        """Index of the list entry each lane (or scalar sample) belongs to."""
+        if dr.is_jit_v(mi.Float):
+            lanes = dr.width(sample2)
+            spp = max(1, lanes // self.size)
+            return dr.arange(mi.UInt32, lanes) // spp
+        return mi.UInt32(dr.minimum(sample2.x * self.size, self.size - 1))
+
+    def sample_ray(self, time, sample1, sample2, sample3, active=True):
+        idx = self._entry(sample2)
+        cam = dr.gather(mi.UInt32, self.cam, idx, active)
+        u = dr.gather(mi.Float, self.col, idx, active) + sample3.x
+        v = dr.gather(mi.Float, self.row, idx, active) + sample3.y
+        q = [dr.gather(mi.Float, self.q, cam * 9 + k, active) for k in range(9)]
+        c = [dr.gather(mi.Float, self.centers, cam * 3 + k, active) for k in range(3)]
+        d = mi.Vector3f(
+            q[0] * u + q[1] * v + q[2],
+            q[3] * u + q[4] * v + q[5],
+            q[6] * u + q[7] * v + q[8],
+        )
+        ray = mi.Ray3f(mi.Point3f(c[0], c[1], c[2]), dr.normalize(d), time, mi.Color0f())
+        return ray, mi.Spectrum(1.0)
+
+    def sample_ray_differential(self, time, sample1, sample2, sample3, active=True):
+        ray, weight = self.sample_ray(time, sample1, sample2, sample3, active)
+        return mi.RayDifferential3f(ray), weight
+
+    def to_string(self):
+        return f"PixelListSensor[size={self.size}]"
+
+
+mi.register_sensor("camarray_pixel_list", lambda props: PixelListSensor(props))
+
+
+def make_pixel_list_sensor(size: int) -> PixelListSensor:
+    """A sensor with a ``size``×1 box-filtered HDR film."""
+    sensor = mi.load_dict(
+        {
+            "type": "camarray_pixel_list",
+            "film": {
+                "type": "hdrfilm",
+                "width": int(size),
+                "height": 1,
+                "pixel_format": "rgb",
+                "rfilter": {"type": "box"},
+            },
+            "sampler": {"type": "independent"},
+        }
+    )
+    sensor.size = int(size)
+    return sensor

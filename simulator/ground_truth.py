@@ -1,0 +1,43 @@
+"""Exact ground-truth geometry: z-depth and object ids from pixel-centre rays.
+
+Mitsuba's ``aov`` integrator gives distance along the ray (not z) and internal
+shape ids that become fractional at edges with several samples per pixel
+(``shared/notes/mitsuba.md``), so ground truth is traced directly: one ray per
+pixel centre (u + ½, v + ½), intersected with ``scene.ray_intersect``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["pixel_centre_rays", "trace_depth_and_ids"]
+
+
+def pixel_centre_rays(camera, resolution: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """Origins (N, 3) and unit directions (N, 3) of the rays through every pixel centre, row-major."""
+    w, h = resolution
+    v, u = np.mgrid[0:h, 0:w]
+    pix = np.stack([u.ravel() + 0.5, v.ravel() + 0.5, np.ones(w * h)], axis=1)
+    d = pix @ (camera.R.T @ np.linalg.inv(camera.K)).T
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    return np.broadcast_to(camera.center_m, d.shape), d
+
+
+def trace_depth_and_ids(backend, camera, resolution: tuple[int, int], time_s: float):
+    """(H, W) z-depth in metres (inf where nothing is hit) and (H, W) uint32 object ids (0 = none)."""
+    import drjit as dr  # noqa: PLC0415 — Mitsuba is loaded by the backend
+
+    mi = backend.mi
+    backend.set_time(time_s)
+    w, h = resolution
+    o, d = pixel_centre_rays(camera, resolution)
+    ray = mi.Ray3f(mi.Point3f(*[mi.Float(o[:, k].astype(np.float32)) for k in range(3)]),
+                   mi.Vector3f(*[mi.Float(d[:, k].astype(np.float32)) for k in range(3)]))
+    si = backend.mi_scene.ray_intersect(ray)
+    valid = np.asarray(si.is_valid(), bool)
+    p = np.stack([np.asarray(si.p.x), np.asarray(si.p.y), np.asarray(si.p.z)], axis=1)
+    z = (p - camera.center_m) @ camera.R[2]
+    z = np.where(valid, z, np.inf).astype(np.float32)
+    ptr = np.asarray(dr.reinterpret_array(mi.UInt32, si.shape)).astype(np.int64)
+    ids = np.where(valid, backend.object_ids(ptr), 0).astype(np.uint32)
+    return z.reshape(h, w), ids.reshape(h, w)

@@ -1,0 +1,152 @@
+"""Mitsuba back end for :mod:`scenes`: build a scene once, move it to any time t.
+
+Following the measured facts in ``shared/notes/mitsuba.md``: the scene graph is
+fixed after loading, so every object is created up front; rigidly moving
+objects live in a ``shapegroup`` + ``instance`` so that moving them only
+rebuilds the top-level BVH (≈ 3 ms); deforming objects have their
+``vertex_positions`` rewritten (keep them small). A box filter is used
+everywhere (bit-reproducible; no blending of rows with different exposures).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from scenes.base import AreaLight, Material, Scene, SceneObject
+from simulator.mitsuba_env import load_mitsuba
+
+__all__ = ["MitsubaScene"]
+
+
+def _bsdf(mi, m: Material) -> dict:
+    if m.texture is not None:
+        tex = np.ascontiguousarray(np.clip(m.texture, 0.0, 1.0), dtype=np.float32)
+        refl = {
+            "type": "bitmap",
+            "bitmap": mi.Bitmap(tex),
+            "raw": True,
+            "filter_type": "nearest" if m.nearest else "bilinear",
+            "wrap_mode": "clamp",
+        }
+    else:
+        refl = {"type": "rgb", "value": list(map(float, m.rgb))}
+    if m.kind == "diffuse":
+        return {"type": "diffuse", "reflectance": refl}
+    if m.kind == "plastic":
+        return {"type": "plastic", "diffuse_reflectance": refl, "nonlinear": False}
+    if m.kind == "roughplastic":
+        return {"type": "roughplastic", "diffuse_reflectance": refl, "alpha": float(m.roughness)}
+    raise ValueError(f"unknown material kind {m.kind!r}")
+
+
+def _mesh(mi, obj: SceneObject, vertices: np.ndarray, bsdf):
+    """A Mitsuba mesh from numpy arrays, with its BSDF attached."""
+    v = np.ascontiguousarray(vertices, dtype=np.float32)
+    f = np.ascontiguousarray(obj.faces, dtype=np.uint32)
+    props = mi.Properties()
+    props["bsdf"] = bsdf
+    has_uv = obj.uv is not None
+    mesh = mi.Mesh(obj.name, len(v), len(f), props=props, has_vertex_texcoords=has_uv)
+    params = mi.traverse(mesh)
+    params["vertex_positions"] = mi.Float(v.ravel())
+    params["faces"] = mi.UInt32(f.ravel())
+    if has_uv:
+        params["vertex_texcoords"] = mi.Float(np.ascontiguousarray(obj.uv, dtype=np.float32).ravel())
+    params.update()
+    return mesh
+
+
+def _light(mi, light: AreaLight) -> dict:
+    n = np.asarray(light.normal, float)
+    n /= np.linalg.norm(n)
+    c = np.asarray(light.center, float)
+    up = [0, 0, 1] if abs(n[2]) < 0.9 else [0, 1, 0]
+    # rectangle: local +z is its emitting normal; scale the [-1,1]² square to size.
+    to_world = mi.ScalarTransform4f().look_at(origin=c.tolist(), target=(c + n).tolist(), up=up)
+    to_world = to_world @ mi.ScalarTransform4f().scale([light.size_m[0] / 2, light.size_m[1] / 2, 1.0])
+    return {
+        "type": "rectangle",
+        "to_world": to_world,
+        "emitter": {"type": "area", "radiance": {"type": "rgb", "value": list(map(float, light.radiance))}},
+        "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.0, 0.0, 0.0]}},
+    }
+
+
+class MitsubaScene:
+    """A :class:`scenes.base.Scene` loaded into Mitsuba, movable in time.
+
+    Attributes
+    ----------
+    mi_scene
+        The loaded ``mitsuba.Scene``.
+    shape_object_ids
+        ``(pointer id array, object id array)``: maps Mitsuba's shape registry ids
+        (``dr.reinterpret_array(UInt32, si.shape)``) to the scene's object ids.
+    """
+
+    def __init__(self, scene: Scene, max_depth: int = 4, variant: str = "llvm_ad_rgb"):
+        mi, self.variant = load_mitsuba(variant)
+        self.mi = mi
+        self.scene = scene
+        self.time_s: float | None = None
+        d: dict = {
+            "type": "scene",
+            "integrator": {"type": "path", "max_depth": int(max_depth)},
+            "ambient": {"type": "constant", "radiance": {"type": "rgb", "value": list(scene.ambient)}},
+        }
+        self._meshes: dict[str, object] = {}
+        for obj in scene.objects:
+            base = obj.vertices if obj.vertices_at is None else obj.vertices_at(0.0)
+            mesh = _mesh(mi, obj, base, mi.load_dict(_bsdf(mi, obj.material)))
+            self._meshes[obj.name] = mesh
+            if obj.transform_at is not None:
+                d[f"{obj.name}_group"] = {"type": "shapegroup", obj.name: mesh}
+                d[f"{obj.name}_instance"] = {
+                    "type": "instance",
+                    "shapegroup": {"type": "ref", "id": f"{obj.name}_group"},
+                    "to_world": mi.ScalarTransform4f(np.asarray(obj.transform_at(0.0), float)),
+                }
+            else:
+                d[obj.name] = mesh
+        for i, light in enumerate(scene.lights):
+            d[f"light_{i}"] = _light(mi, light)
+        self.mi_scene = mi.load_dict(d)
+        self.params = mi.traverse(self.mi_scene)
+        self._dynamic = [o for o in scene.objects if not o.is_static]
+        self._id_table = self._build_id_table()
+
+    def _build_id_table(self) -> tuple[np.ndarray, np.ndarray]:
+        import drjit as dr  # noqa: PLC0415 — loaded after load_mitsuba() set up the environment
+
+        mi = self.mi
+        ptrs, ids = [], []
+        for obj in self.scene.objects:
+            ptr = dr.reinterpret_array(mi.UInt32, mi.ShapePtr(self._meshes[obj.name]))
+            ptrs.append(int(np.asarray(ptr).ravel()[0]) if not self.variant.startswith("scalar") else int(ptr))
+            ids.append(obj.object_id)
+        return np.array(ptrs, np.int64), np.array(ids, np.int32)
+
+    def set_time(self, t: float) -> None:
+        """Move every dynamic object to time ``t`` (seconds)."""
+        if not self._dynamic or t == self.time_s:
+            self.time_s = t
+            return
+        mi = self.mi
+        for obj in self._dynamic:
+            if obj.transform_at is not None:
+                self.params[f"{obj.name}_instance.to_world"] = mi.Transform4f(
+                    np.asarray(obj.transform_at(t), float)
+                )
+            else:
+                key = f"{obj.name}.vertex_positions"
+                self.params[key] = mi.Float(np.ascontiguousarray(obj.vertices_at(t), np.float32).ravel())
+        self.params.update()
+        self.time_s = t
+
+    def object_ids(self, shape_ptr_ids: np.ndarray) -> np.ndarray:
+        """Map Mitsuba shape registry ids (0 = no hit) to scene object ids (0 = none)."""
+        ptrs, ids = self._id_table
+        out = np.zeros(shape_ptr_ids.shape, np.int32)
+        for p, i in zip(ptrs, ids, strict=True):
+            out[shape_ptr_ids == p] = i
+        return out

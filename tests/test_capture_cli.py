@@ -1,0 +1,118 @@
+"""Capture directories and the command line: manifest, determinism, bad input, interruption."""
+
+import hashlib
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from conftest import tiny_config
+
+from simulator.capture import render_capture
+from simulator.cli import main
+from simulator.exr import read_exr
+
+CAMARRAY = [sys.executable, "-m", "simulator.cli"]
+TINY = ["--rig", "grid", "--grid", "2x2", "--resolution", "32x24", "--spp", "1", "--gt-spp", "1",
+        "--duration", "0.0013", "--quiet"]
+
+
+def digest(path):
+    out = {}
+    for root, _, files in os.walk(path):
+        for f in sorted(files):
+            p = os.path.join(root, f)
+            with open(p, "rb") as fh:
+                out[os.path.relpath(p, path)] = hashlib.sha256(fh.read()).hexdigest()
+    return out
+
+
+def test_capture_directory_and_manifest(tmp_path):
+    out = tmp_path / "cap"
+    m = render_capture(tiny_config(), str(out), progress=False)
+    on_disk = json.loads((out / "manifest.json").read_text())
+    assert on_disk["complete"] is True and on_disk["seed"] == 0
+    assert on_disk["config"]["rig"]["grid_rows"] == 2 and "mitsuba" in on_disk["versions"]
+    assert len(on_disk["frames"]) == len(m["frames"]) == 4  # 4 cameras, one frame period
+    assert len(on_disk["ground_truth"]) == 4  # h = 4·30 = 120 fps over 1/30 s
+    for f in on_disk["frames"]:
+        rgb, _, header = read_exr(str(out / f["path"]))
+        assert rgb.shape == (36, 48, 3) and np.isfinite(rgb).all()
+        assert header["trigger_s"] == f["trigger_s"] and header["row_time_s"] == f["row_time_s"]
+        assert {"camera", "frame", "trigger_s", "row_time_s", "exposure_s", "path"} <= f.keys()
+    g = on_disk["ground_truth"][1]
+    rgb, extra, header = read_exr(str(out / g["path"]))
+    assert g["time_s"] == pytest.approx(1 / (4 * 30)) and g["exposure_s"] == pytest.approx(1 / 120)
+    assert extra["Z"].dtype == np.float32 and extra["id"].dtype == np.uint32
+    assert set(np.unique(extra["id"])) <= {0, 1, 2, 3}
+
+
+def test_same_seed_bit_identical_other_seed_differs(tmp_path):
+    a, b, c = tmp_path / "a", tmp_path / "b", tmp_path / "c"
+    for d, seed in ((a, 5), (b, 5), (c, 6)):
+        render_capture(tiny_config(seed=seed), str(d), progress=False)
+    assert digest(a) == digest(b)
+    da, dc = digest(a), digest(c)
+    assert da.keys() == dc.keys() and da["cameras/cam_00/frame_0000.exr"] != dc["cameras/cam_00/frame_0000.exr"]
+
+
+def test_interrupted_render_is_marked_incomplete(tmp_path, monkeypatch):
+    import simulator.capture as capture
+
+    calls = []
+    real = capture.write_exr
+
+    def failing_write(*a, **k):
+        calls.append(1)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return real(*a, **k)
+
+    monkeypatch.setattr(capture, "write_exr", failing_write)
+    out = tmp_path / "cap"
+    with pytest.raises(KeyboardInterrupt):
+        render_capture(tiny_config(), str(out), progress=False)
+    m = json.loads((out / "manifest.json").read_text())
+    assert m["complete"] is False and m["frames"] == [] and m["ground_truth"] == []
+
+
+def test_rerender_into_earlier_capture(tmp_path):
+    out = tmp_path / "cap"
+    assert main(["render", "--out", str(out), *TINY]) == 0
+    assert main(["render", "--out", str(out), *TINY]) == 0
+
+
+@pytest.mark.parametrize("args,message", [
+    (["bogus"], "unknown scene"),
+    (["--rig", "nope"], "unknown rig preset"),
+    (["--resolution", "0x10"], "resolution"),
+    (["--resolution", "abc"], "resolution"),
+    (["--duration", "0"], "duration"),
+    (["--duration", "-1"], "duration"),
+    (["--exposure", "0.0003"], "multiple of 205"),
+    (["--exposure", "0.041"], "frame period"),
+    (["--order", "spiral"], "firing order"),
+    (["--set", "no_such_key=1"], "no_such_key"),
+])
+def test_bad_input_one_line_exit_2(tmp_path, args, message):
+    out = tmp_path / "cap"
+    p = subprocess.run([*CAMARRAY, "render", "--out", str(out), *TINY, *args], capture_output=True, text=True)
+    assert p.returncode == 2, p.stderr
+    lines = [x for x in p.stderr.splitlines() if x.strip()]
+    assert len(lines) == 1 and lines[0].startswith("camarray: error:") and message in lines[0], p.stderr
+    assert "Traceback" not in p.stderr
+    assert not (out / "manifest.json").exists()
+
+
+def test_out_that_is_not_a_capture(tmp_path):
+    (tmp_path / "precious.txt").write_text("keep me")
+    p = subprocess.run([*CAMARRAY, "render", "--out", str(tmp_path), *TINY], capture_output=True, text=True)
+    assert p.returncode == 2 and "not a camarray capture" in p.stderr
+    assert (tmp_path / "precious.txt").read_text() == "keep me" and not (tmp_path / "manifest.json").exists()
+
+
+def test_help():
+    p = subprocess.run([*CAMARRAY, "--help"], capture_output=True, text=True)
+    assert p.returncode == 0 and "render" in p.stdout and "demo" in p.stdout

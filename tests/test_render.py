@@ -1,0 +1,171 @@
+"""Rendering: the pixel-list sensor, time slicing, motion blur, ground truth (Mitsuba, small)."""
+
+import math
+
+import numpy as np
+import pytest
+from conftest import tiny_config
+
+from scenes.base import Material, Scene, SceneObject
+from simulator.capture import plan_capture
+from simulator.config import RenderConfig, RigConfig, TimingConfig
+from simulator.render import CaptureRenderer
+
+
+def render_all(scene, cfg, ground_truth=False, seed=0):
+    plan = plan_capture(cfg)
+    r = CaptureRenderer(scene, plan, ground_truth=ground_truth)
+    out = {}
+    r.run(seed, lambda e, img: out.__setitem__(e.key, img), progress=False)
+    return plan, r, out
+
+
+def plate(name, oid, x0, x1, y0, y1, z, rgb, transform_at=None, speed=0.0):
+    v = np.array([[x0, y0, z], [x1, y0, z], [x1, y1, z], [x0, y1, z]], float)
+    f = np.array([[0, 2, 1], [0, 3, 2]])  # normal toward -z (the cameras)
+    return SceneObject(name, oid, v, f, Material("diffuse", rgb), transform_at=transform_at,
+                       max_speed_m_per_s=speed)
+
+
+def ambient_scene(objects):
+    """Objects under a uniform unit environment, in front of a black wall at z = 6 m."""
+    wall = plate("wall", 99, -20.0, 20.0, -20.0, 20.0, 6.0, (0.0, 0.0, 0.0))
+    return Scene("test", [*objects, wall], [], ambient=(1.0, 1.0, 1.0))
+
+
+def test_pixel_list_sensor_matches_mitsuba_perspective():
+    """Our pinhole rays reproduce Mitsuba's perspective camera (same image, statistically)."""
+    import scenes
+    from simulator.flat_sensor import mi
+
+    cfg = tiny_config(rig=RigConfig(preset="grid", grid_rows=1, grid_cols=1, resolution=(40, 30),
+                                    variation=False), render=RenderConfig(spp=64))
+    scene = scenes.make_scene("fan", rev_per_s=0.0)
+    plan, r, out = render_all(scene, cfg)
+    ours = out[next(iter(out))]
+    cam = plan.rig.cameras[0]
+    fov = math.degrees(2 * math.atan(20 / cam.K[0, 0]))
+    sensor = mi.load_dict({"type": "perspective", "fov": fov, "fov_axis": "x",
+                           "to_world": mi.ScalarTransform4f().look_at(origin=[0, 0, 0], target=[0, 0, 1],
+                                                                      up=[0, -1, 0]),
+                           "film": {"type": "hdrfilm", "width": 40, "height": 30, "rfilter": {"type": "box"}}})
+    theirs = np.asarray(mi.render(r.backend.mi_scene, sensor=sensor, spp=256, seed=7))
+    diff = ours - theirs
+    assert abs(diff.mean()) < 0.01  # no bias
+    assert np.median(np.abs(diff)) < 0.05  # same picture, pixel for pixel (noise only)
+    assert np.corrcoef(ours.ravel(), theirs.ravel())[0, 1] > 0.95
+
+
+def test_row_time_zero_equals_global_shutter():
+    import scenes
+
+    scene = scenes.make_scene("fan")
+    a = render_all(scene, tiny_config(timing=TimingConfig(row_time_s=0.0)))[2]
+    b = render_all(scene, tiny_config(timing=TimingConfig(shutter="global")))[2]
+    assert a.keys() == b.keys()
+    for k in a:
+        assert np.array_equal(a[k], b[k])
+
+
+def test_rolling_shutter_rows_see_different_times():
+    """With a rolling shutter, a moving edge is sheared across rows; with a global one it is not."""
+    speed = 20.0  # m/s to the right
+
+    def move(t):
+        T = np.eye(4)
+        T[0, 3] = speed * t
+        return T
+    scene = ambient_scene([plate("plate", 1, -2.0, 0.0, -1.5, 1.5, 3.0, (0.8, 0.8, 0.8), move, speed)])
+    rig = RigConfig(preset="grid", grid_rows=1, grid_cols=1, resolution=(64, 48), variation=False)
+    edges = {}
+    for shutter in ("rolling", "global"):
+        cfg = tiny_config(rig=rig, timing=TimingConfig(shutter=shutter, trigger_jitter_s=0.0),
+                          render=RenderConfig(spp=8), duration_s=1e-4)
+        img = next(iter(render_all(scene, cfg)[2].values()))[..., 0]
+        edges[shutter] = (img > 0.4).sum(axis=1)  # edge column per row
+    rs, gs = edges["rolling"], edges["global"]
+    assert np.ptp(gs) <= 1
+    # row r is exposed r·row_time later, so the edge is f·v·Δt/z pixels further right
+    f_px = 0.006 / (6.2e-6 * 640 / 64)
+    row_time = 51.25e-6 * 480 / 48
+    expected = f_px * speed * (47 * row_time) / 3.0  # ≈ 15.5 px
+    assert rs[-1] - rs[0] == pytest.approx(expected, abs=1.5)
+    assert np.all(np.diff(rs) >= 0)
+
+
+def test_motion_blur_of_moving_edge_matches_analytic_integral():
+    speed = 30.0  # m/s: at 320 px width (f ≈ 484 px) the edge moves ≈ 12 px during the 2.46 ms exposure
+
+    def move(t):
+        T = np.eye(4)
+        T[0, 3] = speed * t
+        return T
+    albedo = 0.8
+    scene = ambient_scene([plate("plate", 1, -2.0, 0.0, -1.5, 1.5, 3.0, (albedo,) * 3, move, speed)])
+    rig = RigConfig(preset="grid", grid_rows=1, grid_cols=1, resolution=(320, 4), variation=False)
+    exposure = 12 * 205e-6
+    cfg = tiny_config(rig=rig, timing=TimingConfig(shutter="global", exposure_s=exposure, trigger_jitter_s=0.0),
+                      render=RenderConfig(spp=256, max_motion_px=0.05), duration_s=1e-4)
+    plan, r, out = render_all(scene, cfg)
+    img = next(iter(out.values()))[..., 0].mean(axis=0)
+    cam = plan.rig.cameras[0]
+    f, cx = cam.K[0, 0], cam.K[0, 2]
+    t0 = plan.frames[0].trigger_s
+    ts = t0 + (np.arange(4000) + 0.5) / 4000 * exposure
+    u_edge = cx + f * (speed * ts) / 3.0
+    u = np.arange(320)[:, None]
+    coverage = np.clip(u_edge[None] - u, 0.0, 1.0).mean(axis=1)  # exact box-pixel coverage, time-averaged
+    expected = albedo * coverage
+    blur = slice(int(u_edge.min()) - 3, int(u_edge.max()) + 4)
+    assert (u_edge.max() - u_edge.min()) > 5  # a real blur, several pixels long
+    np.testing.assert_allclose(img[blur], expected[blur], atol=0.03)
+
+
+def test_ground_truth_depth_and_ids_are_exact():
+    from simulator.ground_truth import trace_depth_and_ids
+
+    scene = ambient_scene([plate("near", 1, -0.3, 0.0, -0.3, 0.3, 2.0, (0.5,) * 3),
+                           plate("far", 2, -5.0, 5.0, -5.0, 5.0, 3.0, (0.5,) * 3)])
+    cfg = tiny_config(rig=RigConfig(preset="grid", grid_rows=1, grid_cols=1, resolution=(40, 30)))
+    plan = plan_capture(cfg)
+    r = CaptureRenderer(scene, plan)
+    cam = plan.rig.cameras[0]
+    z, ids = trace_depth_and_ids(r.backend, cam, (40, 30), 0.0)
+    near = ids == 1
+    assert near.any() and (ids == 2).any() and set(np.unique(ids)) <= {1, 2, 99}
+    np.testing.assert_allclose(z[near], 2.0 - cam.center_m[2], rtol=2e-3, atol=2e-3)
+    np.testing.assert_allclose(z[ids == 2], 3.0, rtol=2e-3, atol=1e-2)
+    # the near plate covers exactly the pixels whose centre ray lands on it
+    from simulator.ground_truth import pixel_centre_rays
+    o, d = pixel_centre_rays(cam, (40, 30))
+    hit = o + d * ((2.0 - o[:, 2]) / d[:, 2])[:, None]
+    inside = ((hit[:, 0] > -0.3) & (hit[:, 0] < 0.0) & (abs(hit[:, 1]) < 0.3)).reshape(30, 40)
+    assert np.array_equal(inside, near)
+
+
+def test_fan_rotates_in_ground_truth():
+    """The blade mask in ground truth turns by 2π·rev·Δt between two instants."""
+    import scenes
+    from scenes.fan import FanConfig, blade_angle_rad
+    from simulator.ground_truth import trace_depth_and_ids
+
+    cfg = tiny_config(rig=RigConfig(preset="grid", grid_rows=1, grid_cols=1, resolution=(200, 150),
+                                    variation=False))
+    plan = plan_capture(cfg)
+    r = CaptureRenderer(scenes.make_scene("fan"), plan)
+    cam = plan.rig.cameras[0]
+    masks = [trace_depth_and_ids(r.backend, cam, (200, 150), t)[1] == 1 for t in (0.0, 0.004)]
+    yy, xx = np.nonzero(masks[0])
+    # rotate the t=0 mask by the motion law about the fan centre (image centre) and compare
+    dtheta = blade_angle_rad(FanConfig(), 0.004) - blade_angle_rad(FanConfig(), 0.0)
+    cx, cy = 100 - 0.5, 75 - 0.5
+    c, s = math.cos(dtheta), math.sin(dtheta)
+    xr = cx + c * (xx - cx) - s * (yy - cy)
+    yr = cy + s * (xx - cx) + c * (yy - cy)
+    rot = np.zeros_like(masks[0])
+    rot[np.clip(np.round(yr).astype(int), 0, 149), np.clip(np.round(xr).astype(int), 0, 199)] = True
+    inter = (rot & masks[1]).sum()
+    union = (rot | masks[1]).sum()
+    assert inter / union > 0.8
+    unrotated = (masks[0] & masks[1]).sum() / (masks[0] | masks[1]).sum()
+    assert unrotated < inter / union - 0.1

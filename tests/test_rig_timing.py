@@ -1,0 +1,166 @@
+"""Rig geometry and trigger/row timing (CVPR04 §3.1–§4), no rendering."""
+
+import numpy as np
+import pytest
+
+from simulator.config import (
+    EXPOSURE_STEP_S,
+    NATIVE_ROW_TIME_S,
+    ConfigError,
+    RigConfig,
+    TimingConfig,
+)
+from simulator.rig import build_rig
+from simulator.timing import (
+    FIRING_ORDERS,
+    firing_order,
+    frame_timings,
+    high_speed_rate_hz,
+    rendered_row_time_s,
+    row_interval_s,
+)
+
+DIAGONAL_PITCH_M = 0.033 * np.sqrt(2)  # 46.7 mm: "only 47mm" (CVPR04 §3.3)
+
+
+def rig(**kw):
+    return build_rig(RigConfig(**kw), np.random.default_rng(1))
+
+
+def test_stanford_52_layout():
+    r = rig()
+    assert len(r.cameras) == 52
+    pos = r.positions_m
+    sep = np.linalg.norm(pos[:, None] - pos[None], axis=-1).max()
+    assert sep == pytest.approx(0.251, abs=0.0005)  # "251mm" maximum separation
+    holes = {c.hole for c in r.cameras}
+    for corner in [(0, 0), (0, 1), (1, 0), (7, 7), (7, 6), (6, 7), (0, 7), (7, 0)]:
+        assert corner not in holes
+    ref = r.cameras[r.reference].center_m
+    assert np.linalg.norm(ref[:2]) == pytest.approx(0.033 / np.sqrt(2))  # a central camera
+
+
+def test_intrinsics_from_physical_units():
+    r = rig(variation=False)
+    K = r.cameras[0].K
+    assert K[0, 0] == pytest.approx(0.006 / 6.2e-6)  # ≈ 967.7 px
+    assert K[0, 2] == 320 and K[1, 2] == 240
+    small = rig(variation=False, resolution=(160, 120))
+    assert small.cameras[0].K[0, 0] == pytest.approx(K[0, 0] / 4)  # same field of view
+
+
+def test_sub_grid_and_count():
+    assert len(rig(preset="grid", grid_rows=3, grid_cols=4).cameras) == 12
+    assert len(rig(cameras=9).cameras) == 9
+    with pytest.raises(ConfigError, match="unknown rig preset"):
+        RigConfig(preset="nope")
+
+
+def test_homographies_pure_translation_without_variation():
+    r = rig(variation=False)
+    for i in (0, 17, 51):
+        H = r.homography_to_reference(i)
+        assert np.allclose(H[:2, :2], np.eye(2), atol=1e-12) and np.allclose(H[2, :2], 0, atol=1e-15)
+        # translation = f·Δx / D (plane-induced disparity)
+        dx = r.cameras[i].center_m - r.cameras[r.reference].center_m
+        assert H[0, 2] == pytest.approx(r.cameras[i].K[0, 0] * dx[0] / 3.0)
+
+
+def test_homographies_not_translations_with_variation():
+    r = rig()
+    H = r.homography_to_reference(0)
+    assert np.abs(H[:2, :2] - np.eye(2)).max() > 1e-4 or np.abs(H[2, :2]).max() > 1e-7
+
+
+def test_on_plane_point_maps_by_true_homography():
+    r = rig()
+    rng = np.random.default_rng(3)
+    pts = np.c_[rng.uniform(-0.5, 0.5, (20, 2)), np.full(20, 3.0)]
+    ref = r.cameras[r.reference].project(pts)
+    for i in (0, 9, 40):
+        p = r.cameras[i].project(pts)
+        q = np.c_[p, np.ones(20)] @ r.homography_to_reference(i).T
+        assert np.allclose(q[:, :2] / q[:, 2:], ref, atol=1e-9)
+
+
+def test_variation_is_seeded():
+    a = build_rig(RigConfig(), np.random.default_rng(5))
+    b = build_rig(RigConfig(), np.random.default_rng(5))
+    c = build_rig(RigConfig(), np.random.default_rng(6))
+    assert np.array_equal(a.cameras[3].R, b.cameras[3].R)
+    assert not np.array_equal(a.cameras[3].R, c.cameras[3].R)
+
+
+@pytest.mark.parametrize("preset,kw", [("stanford-52", {}), ("grid", {"grid_rows": 5, "grid_cols": 7}),
+                                       ("grid", {"grid_rows": 12, "grid_cols": 12})])
+def test_adjacent_order_steps_at_most_one_diagonal(preset, kw):
+    r = rig(preset=preset, **kw)
+    order = firing_order("adjacent", [c.hole for c in r.cameras], r.positions_m)
+    assert sorted(order) == list(range(len(r.cameras)))
+    steps = np.linalg.norm(np.diff(r.positions_m[order], axis=0), axis=1)
+    assert steps.max() <= DIAGONAL_PITCH_M + 1e-9
+
+
+def test_distant_order_is_farther_than_adjacent():
+    r = rig()
+    holes = [c.hole for c in r.cameras]
+
+    def mean_step(name):
+        order = firing_order(name, holes, r.positions_m)
+        assert sorted(order) == list(range(52))
+        return np.linalg.norm(np.diff(r.positions_m[order], axis=0), axis=1).mean()
+
+    assert mean_step("distant") > 3 * mean_step("adjacent")
+
+
+def test_high_speed_rate():
+    assert high_speed_rate_hz(52, 30.0) == 1560.0
+
+
+@pytest.mark.parametrize("order", list(FIRING_ORDERS))
+def test_row_timing_exact(order):
+    r = rig()
+    cfg = TimingConfig(order=order, trigger_jitter_s=0.0)
+    fo = firing_order(order, [c.hole for c in r.cameras], r.positions_m)
+    frames = frame_timings(cfg, fo, 480, 2 / 30, np.random.default_rng(0))
+    assert len(frames) == 52 * 2
+    h = 1560.0
+    for ft in frames:
+        assert fo[ft.slot] == ft.camera
+        assert ft.trigger_s == pytest.approx(ft.slot / h + ft.frame / 30.0, abs=1e-15)
+        assert ft.row_time_s == NATIVE_ROW_TIME_S == 51.25e-6
+        for row in (0, 1, 479):
+            start, end = row_interval_s(ft, row)
+            assert start == pytest.approx(ft.trigger_s + row * 51.25e-6, abs=1e-15)
+            assert end - start == pytest.approx(3 * EXPOSURE_STEP_S)
+    # 1/h ≈ 12.5 row times at 1560 fps; 650 row periods per frame
+    assert (1 / h) / NATIVE_ROW_TIME_S == pytest.approx(12.51, abs=0.01)
+    assert 650 * NATIVE_ROW_TIME_S == pytest.approx(1 / 30, rel=0.001)
+
+
+def test_trigger_jitter_bounded_and_phase_offsets():
+    r = rig(preset="grid", grid_rows=2, grid_cols=2)
+    fo = firing_order("row-major", [c.hole for c in r.cameras], r.positions_m)
+    offsets = (0.0, -1e-3, 2e-4, 0.0)
+    cfg = TimingConfig(phase_offsets_s=offsets)
+    frames = frame_timings(cfg, fo, 480, 1 / 30, np.random.default_rng(0))
+    h = 4 * 30.0
+    for ft in frames:
+        nominal = 1e-3 + ft.slot / h + offsets[ft.camera]  # everything shifted so no trigger precedes 0
+        assert abs(ft.trigger_s - nominal) <= 200e-9
+
+
+def test_rendered_row_time_and_global_shutter():
+    assert rendered_row_time_s(TimingConfig(), 120) == pytest.approx(4 * 51.25e-6)
+    assert rendered_row_time_s(TimingConfig(shutter="global"), 480) == 0.0
+
+
+@pytest.mark.parametrize("exposure,match", [(0.0, "multiple of 205"), (3e-4, "multiple of 205"),
+                                            (-205e-6, "multiple of 205"), (205e-6 * 163, "longer than the frame")])
+def test_bad_exposure(exposure, match):
+    with pytest.raises(ConfigError, match=match):
+        TimingConfig(exposure_s=exposure)
+
+
+def test_overlapped_exposure_allowed():
+    assert TimingConfig(exposure_s=4 * 3 * EXPOSURE_STEP_S).exposure_steps == 12

@@ -1,0 +1,288 @@
+"""Fast checks of the renderer-agnostic scenes (geometry, motion laws, colours, registry)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import re
+import warnings
+
+import numpy as np
+import pytest
+
+from scenes import SCENES, make_scene, scene_config, scene_names
+from scenes.backdrop import brick_texture, make_backdrop
+from scenes.balloon import BalloonConfig, make_balloon, puncture_point, tear_radius_m
+from scenes.fan import BLADE_SEGMENTS, FanConfig, blade_angle_rad, make_fan
+from scenes.geometry import (
+    box,
+    cylinder,
+    disk,
+    face_normals,
+    rectangle,
+    rotation_about_axis,
+    rotation_between,
+    transform_points,
+    triangle_areas,
+    uv_sphere,
+)
+from scenes.lighting import white_level
+from scenes.targets import (
+    CheckerboardConfig,
+    ColorCheckerConfig,
+    checkerboard_corners_world,
+    colorchecker_patches,
+    make_checkerboard,
+    make_colorchecker,
+)
+
+with warnings.catch_warnings():
+    warnings.simplefilter("ignore")  # colour warns that matplotlib is absent
+    import colour
+
+ALL = scene_names()
+
+
+@pytest.fixture(scope="module")
+def scenes():
+    return {n: make_scene(n) for n in ALL}
+
+
+# --- every scene -----------------------------------------------------------------------
+
+
+def test_registry_keys():
+    assert set(ALL) == {"fan", "balloon", "checkerboard", "colorchecker", "white"}
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_scene_is_well_formed(scenes, name):
+    s = scenes[name]
+    ids = [o.object_id for o in s.objects]
+    assert len(set(ids)) == len(ids) and min(ids) >= 1
+    assert len({o.name for o in s.objects}) == len(s.objects)
+    for o in s.objects:
+        assert re.fullmatch(r"[a-z0-9_]+", o.name)
+        v, f = o.vertices, o.faces
+        assert v.ndim == 2 and v.shape[1] == 3 and np.isfinite(v).all()
+        assert f.ndim == 2 and f.shape[1] == 3 and np.issubdtype(f.dtype, np.integer)
+        assert f.min() >= 0 and f.max() < len(v)
+        assert (triangle_areas(v, f) > 0).all()
+        if o.uv is not None:
+            assert o.uv.shape == (len(v), 2)
+            assert o.uv.min() >= 0 and o.uv.max() <= 1
+        tex = o.material.texture
+        if tex is not None:
+            assert tex.ndim == 3 and tex.shape[2] == 3 and 0 <= tex.min() <= tex.max() <= 1
+        if o.transform_at is not None:
+            m = o.transform_at(0.0123)
+            assert m.shape == (4, 4)
+            np.testing.assert_allclose(m[:3, :3] @ m[:3, :3].T, np.eye(3), atol=1e-12)
+        if o.vertices_at is not None:
+            assert o.vertices_at(0.0).shape == v.shape
+        assert o.max_speed_m_per_s >= 0 and (o.max_speed_m_per_s > 0) != o.is_static
+    for light in s.lights:
+        assert np.isclose(np.linalg.norm(light.normal), 1) and min(light.radiance) > 0
+    json.dumps(dataclasses.asdict(scene_config(name)))
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_white_level_at_object_plane(scenes, name):
+    s = scenes[name]
+    level = sum(white_level(li, (0.0, 0.0, s.distance_m)) for li in s.lights) + s.ambient[0]
+    assert 0.5 <= level <= 0.8
+
+
+def test_targets_lit_uniformly(scenes):
+    s = scenes["white"]
+    xs, ys = np.meshgrid(np.linspace(-0.6, 0.6, 7), np.linspace(-0.45, 0.45, 5))
+    e = [sum(white_level(li, (x, y, 3.0)) for li in s.lights) for x, y in zip(xs.flat, ys.flat, strict=True)]
+    assert min(e) / max(e) > 0.9
+
+
+def test_backdrop_covers_every_view():
+    d = 4.5
+    w = make_backdrop(d).vertices
+    hx, hy = np.tan(np.deg2rad(36.6 / 2)) * d + 0.13, np.tan(np.deg2rad(27.9 / 2)) * d + 0.13
+    assert w[:, 0].min() < -hx and w[:, 0].max() > hx and w[:, 1].min() < -hy and w[:, 1].max() > hy
+    assert np.array_equal(brick_texture.__wrapped__(4.0, 3.0), brick_texture.__wrapped__(4.0, 3.0))
+
+
+@pytest.mark.parametrize("name, subject, front", [("fan", "fan", "foreground"),
+                                                  ("balloon", "balloon", "shoulders")])
+def test_layout_in_view_without_occlusion(scenes, name, subject, front):
+    """Pinhole 640 × 480, f = 6 mm / 6.2 µm px, cameras at x = ±0.13 m: all in view, apart."""
+    f_px = 6e-3 / 6.2e-6
+    objs = {o.name: o for o in scenes[name].objects}
+
+    def project(o, cx):
+        v = o.vertices if o.transform_at is None else transform_points(o.transform_at(0.0), o.vertices)
+        return f_px * (v[:, 0] - cx) / v[:, 2] + 320, f_px * v[:, 1] / v[:, 2] + 240
+
+    for cx in (-0.13, 0.0, 0.13):
+        us, vs = project(objs[subject], cx)
+        uf, vf = project(objs[front], cx)
+        assert 0 < us.min() and us.max() < 640 and 0 < vs.min() and vs.max() < 480
+        assert vf.min() < 480 and 0 < uf.max() and uf.min() < 640  # foreground visible
+        assert us.max() < uf.min() or vs.max() < vf.min()  # ... and beside / below the subject
+
+
+# --- geometry --------------------------------------------------------------------------
+
+
+def test_rectangle_faces_array_and_uv_top_left():
+    m = rectangle(2.0, 1.0, (0.5, 0.2, 3.0), segments=(3, 2))
+    assert (face_normals(m.vertices, m.faces)[:, 2] < 0).all()
+    top_left = np.argmin(m.vertices[:, 0] + m.vertices[:, 1])
+    np.testing.assert_allclose(m.uv[top_left], [0, 0])
+    np.testing.assert_allclose(m.uv[:, 0], (m.vertices[:, 0] + 0.5) / 2.0)
+    np.testing.assert_allclose(m.uv[:, 1], (m.vertices[:, 1] - 0.2 + 0.5) / 1.0)
+    assert np.isclose(triangle_areas(m.vertices, m.faces).sum(), 2.0)
+    d = disk(0.5, 16, (0, 0, 1))
+    assert (face_normals(d.vertices, d.faces)[:, 2] < 0).all()
+
+
+@pytest.mark.parametrize("mesh, area", [
+    (uv_sphere(0.5, 24, 48, (1, 2, 3)), 4 * np.pi * 0.25),
+    (uv_sphere(0.5, 24, 48, (1, 2, 3), unshared=True), 4 * np.pi * 0.25),
+    (box((1, 2, 3), (1, 2, 3)), 22.0),
+    (cylinder(0.5, 2.0, 64, (1, 2, 3), axis=(0, 1, 1)), 2 * np.pi * 0.5 * 2 + 2 * np.pi * 0.25),
+])
+def test_closed_meshes_outward(mesh, area):
+    c = np.array([1, 2, 3])
+    n = face_normals(mesh.vertices, mesh.faces)
+    assert (np.einsum("ij,ij->i", n, mesh.vertices[mesh.faces].mean(1) - c) > 0).all()
+    assert np.isclose(triangle_areas(mesh.vertices, mesh.faces).sum(), area, rtol=0.01)
+
+
+def test_rotations():
+    r = rotation_about_axis((0, 0, 1), np.pi / 2)
+    np.testing.assert_allclose(r @ [1, 0, 0], [0, 1, 0], atol=1e-12)  # x → y: clockwise on screen
+    for a, b in [((0, 0, 1), (0, 1, 1)), ((1, 0, 0), (-1, 0, 0)), ((0, 1, 0), (0, 1, 0))]:
+        q = rotation_between(a, b)
+        np.testing.assert_allclose(q @ np.array(a, float), np.array(b) / np.linalg.norm(b), atol=1e-12)
+        assert np.isclose(np.linalg.det(q), 1)
+
+
+# --- fan -------------------------------------------------------------------------------
+
+
+def test_fan_motion_law():
+    cfg = FanConfig(rev_per_s=7.0, phase_rad=0.3)
+    fan = make_fan(cfg).objects[0]
+    assert fan.object_id == 1
+    tip = fan.vertices[np.argmax(np.linalg.norm(fan.vertices[:, :2], axis=1))]
+    assert np.isclose(np.linalg.norm(tip[:2]), cfg.blade_radius_m)
+    p0 = transform_points(fan.transform_at(0.0), tip[None])[0]
+    centre = np.array([0, 0, cfg.distance_m])
+    for t in (0.001, 0.0123, 0.1):
+        assert np.isclose(blade_angle_rad(cfg, t), 2 * np.pi * 7.0 * t + 0.3)
+        rot = rotation_about_axis((0, 0, 1), 2 * np.pi * 7.0 * t)
+        pt = transform_points(fan.transform_at(t), tip[None])[0]
+        np.testing.assert_allclose(pt, centre + rot @ (p0 - centre), atol=1e-12)
+
+
+def test_fan_speed_bound_and_front_faces():
+    cfg = FanConfig(guard=True)
+    s = make_fan(cfg)
+    fan = s.objects[0]
+    assert len(fan.faces) <= 400 and s.objects[-1].object_id == 4
+    bound = fan.max_speed_m_per_s
+    assert np.isclose(bound, 2 * np.pi * cfg.rev_per_s * cfg.blade_radius_m)
+    dt = 1e-6
+    for t in (0.0, 0.0071, 0.05):
+        a = transform_points(fan.transform_at(t), fan.vertices)
+        b = transform_points(fan.transform_at(t + dt), fan.vertices)
+        speed = np.linalg.norm(b - a, axis=1) / dt
+        assert speed.max() <= bound * 1.01 and speed.max() > 0.95 * bound
+    blade_faces = fan.faces[: cfg.blades * 2 * np.prod(BLADE_SEGMENTS)]  # blades come first
+    assert (face_normals(fan.vertices, blade_faces)[:, 2] < 0).all()  # front faces the array
+    assert np.ptp(fan.vertices[blade_faces][..., 2]) > 0.01  # twisted, not flat
+
+
+# --- balloon ---------------------------------------------------------------------------
+
+
+def test_balloon_tear():
+    cfg = BalloonConfig()
+    skin = make_balloon(cfg).objects[0]
+    assert skin.object_id == 1 and 4000 <= len(skin.faces) <= 8000
+    assert skin.max_speed_m_per_s == cfg.tear_speed_m_per_s
+    np.testing.assert_allclose(puncture_point(cfg), [0, -0.1, 3.0])
+    assert tear_radius_m(cfg, 0.0) == 0 and tear_radius_m(cfg, cfg.puncture_time_s) == 0
+    for dt in (1e-4, 5e-4, 1e-3):
+        assert np.isclose(tear_radius_m(cfg, cfg.puncture_time_s + dt), cfg.tear_speed_m_per_s * dt)
+    rest_area = triangle_areas(skin.vertices, skin.faces)
+    assert (triangle_areas(skin.vertices_at(0.005), skin.faces) == rest_area).all()
+    p, c = puncture_point(cfg), np.asarray(cfg.center_m)
+    cen = skin.vertices[skin.faces].mean(1) - c
+    u = (p - c) / cfg.radius_m
+    arc = cfg.radius_m * np.arccos(np.clip(cen @ u / np.linalg.norm(cen, axis=1), -1, 1))
+    t = cfg.puncture_time_s + 1e-3
+    area = triangle_areas(skin.vertices_at(t), skin.faces)
+    inside = arc < tear_radius_m(cfg, t)
+    assert 0 < inside.sum() < len(inside)
+    assert (area[inside] == 0).all() and np.allclose(area[~inside], rest_area[~inside])
+    assert (triangle_areas(skin.vertices_at(1.0), skin.faces) == 0).all()
+
+
+# --- targets ---------------------------------------------------------------------------
+
+
+def test_checkerboard_corners_and_texture():
+    cfg = CheckerboardConfig()
+    corners = checkerboard_corners_world(cfg)
+    sx, sy = cfg.squares
+    assert corners.shape == ((sx - 1) * (sy - 1), 3)
+    grid = corners.reshape(sy - 1, sx - 1, 3)
+    np.testing.assert_allclose(np.diff(grid[..., 0], axis=1), cfg.square_m)
+    np.testing.assert_allclose(np.diff(grid[..., 1], axis=0), cfg.square_m)
+    assert np.allclose(corners[:, 2], cfg.distance_m) and corners[0, 0] < 0 and corners[0, 1] < 0
+    board = make_checkerboard(cfg).objects[0]
+    tex = board.material.texture[..., 0]
+    h, w = tex.shape
+    x0, y0 = board.vertices[:, 0].min(), board.vertices[:, 1].min()
+    sq = np.ptp(board.vertices[:, 0]) / w
+    for x, y, _ in corners:
+        j, i = (x - x0) / sq, (y - y0) / sq  # texel coordinates: exactly on texel corners
+        assert np.isclose(j, round(j)) and np.isclose(i, round(i))
+        i, j = round(i), round(j)
+        q = tex[i - 1:i + 1, j - 1:j + 1]
+        assert q[0, 0] == q[1, 1] != q[0, 1] == q[1, 0]
+    assert (tex[0] == tex.max()).all()  # white border
+
+
+def test_colorchecker_matches_colour_science():
+    cfg = ColorCheckerConfig()
+    patches = colorchecker_patches(cfg)
+    assert len(patches) == 24 and patches[0][0] == "dark skin"
+    data = colour.CCS_COLOURCHECKERS["ColorChecker24 - After November 2014"]
+    d65 = colour.CCS_ILLUMINANTS["CIE 1931 2 Degree Standard Observer"]["D65"]
+    xyz = colour.xyY_to_XYZ(np.array(list(data.data.values())))
+    xyz65 = colour.chromatic_adaptation(xyz, colour.xy_to_XYZ(data.illuminant), colour.xy_to_XYZ(d65),
+                                        method="Von Kries", transform="Bradford")
+    ref = np.clip(colour.XYZ_to_sRGB(xyz65, illuminant=d65, apply_cctf_encoding=False), 0, 1)
+    got = np.array([p[1] for p in patches])
+    np.testing.assert_allclose(got, ref, atol=1e-6)
+    assert [p[0] for p in patches] == list(data.data)
+    greys = got[18:].mean(1)
+    assert (np.diff(greys) < 0).all() and patches[18][0].startswith("white")
+    centres = np.array([p[2] for p in patches]).reshape(4, 6, 3)
+    np.testing.assert_allclose(np.diff(centres[..., 0], axis=1), cfg.patch_m + cfg.gap_m)
+    np.testing.assert_allclose(np.diff(centres[..., 1], axis=0), cfg.patch_m + cfg.gap_m)
+    obj = make_colorchecker(cfg).objects[0]
+    np.testing.assert_allclose(obj.material.texture.reshape(24, 3), got, atol=1e-6)
+
+
+# --- registry --------------------------------------------------------------------------
+
+
+def test_registry_errors_and_overrides():
+    with pytest.raises(ValueError, match="unknown scene 'nope'"):
+        make_scene("nope")
+    with pytest.raises(ValueError, match="'bogus'"):
+        make_scene("fan", bogus=1)
+    cfg = scene_config("checkerboard", squares=[8, 6])
+    assert cfg.squares == (8, 6) and isinstance(cfg, SCENES["checkerboard"][0])
+    assert make_scene("fan", rev_per_s=3.0).objects[0].max_speed_m_per_s == pytest.approx(
+        2 * np.pi * 3.0 * 0.18)
