@@ -16,9 +16,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from simulator.mitsuba_env import load_mitsuba
+from simulator.mitsuba_env import load_mitsuba, to_jit
 
-__all__ = ["PixelListSensor", "make_pixel_list_sensor"]
+__all__ = ["PixelListSensor", "make_pixel_list_sensor", "PixelListRenderer"]
 
 mi, _variant = load_mitsuba()
 import drjit as dr  # noqa: E402 — must follow load_mitsuba (sets DRJIT_LIBLLVM_PATH)
@@ -39,16 +39,16 @@ class PixelListSensor(mi.Sensor):
 
     def set_cameras(self, centers_m: np.ndarray, q: np.ndarray) -> None:
         """Per camera: centre (N, 3) in metres and Q = Rᵀ K⁻¹ (N, 3, 3)."""
-        self.centers = mi.Float(np.ascontiguousarray(centers_m, np.float32).ravel())
-        self.q = mi.Float(np.ascontiguousarray(q, np.float32).ravel())
+        self.centers = to_jit(mi.Float, np.ascontiguousarray(centers_m, np.float32).ravel())
+        self.q = to_jit(mi.Float, np.ascontiguousarray(q, np.float32).ravel())
 
     def set_pixels(self, cam: np.ndarray, col: np.ndarray, row: np.ndarray) -> None:
         """The pixel list (length must equal the film width P)."""
         if len(cam) != self.size:
             raise ValueError(f"pixel list has {len(cam)} entries, film expects {self.size}")
-        self.cam = mi.UInt32(np.ascontiguousarray(cam, np.uint32))
-        self.col = mi.Float(np.ascontiguousarray(col, np.float32))
-        self.row = mi.Float(np.ascontiguousarray(row, np.float32))
+        self.cam = to_jit(mi.UInt32, np.ascontiguousarray(cam, np.uint32))
+        self.col = to_jit(mi.Float, np.ascontiguousarray(col, np.float32))
+        self.row = to_jit(mi.Float, np.ascontiguousarray(row, np.float32))
 
     def _entry(self, sample2):
         """Index of the list entry each lane (or scalar sample) belongs to."""
@@ -82,6 +82,7 @@ class PixelListSensor(mi.Sensor):
 
 
 mi.register_sensor("camarray_pixel_list", lambda props: PixelListSensor(props))
+FREEZE = __import__("os").environ.get("CAMARRAY_FREEZE", "1") == "1"
 
 
 def make_pixel_list_sensor(size: int) -> PixelListSensor:
@@ -101,3 +102,49 @@ def make_pixel_list_sensor(size: int) -> PixelListSensor:
     )
     sensor.size = int(size)
     return sensor
+
+
+class PixelListRenderer:
+    """Renders pixel lists of any length through one fixed-size :class:`PixelListSensor`.
+
+    The camera table gets one extra *null camera* whose rays leave the array
+    backwards (direction −z from the origin) and hit nothing: padding entries
+    cost almost nothing. In JIT variants the render call is frozen
+    (``dr.freeze``): replaying recorded kernels skips re-tracing the integrator
+    on every call; results are identical to an unfrozen call.
+    """
+
+    def __init__(self, mi_scene, centers_m: np.ndarray, q: np.ndarray, size: int, freeze: bool = FREEZE):
+        self.scene = mi_scene
+        self.null_camera = len(centers_m)
+        null_q = np.zeros((1, 3, 3))
+        null_q[0, 2, 2] = -1.0
+        self.sensor = make_pixel_list_sensor(size)
+        self.sensor.set_cameras(np.vstack([centers_m, np.zeros((1, 3))]), np.concatenate([q, null_q]))
+        self.size = int(size)
+        sensor = self.sensor
+
+        def call(scene, cam, col, row, seed, spp):
+            sensor.cam, sensor.col, sensor.row = cam, col, row
+            return mi.render(scene, sensor=sensor, spp=spp, seed=seed)
+
+        jit = dr.is_jit_v(mi.Float)
+        self._call = dr.freeze(call, warn_after=10**6) if (freeze and jit) else call
+        self._jit = jit
+
+    def render(self, cam: np.ndarray, col: np.ndarray, row: np.ndarray, spp: int,
+               seeds: list[int]) -> np.ndarray:
+        """Mean radiance (n, 3) of each listed pixel; ``seeds`` gives one seed per chunk of P."""
+        n = len(cam)
+        out = np.empty((n, 3), np.float32)
+        for c, lo in enumerate(range(0, n, self.size)):
+            hi = min(n, lo + self.size)
+            pad = self.size - (hi - lo)
+            cam_c = np.concatenate([cam[lo:hi], np.full(pad, self.null_camera, np.uint32)])
+            col_c = np.concatenate([col[lo:hi], np.zeros(pad, np.float32)])
+            row_c = np.concatenate([row[lo:hi], np.zeros(pad, np.float32)])
+            seed = mi.UInt32(seeds[c]) if self._jit else int(seeds[c])
+            img = self._call(self.scene, to_jit(mi.UInt32, cam_c.astype(np.uint32)),
+                             to_jit(mi.Float, col_c), to_jit(mi.Float, row_c), seed, int(spp))
+            out[lo:hi] = np.asarray(img).reshape(-1, 3)[: hi - lo]
+        return out

@@ -18,7 +18,7 @@ import re
 import sys
 from types import ModuleType
 
-__all__ = ["find_libllvm", "choose_variant", "load_mitsuba", "MIN_LLVM_MAJOR"]
+__all__ = ["find_libllvm", "choose_variant", "load_mitsuba", "to_jit", "MIN_LLVM_MAJOR"]
 
 MIN_LLVM_MAJOR = 16  # first libLLVM Dr.Jit 1.5 runs on (shared/notes/mitsuba.md)
 _SEARCH_GLOBS = (
@@ -83,3 +83,22 @@ def load_mitsuba(prefer: str = "llvm_ad_rgb") -> tuple[ModuleType, str]:
     mi.set_variant(variant)
     _loaded = (mi, variant)
     return _loaded
+
+
+def to_jit(array_type, values):
+    """A Dr.Jit array that owns a copy of the NumPy ``values``.
+
+    In the LLVM variants ``mi.Float(numpy_array)`` (and ``UInt32``, ``TensorXf``)
+    *aliases* the NumPy buffer: when the NumPy array is freed, the Dr.Jit array
+    (a mesh's vertices, a sensor's pixel list) silently reads reused memory, and
+    renders change with the process's history. One opaque arithmetic operation,
+    evaluated at once, makes Dr.Jit allocate and fill its own buffer.
+    """
+    import drjit as dr  # noqa: PLC0415 — only after load_mitsuba()
+
+    x = array_type(values)
+    if not dr.is_jit_v(x):
+        return x
+    x = x + dr.opaque(array_type, 0)
+    dr.eval(x)
+    return x

@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from scenes.base import AreaLight, Material, Scene, SceneObject
-from simulator.mitsuba_env import load_mitsuba
+from simulator.mitsuba_env import load_mitsuba, to_jit
 
 __all__ = ["MitsubaScene"]
 
@@ -23,7 +23,7 @@ def _bsdf(mi, m: Material) -> dict:
         tex = np.ascontiguousarray(np.clip(m.texture, 0.0, 1.0), dtype=np.float32)
         refl = {
             "type": "bitmap",
-            "bitmap": mi.Bitmap(tex),
+            "bitmap": mi.Bitmap(tex),  # copies the pixels (mi.TensorXf(numpy) would alias them)
             "raw": True,
             "filter_type": "nearest" if m.nearest else "bilinear",
             "wrap_mode": "clamp",
@@ -48,10 +48,10 @@ def _mesh(mi, obj: SceneObject, vertices: np.ndarray, bsdf):
     has_uv = obj.uv is not None
     mesh = mi.Mesh(obj.name, len(v), len(f), props=props, has_vertex_texcoords=has_uv)
     params = mi.traverse(mesh)
-    params["vertex_positions"] = mi.Float(v.ravel())
-    params["faces"] = mi.UInt32(f.ravel())
+    params["vertex_positions"] = to_jit(mi.Float, v.ravel())
+    params["faces"] = to_jit(mi.UInt32, f.ravel())
     if has_uv:
-        params["vertex_texcoords"] = mi.Float(np.ascontiguousarray(obj.uv, dtype=np.float32).ravel())
+        params["vertex_texcoords"] = to_jit(mi.Float, np.ascontiguousarray(obj.uv, dtype=np.float32).ravel())
     params.update()
     return mesh
 
@@ -104,13 +104,15 @@ class MitsubaScene:
                 d[f"{obj.name}_instance"] = {
                     "type": "instance",
                     "shapegroup": {"type": "ref", "id": f"{obj.name}_group"},
-                    "to_world": mi.ScalarTransform4f(np.asarray(obj.transform_at(0.0), float)),
+                    "to_world": mi.ScalarTransform4f(np.asarray(obj.transform_at(0.0), float).tolist()),
                 }
             else:
                 d[obj.name] = mesh
         for i, light in enumerate(scene.lights):
-            d[f"light_{i}"] = _light(mi, light)
-        self.mi_scene = mi.load_dict(d)
+            d[f"light_{i}"] = mi.load_dict(_light(mi, light), parallel=False)  # objects keep dict order
+        # parallel loading orders the scene's emitters by thread completion: light sampling (and so
+        # the noise) would change from run to run
+        self.mi_scene = mi.load_dict(d, parallel=False)
         self.params = mi.traverse(self.mi_scene)
         self._dynamic = [o for o in scene.objects if not o.is_static]
         self._id_table = self._build_id_table()
@@ -135,11 +137,11 @@ class MitsubaScene:
         for obj in self._dynamic:
             if obj.transform_at is not None:
                 self.params[f"{obj.name}_instance.to_world"] = mi.Transform4f(
-                    np.asarray(obj.transform_at(t), float)
+                    np.asarray(obj.transform_at(t), float).tolist()
                 )
             else:
                 key = f"{obj.name}.vertex_positions"
-                self.params[key] = mi.Float(np.ascontiguousarray(obj.vertices_at(t), np.float32).ravel())
+                self.params[key] = to_jit(mi.Float, np.ascontiguousarray(obj.vertices_at(t), np.float32).ravel())
         self.params.update()
         self.time_s = t
 

@@ -48,7 +48,7 @@ class CaptureRenderer:
     """Renders the frames of a :class:`simulator.capture.CapturePlan`."""
 
     def __init__(self, scene: Scene, plan, ground_truth: bool = True):
-        from simulator.flat_sensor import make_pixel_list_sensor  # noqa: PLC0415 — imports Mitsuba
+        from simulator.flat_sensor import PixelListRenderer  # noqa: PLC0415 — imports Mitsuba
         from simulator.mitsuba_scene import MitsubaScene  # noqa: PLC0415
 
         cfg = plan.cfg
@@ -57,12 +57,7 @@ class CaptureRenderer:
         centers, q = camera_tables(plan.rig.cameras)
         w, h = cfg.rig.resolution
 
-        def sensor_factory(size: int):
-            sensor = make_pixel_list_sensor(size)
-            sensor.set_cameras(centers, q)
-            return sensor
-
-        self.sensor_factory = sensor_factory
+        self.renderer_factory = lambda size: PixelListRenderer(self.backend.mi_scene, centers, q, size)
         spp = cfg.render.spp
         gt_spp = cfg.render.gt_spp or 4 * spp
         self.exposures = []
@@ -83,8 +78,8 @@ class CaptureRenderer:
         """Render everything; return statistics (samples, wall time, lattice)."""
         bar = _progress_bar if progress else (lambda it: it)
         t0 = time.perf_counter()
-        samples = render_exposures(self.backend, self.sensor_factory, self.exposures, self.lattice,
-                                   seed, self.plan.cfg.render.batch_pixels, on_done, bar)
+        samples = render_exposures(self.renderer_factory, self.backend.set_time, self.exposures,
+                                   self.lattice, seed, self.plan.cfg.render.batch_pixels, on_done, bar)
         wall = time.perf_counter() - t0
         return {"samples": samples, "wall_s": wall, "dt_s": self.lattice.dt_s,
                 "spp_per_instant": self.lattice.spp_per_instant}

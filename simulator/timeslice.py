@@ -80,69 +80,66 @@ def choose_lattice(
 
 
 class _Plan:
-    """Per-exposure bookkeeping: lattice ranges per row, random offsets, accumulator."""
+    """One exposure's sample schedule: which pixels sample which instant.
+
+    Pixel p of row r (instants ``first[r] … first[r] + n[r] − 1``) takes T[r]
+    samples at instants ``first[r] + ⌊(k + U_p)·n[r]/T[r]⌋``, k = 0…T[r]−1, with
+    U_p uniform in [0, 1): stratified in time, all instants when T = n. The
+    schedule is sorted by instant once, so each instant's pixels are one
+    contiguous slice and results are stored without scattering.
+    """
 
     def __init__(self, e: Exposure, lattice: TimeLattice, seed: int):
         rows = np.arange(e.height)
         start = e.trigger_s + rows * e.row_time_s
-        self.first, self.last = lattice.instants(start, start + e.exposure_s)
-        self.n = self.last - self.first + 1
-        self.end = int(self.last.max())
+        self.first, last = lattice.instants(start, start + e.exposure_s)
+        self.n = last - self.first + 1
         if (self.n < 1).any():
             raise ValueError(f"exposure {e.key} is shorter than one time bin")
         self.t = np.minimum(self.n, math.ceil(e.spp / lattice.spp_per_instant))
-        self.frac = (self.t / self.n).astype(np.float32)
+        self.j0, self.j1 = int(self.first.min()), int(last.max())
         self.e = e
         self.seed = seed
-        self.offsets: np.ndarray | None = None
-        self.acc: np.ndarray | None = None
 
     def activate(self) -> None:
-        rng = np.random.default_rng(np.random.SeedSequence([self.seed, 0x5EED, self.e.uid]))
-        self.offsets = rng.random((self.e.height, self.e.width), dtype=np.float32)
-        self.acc = np.zeros((self.e.height * self.e.width, 3), np.float64)
+        """Draw the time offsets and build the sorted schedule (memory is held until finish)."""
+        e = self.e
+        rng = np.random.default_rng(np.random.SeedSequence([self.seed, 0x5EED, e.uid]))
+        u = rng.random((e.height, e.width))
+        k = np.arange(int(self.t.max()))
+        n, t = self.n[:, None, None], self.t[:, None, None]
+        j = self.first[:, None, None] - self.j0 + np.floor((k[None, None] + u[..., None]) * n / t)
+        valid = np.broadcast_to(k[None, None] < t, j.shape)
+        pix = np.broadcast_to(np.arange(e.height * e.width).reshape(e.height, e.width, 1), j.shape)
+        span = self.j1 - self.j0 + 1
+        jv = j[valid].astype(np.int16 if span < 2**15 else np.int32)
+        order = np.argsort(jv, kind="stable")  # radix sort for small ints
+        self.pix = pix[valid][order].astype(np.int32)
+        self.col = (self.pix % e.width).astype(np.float32)
+        self.row = (self.pix // e.width).astype(np.float32)
+        self.bounds = np.concatenate([[0], np.cumsum(np.bincount(jv, minlength=span))])
+        self.vals = np.empty((len(self.pix), 3), np.float32)
 
-    def pixels_at(self, j: int) -> tuple[np.ndarray, np.ndarray]:
-        """Flat pixel indices sampling instant j, and their weights."""
-        r0 = int(np.searchsorted(self.last, j, "left"))
-        r1 = int(np.searchsorted(self.first, j, "right"))
-        if r1 <= r0:
-            return np.empty(0, np.int64), np.empty(0)
-        rows = np.arange(r0, r1)
-        w = self.e.width
-        full = self.t[rows] == self.n[rows]
-        i = (j - self.first[rows]).astype(np.float32)
-        a = i * self.frac[rows]
-        sel = ((self.offsets[rows] - a[:, None]) % 1.0) < self.frac[rows][:, None]
-        sel[full] = True
-        rr, cc = np.nonzero(sel)
-        flat = (rows[rr] * w + cc).astype(np.int64)
-        return flat, 1.0 / self.t[rows[rr]]
+    def segment(self, j: int) -> tuple[int, int]:
+        return int(self.bounds[j - self.j0]), int(self.bounds[j - self.j0 + 1])
+
+    def finish(self) -> np.ndarray:
+        """Mean over each pixel's samples, (H, W, 3) float32; frees the schedule."""
+        e = self.e
+        npx = e.height * e.width
+        sums = np.stack([np.bincount(self.pix, weights=self.vals[:, c], minlength=npx) for c in range(3)], 1)
+        per_pixel = np.repeat(self.t, e.width)[:, None]
+        self.pix = self.col = self.row = self.vals = self.bounds = None
+        return (sums / per_pixel).reshape(e.height, e.width, 3).astype(np.float32)
 
 
-def _render_batch(backend, sensor, seed_root, tag, rows_cols, spp):
-    """Render concatenated pixel lists in chunks of the sensor's P; return (total, 3)."""
-    import mitsuba as mi  # noqa: PLC0415 — loaded by the backend
-
-    cam, col, row = rows_cols
-    total = len(cam)
-    out = np.empty((total, 3), np.float32)
-    size = sensor.size
-    for c, lo in enumerate(range(0, total, size)):
-        hi = min(total, lo + size)
-        pad = size - (hi - lo)
-        sensor.set_pixels(
-            np.pad(cam[lo:hi], (0, pad)), np.pad(col[lo:hi], (0, pad)), np.pad(row[lo:hi], (0, pad))
-        )
-        seed = int(np.random.SeedSequence([seed_root, *tag, c]).generate_state(1)[0])
-        img = mi.render(backend.mi_scene, sensor=sensor, spp=int(spp), seed=seed)
-        out[lo:hi] = np.asarray(img).reshape(-1, 3)[: hi - lo]
-    return out
+def _seeds(seed_root: int, tag: tuple[int, ...], count: int) -> list[int]:
+    return [int(np.random.SeedSequence([seed_root, *tag, c]).generate_state(1)[0]) for c in range(count)]
 
 
 def render_exposures(
-    backend,
-    sensor_factory: Callable[[int], object],
+    renderer_factory: Callable[[int], object],
+    set_time: Callable[[float], None],
     exposures: list[Exposure],
     lattice: TimeLattice,
     seed: int,
@@ -152,74 +149,66 @@ def render_exposures(
 ) -> int:
     """Render every exposure; call ``on_done(exposure, (H, W, 3) float32)`` as each completes.
 
-    Returns the number of camera samples traced (padding excluded).
+    ``renderer_factory(P)`` returns an object with ``render(cam, col, row, spp, seeds)``
+    (see :class:`simulator.flat_sensor.PixelListRenderer`). Returns the number of
+    samples traced, padding excluded.
     """
     if lattice.dt_s is None:
-        return _render_static(backend, sensor_factory, exposures, seed, batch_pixels, on_done, progress)
-    plans = [_Plan(e, lattice, seed) for e in exposures]
-    starts = np.array([p.first.min() for p in plans])
-    ends = np.array([p.last.max() for p in plans])
-    order = np.argsort(starts, kind="stable")
-    j0, j1 = int(starts.min()), int(ends.max())
-    expected = _expected_pixels_per_instant(plans, j0, j1)
-    size = int(min(batch_pixels, max(1024, math.ceil(expected.max() * 1.03 / 1024) * 1024)))
-    sensor = sensor_factory(size)
+        return _render_static(renderer_factory, set_time, exposures, seed, batch_pixels, on_done, progress)
+    plans = sorted((_Plan(e, lattice, seed) for e in exposures), key=lambda p: p.j0)
+    j0, j1 = plans[0].j0, max(p.j1 for p in plans)
+    expected = _expected_samples_per_instant(plans, j0, j1)
+    size = int(min(batch_pixels, max(1024, math.ceil(expected.max() * 1.05 / 1024) * 1024)))
+    renderer = renderer_factory(size)
     active: list[_Plan] = []
-    nxt = 0
-    samples = 0
+    nxt, samples = 0, 0
     for j in progress(range(j0, j1 + 1)):
-        while nxt < len(order) and starts[order[nxt]] <= j:
-            plan = plans[order[nxt]]
-            plan.activate()
-            active.append(plan)
+        while nxt < len(plans) and plans[nxt].j0 <= j:
+            plans[nxt].activate()
+            active.append(plans[nxt])
             nxt += 1
-        parts = [(p, *p.pixels_at(j)) for p in active]
-        parts = [x for x in parts if len(x[1])]
+        parts = [(p, *p.segment(j)) for p in active]
+        parts = [(p, lo, hi) for p, lo, hi in parts if hi > lo]
         if parts:
-            backend.set_time((j + 0.5) * lattice.dt_s)
-            cams = np.concatenate([np.full(len(f), p.e.camera, np.uint32) for p, f, _ in parts])
-            flat = np.concatenate([f for _, f, _ in parts])
-            widths = np.concatenate([np.full(len(f), p.e.width) for p, f, _ in parts])
-            col = (flat % widths).astype(np.float32)
-            row = (flat // widths).astype(np.float32)
-            vals = _render_batch(backend, sensor, seed, (j,), (cams, col, row), lattice.spp_per_instant)
-            samples += len(flat) * lattice.spp_per_instant
-            lo = 0
-            for p, f, w in parts:
-                p.acc[f] += vals[lo : lo + len(f)] * w[:, None]
-                lo += len(f)
-        for p in [p for p in active if p.end <= j]:
+            set_time((j + 0.5) * lattice.dt_s)
+            cam = np.concatenate([np.full(hi - lo, p.e.camera, np.uint32) for p, lo, hi in parts])
+            col = np.concatenate([p.col[lo:hi] for p, lo, hi in parts])
+            row = np.concatenate([p.row[lo:hi] for p, lo, hi in parts])
+            vals = renderer.render(cam, col, row, lattice.spp_per_instant,
+                                   _seeds(seed, (j,), math.ceil(len(cam) / size)))
+            samples += len(cam) * lattice.spp_per_instant
+            at = 0
+            for p, lo, hi in parts:
+                p.vals[lo:hi] = vals[at : at + hi - lo]
+                at += hi - lo
+        for p in [p for p in active if p.j1 <= j]:
             active.remove(p)
-            on_done(p.e, p.acc.reshape(p.e.height, p.e.width, 3).astype(np.float32))
-            p.acc = p.offsets = None
+            on_done(p.e, p.finish())
     return samples
 
 
-def _expected_pixels_per_instant(plans: list[_Plan], j0: int, j1: int) -> np.ndarray:
-    """Expected number of pixels rendered at each instant (to size the film once)."""
+def _expected_samples_per_instant(plans: list[_Plan], j0: int, j1: int) -> np.ndarray:
+    """Expected number of pixel samples at each instant (to size the film once)."""
     diff = np.zeros(j1 - j0 + 2)
     for p in plans:
-        np.add.at(diff, p.first - j0, p.e.width * p.frac)
-        np.add.at(diff, p.last - j0 + 1, -p.e.width * p.frac)
+        w = p.e.width * p.t / p.n
+        np.add.at(diff, p.first - j0, w)
+        np.add.at(diff, p.first + p.n - j0, -w)
     return np.cumsum(diff)[:-1]
 
 
-def _render_static(backend, sensor_factory, exposures, seed, batch_pixels, on_done, progress):
+def _render_static(renderer_factory, set_time, exposures, seed, batch_pixels, on_done, progress):
     """A static scene: each exposure rendered once with its full sample budget."""
-    backend.set_time(0.0)
+    set_time(0.0)
     samples = 0
-    for spp in sorted({e.spp for e in exposures}):
-        group = [e for e in exposures if e.spp == spp]
-        per_image = group[0].width * group[0].height
-        size = int(min(batch_pixels, max(per_image, 1024)))
-        sensor = sensor_factory(size)
-        for e in progress(group):
-            n = e.width * e.height
-            flat = np.arange(n)
-            cams = np.full(n, e.camera, np.uint32)
-            vals = _render_batch(backend, sensor, seed, (e.uid,),
-                                 (cams, (flat % e.width).astype(np.float32),
-                                  (flat // e.width).astype(np.float32)), spp)
-            samples += n * spp
-            on_done(e, vals.reshape(e.height, e.width, 3))
+    size = int(min(batch_pixels, max(1024, max(e.width * e.height for e in exposures))))
+    renderer = renderer_factory(size)
+    for e in progress(exposures):
+        n = e.width * e.height
+        flat = np.arange(n)
+        cam = np.full(n, e.camera, np.uint32)
+        vals = renderer.render(cam, (flat % e.width).astype(np.float32), (flat // e.width).astype(np.float32),
+                               e.spp, _seeds(seed, (e.uid,), math.ceil(n / size)))
+        samples += n * e.spp
+        on_done(e, vals.reshape(e.height, e.width, 3))
     return samples

@@ -50,9 +50,12 @@ def test_capture_directory_and_manifest(tmp_path):
 
 
 def test_same_seed_bit_identical_other_seed_differs(tmp_path):
+    """Same config + seed ⇒ identical files, from separate processes (as a user runs them)."""
     a, b, c = tmp_path / "a", tmp_path / "b", tmp_path / "c"
     for d, seed in ((a, 5), (b, 5), (c, 6)):
-        render_capture(tiny_config(seed=seed), str(d), progress=False)
+        p = subprocess.run([*CAMARRAY, "render", "--out", str(d), *TINY, "--seed", str(seed)],
+                           capture_output=True, text=True)
+        assert p.returncode == 0, p.stderr
     assert digest(a) == digest(b)
     da, dc = digest(a), digest(c)
     assert da.keys() == dc.keys() and da["cameras/cam_00/frame_0000.exr"] != dc["cameras/cam_00/frame_0000.exr"]
