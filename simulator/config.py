@@ -140,12 +140,16 @@ class RenderConfig:
 
     ``max_motion_px`` bounds how far any image point may move between two time
     samples of an exposure: the number of time bins adapts to the scene's speed.
+    One pixel suffices because each sample also integrates the pixel's box
+    footprint: an edge moving 12 px during an exposure matched its analytic
+    time integral within the Monte Carlo noise (max error 0.006 on a 0.8
+    step, vs 0.0076 at 0.05 px; ``tests/test_render.py``).
     ``gt_exposure_s`` defaults to 1/h (one high-speed frame time).
     """
 
     spp: int = 4
     max_depth: int = 4
-    max_motion_px: float = 0.5
+    max_motion_px: float = 1.0
     variant: str = "llvm_ad_rgb"
     batch_pixels: int = 1 << 18
     gt_exposure_s: float | None = None

@@ -105,16 +105,26 @@ class _Plan:
         """Draw the time offsets and build the sorted schedule (memory is held until finish)."""
         e = self.e
         rng = np.random.default_rng(np.random.SeedSequence([self.seed, 0x5EED, e.uid]))
-        u = rng.random((e.height, e.width))
-        k = np.arange(int(self.t.max()))
-        n, t = self.n[:, None, None], self.t[:, None, None]
-        j = self.first[:, None, None] - self.j0 + np.floor((k[None, None] + u[..., None]) * n / t)
-        valid = np.broadcast_to(k[None, None] < t, j.shape)
-        pix = np.broadcast_to(np.arange(e.height * e.width).reshape(e.height, e.width, 1), j.shape)
+        u = rng.random((e.height, e.width), dtype=np.float32)
+        t_max = int(self.t.max())
+        k = np.arange(t_max, dtype=np.float32)
+        step = (self.n / self.t).astype(np.float32)[:, None, None]
+        j = (self.first - self.j0).astype(np.int32)[:, None, None] + np.floor(
+            (k[None, None] + u[..., None]) * step).astype(np.int32)
         span = self.j1 - self.j0 + 1
-        jv = j[valid].astype(np.int16 if span < 2**15 else np.int32)
-        order = np.argsort(jv, kind="stable")  # radix sort for small ints
-        self.pix = pix[valid][order].astype(np.int32)
+        small = np.int16 if span < 2**15 else np.int32
+        self.uniform = bool((self.t == t_max).all())
+        if self.uniform:  # every pixel has t_max samples: sample s belongs to pixel s // t_max
+            jv = j.reshape(-1).astype(small)
+            self.order = np.argsort(jv, kind="stable")  # radix sort for 16-bit keys
+            self.pix = (self.order // t_max).astype(np.int32)
+        else:
+            valid = (k[None, None] < self.t[:, None, None]).repeat(e.width, axis=1)
+            flat = np.flatnonzero(valid)
+            jv = j.reshape(-1)[flat].astype(small)
+            self.order = np.argsort(jv, kind="stable")
+            self.pix = (flat[self.order] // t_max).astype(np.int32)
+        self.t_max = t_max
         self.col = (self.pix % e.width).astype(np.float32)
         self.row = (self.pix // e.width).astype(np.float32)
         self.bounds = np.concatenate([[0], np.cumsum(np.bincount(jv, minlength=span))])
@@ -127,10 +137,20 @@ class _Plan:
         """Mean over each pixel's samples, (H, W, 3) float32; frees the schedule."""
         e = self.e
         npx = e.height * e.width
-        sums = np.stack([np.bincount(self.pix, weights=self.vals[:, c], minlength=npx) for c in range(3)], 1)
-        per_pixel = np.repeat(self.t, e.width)[:, None]
-        self.pix = self.col = self.row = self.vals = self.bounds = None
-        return (sums / per_pixel).reshape(e.height, e.width, 3).astype(np.float32)
+        if self.uniform:
+            unsorted = np.empty_like(self.vals)
+            unsorted[self.order] = self.vals
+            per_pixel = unsorted.reshape(npx, self.t_max, 3)
+            image = per_pixel[:, 0].astype(np.float64)  # explicit sum: numpy's mean(axis=1) is slow here
+            for i in range(1, self.t_max):
+                image += per_pixel[:, i]
+            image /= self.t_max
+        else:
+            sums = np.stack([np.bincount(self.pix, weights=self.vals[:, c], minlength=npx)
+                             for c in range(3)], 1)
+            image = sums / np.repeat(self.t, e.width)[:, None]
+        self.pix = self.col = self.row = self.vals = self.bounds = self.order = None
+        return image.reshape(e.height, e.width, 3).astype(np.float32)
 
 
 def _seeds(seed_root: int, tag: tuple[int, ...], count: int) -> list[int]:
@@ -159,7 +179,7 @@ def render_exposures(
     j0, j1 = plans[0].j0, max(p.j1 for p in plans)
     expected = _expected_samples_per_instant(plans, j0, j1)
     size = int(min(batch_pixels, max(1024, math.ceil(expected.max() * 1.05 / 1024) * 1024)))
-    renderer = renderer_factory(size)
+    renderer = _SizeClasses(renderer_factory, size)
     active: list[_Plan] = []
     nxt, samples = 0, 0
     for j in progress(range(j0, j1 + 1)):
@@ -174,8 +194,7 @@ def render_exposures(
             cam = np.concatenate([np.full(hi - lo, p.e.camera, np.uint32) for p, lo, hi in parts])
             col = np.concatenate([p.col[lo:hi] for p, lo, hi in parts])
             row = np.concatenate([p.row[lo:hi] for p, lo, hi in parts])
-            vals = renderer.render(cam, col, row, lattice.spp_per_instant,
-                                   _seeds(seed, (j,), math.ceil(len(cam) / size)))
+            vals = renderer.render(cam, col, row, lattice.spp_per_instant, seed, (j,))
             samples += len(cam) * lattice.spp_per_instant
             at = 0
             for p, lo, hi in parts:
@@ -185,6 +204,23 @@ def render_exposures(
             active.remove(p)
             on_done(p.e, p.finish())
     return samples
+
+
+class _SizeClasses:
+    """Pixel-list renderers of sizes P, P/2, P/4: a call pads to the smallest that fits,
+    so that padding stays small at the ramps of a capture (each size compiles once)."""
+
+    def __init__(self, factory, size: int):
+        self.factory = factory
+        self.sizes = sorted({max(1024, size // d // 1024 * 1024) for d in (4, 2)} | {size})
+        self.renderers: dict[int, object] = {}
+
+    def render(self, cam, col, row, spp, seed, tag):
+        size = next((s for s in self.sizes if s >= len(cam)), self.sizes[-1])
+        if size not in self.renderers:
+            self.renderers[size] = self.factory(size)
+        seeds = _seeds(seed, tag, math.ceil(len(cam) / size))
+        return self.renderers[size].render(cam, col, row, spp, seeds)
 
 
 def _expected_samples_per_instant(plans: list[_Plan], j0: int, j1: int) -> np.ndarray:
