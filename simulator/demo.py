@@ -32,6 +32,16 @@ def _false_colour(values: np.ndarray, lo: float, hi: float) -> np.ndarray:
     return cv2.applyColorMap((x * 255).astype(np.uint8), cv2.COLORMAP_VIRIDIS)[..., ::-1]
 
 
+def _thumbnail(rgb8: np.ndarray, width: int = 200) -> np.ndarray:
+    """Downscale (area filter) so that the committed contact sheet stays small."""
+    import cv2  # noqa: PLC0415
+
+    h, w = rgb8.shape[:2]
+    if w <= width:
+        return rgb8
+    return cv2.resize(rgb8, (width, round(h * width / w)), interpolation=cv2.INTER_AREA)
+
+
 def run_demo(out: str, capture_dir: str, resolution: tuple[int, int], spp: int, seed: int) -> dict:
     """Render the demo capture and write its pictures; return the summary."""
     cfg = CaptureConfig(scene="fan", seed=seed, rig=RigConfig(resolution=resolution),
@@ -45,6 +55,7 @@ def run_demo(out: str, capture_dir: str, resolution: tuple[int, int], spp: int, 
         return read_exr(os.path.join(capture_dir, rel))
 
     cams = [to_srgb8(load(f["path"])[0]) for f in manifest["frames"]]
+    thumbs = [_thumbnail(c) for c in cams]
     labels = [f"k={f['slot']} cam {f['camera']}" for f in manifest["frames"]]
     gts = [load(g["path"]) for g in manifest["ground_truth"]]
     gt_rgb = [to_srgb8(g[0]) for g in gts]
@@ -52,7 +63,8 @@ def run_demo(out: str, capture_dir: str, resolution: tuple[int, int], spp: int, 
     finite = z[np.isfinite(z)]
     extra = [gt_rgb[0], _false_colour(z, float(finite.min()), float(finite.max())),
              _false_colour(ids.astype(float), 0, max(1, int(ids.max())))]
-    sheet = contact_sheet(cams + extra, labels + ["ground truth t=0", "depth (m)", "object id"], cols=8)
+    sheet = contact_sheet(thumbs + [_thumbnail(x) for x in extra],
+                          labels + ["ground truth t=0", "depth (m)", "object id"], cols=8)
     write_png(os.path.join(out, "contact_sheet.png"), sheet)
 
     n = min(len(cams), len(gt_rgb))

@@ -10,6 +10,13 @@ pixel coordinates (pixel (0, 0) covers [0, 1)², centre (0.5, 0.5)) looks along
 ``Rᵀ K⁻¹ (u, v, 1)`` from the camera centre. The sub-pixel position is drawn
 from the sensor's aperture sample (uniform in the pixel: a box filter), which
 the integrator provides because ``m_needs_sample_3`` is set.
+
+In the ``scalar_rgb`` fallback there are no lanes: samples arrive one by one
+and the entry is recovered from the film position on a 64-wide film whose
+width is a power of two (so the division is exact; an entry is only
+misattributed when a pixel jitter rounds up to the next pixel, p ≈ 2⁻¹⁹).
+The fallback evaluates the sensor in Python per sample: it is for small
+renders only.
 """
 
 from __future__ import annotations
@@ -22,6 +29,9 @@ __all__ = ["PixelListSensor", "make_pixel_list_sensor", "PixelListRenderer"]
 
 mi, _variant = load_mitsuba()
 import drjit as dr  # noqa: E402 — must follow load_mitsuba (sets DRJIT_LIBLLVM_PATH)
+
+JIT = dr.is_jit_v(mi.Float)
+SCALAR_FILM_WIDTH = 64  #: film width in the scalar fallback (a power of two: exact division)
 
 
 class PixelListSensor(mi.Sensor):
@@ -39,27 +49,39 @@ class PixelListSensor(mi.Sensor):
 
     def set_cameras(self, centers_m: np.ndarray, q: np.ndarray) -> None:
         """Per camera: centre (N, 3) in metres and Q = Rᵀ K⁻¹ (N, 3, 3)."""
+        if not JIT:
+            self.centers, self.q = np.asarray(centers_m, float), np.asarray(q, float)
+            return
         self.centers = to_jit(mi.Float, np.ascontiguousarray(centers_m, np.float32).ravel())
         self.q = to_jit(mi.Float, np.ascontiguousarray(q, np.float32).ravel())
 
-    def set_pixels(self, cam: np.ndarray, col: np.ndarray, row: np.ndarray) -> None:
-        """The pixel list (length must equal the film width P)."""
+    def set_pixels(self, cam, col, row) -> None:
+        """The pixel list (length P): NumPy arrays, or Dr.Jit arrays already owned by Dr.Jit."""
         if len(cam) != self.size:
             raise ValueError(f"pixel list has {len(cam)} entries, film expects {self.size}")
+        if not JIT or dr.is_jit_v(cam):
+            self.cam, self.col, self.row = cam, col, row
+            return
         self.cam = to_jit(mi.UInt32, np.ascontiguousarray(cam, np.uint32))
         self.col = to_jit(mi.Float, np.ascontiguousarray(col, np.float32))
         self.row = to_jit(mi.Float, np.ascontiguousarray(row, np.float32))
 
-    def _entry(self, sample2):
-        """Index of the list entry each lane (or scalar sample) belongs to."""
-        if dr.is_jit_v(mi.Float):
-            lanes = dr.width(sample2)
-            spp = max(1, lanes // self.size)
-            return dr.arange(mi.UInt32, lanes) // spp
-        return mi.UInt32(dr.minimum(sample2.x * self.size, self.size - 1))
+    def _scalar_ray(self, time, sample2, sample3):
+        w = SCALAR_FILM_WIDTH
+        h = -(-self.size // w)
+        i = min(int(sample2.y * h), h - 1) * w + min(int(sample2.x * w), w - 1)
+        i = min(i, self.size - 1)
+        cam = int(self.cam[i])
+        d = self.q[cam] @ [self.col[i] + sample3.x, self.row[i] + sample3.y, 1.0]
+        d /= np.linalg.norm(d)
+        ray = mi.Ray3f(mi.Point3f(*self.centers[cam]), mi.Vector3f(*d), time, mi.Color0f())
+        return ray, mi.Spectrum(1.0)
 
     def sample_ray(self, time, sample1, sample2, sample3, active=True):
-        idx = self._entry(sample2)
+        if not JIT:
+            return self._scalar_ray(time, sample2, sample3)
+        lanes = dr.width(sample2)
+        idx = dr.arange(mi.UInt32, lanes) // max(1, lanes // self.size)  # pixel-major lanes
         cam = dr.gather(mi.UInt32, self.cam, idx, active)
         u = dr.gather(mi.Float, self.col, idx, active) + sample3.x
         v = dr.gather(mi.Float, self.row, idx, active) + sample3.y
@@ -86,14 +108,15 @@ FREEZE = __import__("os").environ.get("CAMARRAY_FREEZE", "1") == "1"
 
 
 def make_pixel_list_sensor(size: int) -> PixelListSensor:
-    """A sensor with a ``size``×1 box-filtered HDR film."""
+    """A sensor with a box-filtered HDR film of ``size`` pixels (``size``×1; 64 wide in scalar mode)."""
+    width = int(size) if JIT else SCALAR_FILM_WIDTH
     sensor = mi.load_dict(
         {
             "type": "camarray_pixel_list",
             "film": {
                 "type": "hdrfilm",
-                "width": int(size),
-                "height": 1,
+                "width": width,
+                "height": -(-int(size) // width),
                 "pixel_format": "rgb",
                 "rfilter": {"type": "box"},
             },
@@ -128,9 +151,7 @@ class PixelListRenderer:
             sensor.cam, sensor.col, sensor.row = cam, col, row
             return mi.render(scene, sensor=sensor, spp=spp, seed=seed)
 
-        jit = dr.is_jit_v(mi.Float)
-        self._call = dr.freeze(call, warn_after=10**6) if (freeze and jit) else call
-        self._jit = jit
+        self._call = dr.freeze(call, warn_after=10**6) if (freeze and JIT) else call
 
     def render(self, cam: np.ndarray, col: np.ndarray, row: np.ndarray, spp: int,
                seeds: list[int]) -> np.ndarray:
@@ -143,8 +164,11 @@ class PixelListRenderer:
             cam_c = np.concatenate([cam[lo:hi], np.full(pad, self.null_camera, np.uint32)])
             col_c = np.concatenate([col[lo:hi], np.zeros(pad, np.float32)])
             row_c = np.concatenate([row[lo:hi], np.zeros(pad, np.float32)])
-            seed = mi.UInt32(seeds[c]) if self._jit else int(seeds[c])
-            img = self._call(self.scene, to_jit(mi.UInt32, cam_c.astype(np.uint32)),
-                             to_jit(mi.Float, col_c), to_jit(mi.Float, row_c), seed, int(spp))
+            if JIT:
+                img = self._call(self.scene, to_jit(mi.UInt32, cam_c.astype(np.uint32)),
+                                 to_jit(mi.Float, col_c), to_jit(mi.Float, row_c), mi.UInt32(seeds[c]),
+                                 int(spp))
+            else:
+                img = self._call(self.scene, cam_c, col_c, row_c, int(seeds[c]), int(spp))
             out[lo:hi] = np.asarray(img).reshape(-1, 3)[: hi - lo]
         return out

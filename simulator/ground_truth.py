@@ -31,6 +31,8 @@ def trace_depth_and_ids(backend, camera, resolution: tuple[int, int], time_s: fl
     backend.set_time(time_s)
     w, h = resolution
     o, d = pixel_centre_rays(camera, resolution)
+    if not dr.is_jit_v(mi.Float):
+        return _trace_scalar(backend, camera, o, d, (h, w))
     ray = mi.Ray3f(mi.Point3f(*[mi.Float(o[:, k].astype(np.float32)) for k in range(3)]),
                    mi.Vector3f(*[mi.Float(d[:, k].astype(np.float32)) for k in range(3)]))
     si = backend.mi_scene.ray_intersect(ray)
@@ -41,3 +43,17 @@ def trace_depth_and_ids(backend, camera, resolution: tuple[int, int], time_s: fl
     ptr = np.asarray(dr.reinterpret_array(mi.UInt32, si.shape)).astype(np.int64)
     ids = np.where(valid, backend.object_ids(ptr), 0).astype(np.uint32)
     return z.reshape(h, w), ids.reshape(h, w)
+
+
+def _trace_scalar(backend, camera, o, d, shape):
+    """The same, one ray at a time (``scalar_rgb`` fallback)."""
+    mi = backend.mi
+    names = {obj.name: obj.object_id for obj in backend.scene.objects}
+    z = np.full(len(d), np.inf, np.float32)
+    ids = np.zeros(len(d), np.uint32)
+    for i in range(len(d)):
+        si = backend.mi_scene.ray_intersect(mi.Ray3f(mi.Point3f(*o[i]), mi.Vector3f(*d[i])))
+        if si.is_valid():
+            z[i] = (np.array([si.p.x, si.p.y, si.p.z]) - camera.center_m) @ camera.R[2]
+            ids[i] = names.get(si.shape.id(), 0)
+    return z.reshape(shape), ids.reshape(shape)

@@ -18,6 +18,8 @@ import re
 import sys
 from types import ModuleType
 
+import numpy as np
+
 __all__ = ["find_libllvm", "choose_variant", "load_mitsuba", "to_jit", "MIN_LLVM_MAJOR"]
 
 MIN_LLVM_MAJOR = 16  # first libLLVM Dr.Jit 1.5 runs on (shared/notes/mitsuba.md)
@@ -42,7 +44,8 @@ def find_libllvm() -> str | None:
     if env and os.path.exists(env) and (_major(env) or 0) >= MIN_LLVM_MAJOR:
         return env
     found = []
-    for pattern in _SEARCH_GLOBS:
+    patterns = os.environ.get("CAMARRAY_LIBLLVM_SEARCH")  # colon-separated globs (tests use it)
+    for pattern in patterns.split(":") if patterns is not None else _SEARCH_GLOBS:
         for path in glob.glob(pattern):
             major = _major(path)
             if major is not None and major >= MIN_LLVM_MAJOR and os.path.isfile(path):
@@ -96,9 +99,10 @@ def to_jit(array_type, values):
     """
     import drjit as dr  # noqa: PLC0415 — only after load_mitsuba()
 
+    if not dr.is_jit_v(array_type):  # scalar variants: plain dynamic arrays (they copy)
+        values = np.asarray(values)
+        return (dr.scalar.ArrayXu if values.dtype.kind in "ui" else dr.scalar.ArrayXf)(values)
     x = array_type(values)
-    if not dr.is_jit_v(x):
-        return x
     x = x + dr.opaque(array_type, 0)
     dr.eval(x)
     return x

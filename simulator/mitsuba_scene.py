@@ -122,9 +122,11 @@ class MitsubaScene:
 
         mi = self.mi
         ptrs, ids = [], []
+        if not dr.is_jit_v(mi.Float):  # the scalar fallback maps shapes by name instead
+            return np.array(ptrs, np.int64), np.array(ids, np.int32)
         for obj in self.scene.objects:
             ptr = dr.reinterpret_array(mi.UInt32, mi.ShapePtr(self._meshes[obj.name]))
-            ptrs.append(int(np.asarray(ptr).ravel()[0]) if not self.variant.startswith("scalar") else int(ptr))
+            ptrs.append(int(np.asarray(ptr).ravel()[0]))
             ids.append(obj.object_id)
         return np.array(ptrs, np.int64), np.array(ids, np.int32)
 
