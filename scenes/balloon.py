@@ -9,10 +9,14 @@ vertices onto its centroid (zero area: a ray can no longer hit it).
 Speeds (justification of the default): crack speeds measured in bursting
 rubber balloons are of order 100 m/s (cf. Moulinet & Adda-Bedia, "Popping
 balloons: a case study of dynamical fragmentation", PRL 115, 184301, 2015),
-while the torn skin then retracts at only tens of m/s. The default 150 m/s
-removes the whole skin of a 0.1 m balloon (arc π·r ≈ 0.31 m) in ≈ 2 ms, as the
-scene brief asks ("the whole skin gone in ~1–2 ms"). Fragment retraction is
+while the torn skin then retracts at only tens of m/s. The default 200 m/s
+removes the whole skin of a 0.12 m balloon (arc π·r ≈ 0.38 m) in ≈ 1.9 ms, as
+the scene brief asks ("the whole skin gone in ~1–2 ms"). Fragment retraction is
 not modelled.
+
+The default puncture time, 25 ms, lets a one-frame-period capture (33.3 ms)
+see the burst in the spatiotemporal volume: the balloon's rows (near the image
+centre) are exposed ≈ 12 ms after each trigger, and the triggers span 0–33 ms.
 Object ids: balloon 1, backdrop 2, shoulders 3.
 """
 
@@ -47,12 +51,12 @@ SHOULDER_REF_M = 2.2  # m; depth the offsets above are designed for
 class BalloonConfig:
     """Balloon scene parameters (metres, seconds; colours linear sRGB)."""
 
-    radius_m: float = 0.10
+    radius_m: float = 0.12
     center_m: tuple[float, float, float] = (0.0, 0.0, 3.0)
     rgb: tuple[float, float, float] = (0.75, 0.05, 0.04)
-    puncture_time_s: float = 0.010
+    puncture_time_s: float = 0.025
     puncture_direction: tuple[float, float, float] = (0.0, -1.0, 0.0)  # top (y is down)
-    tear_speed_m_per_s: float = 150.0
+    tear_speed_m_per_s: float = 200.0
     shoulders: bool = True
     shoulders_distance_m: float = 2.2
     backdrop_distance_m: float = 4.5

@@ -49,6 +49,8 @@ def _add_capture_options(p: argparse.ArgumentParser, defaults: CaptureConfig) ->
     p.add_argument("--gt-spp", type=int, default=None, help="ground-truth samples per pixel (default 4×spp)")
     p.add_argument("--no-variation", action="store_true", help="ideal cameras (no manufacturing variation)")
     p.add_argument("--seed", type=int, default=defaults.seed, help="root seed (default %(default)s)")
+    p.add_argument("--gt-times", default="", metavar="T1,T2,…",
+                   help="extra ground-truth instants in seconds (besides every 1/h)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="scene parameter override, e.g. --set rev_per_s=10 (JSON values)")
 
@@ -70,7 +72,12 @@ def capture_config_from_args(a: argparse.Namespace) -> CaptureConfig:
             params[key] = json.loads(value)
         except ValueError:
             params[key] = value
+    try:
+        gt_times = tuple(float(x) for x in a.gt_times.split(",") if x.strip())
+    except ValueError:
+        raise ConfigError(f"--gt-times {a.gt_times!r} must be comma-separated seconds") from None
     return CaptureConfig(
+        gt_times_s=gt_times,
         scene=a.scene,
         scene_params=params,
         duration_s=a.duration,

@@ -182,6 +182,8 @@ class CaptureConfig:
             raise ConfigError(f"--duration {self.duration_s} must be a positive number of seconds")
         if self.seed < 0:
             raise ConfigError("--seed must be non-negative")
+        if any(not (0 <= t < self.duration_s) for t in self.gt_times_s):
+            raise ConfigError("--gt-times must lie within [0, duration)")
 
 
 def to_dict(cfg) -> dict:

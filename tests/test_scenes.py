@@ -208,7 +208,7 @@ def test_balloon_tear():
     skin = make_balloon(cfg).objects[0]
     assert skin.object_id == 1 and 4000 <= len(skin.faces) <= 8000
     assert skin.max_speed_m_per_s == cfg.tear_speed_m_per_s
-    np.testing.assert_allclose(puncture_point(cfg), [0, -0.1, 3.0])
+    np.testing.assert_allclose(puncture_point(cfg), [0, -cfg.radius_m, 3.0])
     assert tear_radius_m(cfg, 0.0) == 0 and tear_radius_m(cfg, cfg.puncture_time_s) == 0
     for dt in (1e-4, 5e-4, 1e-3):
         assert np.isclose(tear_radius_m(cfg, cfg.puncture_time_s + dt), cfg.tear_speed_m_per_s * dt)
