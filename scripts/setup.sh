@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Sets up everything camarray needs on a fresh Debian machine, idempotently:
 #   * Debian's libllvm19 (Mitsuba's LLVM backend needs libLLVM >= 16; the image's 15 aborts) — when root + apt;
-#   * a virtual environment at .venv/ with camarray installed (editable) and its test tools.
-# Re-running is cheap: a stamp file records the pyproject.toml it installed.
+#   * a virtual environment at .venv/ with camarray installed (editable) and its test tools;
+#   * a second one at .venv-emva/ with the EMVA 1288 reference implementation (needs NumPy < 2).
+# Re-running is cheap: stamp files record what each environment was installed from.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -31,4 +32,30 @@ if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
     exit 1
   fi
   echo "$want" > "$stamp"
+fi
+
+# A second virtual environment, .venv-emva/, for the EMVA 1288 reference implementation (emva1288 1.0.2).
+# It calls np.asfarray, which NumPy 2 removed, so it cannot share .venv/ (NumPy 2); tests drive it as a
+# subprocess: .venv-emva/bin/python tests/emva/driver.py DESCRIPTOR.
+EMVA_REQS=("emva1288==1.0.2" "numpy<2")
+emva_stamp=.venv-emva/.camarray-emva-installed
+emva_want="${EMVA_REQS[*]}"
+if [ ! -f "$emva_stamp" ] || [ "$(cat "$emva_stamp")" != "$emva_want" ] || [ ! -x .venv-emva/bin/python ]; then
+  echo "camarray setup: installing the EMVA 1288 reference implementation into .venv-emva/" >&2
+  if [ ! -x .venv-emva/bin/python ] && ! "$PY" -m venv .venv-emva; then
+    echo "camarray setup: could not create .venv-emva/ with $PY -m venv" >&2
+    exit 1
+  fi
+  if ! .venv-emva/bin/python -m pip install "${EMVA_REQS[@]}" > .venv-emva/pip-install.log 2>&1; then
+    tail -20 .venv-emva/pip-install.log >&2
+    echo "camarray setup: pip install of ${EMVA_REQS[*]} into .venv-emva/ failed (full log: .venv-emva/pip-install.log)" >&2
+    exit 1
+  fi
+  if ! MPLBACKEND=Agg .venv-emva/bin/python -c "import emva1288.process, numpy; assert numpy.__version__ < '2'" \
+      >> .venv-emva/pip-install.log 2>&1; then
+    tail -20 .venv-emva/pip-install.log >&2
+    echo "camarray setup: .venv-emva/ was installed but 'import emva1288.process' fails (log: .venv-emva/pip-install.log)" >&2
+    exit 1
+  fi
+  echo "$emva_want" > "$emva_stamp"
 fi

@@ -55,6 +55,40 @@ def _add_capture_options(p: argparse.ArgumentParser, defaults: CaptureConfig) ->
                    help="scene parameter override, e.g. --set rev_per_s=10 (JSON values)")
 
 
+def _add_sensor_options(p: argparse.ArgumentParser) -> None:
+    from sensors.presets import SENSOR_PRESETS  # noqa: PLC0415
+    from sensors.stream import DEFAULT_BITRATE_BPS  # noqa: PLC0415
+
+    p.add_argument("--sensor", default="ov8610", help=f"sensor preset: {', '.join(SENSOR_PRESETS)}")
+    p.add_argument("--stream", default="raw", help="raw (all raw frames) or mpeg2 (streams + 20 raw frames)")
+    p.add_argument("--bitrate", type=int, default=DEFAULT_BITRATE_BPS, help="MPEG-2 bits/s (default 4 Mb/s)")
+
+
+def _run_capture(directory: str, args, seed: int, registers_file: str | None, quiet: bool) -> None:
+    from simulator.sensor_capture import apply_sensors  # noqa: PLC0415
+
+    registers = None
+    if registers_file:
+        try:
+            with open(registers_file) as f:
+                registers = json.load(f)
+        except (OSError, ValueError) as exc:
+            raise ConfigError(f"--registers {registers_file}: {exc}") from None
+    m = apply_sensors(directory, args.sensor, args.stream, args.bitrate, seed, registers,
+                      progress=(lambda it: it) if quiet else _bar)
+    line = f"camarray: sensor {args.sensor}: {len(m['frames'])} frames to {m['_dir']}"
+    if "compression_ratio" in m:
+        line += (f"; MPEG-2 at {args.bitrate / 1e6:g} Mb/s: compression {m['compression_ratio']:.1f}:1, "
+                 f"round-trip PSNR {m['mpeg2_psnr_db_mean']:.1f} dB (min {m['mpeg2_psnr_db_min']:.1f})")
+    print(line)
+
+
+def _bar(it):
+    from tqdm import tqdm  # noqa: PLC0415
+
+    return tqdm(list(it), desc="camarray capture", unit="camera", file=sys.stderr, leave=False, disable=None)
+
+
 def capture_config_from_args(a: argparse.Namespace) -> CaptureConfig:
     """Build and validate a :class:`CaptureConfig` from parsed options."""
     rows, cols = 8, 8
@@ -99,6 +133,15 @@ def build_parser() -> argparse.ArgumentParser:
     _add_capture_options(p, CaptureConfig())
     p.add_argument("--out", required=True, help="capture directory (new, or an earlier capture)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--capture", action="store_true", help="then apply the sensor model (as camarray capture)")
+    _add_sensor_options(p)
+
+    p = sub.add_parser("capture", help="apply the per-camera sensor model to a rendered capture")
+    p.add_argument("dir", help="a capture directory made by camarray render")
+    _add_sensor_options(p)
+    p.add_argument("--seed", type=int, default=0, help="sensor seed (default %(default)s)")
+    p.add_argument("--registers", default=None, help="JSON file: {camera: {gain, offset, exposure, phase_s}}")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
 
     p = sub.add_parser("demo", help="the main job: render the fan and write pictures to results/demo/")
     p.add_argument("--out", default="results/demo", help="where the pictures go (default %(default)s)")
@@ -107,8 +150,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--spp", type=int, default=4)
     p.add_argument("--seed", type=int, default=0)
 
-    p = sub.add_parser("bench", help="benchmarks (speed targets): camarray bench render")
-    p.add_argument("what", choices=["render"])
+    p = sub.add_parser("bench", help="benchmarks (speed targets): camarray bench render|sensor")
+    p.add_argument("what", choices=["render", "sensor"])
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--resolution", type=_resolution, default=(640, 480))
     p.add_argument("--cameras", type=int, default=None, help="fewer cameras for a quick run")
@@ -126,6 +169,11 @@ def _run(argv: list[str] | None) -> int:
         print(f"camarray: wrote {len(manifest['frames'])} camera frames and "
               f"{len(manifest['ground_truth'])} ground-truth frames to {args.out} "
               f"({s['samples'] / 1e6:.1f} M samples in {s['wall_s']:.1f} s)")
+        if args.capture:
+            _run_capture(args.out, args, args.seed, None, args.quiet)
+        return 0
+    if args.command == "capture":
+        _run_capture(args.dir, args, args.seed, args.registers, args.quiet)
         return 0
     if args.command == "demo":
         from simulator.demo import run_demo  # noqa: PLC0415
@@ -133,9 +181,14 @@ def _run(argv: list[str] | None) -> int:
         run_demo(args.out, args.capture, tuple(args.resolution), args.spp, args.seed)
         return 0
     if args.command == "bench":
-        from benchmarks.render import run_render_benchmark  # noqa: PLC0415
+        if args.what == "sensor":
+            from benchmarks.sensor import run_sensor_benchmark  # noqa: PLC0415
 
-        result = run_render_benchmark(tuple(args.resolution), args.cameras)
+            result = run_sensor_benchmark(tuple(args.resolution))
+        else:
+            from benchmarks.render import run_render_benchmark  # noqa: PLC0415
+
+            result = run_render_benchmark(tuple(args.resolution), args.cameras)
         print(json.dumps(result, indent=1) if args.json else _format_bench(result))
         return 0
     return EXIT_USAGE
@@ -146,11 +199,12 @@ def _format_bench(r: dict) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from sensors.presets import SensorError  # noqa: PLC0415
     from simulator.capture import CaptureError  # noqa: PLC0415
 
     try:
         return _run(argv)
-    except (ConfigError, CaptureError) as exc:
+    except (ConfigError, CaptureError, SensorError) as exc:
         print(f"camarray: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:

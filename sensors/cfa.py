@@ -1,0 +1,49 @@
+"""Bayer mosaics and demosaicing.
+
+CFA patterns are named top-left-first ('BGGR': row 0 = B G, row 1 = G R), the
+convention of colour-demosaicing. Demosaicing methods (validated keys):
+``'bilinear'`` and ``'malvar2004'`` (edge-aware, Malvar et al., ICASSP 2004) and
+``'menon2007'`` (directional, Menon et al., IEEE TIP 2007), all from the
+maintained colour-demosaicing package; results are float in the raw's DN.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+
+__all__ = ["mosaic", "demosaic", "DEMOSAIC_METHODS"]
+
+DEMOSAIC_METHODS = ("bilinear", "malvar2004", "menon2007")
+
+
+def mosaic(rgb: np.ndarray, cfa: str) -> np.ndarray:
+    """(H, W) mosaic keeping, at each pixel, only its own CFA channel of ``rgb`` (H, W, 3)."""
+    from sensors.camera import cfa_channels  # noqa: PLC0415
+
+    ch = cfa_channels(cfa, *rgb.shape[:2])
+    return np.take_along_axis(rgb, ch[..., None], axis=2)[..., 0]
+
+
+def _library():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # colour warns that matplotlib is missing
+        import colour_demosaicing  # noqa: PLC0415
+
+    return colour_demosaicing
+
+
+def demosaic(raw: np.ndarray, cfa: str, method: str = "bilinear") -> np.ndarray:
+    """(H, W, 3) float RGB from a Bayer mosaic."""
+    lib = _library()
+    functions = {
+        "bilinear": lib.demosaicing_CFA_Bayer_bilinear,
+        "malvar2004": lib.demosaicing_CFA_Bayer_Malvar2004,
+        "menon2007": lib.demosaicing_CFA_Bayer_Menon2007,
+    }
+    if method not in functions:
+        raise ValueError(f"unknown demosaicing method {method!r}; choose one of: {', '.join(functions)}")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return np.asarray(functions[method](raw.astype(np.float64), cfa), np.float64)
