@@ -25,7 +25,7 @@ from sensors.camera import CameraSensor
 from sensors.registers import Registers
 from sensors.response import apply_response, invert_response
 
-__all__ = ["expose", "electrons", "invert", "Exposure"]
+__all__ = ["expose", "expose_electrons", "electrons", "mean_electrons", "invert", "Exposure"]
 
 
 @dataclass
@@ -67,8 +67,13 @@ def _per_pixel(values, channels):
 def expose(cam: CameraSensor, radiance_rgb: np.ndarray, registers: Registers,
            rng: np.random.Generator | None) -> Exposure:
     """One frame: ``radiance_rgb`` (H, W, 3) mean radiance over each row's exposure."""
-    exposure_s = registers.exposure_s
-    e = electrons(cam, mean_electrons(cam, radiance_rgb, exposure_s), exposure_s, rng)
+    return expose_electrons(cam, mean_electrons(cam, radiance_rgb, registers.exposure_s), registers, rng)
+
+
+def expose_electrons(cam: CameraSensor, mu_photo: np.ndarray, registers: Registers,
+                     rng: np.random.Generator | None) -> Exposure:
+    """Steps 2–6 from mean photo-electrons per pixel (e.g. a uniform EMVA 1288 illumination)."""
+    e = electrons(cam, mu_photo, registers.exposure_s, rng)
     k = cam.conversion_gain_dn_per_e * _per_pixel(registers.gains(), cam.channels)
     linear = k * e + _per_pixel(registers.offset, cam.channels)
     top = 2**cam.cfg.bits - 1

@@ -150,6 +150,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--spp", type=int, default=4)
     p.add_argument("--seed", type=int, default=0)
 
+    p = sub.add_parser("sensor", help="sensor measurements: camarray sensor ptc (EMVA 1288)")
+    p.add_argument("what", choices=["ptc"])
+    p.add_argument("--out", required=True, help="directory for the EMVA 1288 dataset")
+    p.add_argument("--sensor", default="ov8610", help="sensor preset (default %(default)s)")
+    p.add_argument("--camera", type=int, default=0, help="which camera of the array (default 0)")
+    p.add_argument("--linear", action="store_true", help="turn the response nonlinearity off")
+    p.add_argument("--seed", type=int, default=0, help="sensor seed, as for camarray capture")
+    p.add_argument("--size", type=_resolution, default=(128, 128), help="sensor region WxH (default 128x128)")
+
     p = sub.add_parser("bench", help="benchmarks (speed targets): camarray bench render|sensor")
     p.add_argument("what", choices=["render", "sensor"])
     p.add_argument("--json", action="store_true", help="print the result as JSON")
@@ -179,6 +188,19 @@ def _run(argv: list[str] | None) -> int:
         from simulator.demo import run_demo  # noqa: PLC0415
 
         run_demo(args.out, args.capture, tuple(args.resolution), args.spp, args.seed)
+        return 0
+    if args.command == "sensor":
+        from sensors.presets import sensor_preset  # noqa: PLC0415
+        from sensors.ptc import simulate_ptc  # noqa: PLC0415
+
+        cfg = sensor_preset(args.sensor)
+        if args.linear:
+            cfg = cfg.replace(response="linear")
+        if args.camera < 0:
+            raise ConfigError(f"--camera {args.camera} must be ≥ 0")
+        truth = simulate_ptc(cfg, args.camera, args.seed, args.out, tuple(args.size))
+        print(f"camarray: EMVA 1288 dataset ({truth['steps']} exposure steps) in {args.out}: "
+              f"{args.out}/EMVA1288descriptor.txt, truth in {args.out}/truth.json")
         return 0
     if args.command == "bench":
         if args.what == "sensor":
