@@ -4,8 +4,11 @@ Writes to ``results/demo/`` (by default):
 
 * ``contact_sheet.png`` — every camera's frame in firing order (the naive
   1560 fps interleave), then ground truth, its depth and its object ids;
-* ``demo.mp4`` — ground truth | naive interleave, side by side, one high-speed
-  frame per video frame;
+* ``sensors_sheet.png`` — the same frames as the uncalibrated OV8610-class
+  cameras stream them (sensor model, MPEG-2 at 4 Mb/s, decoded by the host):
+  each camera its own colour, brightness, noise and vignetting;
+* ``demo.mp4`` — ground truth | naive interleave of the renders | naive
+  interleave of the camera streams, one high-speed frame per video frame;
 * ``summary.json`` — what was rendered, with the seed and the render statistics.
 """
 
@@ -21,6 +24,7 @@ from simulator.capture import render_capture, write_json
 from simulator.config import CaptureConfig, RenderConfig, RigConfig
 from simulator.exr import read_exr
 from simulator.preview import contact_sheet, to_srgb8, write_mp4, write_png
+from simulator.sensor_capture import apply_sensors, read_streamed_frames
 
 __all__ = ["run_demo"]
 
@@ -67,8 +71,15 @@ def run_demo(out: str, capture_dir: str, resolution: tuple[int, int], spp: int, 
                           labels + ["ground truth t=0", "depth (m)", "object id"], cols=8)
     write_png(os.path.join(out, "contact_sheet.png"), sheet)
 
-    n = min(len(cams), len(gt_rgb))
-    video = [np.concatenate([gt_rgb[k], cams[k]], axis=1) for k in range(n)]
+    print("camarray demo: applying the ov8610 sensor model and MPEG-2 streaming", file=sys.stderr)
+    sensed = apply_sensors(capture_dir, "ov8610", "mpeg2", seed=seed)
+    streamed = read_streamed_frames(sensed["_dir"])
+    write_png(os.path.join(out, "sensors_sheet.png"),
+              contact_sheet([_thumbnail(rgb) for _, rgb in streamed],
+                            [f"k={e['slot']} cam {e['camera']}" for e, _ in streamed], cols=8))
+
+    n = min(len(cams), len(gt_rgb), len(streamed))
+    video = [np.concatenate([gt_rgb[k], cams[k], streamed[k][1]], axis=1) for k in range(n)]
     write_mp4(os.path.join(out, "demo.mp4"), video, fps=15)
 
     s = manifest["_stats"]
@@ -77,11 +88,13 @@ def run_demo(out: str, capture_dir: str, resolution: tuple[int, int], spp: int, 
         "resolution": list(resolution), "spp": spp, "seed": seed,
         "high_speed_hz": manifest["high_speed_hz"], "camera_frames": len(manifest["frames"]),
         "ground_truth_frames": len(manifest["ground_truth"]), "time_lattice_s": s["dt_s"],
-        "samples": s["samples"],
-        "files": ["contact_sheet.png", "demo.mp4"], "capture": capture_dir,
+        "samples": s["samples"], "sensor": "ov8610", "stream": "mpeg2 4 Mb/s",
+        "compression_ratio": round(sensed["compression_ratio"], 2),
+        "mpeg2_psnr_db_mean": round(sensed["mpeg2_psnr_db_mean"], 2),
+        "files": ["contact_sheet.png", "sensors_sheet.png", "demo.mp4"], "capture": capture_dir,
     }
     write_json(os.path.join(out, "summary.json"), summary)
-    print(f"camarray demo: wrote {out}/contact_sheet.png, {out}/demo.mp4 "
+    print(f"camarray demo: wrote {out}/contact_sheet.png, {out}/sensors_sheet.png, {out}/demo.mp4 "
           f"({len(cams)} frames, {s['wall_s']:.1f} s of rendering)", file=sys.stderr)
     print(json.dumps(summary), file=sys.stderr)
     return summary

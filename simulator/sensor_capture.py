@@ -32,7 +32,8 @@ from sensors.stream import DEFAULT_BITRATE_BPS, board_rgb, decode_mpeg2, encode_
 from simulator.capture import MANIFEST_KIND, write_json
 from simulator.exr import read_exr
 
-__all__ = ["apply_sensors", "SENSOR_MANIFEST_KIND", "RAW_KEPT", "load_capture_manifest", "sensor_dir_name"]
+__all__ = ["apply_sensors", "SENSOR_MANIFEST_KIND", "RAW_KEPT", "load_capture_manifest", "sensor_dir_name",
+           "read_streamed_frames"]
 
 SENSOR_MANIFEST_KIND = "camarray-sensor-capture"
 RAW_KEPT = 20  #: raw frames kept per camera beside the MPEG-2 stream (SIG05 §3: "about 20")
@@ -68,9 +69,11 @@ def _registers_for(cams, manifest, overrides: dict | None) -> dict[int, Register
     for k, cam in enumerate(cams):
         reg = cam.factory_registers
         if overrides and str(k) in overrides:
-            o = overrides[str(k)]
+            o = dict(overrides[str(k)])
+            if "exposure_s" in o:  # seconds: must be a positive multiple of 205 µs
+                o["exposure"] = Registers.exposure_steps(float(o.pop("exposure_s")))
             reg = Registers(tuple(o.get("gain", reg.gain)), tuple(o.get("offset", reg.offset)),
-                            int(o.get("exposure", reg.exposure)), float(o.get("phase_s", reg.phase_s)))
+                            o.get("exposure", reg.exposure), float(o.get("phase_s", reg.phase_s)))
         out[k] = reg
     exposures = {f["camera"]: f["exposure_s"] for f in manifest["frames"]}
     for k, exposure_s in exposures.items():
@@ -162,3 +165,28 @@ def _write_png(path: str, image: np.ndarray) -> None:
     os.makedirs(os.path.dirname(path), exist_ok=True)
     if not cv2.imwrite(path, image):
         raise OSError(f"could not write {path}")
+
+
+def read_streamed_frames(sensor_dir: str) -> list[tuple[dict, np.ndarray]]:
+    """What the host receives: (frame entry, 8-bit RGB) for every frame, in trigger order —
+    decoded from the MPEG-2 streams, or the board's demosaiced raw frames for ``--stream raw``."""
+    import cv2  # noqa: PLC0415
+
+    with open(os.path.join(sensor_dir, "manifest.json")) as f:
+        m = json.load(f)
+    if m.get("kind") != SENSOR_MANIFEST_KIND or not m.get("complete"):
+        raise SensorError(f"{sensor_dir} is not a complete camarray sensor capture; run camarray capture")
+    decoded: dict[str, list[np.ndarray]] = {}
+    out = []
+    by_camera = sorted(m["frames"], key=lambda e: (e["camera"], e["frame"]))
+    for e in by_camera:
+        if m["stream"] == "mpeg2":
+            if e["stream"] not in decoded:
+                with open(os.path.join(sensor_dir, e["stream"]), "rb") as fh:
+                    decoded[e["stream"]] = decode_mpeg2(fh.read())
+            index = sum(1 for x in by_camera if x["camera"] == e["camera"] and x["frame"] < e["frame"])
+            rgb = decoded[e["stream"]][index]
+        else:
+            rgb = board_rgb(cv2.imread(os.path.join(sensor_dir, e["raw"]), cv2.IMREAD_UNCHANGED), m["cfa"])
+        out.append((e, rgb))
+    return sorted(out, key=lambda x: (x[0]["trigger_s"], x[0]["camera"]))

@@ -119,3 +119,92 @@ def test_out_that_is_not_a_capture(tmp_path):
 def test_help():
     p = subprocess.run([*CAMARRAY, "--help"], capture_output=True, text=True)
     assert p.returncode == 0 and "render" in p.stdout and "demo" in p.stdout
+
+
+@pytest.fixture(scope="module")
+def rendered(tmp_path_factory):
+    out = tmp_path_factory.mktemp("render") / "cap"
+    assert main(["render", "--out", str(out), *TINY, "--duration", "0.07"]) == 0
+    return out
+
+
+def run_cli(*args):
+    return subprocess.run([*CAMARRAY, *args], capture_output=True, text=True)
+
+
+def test_sensor_capture_raw_and_mpeg2(rendered):
+    from simulator.sensor_capture import RAW_KEPT, sensor_dir_name
+
+    p = run_cli("capture", str(rendered), "--quiet")
+    assert p.returncode == 0, p.stderr
+    raw_dir = rendered / sensor_dir_name("ov8610", "raw", 4_000_000, 0)
+    m = json.loads((raw_dir / "manifest.json").read_text())
+    assert m["complete"] and m["seed"] == 0 and m["cfa"] == "BGGR" and len(m["registers"]) == 4
+    render = json.loads((rendered / "manifest.json").read_text())
+    assert len(m["frames"]) == len(render["frames"])
+    import cv2
+    for f in m["frames"]:
+        raw = cv2.imread(str(raw_dir / f["raw"]), cv2.IMREAD_UNCHANGED)
+        assert raw.shape == (24, 32) and raw.dtype == np.uint8
+        assert f["registers"]["exposure"] == 3  # 615 µs = 3 × 205 µs, read from the rendered frame
+    p = run_cli("capture", str(rendered), "--stream", "mpeg2", "--quiet")
+    assert p.returncode == 0 and "compression" in p.stdout, p.stderr
+    m2 = json.loads((rendered / sensor_dir_name("ov8610", "mpeg2", 4_000_000, 0) / "manifest.json").read_text())
+    assert m2["compression_ratio"] > 0 and all("stream" in f for f in m2["frames"])
+    assert sum("raw" in f for f in m2["frames"]) <= RAW_KEPT * 4
+
+
+def test_sensor_capture_deterministic_and_alongside(rendered):
+    from simulator.sensor_capture import sensor_dir_name
+
+    d = rendered / sensor_dir_name("ov8610", "raw", 4_000_000, 3)
+    assert run_cli("capture", str(rendered), "--seed", "3", "--quiet").returncode == 0
+    first = digest(d)
+    assert run_cli("capture", str(rendered), "--seed", "3", "--quiet").returncode == 0
+    assert digest(d) == first
+    assert run_cli("capture", str(rendered), "--seed", "3", "--sensor", "ideal", "--quiet").returncode == 0
+    assert digest(d) == first  # another preset writes alongside
+    assert (rendered / sensor_dir_name("ideal", "raw", 4_000_000, 3)).is_dir()
+
+
+def test_render_with_capture(tmp_path):
+    out = tmp_path / "cap"
+    p = run_cli("render", "--out", str(out), *TINY, "--capture", "--sensor", "ideal")
+    assert p.returncode == 0, p.stderr
+    assert (out / "sensor-ideal-raw-s0" / "manifest.json").exists()
+
+
+@pytest.mark.parametrize("case,message", [
+    ("not-a-capture", "not a camarray capture"),
+    ("incomplete", "incomplete"),
+    ("preset", "unknown sensor preset"),
+    ("register", "outside 0..63"),
+    ("exposure", "does not match the rendered exposure"),
+    ("exposure_s", "multiple of 205"),
+    ("stream", "unknown stream"),
+])
+def test_sensor_capture_bad_input(rendered, tmp_path, case, message):
+    import shutil
+
+    target, extra = str(rendered), []
+    if case == "not-a-capture":
+        target = str(tmp_path)
+    elif case == "incomplete":
+        broken = tmp_path / "broken"
+        shutil.copytree(rendered, broken)
+        m = json.loads((broken / "manifest.json").read_text())
+        m["complete"] = False
+        (broken / "manifest.json").write_text(json.dumps(m))
+        target = str(broken)
+    elif case == "preset":
+        extra = ["--sensor", "ov9999"]
+    elif case in ("register", "exposure", "exposure_s"):
+        regs = {"register": {"0": {"gain": [99, 8, 8]}}, "exposure": {"1": {"exposure": 5}},
+                "exposure_s": {"2": {"exposure_s": 3e-4}}}[case]
+        (tmp_path / "regs.json").write_text(json.dumps(regs))
+        extra = ["--registers", str(tmp_path / "regs.json")]
+    elif case == "stream":
+        extra = ["--stream", "h264"]
+    p = run_cli("capture", target, "--quiet", *extra)
+    lines = [x for x in p.stderr.splitlines() if x.strip()]
+    assert p.returncode == 2 and len(lines) == 1 and message in lines[0], p.stderr
