@@ -37,8 +37,10 @@ def encode_mpeg2(frames: list[np.ndarray], fps: float, bitrate_bps: int) -> byte
         stream = container.add_stream("mpeg2video", rate=int(round(fps)))
         stream.width, stream.height, stream.pix_fmt = w, h, "yuv420p"
         stream.bit_rate = int(bitrate_bps)
-        rate = str(int(bitrate_bps))  # constant bit rate, like the boards' hardware encoders
-        stream.codec_context.options = {"minrate": rate, "maxrate": rate, "bufsize": rate}
+        # constant bit rate with a small VBV buffer (1/8 s of data), like the boards' hardware encoders:
+        # short clips then stay at the set rate instead of spending a whole second's budget at once
+        rate = str(int(bitrate_bps))
+        stream.codec_context.options = {"minrate": rate, "maxrate": rate, "bufsize": str(int(bitrate_bps) // 8)}
         for f in frames:
             for packet in stream.encode(av.VideoFrame.from_ndarray(np.ascontiguousarray(f), format="rgb24")):
                 container.mux(packet)

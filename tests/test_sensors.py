@@ -173,4 +173,4 @@ def test_mpeg2_round_trip_and_compression():
     ratio = 30 * 640 * 480 / len(data)
     psnr = min(psnr_db(a, b) for a, b in zip(frames, decoded, strict=True))
     print(f"MPEG-2 at 4 Mb/s: compression {ratio:.1f}:1, min PSNR {psnr:.1f} dB")
-    assert 12 < ratio < 25 and psnr > 30
+    assert 15 < ratio < 22 and psnr > 30  # the paper: ≈ 17.5–18:1
