@@ -64,10 +64,14 @@ def _scene(name: str, cfg_distance: float, objects: list[SceneObject]) -> Scene:
 
 @dataclass(frozen=True)
 class CheckerboardConfig:
-    """``squares`` = (columns, rows); ``square_m`` side [m]; border in squares."""
+    """``squares`` = (columns, rows); ``square_m`` side [m]; border in squares.
 
-    squares: tuple[int, int] = (10, 7)
-    square_m: float = 0.06
+    The default 0.84 m × 0.63 m board covers the central third of every camera's view at 3 m (the region
+    the papers care about), so homographies are measured where they are used, not extrapolated.
+    """
+
+    squares: tuple[int, int] = (12, 9)
+    square_m: float = 0.07
     distance_m: float = 3.0
     border_squares: int = 1
 

@@ -150,6 +150,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--spp", type=int, default=4)
     p.add_argument("--seed", type=int, default=0)
 
+    p = sub.add_parser("calibrate", help="geometric and colour calibration of the array, closed loop")
+    p.add_argument("dir", help="a capture directory (its rig is calibrated) or a new directory (default rig)")
+    p.add_argument("--sensor", default="ov8610", help="sensor preset (default %(default)s)")
+    p.add_argument("--sensor-seed", type=int, default=0, help="which physical cameras (as camarray capture --seed)")
+    p.add_argument("--use-existing", action="store_true", help="only use target captures already in DIR/targets")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+
     p = sub.add_parser("sensor", help="sensor measurements: camarray sensor ptc (EMVA 1288)")
     p.add_argument("what", choices=["ptc"])
     p.add_argument("--out", required=True, help="directory for the EMVA 1288 dataset")
@@ -188,6 +195,12 @@ def _run(argv: list[str] | None) -> int:
         from simulator.demo import run_demo  # noqa: PLC0415
 
         run_demo(args.out, args.capture, tuple(args.resolution), args.spp, args.seed)
+        return 0
+    if args.command == "calibrate":
+        from simulator.calibration_run import calibrate  # noqa: PLC0415
+
+        result = calibrate(args.dir, args.sensor, args.sensor_seed, args.use_existing, progress=not args.quiet)
+        print(result["summary_line"])
         return 0
     if args.command == "sensor":
         from sensors.presets import sensor_preset  # noqa: PLC0415

@@ -32,7 +32,7 @@ from sensors.stream import DEFAULT_BITRATE_BPS, board_rgb, decode_mpeg2, encode_
 from simulator.capture import MANIFEST_KIND, write_json
 from simulator.exr import read_exr
 
-__all__ = ["apply_sensors", "SENSOR_MANIFEST_KIND", "RAW_KEPT", "load_capture_manifest", "sensor_dir_name",
+__all__ = ["apply_sensors", "draw_array_sensors", "SENSOR_MANIFEST_KIND", "RAW_KEPT", "load_capture_manifest", "sensor_dir_name",
            "read_streamed_frames"]
 
 SENSOR_MANIFEST_KIND = "camarray-sensor-capture"
@@ -56,6 +56,17 @@ def load_capture_manifest(directory: str) -> dict:
     if missing:
         raise SensorError(f"capture {directory} is missing {len(missing)} frame files (e.g. {missing[0]})")
     return manifest
+
+
+def draw_array_sensors(directory: str, manifest: dict, cfg, seed: int) -> list:
+    """Every camera's sensor for a capture: drawn from ``SeedSequence(seed)`` spawned per camera, so the
+    same seed is the same physical array in every capture of the same rig."""
+    with open(os.path.join(directory, "rig.json")) as f:
+        rig = json.load(f)
+    resolution = tuple(manifest["config"]["rig"]["resolution"])
+    seqs = np.random.SeedSequence(seed).spawn(len(rig["cameras"]))
+    return [draw_sensor(cfg, np.array(c["K"]), resolution, np.random.default_rng(s))
+            for c, s in zip(rig["cameras"], seqs, strict=True)]
 
 
 def sensor_dir_name(preset: str, stream: str, bitrate_bps: int, seed: int) -> str:
@@ -95,12 +106,7 @@ def apply_sensors(directory: str, preset: str = "ov8610", stream: str = "raw",
         raise SensorError(f"--bitrate {bitrate_bps} must be positive (bits per second)")
     cfg = sensor_preset(preset)
     manifest = load_capture_manifest(directory)
-    with open(os.path.join(directory, "rig.json")) as f:
-        rig = json.load(f)
-    resolution = tuple(manifest["config"]["rig"]["resolution"])
-    seqs = np.random.SeedSequence(seed).spawn(len(rig["cameras"]))
-    cams = [draw_sensor(cfg, np.array(c["K"]), resolution, np.random.default_rng(s))
-            for c, s in zip(rig["cameras"], seqs, strict=True)]
+    cams = draw_array_sensors(directory, manifest, cfg, seed)
     regs = _registers_for(cams, manifest, registers)
 
     out = os.path.join(directory, sensor_dir_name(preset, stream, bitrate_bps, seed))

@@ -1,0 +1,82 @@
+"""The host PC's side of the virtual array: configure registers, trigger, read frames back.
+
+As on the real array (CVPR04 §3.1), calibration drives the cameras through
+their registers and reads only what they stream. :class:`ArrayHost` wraps one
+rendered capture (the light that reached every camera) and the array's
+sensors (drawn from the sensor seed, the same physical cameras in every
+capture): each :meth:`capture` exposes the light anew with the given
+registers — fresh temporal noise each time, like pressing the trigger again.
+Registers that change *when* light is gathered (exposure, trigger phase)
+need a new render and are checked against the rendered timing.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from sensors.model import expose
+from sensors.presets import SensorError, sensor_preset
+from sensors.registers import Registers
+from sensors.stream import board_rgb
+from simulator.exr import read_exr
+from simulator.sensor_capture import draw_array_sensors, load_capture_manifest
+
+__all__ = ["ArrayHost"]
+
+
+class ArrayHost:
+    """Register access and triggering for the cameras of one rendered capture."""
+
+    def __init__(self, capture_dir: str, preset: str = "ov8610", seed: int = 0):
+        self.dir = capture_dir
+        self.manifest = load_capture_manifest(capture_dir)
+        self.cfg = sensor_preset(preset)
+        self.seed = seed
+        self._sensors = draw_array_sensors(capture_dir, self.manifest, self.cfg, seed)
+        self.n_cameras = len(self._sensors)
+        self.reference = int(self.manifest["reference_camera"])
+        self.cfa = self.cfg.cfa
+        self._light: dict[tuple[int, int], np.ndarray] = {}
+        self._triggers = 0
+        steps = {f["camera"]: Registers.exposure_steps(f["exposure_s"]) for f in self.manifest["frames"]}
+        self._registers = {k: s.factory_registers.with_(exposure=steps.get(k, 3))
+                           for k, s in enumerate(self._sensors)}
+
+    def registers(self, camera: int) -> Registers:
+        return self._registers[camera]
+
+    @property
+    def static(self) -> bool:
+        """A static scene's light does not depend on when or how long a camera exposes."""
+        return self.manifest.get("time_lattice_s") is None
+
+    def set_registers(self, camera: int, registers: Registers) -> None:
+        """Write a camera's registers (a moving scene's exposure must match the rendered light)."""
+        if not self.static and registers.exposure != self._registers[camera].exposure:
+            raise SensorError(f"camera {camera}: exposure {registers.exposure} steps differs from the rendered "
+                              f"{self._registers[camera].exposure}; render the scene again with that exposure")
+        self._registers[camera] = registers
+
+    def _radiance(self, camera: int, frame: int) -> np.ndarray:
+        key = (camera, frame)
+        if key not in self._light:
+            entry = next((f for f in self.manifest["frames"] if f["camera"] == camera and f["frame"] == frame), None)
+            if entry is None:
+                raise SensorError(f"camera {camera} has no frame {frame} in {self.dir}")
+            self._light[key] = read_exr(os.path.join(self.dir, entry["path"]))[0]
+        return self._light[key]
+
+    def capture(self, frame: int = 0, cameras=None) -> dict[int, np.ndarray]:
+        """Trigger once: every camera's raw 8-bit Bayer frame with its current registers."""
+        self._triggers += 1
+        out = {}
+        for k in range(self.n_cameras) if cameras is None else cameras:
+            rng = np.random.default_rng(np.random.SeedSequence([self.seed, 7, self._triggers, k, frame]))
+            out[k] = expose(self._sensors[k], self._radiance(k, frame), self._registers[k], rng).raw
+        return out
+
+    def capture_rgb(self, frame: int = 0, cameras=None) -> dict[int, np.ndarray]:
+        """Trigger once and return the boards' demosaiced 8-bit RGB frames."""
+        return {k: board_rgb(raw, self.cfa) for k, raw in self.capture(frame, cameras).items()}

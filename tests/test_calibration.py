@@ -1,0 +1,93 @@
+"""`camarray calibrate` end to end on a small rig: rendered targets, closed-loop registers, evaluation."""
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+CAMARRAY = [sys.executable, "-m", "simulator.cli"]
+
+
+@pytest.fixture(scope="module")
+def calibrated(tmp_path_factory):
+    """A 3×2 rig at 640×480 (the issue's targets are stated at 640×480) with its targets rendered and
+    calibrated once (static scenes: each frame rendered once)."""
+    root = tmp_path_factory.mktemp("cal")
+    scene_dir = root / "rig"
+    p = subprocess.run([*CAMARRAY, "render", "white", "--rig", "grid", "--grid", "2x3", "--resolution", "640x480",
+                        "--spp", "1", "--gt-spp", "1", "--duration", "0.001", "--quiet", "--out", str(scene_dir)],
+                       capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    p = subprocess.run([*CAMARRAY, "calibrate", str(scene_dir), "--quiet"], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    return scene_dir, json.loads((scene_dir / "calibration.json").read_text()), p.stdout
+
+
+def test_homographies_match_the_rig(calibrated):
+    _, cal, _ = calibrated
+    ok = [c for c in cal["cameras"].values() if c["status"] == "ok"]
+    assert len(ok) == 6
+    for c in ok:
+        assert np.shape(c["homography"]) == (3, 3)
+        assert c["true_homography_error_rms_px"] < 0.1  # the issue's target at 640×480
+        assert c["position_error_m"] < 0.1  # plane + parallax positions: biased by the cameras' tilts
+    est = np.array([c["position_from_homography_m"] for c in ok])
+    true = np.array([c["true_position_m"] for c in ok])
+    assert np.corrcoef(est[:, 0], true[:, 0])[0, 1] > 0.9  # the mount's layout is recovered
+
+
+def test_registers_converge_and_colours_agree(calibrated):
+    _, cal, stdout = calibrated
+    s = cal["summary"]
+    assert s["register_iterations_max"] <= 8
+    de = s["delta_e00"]
+    assert de["before"]["mean"] > 2.0  # uncalibrated cameras disagree
+    assert de["after_step2"]["mean"] <= 1.0 and de["after_step2"]["max"] <= 3.0
+    assert de["after_step2"]["mean"] < de["after_step1"]["mean"] < de["before"]["mean"]
+    assert "ΔE00" in stdout
+    for c in cal["cameras"].values():
+        assert len(c["lut"]) == 3 and len(c["lut"][0]) == 256 and np.shape(c["ccm"]) == (3, 3)
+        assert 0 <= min(c["registers"]["gain"]) and max(c["registers"]["gain"]) <= 63
+    assert len(cal["white_card"]["slopes_dn_per_s"]) == 6
+
+
+def test_pictures_written(calibrated):
+    scene_dir, _, _ = calibrated
+    assert (scene_dir / "calibration_colour.png").stat().st_size > 1000
+    assert (scene_dir / "calibration_errors.png").stat().st_size > 1000
+
+
+def test_camera_without_target_is_excluded(calibrated, tmp_path):
+    """A camera that sees no checkerboard (here: its frame blacked out) is reported; the rest calibrate."""
+    from simulator.exr import read_exr, write_exr
+
+    scene_dir, _, _ = calibrated
+    copy = tmp_path / "rig"
+    shutil.copytree(scene_dir, copy)
+    m = json.loads((copy / "targets" / "checkerboard" / "manifest.json").read_text())
+    frame = next(f for f in m["frames"] if f["camera"] == 2)
+    rgb, _, header = read_exr(str(copy / "targets" / "checkerboard" / frame["path"]))
+    write_exr(str(copy / "targets" / "checkerboard" / frame["path"]), rgb * 0.0,
+              attrs={k: v for k, v in header.items() if k in ("trigger_s", "row_time_s", "exposure_s")})
+    p = subprocess.run([*CAMARRAY, "calibrate", str(copy), "--use-existing", "--quiet"], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    cal = json.loads((copy / "calibration.json").read_text())
+    assert cal["cameras"]["2"]["status"].startswith("excluded: checkerboard not found")
+    assert "2" in cal["summary"]["excluded"]
+    assert sum(c["status"] == "ok" for c in cal["cameras"].values()) == 5
+
+
+def test_capture_without_targets(tmp_path):
+    empty = tmp_path / "nothing"
+    p = subprocess.run([*CAMARRAY, "calibrate", str(empty), "--use-existing"], capture_output=True, text=True)
+    lines = [x for x in p.stderr.splitlines() if x.strip()]
+    assert p.returncode == 2 and len(lines) == 1 and "no complete checkerboard target capture" in lines[0]
+    (tmp_path / "junk").mkdir()
+    (tmp_path / "junk" / "notes.txt").write_text("x")
+    p = subprocess.run([*CAMARRAY, "calibrate", str(tmp_path / "junk")], capture_output=True, text=True)
+    assert p.returncode == 2 and "neither a camarray capture nor empty" in p.stderr
+    assert not os.path.exists(tmp_path / "junk" / "calibration.json")
