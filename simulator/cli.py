@@ -74,6 +74,11 @@ def _run_capture(directory: str, args, seed: int, registers_file: str | None, qu
                 registers = json.load(f)
         except (OSError, ValueError) as exc:
             raise ConfigError(f"--registers {registers_file}: {exc}") from None
+        if registers.get("kind") == "camarray-calibration":  # a calibration: its chosen registers
+            from pipeline.calibration_file import load_calibration  # noqa: PLC0415
+
+            registers = {str(k): {key: v for key, v in r.items() if key in ("gain", "offset")}
+                         for k, r in load_calibration(registers_file).registers.items()}
     m = apply_sensors(directory, args.sensor, args.stream, args.bitrate, seed, registers,
                       progress=(lambda it: it) if quiet else _bar)
     line = f"camarray: sensor {args.sensor}: {len(m['frames'])} frames to {m['_dir']}"
@@ -140,7 +145,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("dir", help="a capture directory made by camarray render")
     _add_sensor_options(p)
     p.add_argument("--seed", type=int, default=0, help="sensor seed (default %(default)s)")
-    p.add_argument("--registers", default=None, help="JSON file: {camera: {gain, offset, exposure, phase_s}}")
+    p.add_argument("--registers", default=None,
+                   help="JSON {camera: {gain, offset, exposure|exposure_s, phase_s}}, or a calibration.json")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
     p = sub.add_parser("demo", help="the main job: render the fan and write pictures to results/demo/")

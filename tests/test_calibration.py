@@ -91,3 +91,19 @@ def test_capture_without_targets(tmp_path):
     p = subprocess.run([*CAMARRAY, "calibrate", str(tmp_path / "junk")], capture_output=True, text=True)
     assert p.returncode == 2 and "neither a camarray capture nor empty" in p.stderr
     assert not os.path.exists(tmp_path / "junk" / "calibration.json")
+
+
+def test_calibration_is_reusable(calibrated):
+    """A later capture with the same rig uses the calibration's registers and colour correction."""
+    from pipeline.calibration_file import load_calibration
+
+    scene_dir, cal, _ = calibrated
+    p = subprocess.run([*CAMARRAY, "capture", str(scene_dir), "--registers", str(scene_dir / "calibration.json"),
+                        "--quiet"], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    m = json.loads((scene_dir / "sensor-ov8610-raw-s0" / "manifest.json").read_text())
+    assert m["registers"]["1"]["gain"] == cal["cameras"]["1"]["registers"]["gain"]
+    c = load_calibration(str(scene_dir / "calibration.json"))
+    assert set(c.homographies) == set(range(6)) and not c.excluded
+    out = c.correct_colour(1, np.full((2, 2, 3), 128, np.uint8))
+    assert out.shape == (2, 2, 3) and np.isfinite(out).all()

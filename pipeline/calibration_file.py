@@ -1,0 +1,56 @@
+"""A saved calibration (``calibration.json`` from ``camarray calibrate``), ready to apply to later captures.
+
+What a later reconstruction needs per camera: the registers to capture with, the homography to the
+reference view, and the colour correction (LUT per channel, then a 3×3 matrix). Cameras whose status is
+not ``ok`` are listed in :attr:`Calibration.excluded` and must not be used.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+
+import numpy as np
+
+from sensors.presets import SensorError
+
+__all__ = ["Calibration", "load_calibration", "CALIBRATION_KIND"]
+
+CALIBRATION_KIND = "camarray-calibration"
+
+
+@dataclass(frozen=True)
+class Calibration:
+    reference: int
+    homographies: dict[int, np.ndarray]  #: camera → reference pixels (camarray convention)
+    registers: dict[int, dict]  #: per camera, as ``camarray capture --registers`` takes them
+    luts: dict[int, np.ndarray]  #: (3, 256) per camera
+    ccms: dict[int, np.ndarray]  #: (3, 3) per camera; corrected = lut(values) @ ccm.T
+    excluded: dict[int, str]
+
+    def correct_colour(self, camera: int, rgb: np.ndarray) -> np.ndarray:
+        """Apply the camera's LUTs then its CCM to 8-bit RGB values (..., 3); float DN out."""
+        lut = self.luts[camera]
+        v = np.clip(np.asarray(rgb), 0, 255).astype(np.intp)
+        after = np.stack([lut[c][v[..., c]] for c in range(3)], axis=-1)
+        return after @ self.ccms[camera].T
+
+
+def load_calibration(path: str) -> Calibration:
+    try:
+        with open(path) as f:
+            data = json.load(f)
+    except (OSError, ValueError):
+        raise SensorError(f"{path} is not a readable calibration; run camarray calibrate") from None
+    if data.get("kind") != CALIBRATION_KIND:
+        raise SensorError(f"{path} is not a camarray calibration (kind {data.get('kind')!r})")
+    cams = {int(k): v for k, v in data["cameras"].items()}
+    ok = {k: v for k, v in cams.items() if v["status"] == "ok"}
+    return Calibration(
+        reference=int(data["reference"]),
+        homographies={k: np.array(v["homography"]) for k, v in ok.items()},
+        registers={k: v["registers"] for k, v in cams.items() if "registers" in v},
+        luts={k: np.array(v["lut"]) for k, v in ok.items()},
+        ccms={k: np.array(v["ccm"]) for k, v in ok.items()},
+        excluded={k: v["status"] for k, v in cams.items() if v["status"] != "ok"},
+    )
