@@ -163,6 +163,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--use-existing", action="store_true", help="only use target captures already in DIR/targets")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
 
+    p = sub.add_parser("dof", help="depth of field of homography alignment (CVPR04 §3.3)")
+    p.add_argument("--distance-m", type=float, default=3.0)
+    p.add_argument("--baseline-m", type=float, default=0.251)
+    p.add_argument("--focal-length-m", type=float, default=0.006)
+    p.add_argument("--pixel-pitch-m", type=float, default=6.2e-6)
+    p.add_argument("--tolerance-px", type=float, default=1.0)
+    p.add_argument("--adjacent-step-m", type=float, default=None,
+                   help="also the frame-to-frame limit for this step between consecutive cameras (e.g. 0.047)")
+    p.add_argument("--json", action="store_true")
+
+    p = sub.add_parser("budget", help="high-speed rate and data rates of an array (CVPR04 §3.1, SIG05 §3)")
+    p.add_argument("--cameras", type=int, default=52)
+    p.add_argument("--fps", type=float, default=30.0)
+    p.add_argument("--bitrate", type=float, default=4e6, help="MPEG-2 bits/s per camera")
+    p.add_argument("--json", action="store_true")
+
     p = sub.add_parser("sensor", help="sensor measurements: camarray sensor ptc (EMVA 1288)")
     p.add_argument("what", choices=["ptc"])
     p.add_argument("--out", required=True, help="directory for the EMVA 1288 dataset")
@@ -202,6 +218,21 @@ def _run(argv: list[str] | None) -> int:
 
         run_demo(args.out, args.capture, tuple(args.resolution), args.spp, args.seed)
         return 0
+    if args.command in ("dof", "budget"):
+        from pipeline.planning import alignment_depth_of_field, data_budget  # noqa: PLC0415
+
+        try:
+            if args.command == "dof":
+                common = (args.distance_m, args.focal_length_m, args.pixel_pitch_m, args.tolerance_px)
+                result = {"array": alignment_depth_of_field(common[0], args.baseline_m, *common[1:])}
+                if args.adjacent_step_m is not None:
+                    result["frame_to_frame"] = alignment_depth_of_field(common[0], args.adjacent_step_m, *common[1:])
+            else:
+                result = data_budget(args.cameras, args.fps, args.bitrate)
+        except ValueError as exc:
+            raise ConfigError(str(exc)) from None
+        print(json.dumps(result, indent=1) if args.json else _format_bench(_flatten(result)))
+        return 0
     if args.command == "calibrate":
         from simulator.calibration_run import calibrate  # noqa: PLC0415
 
@@ -233,6 +264,16 @@ def _run(argv: list[str] | None) -> int:
         print(json.dumps(result, indent=1) if args.json else _format_bench(result))
         return 0
     return EXIT_USAGE
+
+
+def _flatten(d: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(_flatten(v, f"{prefix}{k}."))
+        else:
+            out[prefix + k] = round(v, 4) if isinstance(v, float) else v
+    return out
 
 
 def _format_bench(r: dict) -> str:
