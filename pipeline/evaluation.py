@@ -26,3 +26,51 @@ def homography_error_px(H_est: np.ndarray, H_true: np.ndarray, points: np.ndarra
     """RMS and max distance (reference pixels) between the estimated and true mappings of ``points``."""
     d = np.linalg.norm(apply_homography(H_est, points) - apply_homography(H_true, points), axis=1)
     return {"rms_px": float(np.sqrt(np.mean(d**2))), "max_px": float(d.max())}
+
+
+def psnr_db(estimate: np.ndarray, truth: np.ndarray, mask: np.ndarray, data_range: float = 255.0) -> float:
+    """PSNR over the pixels in ``mask`` (H, W), dB."""
+    d = (np.asarray(estimate, float) - np.asarray(truth, float))[mask]
+    mse = float(np.mean(d**2))
+    return float("inf") if mse == 0 else float(10 * np.log10(data_range**2 / mse))
+
+
+def ssim(estimate: np.ndarray, truth: np.ndarray, box: tuple[slice, slice], data_range: float = 255.0) -> float:
+    """Mean SSIM (Wang et al. 2004: Gaussian window σ = 1.5, K1 = 0.01, K2 = 0.03) over the channels, inside
+    the rectangle ``box``."""
+    from scipy.ndimage import gaussian_filter  # noqa: PLC0415
+
+    c1, c2 = (0.01 * data_range) ** 2, (0.03 * data_range) ** 2
+    values = []
+    for c in range(estimate.shape[-1]):
+        x, y = np.asarray(estimate[box + (c,)], float), np.asarray(truth[box + (c,)], float)
+        mx, my = gaussian_filter(x, 1.5), gaussian_filter(y, 1.5)
+        sxx = gaussian_filter(x * x, 1.5) - mx * mx
+        syy = gaussian_filter(y * y, 1.5) - my * my
+        sxy = gaussian_filter(x * y, 1.5) - mx * my
+        s = ((2 * mx * my + c1) * (2 * sxy + c2)) / ((mx * mx + my * my + c1) * (sxx + syy + c2))
+        values.append(float(s[4:-4, 4:-4].mean()))
+    return float(np.mean(values))
+
+
+def iou(a: np.ndarray, b: np.ndarray) -> float:
+    """Intersection over union of two boolean masks (1.0 when both are empty)."""
+    union = np.logical_or(a, b).sum()
+    return 1.0 if union == 0 else float(np.logical_and(a, b).sum() / union)
+
+
+def fit_affine_colour(truth: np.ndarray, estimate: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-channel gain and offset mapping ground-truth radiance onto camera DN, least squares over ``mask``
+    (the ideal calibrated camera: linear in radiance, no noise, no mosaic, no vignetting).
+
+    ``truth``/``estimate`` are (N, H, W, 3) stacks; both are smoothed (Gaussian σ = 2 px) before the fit, so
+    that Monte Carlo and sensor noise in the regressor do not bias the slope (regression dilution)."""
+    from scipy.ndimage import gaussian_filter  # noqa: PLC0415
+
+    gains, offsets = np.zeros(3), np.zeros(3)
+    for c in range(3):
+        x = gaussian_filter(np.asarray(truth[..., c], float), (0, 2, 2))[mask]
+        y = gaussian_filter(np.nan_to_num(np.asarray(estimate[..., c], float)), (0, 2, 2))[mask]
+        A = np.c_[x, np.ones_like(x)]
+        gains[c], offsets[c] = np.linalg.lstsq(A, y, rcond=None)[0]
+    return gains, offsets

@@ -226,9 +226,10 @@ def white_card_fits(white: ArrayHost, registers: dict, steps=(1, 2, 3, 4, 6, 8))
 
 
 def calibrate(directory: str, preset: str = "ov8610", sensor_seed: int = 0, use_existing: bool = False,
-              progress: bool = True) -> dict:
-    """Run the whole calibration for the rig of ``directory``; write calibration.json and pictures."""
-    paths = ensure_targets(directory, None, use_existing, progress)
+              progress: bool = True, base: CaptureConfig | None = None) -> dict:
+    """Run the whole calibration for the rig of ``directory`` (or of ``base``); write calibration.json
+    and pictures."""
+    paths = ensure_targets(directory, base, use_existing, progress)
     board = ArrayHost(paths["checkerboard"], preset, sensor_seed)
     with open(os.path.join(paths["checkerboard"], "manifest.json")) as f:
         rig_cfg = json.load(f)["config"]["rig"]

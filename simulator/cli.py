@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 
 from simulator.config import CaptureConfig, ConfigError, RenderConfig, RigConfig, TimingConfig
@@ -149,6 +150,14 @@ def build_parser() -> argparse.ArgumentParser:
                    help="JSON {camera: {gain, offset, exposure|exposure_s, phase_s}}, or a calibration.json")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
+    p = sub.add_parser("run", help="the high-speed chain end to end: calibrate, capture, retime, slice, score")
+    _add_capture_options(p, CaptureConfig(duration_s=2 / 30))
+    p.add_argument("--out", required=True, help="run directory (calibration and captures are reused)")
+    p.add_argument("--sensor", default="ov8610", help="sensor preset (default %(default)s)")
+    p.add_argument("--sensor-seed", type=int, default=0)
+    p.add_argument("--stream", default="mpeg2", help="mpeg2 (default) or raw")
+    p.add_argument("--quiet", action="store_true")
+
     p = sub.add_parser("demo", help="the main job: render the fan and write pictures to results/demo/")
     p.add_argument("--out", default="results/demo", help="where the pictures go (default %(default)s)")
     p.add_argument("--capture", default="out/demo-capture", help="capture directory (default %(default)s)")
@@ -212,6 +221,14 @@ def _run(argv: list[str] | None) -> int:
         return 0
     if args.command == "capture":
         _run_capture(args.dir, args, args.seed, args.registers, args.quiet)
+        return 0
+    if args.command == "run":
+        from simulator.highspeed_run import run_highspeed  # noqa: PLC0415
+
+        run_highspeed(args.scene, args.out, capture_config_from_args(args), args.sensor, args.sensor_seed,
+                               args.stream, progress=not args.quiet)
+        with open(os.path.join(args.out, "scores.md")) as f:
+            print(f.read(), end="")
         return 0
     if args.command == "demo":
         from simulator.demo import run_demo  # noqa: PLC0415

@@ -1,0 +1,120 @@
+"""High-speed videography from staggered rolling-shutter cameras (CVPR04 §3.2, §4).
+
+Everything here uses only what the array gives the host: the streamed frames, each frame's nominal
+trigger time (the trigger the host scheduled: frame/s + slot/h + the phase register — not the jittered
+truth), the row time and exposure, and the calibration (homographies, colour corrections).
+
+* :func:`align` colour-corrects each frame and warps it into the reference view; it also maps, for every
+  reference pixel, the source row it came from, hence **when** that pixel was exposed
+  (trigger + source row · row time + exposure/2).
+* :func:`retiming_phases`: a vertical alignment shift of x rows means the object plane is imaged x row
+  times later; triggering each camera x row times earlier cancels it (CVPR04 §4, fig. 8).
+* :func:`interleave` is the plain high-speed sequence: aligned frames in trigger order.
+* :func:`slice_volume` resamples the aligned volume along planes of constant time — per pixel, linear
+  interpolation in time between the two frames whose exposures bracket the instant (with the bilinear warp:
+  trilinear) — so every row of an output frame shows one instant.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from pipeline.geometric import OPENCV_TO_CAMARRAY_PX, apply_homography
+
+__all__ = ["AlignedVolume", "align", "retiming_phases", "interleave", "slice_volume", "nominal_trigger_s",
+           "vertical_shift_rows"]
+
+
+@dataclass
+class AlignedVolume:
+    """Aligned frames in trigger order: ``images`` (K, H, W, 3) float32 DN, ``times_s`` (K, H, W) mid-exposure
+    time of each reference pixel's sample, ``valid`` (K, H, W) inside the source image, ``cameras`` (K,),
+    ``triggers_s`` (K,) nominal triggers."""
+
+    images: np.ndarray
+    times_s: np.ndarray
+    valid: np.ndarray
+    cameras: np.ndarray
+    triggers_s: np.ndarray
+
+
+def nominal_trigger_s(entry: dict, fps: float, n_cameras: int) -> float:
+    """The trigger the host scheduled for a frame: frame/s + slot/h + phase register."""
+    return entry["frame"] / fps + entry["slot"] / (n_cameras * fps) + float(entry["registers"].get("phase_s", 0.0))
+
+
+def vertical_shift_rows(H: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """How many rows lower a reference-view point sits in the camera whose homography (camera → reference)
+    is H: source row − reference row."""
+    src = apply_homography(np.linalg.inv(H), points)
+    return src[:, 1] - points[:, 1]
+
+
+def retiming_phases(homographies: dict[int, np.ndarray], resolution: tuple[int, int], row_time_s: float,
+                    lead_s: float = 0.0) -> dict[int, float]:
+    """Trigger phase per camera that cancels its vertical shift at the image centre (CVPR04 §4)."""
+    centre = np.array([[resolution[0] / 2, resolution[1] / 2]])
+    return {k: float(lead_s - vertical_shift_rows(H, centre)[0] * row_time_s) for k, H in homographies.items()}
+
+
+def _warp(image: np.ndarray, H: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    import cv2  # noqa: PLC0415
+
+    s = OPENCV_TO_CAMARRAY_PX
+    T = np.array([[1, 0, s], [0, 1, s], [0, 0, 1.0]])
+    H_cv = np.linalg.inv(T) @ H @ T  # OpenCV's pixel centres are at integers
+    return cv2.warpPerspective(image, H_cv, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
+                               borderValue=np.nan)
+
+
+def align(frames: list[tuple[dict, np.ndarray]], calibration, fps: float, n_cameras: int,
+          row_time_s: float, exposure_s: float) -> AlignedVolume:
+    """Colour-correct and warp every frame into the reference view; excluded cameras are skipped."""
+    usable = [(e, rgb) for e, rgb in frames if e["camera"] in calibration.homographies]
+    usable.sort(key=lambda x: nominal_trigger_s(x[0], fps, n_cameras))
+    h, w = usable[0][1].shape[:2]
+    ys, xs = np.mgrid[0:h, 0:w] + 0.5
+    grid = np.c_[xs.ravel(), ys.ravel()]
+    images = np.empty((len(usable), h, w, 3), np.float32)
+    times = np.empty((len(usable), h, w))
+    valid = np.empty((len(usable), h, w), bool)
+    for i, (e, rgb) in enumerate(usable):
+        k = e["camera"]
+        H = calibration.homographies[k]
+        corrected = calibration.correct_colour(k, rgb).astype(np.float32)
+        images[i] = _warp(corrected, H, (w, h))
+        src = apply_homography(np.linalg.inv(H), grid).reshape(h, w, 2)
+        valid[i] = (src[..., 0] >= 0) & (src[..., 0] < w) & (src[..., 1] >= 0) & (src[..., 1] < h)
+        trig = nominal_trigger_s(e, fps, n_cameras)
+        times[i] = trig + (src[..., 1] - 0.5) * row_time_s + exposure_s / 2  # row r starts at trigger + r·rt
+    images = np.where(valid[..., None] & np.isfinite(images), images, np.nan)
+    return AlignedVolume(images, times, valid, np.array([e["camera"] for e, _ in usable]),
+                         np.array([nominal_trigger_s(e, fps, n_cameras) for e, _ in usable]))
+
+
+def interleave(volume: AlignedVolume) -> np.ndarray:
+    """The plain high-speed sequence (K, H, W, 3): aligned frames in trigger order."""
+    return volume.images
+
+
+def slice_volume(volume: AlignedVolume, times_s: np.ndarray) -> np.ndarray:
+    """(J, H, W, 3): for each output instant, every pixel interpolated in time between the two frames whose
+    sample times bracket it (clamped at the ends of the capture)."""
+    order = np.argsort(volume.times_s, axis=0, kind="stable")  # per pixel: its samples in time order
+    t = np.take_along_axis(volume.times_s, order, axis=0)
+    images = np.take_along_axis(volume.images, order[..., None], axis=0)
+    k = len(t)
+    out = np.empty((len(times_s),) + volume.images.shape[1:], np.float32)
+    rows = np.arange(t.shape[1])[:, None]
+    cols = np.arange(t.shape[2])[None, :]
+    for j, tj in enumerate(times_s):
+        after = np.clip((t <= tj).sum(axis=0), 1, k - 1)  # index of the first sample after tj
+        t0, t1 = t[after - 1, rows, cols], t[after, rows, cols]
+        a = np.clip((tj - t0) / np.maximum(t1 - t0, 1e-12), 0.0, 1.0)[..., None]
+        f0, f1 = images[after - 1, rows, cols], images[after, rows, cols]
+        f0 = np.where(np.isnan(f0), f1, f0)  # a sample outside one camera's view: use the other
+        f1 = np.where(np.isnan(f1), f0, f1)
+        out[j] = (1 - a) * f0 + a * f1
+    return out

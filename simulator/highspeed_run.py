@@ -1,0 +1,75 @@
+"""``camarray run SCENE``: the high-speed chain end to end, scored against ground truth (CVPR04 §3–4).
+
+1. calibrate the rig (targets → homographies, registers, colour corrections) — reused when present;
+2. capture the scene with evenly staggered triggers (``naive/``), cameras configured by the calibration;
+3. retime: each camera's trigger phase register cancels its vertical alignment shift; capture again
+   (``retimed/``);
+4. reconstruct: naive interleave, retimed interleave, retimed + sliced (:mod:`pipeline.highspeed`);
+5. evaluate against the ground truth of step 2 (:mod:`pipeline.evaluation`): ``scores.json``,
+   ``scores.md``, ``comparison.png`` and ``comparison.mp4`` (ground truth | naive | retimed | sliced).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import sys
+
+from simulator.capture import render_capture, write_json
+from simulator.config import CaptureConfig
+from simulator.sensor_capture import apply_sensors, read_streamed_frames
+from simulator.timing import rendered_row_time_s
+
+__all__ = ["run_highspeed", "METHODS"]
+
+METHODS = ("naive", "retimed", "retimed_sliced")
+
+
+def _log(msg: str) -> None:
+    print(f"camarray run: {msg}", file=sys.stderr)
+
+
+def _capture(cfg: CaptureConfig, out: str, cal, preset: str, seed: int, stream: str, phases=None,
+             ground_truth: bool = True, progress: bool = True) -> list:
+    render_capture(cfg, out, progress=progress, ground_truth=ground_truth)
+    regs = {str(k): {"gain": r["gain"], "offset": r["offset"], **({"phase_s": phases[k]} if phases else {})}
+            for k, r in cal.registers.items()}
+    m = apply_sensors(out, preset, stream, seed=seed, registers=regs)
+    return read_streamed_frames(m["_dir"])
+
+
+def run_highspeed(scene: str, out: str, base: CaptureConfig, preset: str = "ov8610", sensor_seed: int = 0,
+                  stream: str = "mpeg2", progress: bool = True) -> dict:
+    """Run the chain for ``scene`` into ``out``; return the scores."""
+    from pipeline.calibration_file import load_calibration  # noqa: PLC0415
+    from pipeline.highspeed import align, retiming_phases  # noqa: PLC0415
+    from simulator.calibration_run import calibrate  # noqa: PLC0415
+
+    os.makedirs(out, exist_ok=True)
+    if not os.path.exists(os.path.join(out, "calibration.json")):
+        _log("calibrating the rig")
+        calibrate(out, preset, sensor_seed, progress=progress, base=base)
+    cal = load_calibration(os.path.join(out, "calibration.json"))
+    cfg = dataclasses.replace(base, scene=scene)
+    w, h = cfg.rig.resolution
+    n = len(cal.registers)
+    rt = rendered_row_time_s(cfg.timing, h)
+    _log(f"capturing {scene} with evenly staggered triggers")
+    naive_frames = _capture(cfg, os.path.join(out, "naive"), cal, preset, sensor_seed, stream, progress=progress)
+    shifts = retiming_phases(cal.homographies, (w, h), rt)
+    lead = max(0.0, -min(shifts.values()))  # phases ≥ 0: every camera is retimed relative to the latest
+    phases = {k: round(shifts.get(k, 0.0) + lead, 9) for k in range(n)}
+    _log("capturing again with retimed triggers")
+    timing = dataclasses.replace(cfg.timing, phase_offsets_s=tuple(phases[k] for k in range(n)))
+    longer = cfg.duration_s + max(phases.values())  # so that every camera keeps all its frames
+    retimed_frames = _capture(dataclasses.replace(cfg, timing=timing, duration_s=longer), os.path.join(out, "retimed"), cal, preset,
+                              sensor_seed, stream, phases, ground_truth=False, progress=progress)
+    _log("reconstructing and scoring")
+    args = (cal, cfg.timing.fps, n, rt, cfg.timing.exposure_s)
+    volumes = {"naive": align(naive_frames, *args), "retimed": align(retimed_frames, *args)}
+    from simulator.highspeed_eval import score_methods  # noqa: PLC0415
+
+    scores = score_methods(out, volumes, cal, (w, h), rt, cfg)
+    scores["retiming_phases_s"] = {str(k): v for k, v in phases.items()}
+    write_json(os.path.join(out, "scores.json"), scores)
+    return scores
