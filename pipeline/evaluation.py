@@ -10,7 +10,8 @@ import numpy as np
 
 from pipeline.geometric import apply_homography
 
-__all__ = ["homography_error_px", "central_grid"]
+__all__ = ["homography_error_px", "central_grid", "psnr_db", "ssim", "iou", "fit_affine_colour",
+           "apply_affine_colour"]
 
 
 def central_grid(resolution: tuple[int, int], fraction: float = 1 / 3, n: int = 15) -> np.ndarray:
@@ -59,18 +60,20 @@ def iou(a: np.ndarray, b: np.ndarray) -> float:
     return 1.0 if union == 0 else float(np.logical_and(a, b).sum() / union)
 
 
-def fit_affine_colour(truth: np.ndarray, estimate: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per-channel gain and offset mapping ground-truth radiance onto camera DN, least squares over ``mask``
-    (the ideal calibrated camera: linear in radiance, no noise, no mosaic, no vignetting).
+def fit_affine_colour(truth: np.ndarray, estimate: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """The ideal calibrated camera: a 3×4 affine map (colour matrix + offset) from ground-truth radiance to
+    camera DN, least squares over ``mask`` — linear in radiance, no noise, no mosaic, no vignetting.
 
     ``truth``/``estimate`` are (N, H, W, 3) stacks; both are smoothed (Gaussian σ = 2 px) before the fit, so
     that Monte Carlo and sensor noise in the regressor do not bias the slope (regression dilution)."""
     from scipy.ndimage import gaussian_filter  # noqa: PLC0415
 
-    gains, offsets = np.zeros(3), np.zeros(3)
-    for c in range(3):
-        x = gaussian_filter(np.asarray(truth[..., c], float), (0, 2, 2))[mask]
-        y = gaussian_filter(np.nan_to_num(np.asarray(estimate[..., c], float)), (0, 2, 2))[mask]
-        A = np.c_[x, np.ones_like(x)]
-        gains[c], offsets[c] = np.linalg.lstsq(A, y, rcond=None)[0]
-    return gains, offsets
+    x = np.stack([gaussian_filter(np.asarray(truth[..., c], float), (0, 2, 2))[mask] for c in range(3)], 1)
+    y = np.stack([gaussian_filter(np.nan_to_num(np.asarray(estimate[..., c], float)), (0, 2, 2))[mask]
+                  for c in range(3)], 1)
+    A = np.c_[x, np.ones(len(x))]
+    return np.linalg.lstsq(A, y, rcond=None)[0].T  # (3, 4): DN = M[:, :3] @ rgb + M[:, 3]
+
+
+def apply_affine_colour(M: np.ndarray, rgb: np.ndarray) -> np.ndarray:
+    return rgb @ M[:, :3].T + M[:, 3]

@@ -160,7 +160,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("demo", help="the main job: render the fan and write pictures to results/demo/")
     p.add_argument("--out", default="results/demo", help="where the pictures go (default %(default)s)")
-    p.add_argument("--capture", default="out/demo-capture", help="capture directory (default %(default)s)")
+    p.add_argument("--run-dir", default="out/demo-run", help="run directory, reused (default %(default)s)")
     p.add_argument("--resolution", type=_resolution, default=(320, 240), help="WxH (default 320x240)")
     p.add_argument("--spp", type=int, default=4)
     p.add_argument("--seed", type=int, default=0)
@@ -233,7 +233,7 @@ def _run(argv: list[str] | None) -> int:
     if args.command == "demo":
         from simulator.demo import run_demo  # noqa: PLC0415
 
-        run_demo(args.out, args.capture, tuple(args.resolution), args.spp, args.seed)
+        run_demo(args.out, args.run_dir, tuple(args.resolution), args.spp, args.seed)
         return 0
     if args.command in ("dof", "budget"):
         from pipeline.planning import alignment_depth_of_field, data_budget  # noqa: PLC0415

@@ -1,6 +1,9 @@
-"""``camarray demo``: the fan through the default 52-camera array, as pictures.
+"""``camarray demo``: ``camarray run fan`` on a reduced default (320×240, two frame periods), as pictures.
 
-Writes to ``results/demo/`` (by default):
+Calibrates the default 52-camera array, captures the fan with even and with retimed triggers, reconstructs
+naive / retimed / retimed + sliced 1560 fps video and scores it against ground truth. Writes to
+``results/demo/`` (by default): ``scores.md`` and ``scores.json``, ``comparison.png`` and ``comparison.mp4``
+(ground truth | naive | retimed | retimed + sliced), and
 
 * ``contact_sheet.png`` — every camera's frame in firing order (the naive
   1560 fps interleave), then ground truth, its depth and its object ids;
@@ -20,11 +23,11 @@ import sys
 
 import numpy as np
 
-from simulator.capture import render_capture, write_json
+from simulator.capture import write_json
 from simulator.config import CaptureConfig, RenderConfig, RigConfig
 from simulator.exr import read_exr
 from simulator.preview import contact_sheet, to_srgb8, write_mp4, write_png
-from simulator.sensor_capture import apply_sensors, read_streamed_frames
+from simulator.sensor_capture import read_streamed_frames
 
 __all__ = ["run_demo"]
 
@@ -46,14 +49,25 @@ def _thumbnail(rgb8: np.ndarray, width: int = 200) -> np.ndarray:
     return cv2.resize(rgb8, (width, round(h * width / w)), interpolation=cv2.INTER_AREA)
 
 
-def run_demo(out: str, capture_dir: str, resolution: tuple[int, int], spp: int, seed: int) -> dict:
-    """Render the demo capture and write its pictures; return the summary."""
-    cfg = CaptureConfig(scene="fan", seed=seed, rig=RigConfig(resolution=resolution),
+def run_demo(out: str, run_dir: str, resolution: tuple[int, int], spp: int, seed: int) -> dict:
+    """Run the demo chain and write its pictures; return the summary."""
+    import shutil  # noqa: PLC0415
+
+    from simulator.highspeed_run import run_highspeed  # noqa: PLC0415
+
+    cfg = CaptureConfig(scene="fan", seed=seed, rig=RigConfig(resolution=resolution), duration_s=2 / 30,
                         render=RenderConfig(spp=spp))
-    print(f"camarray demo: rendering the fan through {cfg.rig.preset} at "
-          f"{resolution[0]}x{resolution[1]}, {spp} spp, one frame period", file=sys.stderr)
-    manifest = render_capture(cfg, capture_dir)
+    print(f"camarray demo: camarray run fan through {cfg.rig.preset} at {resolution[0]}x{resolution[1]}, "
+          f"{spp} spp, two frame periods", file=sys.stderr)
+    scores = run_highspeed("fan", run_dir, cfg, "ov8610", seed)
     os.makedirs(out, exist_ok=True)
+    for name in ("scores.md", "scores.json", "comparison.png", "comparison.mp4"):
+        shutil.copy(os.path.join(run_dir, name), os.path.join(out, name))
+    capture_dir = os.path.join(run_dir, "naive")
+    with open(os.path.join(capture_dir, "manifest.json")) as f:
+        manifest = json.load(f)
+    manifest["frames"] = [f for f in manifest["frames"] if f["frame"] == 0]
+    manifest["ground_truth"] = manifest["ground_truth"][:52]
 
     def load(rel):
         return read_exr(os.path.join(capture_dir, rel))
@@ -71,9 +85,10 @@ def run_demo(out: str, capture_dir: str, resolution: tuple[int, int], spp: int, 
                           labels + ["ground truth t=0", "depth (m)", "object id"], cols=8)
     write_png(os.path.join(out, "contact_sheet.png"), sheet)
 
-    print("camarray demo: applying the ov8610 sensor model and MPEG-2 streaming", file=sys.stderr)
-    sensed = apply_sensors(capture_dir, "ov8610", "mpeg2", seed=seed)
-    streamed = read_streamed_frames(sensed["_dir"])
+    sensor_dir = os.path.join(capture_dir, "sensor-ov8610-mpeg2-4000kbps-s0")
+    with open(os.path.join(sensor_dir, "manifest.json")) as f:
+        sensed = json.load(f)
+    streamed = [(e, rgb) for e, rgb in read_streamed_frames(sensor_dir) if e["frame"] == 0]
     write_png(os.path.join(out, "sensors_sheet.png"),
               contact_sheet([_thumbnail(rgb) for _, rgb in streamed],
                             [f"k={e['slot']} cam {e['camera']}" for e, _ in streamed], cols=8))
@@ -82,19 +97,20 @@ def run_demo(out: str, capture_dir: str, resolution: tuple[int, int], spp: int, 
     video = [np.concatenate([gt_rgb[k], cams[k], streamed[k][1]], axis=1) for k in range(n)]
     write_mp4(os.path.join(out, "demo.mp4"), video, fps=15)
 
-    s = manifest["_stats"]
     summary = {
         "scene": "fan", "rig": cfg.rig.preset, "cameras": len(manifest["firing_order"]),
         "resolution": list(resolution), "spp": spp, "seed": seed,
         "high_speed_hz": manifest["high_speed_hz"], "camera_frames": len(manifest["frames"]),
-        "ground_truth_frames": len(manifest["ground_truth"]), "time_lattice_s": s["dt_s"],
-        "samples": s["samples"], "sensor": "ov8610", "stream": "mpeg2 4 Mb/s",
+        "ground_truth_frames": len(manifest["ground_truth"]), "time_lattice_s": manifest["time_lattice_s"],
+        "sensor": "ov8610", "stream": "mpeg2 4 Mb/s",
         "compression_ratio": round(sensed["compression_ratio"], 2),
         "mpeg2_psnr_db_mean": round(sensed["mpeg2_psnr_db_mean"], 2),
-        "files": ["contact_sheet.png", "sensors_sheet.png", "demo.mp4"], "capture": capture_dir,
+        "scores": {m: {k: round(v, 3) for k, v in d.items()} for m, d in scores["methods"].items()},
+        "files": ["contact_sheet.png", "sensors_sheet.png", "demo.mp4", "scores.md", "scores.json",
+                  "comparison.png", "comparison.mp4"], "run": run_dir,
     }
     write_json(os.path.join(out, "summary.json"), summary)
-    print(f"camarray demo: wrote {out}/contact_sheet.png, {out}/sensors_sheet.png, {out}/demo.mp4 "
-          f"({len(cams)} frames, {s['wall_s']:.1f} s of rendering)", file=sys.stderr)
-    print(json.dumps(summary), file=sys.stderr)
+    with open(os.path.join(out, "scores.md")) as f:
+        print(f.read(), end="")
+    print(f"camarray demo: wrote {', '.join(summary['files'])} to {out}/", file=sys.stderr)
     return summary

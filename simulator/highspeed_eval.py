@@ -1,9 +1,11 @@
 """Scoring the high-speed reconstructions against ground truth (the evaluation side: reads GT and rig.json).
 
 Like with like: ground truth (the reference view, global shutter, every 1/h, exposure 1/h) is passed through
-the *ideal calibrated camera* — a per-channel gain and offset fitted, once, from ground-truth radiance to the
-naive reconstruction on pixels that show only static background (object id of the backdrop, where timing
-cannot matter); no noise, no mosaic, no vignetting. The same map serves every method.
+the *ideal calibrated camera* — the calibrated target response: a 3×4 affine colour map (the calibrated
+cameras share the mean camera's colour space, not sRGB) fitted from the light that reached the reference
+camera from the ColorChecker target (its rendered radiance) to what that camera delivers of it after
+calibration (registers, LUT, CCM), over the centre third where the chart is, both smoothed against noise.
+Linear in radiance, no noise, no mosaic, no vignetting; the same map serves every method.
 
 Interleaved sequences (naive, retimed) are compared frame by frame with the ground truth at each frame's
 centre-row instant (trigger + H/2 row times + half the exposure); sliced frames at their own instants.
@@ -20,13 +22,19 @@ import os
 
 import numpy as np
 
-from pipeline.evaluation import central_grid, fit_affine_colour, iou, psnr_db, ssim
+from pipeline.evaluation import (
+    apply_affine_colour,
+    central_grid,
+    fit_affine_colour,
+    iou,
+    psnr_db,
+    ssim,
+)
 from pipeline.highspeed import interleave, slice_volume, vertical_shift_rows
 
 __all__ = ["score_methods"]
 
 MOTION_THRESHOLD_DN = 30.0  #: differs from the static background by more than this: a moving object
-BACKDROP_ID = 2  #: scenes' backdrop object id
 MOVING_ID = 1  #: the fan, the balloon: the scene's subject
 
 
@@ -63,6 +71,85 @@ def timing_errors(cal, true_H: dict, resolution) -> dict:
     return {m: (float(np.median(np.concatenate(v))), float(np.max(np.concatenate(v)))) for m, v in errs.items()}
 
 
+def ideal_camera(out: str, cal, region) -> np.ndarray:
+    """The calibrated target response (3×4), from the ColorChecker target seen by the reference camera."""
+    from sensors.stream import board_rgb  # noqa: PLC0415
+    from simulator.exr import read_exr  # noqa: PLC0415
+    from simulator.host import ArrayHost  # noqa: PLC0415
+
+    with open(os.path.join(out, "calibration.json")) as f:
+        meta = json.load(f)
+    target = os.path.join(out, "targets", "colorchecker")
+    host = ArrayHost(target, meta["sensor"], meta["sensor_seed"])
+    ref = cal.reference
+    r = cal.registers[ref]
+    host.set_registers(ref, host.registers(ref).with_(gain=tuple(r["gain"]), offset=tuple(r["offset"])))
+    delivered = np.mean([cal.correct_colour(ref, board_rgb(host.capture(cameras=[ref])[ref], host.cfa))
+                         for _ in range(4)], axis=0)  # four triggers: less sensor noise in the fit
+    entry = next(f for f in host.manifest["frames"] if f["camera"] == ref)
+    light = read_exr(os.path.join(target, entry["path"]))[0]
+    mask = np.zeros(light.shape[:2], bool)
+    mask[region] = True
+    return fit_affine_colour(light[None], delivered[None], mask[None])
+
+
+def _mean(values) -> float:
+    return float(np.mean(values)) if len(values) else float("nan")
+
+
+def _first_cleared(seq: np.ndarray, roi: np.ndarray) -> np.ndarray | None:
+    """(y, x) centroid of the balloon pixels (inside ``roi``) that disappear first: by the frame when the
+    first tenth of them has gone (and stays gone for three frames)."""
+    from scipy.ndimage import gaussian_filter  # noqa: PLC0415
+
+    smooth = gaussian_filter(np.nan_to_num(seq), (0, 1.5, 1.5, 0))  # against noise flicker
+    background = np.median(smooth[-8:], axis=0)  # after the burst the background shows
+    present = (np.linalg.norm(smooth - background, axis=-1) > MOTION_THRESHOLD_DN) & roi
+    from scipy.ndimage import binary_erosion  # noqa: PLC0415
+
+    initial = binary_erosion(present[:4].all(axis=0), iterations=2)  # not the anti-aliased rim
+    if initial.sum() < 20:
+        return None
+    absent = ~present
+    stays = absent[:-2] & absent[1:-1] & absent[2:]  # gone for good, not a flicker (highlights, noise)
+    gone = np.where(stays.any(axis=0), np.argmax(stays, axis=0), len(seq))
+    # the frame by which the first tenth of the balloon has gone: robust to single early pixels
+    first = np.sort(gone[initial])[max(0, int(0.1 * initial.sum()) - 1)]
+    ys, xs = np.nonzero(initial & (gone <= first))
+    return np.array([ys.mean(), xs.mean()])
+
+
+def rupture_origins(out: str, sequences: dict, ideal: np.ndarray, ids: np.ndarray, manifest: dict,
+                    reference: int) -> dict:
+    """Where the burst first shows, per method and in ground truth, against where the tack struck (CVPR04
+    figures 9–10: unsliced, the balloon seems to pop from the bottom; sliced, from the puncture)."""
+    import dataclasses  # noqa: PLC0415
+
+    from scenes.balloon import BalloonConfig, puncture_point  # noqa: PLC0415
+
+    with open(os.path.join(out, "naive", "rig.json")) as f:
+        ref = json.load(f)["cameras"][reference]
+    fields = {f.name for f in dataclasses.fields(BalloonConfig)}
+    cfg = BalloonConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in manifest["scene_config"].items()
+                           if k in fields})
+    p = np.array(ref["R"]) @ (puncture_point(cfg) - np.array(ref["center_m"]))
+    uv = np.array(ref["K"]) @ p
+    tack = np.array([uv[1] / uv[2], uv[0] / uv[2]])  # (row, column)
+    from scipy.ndimage import binary_dilation  # noqa: PLC0415
+
+    roi = binary_dilation(ids[0] == MOVING_ID, iterations=3)  # evaluation side: where the balloon was
+    found = {"ground_truth": _first_cleared(ideal, roi)}
+    found.update({name: _first_cleared(seq, roi) for name, (seq, _) in sequences.items()})
+    result = {"tack_row_col_px": tack.tolist()}
+    for name, yx in found.items():
+        if yx is None:
+            result[name] = {"status": "burst not seen"}
+            continue
+        result[name] = {"first_cleared_row_col_px": yx.tolist(), "distance_to_tack_px": float(np.linalg.norm(yx - tack)),
+                        "rows_below_tack": float(yx[0] - tack[0])}
+    return result
+
+
 def _moving(seq: np.ndarray) -> np.ndarray:
     background = np.nanmedian(seq, axis=0)
     return np.linalg.norm(np.nan_to_num(seq - background), axis=-1) > MOTION_THRESHOLD_DN
@@ -96,18 +183,13 @@ def score_methods(out: str, volumes: dict, cal, resolution, row_time_s: float, c
     sliced_idx = [j for j, t in enumerate(gt_times) if tmin <= t <= tmax]
     sequences["retimed_sliced"] = (slice_volume(volumes["retimed"], gt_times[sliced_idx]), sliced_idx)
 
-    recon0, j0 = sequences["naive"]
-    from scipy.ndimage import binary_erosion  # noqa: PLC0415
-
-    backdrop = np.stack([binary_erosion(i == BACKDROP_ID, iterations=3) for i in ids[j0]])
-    static = backdrop & common[None] & np.isfinite(recon0).all(-1)
-    gain, offset = fit_affine_colour(gt[j0], recon0, static)
-    ideal = gt * gain + offset
+    colour_map = ideal_camera(out, cal, centre)
+    ideal = apply_affine_colour(colour_map, gt)
     truth_moving = _moving(ideal)
     timing = timing_errors(cal, _true_homographies(os.path.join(out, "naive"), cfg.rig.object_distance_m,
                                                    cal.reference), resolution)
-    scores = {"ideal_camera": {"gain": gain.tolist(), "offset_dn": offset.tolist(),
-                               "fit": "per-channel affine, GT radiance → naive reconstruction, static backdrop"},
+    scores = {"ideal_camera": {"affine_3x4": colour_map.tolist(),
+                               "fit": "3×4 affine colour map: ColorChecker radiance → calibrated reference camera, centre third"},
               "methods": {}}
     for name, (seq, idx) in sequences.items():
         mask_full = common & np.isfinite(seq).all(-1).all(0)
@@ -121,11 +203,13 @@ def score_methods(out: str, volumes: dict, cal, resolution, row_time_s: float, c
             "ssim_center": float(np.mean([ssim(np.nan_to_num(seq[i]), ideal[j], centre) for i, j in enumerate(idx)])),
             "moving_iou_center": float(np.mean([iou(est_moving[i][centre], truth_moving[j][centre])
                                                 for i, j in enumerate(idx)])),
-            "psnr_moving_db": float(np.mean([psnr_db(seq[i], ideal[j], mask_full & (ids[j] == MOVING_ID))
-                                             for i, j in enumerate(idx)])),
+            "psnr_moving_db": _mean([psnr_db(seq[i], ideal[j], mask_full & (ids[j] == MOVING_ID))
+                                     for i, j in enumerate(idx) if (mask_full & (ids[j] == MOVING_ID)).any()]),
             "timing_error_rows_median": timing[name][0],
             "timing_error_rows_max": timing[name][1],
         }
+    if cfg.scene == "balloon":
+        scores["rupture"] = rupture_origins(out, sequences, ideal, ids, manifest, cal.reference)
     _write_table(out, scores)
     _write_pictures(out, sequences, ideal)
     return scores
@@ -139,6 +223,19 @@ def _write_table(out: str, scores: dict) -> None:
                      f"{s['psnr_moving_db']:.2f} | {s['ssim']:.3f} | "
                      f"{s['ssim_center']:.3f} | {s['moving_iou_center']:.3f} | "
                      f"{s['timing_error_rows_median']:.2f} / {s['timing_error_rows_max']:.2f} |")
+    if "rupture" in scores:
+        r = scores["rupture"]
+        lines += ["", f"Rupture: the tack struck at row {r['tack_row_col_px'][0]:.0f}, column {r['tack_row_col_px'][1]:.0f}.",
+                  "", "| sequence | burst first seen at (row, col) | distance to the tack px | rows below the tack |",
+                  "|---|---|---|---|"]
+        for name, v in r.items():
+            if name == "tack_row_col_px":
+                continue
+            if "status" in v:
+                lines.append(f"| {name} | {v['status']} | | |")
+            else:
+                y, x = v["first_cleared_row_col_px"]
+                lines.append(f"| {name} | ({y:.0f}, {x:.0f}) | {v['distance_to_tack_px']:.1f} | {v['rows_below_tack']:.1f} |")
     with open(os.path.join(out, "scores.md"), "w") as f:
         f.write("\n".join(lines) + "\n")
 

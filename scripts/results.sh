@@ -1,0 +1,15 @@
+#!/usr/bin/env bash
+# Regenerates everything under results/ (about 10 minutes on 2 cores). Run after `make setup`.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+C=.venv/bin/camarray
+$C demo                                                   # results/demo/: run fan, 320x240, 52 cameras
+$C calibrate out/calibration --quiet                      # results/calibration/: 52 cameras at 640x480
+mkdir -p results/calibration
+cp out/calibration/calibration_colour.png out/calibration/calibration_errors.png results/calibration/
+.venv/bin/python -c "import json; c=json.load(open('out/calibration/calibration.json')); json.dump({'command': 'camarray calibrate out/calibration', **c['summary']}, open('results/calibration/summary.json', 'w'), indent=1)"
+for scene in fan balloon; do                              # results/<scene>/: the paper's setting at 320x240
+  $C run "$scene" --resolution 320x240 --out "out/run-$scene" --quiet
+  mkdir -p "results/$scene"
+  cp "out/run-$scene"/{scores.md,scores.json,comparison.png,comparison.mp4} "results/$scene/"
+done
