@@ -71,6 +71,8 @@ class SensorConfig:
 SENSOR_PRESETS: dict[str, SensorConfig] = {
     "ov8610": SensorConfig(),
     "ov8610-linear": SensorConfig(name="ov8610-linear", response="linear"),
+    # the same cameras under an eighth of the light (overlapped-exposure experiments, CVPR04 §6)
+    "ov8610-low-light": SensorConfig(radiance_scale_w_per_sr_m2_nm=0.02 / 8),
     "ideal": SensorConfig(name="ideal", response="linear", noise=False,
                           variation=VariationConfig(**{f.name: 0.0 for f in dataclasses.fields(VariationConfig)}),
                           lens_falloff=0.0),

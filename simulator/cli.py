@@ -156,6 +156,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sensor", default="ov8610", help="sensor preset (default %(default)s)")
     p.add_argument("--sensor-seed", type=int, default=0)
     p.add_argument("--stream", default="mpeg2", help="mpeg2 (default) or raw")
+    p.add_argument("--overlap", type=int, default=0,
+                   help="also capture under low light with exposures of 1 and K frame times and deconvolve")
     p.add_argument("--quiet", action="store_true")
 
     p = sub.add_parser("demo", help="the main job: render the fan and write pictures to results/demo/")
@@ -197,8 +199,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="sensor seed, as for camarray capture")
     p.add_argument("--size", type=_resolution, default=(128, 128), help="sensor region WxH (default 128x128)")
 
-    p = sub.add_parser("bench", help="benchmarks (speed targets): camarray bench render|sensor")
-    p.add_argument("what", choices=["render", "sensor"])
+    p = sub.add_parser("bench", help="benchmarks (speed targets): camarray bench render|sensor|reconstruct")
+    p.add_argument("what", choices=["render", "sensor", "reconstruct"])
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--resolution", type=_resolution, default=(640, 480))
     p.add_argument("--cameras", type=int, default=None, help="fewer cameras for a quick run")
@@ -226,7 +228,7 @@ def _run(argv: list[str] | None) -> int:
         from simulator.highspeed_run import run_highspeed  # noqa: PLC0415
 
         run_highspeed(args.scene, args.out, capture_config_from_args(args), args.sensor, args.sensor_seed,
-                               args.stream, progress=not args.quiet)
+                      args.stream, progress=not args.quiet, overlap=args.overlap)
         with open(os.path.join(args.out, "scores.md")) as f:
             print(f.read(), end="")
         return 0
@@ -270,7 +272,11 @@ def _run(argv: list[str] | None) -> int:
               f"{args.out}/EMVA1288descriptor.txt, truth in {args.out}/truth.json")
         return 0
     if args.command == "bench":
-        if args.what == "sensor":
+        if args.what == "reconstruct":
+            from benchmarks.reconstruct import run_reconstruct_benchmark  # noqa: PLC0415
+
+            result = run_reconstruct_benchmark(tuple(args.resolution))
+        elif args.what == "sensor":
             from benchmarks.sensor import run_sensor_benchmark  # noqa: PLC0415
 
             result = run_sensor_benchmark(tuple(args.resolution))

@@ -261,3 +261,55 @@ def _write_pictures(out: str, sequences: dict, ideal: np.ndarray) -> None:
     labels = ["ground truth (ideal camera)", "naive interleave", "retimed", "retimed + sliced"] * (len(rows) // 4)
     write_png(os.path.join(out, "comparison.png"), contact_sheet(rows, labels, cols=4))
     write_mp4(os.path.join(out, "comparison.mp4"), frames, fps=15)
+
+
+def _sharpness(frames: np.ndarray, region) -> float:
+    """Mean gradient magnitude (DN/px) inside ``region``: how crisp moving edges are."""
+    g = np.nan_to_num(frames[(slice(None),) + region].mean(axis=-1))
+    return float(np.mean(np.hypot(np.diff(g, axis=1)[:, :, :-1], np.diff(g, axis=2)[:, :-1, :])))
+
+
+def score_overlap(out: str, volumes: dict, exposures: dict, cal, resolution, light: float) -> dict:
+    """Sliced reconstructions of the low-light captures against ground truth through the ideal camera, its
+    colour map scaled by the light and by each exposure (the calibrated response is linear in charge)."""
+    w, h = resolution
+    gt, ids, gt_times, _ = _ground_truth(os.path.join(out, "naive"))
+    centre = (slice(h // 3, 2 * h // 3), slice(w // 3, 2 * w // 3))
+    base = ideal_camera(out, cal, centre)
+    calibrated_exposure = 3 * 205e-6  # the calibration's exposure register (3 steps)
+    reference_exposure = min(exposures.values())
+    result = {"light_factor": light, "compared_in": "DN rescaled to the shortest exposure (same light units)"}
+    for name, vol in volumes.items():
+        tmin = np.nanmax(np.min(vol.times_s, axis=0)[centre])
+        tmax = np.nanmin(np.max(vol.times_s, axis=0)[centre])
+        idx = [j for j, t in enumerate(gt_times) if tmin <= t <= tmax]
+        seq = slice_volume(vol, gt_times[idx])
+        M = base.copy()
+        M[:, :3] *= light * exposures[name] / calibrated_exposure
+        ideal = apply_affine_colour(M, gt[idx])
+        scale = reference_exposure / exposures[name]  # compare signals in the same units
+        seq = (seq - M[:, 3]) * scale + M[:, 3]
+        ideal = (ideal - M[:, 3]) * scale + M[:, 3]
+        subject = [(ids[j] == MOVING_ID) for j in idx]
+        result[name] = {
+            "exposure_s": exposures[name], "frames": len(idx),
+            "psnr_center_db": _mean([psnr_db(seq[i][centre], ideal[i][centre], np.isfinite(seq[i][centre]).all(-1))
+                                     for i in range(len(idx))]),
+            "psnr_subject_db": _mean([psnr_db(seq[i], ideal[i], subject[i] & np.isfinite(seq[i]).all(-1))
+                                      for i in range(len(idx)) if subject[i].any()]),
+            "sharpness_ratio_center": _sharpness(seq, centre) / max(_sharpness(ideal, centre), 1e-9),
+        }
+    return result
+
+
+def write_overlap_table(out: str, r: dict) -> None:
+    lines = ["", f"Overlapped exposures under {r['light_factor']:.3g} of the light (retimed + sliced):", "",
+             "| capture | exposure µs | frames | PSNR centre dB | PSNR subject dB | sharpness vs ideal |",
+             "|---|---|---|---|---|---|"]
+    for name, v in r.items():
+        if not isinstance(v, dict):
+            continue
+        lines.append(f"| {name} | {v['exposure_s'] * 1e6:.0f} | {v['frames']} | {v['psnr_center_db']:.2f} | "
+                     f"{v['psnr_subject_db']:.2f} | {v['sharpness_ratio_center']:.2f} |")
+    with open(os.path.join(out, "scores.md"), "a") as f:
+        f.write("\n".join(lines) + "\n")

@@ -39,7 +39,7 @@ def _capture(cfg: CaptureConfig, out: str, cal, preset: str, seed: int, stream: 
 
 
 def run_highspeed(scene: str, out: str, base: CaptureConfig, preset: str = "ov8610", sensor_seed: int = 0,
-                  stream: str = "mpeg2", progress: bool = True) -> dict:
+                  stream: str = "mpeg2", progress: bool = True, overlap: int = 0) -> dict:
     """Run the chain for ``scene`` into ``out``; return the scores."""
     from pipeline.calibration_file import load_calibration  # noqa: PLC0415
     from pipeline.highspeed import align, retiming_phases  # noqa: PLC0415
@@ -71,5 +71,43 @@ def run_highspeed(scene: str, out: str, base: CaptureConfig, preset: str = "ov86
 
     scores = score_methods(out, volumes, cal, (w, h), rt, cfg)
     scores["retiming_phases_s"] = {str(k): v for k, v in phases.items()}
+    if overlap > 1:
+        scores["overlapped"] = _overlapped(out, cfg, cal, phases, longer, overlap, sensor_seed, stream, progress)
+        from simulator.highspeed_eval import write_overlap_table  # noqa: PLC0415
+
+        write_overlap_table(out, scores["overlapped"])
     write_json(os.path.join(out, "scores.json"), scores)
     return scores
+
+
+LOW_LIGHT_PRESET = "ov8610-low-light"  #: the same cameras under 1/8 of the light
+LOW_LIGHT_FACTOR = 1 / 8
+
+
+def _overlapped(out, cfg, cal, phases, duration, k, seed, stream, progress) -> dict:
+    """CVPR04 §6: under low light, exposures of 1 and of ``k`` high-speed frame times (in 205 µs steps),
+    retimed; the long ones deconvolved with their known boxes."""
+    from pipeline.deconvolve import deconvolve_volume  # noqa: PLC0415
+    from pipeline.highspeed import align  # noqa: PLC0415
+    from simulator.config import EXPOSURE_STEP_S  # noqa: PLC0415
+    from simulator.highspeed_eval import score_overlap  # noqa: PLC0415
+
+    w, h = cfg.rig.resolution
+    n = len(cal.registers)
+    hz = n * cfg.timing.fps
+    rt = rendered_row_time_s(cfg.timing, h)
+    volumes, exposures = {}, {}
+    for name, frames_long in (("k1", 1), (f"k{k}", k)):
+        steps = max(1, round(frames_long / hz / EXPOSURE_STEP_S))
+        exposure = steps * EXPOSURE_STEP_S
+        _log(f"low light, exposure {exposure * 1e6:.0f} µs ({exposure * hz:.2f} frame times)")
+        timing = dataclasses.replace(cfg.timing, exposure_s=exposure, phase_offsets_s=tuple(phases[c] for c in range(n)))
+        frames = _capture(dataclasses.replace(cfg, timing=timing, duration_s=duration),
+                          os.path.join(out, f"lowlight-{name}"), cal, LOW_LIGHT_PRESET, seed, stream, phases,
+                          ground_truth=False, progress=progress)
+        volumes[name] = align(frames, cal, cfg.timing.fps, n, rt, exposure)
+        exposures[name] = exposure
+    long = f"k{k}"
+    volumes[f"{long}_deconvolved"] = deconvolve_volume(volumes[long], hz, exposures[long])
+    exposures[f"{long}_deconvolved"] = exposures[long]
+    return score_overlap(out, volumes, exposures, cal, (w, h), LOW_LIGHT_FACTOR)

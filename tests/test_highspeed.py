@@ -33,3 +33,30 @@ def test_slicing_recovers_a_moving_edge_from_rolling_shutter_frames():
     assert edge_rows.mean() == pytest.approx(20 + v_px_per_s * t, abs=1.5)
     raw_edges = (images[int(t / dt), ..., 0] > 100).sum(axis=1)
     assert np.ptp(raw_edges) > 50  # the rolling-shutter frame itself is sheared
+
+
+def test_deconvolution_of_overlapped_box_exposures():
+    """Samples that are box averages over 3.84 frame times (12 × 205 µs at 1560 fps), staggered by one:
+    deconvolution makes a sharp temporal edge (an object boundary passing a pixel) sharp again (CVPR04
+    fig. 11), where the blurred samples spread it over ~4 frames."""
+    from pipeline.deconvolve import box_matrix, deconvolve_volume
+
+    hz, k = 1560.0, 60
+    e_frames = 12 * 205e-6 * hz
+    n = box_matrix(k, e_frames).shape[1]
+    truth = np.where(np.arange(n) >= 30, 200.0, 40.0)[:, None, None] * np.ones((1, 4, 4))
+    rng = np.random.default_rng(0)
+    samples = np.tensordot(box_matrix(k, e_frames), truth, axes=1) + rng.normal(0, 1.0, (k, 4, 4))
+    times = (np.arange(k) / hz + e_frames / hz / 2)[:, None, None] + np.zeros((1, 4, 4))
+    vol = AlignedVolume(samples[..., None].repeat(3, -1).astype(np.float32), times, np.ones((k, 4, 4), bool),
+                        np.arange(k), times[:, 0, 0])
+    out = deconvolve_volume(vol, hz, e_frames / hz, regularisation=0.002)  # noise σ = 1 DN: little needed
+
+    def rise_frames(x):  # 10 %→90 % transition length, frames
+        x = x.mean(axis=(1, 2))
+        lo, hi = x[:20].mean(), x[-10:].mean()
+        return np.argmax(x > lo + 0.9 * (hi - lo)) - np.argmax(x > lo + 0.1 * (hi - lo))
+
+    assert rise_frames(samples) >= 3
+    assert rise_frames(out.images[..., 0]) <= 1
+    np.testing.assert_allclose(out.times_s[1] - out.times_s[0], 1 / hz)
