@@ -23,7 +23,7 @@ import numpy as np
 
 from pipeline.geometric import OPENCV_TO_CAMARRAY_PX, apply_homography
 
-__all__ = ["AlignedVolume", "align", "retiming_phases", "interleave", "slice_volume", "nominal_trigger_s",
+__all__ = ["AlignedVolume", "align", "missing_frames", "retiming_phases", "interleave", "slice_volume", "nominal_trigger_s",
            "vertical_shift_rows"]
 
 
@@ -92,6 +92,16 @@ def align(frames: list[tuple[dict, np.ndarray]], calibration, fps: float, n_came
     images = np.where(valid[..., None] & np.isfinite(images), images, np.nan)
     return AlignedVolume(images, times, valid, np.array([e["camera"] for e, _ in usable]),
                          np.array([nominal_trigger_s(e, fps, n_cameras) for e, _ in usable]))
+
+
+def missing_frames(frames: list[tuple[dict, np.ndarray]], cameras) -> list[tuple[int, int]]:
+    """(camera, frame) pairs a complete capture would have and this one lacks — gaps are reported, the
+    reconstruction goes on with what arrived (never silently re-ordering frames)."""
+    have = {(e["camera"], e["frame"]) for e, _ in frames}
+    if not have:
+        return [(c, 0) for c in cameras]
+    last = max(f for _, f in have)
+    return sorted((c, f) for c in cameras for f in range(last + 1) if (c, f) not in have)
 
 
 def interleave(volume: AlignedVolume) -> np.ndarray:

@@ -261,6 +261,11 @@ def _write_pictures(out: str, sequences: dict, ideal: np.ndarray) -> None:
     labels = ["ground truth (ideal camera)", "naive interleave", "retimed", "retimed + sliced"] * (len(rows) // 4)
     write_png(os.path.join(out, "comparison.png"), contact_sheet(rows, labels, cols=4))
     write_mp4(os.path.join(out, "comparison.mp4"), frames, fps=15)
+    for name, (seq, _) in sequences.items():  # every output frame as an 8-bit PNG
+        d = os.path.join(out, "frames", name)
+        os.makedirs(d, exist_ok=True)
+        for i, f in enumerate(seq):
+            write_png(os.path.join(d, f"frame_{i:04d}.png"), u8(f))
 
 
 def _sharpness(frames: np.ndarray, region) -> float:

@@ -42,7 +42,7 @@ def run_highspeed(scene: str, out: str, base: CaptureConfig, preset: str = "ov86
                   stream: str = "mpeg2", progress: bool = True, overlap: int = 0) -> dict:
     """Run the chain for ``scene`` into ``out``; return the scores."""
     from pipeline.calibration_file import load_calibration  # noqa: PLC0415
-    from pipeline.highspeed import align, retiming_phases  # noqa: PLC0415
+    from pipeline.highspeed import align, missing_frames, retiming_phases  # noqa: PLC0415
     from simulator.calibration_run import calibrate  # noqa: PLC0415
 
     os.makedirs(out, exist_ok=True)
@@ -71,6 +71,12 @@ def run_highspeed(scene: str, out: str, base: CaptureConfig, preset: str = "ov86
 
     scores = score_methods(out, volumes, cal, (w, h), rt, cfg)
     scores["retiming_phases_s"] = {str(k): v for k, v in phases.items()}
+    scores["missing_frames"] = {name: missing_frames(f, sorted(cal.homographies))
+                                for name, f in (("naive", naive_frames), ("retimed", retimed_frames))}
+    scores["excluded_cameras"] = {str(k): v for k, v in cal.excluded.items()}
+    for name, gaps in scores["missing_frames"].items():
+        if gaps:
+            _log(f"{name}: {len(gaps)} frames missing (camera, frame): {gaps[:8]}")
     if overlap > 1:
         scores["overlapped"] = _overlapped(out, cfg, cal, phases, longer, overlap, sensor_seed, stream, progress)
         from simulator.highspeed_eval import write_overlap_table  # noqa: PLC0415

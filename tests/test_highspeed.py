@@ -60,3 +60,11 @@ def test_deconvolution_of_overlapped_box_exposures():
     assert rise_frames(samples) >= 3
     assert rise_frames(out.images[..., 0]) <= 1
     np.testing.assert_allclose(out.times_s[1] - out.times_s[0], 1 / hz)
+
+
+def test_missing_frames_are_reported():
+    from pipeline.highspeed import missing_frames
+
+    frames = [({"camera": c, "frame": f}, None) for c in range(3) for f in range(2) if (c, f) != (1, 1)]
+    assert missing_frames(frames, [0, 1, 2]) == [(1, 1)]
+    assert missing_frames(frames, [0, 1, 2, 3]) == [(1, 1), (3, 0), (3, 1)]

@@ -23,4 +23,6 @@ def test_run_small_rig(tmp_path):
     assert m["retimed_sliced"]["timing_error_rows_max"] < m["retimed"]["timing_error_rows_max"] + 1e-9
     assert len(scores["retiming_phases_s"]) == 6
     assert (out / "comparison.png").exists() and (out / "comparison.mp4").exists()
+    assert scores["missing_frames"] == {"naive": [], "retimed": []}
+    assert len(list((out / "frames" / "retimed_sliced").glob("frame_*.png"))) == m["retimed_sliced"]["frames"]
     assert "retimed_sliced" in p.stdout
