@@ -61,8 +61,7 @@ def run_highspeed(scene: str, out: str, base: CaptureConfig, preset: str = "ov86
     phases = {k: round(shifts.get(k, 0.0) + lead, 9) for k in range(n)}
     _log("capturing again with retimed triggers")
     timing = dataclasses.replace(cfg.timing, phase_offsets_s=tuple(phases[k] for k in range(n)))
-    longer = cfg.duration_s + max(phases.values())  # so that every camera keeps all its frames
-    retimed_frames = _capture(dataclasses.replace(cfg, timing=timing, duration_s=longer), os.path.join(out, "retimed"), cal, preset,
+    retimed_frames = _capture(dataclasses.replace(cfg, timing=timing), os.path.join(out, "retimed"), cal, preset,
                               sensor_seed, stream, phases, ground_truth=False, progress=progress)
     _log("reconstructing and scoring")
     args = (cal, cfg.timing.fps, n, rt, cfg.timing.exposure_s)
@@ -78,7 +77,8 @@ def run_highspeed(scene: str, out: str, base: CaptureConfig, preset: str = "ov86
         if gaps:
             _log(f"{name}: {len(gaps)} frames missing (camera, frame): {gaps[:8]}")
     if overlap > 1:
-        scores["overlapped"] = _overlapped(out, cfg, cal, phases, longer, overlap, sensor_seed, stream, progress)
+        scores["overlapped"] = _overlapped(out, cfg, cal, phases, cfg.duration_s, overlap, sensor_seed, stream,
+                                           progress)
         from simulator.highspeed_eval import write_overlap_table  # noqa: PLC0415
 
         write_overlap_table(out, scores["overlapped"])

@@ -108,7 +108,7 @@ def frame_timings(
     duration_s: float,
     rng: np.random.Generator,
 ) -> list[FrameTiming]:
-    """All frames whose trigger falls in [0, duration_s), sorted by trigger time.
+    """All frames scheduled in [0, duration_s) (frame/s + slot/h), sorted by trigger time.
 
     Jitter is uniform in ±``trigger_jitter_s`` per trigger, clipped so no trigger
     precedes t = 0. ``phase_offsets_s`` (per camera index, may be empty) shift
@@ -127,10 +127,11 @@ def frame_timings(
     out = []
     for slot, cam in enumerate(order):
         for f in range(n_frames):
-            nominal = lead + f / cfg.fps + slot / h + phases[cam]
+            scheduled = f / cfg.fps + slot / h  # which frames exist does not depend on the phase registers
+            nominal = lead + scheduled + phases[cam]
             jitter = rng.uniform(-cfg.trigger_jitter_s, cfg.trigger_jitter_s) if cfg.trigger_jitter_s else 0.0
             trigger = max(0.0, nominal + jitter)
-            if nominal < duration_s:
+            if scheduled < duration_s:
                 out.append(FrameTiming(cam, f, slot, trigger, rt, cfg.exposure_s))
     out.sort(key=lambda t: (t.trigger_s, t.camera))
     return out
