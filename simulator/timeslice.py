@@ -107,10 +107,13 @@ class _Plan:
         rng = np.random.default_rng(np.random.SeedSequence([self.seed, 0x5EED, e.uid]))
         u = rng.random((e.height, e.width), dtype=np.float32)
         t_max = int(self.t.max())
-        k = np.arange(t_max, dtype=np.float32)
-        step = (self.n / self.t).astype(np.float32)[:, None, None]
-        j = (self.first - self.j0).astype(np.int32)[:, None, None] + np.floor(
-            (k[None, None] + u[..., None]) * step).astype(np.int32)
+        k = np.arange(t_max, dtype=np.float64)
+        step = (self.n / self.t)[:, None, None]
+        # float64, and clipped: in float32, k + u rounds up to k + 1 for u within 2⁻²⁴ of 1, which put a
+        # sample one instant past its row's exposure — never rendered, left as uninitialised memory
+        offset = np.floor((k[None, None] + u[..., None].astype(np.float64)) * step)
+        offset = np.minimum(offset, (self.n - 1)[:, None, None])
+        j = (self.first - self.j0).astype(np.int32)[:, None, None] + offset.astype(np.int32)
         span = self.j1 - self.j0 + 1
         small = np.int16 if span < 2**15 else np.int32
         self.uniform = bool((self.t == t_max).all())

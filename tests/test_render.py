@@ -169,3 +169,27 @@ def test_fan_rotates_in_ground_truth():
     assert inter / union > 0.8
     unrotated = (masks[0] & masks[1]).sum() / (masks[0] | masks[1]).sum()
     assert unrotated < inter / union - 0.1
+
+
+@pytest.mark.parametrize("offset", ["drawn", "largest float32 below 1"])
+def test_every_scheduled_sample_lies_inside_its_rows_exposure(monkeypatch, offset):
+    """Regression: float32 rounding once scheduled a sample one instant past its row's exposure, which was
+    never rendered (uninitialised memory in one pixel of one ground-truth frame)."""
+    import simulator.timeslice as timeslice
+    from simulator.timeslice import Exposure, TimeLattice, _Plan
+
+    if offset != "drawn":
+        class Extreme:
+            def random(self, shape, dtype):
+                return np.full(shape, np.nextafter(np.float32(1), np.float32(0)), dtype)
+
+        monkeypatch.setattr(timeslice.np.random, "default_rng", lambda *a: Extreme())
+    lattice = TimeLattice(205e-6 / 8, 1)
+    e = Exposure("gt", 0, 0.0346153846, 0.0, 1 / 1560, 64, 48, 16, 10**9 + 54)
+    plan = _Plan(e, lattice, seed=0)
+    plan.activate()
+    rows = plan.pix // 64
+    j = np.repeat(np.arange(len(plan.bounds) - 1), np.diff(plan.bounds)) + plan.j0
+    assert len(plan.bounds) - 1 == plan.j1 - plan.j0 + 1  # no instant beyond the exposure
+    assert np.all(j >= plan.first[rows]) and np.all(j <= plan.first[rows] + plan.n[rows] - 1)
+    assert np.bincount(plan.pix, minlength=64 * 48).min() == plan.t.min()  # every pixel gets its samples
