@@ -48,6 +48,8 @@ def _add_capture_options(p: argparse.ArgumentParser, defaults: CaptureConfig) ->
     p.add_argument("--distance", type=float, default=rig.object_distance_m, help="object plane, m")
     p.add_argument("--spp", type=int, default=render.spp, help="samples per pixel (default %(default)s)")
     p.add_argument("--gt-spp", type=int, default=None, help="ground-truth samples per pixel (default 4×spp)")
+    p.add_argument("--integrator", default=render.integrator,
+                   help="direct (every light at every shading point, low noise) or path (default %(default)s)")
     p.add_argument("--no-variation", action="store_true", help="ideal cameras (no manufacturing variation)")
     p.add_argument("--seed", type=int, default=defaults.seed, help="root seed (default %(default)s)")
     p.add_argument("--gt-times", default="", metavar="T1,T2,…",
@@ -126,7 +128,7 @@ def capture_config_from_args(a: argparse.Namespace) -> CaptureConfig:
                       resolution=tuple(a.resolution), object_distance_m=a.distance,
                       variation=not a.no_variation),
         timing=TimingConfig(order=a.order, exposure_s=a.exposure, shutter=a.shutter),
-        render=RenderConfig(spp=a.spp, gt_spp=a.gt_spp),
+        render=RenderConfig(spp=a.spp, gt_spp=a.gt_spp, integrator=a.integrator),
     )
 
 

@@ -35,6 +35,7 @@ EXPOSURE_STEP_S = 205e-6  #: exposure granularity and minimum, s (CVPR04 §3.1: 
 NATIVE_ROW_TIME_S = EXPOSURE_STEP_S / 4  #: 51.25 µs: 205 µs is "four scanlines" (CVPR04 §3.1)
 TRIGGER_ACCURACY_S = 200e-9  #: timing accurate to 200 ns across the array (CVPR04 §3.1)
 OBJECT_DISTANCE_M = 3.0  #: object (alignment) plane distance, m (CVPR04 §3.3 analysis uses 3 m)
+INTEGRATORS = ("direct", "path")  #: simulator.integrator's all-emitter direct lighting; Mitsuba's path tracer
 HIGH_SPEED_EXPOSURE_S = 3 * EXPOSURE_STEP_S  #: 615 µs: "three times the minimum" at 1560 fps (CVPR04 §6)
 
 
@@ -145,9 +146,13 @@ class RenderConfig:
     time integral within the Monte Carlo noise (max error 0.006 on a 0.8
     step, vs 0.0076 at 0.05 px; ``tests/test_render.py``).
     ``gt_exposure_s`` defaults to 1/h (one high-speed frame time).
+    ``integrator``: ``direct`` (default; every emitter sampled at every shading point, one bounce:
+    :mod:`simulator.integrator`, 6× less noise than ``path`` at equal spp) or ``path`` (Mitsuba's path
+    tracer to ``max_depth``).
     """
 
     spp: int = 4
+    integrator: str = "direct"
     max_depth: int = 4
     max_motion_px: float = 1.0
     variant: str = "llvm_ad_rgb"
@@ -158,6 +163,8 @@ class RenderConfig:
     def __post_init__(self) -> None:
         if self.spp < 1:
             raise ConfigError(f"--spp {self.spp} must be at least 1")
+        if self.integrator not in INTEGRATORS:
+            raise ConfigError(f"--integrator {self.integrator!r} is not one of {', '.join(INTEGRATORS)}")
         if self.max_motion_px <= 0:
             raise ConfigError("max_motion_px must be positive")
         if self.gt_exposure_s is not None and self.gt_exposure_s <= 0:

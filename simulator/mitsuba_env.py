@@ -78,7 +78,7 @@ def load_mitsuba(prefer: str = "llvm_ad_rgb") -> tuple[ModuleType, str]:
     elif variant != prefer:
         print(
             f"camarray: warning: no libLLVM >= {MIN_LLVM_MAJOR} found (apt-get install libllvm19); "
-            "using the slower scalar_rgb variant",
+            "using the slower scalar_rgb variant (and Mitsuba's noisier path integrator)",
             file=sys.stderr,
         )
     import mitsuba as mi  # noqa: PLC0415 — deliberately late: the environment must be set first

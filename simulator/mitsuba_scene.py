@@ -72,6 +72,19 @@ def _light(mi, light: AreaLight) -> dict:
     }
 
 
+def _integrator(variant: str, name: str, max_depth: int) -> dict:
+    """``direct``: :mod:`simulator.integrator` (every emitter at every shading point; low noise);
+    ``path``: Mitsuba's path tracer to ``max_depth`` — also in the ``scalar_rgb`` fallback, where a Python
+    integrator runs one Python call per ray from Mitsuba's threads (slow, and it crashed there
+    intermittently); the fallback's warning says so. Same mean, more noise."""
+    if name == "path" or variant.startswith("scalar"):
+        return {"type": "path", "max_depth": int(max_depth)}
+    from simulator.integrator import INTEGRATOR_NAME, register  # noqa: PLC0415
+
+    register(variant)
+    return {"type": INTEGRATOR_NAME}
+
+
 class MitsubaScene:
     """A :class:`scenes.base.Scene` loaded into Mitsuba, movable in time.
 
@@ -84,14 +97,15 @@ class MitsubaScene:
         (``dr.reinterpret_array(UInt32, si.shape)``) to the scene's object ids.
     """
 
-    def __init__(self, scene: Scene, max_depth: int = 4, variant: str = "llvm_ad_rgb"):
+    def __init__(self, scene: Scene, max_depth: int = 4, variant: str = "llvm_ad_rgb",
+                 integrator: str = "direct"):
         mi, self.variant = load_mitsuba(variant)
         self.mi = mi
         self.scene = scene
         self.time_s: float | None = None
         d: dict = {
             "type": "scene",
-            "integrator": {"type": "path", "max_depth": int(max_depth)},
+            "integrator": _integrator(self.variant, integrator, max_depth),
             "ambient": {"type": "constant", "radiance": {"type": "rgb", "value": list(scene.ambient)}},
         }
         self._meshes: dict[str, object] = {}

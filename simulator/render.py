@@ -53,7 +53,7 @@ class CaptureRenderer:
 
         cfg = plan.cfg
         self.plan = plan
-        self.backend = MitsubaScene(scene, cfg.render.max_depth, cfg.render.variant)
+        self.backend = MitsubaScene(scene, cfg.render.max_depth, cfg.render.variant, cfg.render.integrator)
         centers, q = camera_tables(plan.rig.cameras)
         w, h = cfg.rig.resolution
 
