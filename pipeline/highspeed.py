@@ -9,7 +9,9 @@ truth), the row time and exposure, and the calibration (homographies, colour cor
   (trigger + source row · row time + exposure/2).
 * :func:`retiming_phases`: a vertical alignment shift of x rows means the object plane is imaged x row
   times later; triggering each camera x row times earlier cancels it (CVPR04 §4, fig. 8).
-* :func:`interleave` is the plain high-speed sequence: aligned frames in trigger order.
+* :func:`interleave` is the plain high-speed sequence: aligned frames in slot order (frame/s + slot/h, the
+  evenly staggered instants the triggers were scheduled for; the phase registers shift a trigger, not its
+  place in the sequence), each standing for the instant :func:`frame_times_s` gives it.
 * :func:`slice_volume` resamples the aligned volume along planes of constant time — per pixel, linear
   interpolation in time between the two frames whose exposures bracket the instant (with the bilinear warp:
   trilinear) — so every row of an output frame shows one instant.
@@ -24,25 +26,41 @@ import numpy as np
 from pipeline.geometric import OPENCV_TO_CAMARRAY_PX, apply_homography
 
 __all__ = ["AlignedVolume", "align", "missing_frames", "retiming_phases", "interleave", "slice_volume", "nominal_trigger_s",
-           "vertical_shift_rows"]
+           "slot_s", "frame_times_s", "vertical_shift_rows"]
 
 
 @dataclass
 class AlignedVolume:
     """Aligned frames in trigger order: ``images`` (K, H, W, 3) float32 DN, ``times_s`` (K, H, W) mid-exposure
     time of each reference pixel's sample, ``valid`` (K, H, W) inside the source image, ``cameras`` (K,),
-    ``triggers_s`` (K,) nominal triggers."""
+    ``slots_s`` (K,) the evenly staggered instants the frames were scheduled for (:func:`slot_s`)."""
 
     images: np.ndarray
     times_s: np.ndarray
     valid: np.ndarray
     cameras: np.ndarray
-    triggers_s: np.ndarray
+    slots_s: np.ndarray
 
 
 def nominal_trigger_s(entry: dict, fps: float, n_cameras: int) -> float:
     """The trigger the host scheduled for a frame: frame/s + slot/h + phase register."""
     return entry["frame"] / fps + entry["slot"] / (n_cameras * fps) + float(entry["registers"].get("phase_s", 0.0))
+
+
+def slot_s(entry: dict, fps: float, n_cameras: int) -> float:
+    """The instant a frame was scheduled for in the high-speed sequence: frame/s + slot/h."""
+    return entry["frame"] / fps + entry["slot"] / (n_cameras * fps)
+
+
+def frame_times_s(volume: AlignedVolume) -> np.ndarray:
+    """(K,) the instant each interleaved frame stands for: its slot plus the sequence's median delay from
+    slot to the exposure of the reference image's centre. A constant delay is only a time origin; what
+    the interleave gets wrong is each frame's deviation from it (CVPR04 §4: unretimed, "the fan appears
+    to speed up and slow down")."""
+    _, h, w = volume.times_s.shape
+    centre = volume.times_s[:, h // 2, w // 2]
+    ok = volume.valid[:, h // 2, w // 2]
+    return volume.slots_s + float(np.median(centre[ok] - volume.slots_s[ok]))
 
 
 def vertical_shift_rows(H: np.ndarray, points: np.ndarray) -> np.ndarray:
@@ -73,7 +91,7 @@ def align(frames: list[tuple[dict, np.ndarray]], calibration, fps: float, n_came
           row_time_s: float, exposure_s: float) -> AlignedVolume:
     """Colour-correct and warp every frame into the reference view; excluded cameras are skipped."""
     usable = [(e, rgb) for e, rgb in frames if e["camera"] in calibration.homographies]
-    usable.sort(key=lambda x: nominal_trigger_s(x[0], fps, n_cameras))
+    usable.sort(key=lambda x: slot_s(x[0], fps, n_cameras))
     h, w = usable[0][1].shape[:2]
     ys, xs = np.mgrid[0:h, 0:w] + 0.5
     grid = np.c_[xs.ravel(), ys.ravel()]
@@ -91,7 +109,7 @@ def align(frames: list[tuple[dict, np.ndarray]], calibration, fps: float, n_came
         times[i] = trig + (src[..., 1] - 0.5) * row_time_s + exposure_s / 2  # row r starts at trigger + r·rt
     images = np.where(valid[..., None] & np.isfinite(images), images, np.nan)
     return AlignedVolume(images, times, valid, np.array([e["camera"] for e, _ in usable]),
-                         np.array([nominal_trigger_s(e, fps, n_cameras) for e, _ in usable]))
+                         np.array([slot_s(e, fps, n_cameras) for e, _ in usable]))
 
 
 def missing_frames(frames: list[tuple[dict, np.ndarray]], cameras) -> list[tuple[int, int]]:
@@ -105,7 +123,7 @@ def missing_frames(frames: list[tuple[dict, np.ndarray]], cameras) -> list[tuple
 
 
 def interleave(volume: AlignedVolume) -> np.ndarray:
-    """The plain high-speed sequence (K, H, W, 3): aligned frames in trigger order."""
+    """The plain high-speed sequence (K, H, W, 3): aligned frames in slot order."""
     return volume.images
 
 

@@ -7,12 +7,15 @@ camera from the ColorChecker target (its rendered radiance) to what that camera 
 calibration (registers, LUT, CCM), over the centre third where the chart is, both smoothed against noise.
 Linear in radiance, no noise, no mosaic, no vignetting; the same map serves every method.
 
-Interleaved sequences (naive, retimed) are compared frame by frame with the ground truth at each frame's
-centre-row instant (trigger + H/2 row times + half the exposure); sliced frames at their own instants.
+Interleaved sequences (naive, retimed) are compared frame by frame with the ground truth at the instant
+each frame stands for (:func:`pipeline.highspeed.frame_times_s`: its slot, evenly staggered, plus the
+sequence's median delay to the exposure of the reference centre), on the same slots for both (so that
+they differ only by the triggers); sliced frames at their own instants.
 Timing error (rows), from the geometry: for each camera and each point of the centre third, how far the time
-a reconstruction assumes is from the true exposure time of that point — naive: the whole vertical shift;
-retimed: the shift left after cancelling it at the image centre with the calibrated homography; sliced: the
-shift left after the per-pixel correction with the calibrated homography.
+a reconstruction assumes is from the true exposure time of that point — naive: the camera's vertical shift
+less the median shift (the constant part is a time origin); retimed: the shift left after cancelling it at
+the image centre with the calibrated homography; sliced: the shift left after the per-pixel correction with
+the calibrated homography.
 """
 
 from __future__ import annotations
@@ -30,7 +33,7 @@ from pipeline.evaluation import (
     psnr_db,
     ssim,
 )
-from pipeline.highspeed import interleave, slice_volume, vertical_shift_rows
+from pipeline.highspeed import frame_times_s, interleave, slice_volume, vertical_shift_rows
 
 __all__ = ["score_methods"]
 
@@ -63,9 +66,10 @@ def timing_errors(cal, true_H: dict, resolution) -> dict:
     pts = central_grid(resolution)
     centre = np.array([[resolution[0] / 2, resolution[1] / 2]])
     errs = {"naive": [], "retimed": [], "retimed_sliced": []}
+    origin = np.median([vertical_shift_rows(H, centre)[0] for H in cal.homographies.values()])
     for k, H in cal.homographies.items():
         true = vertical_shift_rows(true_H[k], pts)
-        errs["naive"].append(np.abs(true))
+        errs["naive"].append(np.abs(true - origin))
         errs["retimed"].append(np.abs(true - vertical_shift_rows(H, centre)[0]))
         errs["retimed_sliced"].append(np.abs(true - vertical_shift_rows(H, pts)))
     return {m: (float(np.median(np.concatenate(v))), float(np.max(np.concatenate(v)))) for m, v in errs.items()}
@@ -155,7 +159,7 @@ def _moving(seq: np.ndarray) -> np.ndarray:
     return np.linalg.norm(np.nan_to_num(seq - background), axis=-1) > MOTION_THRESHOLD_DN
 
 
-def score_methods(out: str, volumes: dict, cal, resolution, row_time_s: float, cfg) -> dict:
+def score_methods(out: str, volumes: dict, cal, resolution, cfg) -> dict:
     """scores.json content, plus ``scores.md``, ``comparison.png`` and ``comparison.mp4`` in ``out``."""
     w, h = resolution
     gt, ids, gt_times, manifest = _ground_truth(os.path.join(out, "naive"))
@@ -166,18 +170,19 @@ def score_methods(out: str, volumes: dict, cal, resolution, row_time_s: float, c
     cols = np.nonzero(common.any(axis=0))[0]
     full = (slice(rows[0], rows[-1] + 1), slice(cols[0], cols[-1] + 1))
 
-    def centre_time(trigger):
-        return trigger + (h / 2) * row_time_s + cfg.timing.exposure_s / 2
-
     def gt_index(t):
         return int(np.clip(np.round((t - gt_times[0]) * hz), 0, len(gt_times) - 1))
 
+    interleaved = ("naive", "retimed")
+    times = {name: dict(zip(np.round(volumes[name].slots_s, 9), frame_times_s(volumes[name]), strict=True))
+             for name in interleaved}
+    slots = sorted(set.intersection(*[{s for s, t in times[name].items() if gt_times[0] <= t <= gt_times[-1]}
+                                      for name in interleaved]))  # the same frames for both
     sequences = {}
-    for name in ("naive", "retimed"):
-        v = volumes[name]
-        pairs = [(i, gt_index(centre_time(t))) for i, t in enumerate(v.triggers_s)
-                 if gt_times[0] <= centre_time(t) <= gt_times[-1]]
-        sequences[name] = (interleave(v)[[i for i, _ in pairs]], [j for _, j in pairs])
+    for name in interleaved:
+        index = {s: i for i, s in enumerate(np.round(volumes[name].slots_s, 9))}
+        sequences[name] = (interleave(volumes[name])[[index[s] for s in slots]],
+                           [gt_index(times[name][s]) for s in slots])
     tmin = np.nanmax(np.min(volumes["retimed"].times_s, axis=0)[centre])
     tmax = np.nanmin(np.max(volumes["retimed"].times_s, axis=0)[centre])
     sliced_idx = [j for j, t in enumerate(gt_times) if tmin <= t <= tmax]

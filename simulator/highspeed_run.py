@@ -68,7 +68,7 @@ def run_highspeed(scene: str, out: str, base: CaptureConfig, preset: str = "ov86
     volumes = {"naive": align(naive_frames, *args), "retimed": align(retimed_frames, *args)}
     from simulator.highspeed_eval import score_methods  # noqa: PLC0415
 
-    scores = score_methods(out, volumes, cal, (w, h), rt, cfg)
+    scores = score_methods(out, volumes, cal, (w, h), cfg)
     scores["retiming_phases_s"] = {str(k): v for k, v in phases.items()}
     scores["missing_frames"] = {name: missing_frames(f, sorted(cal.homographies))
                                 for name, f in (("naive", naive_frames), ("retimed", retimed_frames))}
