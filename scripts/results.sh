@@ -12,5 +12,5 @@ for scene in fan balloon; do                              # results/<scene>/: th
   overlap=$([ "$scene" = fan ] && echo 4 || echo 0)         # the fan also under low light, k = 1 and 4
   $C run "$scene" --resolution 320x240 --out "out/run-$scene" --overlap "$overlap" --quiet
   mkdir -p "results/$scene"
-  cp "out/run-$scene"/{scores.md,scores.json,comparison.png,comparison.mp4} "results/$scene/"
+  cp "out/run-$scene"/{scores.md,scores.json,comparison.png,comparison.mp4,scores_per_frame.png} "results/$scene/"
 done

@@ -162,6 +162,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also capture under low light with exposures of 1 and K frame times and deconvolve")
     p.add_argument("--quiet", action="store_true")
 
+    p = sub.add_parser("evaluate", help="score a run's reconstructions against its ground truth again")
+    p.add_argument("run_dir", help="a directory written by camarray run")
+
     p = sub.add_parser("demo", help="the main job: render the fan and write pictures to results/demo/")
     p.add_argument("--out", default="results/demo", help="where the pictures go (default %(default)s)")
     p.add_argument("--run-dir", default="out/demo-run", help="run directory, reused (default %(default)s)")
@@ -232,6 +235,13 @@ def _run(argv: list[str] | None) -> int:
         run_highspeed(args.scene, args.out, capture_config_from_args(args), args.sensor, args.sensor_seed,
                       args.stream, progress=not args.quiet, overlap=args.overlap)
         with open(os.path.join(args.out, "scores.md")) as f:
+            print(f.read(), end="")
+        return 0
+    if args.command == "evaluate":
+        from simulator.highspeed_run import evaluate_run  # noqa: PLC0415
+
+        evaluate_run(args.run_dir)
+        with open(os.path.join(args.run_dir, "scores.md")) as f:
             print(f.read(), end="")
         return 0
     if args.command == "demo":

@@ -196,3 +196,13 @@ class CaptureConfig:
 def to_dict(cfg) -> dict:
     """A config as plain JSON-able data."""
     return dataclasses.asdict(cfg)
+
+
+def capture_config_from_dict(d: dict) -> CaptureConfig:
+    """The inverse of :func:`to_dict` for a :class:`CaptureConfig` (e.g. a manifest's ``config``)."""
+    def plain(values: dict) -> dict:  # JSON lists back to tuples
+        return {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
+
+    nested = {"rig": RigConfig(**plain(d["rig"])), "timing": TimingConfig(**plain(d["timing"])),
+              "render": RenderConfig(**plain(d["render"]))}
+    return CaptureConfig(**plain({k: v for k, v in d.items() if k not in nested}), **nested)

@@ -3,7 +3,7 @@
 Calibrates the default 52-camera array, captures the fan with even and with retimed triggers, reconstructs
 naive / retimed / retimed + sliced 1560 fps video and scores it against ground truth. Writes to
 ``results/demo/`` (by default): ``scores.md`` and ``scores.json``, ``comparison.png`` and ``comparison.mp4``
-(ground truth | naive | retimed | retimed + sliced), and
+(ground truth | naive | retimed | retimed + sliced), ``scores_per_frame.png`` (PSNR and IoU per frame), and
 
 * ``contact_sheet.png`` — every camera's frame in firing order (the naive
   1560 fps interleave), then ground truth, its depth and its object ids;
@@ -61,7 +61,7 @@ def run_demo(out: str, run_dir: str, resolution: tuple[int, int], spp: int, seed
           f"{spp} spp, two frame periods", file=sys.stderr)
     scores = run_highspeed("fan", run_dir, cfg, "ov8610", seed)
     os.makedirs(out, exist_ok=True)
-    for name in ("scores.md", "scores.json", "comparison.png", "comparison.mp4"):
+    for name in ("scores.md", "scores.json", "comparison.png", "comparison.mp4", "scores_per_frame.png"):
         shutil.copy(os.path.join(run_dir, name), os.path.join(out, name))
     capture_dir = os.path.join(run_dir, "naive")
     with open(os.path.join(capture_dir, "manifest.json")) as f:
@@ -107,7 +107,7 @@ def run_demo(out: str, run_dir: str, resolution: tuple[int, int], spp: int, seed
         "mpeg2_psnr_db_mean": round(sensed["mpeg2_psnr_db_mean"], 2),
         "scores": {m: {k: round(v, 3) for k, v in d.items()} for m, d in scores["methods"].items()},
         "files": ["contact_sheet.png", "sensors_sheet.png", "demo.mp4", "scores.md", "scores.json",
-                  "comparison.png", "comparison.mp4"], "run": run_dir,
+                  "comparison.png", "comparison.mp4", "scores_per_frame.png"], "run": run_dir,
     }
     write_json(os.path.join(out, "summary.json"), summary)
     with open(os.path.join(out, "scores.md")) as f:

@@ -196,28 +196,55 @@ def score_methods(out: str, volumes: dict, cal, resolution, cfg) -> dict:
     scores = {"ideal_camera": {"affine_3x4": colour_map.tolist(),
                                "fit": "3×4 affine colour map: ColorChecker radiance → calibrated reference camera, centre third"},
               "methods": {}}
+    per_frame = {}
     for name, (seq, idx) in sequences.items():
         mask_full = common & np.isfinite(seq).all(-1).all(0)
         est_moving = _moving(seq)
+        psnr_center = [psnr_db(seq[i][centre], ideal[j][centre], mask_full[centre]) for i, j in enumerate(idx)]
+        iou_center = [iou(est_moving[i][centre], truth_moving[j][centre]) for i, j in enumerate(idx)]
+        per_frame[name] = (gt_times[idx], psnr_center, iou_center)
         scores["methods"][name] = {
             "frames": len(idx),
             "psnr_db": float(np.mean([psnr_db(seq[i], ideal[j], mask_full) for i, j in enumerate(idx)])),
-            "psnr_center_db": float(np.mean([psnr_db(seq[i][centre], ideal[j][centre],
-                                                     mask_full[centre]) for i, j in enumerate(idx)])),
+            "psnr_center_db": float(np.mean(psnr_center)),
             "ssim": float(np.mean([ssim(np.nan_to_num(seq[i]), ideal[j], full) for i, j in enumerate(idx)])),
             "ssim_center": float(np.mean([ssim(np.nan_to_num(seq[i]), ideal[j], centre) for i, j in enumerate(idx)])),
-            "moving_iou_center": float(np.mean([iou(est_moving[i][centre], truth_moving[j][centre])
-                                                for i, j in enumerate(idx)])),
+            "moving_iou_center": float(np.mean(iou_center)),
             "psnr_moving_db": _mean([psnr_db(seq[i], ideal[j], mask_full & (ids[j] == MOVING_ID))
                                      for i, j in enumerate(idx) if (mask_full & (ids[j] == MOVING_ID)).any()]),
             "timing_error_rows_median": timing[name][0],
             "timing_error_rows_max": timing[name][1],
+            "ground_truth_time_s_per_frame": gt_times[idx].tolist(),
+            "psnr_center_db_per_frame": psnr_center,
+            "moving_iou_center_per_frame": iou_center,
         }
     if cfg.scene == "balloon":
         scores["rupture"] = rupture_origins(out, sequences, ideal, ids, manifest, cal.reference)
     _write_table(out, scores)
     _write_pictures(out, sequences, ideal)
+    _plot_per_frame(out, per_frame)
     return scores
+
+
+def _plot_per_frame(out: str, per_frame: dict) -> None:
+    """``scores_per_frame.png``: PSNR and moving-object IoU in the centre third, frame by frame."""
+    import matplotlib  # noqa: PLC0415
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt  # noqa: PLC0415
+
+    fig, (a, b) = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
+    for name, (t, psnr, iou_) in per_frame.items():
+        a.plot(np.asarray(t) * 1e3, psnr, ".-", lw=0.8, ms=3, label=name)
+        b.plot(np.asarray(t) * 1e3, iou_, ".-", lw=0.8, ms=3, label=name)
+    a.set_ylabel("PSNR centre third, dB")
+    b.set_ylabel("moving-object IoU, centre third")
+    b.set_xlabel("ground-truth instant, ms")
+    a.legend(fontsize=8)
+    a.set_title("each reconstruction against the ground truth through the ideal camera")
+    fig.tight_layout()
+    fig.savefig(os.path.join(out, "scores_per_frame.png"), dpi=100)
+    plt.close(fig)
 
 
 def _write_table(out: str, scores: dict) -> None:
@@ -273,10 +300,17 @@ def _write_pictures(out: str, sequences: dict, ideal: np.ndarray) -> None:
             write_png(os.path.join(d, f"frame_{i:04d}.png"), u8(f))
 
 
-def _sharpness(frames: np.ndarray, region) -> float:
-    """Mean gradient magnitude (DN/px) inside ``region``: how crisp moving edges are."""
-    g = np.nan_to_num(frames[(slice(None),) + region].mean(axis=-1))
-    return float(np.mean(np.hypot(np.diff(g, axis=1)[:, :, :-1], np.diff(g, axis=2)[:, :-1, :])))
+def _edge_contrast(frames: np.ndarray, ideal: np.ndarray, region) -> float:
+    """How much of the ideal's edge contrast a reconstruction keeps inside ``region``: the projection of its
+    spatial gradients on the ideal's, Σ ∇x·∇x̂ / Σ |∇x̂|² — 1 when as sharp, < 1 when blurred; noise,
+    uncorrelated with the ideal's edges, adds nothing on average (a gradient magnitude would count it as
+    sharpness)."""
+    def grad(x):
+        g = np.nan_to_num(x[(slice(None),) + region].mean(axis=-1))
+        return np.diff(g, axis=1)[:, :, :-1], np.diff(g, axis=2)[:, :-1, :]
+
+    (ey, ex), (iy, ix) = grad(frames), grad(ideal)
+    return float(np.sum(ey * iy + ex * ix) / max(np.sum(iy * iy + ix * ix), 1e-9))
 
 
 def score_overlap(out: str, volumes: dict, exposures: dict, cal, resolution, light: float) -> dict:
@@ -301,25 +335,28 @@ def score_overlap(out: str, volumes: dict, exposures: dict, cal, resolution, lig
         seq = (seq - M[:, 3]) * scale + M[:, 3]
         ideal = (ideal - M[:, 3]) * scale + M[:, 3]
         subject = [(ids[j] == MOVING_ID) for j in idx]
+        ys, xs = np.nonzero(np.any([ids[j] == MOVING_ID for j in idx], axis=0))  # where the subject moves
+        box = (slice(ys.min(), ys.max() + 1), slice(xs.min(), xs.max() + 1))
         result[name] = {
             "exposure_s": exposures[name], "frames": len(idx),
             "psnr_center_db": _mean([psnr_db(seq[i][centre], ideal[i][centre], np.isfinite(seq[i][centre]).all(-1))
                                      for i in range(len(idx))]),
             "psnr_subject_db": _mean([psnr_db(seq[i], ideal[i], subject[i] & np.isfinite(seq[i]).all(-1))
                                       for i in range(len(idx)) if subject[i].any()]),
-            "sharpness_ratio_center": _sharpness(seq, centre) / max(_sharpness(ideal, centre), 1e-9),
+            "edge_contrast_center": _edge_contrast(seq, ideal, centre),
+            "edge_contrast_subject": _edge_contrast(seq, ideal, box),
         }
     return result
 
 
 def write_overlap_table(out: str, r: dict) -> None:
     lines = ["", f"Overlapped exposures under {r['light_factor']:.3g} of the light (retimed + sliced):", "",
-             "| capture | exposure µs | frames | PSNR centre dB | PSNR subject dB | sharpness vs ideal |",
-             "|---|---|---|---|---|---|"]
+             "| capture | exposure µs | frames | PSNR centre dB | PSNR subject dB | edge contrast vs ideal, centre | "
+             "edge contrast vs ideal, subject |", "|---|---|---|---|---|---|---|"]
     for name, v in r.items():
         if not isinstance(v, dict):
             continue
         lines.append(f"| {name} | {v['exposure_s'] * 1e6:.0f} | {v['frames']} | {v['psnr_center_db']:.2f} | "
-                     f"{v['psnr_subject_db']:.2f} | {v['sharpness_ratio_center']:.2f} |")
+                     f"{v['psnr_subject_db']:.2f} | {v['edge_contrast_center']:.3f} | {v['edge_contrast_subject']:.3f} |")
     with open(os.path.join(out, "scores.md"), "a") as f:
         f.write("\n".join(lines) + "\n")

@@ -26,3 +26,13 @@ def test_run_small_rig(tmp_path):
     assert scores["missing_frames"] == {"naive": [], "retimed": []}
     assert len(list((out / "frames" / "retimed_sliced").glob("frame_*.png"))) == m["retimed_sliced"]["frames"]
     assert "retimed_sliced" in p.stdout
+    # camarray evaluate redoes reconstruction and scoring from the files alone: the same scores
+    first = (out / "scores.json").read_text()
+    p = subprocess.run([*CAMARRAY, "evaluate", str(out)], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr[-3000:]
+    assert json.loads((out / "scores.json").read_text()) == json.loads(first)
+    assert (out / "scores_per_frame.png").exists()
+    # a run without its calibration cannot be aligned: a one-line error naming it, no traceback
+    (out / "calibration.json").rename(out / "calibration.moved")
+    p = subprocess.run([*CAMARRAY, "evaluate", str(out)], capture_output=True, text=True)
+    assert p.returncode == 2 and "calibration.json" in p.stderr and "Traceback" not in p.stderr
