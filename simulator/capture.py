@@ -100,6 +100,15 @@ def _is_capture(path: str) -> bool:
         return False
 
 
+def read_json(path: str, error: type[Exception], message: str):
+    """The JSON at ``path``, or ``error(message)`` when it is missing or unreadable."""
+    try:
+        with open(path) as f:
+            return json.load(f)
+    except (OSError, ValueError):
+        raise error(message) from None
+
+
 def write_json(path: str, data: dict) -> None:
     """Write JSON atomically (temporary file + rename)."""
     tmp = path + ".partial"

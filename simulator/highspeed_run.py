@@ -20,7 +20,7 @@ import json
 import os
 import sys
 
-from simulator.capture import render_capture, write_json
+from simulator.capture import read_json, render_capture, write_json
 from simulator.config import CaptureConfig, ConfigError, capture_config_from_dict
 from simulator.sensor_capture import apply_sensors, read_streamed_frames
 from simulator.timing import rendered_row_time_s
@@ -121,12 +121,8 @@ def evaluate_run(out: str) -> dict:
 
 def _load_run(out: str) -> dict:
     path = os.path.join(out, "run.json")
-    try:
-        with open(path) as f:
-            run = json.load(f)
-    except (OSError, ValueError):
-        raise ConfigError(f"{out} is not a camarray run (no readable run.json); make one with "
-                          f"camarray run SCENE --out {out}") from None
+    run = read_json(path, ConfigError, f"{out} is not a camarray run (no readable run.json); make one with "
+                    f"camarray run SCENE --out {out}")
     if run.get("kind") != RUN_KIND:
         raise ConfigError(f"{path} is not a camarray run file")
     if not os.path.exists(os.path.join(out, "calibration.json")):

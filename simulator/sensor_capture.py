@@ -29,7 +29,7 @@ from sensors.model import expose
 from sensors.presets import SensorError, sensor_preset
 from sensors.registers import Registers
 from sensors.stream import DEFAULT_BITRATE_BPS, board_rgb, decode_mpeg2, encode_mpeg2, psnr_db
-from simulator.capture import MANIFEST_KIND, write_json
+from simulator.capture import MANIFEST_KIND, read_json, write_json
 from simulator.exr import read_exr
 
 __all__ = ["apply_sensors", "draw_array_sensors", "SENSOR_MANIFEST_KIND", "RAW_KEPT", "load_capture_manifest", "sensor_dir_name",
@@ -41,13 +41,9 @@ RAW_KEPT = 20  #: raw frames kept per camera beside the MPEG-2 stream (SIG05 §3
 
 def load_capture_manifest(directory: str) -> dict:
     """The manifest of a complete render capture, or a :class:`SensorError` naming the problem."""
-    path = os.path.join(directory, "manifest.json")
-    try:
-        with open(path) as f:
-            manifest = json.load(f)
-    except (OSError, ValueError):
-        raise SensorError(f"{directory} is not a camarray capture (no readable manifest.json); "
-                          "render one with camarray render --out DIR") from None
+    manifest = read_json(os.path.join(directory, "manifest.json"), SensorError,
+                         f"{directory} is not a camarray capture (no readable manifest.json); "
+                         "render one with camarray render --out DIR")
     if not isinstance(manifest, dict) or manifest.get("kind") != MANIFEST_KIND:
         raise SensorError(f"{directory} is not a camarray capture (manifest kind is not {MANIFEST_KIND})")
     if not manifest.get("complete"):
