@@ -137,8 +137,17 @@ def slice_volume(volume: AlignedVolume, times_s: np.ndarray) -> np.ndarray:
     out = np.empty((len(times_s),) + volume.images.shape[1:], np.float32)
     rows = np.arange(t.shape[1])[:, None]
     cols = np.arange(t.shape[2])[None, :]
-    for j, tj in enumerate(times_s):
-        after = np.clip((t <= tj).sum(axis=0), 1, k - 1)  # index of the first sample after tj
+    flat = t.reshape(k, -1)
+    pixels = np.arange(flat.shape[1])
+    count = np.zeros(flat.shape[1], np.intp)  # per pixel: how many samples lie at or before the instant
+    for j in np.argsort(times_s, kind="stable"):  # instants in time order: the counts only grow
+        tj = times_s[j]
+        while True:
+            step = (count < k) & (flat[np.minimum(count, k - 1), pixels] <= tj)
+            if not step.any():
+                break
+            count += step
+        after = np.clip(count, 1, k - 1).reshape(t.shape[1:])  # index of the first sample after tj
         t0, t1 = t[after - 1, rows, cols], t[after, rows, cols]
         a = np.clip((tj - t0) / np.maximum(t1 - t0, 1e-12), 0.0, 1.0)[..., None]
         f0, f1 = images[after - 1, rows, cols], images[after, rows, cols]

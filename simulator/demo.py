@@ -105,7 +105,8 @@ def run_demo(out: str, run_dir: str, resolution: tuple[int, int], spp: int, seed
         "sensor": "ov8610", "stream": "mpeg2 4 Mb/s",
         "compression_ratio": round(sensed["compression_ratio"], 2),
         "mpeg2_psnr_db_mean": round(sensed["mpeg2_psnr_db_mean"], 2),
-        "scores": {m: {k: round(v, 3) for k, v in d.items()} for m, d in scores["methods"].items()},
+        "scores": {m: {k: round(v, 3) for k, v in d.items() if isinstance(v, float)}
+                   for m, d in scores["methods"].items()},
         "files": ["contact_sheet.png", "sensors_sheet.png", "demo.mp4", "scores.md", "scores.json",
                   "comparison.png", "comparison.mp4", "scores_per_frame.png"], "run": run_dir,
     }
