@@ -170,6 +170,9 @@ def colour_calibration(host: ArrayHost, white: ArrayHost, excluded: set[int],
                                locations=locate_chart(first, homographies, host.reference, host.cfa))
     locations = {k: c.location for k, c in config.cameras.items()}
     ok = np.array([config.cameras[k].status == "ok" and k not in excluded for k in range(n)])
+    if not ok.any():
+        raise SensorError(f"calibration failed: the ColorChecker was found in none of the {n} cameras; it may be "
+                          "too small to find at this resolution — use a higher --resolution (320x240 works)")
 
     def patches(raws):
         return np.stack([measure_patches_raw(raws[k], locations[k], host.cfa) if locations[k] is not None
@@ -246,6 +249,12 @@ def calibrate(directory: str, preset: str = "ov8610", sensor_seed: int = 0, use_
         status = g["status"] if g["status"] != "ok" else c["status"]
         cameras[str(k)] = {**{key: v for key, v in g.items() if key != "status"}, **truth.get(k, {}),
                            **{key: v for key, v in c.items() if key != "status"}, "status": status}
+    ref_status = cameras[str(board.reference)]["status"]
+    if ref_status != "ok":  # everything is matched to the reference: without it nothing is calibrated
+        n_out = sum(v["status"] != "ok" for v in cameras.values())
+        raise SensorError(f"calibration failed: the reference camera {board.reference} is {ref_status} "
+                          f"({n_out} of {board.n_cameras} cameras excluded); at {resolution[0]}x{resolution[1]} "
+                          "the ColorChecker may be too small to find — use a higher --resolution (320x240 works)")
     errors = [v["true_homography_error_rms_px"] for v in truth.values()]
     result = {
         "kind": "camarray-calibration", "sensor": preset, "sensor_seed": sensor_seed, "reference": board.reference,

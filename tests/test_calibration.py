@@ -107,3 +107,17 @@ def test_calibration_is_reusable(calibrated):
     assert set(c.homographies) == set(range(6)) and not c.excluded
     out = c.correct_colour(1, np.full((2, 2, 3), 128, np.uint8))
     assert out.shape == (2, 2, 3) and np.isfinite(out).all()
+
+
+def test_chart_too_small_to_find_is_a_clear_error(tmp_path):
+    """At 192×144 the checkerboard is still found but the ColorChecker is not: one line naming the fix, exit 2,
+    no calibration.json that looks complete."""
+    d = tmp_path / "rig"
+    p = subprocess.run([*CAMARRAY, "render", "white", "--rig", "grid", "--grid", "2x2", "--resolution", "192x144",
+                        "--spp", "1", "--gt-spp", "1", "--duration", "0.001", "--quiet", "--out", str(d)],
+                       capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    p = subprocess.run([*CAMARRAY, "calibrate", str(d), "--quiet"], capture_output=True, text=True)
+    assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr
+    assert "ColorChecker" in p.stderr and "--resolution" in p.stderr
+    assert not (d / "calibration.json").exists()
