@@ -12,16 +12,21 @@ import pytest
 CAMARRAY = [sys.executable, "-m", "simulator.cli"]
 
 
+def _render_rig(directory, grid: str, resolution: str) -> None:
+    """A one-instant render of a small grid rig: the capture whose rig calibrate works on."""
+    p = subprocess.run([*CAMARRAY, "render", "white", "--rig", "grid", "--grid", grid, "--resolution", resolution,
+                        "--spp", "1", "--gt-spp", "1", "--duration", "0.001", "--quiet", "--out", str(directory)],
+                       capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+
+
 @pytest.fixture(scope="module")
 def calibrated(tmp_path_factory):
     """A 3×2 rig at 640×480 (the issue's targets are stated at 640×480) with its targets rendered and
     calibrated once (static scenes: each frame rendered once)."""
     root = tmp_path_factory.mktemp("cal")
     scene_dir = root / "rig"
-    p = subprocess.run([*CAMARRAY, "render", "white", "--rig", "grid", "--grid", "2x3", "--resolution", "640x480",
-                        "--spp", "1", "--gt-spp", "1", "--duration", "0.001", "--quiet", "--out", str(scene_dir)],
-                       capture_output=True, text=True)
-    assert p.returncode == 0, p.stderr
+    _render_rig(scene_dir, "2x3", "640x480")
     p = subprocess.run([*CAMARRAY, "calibrate", str(scene_dir), "--quiet"], capture_output=True, text=True)
     assert p.returncode == 0, p.stderr
     return scene_dir, json.loads((scene_dir / "calibration.json").read_text()), p.stdout
@@ -113,10 +118,7 @@ def test_chart_too_small_to_find_is_a_clear_error(tmp_path):
     """At 192×144 the checkerboard is still found but the ColorChecker is not: one line naming the fix, exit 2,
     no calibration.json that looks complete."""
     d = tmp_path / "rig"
-    p = subprocess.run([*CAMARRAY, "render", "white", "--rig", "grid", "--grid", "2x2", "--resolution", "192x144",
-                        "--spp", "1", "--gt-spp", "1", "--duration", "0.001", "--quiet", "--out", str(d)],
-                       capture_output=True, text=True)
-    assert p.returncode == 0, p.stderr
+    _render_rig(d, "2x2", "192x144")
     p = subprocess.run([*CAMARRAY, "calibrate", str(d), "--quiet"], capture_output=True, text=True)
     assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr
     assert "ColorChecker" in p.stderr and "--resolution" in p.stderr
