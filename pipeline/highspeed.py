@@ -129,29 +129,35 @@ def interleave(volume: AlignedVolume) -> np.ndarray:
 
 def slice_volume(volume: AlignedVolume, times_s: np.ndarray) -> np.ndarray:
     """(J, H, W, 3): for each output instant, every pixel interpolated in time between the two frames whose
-    sample times bracket it (clamped at the ends of the capture)."""
-    order = np.argsort(volume.times_s, axis=0, kind="stable")  # per pixel: its samples in time order
-    t = np.take_along_axis(volume.times_s, order, axis=0)
-    images = np.take_along_axis(volume.images, order[..., None], axis=0)
-    k = len(t)
+    sample times bracket it (clamped at the ends of the capture).
+
+    Each pixel's sample times are sorted once; the instants are visited in time order, so each pixel's
+    count of samples at or before the instant only grows (a step or two per instant instead of a recount
+    over the volume). Samples are gathered by flat index from the frame-major volume, where neighbouring
+    pixels mostly read the same frame (a pixel-major layout was measured 2× slower)."""
+    k = len(volume.times_s)
+    n_pixels = volume.times_s[0].size
+    order = np.argsort(volume.times_s.reshape(k, -1), axis=0, kind="stable")  # per pixel: samples in time order
+    pixels = np.arange(n_pixels)
+    source = (order * n_pixels + pixels).ravel()  # sorted position (count·P + pixel) → flat (frame·P + pixel)
+    t = np.append(volume.times_s.reshape(-1).take(source), np.full(n_pixels, np.inf))  # +inf: never past k
+    images = volume.images.reshape(-1, volume.images.shape[-1])
     out = np.empty((len(times_s),) + volume.images.shape[1:], np.float32)
-    rows = np.arange(t.shape[1])[:, None]
-    cols = np.arange(t.shape[2])[None, :]
-    flat = t.reshape(k, -1)
-    pixels = np.arange(flat.shape[1])
-    count = np.zeros(flat.shape[1], np.intp)  # per pixel: how many samples lie at or before the instant
+    ahead = pixels.copy()  # per pixel: sorted position of its first sample after the instant
+    first, last = n_pixels + pixels, (k - 1) * n_pixels + pixels
     for j in np.argsort(times_s, kind="stable"):  # instants in time order: the counts only grow
         tj = times_s[j]
         while True:
-            step = (count < k) & (flat[np.minimum(count, k - 1), pixels] <= tj)
+            step = t.take(ahead) <= tj
             if not step.any():
                 break
-            count += step
-        after = np.clip(count, 1, k - 1).reshape(t.shape[1:])  # index of the first sample after tj
-        t0, t1 = t[after - 1, rows, cols], t[after, rows, cols]
-        a = np.clip((tj - t0) / np.maximum(t1 - t0, 1e-12), 0.0, 1.0)[..., None]
-        f0, f1 = images[after - 1, rows, cols], images[after, rows, cols]
-        f0 = np.where(np.isnan(f0), f1, f0)  # a sample outside one camera's view: use the other
-        f1 = np.where(np.isnan(f1), f0, f1)
-        out[j] = (1 - a) * f0 + a * f1
+            ahead += step * n_pixels
+        after = np.clip(ahead, first, last)  # clamped at the ends of the capture
+        before = after - n_pixels
+        t0, t1 = t.take(before), t.take(after)
+        a = np.clip((tj - t0) / np.maximum(t1 - t0, 1e-12), 0.0, 1.0)[:, None]
+        f0, f1 = images.take(source.take(before), axis=0), images.take(source.take(after), axis=0)
+        np.copyto(f0, f1, where=np.isnan(f0))  # a sample outside one camera's view: use the other
+        np.copyto(f1, f0, where=np.isnan(f1))
+        out[j] = ((1 - a) * f0 + a * f1).reshape(out.shape[1:])
     return out
