@@ -30,9 +30,11 @@ class Calibration:
 
     def correct_colour(self, camera: int, rgb: np.ndarray) -> np.ndarray:
         """Apply the camera's LUTs then its CCM to 8-bit RGB values (..., 3); float DN out."""
-        lut = self.luts[camera]
-        v = np.clip(np.asarray(rgb), 0, 255).astype(np.intp)
-        after = np.stack([lut[c][v[..., c]] for c in range(3)], axis=-1)
+        import cv2  # noqa: PLC0415
+
+        v = np.clip(np.asarray(rgb), 0, 255).astype(np.uint8)
+        table = np.ascontiguousarray(np.asarray(self.luts[camera], np.float64).T[None])  # (1, 256, 3)
+        after = cv2.LUT(v.reshape(-1, 1, 3), table).reshape(v.shape)  # per-channel table lookup, exact
         return after @ self.ccms[camera].T
 
 

@@ -87,14 +87,21 @@ def _warp(image: np.ndarray, H: np.ndarray, size: tuple[int, int]) -> np.ndarray
                                borderValue=np.nan)
 
 
+def _source_pixels(H_inv: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(H, W) source x and y of every reference pixel centre: the homography by broadcasting, without
+    building an (H·W, 3) point list."""
+    den = H_inv[2, 0] * xs + H_inv[2, 1] * ys + H_inv[2, 2]
+    return ((H_inv[0, 0] * xs + H_inv[0, 1] * ys + H_inv[0, 2]) / den,
+            (H_inv[1, 0] * xs + H_inv[1, 1] * ys + H_inv[1, 2]) / den)
+
+
 def align(frames: list[tuple[dict, np.ndarray]], calibration, fps: float, n_cameras: int,
           row_time_s: float, exposure_s: float) -> AlignedVolume:
     """Colour-correct and warp every frame into the reference view; excluded cameras are skipped."""
     usable = [(e, rgb) for e, rgb in frames if e["camera"] in calibration.homographies]
     usable.sort(key=lambda x: slot_s(x[0], fps, n_cameras))
     h, w = usable[0][1].shape[:2]
-    ys, xs = np.mgrid[0:h, 0:w] + 0.5
-    grid = np.c_[xs.ravel(), ys.ravel()]
+    xs, ys = np.arange(w)[None, :] + 0.5, np.arange(h)[:, None] + 0.5  # reference pixel centres
     images = np.empty((len(usable), h, w, 3), np.float32)
     times = np.empty((len(usable), h, w))
     valid = np.empty((len(usable), h, w), bool)
@@ -103,11 +110,11 @@ def align(frames: list[tuple[dict, np.ndarray]], calibration, fps: float, n_came
         H = calibration.homographies[k]
         corrected = calibration.correct_colour(k, rgb).astype(np.float32)
         images[i] = _warp(corrected, H, (w, h))
-        src = apply_homography(np.linalg.inv(H), grid).reshape(h, w, 2)
-        valid[i] = (src[..., 0] >= 0) & (src[..., 0] < w) & (src[..., 1] >= 0) & (src[..., 1] < h)
+        src_x, src_y = _source_pixels(np.linalg.inv(H), xs, ys)
+        valid[i] = (src_x >= 0) & (src_x < w) & (src_y >= 0) & (src_y < h)
         trig = nominal_trigger_s(e, fps, n_cameras)
-        times[i] = trig + (src[..., 1] - 0.5) * row_time_s + exposure_s / 2  # row r starts at trigger + r·rt
-    images = np.where(valid[..., None] & np.isfinite(images), images, np.nan)
+        times[i] = trig + (src_y - 0.5) * row_time_s + exposure_s / 2  # row r starts at trigger + r·rt
+    images[~(valid[..., None] & np.isfinite(images))] = np.nan
     return AlignedVolume(images, times, valid, np.array([e["camera"] for e, _ in usable]),
                          np.array([slot_s(e, fps, n_cameras) for e, _ in usable]))
 
