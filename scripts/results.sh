@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Regenerates everything under results/ (about 10 minutes on 2 cores). Run after `make setup`.
+# Regenerates everything under results/ (about 20 minutes on 2 cores). Run after `make setup`.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 C=.venv/bin/camarray
@@ -14,3 +14,7 @@ for scene in fan balloon; do                              # results/<scene>/: th
   mkdir -p "results/$scene"
   cp "out/run-$scene"/{scores.md,scores.json,comparison.png,comparison.mp4,scores_per_frame.png} "results/$scene/"
 done
+# results/fan-640x480/: the fan at the sensor's own resolution (about 10 more minutes)
+$C run fan --resolution 640x480 --out out/run-fan-640 --overlap 4 --quiet
+mkdir -p results/fan-640x480
+cp out/run-fan-640/{scores.md,scores.json,comparison.png,comparison.mp4,scores_per_frame.png} results/fan-640x480/

@@ -51,8 +51,12 @@ class RigConfig:
     corner) or ``'grid'`` (``grid_rows × grid_cols`` holes). ``cameras`` keeps
     only the N holes nearest the layout's centre. Variation defaults are this
     project's estimates for hand-adjusted spring-screw mounts and cheap M12
-    lenses (not from the papers): they give the paper's residual retiming error of
-    "typically under two row times" in the centre third (CVPR04 §4).
+    lenses (not from the papers), constrained by what the paper measured: after
+    retiming, "the maximum error is typically under two row times" in the centre
+    third (CVPR04 §4; row time 51.25 µs). Roll and focal differences set that error
+    (a roll of δ rad shifts rows by δ·x across the centre third); σ = 0.12° per axis
+    and 0.3 % give a maximum of 0.8–1.75 row times over rig seeds 0–9 at 640×480
+    (``tests/test_rig_timing.py``). Principal-point offsets only translate.
     """
 
     preset: str = "stanford-52"
@@ -65,8 +69,8 @@ class RigConfig:
     resolution: tuple[int, int] = NATIVE_RESOLUTION
     object_distance_m: float = OBJECT_DISTANCE_M
     variation: bool = True
-    orientation_sigma_deg: float = 0.3
-    focal_sigma_rel: float = 0.005
+    orientation_sigma_deg: float = 0.12
+    focal_sigma_rel: float = 0.003
     principal_point_sigma_px: float = 4.0
 
     def __post_init__(self) -> None:

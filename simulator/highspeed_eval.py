@@ -11,7 +11,8 @@ Interleaved sequences (naive, retimed) are compared frame by frame with the grou
 each frame stands for (:func:`pipeline.highspeed.frame_times_s`: its slot, evenly staggered, plus the
 sequence's median delay to the exposure of the reference centre), on the same slots for both (so that
 they differ only by the triggers); sliced frames at their own instants.
-Timing error (rows), from the geometry: for each camera and each point of the centre third, how far the time
+Timing error, in sensor row times (51.25 µs: the paper's unit, "at 1560fps, the frames are twelve row times
+apart"; a 320×240 row bins two sensor rows and lasts two row times), from the geometry: for each camera and each point of the centre third, how far the time
 a reconstruction assumes is from the true exposure time of that point — naive: the camera's vertical shift
 less the median shift (the constant part is a time origin); retimed: the shift left after cancelling it at
 the image centre with the calibrated homography; sliced: the shift left after the per-pixel correction with
@@ -34,6 +35,7 @@ from pipeline.evaluation import (
     ssim,
 )
 from pipeline.highspeed import frame_times_s, interleave, slice_volume, vertical_shift_rows
+from simulator.timing import rendered_row_time_s
 
 __all__ = ["score_methods"]
 
@@ -62,7 +64,9 @@ def _true_homographies(capture_dir: str, distance: float, reference: int) -> dic
     return {c.index: ref @ np.linalg.inv(c.plane_matrix(distance)) for c in cams}
 
 
-def timing_errors(cal, true_H: dict, resolution) -> dict:
+def timing_errors(cal, true_H: dict, resolution, row_times_per_row: float = 1.0) -> dict:
+    """(median, max) timing error per method over the centre third, in sensor row times: image rows times
+    ``row_times_per_row`` (2 at 320×240, whose rows bin two sensor rows read in two row times)."""
     pts = central_grid(resolution)
     centre = np.array([[resolution[0] / 2, resolution[1] / 2]])
     errs = {"naive": [], "retimed": [], "retimed_sliced": []}
@@ -72,7 +76,8 @@ def timing_errors(cal, true_H: dict, resolution) -> dict:
         errs["naive"].append(np.abs(true - origin))
         errs["retimed"].append(np.abs(true - vertical_shift_rows(H, centre)[0]))
         errs["retimed_sliced"].append(np.abs(true - vertical_shift_rows(H, pts)))
-    return {m: (float(np.median(np.concatenate(v))), float(np.max(np.concatenate(v)))) for m, v in errs.items()}
+    return {m: (float(np.median(np.concatenate(v))) * row_times_per_row, float(np.max(np.concatenate(v))) * row_times_per_row)
+            for m, v in errs.items()}
 
 
 def ideal_camera(out: str, cal, region) -> np.ndarray:
@@ -192,7 +197,8 @@ def score_methods(out: str, volumes: dict, cal, resolution, cfg) -> dict:
     ideal = apply_affine_colour(colour_map, gt)
     truth_moving = _moving(ideal)
     timing = timing_errors(cal, _true_homographies(os.path.join(out, "naive"), cfg.rig.object_distance_m,
-                                                   cal.reference), resolution)
+                                                   cal.reference), resolution,
+                           rendered_row_time_s(cfg.timing, h) / cfg.timing.row_time_s)
     scores = {"ideal_camera": {"affine_3x4": colour_map.tolist(),
                                "fit": "3×4 affine colour map: ColorChecker radiance → calibrated reference camera, centre third"},
               "methods": {}}
@@ -249,7 +255,7 @@ def _plot_per_frame(out: str, per_frame: dict) -> None:
 
 def _write_table(out: str, scores: dict) -> None:
     lines = ["| method | frames | PSNR dB | PSNR centre dB | PSNR subject dB | SSIM | SSIM centre | "
-             "moving IoU centre | timing error rows (median / max) |", "|---|---|---|---|---|---|---|---|---|"]
+             "moving IoU centre | timing error, row times (median / max) |", "|---|---|---|---|---|---|---|---|---|"]
     for name, s in scores["methods"].items():
         lines.append(f"| {name} | {s['frames']} | {s['psnr_db']:.2f} | {s['psnr_center_db']:.2f} | "
                      f"{s['psnr_moving_db']:.2f} | {s['ssim']:.3f} | "

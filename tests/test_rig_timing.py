@@ -164,3 +164,25 @@ def test_bad_exposure(exposure, match):
 
 def test_overlapped_exposure_allowed():
     assert TimingConfig(exposure_s=4 * 3 * EXPOSURE_STEP_S).exposure_steps == 12
+
+
+def test_default_variation_gives_the_papers_residual_retiming_error():
+    """CVPR04 §4: after retiming, "the maximum error is typically under two row times" in the centre third.
+    The default per-camera variation (an assumption, not from the papers) must reproduce that: the pure
+    geometry of the rig at 640×480 (one image row = one row time), over ten rig seeds."""
+    from pipeline.evaluation import central_grid
+    from pipeline.highspeed import vertical_shift_rows
+    from simulator.capture import plan_capture
+    from simulator.config import CaptureConfig
+
+    worst = []
+    for seed in range(10):
+        rig = plan_capture(CaptureConfig(seed=seed)).rig
+        to_ref = rig.cameras[rig.reference].plane_matrix(rig.config.object_distance_m)
+        pts, centre = central_grid(rig.config.resolution), np.array([[320.0, 240.0]])
+        errors = []
+        for cam in rig.cameras:
+            H = to_ref @ np.linalg.inv(cam.plane_matrix(rig.config.object_distance_m))
+            errors.append(np.abs(vertical_shift_rows(H, pts) - vertical_shift_rows(H, centre)[0]))
+        worst.append(np.concatenate(errors).max())
+    assert max(worst) < 2.0 and np.median(worst) > 0.5  # small, but not no variation at all
