@@ -37,6 +37,7 @@ def encode_mpeg2(frames: list[np.ndarray], fps: float, bitrate_bps: int) -> byte
         stream = container.add_stream("mpeg2video", rate=int(round(fps)))
         stream.width, stream.height, stream.pix_fmt = w, h, "yuv420p"
         stream.bit_rate = int(bitrate_bps)
+        stream.codec_context.thread_count = 1  # the same bytes on every machine, whatever its cores
         # constant bit rate with a small VBV buffer (1/8 s of data), like the boards' hardware encoders:
         # short clips then stay at the set rate instead of spending a whole second's budget at once
         rate = str(int(bitrate_bps))

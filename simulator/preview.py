@@ -57,7 +57,7 @@ def write_mp4(path: str, frames: list[np.ndarray], fps: float = 30.0) -> None:
     with av.open(tmp, mode="w") as container:
         stream = container.add_stream("libx264", rate=int(round(fps)))
         stream.width, stream.height, stream.pix_fmt = w2, h2, "yuv420p"
-        stream.options = {"crf": "23"}
+        stream.options = {"crf": "23", "threads": "1"}  # x264's frame threads made the bytes vary run to run
         for f in frames:
             img = np.zeros((h2, w2, 3), np.uint8)
             img[:h, :w] = f
