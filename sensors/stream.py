@@ -33,6 +33,20 @@ def encode_mpeg2(frames: list[np.ndarray], fps: float, bitrate_bps: int) -> byte
 
     h, w = frames[0].shape[:2]
     buf = io.BytesIO()
+    try:
+        _encode_into(buf, frames, fps, bitrate_bps)
+    except av.FFmpegError as exc:  # e.g. a constant rate far above what frames this small can carry
+        from sensors.presets import SensorError  # noqa: PLC0415
+
+        raise SensorError(f"MPEG-2 at {bitrate_bps / 1e6:g} Mb/s cannot be encoded for {w}x{h} frames ({exc}); "
+                          "use a lower --bitrate, a larger --resolution or --stream raw") from None
+    return buf.getvalue()
+
+
+def _encode_into(buf, frames: list[np.ndarray], fps: float, bitrate_bps: int) -> None:
+    import av  # noqa: PLC0415
+
+    h, w = frames[0].shape[:2]
     with av.open(buf, mode="w", format="mpeg") as container:
         stream = container.add_stream("mpeg2video", rate=int(round(fps)))
         stream.width, stream.height, stream.pix_fmt = w, h, "yuv420p"
@@ -47,7 +61,6 @@ def encode_mpeg2(frames: list[np.ndarray], fps: float, bitrate_bps: int) -> byte
                 container.mux(packet)
         for packet in stream.encode():
             container.mux(packet)
-    return buf.getvalue()
 
 
 def decode_mpeg2(data: bytes) -> list[np.ndarray]:

@@ -147,9 +147,14 @@ def test_sensor_capture_raw_and_mpeg2(rendered):
         raw = cv2.imread(str(raw_dir / f["raw"]), cv2.IMREAD_UNCHANGED)
         assert raw.shape == (24, 32) and raw.dtype == np.uint8
         assert f["registers"]["exposure"] == 3  # 615 µs = 3 × 205 µs, read from the rendered frame
+    # 4 Mb/s constant rate is more than 32×24 frames can carry: a one-line error naming the fix
     p = run_cli("capture", str(rendered), "--stream", "mpeg2", "--quiet")
+    assert p.returncode == 2 and "--bitrate" in p.stderr and "Traceback" not in p.stderr, p.stderr
+    failed = json.loads((rendered / sensor_dir_name("ov8610", "mpeg2", 4_000_000, 0) / "manifest.json").read_text())
+    assert not failed["complete"]  # never a half-written output that looks complete
+    p = run_cli("capture", str(rendered), "--stream", "mpeg2", "--bitrate", "500000", "--quiet")
     assert p.returncode == 0 and "compression" in p.stdout, p.stderr
-    m2 = json.loads((rendered / sensor_dir_name("ov8610", "mpeg2", 4_000_000, 0) / "manifest.json").read_text())
+    m2 = json.loads((rendered / sensor_dir_name("ov8610", "mpeg2", 500_000, 0) / "manifest.json").read_text())
     assert m2["compression_ratio"] > 0 and all("stream" in f for f in m2["frames"])
     assert sum("raw" in f for f in m2["frames"]) <= RAW_KEPT * 4
 
