@@ -5,7 +5,8 @@ setup:
 demo: setup
 	.venv/bin/camarray demo
 test: setup
-	.venv/bin/ruff check simulator scenes sensors pipeline tests benchmarks
+	.venv/bin/ruff check scenes simulator sensors pipeline evaluation camarray tests
+	.venv/bin/lint-imports
 	.venv/bin/python -m pytest -q
 bench: setup
 	.venv/bin/camarray bench render

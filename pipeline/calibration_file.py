@@ -28,6 +28,13 @@ class Calibration:
     ccms: dict[int, np.ndarray]  #: (3, 3) per camera; corrected = lut(values) @ ccm.T
     excluded: dict[int, str]
 
+    def register_overrides(self, phases_s: dict[int, float] | None = None) -> dict[str, dict]:
+        """Registers for the next capture, as ``camarray capture --registers`` takes them: each camera's
+        calibrated gains and offsets, plus a trigger phase when ``phases_s`` gives one."""
+        return {str(k): {"gain": r["gain"], "offset": r["offset"],
+                         **({"phase_s": phases_s[k]} if phases_s is not None else {})}
+                for k, r in self.registers.items()}
+
     def correct_colour(self, camera: int, rgb: np.ndarray) -> np.ndarray:
         """Apply the camera's LUTs then its CCM to 8-bit RGB values (..., 3); float DN out."""
         import cv2  # noqa: PLC0415

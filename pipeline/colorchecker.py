@@ -1,4 +1,4 @@
-"""Find a ColorChecker 24 in an uncalibrated camera's image and measure its patches (CVPR04 §5).
+"""Find a ColorChecker 24 in an uncalibrated camera's image and measure its patches (CVPR04 §3.4).
 
 The chart: 4 rows × 6 columns of square patches on a dark board, fronto-parallel,
 roughly upright (a few degrees at most), in front of a brighter wall. Detection uses
@@ -211,7 +211,7 @@ def measure_patches_raw(raw: np.ndarray, location: ColorCheckerLocation, cfa: st
     Measuring on the mosaic avoids demosaicing's mixing across patch edges; both
     greens are averaged. NaN where the square is out of view.
     """
-    from sensors.camera import cfa_channels  # noqa: PLC0415 (layout only: no sensor truth)
+    from sensors.cfa import cfa_channels  # noqa: PLC0415
 
     channels = cfa_channels(cfa, *raw.shape[:2])
     out = np.full((len(location.centres), 3), np.nan)

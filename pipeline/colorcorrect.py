@@ -1,4 +1,4 @@
-"""Radiometric calibration, post-processing side (CVPR04 §5 step 2) and colour disagreement.
+"""Radiometric calibration, post-processing side (CVPR04 §3.4 step 2) and colour disagreement.
 
 Step 2a: per camera and channel a lookup table maps the measured greys onto the
 common target line (undoing what nonlinearity step 1 left); step 2b: per camera a
@@ -20,7 +20,12 @@ import numpy as np
 from scipy.interpolate import PchipInterpolator
 
 from pipeline.colorchecker import GREY_PATCHES
-from pipeline.radiometric import grey_fit_residual, grey_shape
+from pipeline.radiometric import (
+    GREY_TARGET_BRIGHT_DN,
+    GREY_TARGET_DARK_DN,
+    grey_fit_residual,
+    grey_shape,
+)
 
 __all__ = ["LutFit", "fit_luts", "apply_lut", "fit_ccms", "apply_ccm", "flag_outliers",
            "ColourCalibration", "calibrate_colour", "delta_e_table", "dn_to_lab"]
@@ -43,7 +48,7 @@ class LutFit:
     monotone: np.ndarray
 
 
-def fit_luts(greys: np.ndarray, target_dark: float = 20.0, target_bright: float = 220.0,
+def fit_luts(greys: np.ndarray, target_dark: float = GREY_TARGET_DARK_DN, target_bright: float = GREY_TARGET_BRIGHT_DN,
              shape: np.ndarray | None = None, mask: np.ndarray | None = None) -> LutFit:
     """Per camera and channel a monotone table taking the measured greys to the target line.
 
@@ -199,8 +204,8 @@ class ColourCalibration:
         return apply_ccm(apply_lut(values, self.luts[camera]), self.ccms[camera])
 
 
-def calibrate_colour(patches: np.ndarray, mask: np.ndarray | None = None, target_dark: float = 20.0,
-                     target_bright: float = 220.0, use: np.ndarray | None = None,
+def calibrate_colour(patches: np.ndarray, mask: np.ndarray | None = None, target_dark: float = GREY_TARGET_DARK_DN,
+                     target_bright: float = GREY_TARGET_BRIGHT_DN, use: np.ndarray | None = None,
                      max_rounds: int = 4, **flag_kw) -> ColourCalibration:
     """Step 2: LUTs, CCMs and outlier rejection, repeated until the included set is stable.
 

@@ -1,4 +1,4 @@
-"""Radiometric calibration, register side: configure gains and offsets (CVPR04 §5 step 1).
+"""Radiometric calibration, register side: configure gains and offsets (CVPR04 §3.4 step 1).
 
 The SIGGRAPH 2005 white-card variant is in :mod:`pipeline.whitecard`.
 
@@ -38,10 +38,12 @@ from sensors.cfa import demosaic
 from sensors.registers import GAIN_CODE_MAX, OFFSET_MAX_DN, Registers, analog_gain
 
 __all__ = ["ConfigureResult", "CameraConfig", "configure_sensors", "solve_registers", "grey_shape",
-           "grey_fit_residual"]
+           "grey_fit_residual", "GREY_TARGET_DARK_DN", "GREY_TARGET_BRIGHT_DN"]
 
+GREY_TARGET_DARK_DN = 20.0  #: the darkest grey's target: "a range of 20-220" (CVPR04 §3.4)
+GREY_TARGET_BRIGHT_DN = 220.0  #: the brightest grey's target (CVPR04 §3.4)
 SETTLE_MARGIN_DN = 1.0  #: measurement noise allowed above the quantisation limit when settling
-SATURATION_DN = 240.0  #: the sensors are "usable over 16–240" (CVPR04 §5)
+SATURATION_DN = 240.0  #: the sensors are "usable over 16–240" (CVPR04 §3.4)
 Capture = Callable[[dict[int, Registers]], dict[int, np.ndarray]]
 
 
@@ -153,8 +155,8 @@ def grey_shape(greys: np.ndarray) -> np.ndarray:
     return np.median(norm[ok].mean(axis=2), axis=0)
 
 
-def grey_fit_residual(greys: np.ndarray, shape: np.ndarray, target_dark: float = 20.0,
-                      target_bright: float = 220.0) -> np.ndarray:
+def grey_fit_residual(greys: np.ndarray, shape: np.ndarray, target_dark: float = GREY_TARGET_DARK_DN,
+                      target_bright: float = GREY_TARGET_BRIGHT_DN) -> np.ndarray:
     """RMS [DN] over greys and channels of greys − target line (…, 6, 3) → (…)."""
     t = target_dark + (target_bright - target_dark) * np.asarray(shape)
     return np.sqrt(np.mean((np.asarray(greys, float) - t[:, None]) ** 2, axis=(-2, -1)))
@@ -167,10 +169,10 @@ def _keep_best(cam: CameraConfig, note: str) -> None:
 
 
 def configure_sensors(capture: Capture, n_cameras: int, initial_registers: dict[int, Registers],
-                      target_dark: float = 20.0, target_bright: float = 220.0, max_iterations: int = 8,
+                      target_dark: float = GREY_TARGET_DARK_DN, target_bright: float = GREY_TARGET_BRIGHT_DN, max_iterations: int = 8,
                       tolerance_dn: float = 2.0, cfa: str = "BGGR",
                       locations: dict | None = None) -> ConfigureResult:
-    """Iteratively set each camera's gains and offsets from ColorChecker captures (CVPR04 §5 step 1).
+    """Iteratively set each camera's gains and offsets from ColorChecker captures (CVPR04 §3.4 step 1).
 
     Parameters
     ----------

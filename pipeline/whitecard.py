@@ -15,12 +15,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pipeline.radiometric import GREY_TARGET_BRIGHT_DN, GREY_TARGET_DARK_DN
 from sensors.registers import GAIN_CODE_MAX, OFFSET_MAX_DN, Registers
 
 __all__ = ["white_card_response", "match_response", "ResponseMatch"]
 
 
-def white_card_response(exposure_s: np.ndarray, values: np.ndarray, low_dn: float = 20.0,
+def white_card_response(exposure_s: np.ndarray, values: np.ndarray, low_dn: float = GREY_TARGET_DARK_DN,
                         high_dn: float = 235.0) -> tuple[np.ndarray, np.ndarray]:
     """Per camera and channel line DN = offset + slope · exposure from a white card (SIG05 §4.1).
 
@@ -70,7 +71,7 @@ class ResponseMatch:
 
 def match_response(slopes: np.ndarray, offsets: np.ndarray, exposure_s: np.ndarray,
                    registers: list[Registers] | None = None, target: str = "median",
-                   target_dark: float = 20.0, target_bright: float = 220.0) -> ResponseMatch:
+                   target_dark: float = GREY_TARGET_DARK_DN, target_bright: float = GREY_TARGET_BRIGHT_DN) -> ResponseMatch:
     """Gains and offsets that give every camera and channel the same response (SIG05 §4.1).
 
     Parameters

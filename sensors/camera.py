@@ -3,7 +3,7 @@
 :func:`draw_sensor` draws everything that differs between two cameras of the
 same model from one ``numpy.random.Generator`` (spawned per camera from the
 capture's root seed), so that uncalibrated cameras disagree in colour and
-brightness as the paper's did (CVPR04 §5), and so that the same seed gives the
+brightness as the paper's did (CVPR04 §3.4), and so that the same seed gives the
 same camera.
 """
 
@@ -13,23 +13,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sensors.cfa import cfa_channels
 from sensors.presets import SensorConfig
 from sensors.registers import GAIN_CODE_MAX, OFFSET_MAX_DN, Registers
 from sensors.response import ResponseCurve
 from sensors.spectral import camera_qe, rgb_to_electron_rate
 
-__all__ = ["CameraSensor", "draw_sensor", "relative_illumination", "cfa_channels"]
-
-_CFA_INDEX = {"R": 0, "G": 1, "B": 2}
-
-
-def cfa_channels(cfa: str, height: int, width: int) -> np.ndarray:
-    """(H, W) channel index (0 R, 1 G, 2 B) of each pixel; ``cfa`` is top-left-first, e.g. 'BGGR'."""
-    if len(cfa) != 4 or set(cfa) - set("RGB"):
-        raise ValueError(f"CFA pattern {cfa!r} must be four of R, G, B, top-left first (e.g. 'BGGR')")
-    tile = np.array([[_CFA_INDEX[cfa[0]], _CFA_INDEX[cfa[1]]], [_CFA_INDEX[cfa[2]], _CFA_INDEX[cfa[3]]]])
-    return np.tile(tile, (height // 2 + 1, width // 2 + 1))[:height, :width]
-
+__all__ = ["CameraSensor", "draw_sensor", "relative_illumination"]
 
 def relative_illumination(K: np.ndarray, resolution: tuple[int, int], lens_falloff: float) -> np.ndarray:
     """(H, W) cos⁴ of each pixel centre's field angle, times (1 − falloff · (r / r_corner)²)."""

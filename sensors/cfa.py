@@ -13,15 +13,22 @@ import warnings
 
 import numpy as np
 
-__all__ = ["mosaic", "demosaic", "DEMOSAIC_METHODS"]
+__all__ = ["cfa_channels", "mosaic", "demosaic", "DEMOSAIC_METHODS"]
 
 DEMOSAIC_METHODS = ("bilinear", "malvar2004", "menon2007")
+_CFA_INDEX = {"R": 0, "G": 1, "B": 2}
+
+
+def cfa_channels(cfa: str, height: int, width: int) -> np.ndarray:
+    """(H, W) channel index (0 R, 1 G, 2 B) of each pixel; ``cfa`` is top-left-first, e.g. 'BGGR'."""
+    if len(cfa) != 4 or set(cfa) - set("RGB"):
+        raise ValueError(f"CFA pattern {cfa!r} must be four of R, G, B, top-left first (e.g. 'BGGR')")
+    tile = np.array([[_CFA_INDEX[cfa[0]], _CFA_INDEX[cfa[1]]], [_CFA_INDEX[cfa[2]], _CFA_INDEX[cfa[3]]]])
+    return np.tile(tile, (height // 2 + 1, width // 2 + 1))[:height, :width]
 
 
 def mosaic(rgb: np.ndarray, cfa: str) -> np.ndarray:
     """(H, W) mosaic keeping, at each pixel, only its own CFA channel of ``rgb`` (H, W, 3)."""
-    from sensors.camera import cfa_channels  # noqa: PLC0415
-
     ch = cfa_channels(cfa, *rgb.shape[:2])
     return np.take_along_axis(rgb, ch[..., None], axis=2)[..., 0]
 

@@ -1,6 +1,6 @@
 """Sensor presets: OV8610-class CMOS parameters with units and sources.
 
-The papers give the array's *behaviour* (CVPR04 §3.1, §5; SIG05 §3–4): 8-bit
+The papers give the array's *behaviour* (CVPR04 §3.1, §3.4; SIG05 §3–4): 8-bit
 output usable over 16–240 and nonlinear near those ends, per-camera colour and
 brightness differences, 205 µs exposure steps, per-channel gains and offsets
 set by the host, MPEG-2 at 4 Mb/s. The OmniVision OV8610 datasheet gives the
@@ -55,8 +55,8 @@ class SensorConfig:
     dark_current_e_per_s: float = 300.0  #: at room temperature, e⁻/s (assumed)
     dsnu_e: float = 6.0  #: dark signal non-uniformity σ, e⁻ (assumed)
     prnu: float = 0.015  #: photo-response non-uniformity σ, fraction (assumed)
-    black_level_dn: float = 16.0  #: "usable over 16–240" (CVPR04 §5)
-    white_knee_dn: float = 240.0  #: "usable over 16–240" (CVPR04 §5)
+    black_level_dn: float = 16.0  #: "usable over 16–240" (CVPR04 §3.4)
+    white_knee_dn: float = 240.0  #: "usable over 16–240" (CVPR04 §3.4)
     response: str = "ov8610-knee"  #: response curve, see :mod:`sensors.response`
     lens_falloff: float = 0.15  #: extra relative-illumination loss at the image corner (assumed)
     radiance_scale_w_per_sr_m2_nm: float = 0.02  #: spectral radiance of Mitsuba RGB (1,1,1), flat spectrum

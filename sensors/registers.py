@@ -1,4 +1,4 @@
-"""Camera registers: what the host sets on each board (CVPR04 §3.1, §5; SIG05 §3).
+"""Camera registers: what the host sets on each board (CVPR04 §3.1, §3.4; SIG05 §3).
 
 The paper's host configures every camera through registers — per-channel
 analog gains and offsets (the values its colour calibration adjusts), the

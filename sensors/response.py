@@ -1,7 +1,7 @@
 """Response curves: DN before the ADC (linear in charge) → DN the camera outputs.
 
 The papers' sensors are "usable over 16–240" and nonlinear near those ends
-(CVPR04 §5). ``'ov8610-knee'``: identity between the two knees, compressive
+(CVPR04 §3.4). ``'ov8610-knee'``: identity between the two knees, compressive
 beyond them (tanh shoulders that approach 0 and 2^bits − 1 without reaching
 them), with a small mid-range curvature β; each camera draws its own knees
 and β. ``'linear'``: identity (the ADC still clips). Every curve is strictly

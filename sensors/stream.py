@@ -17,7 +17,7 @@ import numpy as np
 
 from sensors.cfa import demosaic
 
-__all__ = ["encode_mpeg2", "decode_mpeg2", "board_rgb", "psnr_db", "DEFAULT_BITRATE_BPS"]
+__all__ = ["encode_mpeg2", "decode_mpeg2", "board_rgb", "DEFAULT_BITRATE_BPS"]
 
 DEFAULT_BITRATE_BPS = 4_000_000  #: SIG05 §3: 4 Mb/s MPEG-2 streams
 
@@ -69,9 +69,3 @@ def decode_mpeg2(data: bytes) -> list[np.ndarray]:
 
     with av.open(io.BytesIO(data), mode="r", format="mpeg") as container:
         return [f.to_ndarray(format="rgb24") for f in container.decode(video=0)]
-
-
-def psnr_db(a: np.ndarray, b: np.ndarray, peak: float = 255.0) -> float:
-    """Peak signal-to-noise ratio of ``b`` against ``a``, dB."""
-    mse = np.mean((a.astype(np.float64) - b.astype(np.float64)) ** 2)
-    return float("inf") if mse == 0 else float(10 * np.log10(peak**2 / mse))

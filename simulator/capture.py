@@ -30,7 +30,8 @@ from simulator.exr import write_exr
 from simulator.rig import Rig, build_rig
 from simulator.timing import FrameTiming, firing_order, frame_timings, high_speed_rate_hz
 
-__all__ = ["CapturePlan", "plan_capture", "render_capture", "CaptureError", "MANIFEST_KIND"]
+__all__ = ["CapturePlan", "plan_capture", "render_capture", "load_render", "check_capture_fits", "read_json", "write_json", "CaptureError",
+           "MANIFEST_KIND"]
 
 MANIFEST_KIND = "camarray-capture"
 MANIFEST_VERSION = 1
@@ -109,6 +110,24 @@ def read_json(path: str, error: type[Exception], message: str):
         raise error(message) from None
 
 
+def load_render(directory: str) -> tuple[dict, Rig]:
+    """The manifest and the true rig of a complete render capture, or a :class:`CaptureError` naming the
+    problem. Simulator side: what the virtual cameras see and where they truly are."""
+    manifest = read_json(os.path.join(directory, "manifest.json"), CaptureError,
+                         f"{directory} is not a camarray capture (no readable manifest.json); "
+                         "render one with camarray render --out DIR")
+    if not isinstance(manifest, dict) or manifest.get("kind") != MANIFEST_KIND:
+        raise CaptureError(f"{directory} is not a camarray capture (manifest kind is not {MANIFEST_KIND})")
+    if not manifest.get("complete"):
+        raise CaptureError(f"capture {directory} is incomplete (interrupted render?); render it again")
+    missing = [f["path"] for f in manifest["frames"] if not os.path.exists(os.path.join(directory, f["path"]))]
+    if missing:
+        raise CaptureError(f"capture {directory} is missing {len(missing)} frame files (e.g. {missing[0]})")
+    rig = read_json(os.path.join(directory, "rig.json"), CaptureError,
+                    f"capture {directory} has no readable rig.json; render it again")
+    return manifest, Rig.from_json(rig)
+
+
 def write_json(path: str, data: dict) -> None:
     """Write JSON atomically (temporary file + rename)."""
     tmp = path + ".partial"
@@ -118,8 +137,48 @@ def write_json(path: str, data: dict) -> None:
     os.replace(tmp, path)
 
 
+SCHEDULE_BYTES_PER_SAMPLE = 64  #: time-slicing schedule per sample: offsets, instants, order, pixel, values
+#: (measured from :class:`simulator.timeslice._Plan`: ≈ 40 B held + ≈ 24 B transient)
+
+
+def _available_memory_bytes() -> int | None:
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def render_memory_bytes(cfg: CaptureConfig) -> int:
+    """A conservative estimate of a render's peak memory: every camera's exposure active at once (staggered
+    triggers and a 24.6 ms readout keep most of them open together), each holding its time-slicing
+    schedule, plus two ground-truth exposures at their own spp."""
+    w, h = cfg.rig.resolution
+    n_cameras = len(build_rig(cfg.rig, np.random.default_rng(0)).cameras)
+    gt_spp = cfg.render.gt_spp or 4 * cfg.render.spp
+    samples = w * h * (n_cameras * cfg.render.spp + 2 * gt_spp)
+    return samples * SCHEDULE_BYTES_PER_SAMPLE + n_cameras * w * h * 3 * 8
+
+
+def check_capture_fits(cfg: CaptureConfig) -> None:
+    """Refuse, before any work starts, a render that cannot fit in this machine's memory."""
+    need, have = render_memory_bytes(cfg), _available_memory_bytes()
+    if have is not None and need > have:
+        w, h = cfg.rig.resolution
+        raise ConfigError(f"rendering {w}x{h} at {cfg.render.spp} spp needs ≈ {need / 2**30:.1f} GiB, more than the "
+                          f"{have / 2**30:.1f} GiB available; use a smaller --resolution, fewer --cameras or "
+                          "a lower --spp")
+
+
 def render_capture(cfg: CaptureConfig, out: str, progress: bool = True, ground_truth: bool = True) -> dict:
     """Render ``cfg`` into the directory ``out``; return the final manifest."""
+    check_capture_fits(cfg)
     from simulator.ground_truth import trace_depth_and_ids  # noqa: PLC0415 — imports Mitsuba
     from simulator.render import CaptureRenderer  # noqa: PLC0415
 
@@ -167,7 +226,8 @@ def render_capture(cfg: CaptureConfig, out: str, progress: bool = True, ground_t
             os.makedirs(os.path.join(out, os.path.dirname(rel)), exist_ok=True)
             write_exr(os.path.join(out, rel), image, None, {**attrs, "frame": ft.frame, "slot": ft.slot})
             frames.append({"camera": ft.camera, "frame": ft.frame, "slot": ft.slot,
-                           "trigger_s": ft.trigger_s, "row_time_s": ft.row_time_s,
+                           "trigger_s": ft.trigger_s, "commanded_trigger_s": ft.commanded_s,
+                           "row_time_s": ft.row_time_s,
                            "exposure_s": ft.exposure_s, "path": rel})
 
     stats = renderer.run(cfg.seed, on_done, progress)

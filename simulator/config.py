@@ -1,9 +1,7 @@
 """Configuration: frozen dataclasses with the paper's values as defaults.
 
-Every constant taken from a paper carries its unit and source. "CVPR04" is
-Wilburn et al., *High-Speed Videography Using a Dense Camera Array*, CVPR 2004;
-"SIG05" is Wilburn et al., *High Performance Imaging Using Large Camera
-Arrays*, SIGGRAPH 2005. Configs are validated on construction: a bad value
+The defaults come from :mod:`simulator.constants` (each with its unit and
+source in CVPR04 / SIG05). Configs are validated on construction: a bad value
 raises :class:`ConfigError` with a one-line message naming the fix.
 """
 
@@ -13,30 +11,32 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 
+from simulator.constants import (
+    EXPOSURE_STEP_S,
+    FOCAL_LENGTH_M,
+    FRAME_RATE_HZ,
+    HIGH_SPEED_EXPOSURE_S,
+    MOUNT_PITCH_M,
+    NATIVE_RESOLUTION,
+    NATIVE_ROW_TIME_S,
+    OBJECT_DISTANCE_M,
+    PIXEL_PITCH_M,
+    TRIGGER_ACCURACY_S,
+)
+from simulator.layouts import FIRING_ORDERS, RIG_PRESETS
+
 __all__ = [
     "ConfigError",
     "RigConfig",
     "TimingConfig",
     "RenderConfig",
     "CaptureConfig",
-    "EXPOSURE_STEP_S",
-    "NATIVE_ROW_TIME_S",
-    "NATIVE_RESOLUTION",
     "to_dict",
+    "capture_config_from_dict",
+    "rig_config_from_dict",
 ]
 
-# --- constants from the papers -------------------------------------------------------------
-MOUNT_PITCH_M = 0.033  #: hole pitch of the acrylic mount, m (CVPR04 §3.1: 12×12 grid; SIG05 §3)
-FOCAL_LENGTH_M = 0.006  #: lens focal length, m (SIG05 §3: 6 mm lenses)
-PIXEL_PITCH_M = 6.2e-6  #: OV8610 pixel pitch, m (OmniVision OV8610 datasheet; 640×480 VGA)
-NATIVE_RESOLUTION = (640, 480)  #: sensor width × height, px (CVPR04 §3.1, SIG05 §3)
-FRAME_RATE_HZ = 30.0  #: per-camera frame rate s, frames/s (CVPR04 §3.2)
-EXPOSURE_STEP_S = 205e-6  #: exposure granularity and minimum, s (CVPR04 §3.1: "increments of 205µs")
-NATIVE_ROW_TIME_S = EXPOSURE_STEP_S / 4  #: 51.25 µs: 205 µs is "four scanlines" (CVPR04 §3.1)
-TRIGGER_ACCURACY_S = 200e-9  #: timing accurate to 200 ns across the array (CVPR04 §3.1)
-OBJECT_DISTANCE_M = 3.0  #: object (alignment) plane distance, m (CVPR04 §3.3 analysis uses 3 m)
 INTEGRATORS = ("direct", "path")  #: simulator.integrator's all-emitter direct lighting; Mitsuba's path tracer
-HIGH_SPEED_EXPOSURE_S = 3 * EXPOSURE_STEP_S  #: 615 µs: "three times the minimum" at 1560 fps (CVPR04 §6)
 
 
 class ConfigError(ValueError):
@@ -74,8 +74,6 @@ class RigConfig:
     principal_point_sigma_px: float = 4.0
 
     def __post_init__(self) -> None:
-        from simulator.rig import RIG_PRESETS  # noqa: PLC0415 — avoids an import cycle
-
         if self.preset != "grid" and self.preset not in RIG_PRESETS:
             names = ", ".join(["grid", *RIG_PRESETS])
             raise ConfigError(f"unknown rig preset {self.preset!r}; choose one of: {names}")
@@ -86,6 +84,10 @@ class RigConfig:
             raise ConfigError("grid must have 1..144 holes (the mount is 12×12)")
         if self.cameras is not None and self.cameras < 1:
             raise ConfigError(f"--cameras {self.cameras} must be at least 1")
+        holes = self.grid_rows * self.grid_cols if self.preset == "grid" else len(RIG_PRESETS[self.preset]())
+        if self.cameras is not None and self.cameras > holes:
+            raise ConfigError(f"--cameras {self.cameras} is more than the {holes} cameras of rig {self.preset!r}; "
+                              f"use --cameras {holes} or fewer, or a larger rig (e.g. --rig grid --grid 12x12)")
         if self.object_distance_m <= 0:
             raise ConfigError("object distance must be positive (metres)")
 
@@ -113,8 +115,6 @@ class TimingConfig:
     phase_offsets_s: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
-        from simulator.timing import FIRING_ORDERS  # noqa: PLC0415
-
         if self.order not in FIRING_ORDERS:
             raise ConfigError(f"unknown firing order {self.order!r}; choose one of: {', '.join(FIRING_ORDERS)}")
         if self.shutter not in ("rolling", "global"):
@@ -202,11 +202,18 @@ def to_dict(cfg) -> dict:
     return dataclasses.asdict(cfg)
 
 
+def _plain(values: dict) -> dict:
+    """JSON lists back to tuples."""
+    return {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
+
+
+def rig_config_from_dict(d: dict) -> RigConfig:
+    """The inverse of :func:`to_dict` for a :class:`RigConfig` (``rig.json``'s ``config``)."""
+    return RigConfig(**_plain(d))
+
+
 def capture_config_from_dict(d: dict) -> CaptureConfig:
     """The inverse of :func:`to_dict` for a :class:`CaptureConfig` (e.g. a manifest's ``config``)."""
-    def plain(values: dict) -> dict:  # JSON lists back to tuples
-        return {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
-
-    nested = {"rig": RigConfig(**plain(d["rig"])), "timing": TimingConfig(**plain(d["timing"])),
-              "render": RenderConfig(**plain(d["render"]))}
-    return CaptureConfig(**plain({k: v for k, v in d.items() if k not in nested}), **nested)
+    nested = {"rig": rig_config_from_dict(d["rig"]), "timing": TimingConfig(**_plain(d["timing"])),
+              "render": RenderConfig(**_plain(d["render"]))}
+    return CaptureConfig(**_plain({k: v for k, v in d.items() if k not in nested}), **nested)

@@ -3,7 +3,7 @@
 Physical model (Wilburn et al., CVPR 2004, §3.1 — "the paper" below):
 
 * cameras are mounted on a laser-cut acrylic sheet with a 12×12 grid of holes at
-  33 mm pitch, each board held by three spring-loaded screws that fine-tune its
+  33 mm pitch (layouts: :mod:`simulator.layouts`), each board held by three spring-loaded screws that fine-tune its
   orientation;
 * the 52-camera high-speed layout is an 8×8 block with three holes left empty at
   each corner (52 cameras, 251 mm maximum separation);
@@ -11,7 +11,7 @@ Physical model (Wilburn et al., CVPR 2004, §3.1 — "the paper" below):
   as possible" (§4), at a common object plane;
 * lenses: 6 mm focal length on 6.2 µm pixels, 640×480 (OV8610-class sensor).
 
-Conventions (also in ``simulator/conventions.py``'s docstring and tests):
+Conventions (also in the README's "Conventions" and ``tests/test_rig_timing.py``):
 
 * world frame = rig frame, metres, x right, y down, z forward; the mount is the
   plane z = 0;
@@ -26,31 +26,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from simulator.config import RigConfig
+from simulator.config import RigConfig, rig_config_from_dict, to_dict
+from simulator.layouts import RIG_PRESETS, grid_holes
 
-__all__ = ["Camera", "Rig", "build_rig", "grid_holes", "RIG_PRESETS"]
-
-
-def _corner_cut_8x8() -> list[tuple[int, int]]:
-    """The paper's 52-camera layout: an 8×8 block minus three holes per corner."""
-    holes = []
-    for r in range(8):
-        for c in range(8):
-            rr, cc = min(r, 7 - r), min(c, 7 - c)
-            if rr + cc >= 2:  # removes (0,0), (0,1), (1,0) at each corner
-                holes.append((r, c))
-    return holes
-
-
-def grid_holes(rows: int, cols: int) -> list[tuple[int, int]]:
-    """All holes of a ``rows × cols`` sub-grid, row-major."""
-    return [(r, c) for r in range(rows) for c in range(cols)]
-
-
-#: Named layouts: preset name → function returning (row, col) hole indices.
-RIG_PRESETS = {
-    "stanford-52": _corner_cut_8x8,
-}
+__all__ = ["Camera", "Rig", "build_rig"]
 
 
 @dataclass(frozen=True)
@@ -102,7 +81,9 @@ class Rig:
         return H / H[2, 2]
 
     def to_json(self) -> dict:
+        """``rig.json``: the config, the reference and every camera's true geometry (simulator side only)."""
         return {
+            "config": to_dict(self.config),
             "reference": self.reference,
             "cameras": [
                 {
@@ -115,6 +96,14 @@ class Rig:
                 for c in self.cameras
             ],
         }
+
+
+    @classmethod
+    def from_json(cls, data: dict) -> Rig:
+        """The inverse of :meth:`to_json` (``rig.json`` → :class:`Rig`)."""
+        cams = tuple(Camera(int(c["index"]), (int(c["hole"][0]), int(c["hole"][1])), np.array(c["center_m"], float),
+                            np.array(c["R"], float), np.array(c["K"], float)) for c in data["cameras"])
+        return cls(rig_config_from_dict(data["config"]), cams, int(data["reference"]))
 
 
 def _rotation_xyz(angles_rad: np.ndarray) -> np.ndarray:

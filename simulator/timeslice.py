@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from simulator.config import EXPOSURE_STEP_S
+from simulator.constants import EXPOSURE_STEP_S
 
 __all__ = ["Exposure", "TimeLattice", "choose_lattice", "render_exposures"]
 

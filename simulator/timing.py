@@ -7,13 +7,9 @@
   [trigger + r·row_time, trigger + r·row_time + exposure]. A global shutter is
   the same with row_time = 0.
 
-Firing orders (positions are the rig's camera centres):
-
-* ``row-major`` — holes in reading order;
-* ``adjacent`` — a serpentine through the rows of holes, so consecutive cameras
-  are neighbours (≤ one diagonal pitch, 47 mm at 33 mm pitch: CVPR04 §3.3, fig. 3);
-* ``distant`` — greedy farthest-next, so consecutive cameras are far apart (the
-  paper's suggestion for detecting off-plane motion with optical flow).
+Firing orders live in :mod:`simulator.layouts`. Each frame records both the trigger the host
+*commanded* (``commanded_s``: frame/s + slot/h + its phase register) and the one that happened
+(``trigger_s``: commanded + jitter); only the commanded one reaches the host side.
 """
 
 from __future__ import annotations
@@ -22,7 +18,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from simulator.config import NATIVE_RESOLUTION, TimingConfig
+from simulator.config import TimingConfig
+from simulator.constants import NATIVE_RESOLUTION
+from simulator.layouts import FIRING_ORDERS, firing_order
 
 __all__ = [
     "FIRING_ORDERS",
@@ -33,39 +31,6 @@ __all__ = [
     "row_interval_s",
     "rendered_row_time_s",
 ]
-
-
-def _row_major(holes: np.ndarray, positions: np.ndarray) -> list[int]:
-    return sorted(range(len(holes)), key=lambda i: (holes[i][0], holes[i][1]))
-
-
-def _adjacent(holes: np.ndarray, positions: np.ndarray) -> list[int]:
-    order = []
-    for k, r in enumerate(sorted(set(holes[:, 0]))):
-        row = [i for i in range(len(holes)) if holes[i][0] == r]
-        row.sort(key=lambda i: holes[i][1], reverse=bool(k % 2))
-        order += row
-    return order
-
-
-def _distant(holes: np.ndarray, positions: np.ndarray) -> list[int]:
-    order = [int(_row_major(holes, positions)[0])]
-    left = set(range(len(holes))) - set(order)
-    while left:
-        cand = sorted(left)
-        d = np.linalg.norm(positions[cand] - positions[order[-1]], axis=1)
-        nxt = cand[int(np.argmax(d))]
-        order.append(nxt)
-        left.remove(nxt)
-    return order
-
-
-FIRING_ORDERS = {"adjacent": _adjacent, "row-major": _row_major, "distant": _distant}
-
-
-def firing_order(name: str, holes, positions_m) -> list[int]:
-    """Camera indices in firing order (``order[k]`` fires k-th)."""
-    return [int(i) for i in FIRING_ORDERS[name](np.asarray(holes), np.asarray(positions_m))]
 
 
 def high_speed_rate_hz(n_cameras: int, fps: float) -> float:
@@ -87,9 +52,10 @@ class FrameTiming:
     camera: int
     frame: int
     slot: int  # position in the firing order
-    trigger_s: float
+    trigger_s: float  # true trigger: commanded + jitter (simulator side only)
     row_time_s: float
     exposure_s: float
+    commanded_s: float  # what the host scheduled: frame/s + slot/h + phase register
 
     def row_start_s(self, rows: np.ndarray | int) -> np.ndarray:
         return self.trigger_s + np.asarray(rows, float) * self.row_time_s
@@ -132,6 +98,6 @@ def frame_timings(
             jitter = rng.uniform(-cfg.trigger_jitter_s, cfg.trigger_jitter_s) if cfg.trigger_jitter_s else 0.0
             trigger = max(0.0, nominal + jitter)
             if scheduled < duration_s:
-                out.append(FrameTiming(cam, f, slot, trigger, rt, cfg.exposure_s))
+                out.append(FrameTiming(cam, f, slot, trigger, rt, cfg.exposure_s, nominal))
     out.sort(key=lambda t: (t.trigger_s, t.camera))
     return out

@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-CAMARRAY = [sys.executable, "-m", "simulator.cli"]
+CAMARRAY = [sys.executable, "-m", "camarray.cli"]
 
 
 def _render_rig(directory, grid: str, resolution: str) -> None:
@@ -33,15 +33,18 @@ def calibrated(tmp_path_factory):
 
 
 def test_homographies_match_the_rig(calibrated):
-    _, cal, _ = calibrated
-    ok = [c for c in cal["cameras"].values() if c["status"] == "ok"]
+    scene_dir, cal, _ = calibrated
+    scores = json.loads((scene_dir / "calibration_eval.json").read_text())["cameras"]
+    ok = {k: c for k, c in cal["cameras"].items() if c["status"] == "ok"}
     assert len(ok) == 6
-    for c in ok:
+    for k, c in ok.items():
         assert np.shape(c["homography"]) == (3, 3)
-        assert c["true_homography_error_rms_px"] < 0.1  # the issue's target at 640×480
-        assert c["position_error_m"] < 0.1  # plane + parallax positions: biased by the cameras' tilts
-    est = np.array([c["position_from_homography_m"] for c in ok])
-    true = np.array([c["true_position_m"] for c in ok])
+        assert scores[k]["true_homography_error_rms_px"] < 0.1  # the issue's target at 640×480
+        assert scores[k]["position_error_m"] < 0.1  # plane + parallax positions: biased by the cameras' tilts
+    # the calibration holds estimates only; the truth comparison lives in calibration_eval.json
+    assert not any(key.startswith("true_") or key.endswith("_error_m") for c in ok.values() for key in c)
+    est = np.array([c["position_from_homography_m"] for c in ok.values()])
+    true = np.array([scores[k]["true_position_m"] for k in ok])
     assert np.corrcoef(est[:, 0], true[:, 0])[0, 1] > 0.9  # the mount's layout is recovered
 
 

@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 from conftest import tiny_config
 
+from camarray.cli import main
 from simulator.capture import render_capture
-from simulator.cli import main
 from simulator.exr import read_exr
 
-CAMARRAY = [sys.executable, "-m", "simulator.cli"]
+CAMARRAY = [sys.executable, "-m", "camarray.cli"]
 TINY = ["--rig", "grid", "--grid", "2x2", "--resolution", "32x24", "--spp", "1", "--gt-spp", "1",
         "--duration", "0.0013", "--quiet"]
 
@@ -133,7 +133,7 @@ def run_cli(*args):
 
 
 def test_sensor_capture_raw_and_mpeg2(rendered):
-    from simulator.sensor_capture import RAW_KEPT, sensor_dir_name
+    from camarray.sensor_pass import RAW_KEPT, sensor_dir_name
 
     p = run_cli("capture", str(rendered), "--quiet")
     assert p.returncode == 0, p.stderr
@@ -160,7 +160,7 @@ def test_sensor_capture_raw_and_mpeg2(rendered):
 
 
 def test_sensor_capture_deterministic_and_alongside(rendered):
-    from simulator.sensor_capture import sensor_dir_name
+    from camarray.sensor_pass import sensor_dir_name
 
     d = rendered / sensor_dir_name("ov8610", "raw", 4_000_000, 3)
     assert run_cli("capture", str(rendered), "--seed", "3", "--quiet").returncode == 0

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from pipeline.evaluation import central_grid, homography_error_px
+from evaluation.metrics import homography_error_px
 from pipeline.geometric import (
     apply_homography,
     detect_corners,
@@ -11,6 +11,7 @@ from pipeline.geometric import (
     relative_positions,
     reprojection_rms,
 )
+from pipeline.regions import central_grid
 
 
 def synthetic_board(H_board_to_image, shape=(240, 320), square_px=16.0, squares=(12, 9), supersample=4):

@@ -43,7 +43,7 @@ def test_scalar_fallback_renders_with_one_line_warning(tmp_path):
     images = {}
     for name, extra in (("scalar", {"CAMARRAY_LIBLLVM_SEARCH": str(tmp_path / "none*.so")}), ("llvm", {})):
         out = tmp_path / name
-        p = subprocess.run([sys.executable, "-m", "simulator.cli", *args, "--out", str(out)],
+        p = subprocess.run([sys.executable, "-m", "camarray.cli", *args, "--out", str(out)],
                            capture_output=True, text=True, env={**env, **extra, "PYTHONFAULTHANDLER": "1"})
         assert p.returncode == 0, p.stderr
         warnings = [x for x in p.stderr.splitlines() if "warning" in x]

@@ -8,7 +8,7 @@ import pytest
 
 from pipeline.planning import alignment_depth_of_field, data_budget
 
-CAMARRAY = [sys.executable, "-m", "simulator.cli"]
+CAMARRAY = [sys.executable, "-m", "camarray.cli"]
 
 
 def test_depth_of_field_lab_numbers():

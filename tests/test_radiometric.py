@@ -1,4 +1,4 @@
-"""Radiometric calibration (CVPR04 §5, SIG05 §4.1) on synthetic ColorChecker captures.
+"""Radiometric calibration (CVPR04 §3.4, SIG05 §4.1) on synthetic ColorChecker captures.
 
 Charts are drawn in numpy (no renderer) as linear radiance and exposed through
 drawn OV8610-class sensors (noise on); different seeds are different cameras.
@@ -33,8 +33,8 @@ from scenes.targets import (
     ColorCheckerConfig,
     colorchecker_patches,
 )
-from sensors.camera import cfa_channels, draw_sensor
-from sensors.cfa import demosaic
+from sensors.camera import draw_sensor
+from sensors.cfa import cfa_channels, demosaic
 from sensors.model import expose, mean_electrons
 from sensors.presets import sensor_preset
 from sensors.registers import EXPOSURE_STEP_S, Registers

@@ -1,38 +1,89 @@
-"""`camarray run` end to end on a small non-default rig (6 cameras, row-major order, 320×240)."""
+"""`camarray run` end to end on a small non-default rig (6 cameras, row-major order, 320×240); `camarray
+reconstruct` on the same run with every truth file deleted (the truth firewall)."""
 
 import json
+import shutil
 import subprocess
 import sys
 
-CAMARRAY = [sys.executable, "-m", "simulator.cli"]
+import pytest
+
+CAMARRAY = [sys.executable, "-m", "camarray.cli"]
 
 
-def test_run_small_rig(tmp_path):
-    out = tmp_path / "run"
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("run") / "run"
     p = subprocess.run([*CAMARRAY, "run", "fan", "--rig", "grid", "--grid", "2x3", "--order", "row-major",
                         "--resolution", "320x240", "--spp", "2", "--out", str(out), "--quiet"],
                        capture_output=True, text=True)
     assert p.returncode == 0, p.stderr[-3000:]
+    return out, p.stdout
+
+
+def test_methods_are_ordered_as_in_the_paper(run):
+    out, stdout = run
     scores = json.loads((out / "scores.json").read_text())
     m = scores["methods"]
     assert set(m) == {"naive", "retimed", "retimed_sliced"}
     for s in m.values():
         assert s["frames"] > 0 and 5 < s["psnr_db"] < 60 and 0 < s["ssim"] <= 1
-    # retiming cancels the vertical shifts at the centre; slicing per pixel
-    assert m["retimed"]["timing_error_rows_median"] < m["naive"]["timing_error_rows_median"]
-    assert m["retimed_sliced"]["timing_error_rows_max"] < m["retimed"]["timing_error_rows_max"] + 1e-9
+    # CVPR04 §4: retiming cancels the vertical shifts at the centre, slicing per pixel — in the timing error
+    # and in what it buys in the picture: PSNR over the centre third and over the aligned depth of field
+    order = ("naive", "retimed", "retimed_sliced")
+    timing = [m[k]["timing_error_rows_median"] for k in order]
+    assert timing[0] > timing[1] > timing[2]
+    assert m["retimed_sliced"]["timing_error_rows_max"] < m["retimed"]["timing_error_rows_max"] < 2.0
+    centre = [m[k]["psnr_center_db"] for k in order]
+    assert centre[0] < centre[1] < centre[2]
+    dof = [m[k]["psnr_dof_db"] for k in order]
+    assert dof[0] < dof[2] and dof[1] < dof[2]
+    assert scores["depth_of_field_m"]["near_m"] < 3.0 < scores["depth_of_field_m"]["far_m"]
     assert len(scores["retiming_phases_s"]) == 6
     assert (out / "comparison.png").exists() and (out / "comparison.mp4").exists()
     assert scores["missing_frames"] == {"naive": [], "retimed": []}
-    assert len(list((out / "frames" / "retimed_sliced").glob("frame_*.png"))) == m["retimed_sliced"]["frames"]
-    assert "retimed_sliced" in p.stdout
-    # camarray evaluate redoes reconstruction and scoring from the files alone: the same scores
-    first = (out / "scores.json").read_text()
-    p = subprocess.run([*CAMARRAY, "evaluate", str(out)], capture_output=True, text=True)
+    recon = json.loads((out / "reconstruction.json").read_text())
+    for name, r in recon["methods"].items():
+        assert len(list((out / "frames" / name).glob("frame_*.png"))) == r["frames"] >= m[name]["frames"]
+    assert "retimed_sliced" in stdout and "in DoF" in stdout
+
+
+def test_evaluate_reproduces_the_scores(run, tmp_path):
+    out, _ = run
+    copy = tmp_path / "run"
+    shutil.copytree(out, copy)
+    p = subprocess.run([*CAMARRAY, "evaluate", str(copy)], capture_output=True, text=True)
     assert p.returncode == 0, p.stderr[-3000:]
-    assert json.loads((out / "scores.json").read_text()) == json.loads(first)
-    assert (out / "scores_per_frame.png").exists()
+    assert json.loads((copy / "scores.json").read_text()) == json.loads((out / "scores.json").read_text())
     # a run without its calibration cannot be aligned: a one-line error naming it, no traceback
-    (out / "calibration.json").rename(out / "calibration.moved")
-    p = subprocess.run([*CAMARRAY, "evaluate", str(out)], capture_output=True, text=True)
+    (copy / "calibration.json").rename(copy / "calibration.moved")
+    p = subprocess.run([*CAMARRAY, "evaluate", str(copy)], capture_output=True, text=True)
     assert p.returncode == 2 and "calibration.json" in p.stderr and "Traceback" not in p.stderr
+
+
+def host_side_only(run_dir, into):
+    """A copy of a run with everything but the host's data deleted: no rig.json, no render manifest, no
+    rendered radiance, no ground truth, no sensor truth, no targets, no scores — only run.json,
+    calibration.json and each capture's streamed frames (``sensor-*/``)."""
+    keep = [run_dir / "run.json", run_dir / "calibration.json", *run_dir.glob("*/sensor-*")]
+    for path in keep:
+        dest = into / path.relative_to(run_dir)
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        (shutil.copytree if path.is_dir() else shutil.copy)(path, dest)
+    names = {p.name for p in into.rglob("*")}
+    assert not names & {"rig.json", "sensors.json", "ground_truth", "cameras", "truth", "targets", "scores.json"}
+    return into
+
+
+def test_reconstruct_runs_with_the_truth_deleted(run, tmp_path):
+    out, _ = run
+    bare = host_side_only(out, tmp_path / "bare")
+    p = subprocess.run([*CAMARRAY, "reconstruct", str(bare), "--out", str(tmp_path / "recon")],
+                       capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr[-3000:]
+    frames = sorted((out / "frames").rglob("*.png"))
+    assert len(frames) > 20
+    for f in frames:  # bit-identical to the frames the scored run reconstructed
+        assert (tmp_path / "recon" / f.relative_to(out)).read_bytes() == f.read_bytes(), f
+    assert json.loads((tmp_path / "recon" / "reconstruction.json").read_text())["methods"] == \
+        json.loads((out / "reconstruction.json").read_text())["methods"]

@@ -3,13 +3,14 @@
 import numpy as np
 import pytest
 
-from sensors.camera import cfa_channels, draw_sensor, relative_illumination
-from sensors.cfa import DEMOSAIC_METHODS, demosaic, mosaic
+from evaluation.metrics import psnr_db
+from sensors.camera import draw_sensor, relative_illumination
+from sensors.cfa import DEMOSAIC_METHODS, cfa_channels, demosaic, mosaic
 from sensors.model import electrons, expose, invert, mean_electrons
 from sensors.presets import SensorError, sensor_preset
 from sensors.registers import Registers
 from sensors.response import ResponseCurve, apply_response, invert_response
-from sensors.stream import decode_mpeg2, encode_mpeg2, psnr_db
+from sensors.stream import decode_mpeg2, encode_mpeg2
 
 K = np.array([[100.0, 0, 32], [0, 100.0, 24], [0, 0, 1]])
 RES = (64, 48)

@@ -1,7 +1,7 @@
-"""Evaluation against ground truth — the one place that holds both (``shared/ARCHITECTURE.md``).
+"""Metrics: how far an estimate is from the truth (pure functions; the truth is an explicit argument).
 
-Everything here takes the truth as an explicit argument (the rig's true
-cameras, true homographies); reconstruction code never imports this module.
+PSNR, SSIM (Wang et al. 2004), IoU of masks, homography error over a set of points, and the ideal calibrated
+camera's affine colour map. The pipeline never imports this module.
 """
 
 from __future__ import annotations
@@ -10,17 +10,8 @@ import numpy as np
 
 from pipeline.geometric import apply_homography
 
-__all__ = ["homography_error_px", "central_grid", "psnr_db", "ssim", "iou", "fit_affine_colour",
+__all__ = ["homography_error_px", "psnr_db", "ssim", "iou", "fit_affine_colour",
            "apply_affine_colour"]
-
-
-def central_grid(resolution: tuple[int, int], fraction: float = 1 / 3, n: int = 15) -> np.ndarray:
-    """(n², 2) pixel positions on a grid over the central ``fraction`` of the image (the paper's
-    'centre third', CVPR04 §4)."""
-    w, h = resolution
-    xs = np.linspace(w * (1 - fraction) / 2, w * (1 + fraction) / 2, n)
-    ys = np.linspace(h * (1 - fraction) / 2, h * (1 + fraction) / 2, n)
-    return np.stack(np.meshgrid(xs, ys), axis=-1).reshape(-1, 2)
 
 
 def homography_error_px(H_est: np.ndarray, H_true: np.ndarray, points: np.ndarray) -> dict:
@@ -29,16 +20,20 @@ def homography_error_px(H_est: np.ndarray, H_true: np.ndarray, points: np.ndarra
     return {"rms_px": float(np.sqrt(np.mean(d**2))), "max_px": float(d.max())}
 
 
-def psnr_db(estimate: np.ndarray, truth: np.ndarray, mask: np.ndarray, data_range: float = 255.0) -> float:
-    """PSNR over the pixels in ``mask`` (H, W), dB."""
-    d = (np.asarray(estimate, float) - np.asarray(truth, float))[mask]
+def psnr_db(estimate: np.ndarray, truth: np.ndarray, mask: np.ndarray | None = None,
+            data_range: float = 255.0) -> float:
+    """PSNR of ``estimate`` against ``truth`` over the pixels in ``mask`` (H, W; default all), dB."""
+    d = np.asarray(estimate, float) - np.asarray(truth, float)
+    if mask is not None:
+        d = d[mask]
     mse = float(np.mean(d**2))
     return float("inf") if mse == 0 else float(10 * np.log10(data_range**2 / mse))
 
 
-def ssim(estimate: np.ndarray, truth: np.ndarray, box: tuple[slice, slice], data_range: float = 255.0) -> float:
+def ssim(estimate: np.ndarray, truth: np.ndarray, box: tuple[slice, slice], mask: np.ndarray | None = None,
+         data_range: float = 255.0) -> float:
     """Mean SSIM (Wang et al. 2004: Gaussian window σ = 1.5, K1 = 0.01, K2 = 0.03) over the channels, inside
-    the rectangle ``box``."""
+    the rectangle ``box`` (4 px in from its border), or over the pixels of ``mask`` (the box's shape) there."""
     from scipy.ndimage import gaussian_filter  # noqa: PLC0415
 
     c1, c2 = (0.01 * data_range) ** 2, (0.03 * data_range) ** 2
@@ -50,7 +45,8 @@ def ssim(estimate: np.ndarray, truth: np.ndarray, box: tuple[slice, slice], data
         syy = gaussian_filter(y * y, 1.5) - my * my
         sxy = gaussian_filter(x * y, 1.5) - mx * my
         s = ((2 * mx * my + c1) * (2 * sxy + c2)) / ((mx * mx + my * my + c1) * (sxx + syy + c2))
-        values.append(float(s[4:-4, 4:-4].mean()))
+        inner = s[4:-4, 4:-4]
+        values.append(float(inner.mean() if mask is None else inner[mask[4:-4, 4:-4]].mean()))
     return float(np.mean(values))
 
 

@@ -8,6 +8,10 @@ capture): each :meth:`capture` exposes the light anew with the given
 registers — fresh temporal noise each time, like pressing the trigger again.
 Registers that change *when* light is gathered (exposure, trigger phase)
 need a new render and are checked against the rendered timing.
+
+The render's manifest, the true rig and the drawn sensors stay private: what the host exposes is what a
+real host has — the number of cameras, the reference camera it chose, the CFA layout, the lens's nominal
+datasheet values, where it placed the target, and the registers it wrote.
 """
 
 from __future__ import annotations
@@ -16,12 +20,13 @@ import os
 
 import numpy as np
 
+from camarray.sensor_pass import draw_array_sensors
 from sensors.model import expose
 from sensors.presets import SensorError, sensor_preset
 from sensors.registers import Registers
 from sensors.stream import board_rgb
+from simulator.capture import load_render
 from simulator.exr import read_exr
-from simulator.sensor_capture import draw_array_sensors, load_capture_manifest
 
 __all__ = ["ArrayHost"]
 
@@ -30,17 +35,23 @@ class ArrayHost:
     """Register access and triggering for the cameras of one rendered capture."""
 
     def __init__(self, capture_dir: str, preset: str = "ov8610", seed: int = 0):
-        self.dir = capture_dir
-        self.manifest = load_capture_manifest(capture_dir)
-        self.cfg = sensor_preset(preset)
-        self.seed = seed
-        self._sensors = draw_array_sensors(capture_dir, self.manifest, self.cfg, seed)
+        self._dir = capture_dir
+        self._manifest, rig = load_render(capture_dir)
+        self._cfg = sensor_preset(preset)
+        self._seed = seed
+        rig_cfg = rig.config
+        self.resolution: tuple[int, int] = tuple(rig_cfg.resolution)
+        self._sensors = draw_array_sensors(rig, self.resolution, self._cfg, seed)
         self.n_cameras = len(self._sensors)
-        self.reference = int(self.manifest["reference_camera"])
-        self.cfa = self.cfg.cfa
+        self.reference = int(self._manifest["reference_camera"])
+        self.cfa = self._cfg.cfa
+        self.object_distance_m = float(rig_cfg.object_distance_m)  #: where the host placed the target
+        #: the lens's nominal focal length in pixels (6 mm on 6.2 µm pixels, binned below 640 px): datasheet
+        #: values, not any camera's own
+        self.nominal_focal_length_px = rig_cfg.focal_length_m / rig_cfg.pixel_pitch_at_resolution_m
         self._light: dict[tuple[int, int], np.ndarray] = {}
         self._triggers = 0
-        steps = {f["camera"]: Registers.exposure_steps(f["exposure_s"]) for f in self.manifest["frames"]}
+        steps = {f["camera"]: Registers.exposure_steps(f["exposure_s"]) for f in self._manifest["frames"]}
         self._registers = {k: s.factory_registers.with_(exposure=steps.get(k, 3))
                            for k, s in enumerate(self._sensors)}
 
@@ -50,7 +61,7 @@ class ArrayHost:
     @property
     def static(self) -> bool:
         """A static scene's light does not depend on when or how long a camera exposes."""
-        return self.manifest.get("time_lattice_s") is None
+        return self._manifest.get("time_lattice_s") is None
 
     def set_registers(self, camera: int, registers: Registers) -> None:
         """Write a camera's registers (a moving scene's exposure must match the rendered light)."""
@@ -62,10 +73,11 @@ class ArrayHost:
     def _radiance(self, camera: int, frame: int) -> np.ndarray:
         key = (camera, frame)
         if key not in self._light:
-            entry = next((f for f in self.manifest["frames"] if f["camera"] == camera and f["frame"] == frame), None)
+            entry = next((f for f in self._manifest["frames"] if f["camera"] == camera and f["frame"] == frame),
+                         None)
             if entry is None:
-                raise SensorError(f"camera {camera} has no frame {frame} in {self.dir}")
-            self._light[key] = read_exr(os.path.join(self.dir, entry["path"]))[0]
+                raise SensorError(f"camera {camera} has no frame {frame} in {self._dir}")
+            self._light[key] = read_exr(os.path.join(self._dir, entry["path"]))[0]
         return self._light[key]
 
     def capture(self, frame: int = 0, cameras=None) -> dict[int, np.ndarray]:
@@ -73,7 +85,7 @@ class ArrayHost:
         self._triggers += 1
         out = {}
         for k in range(self.n_cameras) if cameras is None else cameras:
-            rng = np.random.default_rng(np.random.SeedSequence([self.seed, 7, self._triggers, k, frame]))
+            rng = np.random.default_rng(np.random.SeedSequence([self._seed, 7, self._triggers, k, frame]))
             out[k] = expose(self._sensors[k], self._radiance(k, frame), self._registers[k], rng).raw
         return out
 

@@ -40,10 +40,12 @@ def contact_sheet(images: list[np.ndarray], labels: list[str] | None = None, col
     return sheet
 
 
-def write_png(path: str, rgb8: np.ndarray) -> None:
+def write_png(path: str, image8: np.ndarray) -> None:
+    """Write an 8-bit RGB (H, W, 3) or single-channel (H, W) image — e.g. a raw Bayer mosaic — as PNG."""
     import cv2  # noqa: PLC0415
 
-    if not cv2.imwrite(path, np.ascontiguousarray(rgb8[..., ::-1])):
+    pixels = image8 if image8.ndim == 2 else image8[..., ::-1]  # OpenCV writes BGR
+    if not cv2.imwrite(path, np.ascontiguousarray(pixels)):
         raise OSError(f"could not write {path}")
 
 

@@ -6,7 +6,7 @@ import os
 
 import numpy as np
 
-from simulator.preview import contact_sheet, write_png
+from camarray.pictures import contact_sheet, write_png
 
 __all__ = ["write_report"]
 
@@ -18,7 +18,7 @@ def _thumb(rgb8: np.ndarray, width: int = 160) -> np.ndarray:
     return cv2.resize(rgb8, (width, round(h * width / w)), interpolation=cv2.INTER_AREA)
 
 
-def write_report(directory: str, result: dict, host, cal, config) -> None:
+def write_report(directory: str, result: dict, scores: dict, host, cal, config) -> None:
     """``calibration_colour.png`` (rows of cameras: factory registers | after step 1 | after step 2)
     and ``calibration_errors.png`` (per camera: homography error vs truth, ΔE00 before/after)."""
     n = host.n_cameras
@@ -38,10 +38,10 @@ def write_report(directory: str, result: dict, host, cal, config) -> None:
         status = result["cameras"][str(k)]["status"]
         labels += [f"cam {k} factory", "step 1 registers", "step 2 LUT+CCM" + ("" if status == "ok" else " EXCL")]
     write_png(os.path.join(directory, "calibration_colour.png"), contact_sheet(tiles, labels, cols=6))
-    _plot(directory, result)
+    _plot(directory, result, scores)
 
 
-def _plot(directory: str, result: dict) -> None:
+def _plot(directory: str, result: dict, scores: dict) -> None:
     import matplotlib  # noqa: PLC0415
 
     matplotlib.use("Agg")
@@ -51,7 +51,8 @@ def _plot(directory: str, result: dict) -> None:
     c = result["cameras"]
     x = np.arange(len(cams))
     fig, (a, b) = plt.subplots(2, 1, figsize=(12, 6), sharex=True)
-    a.bar(x - 0.2, [c[k].get("true_homography_error_rms_px", np.nan) for k in cams], 0.4,
+    truth = scores["cameras"]
+    a.bar(x - 0.2, [truth.get(k, {}).get("true_homography_error_rms_px", np.nan) for k in cams], 0.4,
           label="homography vs truth, RMS (centre third)")
     a.bar(x + 0.2, [c[k].get("reprojection_rms_px", np.nan) for k in cams], 0.4, label="reprojection RMS vs corners")
     a.axhline(0.1, color="k", lw=0.8, ls="--", label="target 0.1 px")

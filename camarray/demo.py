@@ -17,17 +17,18 @@ naive / retimed / retimed + sliced 1560 fps video and scores it against ground t
 
 from __future__ import annotations
 
-import json
 import os
 import sys
 
 import numpy as np
 
+from camarray.pictures import contact_sheet, to_srgb8, write_mp4, write_png
+from camarray.sensor_pass import sensor_dir_name
+from evaluation.truth import camera_radiance, load_ground_truth
+from pipeline.streams import load_host_capture, read_streamed_frames
+from sensors.stream import DEFAULT_BITRATE_BPS
 from simulator.capture import write_json
 from simulator.config import CaptureConfig, RenderConfig, RigConfig
-from simulator.exr import read_exr
-from simulator.preview import contact_sheet, to_srgb8, write_mp4, write_png
-from simulator.sensor_capture import read_streamed_frames
 
 __all__ = ["run_demo"]
 
@@ -53,7 +54,7 @@ def run_demo(out: str, run_dir: str, resolution: tuple[int, int], spp: int, seed
     """Run the demo chain and write its pictures; return the summary."""
     import shutil  # noqa: PLC0415
 
-    from simulator.highspeed_run import run_highspeed  # noqa: PLC0415
+    from camarray.highspeed_run import run_highspeed  # noqa: PLC0415
 
     cfg = CaptureConfig(scene="fan", seed=seed, rig=RigConfig(resolution=resolution), duration_s=2 / 30,
                         render=RenderConfig(spp=spp))
@@ -64,44 +65,35 @@ def run_demo(out: str, run_dir: str, resolution: tuple[int, int], spp: int, seed
     for name in ("scores.md", "scores.json", "comparison.png", "comparison.mp4", "scores_per_frame.png"):
         shutil.copy(os.path.join(run_dir, name), os.path.join(out, name))
     capture_dir = os.path.join(run_dir, "naive")
-    with open(os.path.join(capture_dir, "manifest.json")) as f:
-        manifest = json.load(f)
-    manifest["frames"] = [f for f in manifest["frames"] if f["frame"] == 0]
-    manifest["ground_truth"] = manifest["ground_truth"][:52]
+    sensor_dir = os.path.join(capture_dir, sensor_dir_name("ov8610", "mpeg2", DEFAULT_BITRATE_BPS, seed))
+    sensed = load_host_capture(sensor_dir).manifest
+    streamed = [(e, rgb) for e, rgb in read_streamed_frames(sensor_dir) if e["frame"] == 0]
+    first = [e for e, _ in streamed]  # frame 0 of every camera, in firing order
 
-    def load(rel):
-        return read_exr(os.path.join(capture_dir, rel))
-
-    cams = [to_srgb8(load(f["path"])[0]) for f in manifest["frames"]]
+    cams = [to_srgb8(camera_radiance(capture_dir, e["camera"], 0)) for e in first]
     thumbs = [_thumbnail(c) for c in cams]
-    labels = [f"k={f['slot']} cam {f['camera']}" for f in manifest["frames"]]
-    gts = [load(g["path"]) for g in manifest["ground_truth"]]
-    gt_rgb = [to_srgb8(g[0]) for g in gts]
-    z, ids = gts[0][1]["Z"], gts[0][1]["id"]
+    labels = [f"k={e['slot']} cam {e['camera']}" for e in first]
+    gt = load_ground_truth(capture_dir)
+    gt_rgb = [to_srgb8(g) for g in gt.rgb[: len(first)]]
+    z, ids = gt.depth_m[0], gt.ids[0]
     finite = z[np.isfinite(z)]
     extra = [gt_rgb[0], _false_colour(z, float(finite.min()), float(finite.max())),
              _false_colour(ids.astype(float), 0, max(1, int(ids.max())))]
     sheet = contact_sheet(thumbs + [_thumbnail(x) for x in extra],
                           labels + ["ground truth t=0", "depth (m)", "object id"], cols=8)
     write_png(os.path.join(out, "contact_sheet.png"), sheet)
-
-    sensor_dir = os.path.join(capture_dir, "sensor-ov8610-mpeg2-4000kbps-s0")
-    with open(os.path.join(sensor_dir, "manifest.json")) as f:
-        sensed = json.load(f)
-    streamed = [(e, rgb) for e, rgb in read_streamed_frames(sensor_dir) if e["frame"] == 0]
     write_png(os.path.join(out, "sensors_sheet.png"),
-              contact_sheet([_thumbnail(rgb) for _, rgb in streamed],
-                            [f"k={e['slot']} cam {e['camera']}" for e, _ in streamed], cols=8))
+              contact_sheet([_thumbnail(rgb) for _, rgb in streamed], labels, cols=8))
 
     n = min(len(cams), len(gt_rgb), len(streamed))
     video = [np.concatenate([gt_rgb[k], cams[k], streamed[k][1]], axis=1) for k in range(n)]
     write_mp4(os.path.join(out, "demo.mp4"), video, fps=15)
 
     summary = {
-        "scene": "fan", "rig": cfg.rig.preset, "cameras": len(manifest["firing_order"]),
+        "scene": "fan", "rig": cfg.rig.preset, "cameras": len(first),
         "resolution": list(resolution), "spp": spp, "seed": seed,
-        "high_speed_hz": manifest["high_speed_hz"], "camera_frames": len(manifest["frames"]),
-        "ground_truth_frames": len(manifest["ground_truth"]), "time_lattice_s": manifest["time_lattice_s"],
+        "high_speed_hz": gt.manifest["high_speed_hz"], "camera_frames": len(first),
+        "ground_truth_frames": len(gt_rgb), "time_lattice_s": gt.manifest["time_lattice_s"],
         "sensor": "ov8610", "stream": "mpeg2 4 Mb/s",
         "compression_ratio": round(sensed["compression_ratio"], 2),
         "mpeg2_psnr_db_mean": round(sensed["mpeg2_psnr_db_mean"], 2),

@@ -1,0 +1,134 @@
+"""``camarray calibrate DIR``: the array's calibration, closed loop, as on the hardware (CVPR04 §3.3, §3.4).
+
+1. Targets: a checkerboard, a ColorChecker 24 and a white card at the object plane are rendered through
+   the rig of DIR (or a new default rig) into ``DIR/targets/<name>/`` — unless they are there already.
+2. Calibration through the virtual host (:mod:`pipeline.calibrate`): checkerboard homographies and plane +
+   parallax positions, gain/offset registers, LUTs and CCMs, white-card fits.
+3. Scoring (:mod:`evaluation.calibration`): each homography against the true one, positions against the rig.
+
+Writes ``DIR/calibration.json`` (estimates only: what later captures reuse), ``DIR/calibration_eval.json``
+(against the truth), ``DIR/calibration_colour.png`` (every camera's ColorChecker before and after colour
+matching) and ``DIR/calibration_errors.png`` (per-camera errors).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+
+import numpy as np
+
+from camarray.host import ArrayHost
+from evaluation.calibration import evaluate_calibration
+from pipeline.calibrate import colour_calibration, geometric_calibration
+from pipeline.calibration_file import CALIBRATION_KIND
+from sensors.presets import SensorError
+from simulator.capture import MANIFEST_KIND, render_capture, write_json
+from simulator.config import CaptureConfig, RenderConfig, capture_config_from_dict
+
+__all__ = ["calibrate", "ensure_targets", "TARGETS"]
+
+TARGETS = ("checkerboard", "colorchecker", "white")
+TARGET_SPP = 16  #: static targets: enough samples that render noise stays below sensor noise
+
+
+def _base_config(directory: str) -> CaptureConfig | None:
+    """The rig/timing/seed of the capture in ``directory``, if it is one."""
+    try:
+        with open(os.path.join(directory, "manifest.json")) as f:
+            m = json.load(f)
+    except (OSError, ValueError):
+        return None
+    if not isinstance(m, dict) or m.get("kind") != MANIFEST_KIND:
+        return None
+    return capture_config_from_dict(m["config"])
+
+
+def ensure_targets(directory: str, base: CaptureConfig | None, use_existing: bool,
+                   progress: bool = True) -> dict[str, str]:
+    """Paths of the three target captures, rendering the missing ones (one frame per camera, no GT)."""
+    if os.path.exists(directory) and not os.path.isdir(directory):
+        raise SensorError(f"{directory} is a file; give a capture directory or a new one")
+    found = _base_config(directory)
+    if found is None and os.path.isdir(directory) and os.listdir(directory) \
+            and not os.path.isdir(os.path.join(directory, "targets")):
+        raise SensorError(f"{directory} is neither a camarray capture nor empty; give a capture or a new directory")
+    base = found or base or CaptureConfig()
+    paths = {}
+    for name in TARGETS:
+        path = os.path.join(directory, "targets", name)
+        if not _complete(path):
+            if use_existing:
+                raise SensorError(f"no complete {name} target capture in {path}; "
+                                  "run camarray calibrate without --use-existing to render it")
+            print(f"camarray calibrate: rendering the {name} target through the rig", file=sys.stderr)
+            cfg = CaptureConfig(scene=name, seed=base.seed, rig=base.rig, timing=base.timing,
+                                duration_s=1.0 / base.timing.fps, render=RenderConfig(spp=TARGET_SPP))
+            render_capture(cfg, path, progress=progress, ground_truth=False)
+        paths[name] = path
+    return paths
+
+
+def _complete(path: str) -> bool:
+    try:
+        with open(os.path.join(path, "manifest.json")) as f:
+            return bool(json.load(f).get("complete"))
+    except (OSError, ValueError):
+        return False
+
+
+def calibrate(directory: str, preset: str = "ov8610", sensor_seed: int = 0, use_existing: bool = False,
+              progress: bool = True, base: CaptureConfig | None = None) -> dict:
+    """Run the whole calibration for the rig of ``directory`` (or of ``base``); write calibration.json
+    and pictures."""
+    paths = ensure_targets(directory, base, use_existing, progress)
+    board = ArrayHost(paths["checkerboard"], preset, sensor_seed)
+    resolution, distance = board.resolution, board.object_distance_m
+    geometry = geometric_calibration(board)
+    excluded = {k for k, g in geometry.items() if g["status"] != "ok"}
+    homographies = {k: np.array(g["homography"]) for k, g in geometry.items() if g["status"] == "ok"}
+    colour = colour_calibration(ArrayHost(paths["colorchecker"], preset, sensor_seed),
+                                ArrayHost(paths["white"], preset, sensor_seed), excluded, homographies)
+    cameras = {}
+    for k in range(board.n_cameras):
+        g, c = geometry[k], colour["cameras"][k]
+        status = g["status"] if g["status"] != "ok" else c["status"]
+        cameras[str(k)] = {**{key: v for key, v in g.items() if key != "status"},
+                           **{key: v for key, v in c.items() if key != "status"}, "status": status}
+    ref_status = cameras[str(board.reference)]["status"]
+    if ref_status != "ok":  # everything is matched to the reference: without it nothing is calibrated
+        n_out = sum(v["status"] != "ok" for v in cameras.values())
+        raise SensorError(f"calibration failed: the reference camera {board.reference} is {ref_status} "
+                          f"({n_out} of {board.n_cameras} cameras excluded); at {resolution[0]}x{resolution[1]} "
+                          "the ColorChecker may be too small to find — use a higher --resolution (320x240 works)")
+    result = {
+        "kind": CALIBRATION_KIND, "sensor": preset, "sensor_seed": sensor_seed, "reference": board.reference,
+        "resolution": list(resolution), "object_distance_m": distance, "targets": paths,
+        "summary": {
+            "cameras": board.n_cameras,
+            "excluded": {k: v["status"] for k, v in cameras.items() if v["status"] != "ok"},
+            "reprojection_rms_px_median": float(np.median([g["reprojection_rms_px"] for g in geometry.values()
+                                                           if g["status"] == "ok"])),
+            "register_iterations_max": int(max(c["iterations"] for c in colour["cameras"].values())),
+            "delta_e00": colour["delta_e00"],
+        },
+        "white_card": colour["white_card"],
+        "cameras": cameras,
+    }
+    write_json(os.path.join(directory, "calibration.json"), result)
+    scores = evaluate_calibration(result, paths["checkerboard"])
+    write_json(os.path.join(directory, "calibration_eval.json"), scores)
+    from camarray.calibration_report import write_report  # noqa: PLC0415
+
+    write_report(directory, result, scores, ArrayHost(paths["colorchecker"], preset, sensor_seed), colour["_cal"],
+                 colour["_config"])
+    s, t = result["summary"], scores["summary"]
+    de = s["delta_e00"]
+    result["summary_line"] = (
+        f"camarray: calibrated {board.n_cameras} cameras ({len(s['excluded'])} excluded) → "
+        f"{directory}/calibration.json; homography error vs truth {t['true_homography_error_rms_px_median']:.3f} px "
+        f"median, {t['true_homography_error_rms_px_max']:.3f} max; ΔE00 mean/max before "
+        f"{de['before']['mean']:.2f}/{de['before']['max']:.2f}, after step 1 {de['after_step1']['mean']:.2f}/"
+        f"{de['after_step1']['max']:.2f}, after step 2 {de['after_step2']['mean']:.2f}/{de['after_step2']['max']:.2f}")
+    return result

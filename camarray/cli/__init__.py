@@ -1,0 +1,57 @@
+"""The ``camarray`` command line: one small module per command group.
+
+* :mod:`camarray.cli.world` — ``render``, ``capture``, ``sensor ptc``;
+* :mod:`camarray.cli.chain` — ``calibrate``, ``run``, ``reconstruct``, ``evaluate``, ``demo``;
+* :mod:`camarray.cli.tools` — ``dof``, ``budget``, ``bench``.
+
+Every user error (bad option, unknown scene or preset, an output that cannot be written, a render too large
+for memory) ends in one line on stderr, ``camarray: error: …``, and exit status 2 — never a traceback. An
+interrupted render leaves its manifest with ``"complete": false``.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from camarray.cli import chain, tools, world
+from camarray.cli.options import Parser, capture_config_from_args
+from simulator.config import ConfigError
+
+__all__ = ["main", "build_parser", "capture_config_from_args", "EXIT_USAGE"]
+
+EXIT_USAGE = 2
+
+
+def build_parser() -> tuple[Parser, dict]:
+    """The parser and, per command, the function that runs it."""
+    parser = Parser(prog="camarray", description="camarray: a virtual Stanford Multi-Camera Array "
+                    "(Wilburn et al. 2004/2005), rendered row by row with Mitsuba 3.")
+    sub = parser.add_subparsers(dest="command", parser_class=Parser, required=True)
+    handlers = {}
+    for group in (world, chain, tools):
+        handlers.update(group.add_parsers(sub))
+    return parser, handlers
+
+
+def main(argv: list[str] | None = None) -> int:
+    from sensors.presets import SensorError  # noqa: PLC0415
+    from simulator.capture import CaptureError  # noqa: PLC0415
+
+    try:
+        parser, handlers = build_parser()
+        args = parser.parse_args(argv)
+        return handlers[args.command](args)
+    except (ConfigError, CaptureError, SensorError) as exc:
+        print(f"camarray: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except MemoryError:
+        print("camarray: error: out of memory; use a smaller --resolution, fewer --cameras or a shorter --duration",
+              file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("camarray: interrupted; the capture is marked incomplete", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,105 @@
+"""``camarray calibrate``, ``run``, ``reconstruct``, ``evaluate`` and ``demo``: the array's host at work."""
+
+from __future__ import annotations
+
+import os
+
+from camarray.cli.options import (
+    add_capture_options,
+    capture_config_from_args,
+    check_writable,
+    resolution,
+)
+from simulator.config import CaptureConfig
+
+__all__ = ["add_parsers"]
+
+
+def add_parsers(sub) -> dict:
+    p = sub.add_parser("calibrate", help="geometric and colour calibration of the array, closed loop")
+    p.add_argument("dir", help="a capture directory (its rig is calibrated) or a new directory (default rig)")
+    p.add_argument("--sensor", default="ov8610", help="sensor preset (default %(default)s)")
+    p.add_argument("--sensor-seed", type=int, default=0, help="which physical cameras (as camarray capture --seed)")
+    p.add_argument("--use-existing", action="store_true", help="only use target captures already in DIR/targets")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+
+    p = sub.add_parser("run", help="the high-speed chain end to end: calibrate, capture, retime, slice, score")
+    add_capture_options(p, CaptureConfig(duration_s=2 / 30))
+    p.add_argument("--out", required=True, help="run directory (calibration and captures are reused)")
+    p.add_argument("--sensor", default="ov8610", help="sensor preset (default %(default)s)")
+    p.add_argument("--sensor-seed", type=int, default=0)
+    p.add_argument("--stream", default="mpeg2", help="mpeg2 (default) or raw")
+    p.add_argument("--overlap", type=int, default=0,
+                   help="also capture under low light with exposures of 1 and K frame times and deconvolve")
+    p.add_argument("--quiet", action="store_true")
+
+    p = sub.add_parser("reconstruct", help="the pipeline alone on a run's host-side data (no truth is read)")
+    p.add_argument("run_dir", help="a directory written by camarray run (only run.json, calibration.json and "
+                                   "the host-side captures are read)")
+    p.add_argument("--out", required=True, help="where the frames go: OUT/frames/<method>/, OUT/reconstruction.json")
+
+    p = sub.add_parser("evaluate", help="score a run's reconstructions against its ground truth again")
+    p.add_argument("run_dir", help="a directory written by camarray run")
+
+    p = sub.add_parser("demo", help="the main job: render the fan and write pictures to results/demo/")
+    p.add_argument("--out", default="results/demo", help="where the pictures go (default %(default)s)")
+    p.add_argument("--run-dir", default="out/demo-run", help="run directory, reused (default %(default)s)")
+    p.add_argument("--resolution", type=resolution, default=(320, 240), help="WxH (default 320x240)")
+    p.add_argument("--spp", type=int, default=4)
+    p.add_argument("--seed", type=int, default=0)
+    return {"calibrate": _calibrate, "run": _run, "reconstruct": _reconstruct, "evaluate": _evaluate,
+            "demo": _demo}
+
+
+def _print_scores(directory: str) -> None:
+    with open(os.path.join(directory, "scores.md")) as f:
+        print(f.read(), end="")
+
+
+def _calibrate(args) -> int:
+    from camarray.calibration_run import calibrate  # noqa: PLC0415
+
+    check_writable(args.dir, "DIR")
+    result = calibrate(args.dir, args.sensor, args.sensor_seed, args.use_existing, progress=not args.quiet)
+    print(result["summary_line"])
+    return 0
+
+
+def _run(args) -> int:
+    from camarray.highspeed_run import run_highspeed  # noqa: PLC0415
+    from simulator.capture import check_capture_fits  # noqa: PLC0415
+
+    cfg = capture_config_from_args(args)
+    check_capture_fits(cfg)  # before the output directory is made
+    check_writable(args.out)
+    run_highspeed(args.scene, args.out, cfg, args.sensor, args.sensor_seed, args.stream,
+                  progress=not args.quiet, overlap=args.overlap)
+    _print_scores(args.out)
+    return 0
+
+
+def _reconstruct(args) -> int:
+    from camarray.highspeed_run import reconstruct  # noqa: PLC0415
+
+    check_writable(args.out)
+    recon = reconstruct(args.run_dir, args.out)
+    counts = ", ".join(f"{name} {len(seq.times_s)}" for name, seq in recon.sequences.items())
+    print(f"camarray: reconstructed {counts} frames into {args.out}/frames/ (and reconstruction.json)")
+    return 0
+
+
+def _evaluate(args) -> int:
+    from camarray.highspeed_run import evaluate_run  # noqa: PLC0415
+
+    evaluate_run(args.run_dir)
+    _print_scores(args.run_dir)
+    return 0
+
+
+def _demo(args) -> int:
+    from camarray.demo import run_demo  # noqa: PLC0415
+
+    for path in (args.out, args.run_dir):
+        check_writable(path)
+    run_demo(args.out, args.run_dir, tuple(args.resolution), args.spp, args.seed)
+    return 0

@@ -1,0 +1,133 @@
+"""What the ``camarray`` commands share: option parsing, the capture options, output checks, progress bars.
+
+Every user error ends in :class:`UsageError` (or a :class:`~simulator.config.ConfigError`), which
+:func:`camarray.cli.main` prints as one line, ``camarray: error: …``, with exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+
+from simulator.config import CaptureConfig, ConfigError, RenderConfig, RigConfig, TimingConfig
+
+__all__ = ["Parser", "resolution", "add_capture_options", "add_sensor_options", "capture_config_from_args",
+           "check_writable", "progress_bar"]
+
+
+class Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line, exit 2 (argparse prints usage too)
+        raise ConfigError(f"{message} (see {self.prog} --help)")
+
+
+def resolution(text: str) -> tuple[int, int]:
+    """``WxH`` → (W, H), both positive."""
+    try:
+        w, h = (int(x) for x in text.lower().split("x"))
+    except ValueError:
+        raise ConfigError(f"--resolution {text!r} must look like 640x480") from None
+    if w <= 0 or h <= 0:
+        raise ConfigError(f"size {text!r} must be positive in both axes, e.g. 128x128")
+    return w, h
+
+
+def check_writable(path: str, option: str = "--out") -> None:
+    """Refuse, before any work starts, an output directory that cannot be created or written."""
+    probe = os.path.abspath(path)
+    while not os.path.exists(probe):  # the nearest existing ancestor decides
+        parent = os.path.dirname(probe)
+        if parent == probe:
+            break
+        probe = parent
+    if os.path.exists(probe) and not os.path.isdir(probe):
+        raise ConfigError(f"{option} {path}: {probe} is a file, not a directory; choose another {option}")
+    try:
+        os.makedirs(path, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=path, prefix=".camarray-write-test-"):
+            pass
+    except OSError as exc:
+        raise ConfigError(f"{option} {path} cannot be written ({exc.strerror or exc}); choose a writable "
+                          "directory") from None
+
+
+def progress_bar(desc: str, unit: str):
+    """A tqdm wrapper for an iterable (to stderr, hidden when it is not a terminal)."""
+    def bar(it):
+        from tqdm import tqdm  # noqa: PLC0415
+
+        return tqdm(list(it), desc=desc, unit=unit, file=sys.stderr, leave=False, disable=None)
+
+    return bar
+
+
+def add_capture_options(p: argparse.ArgumentParser, defaults: CaptureConfig) -> None:
+    rig, timing, render = defaults.rig, defaults.timing, defaults.render
+    p.add_argument("scene", nargs="?", default=defaults.scene,
+                   help="scene name: fan, balloon, checkerboard, colorchecker, white (default %(default)s)")
+    p.add_argument("--rig", default=rig.preset, help="rig preset: stanford-52 or grid (default %(default)s)")
+    p.add_argument("--grid", default=None, help="ROWSxCOLS holes for --rig grid, e.g. 4x4")
+    p.add_argument("--cameras", type=int, default=rig.cameras, help="keep the N cameras nearest the centre")
+    p.add_argument("--order", default=timing.order, help="firing order: adjacent, row-major, distant")
+    p.add_argument("--shutter", default=timing.shutter, help="rolling or global (default %(default)s)")
+    p.add_argument("--duration", type=float, default=defaults.duration_s, help="seconds (default one frame)")
+    p.add_argument("--resolution", type=resolution, default=rig.resolution, help="WxH (default 640x480)")
+    p.add_argument("--exposure", type=float, default=timing.exposure_s,
+                   help="seconds, a multiple of 205e-6 (default %(default)s)")
+    p.add_argument("--distance", type=float, default=rig.object_distance_m, help="object plane, m")
+    p.add_argument("--spp", type=int, default=render.spp, help="samples per pixel (default %(default)s)")
+    p.add_argument("--gt-spp", type=int, default=None, help="ground-truth samples per pixel (default 4×spp)")
+    p.add_argument("--integrator", default=render.integrator,
+                   help="direct (every light at every shading point, low noise) or path (default %(default)s)")
+    p.add_argument("--no-variation", action="store_true", help="ideal cameras (no manufacturing variation)")
+    p.add_argument("--seed", type=int, default=defaults.seed, help="root seed (default %(default)s)")
+    p.add_argument("--gt-times", default="", metavar="T1,T2,…",
+                   help="extra ground-truth instants in seconds (besides every 1/h)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="scene parameter override, e.g. --set rev_per_s=10 (JSON values)")
+
+
+def add_sensor_options(p: argparse.ArgumentParser) -> None:
+    from sensors.presets import SENSOR_PRESETS  # noqa: PLC0415
+    from sensors.stream import DEFAULT_BITRATE_BPS  # noqa: PLC0415
+
+    p.add_argument("--sensor", default="ov8610", help=f"sensor preset: {', '.join(SENSOR_PRESETS)}")
+    p.add_argument("--stream", default="raw", help="raw (all raw frames) or mpeg2 (streams + 20 raw frames)")
+    p.add_argument("--bitrate", type=int, default=DEFAULT_BITRATE_BPS, help="MPEG-2 bits/s (default 4 Mb/s)")
+
+
+def capture_config_from_args(a: argparse.Namespace) -> CaptureConfig:
+    """Build and validate a :class:`CaptureConfig` from parsed options."""
+    rows, cols = 8, 8
+    if a.grid:
+        try:
+            rows, cols = (int(x) for x in a.grid.lower().split("x"))
+        except ValueError:
+            raise ConfigError(f"--grid {a.grid!r} must look like 4x4") from None
+    params = {}
+    for item in a.set:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise ConfigError(f"--set {item!r} must look like KEY=VALUE")
+        try:
+            params[key] = json.loads(value)
+        except ValueError:
+            params[key] = value
+    try:
+        gt_times = tuple(float(x) for x in a.gt_times.split(",") if x.strip())
+    except ValueError:
+        raise ConfigError(f"--gt-times {a.gt_times!r} must be comma-separated seconds") from None
+    return CaptureConfig(
+        gt_times_s=gt_times,
+        scene=a.scene,
+        scene_params=params,
+        duration_s=a.duration,
+        seed=a.seed,
+        rig=RigConfig(preset=a.rig, grid_rows=rows, grid_cols=cols, cameras=a.cameras,
+                      resolution=tuple(a.resolution), object_distance_m=a.distance,
+                      variation=not a.no_variation),
+        timing=TimingConfig(order=a.order, exposure_s=a.exposure, shutter=a.shutter),
+        render=RenderConfig(spp=a.spp, gt_spp=a.gt_spp, integrator=a.integrator),
+    )

@@ -1,0 +1,86 @@
+"""``camarray dof``, ``budget`` and ``bench``: planning numbers from the papers, and the speed benchmarks."""
+
+from __future__ import annotations
+
+import json
+
+from camarray.cli.options import resolution
+from simulator.config import ConfigError
+from simulator.constants import FOCAL_LENGTH_M, FRAME_RATE_HZ, OBJECT_DISTANCE_M, PIXEL_PITCH_M
+
+__all__ = ["add_parsers"]
+
+STANFORD_52_BASELINE_M = 0.251  #: widest separation of the 52-camera layout (CVPR04 §3.3: "251mm")
+
+
+def add_parsers(sub) -> dict:
+    p = sub.add_parser("dof", help="depth of field of homography alignment (CVPR04 §3.3)")
+    p.add_argument("--distance-m", type=float, default=OBJECT_DISTANCE_M)
+    p.add_argument("--baseline-m", type=float, default=STANFORD_52_BASELINE_M)
+    p.add_argument("--focal-length-m", type=float, default=FOCAL_LENGTH_M)
+    p.add_argument("--pixel-pitch-m", type=float, default=PIXEL_PITCH_M)
+    p.add_argument("--tolerance-px", type=float, default=1.0)
+    p.add_argument("--adjacent-step-m", type=float, default=None,
+                   help="also the frame-to-frame limit for this step between consecutive cameras (e.g. 0.047)")
+    p.add_argument("--json", action="store_true")
+
+    p = sub.add_parser("budget", help="high-speed rate and data rates of an array (CVPR04 §3.1, SIG05 §3)")
+    p.add_argument("--cameras", type=int, default=52)
+    p.add_argument("--fps", type=float, default=FRAME_RATE_HZ)
+    p.add_argument("--bitrate", type=float, default=4e6, help="MPEG-2 bits/s per camera")
+    p.add_argument("--json", action="store_true")
+
+    p = sub.add_parser("bench", help="benchmarks (speed targets): camarray bench render|sensor|reconstruct")
+    p.add_argument("what", choices=["render", "sensor", "reconstruct"])
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.add_argument("--resolution", type=resolution, default=(640, 480))
+    p.add_argument("--cameras", type=int, default=None, help="fewer cameras for a quick run")
+    return {"dof": _planning, "budget": _planning, "bench": _bench}
+
+
+def _planning(args) -> int:
+    from pipeline.planning import alignment_depth_of_field, data_budget  # noqa: PLC0415
+
+    try:
+        if args.command == "dof":
+            common = (args.distance_m, args.focal_length_m, args.pixel_pitch_m, args.tolerance_px)
+            result = {"array": alignment_depth_of_field(common[0], args.baseline_m, *common[1:])}
+            if args.adjacent_step_m is not None:
+                result["frame_to_frame"] = alignment_depth_of_field(common[0], args.adjacent_step_m, *common[1:])
+        else:
+            result = data_budget(args.cameras, args.fps, args.bitrate)
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
+    print(json.dumps(result, indent=1) if args.json else _format(_flatten(result)))
+    return 0
+
+
+def _bench(args) -> int:
+    if args.what == "reconstruct":
+        from camarray.benchmarks.reconstruct import run_reconstruct_benchmark  # noqa: PLC0415
+
+        result = run_reconstruct_benchmark(tuple(args.resolution))
+    elif args.what == "sensor":
+        from camarray.benchmarks.sensor import run_sensor_benchmark  # noqa: PLC0415
+
+        result = run_sensor_benchmark(tuple(args.resolution))
+    else:
+        from camarray.benchmarks.render import run_render_benchmark  # noqa: PLC0415
+
+        result = run_render_benchmark(tuple(args.resolution), args.cameras)
+    print(json.dumps(result, indent=1) if args.json else _format(result))
+    return 0
+
+
+def _flatten(d: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(_flatten(v, f"{prefix}{k}."))
+        else:
+            out[prefix + k] = round(v, 4) if isinstance(v, float) else v
+    return out
+
+
+def _format(r: dict) -> str:
+    return "\n".join(f"{k:>28}: {v}" for k, v in r.items())

@@ -1,0 +1,108 @@
+"""``camarray render``, ``capture`` and ``sensor ptc``: the virtual world and the cameras' electronics."""
+
+from __future__ import annotations
+
+import json
+import os
+
+from camarray.cli.options import (
+    add_capture_options,
+    add_sensor_options,
+    capture_config_from_args,
+    check_writable,
+    progress_bar,
+    resolution,
+)
+from simulator.config import CaptureConfig, ConfigError
+
+__all__ = ["add_parsers"]
+
+
+def add_parsers(sub) -> dict:
+    p = sub.add_parser("render", help="render a scene through the array into a capture directory")
+    add_capture_options(p, CaptureConfig())
+    p.add_argument("--out", required=True, help="capture directory (new, or an earlier capture)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--capture", action="store_true", help="then apply the sensor model (as camarray capture)")
+    add_sensor_options(p)
+
+    p = sub.add_parser("capture", help="apply the per-camera sensor model to a rendered capture")
+    p.add_argument("dir", help="a capture directory made by camarray render")
+    add_sensor_options(p)
+    p.add_argument("--seed", type=int, default=0, help="sensor seed (default %(default)s)")
+    p.add_argument("--registers", default=None,
+                   help="JSON {camera: {gain, offset, exposure|exposure_s, phase_s}}, or a calibration.json")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    p = sub.add_parser("sensor", help="sensor measurements: camarray sensor ptc (EMVA 1288)")
+    p.add_argument("what", choices=["ptc"])
+    p.add_argument("--out", required=True, help="directory for the EMVA 1288 dataset")
+    p.add_argument("--sensor", default="ov8610", help="sensor preset (default %(default)s)")
+    p.add_argument("--camera", type=int, default=0, help="which camera of the array (default 0)")
+    p.add_argument("--linear", action="store_true", help="turn the response nonlinearity off")
+    p.add_argument("--seed", type=int, default=0, help="sensor seed, as for camarray capture")
+    p.add_argument("--size", type=resolution, default=(128, 128), help="sensor region WxH (default 128x128)")
+    return {"render": _render, "capture": _capture, "sensor": _sensor}
+
+
+def _run_capture(directory: str, args, seed: int, registers_file: str | None, quiet: bool) -> None:
+    from camarray.sensor_pass import apply_sensors  # noqa: PLC0415
+
+    registers = None
+    if registers_file:
+        try:
+            with open(registers_file) as f:
+                registers = json.load(f)
+        except (OSError, ValueError) as exc:
+            raise ConfigError(f"--registers {registers_file}: {exc}") from None
+        if registers.get("kind") == "camarray-calibration":  # a calibration: its chosen registers
+            from pipeline.calibration_file import load_calibration  # noqa: PLC0415
+
+            registers = load_calibration(registers_file).register_overrides()
+    m = apply_sensors(directory, args.sensor, args.stream, args.bitrate, seed, registers,
+                      progress=(lambda it: it) if quiet else progress_bar("camarray capture", "camera"))
+    line = f"camarray: sensor {args.sensor}: {len(m['frames'])} frames to {m['_dir']}"
+    if "compression_ratio" in m:
+        line += (f"; MPEG-2 at {args.bitrate / 1e6:g} Mb/s: compression {m['compression_ratio']:.1f}:1, "
+                 f"round-trip PSNR {m['mpeg2_psnr_db_mean']:.1f} dB (min {m['mpeg2_psnr_db_min']:.1f})")
+    print(line)
+
+
+def _render(args) -> int:
+    from simulator.capture import check_capture_fits, render_capture  # noqa: PLC0415 — keeps --help fast
+
+    cfg = capture_config_from_args(args)
+    check_capture_fits(cfg)  # before the output directory is made
+    check_writable(args.out)
+    manifest = render_capture(cfg, args.out, progress=not args.quiet)
+    s = manifest["_stats"]
+    print(f"camarray: wrote {len(manifest['frames'])} camera frames and "
+          f"{len(manifest['ground_truth'])} ground-truth frames to {args.out} "
+          f"({s['samples'] / 1e6:.1f} M samples in {s['wall_s']:.1f} s)")
+    if args.capture:
+        _run_capture(args.out, args, args.seed, None, args.quiet)
+    return 0
+
+
+def _capture(args) -> int:
+    if not os.path.isdir(args.dir):
+        raise ConfigError(f"{args.dir} is not a directory; render a capture with camarray render --out {args.dir}")
+    check_writable(args.dir, "DIR")
+    _run_capture(args.dir, args, args.seed, args.registers, args.quiet)
+    return 0
+
+
+def _sensor(args) -> int:
+    from sensors.presets import sensor_preset  # noqa: PLC0415
+    from sensors.ptc import simulate_ptc  # noqa: PLC0415
+
+    cfg = sensor_preset(args.sensor)
+    if args.linear:
+        cfg = cfg.replace(response="linear")
+    if args.camera < 0:
+        raise ConfigError(f"--camera {args.camera} must be ≥ 0")
+    check_writable(args.out)
+    truth = simulate_ptc(cfg, args.camera, args.seed, args.out, tuple(args.size))
+    print(f"camarray: EMVA 1288 dataset ({truth['steps']} exposure steps) in {args.out}: "
+          f"{args.out}/EMVA1288descriptor.txt, truth in {args.out}/truth.json")
+    return 0

@@ -1,0 +1,181 @@
+"""``camarray run SCENE``, ``reconstruct`` and ``evaluate``: the high-speed chain end to end (CVPR04 §3–4).
+
+1. calibrate the rig (targets → homographies, registers, colour corrections) — reused when present;
+2. capture the scene with evenly staggered triggers (``naive/``), cameras configured by the calibration;
+3. retime: each camera's trigger phase register cancels its vertical alignment shift; capture again
+   (``retimed/``); with ``--overlap K`` also two low-light captures (exposures of 1 and K frame times);
+4. reconstruct (:func:`pipeline.reconstruct.reconstruct_run`, host-side data only — also ``camarray
+   reconstruct RUN --out DIR``): naive interleave, retimed interleave, retimed + sliced, and the low-light
+   sequences; every frame to ``frames/<method>/``;
+5. evaluate against the ground truth of step 2 (:mod:`evaluation.highspeed`; also ``camarray evaluate RUN``):
+   ``scores.json``, ``scores.md``, ``comparison.png`` and ``comparison.mp4`` (ground truth | naive |
+   retimed | sliced), ``scores_per_frame.png``.
+
+``run.json`` is the host's record of the run (sensor preset and seed, stream, retiming phases, where each
+host-side capture is), so that steps 4–5 can be redone from the files alone — and step 4 with every truth
+file deleted.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import sys
+
+import numpy as np
+
+from camarray.highspeed_report import (
+    plot_per_frame,
+    write_frames,
+    write_overlap_table,
+    write_pictures,
+    write_table,
+)
+from camarray.host import ArrayHost
+from camarray.sensor_pass import apply_sensors
+from evaluation.highspeed import ideal_camera, score_methods
+from evaluation.overlap import LOW_LIGHT_PRESET, score_overlap
+from evaluation.truth import camera_radiance, load_config, load_ground_truth, load_rig
+from pipeline.calibration_file import Calibration, load_calibration
+from pipeline.highspeed import retiming_phases
+from pipeline.reconstruct import Reconstruction, reconstruct_run
+from pipeline.regions import centre_third
+from pipeline.streams import load_host_capture
+from sensors.registers import EXPOSURE_STEP_S
+from simulator.capture import read_json, render_capture, write_json
+from simulator.config import CaptureConfig, ConfigError
+from simulator.timing import rendered_row_time_s
+
+__all__ = ["run_highspeed", "reconstruct", "evaluate_run", "RUN_KIND", "RECONSTRUCTION_KIND"]
+
+RUN_KIND = "camarray-run"
+RECONSTRUCTION_KIND = "camarray-reconstruction"
+
+
+def _log(msg: str) -> None:
+    print(f"camarray run: {msg}", file=sys.stderr)
+
+
+def _capture(cfg: CaptureConfig, out: str, cal: Calibration, preset: str, seed: int, stream: str, phases=None,
+             ground_truth: bool = True, progress: bool = True) -> str:
+    """Render and pass through the sensors; return the host-side sensor directory."""
+    render_capture(cfg, out, progress=progress, ground_truth=ground_truth)
+    return apply_sensors(out, preset, stream, seed=seed, registers=cal.register_overrides(phases))["_dir"]
+
+
+def _low_light_exposures(hz: float, k: int) -> dict:
+    """Exposures of 1 and ``k`` high-speed frame times, in 205 µs steps."""
+    return {f"k{frames}": max(1, round(frames / hz / EXPOSURE_STEP_S)) * EXPOSURE_STEP_S for frames in (1, k)}
+
+
+def run_highspeed(scene: str, out: str, base: CaptureConfig, preset: str = "ov8610", sensor_seed: int = 0,
+                  stream: str = "mpeg2", progress: bool = True, overlap: int = 0) -> dict:
+    """Run the chain for ``scene`` into ``out``; return the scores."""
+    from camarray.calibration_run import calibrate  # noqa: PLC0415
+
+    os.makedirs(out, exist_ok=True)
+    if not os.path.exists(os.path.join(out, "calibration.json")):
+        _log("calibrating the rig")
+        calibrate(out, preset, sensor_seed, progress=progress, base=base)
+    cal = load_calibration(os.path.join(out, "calibration.json"))
+    cfg = dataclasses.replace(base, scene=scene)
+    w, h = cfg.rig.resolution
+    n = len(cal.registers)
+    _log(f"capturing {scene} with evenly staggered triggers")
+    captures = {"naive": _capture(cfg, os.path.join(out, "naive"), cal, preset, sensor_seed, stream,
+                                  progress=progress)}
+    shifts = retiming_phases(cal.homographies, (w, h), rendered_row_time_s(cfg.timing, h))
+    lead = max(0.0, -min(shifts.values()))  # phases ≥ 0: every camera is retimed relative to the latest
+    phases = {k: round(shifts.get(k, 0.0) + lead, 9) for k in range(n)}
+    _log("capturing again with retimed triggers")
+    retimed = dataclasses.replace(cfg.timing, phase_offsets_s=tuple(phases[k] for k in range(n)))
+    captures["retimed"] = _capture(dataclasses.replace(cfg, timing=retimed), os.path.join(out, "retimed"), cal,
+                                   preset, sensor_seed, stream, phases, ground_truth=False, progress=progress)
+    if overlap > 1:  # CVPR04 §6: under low light, exposures of 1 and of k high-speed frame times, retimed
+        for name, exposure in _low_light_exposures(n * cfg.timing.fps, overlap).items():
+            _log(f"low light, exposure {exposure * 1e6:.0f} µs ({exposure * n * cfg.timing.fps:.2f} frame times)")
+            timing = dataclasses.replace(retimed, exposure_s=exposure)
+            captures[f"lowlight-{name}"] = _capture(dataclasses.replace(cfg, timing=timing),
+                                                    os.path.join(out, f"lowlight-{name}"), cal, LOW_LIGHT_PRESET,
+                                                    sensor_seed, stream, phases, ground_truth=False,
+                                                    progress=progress)
+    write_json(os.path.join(out, "run.json"), {
+        "kind": RUN_KIND, "scene": scene, "sensor": preset, "sensor_seed": sensor_seed, "stream": stream,
+        "overlap": overlap, "retiming_phases_s": {str(k): v for k, v in phases.items()},
+        "captures": {name: os.path.relpath(d, out) for name, d in captures.items()}})
+    return evaluate_run(out)
+
+
+def _load_run(run_dir: str) -> tuple[dict, Calibration, dict]:
+    """The host's record of a run, its calibration and its host-side captures (nothing else is read)."""
+    path = os.path.join(run_dir, "run.json")
+    run = read_json(path, ConfigError, f"{run_dir} is not a camarray run (no readable run.json); make one with "
+                    f"camarray run SCENE --out {run_dir}")
+    if not isinstance(run, dict) or run.get("kind") != RUN_KIND:
+        raise ConfigError(f"{path} is not a camarray run file")
+    if not os.path.exists(os.path.join(run_dir, "calibration.json")):
+        raise ConfigError(f"{run_dir} has no calibration.json: the run cannot be aligned; run camarray run again")
+    captures = {}
+    for name, d in run["captures"].items():
+        if not os.path.exists(os.path.join(run_dir, d, "manifest.json")):
+            raise ConfigError(f"{run_dir}: the {name} capture ({d}) is missing; run camarray run again")
+        captures[name] = load_host_capture(os.path.join(run_dir, d))
+    return run, load_calibration(os.path.join(run_dir, "calibration.json")), captures
+
+
+def _reconstruct(run_dir: str, out: str) -> tuple[dict, Calibration, Reconstruction]:
+    run, cal, captures = _load_run(run_dir)
+    recon = reconstruct_run(captures, cal)
+    os.makedirs(out, exist_ok=True)
+    write_frames(out, recon.sequences)
+    for name, gaps in recon.missing_frames.items():
+        if gaps:
+            _log(f"{name}: {len(gaps)} frames missing (camera, frame): {gaps[:8]}")
+    write_json(os.path.join(out, "reconstruction.json"), {
+        "kind": RECONSTRUCTION_KIND, "run": os.path.abspath(run_dir), "sensor_seed": run["sensor_seed"],
+        "methods": {name: {"frames": len(seq.times_s), "times_s": seq.times_s.tolist(),
+                           "files": f"frames/{name}/frame_NNNN.png"} for name, seq in recon.sequences.items()},
+        "missing_frames": recon.missing_frames, "excluded_cameras": {str(k): v for k, v in cal.excluded.items()}})
+    return run, cal, recon
+
+
+def reconstruct(run_dir: str, out: str) -> Reconstruction:
+    """``camarray reconstruct RUN --out DIR``: the pipeline alone, on the run's host-side data."""
+    return _reconstruct(run_dir, out)[2]
+
+
+def _delivered_chart(run_dir: str, cal: Calibration, calibration: dict) -> np.ndarray:
+    """What the calibrated reference camera delivers of the ColorChecker target: four triggers, averaged
+    (less sensor noise in the ideal camera's fit)."""
+    host = ArrayHost(os.path.join(run_dir, "targets", "colorchecker"), calibration["sensor"], calibration["sensor_seed"])
+    ref = cal.reference
+    r = cal.registers[ref]
+    host.set_registers(ref, host.registers(ref).with_(gain=tuple(r["gain"]), offset=tuple(r["offset"])))
+    return np.mean([cal.correct_colour(ref, host.capture_rgb(cameras=[ref])[ref]) for _ in range(4)], axis=0)
+
+
+def evaluate_run(out: str) -> dict:
+    """``camarray evaluate RUN``: rebuild every reconstruction from the run's host-side files, score it against
+    the ground truth; write ``scores.json``, ``scores.md`` and pictures."""
+    run, cal, recon = _reconstruct(out, out)
+    _log("scoring against the ground truth")
+    truth_dir = os.path.join(out, "naive")
+    cfg, rig, gt = load_config(truth_dir), load_rig(truth_dir), load_ground_truth(truth_dir)
+    calibration = read_json(os.path.join(out, "calibration.json"), ConfigError, f"{out}/calibration.json is unreadable")
+    centre = centre_third(cfg.rig.resolution)
+    colour_map = ideal_camera(camera_radiance(os.path.join(out, "targets", "colorchecker"), cal.reference),
+                              _delivered_chart(out, cal, calibration), centre)
+    scores, sequences, ideal = score_methods(recon, gt, colour_map, cal.homographies, rig, cfg)
+    scores["retiming_phases_s"] = run["retiming_phases_s"]
+    scores["missing_frames"] = {name: recon.missing_frames[name] for name in ("naive", "retimed")}
+    scores["excluded_cameras"] = {str(k): v for k, v in cal.excluded.items()}
+    write_table(out, scores)
+    write_pictures(out, sequences, ideal)
+    plot_per_frame(out, scores)
+    if run["overlap"] > 1:
+        scores["overlapped"] = score_overlap(recon, gt, colour_map, cal.registers[cal.reference]["exposure"])
+        write_overlap_table(out, scores["overlapped"])
+    scores["seed"] = cfg.seed
+    scores["sensor_seed"] = run["sensor_seed"]
+    write_json(os.path.join(out, "scores.json"), scores)
+    return scores

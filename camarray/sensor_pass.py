@@ -1,0 +1,159 @@
+"""``camarray capture``: pass a rendered capture through every camera's sensor model.
+
+Reads a complete render in ``DIR`` (:func:`simulator.capture.load_render`) and writes, beside it, two things
+kept apart by the truth firewall:
+
+* ``DIR/sensor-<preset>-<stream>[-<rate>kbps]-s<seed>/`` — the **host side**: what the boards stream and
+  what the host knows it commanded (layout in :mod:`pipeline.streams`; commanded triggers, registers, the
+  lens's nominal datasheet values);
+* ``DIR/truth/sensor-<…>/sensors.json`` — the **truth**: every camera's drawn sensor parameters and the
+  preset's configuration (evaluation side only).
+
+Each camera's sensor is drawn from ``SeedSequence(seed)`` spawned per camera, and each frame's noise from
+its own generator: the same seed gives identical files; another preset or seed writes another directory,
+never over this one.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import shutil
+
+import numpy as np
+
+from camarray.pictures import write_png
+from evaluation.metrics import psnr_db
+from pipeline.streams import SENSOR_MANIFEST_KIND
+from sensors.camera import draw_sensor
+from sensors.model import expose
+from sensors.presets import SensorError, sensor_preset
+from sensors.registers import Registers
+from sensors.stream import DEFAULT_BITRATE_BPS, board_rgb, decode_mpeg2, encode_mpeg2
+from simulator.capture import load_render, write_json
+from simulator.exr import read_exr
+
+__all__ = ["apply_sensors", "draw_array_sensors", "RAW_KEPT", "sensor_dir_name", "sensor_truth_dir"]
+
+RAW_KEPT = 20  #: raw frames kept per camera beside the MPEG-2 stream (SIG05 §3: "about 20")
+
+
+def draw_array_sensors(rig, resolution: tuple[int, int], cfg, seed: int) -> list:
+    """Every camera's sensor for a rig: drawn from ``SeedSequence(seed)`` spawned per camera, so the same
+    seed is the same physical array in every capture of the same rig (vignetting follows each camera's true
+    intrinsics)."""
+    seqs = np.random.SeedSequence(seed).spawn(len(rig.cameras))
+    return [draw_sensor(cfg, c.K, resolution, np.random.default_rng(s))
+            for c, s in zip(rig.cameras, seqs, strict=True)]
+
+
+def sensor_dir_name(preset: str, stream: str, bitrate_bps: int, seed: int) -> str:
+    """Where one sensor pass goes: every setting that changes the files is in the name."""
+    rate = f"-{bitrate_bps // 1000}kbps" if stream == "mpeg2" else ""
+    return f"sensor-{preset}-{stream}{rate}-s{seed}"
+
+
+def sensor_truth_dir(directory: str, name: str) -> str:
+    """Where a sensor pass's truth goes: ``DIR/truth/<sensor dir name>/``."""
+    return os.path.join(directory, "truth", name)
+
+
+def _registers_for(cams, manifest, overrides: dict | None) -> dict[int, Registers]:
+    out = {}
+    for k, cam in enumerate(cams):
+        reg = cam.factory_registers
+        if overrides and str(k) in overrides:
+            o = dict(overrides[str(k)])
+            if "exposure_s" in o:  # seconds: must be a positive multiple of 205 µs
+                o["exposure"] = Registers.exposure_steps(float(o.pop("exposure_s")))
+            reg = Registers(tuple(o.get("gain", reg.gain)), tuple(o.get("offset", reg.offset)),
+                            o.get("exposure", reg.exposure), float(o.get("phase_s", reg.phase_s)))
+        out[k] = reg
+    exposures = {f["camera"]: f["exposure_s"] for f in manifest["frames"]}
+    for k, exposure_s in exposures.items():
+        steps = Registers.exposure_steps(exposure_s)
+        if overrides and str(k) in overrides and "exposure" in overrides[str(k)] and out[k].exposure != steps:
+            raise SensorError(f"camera {k}: exposure register {out[k].exposure} steps does not match the "
+                              f"rendered exposure {exposure_s:g} s; re-render with --exposure")
+        out[k] = out[k].with_(exposure=steps)
+    return out
+
+
+def _host_manifest(manifest: dict, cfg, preset: str, stream: str, bitrate_bps: int, seed: int, regs) -> dict:
+    """The host's record of a capture: what it configured and commanded, nothing it could not know."""
+    rig_cfg, timing = manifest["config"]["rig"], manifest["config"]["timing"]
+    w = rig_cfg["resolution"][0]
+    return {"kind": SENSOR_MANIFEST_KIND, "complete": False, "seed": seed, "preset": preset, "stream": stream,
+            "bitrate_bps": bitrate_bps, "cfa": cfg.cfa, "bits": cfg.bits,
+            "render": os.path.basename(os.path.abspath(manifest["_dir"])),
+            "fps": timing["fps"], "cameras": len(manifest["firing_order"]), "firing_order": manifest["firing_order"],
+            "resolution": rig_cfg["resolution"],
+            "lens": {"focal_length_m": rig_cfg["focal_length_m"],  # nominal datasheet values at this resolution
+                     "pixel_pitch_m": rig_cfg["pixel_pitch_m"] * 640 / w},
+            "registers": {str(k): r.to_json() for k, r in regs.items()}, "frames": []}
+
+
+def apply_sensors(directory: str, preset: str = "ov8610", stream: str = "raw",
+                  bitrate_bps: int = DEFAULT_BITRATE_BPS, seed: int = 0,
+                  registers: dict | None = None, progress=lambda it: it) -> dict:
+    """Run the sensor model over a render capture; return the host-side manifest (``_dir``: where it is)."""
+    if stream not in ("raw", "mpeg2"):
+        raise SensorError(f"unknown stream {stream!r}; choose raw or mpeg2")
+    if bitrate_bps <= 0:
+        raise SensorError(f"--bitrate {bitrate_bps} must be positive (bits per second)")
+    cfg = sensor_preset(preset)
+    manifest, rig = load_render(directory)
+    manifest["_dir"] = directory
+    cams = draw_array_sensors(rig, tuple(manifest["config"]["rig"]["resolution"]), cfg, seed)
+    regs = _registers_for(cams, manifest, registers)
+
+    name = sensor_dir_name(preset, stream, bitrate_bps, seed)
+    out, truth = os.path.join(directory, name), sensor_truth_dir(directory, name)
+    for d in (out, truth):
+        shutil.rmtree(d, ignore_errors=True)
+        os.makedirs(d)
+    host = _host_manifest(manifest, cfg, preset, stream, bitrate_bps, seed, regs)
+    write_json(os.path.join(out, "manifest.json"), host)
+    write_json(os.path.join(truth, "sensors.json"), {
+        "preset": preset, "seed": seed, "sensor_config": dataclasses.asdict(cfg),
+        "cameras": {str(k): c.summary() for k, c in enumerate(cams)}})
+
+    by_camera: dict[int, list[dict]] = {}
+    for f in sorted(manifest["frames"], key=lambda f: (f["camera"], f["frame"])):
+        by_camera.setdefault(f["camera"], []).append(f)
+    frames, sizes = [], {"raw_bytes": 0, "stream_bytes": 0, "psnr": []}
+    for k, cam_frames in progress(sorted(by_camera.items())):
+        board = []
+        for i, f in enumerate(cam_frames):
+            radiance = read_exr(os.path.join(directory, f["path"]))[0]
+            rng = np.random.default_rng(np.random.SeedSequence([seed, 1 + k, f["frame"]]))
+            raw = expose(cams[k], radiance, regs[k], rng).raw
+            entry = {"camera": k, "frame": f["frame"], "slot": f["slot"], "trigger_s": f["commanded_trigger_s"],
+                     "row_time_s": f["row_time_s"], "exposure_s": regs[k].exposure_s, "registers": regs[k].to_json()}
+            if stream == "raw" or i < RAW_KEPT:
+                entry["raw"] = f"raw/cam_{k:02d}/frame_{f['frame']:04d}.png"
+                os.makedirs(os.path.join(out, os.path.dirname(entry["raw"])), exist_ok=True)
+                write_png(os.path.join(out, entry["raw"]), raw)
+            board.append(board_rgb(raw, cfg.cfa))
+            sizes["raw_bytes"] += raw.size
+            frames.append(entry)
+        if stream == "mpeg2":
+            rel = f"mpeg2/cam_{k:02d}.mpg"
+            data = encode_mpeg2(board, host["fps"], bitrate_bps)
+            os.makedirs(os.path.join(out, "mpeg2"), exist_ok=True)
+            with open(os.path.join(out, rel), "wb") as fh:
+                fh.write(data)
+            sizes["stream_bytes"] += len(data)
+            decoded = decode_mpeg2(data)
+            sizes["psnr"] += [psnr_db(a, b) for a, b in zip(board, decoded, strict=True)]
+            for entry in frames[-len(cam_frames):]:
+                entry["stream"] = rel
+    host["frames"] = sorted(frames, key=lambda e: (e["trigger_s"], e["camera"]))
+    if stream == "mpeg2":
+        host["compression_ratio"] = sizes["raw_bytes"] / sizes["stream_bytes"]
+        host["mpeg2_psnr_db_mean"] = float(np.mean(sizes["psnr"]))
+        host["mpeg2_psnr_db_min"] = float(np.min(sizes["psnr"]))
+    host["complete"] = True
+    write_json(os.path.join(out, "manifest.json"), host)
+    host["_dir"] = out
+    return host

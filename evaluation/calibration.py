@@ -1,0 +1,46 @@
+"""Scoring a calibration against the true rig: ``calibration_eval.json`` beside ``calibration.json``.
+
+Per camera: the estimated homography against the true plane-induced homography over the centre third
+(CVPR04 §4's region), and the plane + parallax position against the true camera centre. The calibration
+itself (``calibration.json``) holds estimates only; it is what later captures and reconstructions reuse.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from evaluation.metrics import homography_error_px
+from evaluation.truth import load_rig
+from pipeline.regions import central_grid
+
+__all__ = ["CALIBRATION_EVAL_KIND", "evaluate_calibration"]
+
+CALIBRATION_EVAL_KIND = "camarray-calibration-eval"
+
+
+def evaluate_calibration(calibration: dict, target_dir: str) -> dict:
+    """``calibration_eval.json``: ``calibration`` (as written by ``camarray calibrate``) against the true rig
+    of the target capture in ``target_dir``."""
+    rig = load_rig(target_dir)
+    ref = rig.cameras[calibration["reference"]]
+    distance = calibration["object_distance_m"]
+    grid = central_grid(tuple(calibration["resolution"]))
+    cameras = {}
+    for k, c in calibration["cameras"].items():
+        if "homography" not in c:
+            continue
+        err = homography_error_px(np.array(c["homography"]), rig.homography_to_reference(int(k), distance), grid)
+        true_pos = (rig.cameras[int(k)].center_m - ref.center_m)[:2]
+        cameras[k] = {"true_homography_error_rms_px": err["rms_px"], "true_homography_error_max_px": err["max_px"],
+                      "true_position_m": true_pos.tolist()}
+        if "position_from_homography_m" in c:
+            cameras[k]["position_error_m"] = float(np.linalg.norm(np.array(c["position_from_homography_m"]) - true_pos))
+    ok = list(cameras.values())  # every camera whose checkerboard gave a homography
+    rms = [v["true_homography_error_rms_px"] for v in ok]
+    positions = [v["position_error_m"] for v in ok if "position_error_m" in v]
+    return {"kind": CALIBRATION_EVAL_KIND, "summary": {
+        "true_homography_error_rms_px_median": float(np.median(rms)),
+        "true_homography_error_rms_px_max": float(np.max(rms)),
+        "position_error_m_median": float(np.median(positions)) if positions else None,
+        "position_error_m_max": float(np.max(positions)) if positions else None},
+        "cameras": cameras}

@@ -1,0 +1,56 @@
+"""Where the balloon's burst first shows (CVPR04 figs. 9–10): sliced, at the tack; unsliced, lower down.
+
+Evaluation side: the tack's position comes from the scene and the true reference camera, the balloon's
+extent from the ground-truth object ids.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.ndimage import binary_dilation, binary_erosion, gaussian_filter
+
+import scenes
+from scenes.balloon import puncture_point
+from simulator.rig import Rig
+
+__all__ = ["rupture_origins", "MOTION_THRESHOLD_DN", "MOVING_ID"]
+
+MOTION_THRESHOLD_DN = 30.0  #: differs from the static background by more than this: a moving object
+MOVING_ID = 1  #: the fan, the balloon: the scene's subject
+
+
+def _first_cleared(seq: np.ndarray, roi: np.ndarray) -> np.ndarray | None:
+    """(y, x) centroid of the balloon pixels (inside ``roi``) that disappear first: by the frame when the
+    first tenth of them has gone (and stays gone for three frames)."""
+    smooth = gaussian_filter(np.nan_to_num(seq), (0, 1.5, 1.5, 0))  # against noise flicker
+    background = np.median(smooth[-8:], axis=0)  # after the burst the background shows
+    present = (np.linalg.norm(smooth - background, axis=-1) > MOTION_THRESHOLD_DN) & roi
+    initial = binary_erosion(present[:4].all(axis=0), iterations=2)  # not the anti-aliased rim
+    if initial.sum() < 20:
+        return None
+    absent = ~present
+    stays = absent[:-2] & absent[1:-1] & absent[2:]  # gone for good, not a flicker (highlights, noise)
+    gone = np.where(stays.any(axis=0), np.argmax(stays, axis=0), len(seq))
+    # the frame by which the first tenth of the balloon has gone: robust to single early pixels
+    first = np.sort(gone[initial])[max(0, int(0.1 * initial.sum()) - 1)]
+    ys, xs = np.nonzero(initial & (gone <= first))
+    return np.array([ys.mean(), xs.mean()])
+
+
+def rupture_origins(sequences: dict, ideal: np.ndarray, ids: np.ndarray, scene_config: dict, rig: Rig) -> dict:
+    """Where the burst first shows, per method and in ground truth, against where the tack struck (CVPR04
+    figures 9–10: unsliced, the balloon seems to pop from the bottom; sliced, from the puncture)."""
+    cfg = scenes.scene_config("balloon", **scene_config)
+    u, v = rig.cameras[rig.reference].project(puncture_point(cfg)[None])[0]
+    tack = np.array([v, u])  # (row, column)
+    roi = binary_dilation(ids[0] == MOVING_ID, iterations=3)  # evaluation side: where the balloon was
+    found = {"ground_truth": _first_cleared(ideal, roi)}
+    found.update({name: _first_cleared(seq, roi) for name, (seq, _) in sequences.items()})
+    result = {"tack_row_col_px": tack.tolist()}
+    for name, yx in found.items():
+        if yx is None:
+            result[name] = {"status": "burst not seen"}
+            continue
+        result[name] = {"first_cleared_row_col_px": yx.tolist(), "distance_to_tack_px": float(np.linalg.norm(yx - tack)),
+                        "rows_below_tack": float(yx[0] - tack[0])}
+    return result

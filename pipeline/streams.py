@@ -1,0 +1,105 @@
+"""What the host receives from a capture: the boards' streams and the host's own record of it.
+
+A host-side capture directory (written by ``camarray capture``, or by a real array's host) holds::
+
+    manifest.json          kind "camarray-sensor-capture", complete, preset, cfa, bits, stream, bitrate_bps,
+                           fps, cameras, firing_order, resolution, lens (nominal: focal_length_m, pixel_pitch_m),
+                           registers per camera, frames[]: camera, frame, slot, trigger_s (the trigger the
+                           host *commanded*), row_time_s, exposure_s, registers, raw, stream
+    raw/cam_CC/frame_FFFF.png   8-bit Bayer mosaics, lossless
+    mpeg2/cam_CC.mpg       each camera's MPEG-2 stream
+
+Nothing in it is simulator truth: no jittered trigger, no drawn sensor parameter, no rendered radiance.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from sensors.presets import SensorError
+from sensors.stream import board_rgb, decode_mpeg2
+
+__all__ = ["SENSOR_MANIFEST_KIND", "HostCapture", "load_host_capture", "read_streamed_frames"]
+
+SENSOR_MANIFEST_KIND = "camarray-sensor-capture"
+
+
+@dataclass(frozen=True)
+class HostCapture:
+    """A host-side capture's manifest, with the timing every reconstruction needs."""
+
+    directory: str
+    manifest: dict
+
+    @property
+    def fps(self) -> float:
+        """The commanded per-camera frame rate s, frames/s."""
+        return float(self.manifest["fps"])
+
+    @property
+    def n_cameras(self) -> int:
+        return int(self.manifest["cameras"])
+
+    @property
+    def resolution(self) -> tuple[int, int]:
+        w, h = self.manifest["resolution"]
+        return int(w), int(h)
+
+    @property
+    def row_time_s(self) -> float:
+        """The sensor's row time at this resolution (rows binned below 480), s."""
+        return float(self.manifest["frames"][0]["row_time_s"])
+
+    @property
+    def exposure_s(self) -> float:
+        """The exposure register of the capture, s (one for all cameras)."""
+        return float(self.manifest["frames"][0]["exposure_s"])
+
+    @property
+    def focal_length_px(self) -> float:
+        """The lens's nominal focal length in pixels of this resolution (datasheet values, not a camera's own)."""
+        lens = self.manifest["lens"]
+        return float(lens["focal_length_m"]) / float(lens["pixel_pitch_m"])
+
+
+def load_host_capture(directory: str) -> HostCapture:
+    """The host-side capture in ``directory``, or a :class:`SensorError` naming the fix."""
+    try:
+        with open(os.path.join(directory, "manifest.json")) as f:
+            m = json.load(f)
+    except (OSError, ValueError):
+        raise SensorError(f"{directory} has no readable manifest.json; run camarray capture on a render") from None
+    if not isinstance(m, dict) or m.get("kind") != SENSOR_MANIFEST_KIND or not m.get("complete"):
+        raise SensorError(f"{directory} is not a complete camarray sensor capture; run camarray capture")
+    return HostCapture(directory, m)
+
+
+def read_streamed_frames(sensor_dir: str) -> list[tuple[dict, np.ndarray]]:
+    """What the host receives: (frame entry, 8-bit RGB) for every frame, in commanded-trigger order —
+    decoded from the MPEG-2 streams, or the board's demosaiced raw frames for ``--stream raw``."""
+    import cv2  # noqa: PLC0415
+
+    m = load_host_capture(sensor_dir).manifest
+    decoded: dict[str, list[np.ndarray]] = {}
+    out = []
+    by_camera = sorted(m["frames"], key=lambda e: (e["camera"], e["frame"]))
+    position = {}  # each frame's index in its camera's stream
+    for e in by_camera:
+        position[(e["camera"], e["frame"])] = sum(1 for (c, _) in position if c == e["camera"])
+    for e in by_camera:
+        if m["stream"] == "mpeg2":
+            if e["stream"] not in decoded:
+                with open(os.path.join(sensor_dir, e["stream"]), "rb") as fh:
+                    decoded[e["stream"]] = decode_mpeg2(fh.read())
+            rgb = decoded[e["stream"]][position[(e["camera"], e["frame"])]]
+        else:
+            raw = cv2.imread(os.path.join(sensor_dir, e["raw"]), cv2.IMREAD_UNCHANGED)
+            if raw is None:
+                raise SensorError(f"{sensor_dir}: cannot read {e['raw']}; run camarray capture again")
+            rgb = board_rgb(raw, m["cfa"])
+        out.append((e, rgb))
+    return sorted(out, key=lambda x: (x[0]["trigger_s"], x[0]["camera"]))

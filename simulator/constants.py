@@ -1,0 +1,34 @@
+"""The papers' constants, each with its unit and source — the one home of every number the virtual world
+takes from CVPR04 or SIG05 or a datasheet.
+
+"CVPR04" is Wilburn et al., *High-Speed Videography Using a Dense Camera Array*, CVPR 2004; "SIG05" is
+Wilburn et al., *High Performance Imaging Using Large Camera Arrays*, SIGGRAPH 2005. The sensor-side copies
+(:data:`sensors.registers.EXPOSURE_STEP_S`) cannot import this module (``sensors/`` imports nothing of ours);
+``tests/test_rig_timing.py`` checks that they agree.
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "MOUNT_PITCH_M",
+    "FOCAL_LENGTH_M",
+    "PIXEL_PITCH_M",
+    "NATIVE_RESOLUTION",
+    "FRAME_RATE_HZ",
+    "EXPOSURE_STEP_S",
+    "NATIVE_ROW_TIME_S",
+    "TRIGGER_ACCURACY_S",
+    "OBJECT_DISTANCE_M",
+    "HIGH_SPEED_EXPOSURE_S",
+]
+
+MOUNT_PITCH_M = 0.033  #: hole pitch of the acrylic mount, m (CVPR04 §3.1: 12×12 grid of holes, 33 mm apart)
+FOCAL_LENGTH_M = 0.006  #: lens focal length, m (SIG05 §3: 6 mm lenses)
+PIXEL_PITCH_M = 6.2e-6  #: OV8610 pixel pitch, m (OmniVision OV8610 datasheet; 640×480 VGA)
+NATIVE_RESOLUTION = (640, 480)  #: sensor width × height, px (CVPR04 §3.1, SIG05 §3)
+FRAME_RATE_HZ = 30.0  #: per-camera frame rate s, frames/s (CVPR04 §3.2)
+EXPOSURE_STEP_S = 205e-6  #: exposure granularity and minimum, s (CVPR04 §3.1: "increments of 205µs")
+NATIVE_ROW_TIME_S = EXPOSURE_STEP_S / 4  #: 51.25 µs: 205 µs is "four scanlines" (CVPR04 §3.1)
+TRIGGER_ACCURACY_S = 200e-9  #: timing accurate to 200 ns across the array (CVPR04 §3.1)
+OBJECT_DISTANCE_M = 3.0  #: object (alignment) plane distance, m (CVPR04 §3.3 analysis uses 3 m)
+HIGH_SPEED_EXPOSURE_S = 3 * EXPOSURE_STEP_S  #: 615 µs: "three times the minimum" at 1560 fps (CVPR04 §6)
