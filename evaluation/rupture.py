@@ -39,8 +39,10 @@ def _first_cleared(seq: np.ndarray, roi: np.ndarray) -> np.ndarray | None:
 
 def rupture_origins(sequences: dict, ideal: np.ndarray, ids: np.ndarray, scene_config: dict, rig: Rig) -> dict:
     """Where the burst first shows, per method and in ground truth, against where the tack struck (CVPR04
-    figures 9–10: unsliced, the balloon seems to pop from the bottom; sliced, from the puncture)."""
-    cfg = scenes.scene_config("balloon", **scene_config)
+    figures 9–10: unsliced, the balloon seems to pop from the bottom; sliced, from the puncture).
+
+    ``scene_config`` is the manifest's recorded balloon config (its ``distance_m`` included)."""
+    cfg = scenes.scene_config("balloon", rig.config.object_distance_m, **scene_config)
     u, v = rig.cameras[rig.reference].project(puncture_point(cfg)[None])[0]
     tack = np.array([v, u])  # (row, column)
     roi = binary_dilation(ids[0] == MOVING_ID, iterations=3)  # evaluation side: where the balloon was

@@ -1,7 +1,13 @@
 """Renderer-agnostic scene descriptions and their registry.
 
->>> scene = make_scene("fan", rev_per_s=10.0)          # doctest: +SKIP
->>> cfg = scene_config("fan", rev_per_s=10.0)          # frozen dataclass, JSON via asdict
+Every scene puts its subject (the fan's hub, the balloon's centre, the target)
+on the object plane z = ``object_distance_m`` that the caller gives — normally
+the rig's ``object_distance_m``, where the host aims and aligns the array.
+The subject's lights follow it; backdrops and foreground objects keep their own
+depths (scene design: e.g. the fan's backdrop at 4.5 m, its post at 2.2 m).
+
+>>> scene = make_scene("fan", 2.5, rev_per_s=10.0)   # hub at z = 2.5 m   # doctest: +SKIP
+>>> cfg = scene_config("fan", 2.5, rev_per_s=10.0)    # frozen dataclass, JSON via asdict
 """
 
 from __future__ import annotations
@@ -47,32 +53,53 @@ def scene_names() -> list[str]:
     return list(SCENES)
 
 
-def scene_config(name: str, **overrides: Any) -> Any:
-    """The frozen config of scene ``name`` with ``overrides`` applied.
+def scene_config(name: str, object_distance_m: float, **overrides: Any) -> Any:
+    """The frozen config of scene ``name`` on the object plane, with ``overrides`` applied.
 
-    Lists given for tuple-valued fields (e.g. from JSON or a CLI) become tuples.
+    Parameters
+    ----------
+    name
+        A registered scene (see :func:`scene_names`).
+    object_distance_m
+        Depth of the object plane, m (> 0): the config's ``distance_m``, where
+        the scene's subject is placed.
+    **overrides
+        Config fields to change. Lists given for tuple-valued fields (e.g. from
+        JSON or a CLI) become tuples. An explicit ``distance_m`` wins over
+        ``object_distance_m``: it puts the subject off the caller's object plane
+        on purpose (e.g. ``--set distance_m=2.5``), and it lets a config
+        recorded with :func:`dataclasses.asdict` be rebuilt as it was.
+
+    Returns
+    -------
+    The scene's config dataclass instance.
 
     Raises
     ------
     ValueError
-        For an unknown scene name or an override key the config lacks.
+        For an unknown scene name, an override key the config lacks, or a
+        subject distance that is not in front of the array (and, where the
+        scene has one, of its backdrop).
     """
     if name not in SCENES:
         raise ValueError(f"unknown scene {name!r}; choose one of {', '.join(SCENES)}")
     cls = SCENES[name][0]
-    default = cls()
-    fields = {f.name for f in dataclasses.fields(cls)}
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    params: dict[str, Any] = {"distance_m": float(object_distance_m)}
     for key, value in overrides.items():
         if key not in fields:
             raise ValueError(
                 f"unknown parameter {key!r} for scene {name!r}; choose one of {', '.join(sorted(fields))}"
             )
-        if isinstance(getattr(default, key), tuple) and isinstance(value, list):
-            overrides[key] = tuple(value)
-    return dataclasses.replace(default, **overrides)
+        tuple_default = isinstance(fields[key].default, tuple)
+        params[key] = tuple(value) if tuple_default and isinstance(value, list) else value
+    return cls(**params)
 
 
-def make_scene(name: str, **overrides: Any) -> Scene:
-    """Build scene ``name`` from its default config with ``overrides`` applied."""
-    cfg = scene_config(name, **overrides)
+def make_scene(name: str, object_distance_m: float, **overrides: Any) -> Scene:
+    """Build scene ``name`` with its subject on the object plane z = ``object_distance_m`` [m].
+
+    ``overrides`` as for :func:`scene_config` (an explicit ``distance_m`` wins).
+    """
+    cfg = scene_config(name, object_distance_m, **overrides)
     return SCENES[name][1](cfg)

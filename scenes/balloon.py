@@ -1,5 +1,9 @@
 """A bursting balloon at the object plane, "shoulders" in front, brick backdrop.
 
+The balloon's centre lies on the object plane z = ``distance_m`` that the caller
+gives (see :func:`scenes.make_scene`), at ``center_xy_m`` across it; shoulders
+and backdrop keep their own depths.
+
 The skin is a UV sphere whose triangles own their vertices. A puncture at
 ``puncture_time_s`` starts a tear front that runs along the skin (great-circle
 arc distance from the puncture point) at ``tear_speed_m_per_s``; every triangle
@@ -27,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .backdrop import make_backdrop
-from .base import Material, Scene, SceneObject
+from .base import Material, Scene, SceneObject, check_subject_distance
 from .geometry import merge, uv_sphere
 from .lighting import subject_lights
 
@@ -47,12 +51,19 @@ SHOULDER_OFFSET_M = (0.30, 0.50)  # m; (|x|, y) of the shoulder centres at 2.2 m
 SHOULDER_REF_M = 2.2  # m; depth the offsets above are designed for
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class BalloonConfig:
-    """Balloon scene parameters (metres, seconds; colours linear sRGB)."""
+    """Balloon scene parameters (metres, seconds; colours linear sRGB), keyword-only.
+
+    ``distance_m`` (required, no default) is the depth of the balloon's centre,
+    m: the caller's object plane, in front of ``backdrop_distance_m``.
+    ``center_xy_m`` is the centre's (x, y) on that plane, m; :attr:`center_m`
+    joins the two.
+    """
 
     radius_m: float = 0.12
-    center_m: tuple[float, float, float] = (0.0, 0.0, 3.0)
+    distance_m: float
+    center_xy_m: tuple[float, float] = (0.0, 0.0)
     rgb: tuple[float, float, float] = (0.75, 0.05, 0.04)
     puncture_time_s: float = 0.025
     puncture_direction: tuple[float, float, float] = (0.0, -1.0, 0.0)  # top (y is down)
@@ -62,6 +73,15 @@ class BalloonConfig:
     backdrop_distance_m: float = 4.5
     n_lat: int = 36
     n_lon: int = 72
+
+    def __post_init__(self) -> None:
+        check_subject_distance("balloon", self.distance_m, self.backdrop_distance_m)
+
+    @property
+    def center_m(self) -> tuple[float, float, float]:
+        """World position of the balloon's centre, m: (x, y) = ``center_xy_m``, z = ``distance_m``."""
+        x, y = self.center_xy_m
+        return (x, y, self.distance_m)
 
 
 def tear_radius_m(cfg: BalloonConfig, t: float) -> float:
@@ -122,11 +142,10 @@ def _shoulders(cfg: BalloonConfig) -> SceneObject:
     return SceneObject("shoulders", SHOULDERS_ID, mesh.vertices, mesh.faces, mat, uv=mesh.uv)
 
 
-def make_balloon(cfg: BalloonConfig | None = None) -> Scene:
+def make_balloon(cfg: BalloonConfig) -> Scene:
     """Build the balloon :class:`~scenes.base.Scene` (balloon 1, backdrop 2, shoulders 3)."""
-    cfg = cfg or BalloonConfig()
     objects = [_skin(cfg), make_backdrop(cfg.backdrop_distance_m)]
     if cfg.shoulders:
         objects.append(_shoulders(cfg))
-    lights = subject_lights(tuple(cfg.center_m), cfg.backdrop_distance_m)
-    return Scene("balloon", objects, lights, distance_m=float(cfg.center_m[2]))
+    lights = subject_lights(cfg.center_m, cfg.backdrop_distance_m)
+    return Scene("balloon", objects, lights, distance_m=float(cfg.distance_m))

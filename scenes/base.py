@@ -12,7 +12,8 @@ Conventions (one place, checked by ``tests/test_scenes.py``):
 
 * World frame = rig frame, metres: **x right, y down, z forward** (the OpenCV
   camera convention). The camera mount lies in the plane z = 0 and looks toward
-  +z; the object plane is z = ``distance_m``.
+  +z; the object plane is z = ``distance_m``, a depth every scene takes from its
+  caller (no scene has a default one) and puts its subject on.
 * Colours are linear-sRGB reflectances in [0, 1] and linear-sRGB radiances
   (Mitsuba's RGB units).
 * Time is seconds from the capture's start (float).
@@ -22,6 +23,7 @@ Scenes know nothing of cameras, sensors or Mitsuba.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Literal
@@ -34,6 +36,7 @@ __all__ = [
     "AreaLight",
     "Scene",
     "IDENTITY",
+    "check_subject_distance",
 ]
 
 IDENTITY = np.eye(4)
@@ -130,15 +133,26 @@ class AreaLight:
 class Scene:
     """A time-parameterised scene.
 
-    ``ambient`` is a constant environment radiance (linear sRGB) so that no
-    surface is black; ``lights`` are area emitters.
+    Parameters
+    ----------
+    name
+        The scene's registry name.
+    objects
+        Its :class:`SceneObject` list (fixed topology).
+    lights
+        Area emitters.
+    ambient
+        Constant environment radiance, linear sRGB, so that no surface is black.
+    distance_m
+        Keyword-only, required: depth z of the object plane the subject sits
+        on, m (the depth the scene was built for).
     """
 
     name: str
     objects: list[SceneObject]
     lights: list[AreaLight]
     ambient: tuple[float, float, float] = (0.05, 0.05, 0.05)
-    distance_m: float = 3.0
+    distance_m: float = field(kw_only=True)
 
     @property
     def is_static(self) -> bool:
@@ -151,3 +165,42 @@ class Scene:
     def object_names(self) -> dict[int, str]:
         """Ground-truth id → object name (0 is background / nothing)."""
         return {0: "none", **{o.object_id: o.name for o in self.objects}}
+
+
+def check_subject_distance(scene: str, distance_m: float, backdrop_distance_m: float | None = None) -> None:
+    """Refuse a subject that the array could not see.
+
+    Parameters
+    ----------
+    scene
+        Scene name, for the message.
+    distance_m
+        Subject (object-plane) depth, m; must be finite and > 0 (in front of the
+        array).
+    backdrop_distance_m
+        Depth of the scene's backdrop, m, if it has one: the subject must lie in
+        front of it.
+
+    Raises
+    ------
+    ValueError
+        Naming the fix.
+    """
+    try:
+        in_front = math.isfinite(distance_m) and distance_m > 0
+    except TypeError:  # e.g. a string from a CLI override
+        in_front = False
+    if not in_front:
+        raise ValueError(f"scene {scene!r}: object distance {distance_m!r} m must be a positive "
+                         "number of metres")
+    if backdrop_distance_m is None:
+        return
+    try:
+        hidden = not distance_m < backdrop_distance_m
+    except TypeError:
+        raise ValueError(f"scene {scene!r}: backdrop distance {backdrop_distance_m!r} m must be a number "
+                         "of metres") from None
+    if hidden:
+        raise ValueError(f"scene {scene!r}: the subject at {distance_m:g} m would be hidden by the backdrop at "
+                         f"{backdrop_distance_m:g} m; use a nearer object distance or set backdrop_distance_m "
+                         "farther")

@@ -1,9 +1,11 @@
 """A spinning desk fan at the object plane, a brick backdrop and a foreground post.
 
 The fan (blades + hub, one rigid object) turns about the z axis through
-(0, 0, ``distance_m``). Motion law: ``angle(t) = 2π·rev_per_s·t + phase_rad``;
-a positive angle turns +x toward +y (world y is down), i.e. clockwise as seen
-from the array. Object ids: fan 1, backdrop 2, foreground 3, guard 4.
+(0, 0, ``distance_m``), the object plane the caller gives (see
+:func:`scenes.make_scene`); backdrop and foreground post keep their own depths.
+Motion law: ``angle(t) = 2π·rev_per_s·t + phase_rad``; a positive angle turns
++x toward +y (world y is down), i.e. clockwise as seen from the array.
+Object ids: fan 1, backdrop 2, foreground 3, guard 4.
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .backdrop import BACKDROP_ID, make_backdrop
-from .base import Material, Scene, SceneObject
+from .base import Material, Scene, SceneObject, check_subject_distance
 from .geometry import (
     Mesh,
     box,
@@ -40,15 +42,19 @@ GUARD_BAR_M = 0.006  # m, guard wire thickness
 FOREGROUND_REF_M = 2.2  # m; the post's placement below is designed for this depth
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class FanConfig:
-    """Fan scene parameters (metres, seconds, radians; colours linear sRGB)."""
+    """Fan scene parameters (metres, seconds, radians; colours linear sRGB), keyword-only.
+
+    ``distance_m`` (required, no default) is the depth of the hub and blade
+    plane, m: the caller's object plane, in front of ``backdrop_distance_m``.
+    """
 
     rev_per_s: float = 20.0
     blades: int = 5
     blade_radius_m: float = 0.18
     hub_radius_m: float = 0.035
-    distance_m: float = 3.0
+    distance_m: float
     guard: bool = False
     backdrop_distance_m: float = 4.5
     foreground_distance_m: float = 2.2
@@ -56,6 +62,9 @@ class FanConfig:
     blade_rgb: tuple[float, float, float] = (0.15, 0.35, 0.75)
     blade_roughness: float = 0.15
     hub_rgb: tuple[float, float, float] = (0.8, 0.8, 0.8)
+
+    def __post_init__(self) -> None:
+        check_subject_distance("fan", self.distance_m, self.backdrop_distance_m)
 
 
 def blade_angle_rad(cfg: FanConfig, t: float) -> float:
@@ -124,9 +133,8 @@ def _guard(cfg: FanConfig) -> SceneObject:
     return SceneObject("guard", GUARD_ID, mesh.vertices, mesh.faces, mat)
 
 
-def make_fan(cfg: FanConfig | None = None) -> Scene:
+def make_fan(cfg: FanConfig) -> Scene:
     """Build the fan :class:`~scenes.base.Scene` (fan id 1, backdrop 2, post 3, guard 4)."""
-    cfg = cfg or FanConfig()
     objects = [_fan_object(cfg), make_backdrop(cfg.backdrop_distance_m), _foreground(cfg)]
     assert objects[1].object_id == BACKDROP_ID
     if cfg.guard:

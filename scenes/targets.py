@@ -1,5 +1,8 @@
 """Static calibration targets at the object plane, facing the array, lit uniformly.
 
+Each target lies on the plane z = ``distance_m`` that the caller gives (see
+:func:`scenes.make_scene`); its configs have no default depth.
+
 * :func:`make_checkerboard` — black/white squares (nearest-filtered texture,
   one texel per square) with a white border; corners from
   :func:`checkerboard_corners_world`.
@@ -7,7 +10,8 @@
   reference data) on a dark board; patches from :func:`colorchecker_patches`.
 * :func:`make_white_card` — a uniform white card.
 
-Each sits in front of a plain grey wall ``WALL_BEHIND_M`` behind it. Ids:
+Each sits in front of a plain grey wall ``WALL_BEHIND_M`` behind it (the wall and
+the lights move with the target). Ids:
 target 1, wall 2 (checkerboard, white card); patches 1, board 2, wall 3
 (ColorChecker).
 """
@@ -21,7 +25,7 @@ from types import ModuleType
 import numpy as np
 
 from .backdrop import make_backdrop
-from .base import Material, Scene, SceneObject
+from .base import Material, Scene, SceneObject, check_subject_distance
 from .geometry import merge, rectangle
 from .lighting import uniform_lights
 
@@ -55,25 +59,31 @@ def _colour() -> ModuleType:
     return colour
 
 
-def _scene(name: str, cfg_distance: float, objects: list[SceneObject]) -> Scene:
-    wall = make_backdrop(cfg_distance + WALL_BEHIND_M, textured=False, rgb=WALL_RGB,
+def _scene(name: str, distance_m: float, objects: list[SceneObject]) -> Scene:
+    """``objects`` (a target at depth ``distance_m`` [m]) before the grey wall, lit uniformly."""
+    wall = make_backdrop(distance_m + WALL_BEHIND_M, textured=False, rgb=WALL_RGB,
                          object_id=max(o.object_id for o in objects) + 1, name="wall")
-    lights = uniform_lights((0.0, 0.0, cfg_distance), TARGET_WHITE_LEVEL)
-    return Scene(name, [*objects, wall], lights, distance_m=cfg_distance)
+    lights = uniform_lights((0.0, 0.0, distance_m), TARGET_WHITE_LEVEL)
+    return Scene(name, [*objects, wall], lights, distance_m=distance_m)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class CheckerboardConfig:
-    """``squares`` = (columns, rows); ``square_m`` side [m]; border in squares.
+    """``squares`` = (columns, rows); ``square_m`` side [m]; border in squares; ``distance_m`` (required)
+    the board's depth [m], the caller's object plane. Keyword-only.
 
-    The default 0.84 m × 0.63 m board covers the central third of every camera's view at 3 m (the region
-    the papers care about), so homographies are measured where they are used, not extrapolated.
+    The default 0.84 m × 0.63 m board covers the central third of every camera's view at the rig's
+    default 3 m object plane (the region the papers care about), so homographies are measured where they
+    are used, not extrapolated. Its size does not follow ``distance_m``.
     """
 
     squares: tuple[int, int] = (12, 9)
     square_m: float = 0.07
-    distance_m: float = 3.0
+    distance_m: float
     border_squares: int = 1
+
+    def __post_init__(self) -> None:
+        check_subject_distance("checkerboard", self.distance_m)
 
 
 def checkerboard_texture(cfg: CheckerboardConfig) -> np.ndarray:
@@ -86,9 +96,8 @@ def checkerboard_texture(cfg: CheckerboardConfig) -> np.ndarray:
     return np.repeat(tex[:, :, None], 3, axis=2)
 
 
-def make_checkerboard(cfg: CheckerboardConfig | None = None) -> Scene:
+def make_checkerboard(cfg: CheckerboardConfig) -> Scene:
     """Checkerboard (id 1) centred on the axis at ``distance_m``, wall (id 2) behind."""
-    cfg = cfg or CheckerboardConfig()
     nx, ny = cfg.squares
     b = cfg.border_squares
     mesh = rectangle((nx + 2 * b) * cfg.square_m, (ny + 2 * b) * cfg.square_m,
@@ -111,13 +120,17 @@ def checkerboard_corners_world(cfg: CheckerboardConfig) -> np.ndarray:
     return np.stack([xx.ravel(), yy.ravel(), np.full(xx.size, cfg.distance_m)], 1)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class ColorCheckerConfig:
-    """Patch side and gap [m], board depth [m]."""
+    """Patch side and gap [m]; ``distance_m`` (required) the patches' depth [m], the caller's object plane.
+    Keyword-only."""
 
     patch_m: float = 0.08
     gap_m: float = 0.015
-    distance_m: float = 3.0
+    distance_m: float
+
+    def __post_init__(self) -> None:
+        check_subject_distance("colorchecker", self.distance_m)
 
 
 def colorchecker_patches(cfg: ColorCheckerConfig) -> list[tuple[str, np.ndarray, np.ndarray]]:
@@ -144,9 +157,8 @@ def colorchecker_patches(cfg: ColorCheckerConfig) -> list[tuple[str, np.ndarray,
     return out
 
 
-def make_colorchecker(cfg: ColorCheckerConfig | None = None) -> Scene:
+def make_colorchecker(cfg: ColorCheckerConfig) -> Scene:
     """24 patches (id 1, one mesh, 6 × 4 nearest texture), dark board (id 2), wall (id 3)."""
-    cfg = cfg or ColorCheckerConfig()
     nc, nr = COLORCHECKER_GRID
     patches = colorchecker_patches(cfg)
     tex = np.stack([p[1] for p in patches]).reshape(nr, nc, 3).astype(np.float32)
@@ -168,18 +180,21 @@ def make_colorchecker(cfg: ColorCheckerConfig | None = None) -> Scene:
     return _scene("colorchecker", cfg.distance_m, [patch_obj, board])
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class WhiteCardConfig:
-    """Card (width, height) [m], reflectance, depth [m]."""
+    """Card (width, height) [m], reflectance; ``distance_m`` (required) the card's depth [m], the caller's
+    object plane. Keyword-only."""
 
     size_m: tuple[float, float] = (1.2, 0.9)
     reflectance: float = 0.9
-    distance_m: float = 3.0
+    distance_m: float
+
+    def __post_init__(self) -> None:
+        check_subject_distance("white", self.distance_m)
 
 
-def make_white_card(cfg: WhiteCardConfig | None = None) -> Scene:
+def make_white_card(cfg: WhiteCardConfig) -> Scene:
     """Uniform diffuse card (id 1) at ``distance_m``, wall (id 2) behind."""
-    cfg = cfg or WhiteCardConfig()
     mesh = rectangle(*cfg.size_m, (0.0, 0.0, cfg.distance_m))
     card = SceneObject("white_card", 1, mesh.vertices, mesh.faces,
                        Material("diffuse", rgb=(cfg.reflectance,) * 3), uv=mesh.uv)

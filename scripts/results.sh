@@ -7,7 +7,7 @@ $C demo                                                   # results/demo/: run f
 $C calibrate out/calibration --quiet                      # results/calibration/: 52 cameras at 640x480
 mkdir -p results/calibration
 cp out/calibration/calibration_colour.png out/calibration/calibration_errors.png results/calibration/
-.venv/bin/python -c "import json; c=json.load(open('out/calibration/calibration.json')); json.dump({'command': 'camarray calibrate out/calibration', **c['summary']}, open('results/calibration/summary.json', 'w'), indent=1)"
+.venv/bin/python -c "import json; c, e = (json.load(open(f'out/calibration/{n}.json')) for n in ('calibration', 'calibration_eval')); json.dump({'command': 'camarray calibrate out/calibration', **c['summary'], 'against_truth': e['summary']}, open('results/calibration/summary.json', 'w'), indent=1)"
 for scene in fan balloon; do                              # results/<scene>/: the paper's setting at 320x240
   overlap=$([ "$scene" = fan ] && echo 4 || echo 0)         # the fan also under low light, k = 1 and 4
   $C run "$scene" --resolution 320x240 --out "out/run-$scene" --overlap "$overlap" --quiet

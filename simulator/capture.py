@@ -34,7 +34,7 @@ __all__ = ["CapturePlan", "plan_capture", "render_capture", "load_render", "chec
            "MANIFEST_KIND"]
 
 MANIFEST_KIND = "camarray-capture"
-MANIFEST_VERSION = 1
+MANIFEST_VERSION = 2  #: 2: frames carry commanded_trigger_s; rig.json its config; scene configs take the caller's distance
 
 
 class CaptureError(RuntimeError):
@@ -183,8 +183,8 @@ def render_capture(cfg: CaptureConfig, out: str, progress: bool = True, ground_t
     from simulator.render import CaptureRenderer  # noqa: PLC0415
 
     try:
-        scene = scenes.make_scene(cfg.scene, **cfg.scene_params)
-        scene_cfg = scenes.scene_config(cfg.scene, **cfg.scene_params)
+        scene = scenes.make_scene(cfg.scene, cfg.rig.object_distance_m, **cfg.scene_params)
+        scene_cfg = scenes.scene_config(cfg.scene, cfg.rig.object_distance_m, **cfg.scene_params)
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
     plan = plan_capture(cfg)

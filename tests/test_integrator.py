@@ -4,11 +4,13 @@ import numpy as np
 import pytest
 
 import scenes
+from simulator.constants import OBJECT_DISTANCE_M
 from simulator.mitsuba_scene import MitsubaScene
 
 
 def _render(scene_name: str, integrator: str, spp: int, seed: int, max_depth: int = 4) -> np.ndarray:
-    backend = MitsubaScene(scenes.make_scene(scene_name), max_depth=max_depth, integrator=integrator)
+    scene = scenes.make_scene(scene_name, OBJECT_DISTANCE_M)
+    backend = MitsubaScene(scene, max_depth=max_depth, integrator=integrator)
     mi = backend.mi
     backend.set_time(0.0)
     sensor = mi.load_dict({

@@ -38,11 +38,12 @@ from sensors.cfa import cfa_channels, demosaic
 from sensors.model import expose, mean_electrons
 from sensors.presets import sensor_preset
 from sensors.registers import EXPOSURE_STEP_S, Registers
+from simulator.constants import OBJECT_DISTANCE_M
 
 RES = (320, 240)
 K = np.array([[484.0, 0, 160], [0, 484.0, 120], [0, 0, 1]])  # f of the 640×480 rig, halved
 N_CAM = 7
-REFL = np.array([p[1] for p in colorchecker_patches(ColorCheckerConfig())])
+REFL = np.array([p[1] for p in colorchecker_patches(ColorCheckerConfig(distance_m=OBJECT_DISTANCE_M))])
 
 
 def chart(centre=(160.0, 120.0), angle_deg=0.0, patch=22.0, gap=4.0, level=TARGET_WHITE_LEVEL, ss=3):

@@ -30,7 +30,7 @@ def plate(name, oid, x0, x1, y0, y1, z, rgb, transform_at=None, speed=0.0):
 def ambient_scene(objects):
     """Objects under a uniform unit environment, in front of a black wall at z = 6 m."""
     wall = plate("wall", 99, -20.0, 20.0, -20.0, 20.0, 6.0, (0.0, 0.0, 0.0))
-    return Scene("test", [*objects, wall], [], ambient=(1.0, 1.0, 1.0))
+    return Scene("test", [*objects, wall], [], ambient=(1.0, 1.0, 1.0), distance_m=RigConfig().object_distance_m)
 
 
 def test_pixel_list_sensor_matches_mitsuba_perspective():
@@ -40,7 +40,7 @@ def test_pixel_list_sensor_matches_mitsuba_perspective():
 
     cfg = tiny_config(rig=RigConfig(preset="grid", grid_rows=1, grid_cols=1, resolution=(40, 30),
                                     variation=False), render=RenderConfig(spp=64))
-    scene = scenes.make_scene("fan", rev_per_s=0.0)
+    scene = scenes.make_scene("fan", cfg.rig.object_distance_m, rev_per_s=0.0)
     plan, r, out = render_all(scene, cfg)
     ours = out[next(iter(out))]
     cam = plan.rig.cameras[0]
@@ -59,7 +59,7 @@ def test_pixel_list_sensor_matches_mitsuba_perspective():
 def test_row_time_zero_equals_global_shutter():
     import scenes
 
-    scene = scenes.make_scene("fan")
+    scene = scenes.make_scene("fan", RigConfig().object_distance_m)
     a = render_all(scene, tiny_config(timing=TimingConfig(row_time_s=0.0)))[2]
     b = render_all(scene, tiny_config(timing=TimingConfig(shutter="global")))[2]
     assert a.keys() == b.keys()
@@ -152,12 +152,13 @@ def test_fan_rotates_in_ground_truth():
     cfg = tiny_config(rig=RigConfig(preset="grid", grid_rows=1, grid_cols=1, resolution=(200, 150),
                                     variation=False))
     plan = plan_capture(cfg)
-    r = CaptureRenderer(scenes.make_scene("fan"), plan)
+    r = CaptureRenderer(scenes.make_scene("fan", cfg.rig.object_distance_m), plan)
     cam = plan.rig.cameras[0]
     masks = [trace_depth_and_ids(r.backend, cam, (200, 150), t)[1] == 1 for t in (0.0, 0.004)]
     yy, xx = np.nonzero(masks[0])
     # rotate the t=0 mask by the motion law about the fan centre (image centre) and compare
-    dtheta = blade_angle_rad(FanConfig(), 0.004) - blade_angle_rad(FanConfig(), 0.0)
+    fan = FanConfig(distance_m=cfg.rig.object_distance_m)
+    dtheta = blade_angle_rad(fan, 0.004) - blade_angle_rad(fan, 0.0)
     cx, cy = 100 - 0.5, 75 - 0.5
     c, s = math.cos(dtheta), math.sin(dtheta)
     xr = cx + c * (xx - cx) - s * (yy - cy)

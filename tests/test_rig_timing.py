@@ -186,3 +186,14 @@ def test_default_variation_gives_the_papers_residual_retiming_error():
             errors.append(np.abs(vertical_shift_rows(H, pts) - vertical_shift_rows(H, centre)[0]))
         worst.append(np.concatenate(errors).max())
     assert max(worst) < 2.0 and np.median(worst) > 0.5  # small, but not no variation at all
+
+
+def test_constants_agree_across_layers():
+    """sensors/ may not import simulator/ (the layer contract), so the register table and the sensor preset
+    keep their own copies of two datasheet constants: they must agree with simulator.constants."""
+    from sensors.presets import sensor_preset
+    from sensors.registers import EXPOSURE_STEP_S as REGISTER_STEP_S
+    from simulator import constants
+
+    assert REGISTER_STEP_S == constants.EXPOSURE_STEP_S
+    assert sensor_preset("ov8610").pixel_pitch_m == constants.PIXEL_PITCH_M

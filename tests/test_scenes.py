@@ -35,17 +35,19 @@ from scenes.targets import (
     make_checkerboard,
     make_colorchecker,
 )
+from simulator.constants import OBJECT_DISTANCE_M
 
 with warnings.catch_warnings():
     warnings.simplefilter("ignore")  # colour warns that matplotlib is absent
     import colour
 
 ALL = scene_names()
+D = OBJECT_DISTANCE_M  # m; the rig's default object plane, where every scene here is built
 
 
 @pytest.fixture(scope="module")
 def scenes():
-    return {n: make_scene(n) for n in ALL}
+    return {n: make_scene(n, D) for n in ALL}
 
 
 # --- every scene -----------------------------------------------------------------------
@@ -83,7 +85,7 @@ def test_scene_is_well_formed(scenes, name):
         assert o.max_speed_m_per_s >= 0 and (o.max_speed_m_per_s > 0) != o.is_static
     for light in s.lights:
         assert np.isclose(np.linalg.norm(light.normal), 1) and min(light.radiance) > 0
-    json.dumps(dataclasses.asdict(scene_config(name)))
+    json.dumps(dataclasses.asdict(scene_config(name, D)))
 
 
 @pytest.mark.parametrize("name", ALL)
@@ -96,7 +98,7 @@ def test_white_level_at_object_plane(scenes, name):
 def test_targets_lit_uniformly(scenes):
     s = scenes["white"]
     xs, ys = np.meshgrid(np.linspace(-0.6, 0.6, 7), np.linspace(-0.45, 0.45, 5))
-    e = [sum(white_level(li, (x, y, 3.0)) for li in s.lights) for x, y in zip(xs.flat, ys.flat, strict=True)]
+    e = [sum(white_level(li, (x, y, D)) for li in s.lights) for x, y in zip(xs.flat, ys.flat, strict=True)]
     assert min(e) / max(e) > 0.9
 
 
@@ -168,7 +170,7 @@ def test_rotations():
 
 
 def test_fan_motion_law():
-    cfg = FanConfig(rev_per_s=7.0, phase_rad=0.3)
+    cfg = FanConfig(distance_m=D, rev_per_s=7.0, phase_rad=0.3)
     fan = make_fan(cfg).objects[0]
     assert fan.object_id == 1
     tip = fan.vertices[np.argmax(np.linalg.norm(fan.vertices[:, :2], axis=1))]
@@ -183,7 +185,7 @@ def test_fan_motion_law():
 
 
 def test_fan_speed_bound_and_front_faces():
-    cfg = FanConfig(guard=True)
+    cfg = FanConfig(distance_m=D, guard=True)
     s = make_fan(cfg)
     fan = s.objects[0]
     assert len(fan.faces) <= 400 and s.objects[-1].object_id == 4
@@ -204,11 +206,11 @@ def test_fan_speed_bound_and_front_faces():
 
 
 def test_balloon_tear():
-    cfg = BalloonConfig()
+    cfg = BalloonConfig(distance_m=D)
     skin = make_balloon(cfg).objects[0]
     assert skin.object_id == 1 and 4000 <= len(skin.faces) <= 8000
     assert skin.max_speed_m_per_s == cfg.tear_speed_m_per_s
-    np.testing.assert_allclose(puncture_point(cfg), [0, -cfg.radius_m, 3.0])
+    np.testing.assert_allclose(puncture_point(cfg), [0, -cfg.radius_m, D])
     assert tear_radius_m(cfg, 0.0) == 0 and tear_radius_m(cfg, cfg.puncture_time_s) == 0
     for dt in (1e-4, 5e-4, 1e-3):
         assert np.isclose(tear_radius_m(cfg, cfg.puncture_time_s + dt), cfg.tear_speed_m_per_s * dt)
@@ -230,7 +232,7 @@ def test_balloon_tear():
 
 
 def test_checkerboard_corners_and_texture():
-    cfg = CheckerboardConfig()
+    cfg = CheckerboardConfig(distance_m=D)
     corners = checkerboard_corners_world(cfg)
     sx, sy = cfg.squares
     assert corners.shape == ((sx - 1) * (sy - 1), 3)
@@ -253,7 +255,7 @@ def test_checkerboard_corners_and_texture():
 
 
 def test_colorchecker_matches_colour_science():
-    cfg = ColorCheckerConfig()
+    cfg = ColorCheckerConfig(distance_m=D)
     patches = colorchecker_patches(cfg)
     assert len(patches) == 24 and patches[0][0] == "dark skin"
     data = colour.CCS_COLOURCHECKERS["ColorChecker24 - After November 2014"]
@@ -279,10 +281,41 @@ def test_colorchecker_matches_colour_science():
 
 def test_registry_errors_and_overrides():
     with pytest.raises(ValueError, match="unknown scene 'nope'"):
-        make_scene("nope")
+        make_scene("nope", D)
     with pytest.raises(ValueError, match="'bogus'"):
-        make_scene("fan", bogus=1)
-    cfg = scene_config("checkerboard", squares=[8, 6])
+        make_scene("fan", D, bogus=1)
+    cfg = scene_config("checkerboard", D, squares=[8, 6])
     assert cfg.squares == (8, 6) and isinstance(cfg, SCENES["checkerboard"][0])
-    assert make_scene("fan", rev_per_s=3.0).objects[0].max_speed_m_per_s == pytest.approx(
+    assert make_scene("fan", D, rev_per_s=3.0).objects[0].max_speed_m_per_s == pytest.approx(
         2 * np.pi * 3.0 * 0.18)
+    for bad in (0.0, -1.0, float("nan")):
+        with pytest.raises(ValueError, match="positive number of metres"):
+            scene_config("white", bad)
+    with pytest.raises(ValueError, match="positive number of metres"):
+        scene_config("white", D, distance_m="far")  # a CLI --set that is not a number
+    with pytest.raises(ValueError, match="hidden by the backdrop at 4.5 m"):
+        make_scene("fan", 5.0)
+    assert scene_config("balloon", 5.0, backdrop_distance_m=6.0).center_m == (0.0, 0.0, 5.0)
+
+
+def _subject_centre(scene) -> np.ndarray:
+    """World centre [m] of the subject (object id 1) at t = 0: bounding-box middle."""
+    o = next(o for o in scene.objects if o.object_id == 1)
+    v = o.vertices if o.transform_at is None else transform_points(o.transform_at(0.0), o.vertices)
+    return (v.min(0) + v.max(0)) / 2
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_subject_on_the_callers_object_plane(name):
+    """The caller's object distance places the subject (and ``Scene.distance_m``); an explicit
+    ``distance_m`` override wins over it; the default-plane scene is unchanged."""
+    for d in (2.0, 3.5):
+        s = make_scene(name, d)
+        assert s.distance_m == d and scene_config(name, d).distance_m == d
+        np.testing.assert_allclose(_subject_centre(s), [0.0, 0.0, d], atol=0.02)
+    s = make_scene(name, 2.0, distance_m=3.5)
+    assert s.distance_m == 3.5 and scene_config(name, 2.0, distance_m=3.5).distance_m == 3.5
+    np.testing.assert_allclose(_subject_centre(s), [0.0, 0.0, 3.5], atol=0.02)
+    assert dataclasses.asdict(scene_config(name, D))["distance_m"] == D  # manifests record the depth
+    with pytest.raises(TypeError):
+        SCENES[name][0]()  # no default depth

@@ -15,10 +15,12 @@ import numpy as np
 
 from pipeline.calibration_file import Calibration
 from pipeline.highspeed import align, slice_volume
+from simulator.constants import FRAME_RATE_HZ, HIGH_SPEED_EXPOSURE_S, NATIVE_ROW_TIME_S
 
 __all__ = ["run_reconstruct_benchmark"]
 
-CAMERAS, FRAMES, FPS, ROW_TIME_S, EXPOSURE_S = 52, 2, 30.0, 51.25e-6, 615e-6
+CAMERAS, FRAMES = 52, 2  #: the stanford-52 layout, two frames each
+FPS, ROW_TIME_S, EXPOSURE_S = FRAME_RATE_HZ, NATIVE_ROW_TIME_S, HIGH_SPEED_EXPOSURE_S
 
 
 def run_reconstruct_benchmark(resolution=(640, 480)) -> dict:

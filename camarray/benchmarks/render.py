@@ -53,9 +53,9 @@ def run_render_benchmark(resolution=(640, 480), cameras: int | None = None) -> d
                         render=RenderConfig(spp=SPP))
     plan = plan_capture(cfg)
     plan.frames = [f for f in plan.frames if f.frame == 0]  # one frame period: one frame per camera
-    renderer = CaptureRenderer(scenes.make_scene("fan"), plan, ground_truth=False)
+    renderer = CaptureRenderer(scenes.make_scene("fan", cfg.rig.object_distance_m), plan, ground_truth=False)
     # warm-up: compile the kernels on a short piece so that compilation is not timed
-    warm = CaptureRenderer(scenes.make_scene("fan"), plan, ground_truth=False)
+    warm = CaptureRenderer(scenes.make_scene("fan", cfg.rig.object_distance_m), plan, ground_truth=False)
     warm.exposures = warm.exposures[:2]
     warm.run(1, lambda e, img: None, progress=False)
     stats = renderer.run(cfg.seed, lambda e, img: None, progress=False)

@@ -34,11 +34,11 @@ def run_sensor_benchmark(resolution=(640, 480)) -> dict:
                         render=RenderConfig(spp=SPP))
     plan = plan_capture(cfg)
     plan.frames = [f for f in plan.frames if f.frame == 0]
-    warm = CaptureRenderer(scenes.make_scene("fan"), plan, ground_truth=False)
+    warm = CaptureRenderer(scenes.make_scene("fan", cfg.rig.object_distance_m), plan, ground_truth=False)
     warm.exposures = warm.exposures[:1]
     warm.run(1, lambda e, img: None, progress=False)  # compile kernels outside the timing
     images = {}
-    renderer = CaptureRenderer(scenes.make_scene("fan"), plan, ground_truth=False)
+    renderer = CaptureRenderer(scenes.make_scene("fan", cfg.rig.object_distance_m), plan, ground_truth=False)
     stats = renderer.run(0, lambda e, img: images.__setitem__(e.camera, img), progress=False)
     render_s = stats["wall_s"] / len(images)
 
