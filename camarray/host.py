@@ -20,7 +20,7 @@ import os
 
 import numpy as np
 
-from camarray.sensor_pass import draw_array_sensors
+from camarray.sensor_pass import draw_array_sensors, rendered_phases_s
 from sensors.model import expose
 from sensors.presets import SensorError, sensor_preset
 from sensors.registers import Registers
@@ -52,7 +52,8 @@ class ArrayHost:
         self._light: dict[tuple[int, int], np.ndarray] = {}
         self._triggers = 0
         steps = {f["camera"]: Registers.exposure_steps(f["exposure_s"]) for f in self._manifest["frames"]}
-        self._registers = {k: s.factory_registers.with_(exposure=steps.get(k, 3))
+        phases = rendered_phases_s(self._manifest)
+        self._registers = {k: s.factory_registers.with_(exposure=steps.get(k, 3), phase_s=phases[k])
                            for k, s in enumerate(self._sensors)}
 
     def registers(self, camera: int) -> Registers:
@@ -64,10 +65,15 @@ class ArrayHost:
         return self._manifest.get("time_lattice_s") is None
 
     def set_registers(self, camera: int, registers: Registers) -> None:
-        """Write a camera's registers (a moving scene's exposure must match the rendered light)."""
-        if not self.static and registers.exposure != self._registers[camera].exposure:
+        """Write a camera's registers (a moving scene's exposure and trigger phase must match the rendered
+        light)."""
+        now = self._registers[camera]
+        if not self.static and registers.exposure != now.exposure:
             raise SensorError(f"camera {camera}: exposure {registers.exposure} steps differs from the rendered "
-                              f"{self._registers[camera].exposure}; render the scene again with that exposure")
+                              f"{now.exposure}; render the scene again with that exposure")
+        if not self.static and abs(registers.phase_s - now.phase_s) > 1e-12:
+            raise SensorError(f"camera {camera}: trigger phase {registers.phase_s:g} s differs from the rendered "
+                              f"{now.phase_s:g} s; render the scene again with that phase offset")
         self._registers[camera] = registers
 
     def _radiance(self, camera: int, frame: int) -> np.ndarray:

@@ -33,7 +33,7 @@ from sensors.stream import DEFAULT_BITRATE_BPS, board_rgb, decode_mpeg2, encode_
 from simulator.capture import load_render, write_json
 from simulator.exr import read_exr
 
-__all__ = ["apply_sensors", "draw_array_sensors", "RAW_KEPT", "sensor_dir_name", "sensor_truth_dir"]
+__all__ = ["apply_sensors", "draw_array_sensors", "rendered_phases_s", "RAW_KEPT", "sensor_dir_name", "sensor_truth_dir"]
 
 RAW_KEPT = 20  #: raw frames kept per camera beside the MPEG-2 stream (SIG05 §3: "about 20")
 
@@ -58,7 +58,19 @@ def sensor_truth_dir(directory: str, name: str) -> str:
     return os.path.join(directory, "truth", name)
 
 
+def rendered_phases_s(manifest: dict) -> dict[int, float]:
+    """Each camera's trigger phase as rendered: its phase offset, shifted like the render shifted it so that
+    no trigger precedes t = 0 (:func:`simulator.timing.frame_timings`)."""
+    n = len(manifest["firing_order"])
+    phases = list(manifest["config"]["timing"]["phase_offsets_s"]) or [0.0] * n
+    lead = max(0.0, -min(phases))
+    return {k: float(p) + lead for k, p in enumerate(phases)}
+
+
 def _registers_for(cams, manifest, overrides: dict | None) -> dict[int, Registers]:
+    """Each camera's registers: factory values, then ``overrides``; exposure and trigger phase are what the
+    scene was rendered with (the light a camera gathered cannot change afterwards) — an override that
+    disagrees is refused."""
     out = {}
     for k, cam in enumerate(cams):
         reg = cam.factory_registers
@@ -70,12 +82,17 @@ def _registers_for(cams, manifest, overrides: dict | None) -> dict[int, Register
                             o.get("exposure", reg.exposure), float(o.get("phase_s", reg.phase_s)))
         out[k] = reg
     exposures = {f["camera"]: f["exposure_s"] for f in manifest["frames"]}
+    phases = rendered_phases_s(manifest)
     for k, exposure_s in exposures.items():
         steps = Registers.exposure_steps(exposure_s)
-        if overrides and str(k) in overrides and "exposure" in overrides[str(k)] and out[k].exposure != steps:
+        given = overrides.get(str(k), {}) if overrides else {}
+        if "exposure" in given and out[k].exposure != steps:
             raise SensorError(f"camera {k}: exposure register {out[k].exposure} steps does not match the "
                               f"rendered exposure {exposure_s:g} s; re-render with --exposure")
-        out[k] = out[k].with_(exposure=steps)
+        if "phase_s" in given and abs(out[k].phase_s - phases[k]) > 1e-12:
+            raise SensorError(f"camera {k}: phase register {out[k].phase_s:g} s does not match the rendered "
+                              f"trigger phase {phases[k]:g} s; re-render with those phase offsets")
+        out[k] = out[k].with_(exposure=steps, phase_s=phases[k])
     return out
 
 

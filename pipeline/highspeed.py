@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pipeline.geometric import OPENCV_TO_CAMARRAY_PX, apply_homography
+from sensors.presets import SensorError
 
 __all__ = ["AlignedVolume", "align", "missing_frames", "retiming_phases", "interleave", "slice_volume", "nominal_trigger_s",
            "slot_s", "frame_times_s", "vertical_shift_rows"]
@@ -60,6 +61,9 @@ def frame_times_s(volume: AlignedVolume) -> np.ndarray:
     _, h, w = volume.times_s.shape
     centre = volume.times_s[:, h // 2, w // 2]
     ok = volume.valid[:, h // 2, w // 2]
+    if not ok.any():
+        raise SensorError("no aligned frame covers the reference image's centre; check the calibration's "
+                          "homographies (camarray calibrate)")
     return volume.slots_s + float(np.median(centre[ok] - volume.slots_s[ok]))
 
 
@@ -99,6 +103,9 @@ def align(frames: list[tuple[dict, np.ndarray]], calibration, fps: float, n_came
           row_time_s: float, exposure_s: float) -> AlignedVolume:
     """Colour-correct and warp every frame into the reference view; excluded cameras are skipped."""
     usable = [(e, rgb) for e, rgb in frames if e["camera"] in calibration.homographies]
+    if not usable:
+        raise SensorError("no frame comes from a calibrated camera (all excluded or none streamed); "
+                          "calibrate the rig again with camarray calibrate")
     usable.sort(key=lambda x: slot_s(x[0], fps, n_cameras))
     h, w = usable[0][1].shape[:2]
     xs, ys = np.arange(w)[None, :] + 0.5, np.arange(h)[:, None] + 0.5  # reference pixel centres
