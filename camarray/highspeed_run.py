@@ -46,7 +46,8 @@ from simulator.capture import read_json, render_capture, write_json
 from simulator.config import CaptureConfig, ConfigError
 from simulator.timing import rendered_row_time_s
 
-__all__ = ["run_highspeed", "reconstruct", "evaluate_run", "RUN_KIND", "RECONSTRUCTION_KIND"]
+__all__ = ["run_highspeed", "check_overlap", "read_run_record", "reconstruct", "evaluate_run", "RUN_KIND",
+           "RECONSTRUCTION_KIND"]
 
 RUN_KIND = "camarray-run"
 RECONSTRUCTION_KIND = "camarray-reconstruction"
@@ -68,11 +69,31 @@ def _low_light_exposures(hz: float, k: int) -> dict:
     return {f"k{frames}": max(1, round(frames / hz / EXPOSURE_STEP_S)) * EXPOSURE_STEP_S for frames in (1, k)}
 
 
+def check_overlap(base: CaptureConfig, overlap: int) -> None:
+    """Refuse, before any work starts, an ``--overlap K`` whose low-light exposures cannot be set: K is 0
+    (off) or at least 2, and K high-speed frame times (in 205 µs steps) must fit in one frame period."""
+    if overlap == 0:
+        return
+    if overlap < 2:
+        raise ConfigError(f"--overlap {overlap} must be 0 (off) or at least 2 (exposures of 1 and K frame times)")
+    n, period = base.rig.camera_count, 1.0 / base.timing.fps
+
+    def fits(k: int) -> bool:
+        return _low_light_exposures(n * base.timing.fps, k)[f"k{k}"] <= period + 1e-12
+
+    if not fits(overlap):
+        best = next((k for k in range(min(overlap, n + 1), 1, -1) if fits(k)), None)
+        fix = f"use --overlap {best} or less" if best else "use more cameras"
+        raise ConfigError(f"--overlap {overlap}: an exposure of {overlap} high-speed frame times is longer than "
+                          f"the {period * 1e3:.1f} ms frame period with {n} cameras; {fix}")
+
+
 def run_highspeed(scene: str, out: str, base: CaptureConfig, preset: str = "ov8610", sensor_seed: int = 0,
                   stream: str = "mpeg2", progress: bool = True, overlap: int = 0) -> dict:
     """Run the chain for ``scene`` into ``out``; return the scores."""
     from camarray.calibration_run import calibrate  # noqa: PLC0415
 
+    check_overlap(base, overlap)
     os.makedirs(out, exist_ok=True)
     if not os.path.exists(os.path.join(out, "calibration.json")):
         _log("calibrating the rig")
@@ -106,13 +127,19 @@ def run_highspeed(scene: str, out: str, base: CaptureConfig, preset: str = "ov86
     return evaluate_run(out)
 
 
-def _load_run(run_dir: str) -> tuple[dict, Calibration, dict]:
-    """The host's record of a run, its calibration and its host-side captures (nothing else is read)."""
+def read_run_record(run_dir: str) -> dict:
+    """``run_dir``'s ``run.json``, or a :class:`ConfigError` when ``run_dir`` is not a camarray run."""
     path = os.path.join(run_dir, "run.json")
     run = read_json(path, ConfigError, f"{run_dir} is not a camarray run (no readable run.json); make one with "
                     f"camarray run SCENE --out {run_dir}")
     if not isinstance(run, dict) or run.get("kind") != RUN_KIND:
         raise ConfigError(f"{path} is not a camarray run file")
+    return run
+
+
+def _load_run(run_dir: str) -> tuple[dict, Calibration, dict]:
+    """The host's record of a run, its calibration and its host-side captures (nothing else is read)."""
+    run = read_run_record(run_dir)
     if not os.path.exists(os.path.join(run_dir, "calibration.json")):
         raise ConfigError(f"{run_dir} has no calibration.json: the run cannot be aligned; run camarray run again")
     captures = {}

@@ -25,7 +25,7 @@ import numpy as np
 from camarray.pictures import write_png
 from evaluation.metrics import psnr_db
 from pipeline.streams import SENSOR_MANIFEST_KIND
-from sensors.camera import draw_sensor
+from sensors.camera import check_sensor_size, draw_sensor
 from sensors.model import expose
 from sensors.presets import SensorError, sensor_preset
 from sensors.registers import Registers
@@ -33,7 +33,8 @@ from sensors.stream import DEFAULT_BITRATE_BPS, board_rgb, decode_mpeg2, encode_
 from simulator.capture import load_render, write_json
 from simulator.exr import read_exr
 
-__all__ = ["apply_sensors", "draw_array_sensors", "rendered_phases_s", "RAW_KEPT", "sensor_dir_name", "sensor_truth_dir"]
+__all__ = ["apply_sensors", "check_sensor_options", "draw_array_sensors", "rendered_phases_s", "RAW_KEPT",
+           "sensor_dir_name", "sensor_truth_dir"]
 
 RAW_KEPT = 20  #: raw frames kept per camera beside the MPEG-2 stream (SIG05 §3: "about 20")
 
@@ -75,11 +76,19 @@ def _registers_for(cams, manifest, overrides: dict | None) -> dict[int, Register
     for k, cam in enumerate(cams):
         reg = cam.factory_registers
         if overrides and str(k) in overrides:
-            o = dict(overrides[str(k)])
-            if "exposure_s" in o:  # seconds: must be a positive multiple of 205 µs
-                o["exposure"] = Registers.exposure_steps(float(o.pop("exposure_s")))
-            reg = Registers(tuple(o.get("gain", reg.gain)), tuple(o.get("offset", reg.offset)),
-                            o.get("exposure", reg.exposure), float(o.get("phase_s", reg.phase_s)))
+            given = overrides[str(k)]
+            try:
+                o = dict(given)
+                if "exposure_s" in o:  # seconds: must be a positive multiple of 205 µs
+                    o["exposure"] = Registers.exposure_steps(float(o.pop("exposure_s")))
+                reg = Registers(tuple(o.get("gain", reg.gain)), tuple(o.get("offset", reg.offset)),
+                                o.get("exposure", reg.exposure), float(o.get("phase_s", reg.phase_s)))
+            except SensorError:
+                raise
+            except (TypeError, ValueError):
+                raise SensorError(f"camera {k}: registers {given!r} are malformed; give an object like "
+                                  '{"gain": [8, 8, 8], "offset": [16, 16, 16], "exposure": 3, "phase_s": 0.0}'
+                                  ) from None
         out[k] = reg
     exposures = {f["camera"]: f["exposure_s"] for f in manifest["frames"]}
     phases = rendered_phases_s(manifest)
@@ -110,15 +119,26 @@ def _host_manifest(manifest: dict, cfg, preset: str, stream: str, bitrate_bps: i
             "registers": {str(k): r.to_json() for k, r in regs.items()}, "frames": []}
 
 
-def apply_sensors(directory: str, preset: str = "ov8610", stream: str = "raw",
-                  bitrate_bps: int = DEFAULT_BITRATE_BPS, seed: int = 0,
-                  registers: dict | None = None, progress=lambda it: it) -> dict:
-    """Run the sensor model over a render capture; return the host-side manifest (``_dir``: where it is)."""
+def check_sensor_options(preset: str, stream: str = "raw", bitrate_bps: int = DEFAULT_BITRATE_BPS, seed: int = 0,
+                         resolution: tuple[int, int] | None = None):
+    """Refuse, before any work starts, a sensor pass that cannot run (unknown preset or stream, a bit rate
+    or seed out of range, an image too small for the CFA); return the preset's :class:`SensorConfig`."""
     if stream not in ("raw", "mpeg2"):
         raise SensorError(f"unknown stream {stream!r}; choose raw or mpeg2")
     if bitrate_bps <= 0:
         raise SensorError(f"--bitrate {bitrate_bps} must be positive (bits per second)")
-    cfg = sensor_preset(preset)
+    if seed < 0:
+        raise SensorError(f"sensor seed {seed} must be non-negative")
+    if resolution is not None:
+        check_sensor_size(resolution)
+    return sensor_preset(preset)
+
+
+def apply_sensors(directory: str, preset: str = "ov8610", stream: str = "raw",
+                  bitrate_bps: int = DEFAULT_BITRATE_BPS, seed: int = 0,
+                  registers: dict | None = None, progress=lambda it: it) -> dict:
+    """Run the sensor model over a render capture; return the host-side manifest (``_dir``: where it is)."""
+    cfg = check_sensor_options(preset, stream, bitrate_bps, seed)
     manifest, rig = load_render(directory)
     manifest["_dir"] = directory
     cams = draw_array_sensors(rig, tuple(manifest["config"]["rig"]["resolution"]), cfg, seed)

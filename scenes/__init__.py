@@ -91,9 +91,31 @@ def scene_config(name: str, object_distance_m: float, **overrides: Any) -> Any:
             raise ValueError(
                 f"unknown parameter {key!r} for scene {name!r}; choose one of {', '.join(sorted(fields))}"
             )
-        tuple_default = isinstance(fields[key].default, tuple)
-        params[key] = tuple(value) if tuple_default and isinstance(value, list) else value
+        default = fields[key].default
+        _check_type(name, key, default, value)
+        params[key] = tuple(value) if isinstance(default, tuple) and isinstance(value, list) else value
     return cls(**params)
+
+
+def _check_type(scene: str, key: str, default: Any, value: Any) -> None:
+    """Refuse an override whose type does not match the field's default (a number for a number, a list of the
+    same length for a tuple, true/false for a flag), so that a typo ends in a one-line error, not deep inside."""
+    def number(v):
+        return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+    if isinstance(default, bool):
+        ok, kind = isinstance(value, bool), "true or false"
+    elif isinstance(default, int):
+        ok, kind = isinstance(value, int) and not isinstance(value, bool), "an integer"
+    elif isinstance(default, float) or default is dataclasses.MISSING:
+        ok, kind = number(value), "a number"
+    elif isinstance(default, tuple):
+        ok = isinstance(value, (tuple, list)) and len(value) == len(default) and all(map(number, value))
+        kind = f"a list of {len(default)} numbers, e.g. {list(default)}"
+    else:
+        return
+    if not ok:
+        raise ValueError(f"scene {scene!r}: --set {key}={value!r} must be {kind}")
 
 
 def make_scene(name: str, object_distance_m: float, **overrides: Any) -> Scene:

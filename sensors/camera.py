@@ -14,12 +14,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from sensors.cfa import cfa_channels
-from sensors.presets import SensorConfig
+from sensors.presets import SensorConfig, SensorError
 from sensors.registers import GAIN_CODE_MAX, OFFSET_MAX_DN, Registers
 from sensors.response import ResponseCurve
 from sensors.spectral import camera_qe, rgb_to_electron_rate
 
-__all__ = ["CameraSensor", "draw_sensor", "relative_illumination"]
+__all__ = ["CameraSensor", "draw_sensor", "relative_illumination", "check_sensor_size"]
 
 def relative_illumination(K: np.ndarray, resolution: tuple[int, int], lens_falloff: float) -> np.ndarray:
     """(H, W) cos⁴ of each pixel centre's field angle, times (1 − falloff · (r / r_corner)²)."""
@@ -74,9 +74,18 @@ class CameraSensor:
         }
 
 
+def check_sensor_size(resolution: tuple[int, int]) -> None:
+    """A Bayer sensor needs at least one whole 2×2 CFA tile: refuse anything smaller."""
+    w, h = resolution
+    if w < 2 or h < 2:
+        raise SensorError(f"a {w}x{h} image is smaller than one 2x2 Bayer tile, so the sensor model cannot "
+                          "expose it; render at --resolution 2x2 or larger")
+
+
 def draw_sensor(cfg: SensorConfig, K: np.ndarray, resolution: tuple[int, int],
                 rng: np.random.Generator) -> CameraSensor:
     """Draw one camera's sensor. ``K`` is the camera's true intrinsic matrix (for field angles)."""
+    check_sensor_size(resolution)
     v = cfg.variation
     w, h = resolution
 

@@ -27,11 +27,11 @@ import numpy as np
 
 from sensors.camera import draw_sensor
 from sensors.model import expose_electrons
-from sensors.presets import SensorConfig
-from sensors.registers import EXPOSURE_MAX_STEPS, Registers, analog_gain
+from sensors.presets import SensorConfig, SensorError
+from sensors.registers import EXPOSURE_MAX_STEPS, EXPOSURE_STEP_S, Registers, analog_gain
 from sensors.spectral import LIGHT_SPEED_M_S, PLANCK_J_S
 
-__all__ = ["simulate_ptc", "WAVELENGTH_NM", "STEPS", "STACK", "GAIN_CODE"]
+__all__ = ["simulate_ptc", "check_ptc", "WAVELENGTH_NM", "STEPS", "STACK", "GAIN_CODE", "MIN_SIZE", "MAX_SIZE"]
 
 WAVELENGTH_NM = 530.0  #: EMVA 1288 recommends narrow-band light; green LED centre, nm
 STEPS = 60  #: exposure steps (EMVA 1288: at least 50)
@@ -39,10 +39,27 @@ STACK = 16  #: frames per spatial stack
 GAIN_CODE = 16  #: analog gain ×2 during the measurement
 OFFSET_DN = 20  #: black level during the measurement (dark frames stay above 0)
 SATURATE_AT = 0.8  #: fraction of the exposure range where the sensor saturates
+MIN_SIZE = 8  #: smallest region side, px: 4×4 images of one green site, where K, QE, σ_d, DSNU and PRNU all come out
+MAX_SIZE = (640, 480)  #: the whole sensor, px (OV8610 datasheet: 640×480 VGA)
+
+
+def check_ptc(camera: int, seed: int, size: tuple[int, int]) -> None:
+    """Refuse, before anything is written, a measurement that cannot be made: the region must be even (the
+    images are one site of each 2×2 CFA tile, and the descriptor gives their size as half the region's),
+    between ``MIN_SIZE`` and the whole sensor; camera and seed index ``SeedSequence`` children (≥ 0)."""
+    w, h = size
+    if w % 2 or h % 2 or not (MIN_SIZE <= w <= MAX_SIZE[0] and MIN_SIZE <= h <= MAX_SIZE[1]):
+        raise SensorError(f"--size {w}x{h}: the region must have even sides of {MIN_SIZE}..{MAX_SIZE[0]} x "
+                          f"{MIN_SIZE}..{MAX_SIZE[1]} px (whole 2x2 CFA tiles on the sensor), e.g. --size 128x128")
+    if camera < 0:
+        raise SensorError(f"--camera {camera} must be ≥ 0")
+    if seed < 0:
+        raise SensorError(f"--seed {seed} must be non-negative")
 
 
 def simulate_ptc(cfg: SensorConfig, camera: int, seed: int, out: str, size: tuple[int, int] = (128, 128)) -> dict:
     """Write an EMVA 1288 dataset for camera ``camera`` of the array (sensor drawn as in a capture)."""
+    check_ptc(camera, seed, size)
     w, h = size
     seq = np.random.SeedSequence(seed).spawn(camera + 1)[camera]
     cam = draw_sensor(cfg, np.array([[1e3, 0, w / 2], [0, 1e3, h / 2], [0, 0, 1.0]]), size,
@@ -73,12 +90,12 @@ def simulate_ptc(cfg: SensorConfig, camera: int, seed: int, out: str, size: tupl
         return names
 
     for step in steps:
-        t_ns = f"{step * 205_000:d}"
-        photons = photons_per_s * step * 205e-6
+        t_ns = f"{_exposure_ns(step):d}"
+        photons = photons_per_s * step * EXPOSURE_STEP_S
         lines += [f"b {t_ns} {photons:.6f}", *frames(step, True, 2, "t"), f"d {t_ns}", *frames(step, False, 2, "t")]
     mid = int(steps[np.argmin(np.abs(steps - 0.5 * SATURATE_AT * EXPOSURE_MAX_STEPS))])
-    spatial_ns = f"{mid * 205_000 + 1:d}"  # its own exposure key (1 ns apart) so it is not a temporal pair
-    lines += [f"b {spatial_ns} {photons_per_s * mid * 205e-6:.6f}", *frames(mid, True, STACK, "s"),
+    spatial_ns = f"{_exposure_ns(mid) + 1:d}"  # its own exposure key (1 ns apart) so it is not a temporal pair
+    lines += [f"b {spatial_ns} {photons_per_s * mid * EXPOSURE_STEP_S:.6f}", *frames(mid, True, STACK, "s"),
               f"d {spatial_ns}", *frames(mid, False, STACK, "s")]
     with open(os.path.join(out, "EMVA1288descriptor.txt"), "w") as f:
         f.write("\n".join(lines) + "\n")
@@ -103,6 +120,11 @@ def simulate_ptc(cfg: SensorConfig, camera: int, seed: int, out: str, size: tupl
     with open(os.path.join(out, "truth.json"), "w") as f:
         json.dump(truth, f, indent=1)
     return truth
+
+
+def _exposure_ns(step) -> int:
+    """An exposure of ``step`` register steps in whole nanoseconds (the descriptor's unit and key)."""
+    return round(int(step) * EXPOSURE_STEP_S * 1e9)
 
 
 def _green_site(cfa: str) -> tuple[int, int]:

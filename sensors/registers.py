@@ -56,7 +56,7 @@ class Registers:
         if int(self.exposure) != self.exposure or not 1 <= self.exposure <= EXPOSURE_MAX_STEPS:
             raise SensorError(f"register exposure = {self.exposure} steps is outside 1..{EXPOSURE_MAX_STEPS} "
                               "(205 µs each)")
-        if abs(self.phase_s) >= PHASE_MAX_S:
+        if not abs(self.phase_s) < PHASE_MAX_S:  # (also refuses NaN)
             raise SensorError(f"register phase_s = {self.phase_s} is not within ±1/30 s")
 
     @property

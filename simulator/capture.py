@@ -139,6 +139,8 @@ def write_json(path: str, data: dict) -> None:
 
 SCHEDULE_BYTES_PER_SAMPLE = 64  #: time-slicing schedule per sample: offsets, instants, order, pixel, values
 #: (measured from :class:`simulator.timeslice._Plan`: ≈ 40 B held + ≈ 24 B transient)
+FRAME_RECORD_BYTES = 1024  #: per camera or ground-truth frame of the whole capture: its planned timing and its
+#: manifest entry, held until the end (measured: ≈ 250 B planned + ≈ 360 B manifest entry, plus its JSON text)
 
 
 def _available_memory_bytes() -> int | None:
@@ -158,12 +160,15 @@ def _available_memory_bytes() -> int | None:
 def render_memory_bytes(cfg: CaptureConfig) -> int:
     """A conservative estimate of a render's peak memory: every camera's exposure active at once (staggered
     triggers and a 24.6 ms readout keep most of them open together), each holding its time-slicing
-    schedule, plus two ground-truth exposures at their own spp."""
+    schedule, plus two ground-truth exposures at their own spp, plus every frame's record (the frame count
+    grows with the duration: counted, not planned, so an absurd ``duration_s`` is refused at once)."""
     w, h = cfg.rig.resolution
     n_cameras = len(build_rig(cfg.rig, np.random.default_rng(0)).cameras)
     gt_spp = cfg.render.gt_spp or 4 * cfg.render.spp
     samples = w * h * (n_cameras * cfg.render.spp + 2 * gt_spp)
-    return samples * SCHEDULE_BYTES_PER_SAMPLE + n_cameras * w * h * 3 * 8
+    n_frames = (n_cameras * (math.ceil(cfg.duration_s * cfg.timing.fps) + 1)
+                + math.ceil(cfg.duration_s * high_speed_rate_hz(n_cameras, cfg.timing.fps)) + len(cfg.gt_times_s))
+    return samples * SCHEDULE_BYTES_PER_SAMPLE + n_cameras * w * h * 3 * 8 + n_frames * FRAME_RECORD_BYTES
 
 
 def check_capture_fits(cfg: CaptureConfig) -> None:
@@ -171,9 +176,11 @@ def check_capture_fits(cfg: CaptureConfig) -> None:
     need, have = render_memory_bytes(cfg), _available_memory_bytes()
     if have is not None and need > have:
         w, h = cfg.rig.resolution
-        raise ConfigError(f"rendering {w}x{h} at {cfg.render.spp} spp needs ≈ {need / 2**30:.1f} GiB, more than the "
-                          f"{have / 2**30:.1f} GiB available; use a smaller --resolution, fewer --cameras or "
-                          "a lower --spp")
+        gib = need / 2**30
+        size = f"{gib:.1f}" if gib < 1e6 else f"{gib:.1e}"
+        raise ConfigError(f"rendering {w}x{h} at {cfg.render.spp} spp for {cfg.duration_s:g} s needs ≈ {size} GiB, "
+                          f"more than the {have / 2**30:.1f} GiB available; use a smaller --resolution, fewer "
+                          "--cameras, a lower --spp or a shorter --duration")
 
 
 def render_capture(cfg: CaptureConfig, out: str, progress: bool = True, ground_truth: bool = True) -> dict:

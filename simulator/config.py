@@ -16,6 +16,7 @@ from simulator.constants import (
     FOCAL_LENGTH_M,
     FRAME_RATE_HZ,
     HIGH_SPEED_EXPOSURE_S,
+    MOUNT_GRID,
     MOUNT_PITCH_M,
     NATIVE_RESOLUTION,
     NATIVE_ROW_TIME_S,
@@ -80,16 +81,26 @@ class RigConfig:
         w, h = self.resolution
         if w <= 0 or h <= 0:
             raise ConfigError(f"resolution {w}x{h} must be positive, e.g. --resolution 160x120")
-        if self.grid_rows < 1 or self.grid_cols < 1 or not (1 <= self.grid_rows * self.grid_cols <= 144):
-            raise ConfigError("grid must have 1..144 holes (the mount is 12×12)")
+        rows, cols = MOUNT_GRID
+        if not (1 <= self.grid_rows <= rows and 1 <= self.grid_cols <= cols):
+            raise ConfigError(f"--grid {self.grid_rows}x{self.grid_cols} does not fit the {rows}×{cols} mount; "
+                              f"use 1..{rows} rows and 1..{cols} columns, e.g. --grid 4x4")
         if self.cameras is not None and self.cameras < 1:
             raise ConfigError(f"--cameras {self.cameras} must be at least 1")
-        holes = self.grid_rows * self.grid_cols if self.preset == "grid" else len(RIG_PRESETS[self.preset]())
+        holes = self._holes()
         if self.cameras is not None and self.cameras > holes:
             raise ConfigError(f"--cameras {self.cameras} is more than the {holes} cameras of rig {self.preset!r}; "
                               f"use --cameras {holes} or fewer, or a larger rig (e.g. --rig grid --grid 12x12)")
         if self.object_distance_m <= 0:
             raise ConfigError("object distance must be positive (metres)")
+
+    def _holes(self) -> int:
+        return self.grid_rows * self.grid_cols if self.preset == "grid" else len(RIG_PRESETS[self.preset]())
+
+    @property
+    def camera_count(self) -> int:
+        """How many cameras the rig has: ``cameras``, or every hole of the layout."""
+        return self.cameras if self.cameras is not None else self._holes()
 
     @property
     def pixel_pitch_at_resolution_m(self) -> float:
@@ -121,6 +132,9 @@ class TimingConfig:
             raise ConfigError(f"unknown shutter {self.shutter!r}; choose 'rolling' or 'global'")
         if self.fps <= 0:
             raise ConfigError(f"fps {self.fps} must be positive")
+        if not math.isfinite(self.exposure_s):
+            raise ConfigError(f"exposure {self.exposure_s} s is not a finite number; use a multiple of 205 µs, "
+                              f"e.g. --exposure {HIGH_SPEED_EXPOSURE_S:.6g}")
         steps = self.exposure_s / EXPOSURE_STEP_S
         if self.exposure_s <= 0 or abs(steps - round(steps)) > 1e-6 or round(steps) < 1:
             raise ConfigError(
@@ -167,6 +181,8 @@ class RenderConfig:
     def __post_init__(self) -> None:
         if self.spp < 1:
             raise ConfigError(f"--spp {self.spp} must be at least 1")
+        if self.gt_spp is not None and self.gt_spp < 1:
+            raise ConfigError(f"--gt-spp {self.gt_spp} must be at least 1 (leave it out for 4×spp)")
         if self.integrator not in INTEGRATORS:
             raise ConfigError(f"--integrator {self.integrator!r} is not one of {', '.join(INTEGRATORS)}")
         if self.max_motion_px <= 0:
@@ -192,9 +208,11 @@ class CaptureConfig:
         if not (self.duration_s > 0 and math.isfinite(self.duration_s)):
             raise ConfigError(f"--duration {self.duration_s} must be a positive number of seconds")
         if self.seed < 0:
-            raise ConfigError("--seed must be non-negative")
-        if any(not (0 <= t < self.duration_s) for t in self.gt_times_s):
-            raise ConfigError("--gt-times must lie within [0, duration)")
+            raise ConfigError(f"--seed {self.seed} must be non-negative")
+        outside = [t for t in self.gt_times_s if not 0 <= t < self.duration_s]
+        if outside:
+            raise ConfigError(f"--gt-times {outside[0]:g} s lies outside the capture [0, {self.duration_s:g}) s; "
+                              "give instants within --duration")
 
 
 def to_dict(cfg) -> dict:

@@ -10,6 +10,7 @@ Wilburn et al., *High Performance Imaging Using Large Camera Arrays*, SIGGRAPH 2
 from __future__ import annotations
 
 __all__ = [
+    "MOUNT_GRID",
     "MOUNT_PITCH_M",
     "FOCAL_LENGTH_M",
     "PIXEL_PITCH_M",
@@ -22,6 +23,7 @@ __all__ = [
     "HIGH_SPEED_EXPOSURE_S",
 ]
 
+MOUNT_GRID = (12, 12)  #: rows × columns of holes in the acrylic mount (CVPR04 §3.1: "a 12×12 grid")
 MOUNT_PITCH_M = 0.033  #: hole pitch of the acrylic mount, m (CVPR04 §3.1: 12×12 grid of holes, 33 mm apart)
 FOCAL_LENGTH_M = 0.006  #: lens focal length, m (SIG05 §3: 6 mm lenses)
 PIXEL_PITCH_M = 6.2e-6  #: OV8610 pixel pitch, m (OmniVision OV8610 datasheet; 640×480 VGA)

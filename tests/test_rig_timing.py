@@ -189,11 +189,13 @@ def test_default_variation_gives_the_papers_residual_retiming_error():
 
 
 def test_constants_agree_across_layers():
-    """sensors/ may not import simulator/ (the layer contract), so the register table and the sensor preset
-    keep their own copies of two datasheet constants: they must agree with simulator.constants."""
+    """sensors/ may not import simulator/ (the layer contract), so the register table, the sensor preset
+    and the PTC keep their own copies of three datasheet constants: they must agree with simulator.constants."""
     from sensors.presets import sensor_preset
+    from sensors.ptc import MAX_SIZE
     from sensors.registers import EXPOSURE_STEP_S as REGISTER_STEP_S
     from simulator import constants
 
     assert REGISTER_STEP_S == constants.EXPOSURE_STEP_S
     assert sensor_preset("ov8610").pixel_pitch_m == constants.PIXEL_PITCH_M
+    assert MAX_SIZE == constants.NATIVE_RESOLUTION  # camarray sensor ptc measures at most the whole sensor

@@ -291,7 +291,7 @@ def test_registry_errors_and_overrides():
     for bad in (0.0, -1.0, float("nan")):
         with pytest.raises(ValueError, match="positive number of metres"):
             scene_config("white", bad)
-    with pytest.raises(ValueError, match="positive number of metres"):
+    with pytest.raises(ValueError, match="distance_m='far' must be a number"):
         scene_config("white", D, distance_m="far")  # a CLI --set that is not a number
     with pytest.raises(ValueError, match="hidden by the backdrop at 4.5 m"):
         make_scene("fan", 5.0)

@@ -28,7 +28,13 @@ def run_reconstruct_benchmark(resolution=(640, 480)) -> dict:
 
     w, h = resolution
     rng = np.random.default_rng(0)
-    base = cv2.resize((rng.random((h // 8, w // 8, 3)) * 255).astype(np.uint8), (w, h), interpolation=cv2.INTER_CUBIC)
+    texture = (rng.random((max(1, h // 8), max(1, w // 8), 3)) * 255).astype(np.uint8)
+    try:
+        base = cv2.resize(texture, (w, h), interpolation=cv2.INTER_CUBIC)
+    except cv2.error as exc:  # OpenCV reports a failed allocation as its own error
+        if "Insufficient memory" in str(exc):
+            raise MemoryError from None
+        raise
     H = {k: np.array([[1.0, 0.002 * rng.standard_normal(), rng.normal(0, 20)],
                       [0.002 * rng.standard_normal(), 1.0, rng.normal(0, 20)], [0, 0, 1.0]]) for k in range(CAMERAS)}
     identity_lut = np.tile(np.arange(256.0), (3, 1))

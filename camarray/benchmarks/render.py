@@ -18,7 +18,7 @@ import time
 import numpy as np
 
 import scenes
-from simulator.capture import plan_capture
+from simulator.capture import check_capture_fits, plan_capture
 from simulator.config import CaptureConfig, RenderConfig, RigConfig
 
 __all__ = ["run_render_benchmark"]
@@ -51,6 +51,7 @@ def run_render_benchmark(resolution=(640, 480), cameras: int | None = None) -> d
 
     cfg = CaptureConfig(scene="fan", rig=RigConfig(resolution=tuple(resolution), cameras=cameras),
                         render=RenderConfig(spp=SPP))
+    check_capture_fits(cfg)
     plan = plan_capture(cfg)
     plan.frames = [f for f in plan.frames if f.frame == 0]  # one frame period: one frame per camera
     renderer = CaptureRenderer(scenes.make_scene("fan", cfg.rig.object_distance_m), plan, ground_truth=False)

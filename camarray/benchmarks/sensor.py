@@ -17,7 +17,7 @@ import scenes
 from sensors.camera import draw_sensor
 from sensors.model import expose
 from sensors.presets import sensor_preset
-from simulator.capture import plan_capture
+from simulator.capture import check_capture_fits, plan_capture
 from simulator.config import CaptureConfig, RenderConfig, RigConfig
 
 __all__ = ["run_sensor_benchmark"]
@@ -32,6 +32,7 @@ def run_sensor_benchmark(resolution=(640, 480)) -> dict:
 
     cfg = CaptureConfig(scene="fan", rig=RigConfig(resolution=tuple(resolution), cameras=CAMERAS),
                         render=RenderConfig(spp=SPP))
+    check_capture_fits(cfg)
     plan = plan_capture(cfg)
     plan.frames = [f for f in plan.frames if f.frame == 0]
     warm = CaptureRenderer(scenes.make_scene("fan", cfg.rig.object_distance_m), plan, ground_truth=False)

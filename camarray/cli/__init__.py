@@ -11,6 +11,7 @@ interrupted render leaves its manifest with ``"complete": false``.
 
 from __future__ import annotations
 
+import os
 import sys
 
 from camarray.cli import chain, tools, world
@@ -51,6 +52,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("camarray: interrupted; the capture is marked incomplete", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # the reader went away (``camarray budget | head``): stop quietly, as cat does
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no second error when stdout is flushed
+        return 1
 
 
 if __name__ == "__main__":

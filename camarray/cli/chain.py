@@ -58,7 +58,9 @@ def _print_scores(directory: str) -> None:
 
 def _calibrate(args) -> int:
     from camarray.calibration_run import calibrate  # noqa: PLC0415
+    from camarray.sensor_pass import check_sensor_options  # noqa: PLC0415
 
+    check_sensor_options(args.sensor, seed=args.sensor_seed)
     check_writable(args.dir, "DIR")
     result = calibrate(args.dir, args.sensor, args.sensor_seed, args.use_existing, progress=not args.quiet)
     print(result["summary_line"])
@@ -66,10 +68,13 @@ def _calibrate(args) -> int:
 
 
 def _run(args) -> int:
-    from camarray.highspeed_run import run_highspeed  # noqa: PLC0415
+    from camarray.highspeed_run import check_overlap, run_highspeed  # noqa: PLC0415
+    from camarray.sensor_pass import check_sensor_options  # noqa: PLC0415
     from simulator.capture import check_capture_fits  # noqa: PLC0415
 
     cfg = capture_config_from_args(args)
+    check_sensor_options(args.sensor, args.stream, seed=args.sensor_seed, resolution=cfg.rig.resolution)
+    check_overlap(cfg, args.overlap)
     check_capture_fits(cfg)  # before the output directory is made
     check_writable(args.out)
     run_highspeed(args.scene, args.out, cfg, args.sensor, args.sensor_seed, args.stream,
@@ -79,8 +84,9 @@ def _run(args) -> int:
 
 
 def _reconstruct(args) -> int:
-    from camarray.highspeed_run import reconstruct  # noqa: PLC0415
+    from camarray.highspeed_run import read_run_record, reconstruct  # noqa: PLC0415
 
+    read_run_record(args.run_dir)  # not a run: refused before --out is made
     check_writable(args.out)
     recon = reconstruct(args.run_dir, args.out)
     counts = ", ".join(f"{name} {len(seq.times_s)}" for name, seq in recon.sequences.items())

@@ -8,13 +8,14 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 import tempfile
 
 from simulator.config import CaptureConfig, ConfigError, RenderConfig, RigConfig, TimingConfig
 
-__all__ = ["Parser", "resolution", "add_capture_options", "add_sensor_options", "capture_config_from_args",
+__all__ = ["Parser", "resolution", "positive", "add_capture_options", "add_sensor_options", "capture_config_from_args",
            "check_writable", "progress_bar"]
 
 
@@ -24,19 +25,35 @@ class Parser(argparse.ArgumentParser):
 
 
 def resolution(text: str) -> tuple[int, int]:
-    """``WxH`` → (W, H), both positive."""
+    """``WxH`` → (W, H), both positive (an argparse type: argparse names the option in its message)."""
     try:
         w, h = (int(x) for x in text.lower().split("x"))
     except ValueError:
-        raise ConfigError(f"--resolution {text!r} must look like 640x480") from None
+        raise argparse.ArgumentTypeError(f"{text!r} must look like WIDTHxHEIGHT, e.g. 640x480") from None
     if w <= 0 or h <= 0:
-        raise ConfigError(f"size {text!r} must be positive in both axes, e.g. 128x128")
+        raise argparse.ArgumentTypeError(f"{text!r} must be positive in both axes, e.g. 128x128")
     return w, h
 
 
+def positive(kind: type):
+    """An argparse type: a finite number of ``kind`` (int or float) greater than zero."""
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+        if not (value > 0 and math.isfinite(value)):
+            raise argparse.ArgumentTypeError(f"{text} must be a positive number")
+        return value
+
+    parse.__name__ = f"positive {kind.__name__}"
+    return parse
+
+
 def check_writable(path: str, option: str = "--out") -> None:
-    """Refuse, before any work starts, an output directory that cannot be created or written."""
-    probe = os.path.abspath(path)
+    """Refuse, before any work starts, an output directory that cannot be created or written. Nothing is
+    left behind: a later refusal (a bad scene parameter, say) must not leave an empty output directory."""
+    target = probe = os.path.abspath(path)
     while not os.path.exists(probe):  # the nearest existing ancestor decides
         parent = os.path.dirname(probe)
         if parent == probe:
@@ -45,9 +62,11 @@ def check_writable(path: str, option: str = "--out") -> None:
     if os.path.exists(probe) and not os.path.isdir(probe):
         raise ConfigError(f"{option} {path}: {probe} is a file, not a directory; choose another {option}")
     try:
-        os.makedirs(path, exist_ok=True)
-        with tempfile.NamedTemporaryFile(dir=path, prefix=".camarray-write-test-"):
-            pass
+        if probe == target:  # it exists: can files be written into it?
+            with tempfile.NamedTemporaryFile(dir=probe, prefix=".camarray-write-test-"):
+                pass
+        else:  # it does not: can a directory be made where it would go?
+            os.rmdir(tempfile.mkdtemp(dir=probe, prefix=".camarray-write-test-"))
     except OSError as exc:
         raise ConfigError(f"{option} {path} cannot be written ({exc.strerror or exc}); choose a writable "
                           "directory") from None
@@ -109,8 +128,8 @@ def capture_config_from_args(a: argparse.Namespace) -> CaptureConfig:
     params = {}
     for item in a.set:
         key, sep, value = item.partition("=")
-        if not sep:
-            raise ConfigError(f"--set {item!r} must look like KEY=VALUE")
+        if not sep or not key:
+            raise ConfigError(f"--set {item!r} must look like KEY=VALUE, e.g. --set rev_per_s=10")
         try:
             params[key] = json.loads(value)
         except ValueError:
@@ -119,7 +138,7 @@ def capture_config_from_args(a: argparse.Namespace) -> CaptureConfig:
         gt_times = tuple(float(x) for x in a.gt_times.split(",") if x.strip())
     except ValueError:
         raise ConfigError(f"--gt-times {a.gt_times!r} must be comma-separated seconds") from None
-    return CaptureConfig(
+    cfg = CaptureConfig(
         gt_times_s=gt_times,
         scene=a.scene,
         scene_params=params,
@@ -131,3 +150,7 @@ def capture_config_from_args(a: argparse.Namespace) -> CaptureConfig:
         timing=TimingConfig(order=a.order, exposure_s=a.exposure, shutter=a.shutter),
         render=RenderConfig(spp=a.spp, gt_spp=a.gt_spp, integrator=a.integrator),
     )
+    if a.grid and cfg.rig.preset != "grid":  # after the config's own checks (an unknown rig is named first)
+        raise ConfigError(f"--grid {a.grid} only applies to --rig grid (rig {a.rig!r} has its own layout); "
+                          f"add --rig grid")
+    return cfg

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from camarray.cli.options import resolution
+from camarray.cli.options import positive, resolution
 from simulator.config import ConfigError
 from simulator.constants import FOCAL_LENGTH_M, FRAME_RATE_HZ, OBJECT_DISTANCE_M, PIXEL_PITCH_M
 
@@ -14,20 +14,21 @@ STANFORD_52_BASELINE_M = 0.251  #: widest separation of the 52-camera layout (CV
 
 
 def add_parsers(sub) -> dict:
+    number = positive(float)  # these go straight to pipeline.planning: argparse names the option
     p = sub.add_parser("dof", help="depth of field of homography alignment (CVPR04 §3.3)")
-    p.add_argument("--distance-m", type=float, default=OBJECT_DISTANCE_M)
-    p.add_argument("--baseline-m", type=float, default=STANFORD_52_BASELINE_M)
-    p.add_argument("--focal-length-m", type=float, default=FOCAL_LENGTH_M)
-    p.add_argument("--pixel-pitch-m", type=float, default=PIXEL_PITCH_M)
-    p.add_argument("--tolerance-px", type=float, default=1.0)
-    p.add_argument("--adjacent-step-m", type=float, default=None,
+    p.add_argument("--distance-m", type=number, default=OBJECT_DISTANCE_M)
+    p.add_argument("--baseline-m", type=number, default=STANFORD_52_BASELINE_M)
+    p.add_argument("--focal-length-m", type=number, default=FOCAL_LENGTH_M)
+    p.add_argument("--pixel-pitch-m", type=number, default=PIXEL_PITCH_M)
+    p.add_argument("--tolerance-px", type=number, default=1.0)
+    p.add_argument("--adjacent-step-m", type=number, default=None,
                    help="also the frame-to-frame limit for this step between consecutive cameras (e.g. 0.047)")
     p.add_argument("--json", action="store_true")
 
     p = sub.add_parser("budget", help="high-speed rate and data rates of an array (CVPR04 §3.1, SIG05 §3)")
-    p.add_argument("--cameras", type=int, default=52)
-    p.add_argument("--fps", type=float, default=FRAME_RATE_HZ)
-    p.add_argument("--bitrate", type=float, default=4e6, help="MPEG-2 bits/s per camera")
+    p.add_argument("--cameras", type=positive(int), default=52)
+    p.add_argument("--fps", type=number, default=FRAME_RATE_HZ)
+    p.add_argument("--bitrate", type=number, default=4e6, help="MPEG-2 bits/s per camera")
     p.add_argument("--json", action="store_true")
 
     p = sub.add_parser("bench", help="benchmarks (speed targets): camarray bench render|sensor|reconstruct")

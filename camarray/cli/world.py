@@ -14,6 +14,7 @@ from camarray.cli.options import (
     resolution,
 )
 from simulator.config import CaptureConfig, ConfigError
+from simulator.constants import MOUNT_GRID
 
 __all__ = ["add_parsers"]
 
@@ -53,8 +54,14 @@ def _run_capture(directory: str, args, seed: int, registers_file: str | None, qu
         try:
             with open(registers_file) as f:
                 registers = json.load(f)
-        except (OSError, ValueError) as exc:
-            raise ConfigError(f"--registers {registers_file}: {exc}") from None
+        except OSError as exc:
+            raise ConfigError(f"--registers {registers_file} cannot be read ({exc.strerror or exc}); give a "
+                              "registers JSON file or a calibration.json") from None
+        except ValueError as exc:
+            raise ConfigError(f"--registers {registers_file} is not valid JSON ({exc})") from None
+        if not isinstance(registers, dict):
+            raise ConfigError(f"--registers {registers_file} must hold a JSON object "
+                              '{"CAMERA": {"gain": [R, G, B], ...}} or be a calibration.json')
         if registers.get("kind") == "camarray-calibration":  # a calibration: its chosen registers
             from pipeline.calibration_file import load_calibration  # noqa: PLC0415
 
@@ -69,9 +76,12 @@ def _run_capture(directory: str, args, seed: int, registers_file: str | None, qu
 
 
 def _render(args) -> int:
-    from simulator.capture import check_capture_fits, render_capture  # noqa: PLC0415 — keeps --help fast
+    from camarray.sensor_pass import check_sensor_options  # noqa: PLC0415 — keeps --help fast
+    from simulator.capture import check_capture_fits, render_capture  # noqa: PLC0415
 
     cfg = capture_config_from_args(args)
+    if args.capture:  # the sensor pass's settings too, before anything is rendered
+        check_sensor_options(args.sensor, args.stream, args.bitrate, args.seed, cfg.rig.resolution)
     check_capture_fits(cfg)  # before the output directory is made
     check_writable(args.out)
     manifest = render_capture(cfg, args.out, progress=not args.quiet)
@@ -85,8 +95,13 @@ def _render(args) -> int:
 
 
 def _capture(args) -> int:
+    from camarray.sensor_pass import check_sensor_options  # noqa: PLC0415
+
+    if os.path.exists(args.dir) and not os.path.isdir(args.dir):
+        raise ConfigError(f"{args.dir} is a file, not a capture directory; give the --out of a camarray render")
     if not os.path.isdir(args.dir):
         raise ConfigError(f"{args.dir} is not a directory; render a capture with camarray render --out {args.dir}")
+    check_sensor_options(args.sensor, args.stream, args.bitrate, args.seed)
     check_writable(args.dir, "DIR")
     _run_capture(args.dir, args, args.seed, args.registers, args.quiet)
     return 0
@@ -94,13 +109,16 @@ def _capture(args) -> int:
 
 def _sensor(args) -> int:
     from sensors.presets import sensor_preset  # noqa: PLC0415
-    from sensors.ptc import simulate_ptc  # noqa: PLC0415
+    from sensors.ptc import check_ptc, simulate_ptc  # noqa: PLC0415
 
     cfg = sensor_preset(args.sensor)
     if args.linear:
         cfg = cfg.replace(response="linear")
-    if args.camera < 0:
-        raise ConfigError(f"--camera {args.camera} must be ≥ 0")
+    check_ptc(args.camera, args.seed, tuple(args.size))
+    holes = MOUNT_GRID[0] * MOUNT_GRID[1]
+    if args.camera >= holes:
+        raise ConfigError(f"--camera {args.camera} is not a camera of the array: the {MOUNT_GRID[0]}×{MOUNT_GRID[1]} "
+                          f"mount holds at most {holes}; use --camera 0..{holes - 1}")
     check_writable(args.out)
     truth = simulate_ptc(cfg, args.camera, args.seed, args.out, tuple(args.size))
     print(f"camarray: EMVA 1288 dataset ({truth['steps']} exposure steps) in {args.out}: "
