@@ -66,8 +66,9 @@ def run_demo(out: str, run_dir: str, resolution: tuple[int, int], spp: int, seed
         shutil.copy(os.path.join(run_dir, name), os.path.join(out, name))
     capture_dir = os.path.join(run_dir, "naive")
     sensor_dir = os.path.join(capture_dir, sensor_dir_name("ov8610", "mpeg2", DEFAULT_BITRATE_BPS, seed))
-    sensed = load_host_capture(sensor_dir).manifest
-    streamed = [(e, rgb) for e, rgb in read_streamed_frames(sensor_dir) if e["frame"] == 0]
+    host_capture = load_host_capture(sensor_dir)
+    sensed = host_capture.manifest
+    streamed = [(e, rgb) for e, rgb in read_streamed_frames(host_capture) if e["frame"] == 0]
     first = [e for e, _ in streamed]  # frame 0 of every camera, in firing order
 
     cams = [to_srgb8(camera_radiance(capture_dir, e["camera"], 0)) for e in first]

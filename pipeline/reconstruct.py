@@ -70,7 +70,7 @@ def slicing_instants(volume: AlignedVolume, high_speed_hz: float) -> np.ndarray:
 
 
 def _aligned(capture: HostCapture, calibration: Calibration) -> tuple[AlignedVolume, list]:
-    frames = read_streamed_frames(capture.directory)
+    frames = read_streamed_frames(capture)
     volume = align(frames, calibration, capture.fps, capture.n_cameras, capture.row_time_s, capture.exposure_s)
     return volume, missing_frames(frames, sorted(calibration.homographies))
 

@@ -78,12 +78,15 @@ def load_host_capture(directory: str) -> HostCapture:
     return HostCapture(directory, m)
 
 
-def read_streamed_frames(sensor_dir: str) -> list[tuple[dict, np.ndarray]]:
+def read_streamed_frames(capture: HostCapture | str) -> list[tuple[dict, np.ndarray]]:
     """What the host receives: (frame entry, 8-bit RGB) for every frame, in commanded-trigger order —
-    decoded from the MPEG-2 streams, or the board's demosaiced raw frames for ``--stream raw``."""
+    decoded from the MPEG-2 streams, or the board's demosaiced raw frames for ``--stream raw``. ``capture``
+    is a loaded :class:`HostCapture` or its directory."""
     import cv2  # noqa: PLC0415
 
-    m = load_host_capture(sensor_dir).manifest
+    if isinstance(capture, str):
+        capture = load_host_capture(capture)
+    sensor_dir, m = capture.directory, capture.manifest
     decoded: dict[str, list[np.ndarray]] = {}
     out = []
     by_camera = sorted(m["frames"], key=lambda e: (e["camera"], e["frame"]))
