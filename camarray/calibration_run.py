@@ -2,6 +2,9 @@
 
 1. Targets: a checkerboard, a ColorChecker 24 and a white card at the object plane are rendered through
    the rig of DIR (or a new default rig) into ``DIR/targets/<name>/`` — unless they are there already.
+   A rig binned below 320 px wide is calibrated at the sensor's native width (640×480 for 4:3): the same
+   physical cameras unbinned, where the targets are big enough to find (:func:`calibration_resolution`);
+   its homographies are then scaled to the run's pixels.
 2. Calibration through the virtual host (:mod:`pipeline.calibrate`): checkerboard homographies and plane +
    parallax positions, gain/offset registers, LUTs and CCMs, white-card fits.
 3. Scoring (:mod:`evaluation.calibration`): each homography against the true one, positions against the rig.
@@ -13,6 +16,7 @@ matching) and ``DIR/calibration_errors.png`` (per-camera errors).
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import sys
@@ -23,14 +27,45 @@ from camarray.host import ArrayHost
 from evaluation.calibration import evaluate_calibration
 from pipeline.calibrate import colour_calibration, geometric_calibration
 from pipeline.calibration_file import CALIBRATION_KIND
+from pipeline.geometric import scale_homography
 from sensors.presets import SensorError
 from simulator.capture import MANIFEST_KIND, render_capture, write_json
-from simulator.config import CaptureConfig, RenderConfig, capture_config_from_dict
+from simulator.config import CaptureConfig, RenderConfig, RigConfig, capture_config_from_dict
+from simulator.constants import NATIVE_RESOLUTION
 
-__all__ = ["calibrate", "ensure_targets", "TARGETS"]
+__all__ = ["calibrate", "ensure_targets", "calibration_resolution", "target_rig", "TARGETS",
+           "MIN_CALIBRATION_WIDTH"]
 
 TARGETS = ("checkerboard", "colorchecker", "white")
 TARGET_SPP = 16  #: static targets: enough samples that render noise stays below sensor noise
+
+
+#: narrowest run calibrated at its own resolution: at 320×240 both targets are found (tests/test_calibration.py,
+#: the demo); at 192×144 the ColorChecker is not. Runs at 320 px and wider keep calibrating as they always did.
+MIN_CALIBRATION_WIDTH = 320
+
+
+def calibration_resolution(resolution) -> tuple[int, int]:
+    """Where a rig rendered at ``resolution`` is calibrated: its own resolution from
+    :data:`MIN_CALIBRATION_WIDTH` up, else the sensor's native width with the same binning on both axes
+    (640×480 for 4:3) — when that is a whole number of rows; otherwise its own resolution."""
+    w, h = (int(v) for v in resolution)
+    native = NATIVE_RESOLUTION[0]
+    if w >= MIN_CALIBRATION_WIDTH or (native * h) % w:
+        return w, h
+    return native, native * h // w
+
+
+def target_rig(rig: RigConfig) -> RigConfig:
+    """The rig the targets are rendered through: ``rig`` itself, or the same physical cameras at
+    :func:`calibration_resolution`. The rig draws principal-point offsets in rendered pixels
+    (``principal_point_sigma_px``), so that σ is scaled with the pixels: the same draws give every camera the
+    same K up to the binning, ``K_run = diag(s, s, 1)·K`` (``tests/test_lowres.py``)."""
+    res = calibration_resolution(rig.resolution)
+    if res == tuple(rig.resolution):
+        return rig
+    scale = res[0] / rig.resolution[0]
+    return dataclasses.replace(rig, resolution=res, principal_point_sigma_px=rig.principal_point_sigma_px * scale)
 
 
 def _base_config(directory: str) -> CaptureConfig | None:
@@ -55,6 +90,7 @@ def ensure_targets(directory: str, base: CaptureConfig | None, use_existing: boo
             and not os.path.isdir(os.path.join(directory, "targets")):
         raise SensorError(f"{directory} is neither a camarray capture nor empty; give a capture or a new directory")
     base = found or base or CaptureConfig()
+    rig = target_rig(base.rig)
     paths = {}
     for name in TARGETS:
         path = os.path.join(directory, "targets", name)
@@ -63,7 +99,7 @@ def ensure_targets(directory: str, base: CaptureConfig | None, use_existing: boo
                 raise SensorError(f"no complete {name} target capture in {path}; "
                                   "run camarray calibrate without --use-existing to render it")
             print(f"camarray calibrate: rendering the {name} target through the rig", file=sys.stderr)
-            cfg = CaptureConfig(scene=name, seed=base.seed, rig=base.rig, timing=base.timing,
+            cfg = CaptureConfig(scene=name, seed=base.seed, rig=rig, timing=base.timing,
                                 duration_s=1.0 / base.timing.fps, render=RenderConfig(spp=TARGET_SPP))
             render_capture(cfg, path, progress=progress, ground_truth=False)
         paths[name] = path
@@ -83,19 +119,27 @@ def calibrate(directory: str, preset: str = "ov8610", sensor_seed: int = 0, use_
     """Run the whole calibration for the rig of ``directory`` (or of ``base``); write calibration.json
     and pictures."""
     paths = ensure_targets(directory, base, use_existing, progress)
-    board = ArrayHost(paths["checkerboard"], preset, sensor_seed)
+    run_res = tuple((_base_config(directory) or base or CaptureConfig()).rig.resolution)
+
+    def host(name: str) -> ArrayHost:  # the run's cameras, wherever the targets were rendered
+        return ArrayHost(paths[name], preset, sensor_seed, cameras_at=run_res)
+
+    board = host("checkerboard")
     resolution, distance = board.resolution, board.object_distance_m
     geometry = geometric_calibration(board)
     excluded = {k for k, g in geometry.items() if g["status"] != "ok"}
     homographies = {k: np.array(g["homography"]) for k, g in geometry.items() if g["status"] == "ok"}
-    colour = colour_calibration(ArrayHost(paths["colorchecker"], preset, sensor_seed),
-                                ArrayHost(paths["white"], preset, sensor_seed), excluded, homographies)
+    colour = colour_calibration(host("colorchecker"), host("white"), excluded, homographies)
+    scale = run_res[0] / resolution[0]  # 1 unless calibrated at the native resolution for a binned run
     cameras = {}
     for k in range(board.n_cameras):
         g, c = geometry[k], colour["cameras"][k]
         status = g["status"] if g["status"] != "ok" else c["status"]
         cameras[str(k)] = {**{key: v for key, v in g.items() if key != "status"},
                            **{key: v for key, v in c.items() if key != "status"}, "status": status}
+        if "homography" in g and scale != 1:  # the run's pixels; what was measured is kept beside it
+            cameras[str(k)]["homography_at_calibration"] = g["homography"]
+            cameras[str(k)]["homography"] = scale_homography(np.array(g["homography"]), scale).tolist()
     ref_status = cameras[str(board.reference)]["status"]
     if ref_status != "ok":  # everything is matched to the reference: without it nothing is calibrated
         n_out = sum(v["status"] != "ok" for v in cameras.values())
@@ -104,7 +148,8 @@ def calibrate(directory: str, preset: str = "ov8610", sensor_seed: int = 0, use_
                           "the ColorChecker may be too small to find — use a higher --resolution (320x240 works)")
     result = {
         "kind": CALIBRATION_KIND, "sensor": preset, "sensor_seed": sensor_seed, "reference": board.reference,
-        "resolution": list(resolution), "object_distance_m": distance, "targets": paths,
+        "resolution": list(run_res), "calibrated_at": list(resolution), "object_distance_m": distance,
+        "targets": paths,
         "summary": {
             "cameras": board.n_cameras,
             "excluded": {k: v["status"] for k, v in cameras.items() if v["status"] != "ok"},
@@ -121,8 +166,7 @@ def calibrate(directory: str, preset: str = "ov8610", sensor_seed: int = 0, use_
     write_json(os.path.join(directory, "calibration_eval.json"), scores)
     from camarray.calibration_report import write_report  # noqa: PLC0415
 
-    write_report(directory, result, scores, ArrayHost(paths["colorchecker"], preset, sensor_seed), colour["_cal"],
-                 colour["_config"])
+    write_report(directory, result, scores, host("colorchecker"), colour["_cal"], colour["_config"])
     s, t = result["summary"], scores["summary"]
     de = s["delta_e00"]
     result["summary_line"] = (

@@ -42,6 +42,7 @@ from pipeline.reconstruct import Reconstruction, reconstruct_run
 from pipeline.regions import centre_third
 from pipeline.streams import load_host_capture
 from sensors.registers import EXPOSURE_STEP_S
+from sensors.stream import DEFAULT_GOP
 from simulator.capture import read_json, render_capture, write_json
 from simulator.config import CaptureConfig, ConfigError
 from simulator.timing import rendered_row_time_s
@@ -58,10 +59,10 @@ def _log(msg: str) -> None:
 
 
 def _capture(cfg: CaptureConfig, out: str, cal: Calibration, preset: str, seed: int, stream: str, phases=None,
-             ground_truth: bool = True, progress: bool = True) -> str:
+             ground_truth: bool = True, progress: bool = True, gop: int = DEFAULT_GOP) -> str:
     """Render and pass through the sensors; return the host-side sensor directory."""
     render_capture(cfg, out, progress=progress, ground_truth=ground_truth)
-    return apply_sensors(out, preset, stream, seed=seed, registers=cal.register_overrides(phases))["_dir"]
+    return apply_sensors(out, preset, stream, seed=seed, registers=cal.register_overrides(phases), gop=gop)["_dir"]
 
 
 def _low_light_exposures(hz: float, k: int) -> dict:
@@ -89,8 +90,9 @@ def check_overlap(base: CaptureConfig, overlap: int) -> None:
 
 
 def run_highspeed(scene: str, out: str, base: CaptureConfig, preset: str = "ov8610", sensor_seed: int = 0,
-                  stream: str = "mpeg2", progress: bool = True, overlap: int = 0) -> dict:
-    """Run the chain for ``scene`` into ``out``; return the scores."""
+                  stream: str = "mpeg2", progress: bool = True, overlap: int = 0, gop: int = DEFAULT_GOP) -> dict:
+    """Run the chain for ``scene`` into ``out``; return the scores. MPEG-2 streams have an I-frame every
+    ``gop`` frames (1: I-frame only)."""
     from camarray.calibration_run import calibrate  # noqa: PLC0415
 
     check_overlap(base, overlap)
@@ -104,14 +106,15 @@ def run_highspeed(scene: str, out: str, base: CaptureConfig, preset: str = "ov86
     n = len(cal.registers)
     _log(f"capturing {scene} with evenly staggered triggers")
     captures = {"naive": _capture(cfg, os.path.join(out, "naive"), cal, preset, sensor_seed, stream,
-                                  progress=progress)}
+                                  progress=progress, gop=gop)}
     shifts = retiming_phases(cal.homographies, (w, h), rendered_row_time_s(cfg.timing, h))
     lead = max(0.0, -min(shifts.values()))  # phases ≥ 0: every camera is retimed relative to the latest
     phases = {k: round(shifts.get(k, 0.0) + lead, 9) for k in range(n)}
     _log("capturing again with retimed triggers")
     retimed = dataclasses.replace(cfg.timing, phase_offsets_s=tuple(phases[k] for k in range(n)))
     captures["retimed"] = _capture(dataclasses.replace(cfg, timing=retimed), os.path.join(out, "retimed"), cal,
-                                   preset, sensor_seed, stream, phases, ground_truth=False, progress=progress)
+                                   preset, sensor_seed, stream, phases, ground_truth=False, progress=progress,
+                                   gop=gop)
     if overlap > 1:  # CVPR04 §6: under low light, exposures of 1 and of k high-speed frame times, retimed
         for name, exposure in _low_light_exposures(n * cfg.timing.fps, overlap).items():
             _log(f"low light, exposure {exposure * 1e6:.0f} µs ({exposure * n * cfg.timing.fps:.2f} frame times)")
@@ -119,10 +122,11 @@ def run_highspeed(scene: str, out: str, base: CaptureConfig, preset: str = "ov86
             captures[f"lowlight-{name}"] = _capture(dataclasses.replace(cfg, timing=timing),
                                                     os.path.join(out, f"lowlight-{name}"), cal, LOW_LIGHT_PRESET,
                                                     sensor_seed, stream, phases, ground_truth=False,
-                                                    progress=progress)
+                                                    progress=progress, gop=gop)
     write_json(os.path.join(out, "run.json"), {
         "kind": RUN_KIND, "scene": scene, "sensor": preset, "sensor_seed": sensor_seed, "stream": stream,
-        "overlap": overlap, "retiming_phases_s": {str(k): v for k, v in phases.items()},
+        **({"gop": gop} if stream == "mpeg2" else {}), "overlap": overlap,
+        "retiming_phases_s": {str(k): v for k, v in phases.items()},
         "captures": {name: os.path.relpath(d, out) for name, d in captures.items()}})
     return evaluate_run(out)
 
@@ -174,7 +178,8 @@ def reconstruct(run_dir: str, out: str) -> Reconstruction:
 def _delivered_chart(run_dir: str, cal: Calibration, calibration: dict) -> np.ndarray:
     """What the calibrated reference camera delivers of the ColorChecker target: four triggers, averaged
     (less sensor noise in the ideal camera's fit)."""
-    host = ArrayHost(os.path.join(run_dir, "targets", "colorchecker"), calibration["sensor"], calibration["sensor_seed"])
+    host = ArrayHost(os.path.join(run_dir, "targets", "colorchecker"), calibration["sensor"], calibration["sensor_seed"],
+                     cameras_at=tuple(calibration["resolution"]))
     ref = cal.reference
     r = cal.registers[ref]
     host.set_registers(ref, host.registers(ref).with_(gain=tuple(r["gain"]), offset=tuple(r["offset"])))
@@ -189,9 +194,8 @@ def evaluate_run(out: str) -> dict:
     truth_dir = os.path.join(out, "naive")
     cfg, rig, gt = load_config(truth_dir), load_rig(truth_dir), load_ground_truth(truth_dir)
     calibration = read_json(os.path.join(out, "calibration.json"), ConfigError, f"{out}/calibration.json is unreadable")
-    centre = centre_third(cfg.rig.resolution)
-    colour_map = ideal_camera(camera_radiance(os.path.join(out, "targets", "colorchecker"), cal.reference),
-                              _delivered_chart(out, cal, calibration), centre)
+    light = camera_radiance(os.path.join(out, "targets", "colorchecker"), cal.reference)  # at calibrated_at
+    colour_map = ideal_camera(light, _delivered_chart(out, cal, calibration), centre_third(light.shape[1::-1]))
     scores, sequences, ideal = score_methods(recon, gt, colour_map, cal.homographies, rig, cfg)
     scores["retiming_phases_s"] = run["retiming_phases_s"]
     scores["missing_frames"] = {name: recon.missing_frames[name] for name in ("naive", "retimed")}

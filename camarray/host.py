@@ -16,7 +16,9 @@ datasheet values, where it placed the target, and the registers it wrote.
 
 from __future__ import annotations
 
+import dataclasses
 import os
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -34,7 +36,12 @@ __all__ = ["ArrayHost"]
 class ArrayHost:
     """Register access and triggering for the cameras of one rendered capture."""
 
-    def __init__(self, capture_dir: str, preset: str = "ov8610", seed: int = 0):
+    def __init__(self, capture_dir: str, preset: str = "ov8610", seed: int = 0,
+                 cameras_at: tuple[int, int] | None = None):
+        """``cameras_at``: the resolution of the run these cameras belong to, when the capture was rendered at
+        another one (calibration targets at the native 640×480 for a binned run): the sensors are then the
+        run's physical cameras — every per-camera value drawn as for the run, only the per-pixel patterns
+        drawn at the capture's resolution."""
         self._dir = capture_dir
         self._manifest, rig = load_render(capture_dir)
         self._cfg = sensor_preset(preset)
@@ -42,6 +49,8 @@ class ArrayHost:
         rig_cfg = rig.config
         self.resolution: tuple[int, int] = tuple(rig_cfg.resolution)
         self._sensors = draw_array_sensors(rig, self.resolution, self._cfg, seed)
+        if cameras_at is not None and tuple(cameras_at) != self.resolution:
+            self._sensors = _as_cameras_of(self._sensors, rig, tuple(cameras_at), self._cfg, seed)
         self.n_cameras = len(self._sensors)
         self.reference = int(self._manifest["reference_camera"])
         self.cfa = self._cfg.cfa
@@ -98,3 +107,19 @@ class ArrayHost:
     def capture_rgb(self, frame: int = 0, cameras=None) -> dict[int, np.ndarray]:
         """Trigger once and return the boards' demosaiced 8-bit RGB frames."""
         return {k: board_rgb(raw, self.cfa) for k, raw in self.capture(frame, cameras).items()}
+
+
+_PER_PIXEL = {"illumination", "dsnu_e", "prnu", "channels"}
+
+
+def _as_cameras_of(sensors: list, rig, resolution: tuple[int, int], cfg, seed: int) -> list:
+    """``sensors`` (drawn at the capture's resolution) made the same physical cameras as a capture of the same
+    rig at ``resolution``: ``draw_sensor`` draws some per-camera values (conversion gain, dark current) after
+    the per-pixel patterns, whose size depends on the resolution, so those are taken from a draw at
+    ``resolution`` (binned intrinsics ``diag(s, s, 1)·K``); the per-pixel fields stay."""
+    s = resolution[0] / rig.config.resolution[0]
+    binned = SimpleNamespace(cameras=[SimpleNamespace(K=np.diag([s, s, 1.0]) @ c.K) for c in rig.cameras])
+    run = draw_array_sensors(binned, resolution, cfg, seed)
+    return [dataclasses.replace(a, **{f.name: getattr(b, f.name) for f in dataclasses.fields(b)
+                                      if f.name not in _PER_PIXEL})
+            for a, b in zip(sensors, run, strict=True)]

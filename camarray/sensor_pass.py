@@ -3,7 +3,7 @@
 Reads a complete render in ``DIR`` (:func:`simulator.capture.load_render`) and writes, beside it, two things
 kept apart by the truth firewall:
 
-* ``DIR/sensor-<preset>-<stream>[-<rate>kbps]-s<seed>/`` — the **host side**: what the boards stream and
+* ``DIR/sensor-<preset>-<stream>[-<rate>kbps[-intra|-gop<N>]]-s<seed>/`` — the **host side**: what the boards stream and
   what the host knows it commanded (layout in :mod:`pipeline.streams`; commanded triggers, registers, the
   lens's nominal datasheet values);
 * ``DIR/truth/sensor-<…>/sensors.json`` — the **truth**: every camera's drawn sensor parameters and the
@@ -29,7 +29,14 @@ from sensors.camera import check_sensor_size, draw_sensor
 from sensors.model import expose
 from sensors.presets import SensorError, sensor_preset
 from sensors.registers import Registers
-from sensors.stream import DEFAULT_BITRATE_BPS, board_rgb, decode_mpeg2, encode_mpeg2
+from sensors.stream import (
+    DEFAULT_BITRATE_BPS,
+    DEFAULT_GOP,
+    board_rgb,
+    decode_mpeg2,
+    encode_mpeg2,
+    stream_info,
+)
 from simulator.capture import load_render, write_json
 from simulator.exr import read_exr
 
@@ -48,9 +55,12 @@ def draw_array_sensors(rig, resolution: tuple[int, int], cfg, seed: int) -> list
             for c, s in zip(rig.cameras, seqs, strict=True)]
 
 
-def sensor_dir_name(preset: str, stream: str, bitrate_bps: int, seed: int) -> str:
-    """Where one sensor pass goes: every setting that changes the files is in the name."""
-    rate = f"-{bitrate_bps // 1000}kbps" if stream == "mpeg2" else ""
+def sensor_dir_name(preset: str, stream: str, bitrate_bps: int, seed: int, gop: int = DEFAULT_GOP) -> str:
+    """Where one sensor pass goes: every setting that changes the files is in the name (the default GOP
+    adds nothing, I-frame only adds ``-intra``, another GOP ``-gop<N>``)."""
+    rate = ""
+    if stream == "mpeg2":
+        rate = f"-{bitrate_bps // 1000}kbps" + ("" if gop == DEFAULT_GOP else "-intra" if gop == 1 else f"-gop{gop}")
     return f"sensor-{preset}-{stream}{rate}-s{seed}"
 
 
@@ -105,12 +115,13 @@ def _registers_for(cams, manifest, overrides: dict | None) -> dict[int, Register
     return out
 
 
-def _host_manifest(manifest: dict, cfg, preset: str, stream: str, bitrate_bps: int, seed: int, regs) -> dict:
+def _host_manifest(manifest: dict, cfg, preset: str, stream: str, bitrate_bps: int, seed: int, regs,
+                   gop: int = DEFAULT_GOP) -> dict:
     """The host's record of a capture: what it configured and commanded, nothing it could not know."""
     rig_cfg, timing = manifest["config"]["rig"], manifest["config"]["timing"]
     w = rig_cfg["resolution"][0]
     return {"kind": SENSOR_MANIFEST_KIND, "complete": False, "seed": seed, "preset": preset, "stream": stream,
-            "bitrate_bps": bitrate_bps, "cfa": cfg.cfa, "bits": cfg.bits,
+            "bitrate_bps": bitrate_bps, **({"gop": gop} if stream == "mpeg2" else {}), "cfa": cfg.cfa, "bits": cfg.bits,
             "render": os.path.basename(os.path.abspath(manifest["_dir"])),
             "fps": timing["fps"], "cameras": len(manifest["firing_order"]), "firing_order": manifest["firing_order"],
             "resolution": rig_cfg["resolution"],
@@ -120,11 +131,15 @@ def _host_manifest(manifest: dict, cfg, preset: str, stream: str, bitrate_bps: i
 
 
 def check_sensor_options(preset: str, stream: str = "raw", bitrate_bps: int = DEFAULT_BITRATE_BPS, seed: int = 0,
-                         resolution: tuple[int, int] | None = None):
-    """Refuse, before any work starts, a sensor pass that cannot run (unknown preset or stream, a bit rate
-    or seed out of range, an image too small for the CFA); return the preset's :class:`SensorConfig`."""
+                         resolution: tuple[int, int] | None = None, gop: int = DEFAULT_GOP):
+    """Refuse, before any work starts, a sensor pass that cannot run (unknown preset or stream, a bit rate,
+    GOP or seed out of range, an image too small for the CFA); return the preset's :class:`SensorConfig`."""
     if stream not in ("raw", "mpeg2"):
         raise SensorError(f"unknown stream {stream!r}; choose raw or mpeg2")
+    if not isinstance(gop, int) or gop < 1:
+        raise SensorError(f"--gop {gop} must be a whole number of frames, at least 1 (1: I-frame only)")
+    if gop != DEFAULT_GOP and stream != "mpeg2":
+        raise SensorError(f"--gop {gop} / --intra-only only apply to MPEG-2 streams; add --stream mpeg2")
     if bitrate_bps <= 0:
         raise SensorError(f"--bitrate {bitrate_bps} must be positive (bits per second)")
     if seed < 0:
@@ -136,20 +151,21 @@ def check_sensor_options(preset: str, stream: str = "raw", bitrate_bps: int = DE
 
 def apply_sensors(directory: str, preset: str = "ov8610", stream: str = "raw",
                   bitrate_bps: int = DEFAULT_BITRATE_BPS, seed: int = 0,
-                  registers: dict | None = None, progress=lambda it: it) -> dict:
-    """Run the sensor model over a render capture; return the host-side manifest (``_dir``: where it is)."""
-    cfg = check_sensor_options(preset, stream, bitrate_bps, seed)
+                  registers: dict | None = None, progress=lambda it: it, gop: int = DEFAULT_GOP) -> dict:
+    """Run the sensor model over a render capture; return the host-side manifest (``_dir``: where it is).
+    MPEG-2 streams have an I-frame every ``gop`` frames (1: I-frame only)."""
+    cfg = check_sensor_options(preset, stream, bitrate_bps, seed, gop=gop)
     manifest, rig = load_render(directory)
     manifest["_dir"] = directory
     cams = draw_array_sensors(rig, tuple(manifest["config"]["rig"]["resolution"]), cfg, seed)
     regs = _registers_for(cams, manifest, registers)
 
-    name = sensor_dir_name(preset, stream, bitrate_bps, seed)
+    name = sensor_dir_name(preset, stream, bitrate_bps, seed, gop)
     out, truth = os.path.join(directory, name), sensor_truth_dir(directory, name)
     for d in (out, truth):
         shutil.rmtree(d, ignore_errors=True)
         os.makedirs(d)
-    host = _host_manifest(manifest, cfg, preset, stream, bitrate_bps, seed, regs)
+    host = _host_manifest(manifest, cfg, preset, stream, bitrate_bps, seed, regs, gop)
     write_json(os.path.join(out, "manifest.json"), host)
     write_json(os.path.join(truth, "sensors.json"), {
         "preset": preset, "seed": seed, "sensor_config": dataclasses.asdict(cfg),
@@ -158,7 +174,7 @@ def apply_sensors(directory: str, preset: str = "ov8610", stream: str = "raw",
     by_camera: dict[int, list[dict]] = {}
     for f in sorted(manifest["frames"], key=lambda f: (f["camera"], f["frame"])):
         by_camera.setdefault(f["camera"], []).append(f)
-    frames, sizes = [], {"raw_bytes": 0, "stream_bytes": 0, "psnr": []}
+    frames, sizes = [], {"raw_bytes": 0, "es_bytes": 0, "file_bytes": 0, "psnr": [], "streams": {}}
     for k, cam_frames in progress(sorted(by_camera.items())):
         board = []
         for i, f in enumerate(cam_frames):
@@ -176,18 +192,34 @@ def apply_sensors(directory: str, preset: str = "ov8610", stream: str = "raw",
             frames.append(entry)
         if stream == "mpeg2":
             rel = f"mpeg2/cam_{k:02d}.mpg"
-            data = encode_mpeg2(board, host["fps"], bitrate_bps)
+            data = encode_mpeg2(board, host["fps"], bitrate_bps, gop)
             os.makedirs(os.path.join(out, "mpeg2"), exist_ok=True)
             with open(os.path.join(out, rel), "wb") as fh:
                 fh.write(data)
-            sizes["stream_bytes"] += len(data)
+            info = stream_info(data)
+            sizes["es_bytes"] += info.es_bytes
+            sizes["file_bytes"] += info.file_bytes
             decoded = decode_mpeg2(data)
-            sizes["psnr"] += [psnr_db(a, b) for a, b in zip(board, decoded, strict=True)]
+            psnr = [psnr_db(a, b) for a, b in zip(board, decoded, strict=True)]
+            sizes["psnr"] += psnr
+            raw_bytes = sum(board_frame.shape[0] * board_frame.shape[1] for board_frame in board)
+            sizes["streams"][str(k)] = {
+                "path": rel, "frames": info.frames, "picture_types": info.picture_types,
+                "es_bytes": info.es_bytes, "stuffing_bytes": info.stuffing_bytes, "file_bytes": info.file_bytes,
+                "es_bitrate_bps": info.bitrate_bps(host["fps"], "es"),
+                "file_bitrate_bps": info.bitrate_bps(host["fps"], "file"),
+                "compression_ratio_es": raw_bytes / info.es_bytes, "compression_ratio_file": raw_bytes / info.file_bytes,
+                "psnr_db_mean": float(np.mean(psnr)), "psnr_db_min": float(np.min(psnr))}
             for entry in frames[-len(cam_frames):]:
                 entry["stream"] = rel
     host["frames"] = sorted(frames, key=lambda e: (e["trigger_s"], e["camera"]))
-    if stream == "mpeg2":
-        host["compression_ratio"] = sizes["raw_bytes"] / sizes["stream_bytes"]
+    if stream == "mpeg2":  # against 8-bit raw Bayer: the elementary streams, and the whole .mpg files
+        n_frames = len(frames)
+        host["compression_ratio"] = host["compression_ratio_file"] = sizes["raw_bytes"] / sizes["file_bytes"]
+        host["compression_ratio_es"] = sizes["raw_bytes"] / sizes["es_bytes"]
+        host["mpeg2_es_bitrate_bps"] = 8.0 * sizes["es_bytes"] * host["fps"] / n_frames  # per camera, delivered
+        host["mpeg2_file_bitrate_bps"] = 8.0 * sizes["file_bytes"] * host["fps"] / n_frames
+        host["mpeg2_streams"] = sizes["streams"]
         host["mpeg2_psnr_db_mean"] = float(np.mean(sizes["psnr"]))
         host["mpeg2_psnr_db_min"] = float(np.min(sizes["psnr"]))
     host["complete"] = True

@@ -1,7 +1,9 @@
 """Scoring a calibration against the true rig: ``calibration_eval.json`` beside ``calibration.json``.
 
 Per camera: the estimated homography against the true plane-induced homography over the centre third
-(CVPR04 §4's region), and the plane + parallax position against the true camera centre. The calibration
+(CVPR04 §4's region) in the run's pixels (``calibration["resolution"]``; a binned run calibrated at the native
+resolution has its targets' rig at ``calibrated_at``: the truth is binned to the run's pixels), and the
+plane + parallax position against the true camera centre. The calibration
 itself (``calibration.json``) holds estimates only; it is what later captures and reconstructions reuse.
 """
 
@@ -24,12 +26,16 @@ def evaluate_calibration(calibration: dict, target_dir: str) -> dict:
     rig = load_rig(target_dir)
     ref = rig.cameras[calibration["reference"]]
     distance = calibration["object_distance_m"]
-    grid = central_grid(tuple(calibration["resolution"]))
+    resolution = tuple(calibration["resolution"])
+    grid = central_grid(resolution)
+    s = resolution[0] / rig.config.resolution[0]  # binning from the targets' rig to the run's pixels
+    S = np.diag([s, s, 1.0])
     cameras = {}
     for k, c in calibration["cameras"].items():
         if "homography" not in c:
             continue
-        err = homography_error_px(np.array(c["homography"]), rig.homography_to_reference(int(k), distance), grid)
+        true = S @ rig.homography_to_reference(int(k), distance) @ np.linalg.inv(S)
+        err = homography_error_px(np.array(c["homography"]), true / true[2, 2], grid)
         true_pos = (rig.cameras[int(k)].center_m - ref.center_m)[:2]
         cameras[k] = {"true_homography_error_rms_px": err["rms_px"], "true_homography_error_max_px": err["max_px"],
                       "true_position_m": true_pos.tolist()}

@@ -10,7 +10,8 @@ Linear in radiance, no noise, no mosaic, no vignetting; the same map serves ever
 Interleaved sequences (naive, retimed) are compared frame by frame with the ground truth at the instant
 each frame stands for (:func:`pipeline.highspeed.frame_times_s`: its slot, evenly staggered, plus the
 sequence's median delay to the exposure of the reference centre), on the same slots for both (so that
-they differ only by the triggers); sliced frames at their own instants.
+they differ only by the triggers); sliced frames at their own instants; all three over the same span of time
+(:func:`matched`).
 
 Regions: the whole image both sequences cover; the centre third (CVPR04 §4); the subject (object id 1); and
 the **alignment depth of field** — the pixels whose true depth lies within the depth range that the
@@ -27,6 +28,8 @@ shift left after the per-pixel correction with the calibrated homography.
 """
 
 from __future__ import annotations
+
+import warnings
 
 import numpy as np
 
@@ -88,13 +91,21 @@ def _mean(values) -> float:
 
 
 def _moving(seq: np.ndarray) -> np.ndarray:
-    background = np.nanmedian(seq, axis=0)
+    with warnings.catch_warnings():  # pixels no camera saw have no background: NaN, then not moving
+        warnings.simplefilter("ignore", RuntimeWarning)
+        background = np.nanmedian(seq, axis=0)
     return np.linalg.norm(np.nan_to_num(seq - background), axis=-1) > MOTION_THRESHOLD_DN
 
 
 def matched(recon: Reconstruction, gt_times: np.ndarray, hz: float) -> dict:
-    """Per method, (frames, ground-truth indices) of the frames that are scored: the interleaved ones on
-    the slots both sequences share inside the ground truth's span, the sliced ones at their own instants."""
+    """Per method, (frames, ground-truth indices) of the frames that are scored: every method over the **same
+    span of time** — the instants all three cover inside the ground truth's span — the interleaved ones on the
+    slots both sequences share, the sliced ones at their own instants.
+
+    A common span matters when the scene changes: the sliced sequence starts later (every pixel of the centre
+    third must be bracketed), and scored over its own span the balloon had fewer frames before the burst, where
+    the moving-object IoU means something, than the interleaved ones — its IoU fell with slicing for that
+    reason alone."""
     def gt_index(t):
         return int(np.clip(np.round((t - gt_times[0]) * hz), 0, len(gt_times) - 1))
 
@@ -103,12 +114,17 @@ def matched(recon: Reconstruction, gt_times: np.ndarray, hz: float) -> dict:
              for n in interleaved}
     slots = sorted(set.intersection(*[{s for s, t in times[n].items() if gt_times[0] <= t <= gt_times[-1]}
                                       for n in interleaved]))  # the same frames for both
+    sliced = recon.sequences["retimed_sliced"]
+    keep = [i for i, t in enumerate(sliced.times_s) if np.min(np.abs(gt_times - t)) < 1e-9]
+    spans = [(min(times[n][s] for s in slots), max(times[n][s] for s in slots)) for n in interleaved]
+    spans.append((sliced.times_s[keep[0]], sliced.times_s[keep[-1]]))
+    t_lo, t_hi = max(a for a, _ in spans), min(b for _, b in spans)
+    slots = [s for s in slots if all(t_lo <= times[n][s] <= t_hi for n in interleaved)]
+    keep = [i for i in keep if t_lo <= sliced.times_s[i] <= t_hi]
     out = {}
     for n in interleaved:
         index = {s: i for i, s in enumerate(np.round(recon.volumes[n].slots_s, 9))}
         out[n] = (recon.sequences[n].frames[[index[s] for s in slots]], [gt_index(times[n][s]) for s in slots])
-    sliced = recon.sequences["retimed_sliced"]
-    keep = [i for i, t in enumerate(sliced.times_s) if np.min(np.abs(gt_times - t)) < 1e-9]
     out["retimed_sliced"] = (sliced.frames[keep], [int(np.argmin(np.abs(gt_times - sliced.times_s[i]))) for i in keep])
     return out
 

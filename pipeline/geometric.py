@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["detect_corners", "fit_homography", "apply_homography", "reprojection_rms",
+__all__ = ["detect_corners", "fit_homography", "apply_homography", "scale_homography", "reprojection_rms",
            "relative_positions", "OPENCV_TO_CAMARRAY_PX"]
 
 OPENCV_TO_CAMARRAY_PX = 0.5  #: OpenCV puts pixel centres at integers; camarray at half-integers
@@ -64,6 +64,15 @@ def apply_homography(H: np.ndarray, pts: np.ndarray) -> np.ndarray:
     """Map (N, 2) points through H."""
     q = np.c_[pts, np.ones(len(pts))] @ np.asarray(H).T
     return q[:, :2] / q[:, 2:3]
+
+
+def scale_homography(H: np.ndarray, s: float) -> np.ndarray:
+    """``H`` (pixels → pixels) for the same cameras binned by ``s`` (new width / old width, same field of
+    view): ``S·H·S⁻¹`` with ``S = diag(s, s, 1)``. Exact in camarray's convention — pixel (0, 0) covers
+    [0, 1)², so a binned pixel coordinate is ``s`` times the unbinned one, edges and centres alike."""
+    S = np.diag([s, s, 1.0])
+    out = S @ np.asarray(H, float) @ np.diag([1.0 / s, 1.0 / s, 1.0])
+    return out / out[2, 2]
 
 
 def reprojection_rms(H: np.ndarray, src: np.ndarray, dst: np.ndarray) -> float:

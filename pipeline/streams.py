@@ -5,9 +5,14 @@ A host-side capture directory (written by ``camarray capture``, or by a real arr
     manifest.json          kind "camarray-sensor-capture", complete, preset, cfa, bits, stream, bitrate_bps,
                            fps, cameras, firing_order, resolution, lens (nominal: focal_length_m, pixel_pitch_m),
                            registers per camera, frames[]: camera, frame, slot, trigger_s (the trigger the
-                           host *commanded*), row_time_s, exposure_s, registers, raw, stream
+                           host *commanded*), row_time_s, exposure_s, registers, raw, stream;
+                           for MPEG-2 also gop (1: I-frame only), mpeg2_es_bitrate_bps and
+                           mpeg2_file_bitrate_bps (delivered, per camera), compression_ratio_es and
+                           compression_ratio_file (= compression_ratio) against 8-bit raw Bayer,
+                           mpeg2_psnr_db_mean/min, and mpeg2_streams per camera (path, frames,
+                           picture_types, es_bytes, stuffing_bytes, file_bytes, rates, ratios, PSNR)
     raw/cam_CC/frame_FFFF.png   8-bit Bayer mosaics, lossless
-    mpeg2/cam_CC.mpg       each camera's MPEG-2 stream
+    mpeg2/cam_CC.mpg       each camera's MPEG-2 stream (an MPEG program stream around the elementary stream)
 
 Nothing in it is simulator truth: no jittered trigger, no drawn sensor parameter, no rendered radiance.
 """

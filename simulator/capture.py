@@ -2,7 +2,7 @@
 
 Layout of a capture directory::
 
-    manifest.json                 config, seed, versions, frames, ground_truth, "complete"
+    manifest.json                 config, seed, versions, board_skews_s, frames, ground_truth, "complete"
     rig.json                      true camera geometry (evaluation side only)
     cameras/cam_CC/frame_FFFF.exr mean radiance over each row's exposure (R, G, B)
     ground_truth/gt_KKKK.exr      reference view, global shutter: R, G, B, Z (m), id
@@ -28,13 +28,20 @@ import scenes
 from simulator.config import CaptureConfig, ConfigError, to_dict
 from simulator.exr import write_exr
 from simulator.rig import Rig, build_rig
-from simulator.timing import FrameTiming, firing_order, frame_timings, high_speed_rate_hz
+from simulator.timing import (
+    FrameTiming,
+    board_skews_s,
+    firing_order,
+    frame_timings,
+    high_speed_rate_hz,
+)
 
 __all__ = ["CapturePlan", "plan_capture", "render_capture", "load_render", "check_capture_fits", "read_json", "write_json", "CaptureError",
            "MANIFEST_KIND"]
 
 MANIFEST_KIND = "camarray-capture"
-MANIFEST_VERSION = 2  #: 2: frames carry commanded_trigger_s; rig.json its config; scene configs take the caller's distance
+MANIFEST_VERSION = 3  #: 2: frames carry commanded_trigger_s; rig.json its config; scene configs take the caller's
+#: distance. 3: board_skews_s (each board's fixed trigger skew); config.timing.board_skew_max_s
 
 
 class CaptureError(RuntimeError):
@@ -43,7 +50,8 @@ class CaptureError(RuntimeError):
 
 @dataclass
 class CapturePlan:
-    """What a capture will render: rig, firing order, frame timings, ground-truth times."""
+    """What a capture will render: rig, firing order, each board's trigger skew, frame timings, ground-truth
+    times."""
 
     cfg: CaptureConfig
     rig: Rig
@@ -52,6 +60,7 @@ class CapturePlan:
     gt_times_s: list[float]
     gt_exposure_s: float
     high_speed_hz: float
+    board_skews_s: list[float]  #: per camera index: its board's fixed trigger skew, s (simulator side only)
 
 
 def plan_capture(cfg: CaptureConfig) -> CapturePlan:
@@ -60,12 +69,14 @@ def plan_capture(cfg: CaptureConfig) -> CapturePlan:
     rig = build_rig(cfg.rig, np.random.default_rng(rig_seq))
     order = firing_order(cfg.timing.order, [c.hole for c in rig.cameras], rig.positions_m)
     height = cfg.rig.resolution[1]
-    frames = frame_timings(cfg.timing, order, height, cfg.duration_s, np.random.default_rng(timing_seq))
+    timing_rng = np.random.default_rng(timing_seq)
+    skews = board_skews_s(cfg.timing, len(rig.cameras), timing_rng)  # first the boards, then every trigger
+    frames = frame_timings(cfg.timing, order, height, cfg.duration_s, timing_rng, skews)
     h = high_speed_rate_hz(len(rig.cameras), cfg.timing.fps)
     n_gt = max(1, math.ceil(cfg.duration_s * h - 1e-9))
     gt_times = sorted({k / h for k in range(n_gt)} | set(cfg.gt_times_s))
     gt_exp = cfg.render.gt_exposure_s or 1.0 / h
-    return CapturePlan(cfg, rig, order, frames, gt_times, gt_exp, h)
+    return CapturePlan(cfg, rig, order, frames, gt_times, gt_exp, h, [float(x) for x in skews])
 
 
 def _versions() -> dict[str, str]:
@@ -206,6 +217,7 @@ def render_capture(cfg: CaptureConfig, out: str, progress: bool = True, ground_t
         "versions": _versions(),
         "high_speed_hz": plan.high_speed_hz,
         "firing_order": plan.order,
+        "board_skews_s": plan.board_skews_s,
         "reference_camera": plan.rig.reference,
         "frames": [],
         "ground_truth": [],

@@ -23,6 +23,7 @@ from simulator.constants import (
     OBJECT_DISTANCE_M,
     PIXEL_PITCH_M,
     TRIGGER_ACCURACY_S,
+    TRIGGER_JITTER_S,
 )
 from simulator.layouts import FIRING_ORDERS, RIG_PRESETS
 
@@ -115,6 +116,12 @@ class TimingConfig:
     ``row_time_s`` is the native sensor's (480-row) row time; rendering at a
     lower height bins rows, so a rendered row lasts ``row_time_s·480/height``
     and the frame still reads out over the same 24.6 ms (CVPR04 §4).
+
+    Trigger error (CVPR04 §3.1: frequency-locked cameras, "accurate to within 200ns across the entire
+    array"): each board fires at its commanded instant + a **fixed** board skew + a small per-trigger jitter.
+    ``board_skew_max_s`` bounds how far any two boards' errors (skew + jitter) may differ; each board's skew
+    is drawn once per capture, uniform in ±(``board_skew_max_s``/2 − ``trigger_jitter_s``), and each trigger's
+    jitter uniform in ±``trigger_jitter_s``, so two boards never differ by more than ``board_skew_max_s``.
     """
 
     fps: float = FRAME_RATE_HZ
@@ -122,7 +129,8 @@ class TimingConfig:
     exposure_s: float = HIGH_SPEED_EXPOSURE_S
     row_time_s: float = NATIVE_ROW_TIME_S
     shutter: str = "rolling"
-    trigger_jitter_s: float = TRIGGER_ACCURACY_S
+    board_skew_max_s: float = TRIGGER_ACCURACY_S  #: bound on any two boards' trigger errors' difference, s
+    trigger_jitter_s: float = TRIGGER_JITTER_S  #: per-trigger jitter half-width (uniform), s
     phase_offsets_s: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
@@ -145,8 +153,17 @@ class TimingConfig:
             raise ConfigError(
                 f"exposure {self.exposure_s:g} s is longer than the frame period {1 / self.fps:.6g} s"
             )
-        if self.row_time_s < 0 or self.trigger_jitter_s < 0:
-            raise ConfigError("row time and trigger jitter must be non-negative")
+        if self.row_time_s < 0 or self.trigger_jitter_s < 0 or self.board_skew_max_s < 0:
+            raise ConfigError("row time, board skew and trigger jitter must be non-negative")
+        if 2 * self.trigger_jitter_s > self.board_skew_max_s:
+            raise ConfigError(f"trigger jitter ±{self.trigger_jitter_s:g} s alone can exceed the board skew bound "
+                              f"{self.board_skew_max_s:g} s between two boards; use a jitter of at most "
+                              f"{self.board_skew_max_s / 2:g} s")
+
+    @property
+    def board_skew_half_width_s(self) -> float:
+        """Each board's fixed skew is uniform in ± this: what the bound leaves after the jitter."""
+        return max(0.0, self.board_skew_max_s / 2 - self.trigger_jitter_s)
 
     @property
     def exposure_steps(self) -> int:
@@ -232,6 +249,11 @@ def rig_config_from_dict(d: dict) -> RigConfig:
 
 def capture_config_from_dict(d: dict) -> CaptureConfig:
     """The inverse of :func:`to_dict` for a :class:`CaptureConfig` (e.g. a manifest's ``config``)."""
-    nested = {"rig": rig_config_from_dict(d["rig"]), "timing": TimingConfig(**_plain(d["timing"])),
+    timing = _plain(d["timing"])
+    if "board_skew_max_s" not in timing and "trigger_jitter_s" in timing:
+        # manifests before version 3: the jitter was the whole trigger error, independent per trigger, so two
+        # boards differed by up to 2·jitter; that is this bound with no board skew, which replays their draws
+        timing["board_skew_max_s"] = 2 * timing["trigger_jitter_s"]
+    nested = {"rig": rig_config_from_dict(d["rig"]), "timing": TimingConfig(**timing),
               "render": RenderConfig(**_plain(d["render"]))}
     return CaptureConfig(**_plain({k: v for k, v in d.items() if k not in nested}), **nested)

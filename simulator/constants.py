@@ -19,6 +19,7 @@ __all__ = [
     "EXPOSURE_STEP_S",
     "NATIVE_ROW_TIME_S",
     "TRIGGER_ACCURACY_S",
+    "TRIGGER_JITTER_S",
     "OBJECT_DISTANCE_M",
     "HIGH_SPEED_EXPOSURE_S",
 ]
@@ -31,6 +32,11 @@ NATIVE_RESOLUTION = (640, 480)  #: sensor width × height, px (CVPR04 §3.1, SIG
 FRAME_RATE_HZ = 30.0  #: per-camera frame rate s, frames/s (CVPR04 §3.2)
 EXPOSURE_STEP_S = 205e-6  #: exposure granularity and minimum, s (CVPR04 §3.1: "increments of 205µs")
 NATIVE_ROW_TIME_S = EXPOSURE_STEP_S / 4  #: 51.25 µs: 205 µs is "four scanlines" (CVPR04 §3.1)
-TRIGGER_ACCURACY_S = 200e-9  #: timing accurate to 200 ns across the array (CVPR04 §3.1)
+TRIGGER_ACCURACY_S = 200e-9  #: timing accurate to 200 ns across the array (CVPR04 §3.1): the most two boards'
+#: triggers may differ from what was commanded, relative to each other, s
+TRIGGER_JITTER_S = 2e-9  #: per-trigger jitter bound of a frequency-locked board, s. Our assumption, not from the
+#: papers: the boards share one distributed clock ("frequency-locked", CVPR04 §3.1), so what varies from trigger
+#: to trigger is only clock-edge jitter (PLL / clock buffer / CAT5 receiver), typically well under a nanosecond;
+#: ±2 ns bounds it with margin and stays 100× below :data:`TRIGGER_ACCURACY_S`
 OBJECT_DISTANCE_M = 3.0  #: object (alignment) plane distance, m (CVPR04 §3.3 analysis uses 3 m)
 HIGH_SPEED_EXPOSURE_S = 3 * EXPOSURE_STEP_S  #: 615 µs: "three times the minimum" at 1560 fps (CVPR04 §6)

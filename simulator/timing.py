@@ -1,15 +1,19 @@
 """When each camera, frame and row sees the scene (CVPR04 §3.2, §4).
 
 * n cameras at s frames/s give a high-speed rate h = n·s; the camera at position
-  k of the firing order triggers at k/h (+ its phase offset + jitter), and its
-  frame f at f/s + that.
+  k of the firing order triggers at k/h (+ its phase offset + its board's skew +
+  jitter), and its frame f at f/s + that.
+* Trigger error (CVPR04 §3.1: frequency-locked, "accurate to within 200ns across
+  the entire array"): each board has a fixed skew, drawn once per capture, and
+  each trigger a much smaller jitter; any two boards differ by at most
+  ``TimingConfig.board_skew_max_s`` (:class:`simulator.config.TimingConfig`).
 * Electronic rolling shutter: row r of a frame is exposed over
   [trigger + r·row_time, trigger + r·row_time + exposure]. A global shutter is
   the same with row_time = 0.
 
 Firing orders live in :mod:`simulator.layouts`. Each frame records both the trigger the host
 *commanded* (``commanded_s``: frame/s + slot/h + its phase register) and the one that happened
-(``trigger_s``: commanded + jitter); only the commanded one reaches the host side.
+(``trigger_s``: commanded + board skew + jitter); only the commanded one reaches the host side.
 """
 
 from __future__ import annotations
@@ -27,6 +31,7 @@ __all__ = [
     "firing_order",
     "high_speed_rate_hz",
     "FrameTiming",
+    "board_skews_s",
     "frame_timings",
     "row_interval_s",
     "rendered_row_time_s",
@@ -52,10 +57,11 @@ class FrameTiming:
     camera: int
     frame: int
     slot: int  # position in the firing order
-    trigger_s: float  # true trigger: commanded + jitter (simulator side only)
+    trigger_s: float  # true trigger: commanded + board skew + jitter (simulator side only)
     row_time_s: float
     exposure_s: float
     commanded_s: float  # what the host scheduled: frame/s + slot/h + phase register
+    board_skew_s: float = 0.0  # this camera board's fixed skew (simulator side only)
 
     def row_start_s(self, rows: np.ndarray | int) -> np.ndarray:
         return self.trigger_s + np.asarray(rows, float) * self.row_time_s
@@ -67,20 +73,35 @@ def row_interval_s(t: FrameTiming, row: int) -> tuple[float, float]:
     return start, start + t.exposure_s
 
 
+def board_skews_s(cfg: TimingConfig, n_cameras: int, rng: np.random.Generator) -> np.ndarray:
+    """Each board's fixed trigger skew, per camera index: uniform in ±``cfg.board_skew_half_width_s``
+    (``board_skew_max_s``/2 less the jitter, so skew + jitter of any two boards differ by at most
+    ``board_skew_max_s``). Nothing is drawn when that width is 0."""
+    a = cfg.board_skew_half_width_s
+    return rng.uniform(-a, a, n_cameras) if a > 0 else np.zeros(n_cameras)
+
+
 def frame_timings(
     cfg: TimingConfig,
     order: list[int],
     height: int,
     duration_s: float,
     rng: np.random.Generator,
+    skews_s: np.ndarray | None = None,
 ) -> list[FrameTiming]:
     """All frames scheduled in [0, duration_s) (frame/s + slot/h), sorted by trigger time.
 
-    Jitter is uniform in ±``trigger_jitter_s`` per trigger, clipped so no trigger
-    precedes t = 0. ``phase_offsets_s`` (per camera index, may be empty) shift
-    each camera's triggers; a negative offset fires earlier.
+    A trigger fires at its commanded instant + its board's fixed skew (``skews_s`` per camera index;
+    ``None``: drawn first from ``rng`` by :func:`board_skews_s`) + a jitter uniform in ±``trigger_jitter_s``
+    drawn per trigger, clipped so no trigger precedes t = 0 (the clip only moves an early trigger towards
+    its commanded instant, so the skew bound still holds). ``phase_offsets_s`` (per camera index, may be
+    empty) shift each camera's triggers; a negative offset fires earlier.
     """
     n = len(order)
+    if skews_s is None:
+        skews_s = board_skews_s(cfg, n, rng)
+    if len(skews_s) != n:
+        raise ValueError(f"{len(skews_s)} board skews for {n} cameras")
     h = high_speed_rate_hz(n, cfg.fps)
     phases = np.zeros(n)
     if cfg.phase_offsets_s:
@@ -92,12 +113,13 @@ def frame_timings(
     n_frames = int(np.ceil(duration_s * cfg.fps)) + 1
     out = []
     for slot, cam in enumerate(order):
+        skew = float(skews_s[cam])
         for f in range(n_frames):
             scheduled = f / cfg.fps + slot / h  # which frames exist does not depend on the phase registers
             nominal = lead + scheduled + phases[cam]
             jitter = rng.uniform(-cfg.trigger_jitter_s, cfg.trigger_jitter_s) if cfg.trigger_jitter_s else 0.0
-            trigger = max(0.0, nominal + jitter)
+            trigger = max(0.0, nominal + skew + jitter)
             if scheduled < duration_s:
-                out.append(FrameTiming(cam, f, slot, trigger, rt, cfg.exposure_s, nominal))
+                out.append(FrameTiming(cam, f, slot, trigger, rt, cfg.exposure_s, nominal, skew))
     out.sort(key=lambda t: (t.trigger_s, t.camera))
     return out

@@ -118,10 +118,11 @@ def test_calibration_is_reusable(calibrated):
 
 
 def test_chart_too_small_to_find_is_a_clear_error(tmp_path):
-    """At 192×144 the checkerboard is still found but the ColorChecker is not: one line naming the fix, exit 2,
-    no calibration.json that looks complete."""
+    """At 192×145 (no whole number of rows at 640 px wide, so it calibrates at its own resolution; 192×144 would
+    calibrate at 640×480: tests/test_lowres.py) the checkerboard is still found but the ColorChecker is not:
+    one line naming the fix, exit 2, no calibration.json that looks complete."""
     d = tmp_path / "rig"
-    _render_rig(d, "2x2", "192x144")
+    _render_rig(d, "2x2", "192x145")
     p = subprocess.run([*CAMARRAY, "calibrate", str(d), "--quiet"], capture_output=True, text=True)
     assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr
     assert "ColorChecker" in p.stderr and "--resolution" in p.stderr

@@ -157,6 +157,42 @@ def test_sensor_capture_raw_and_mpeg2(rendered):
     m2 = json.loads((rendered / sensor_dir_name("ov8610", "mpeg2", 500_000, 0) / "manifest.json").read_text())
     assert m2["compression_ratio"] > 0 and all("stream" in f for f in m2["frames"])
     assert sum("raw" in f for f in m2["frames"]) <= RAW_KEPT * 4
+    # the delivered rate, elementary stream apart from the program stream around it, per camera and in all
+    assert "elementary stream" in p.stdout and "GOP 12" in p.stdout
+    assert m2["gop"] == 12 and m2["compression_ratio"] == m2["compression_ratio_file"] < m2["compression_ratio_es"]
+    assert abs(m2["mpeg2_es_bitrate_bps"] / 500_000 - 1) < 0.05 < m2["mpeg2_file_bitrate_bps"] / 500_000 - 1
+    streams = m2["mpeg2_streams"]
+    assert sorted(streams) == ["0", "1", "2", "3"]
+    for k, st in streams.items():
+        assert st["path"] == f"mpeg2/cam_{int(k):02d}.mpg" and st["es_bytes"] < st["file_bytes"]
+        assert st["file_bytes"] == (rendered / sensor_dir_name("ov8610", "mpeg2", 500_000, 0) / st["path"]).stat().st_size
+        assert st["picture_types"].startswith("IP") and abs(st["es_bitrate_bps"] / 500_000 - 1) < 0.05
+
+
+def test_sensor_capture_intra_only(rendered):
+    """--intra-only (SIG05 §3.1: "I-frame only video"): I-frames only, in a directory of its own; the
+    default GOP's directory keeps its name."""
+    from camarray.sensor_pass import sensor_dir_name
+    from pipeline.streams import read_streamed_frames
+
+    assert sensor_dir_name("ov8610", "mpeg2", 500_000, 0) == "sensor-ov8610-mpeg2-500kbps-s0"
+    p = run_cli("capture", str(rendered), "--stream", "mpeg2", "--bitrate", "500000", "--intra-only", "--quiet")
+    assert p.returncode == 0 and "I-frame only" in p.stdout, p.stderr
+    d = rendered / sensor_dir_name("ov8610", "mpeg2", 500_000, 0, gop=1)
+    assert d.name == "sensor-ov8610-mpeg2-500kbps-intra-s0"
+    m = json.loads((d / "manifest.json").read_text())
+    assert m["gop"] == 1 and all(set(st["picture_types"]) == {"I"} for st in m["mpeg2_streams"].values())
+    assert len(read_streamed_frames(str(d))) == len(m["frames"])
+    first = digest(d)
+    assert run_cli("capture", str(rendered), "--stream", "mpeg2", "--bitrate", "500000", "--intra-only",
+                   "--quiet").returncode == 0
+    assert digest(d) == first  # the same frames, the same bytes
+    p = run_cli("capture", str(rendered), "--stream", "mpeg2", "--bitrate", "500000", "--gop", "2", "--quiet")
+    assert p.returncode == 0, p.stderr
+    m2 = json.loads((rendered / "sensor-ov8610-mpeg2-500kbps-gop2-s0" / "manifest.json").read_text())
+    assert m2["gop"] == 2 and all(st["picture_types"] == "IPIPIP"[:st["frames"]]
+                                  for st in m2["mpeg2_streams"].values())
+    assert "IPI" in {st["picture_types"] for st in m2["mpeg2_streams"].values()}
 
 
 def test_sensor_capture_deterministic_and_alongside(rendered):

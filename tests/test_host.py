@@ -1,6 +1,6 @@
 """The virtual host (`camarray.host.ArrayHost`) and the sensor pass (`camarray.sensor_pass.apply_sensors`)
 on tiny renders: register access, triggering, fresh noise, and the truth firewall between what the host
-commanded and what happened (CVPR04 §3.1: triggers accurate to ±200 ns)."""
+commanded and what happened (CVPR04 §3.1: triggers accurate to 200 ns across the array)."""
 
 import json
 import math
@@ -18,7 +18,8 @@ from simulator.capture import render_capture
 from simulator.config import RenderConfig, TimingConfig
 
 PHASES = (0.0, 1.0e-4, 2.5e-4, 4.0e-4)  #: per camera index, seconds (non-negative: no lead)
-JITTER_S = TimingConfig().trigger_jitter_s
+JITTER_S = TimingConfig().trigger_jitter_s  #: per trigger, ±2 ns
+SKEW_MAX_S = TimingConfig().board_skew_max_s  #: between any two boards, 200 ns
 
 
 @pytest.fixture(scope="module")
@@ -175,18 +176,22 @@ def test_host_side_records_commanded_triggers_and_the_render_the_true_ones(stati
     assert (fps, n) == (30.0, 4)
     true = {(e["camera"], e["frame"]): e["trigger_s"] for e in render["frames"]}
     assert len(host_manifest["frames"]) == len(true) == 8
-    deviations = []
+    deviations, jitters = [], []
     for e in host_manifest["frames"]:
         commanded = e["frame"] / fps + e["slot"] / (n * fps) + PHASES[e["camera"]]
         assert e["trigger_s"] == pytest.approx(commanded, abs=1e-12)
         assert e["registers"]["phase_s"] == PHASES[e["camera"]]
         assert e["slot"] == host_manifest["firing_order"].index(e["camera"])
         deviations.append(true[(e["camera"], e["frame"])] - e["trigger_s"])
-        assert not ({"commanded_trigger_s", "true_trigger_s", "jitter_s"} & set(e))
-    deviations = np.array(deviations)
-    assert np.all(np.abs(deviations) <= JITTER_S + 1e-15)  # ±200 ns (CVPR04 §3.1)
-    assert np.count_nonzero(deviations) >= len(deviations) - 1  # jittered (one may be clipped at t = 0)
-    assert np.ptp(deviations) > 0.1 * JITTER_S  # independent draws, not one common offset
+        jitters.append(deviations[-1] - render["board_skews_s"][e["camera"]])
+        assert not ({"commanded_trigger_s", "true_trigger_s", "jitter_s", "board_skew_s"} & set(e))
+    assert not ({"board_skews_s", "board_skew_s"} & set(_keys(host_manifest)))  # the skews are truth
+    deviations, jitters = np.array(deviations), np.array(jitters)
+    assert np.ptp(deviations) <= SKEW_MAX_S + 1e-15  # 200 ns between any two boards (CVPR04 §3.1)
+    assert np.ptp(deviations) > 0.1 * SKEW_MAX_S  # each board its own skew, not one common offset
+    assert np.count_nonzero(deviations) >= len(deviations) - 1  # (one may be clipped at t = 0)
+    assert np.sum(np.abs(jitters) <= JITTER_S + 1e-15) >= len(jitters) - 1  # the rest is a small jitter
+    assert np.count_nonzero(jitters) >= len(jitters) - 1
 
     # the truth firewall: no sensors.json and none of its drawn parameters on the host side
     host_files = [os.path.join(dp, f) for dp, _, fs in os.walk(sensor_dir) for f in fs]

@@ -23,12 +23,13 @@ def schedules(draw):
     fps = draw(st.floats(10.0, 120.0, allow_nan=False))
     max_steps = int((1.0 / fps) // EXPOSURE_STEP_S)
     steps = draw(st.integers(1, max(1, min(max_steps, 40))))
-    jitter = draw(st.sampled_from([0.0, 200e-9, 5e-6]))
+    skew_max = draw(st.sampled_from([0.0, 200e-9, 5e-6]))  # bound between any two boards' trigger errors
+    jitter = draw(st.sampled_from([0.0, 0.01, 1.0])) * skew_max / 2  # at most half the bound
     use_phases = draw(st.booleans())
     phases = tuple(draw(st.lists(st.floats(-2e-3, 2e-3, allow_nan=False), min_size=n, max_size=n))) \
         if use_phases else ()
-    cfg = TimingConfig(fps=fps, exposure_s=steps * EXPOSURE_STEP_S, trigger_jitter_s=jitter,
-                       phase_offsets_s=phases)
+    cfg = TimingConfig(fps=fps, exposure_s=steps * EXPOSURE_STEP_S, board_skew_max_s=skew_max,
+                       trigger_jitter_s=jitter, phase_offsets_s=phases)
     order = draw(st.permutations(list(range(n))))
     height = draw(st.sampled_from([36, 120, 240, 480]))
     duration = draw(st.floats(1e-4, 0.15, allow_nan=False))
@@ -57,13 +58,19 @@ def test_frame_timings_invariants(schedule):
         assert scheduled < duration  # only instants inside the capture
         assert abs(t.commanded_s - (scheduled + phases[t.camera] + lead)) <= 1e-12
         assert t.commanded_s + 1e-15 >= 0.0  # the lead keeps every commanded trigger at or after 0
+        # the error is the board's fixed skew + a jitter, together within half the bound between two boards
+        assert abs(t.board_skew_s) <= cfg.board_skew_half_width_s
+        assert abs(t.trigger_s - t.commanded_s) <= cfg.board_skew_max_s / 2 + 1e-15
         if t.trigger_s > 0.0:  # not clipped at the capture's start
-            assert abs(t.trigger_s - t.commanded_s) <= cfg.trigger_jitter_s + 1e-15
+            assert abs(t.trigger_s - t.commanded_s - t.board_skew_s) <= cfg.trigger_jitter_s + 1e-15
         else:
-            assert t.commanded_s - cfg.trigger_jitter_s <= 1e-15
+            assert t.commanded_s + t.board_skew_s - cfg.trigger_jitter_s <= 1e-15
         assert t.exposure_s == cfg.exposure_s
         assert abs(t.row_time_s - cfg.row_time_s * 480 / height) <= 1e-18
         by_camera.setdefault(t.camera, []).append(t)
+    errors = [t.trigger_s - t.commanded_s for t in frames]
+    if errors:  # any two triggers of any two boards (CVPR04 §3.1: within 200 ns across the array)
+        assert np.ptp(errors) <= cfg.board_skew_max_s + 1e-15
 
     for cam in range(n):
         mine = sorted(by_camera.get(cam, []), key=lambda t: t.frame)
@@ -73,6 +80,7 @@ def test_frame_timings_invariants(schedule):
         while expected / cfg.fps + slot / h < duration:
             expected += 1
         assert [t.frame for t in mine] == list(range(expected))
+        assert len({t.board_skew_s for t in mine}) <= 1  # one fixed skew per board
         # consecutive frames are one frame period apart in commanded time
         if len(mine) > 1:
             np.testing.assert_allclose(np.diff([t.commanded_s for t in mine]), 1.0 / cfg.fps, rtol=0, atol=1e-12)
@@ -81,7 +89,7 @@ def test_frame_timings_invariants(schedule):
 @FAST
 @given(st.integers(1, 3), st.integers(1, 3), st.integers(0, 1000))
 def test_frame_timings_jitter_is_seeded_and_present(n, frames_per_cam, seed):
-    cfg = TimingConfig(trigger_jitter_s=200e-9)
+    cfg = TimingConfig()  # board skew within ±98 ns, jitter ±2 ns
     order = list(range(n))
     dur = frames_per_cam / cfg.fps
     a = frame_timings(cfg, order, 240, dur, np.random.default_rng(seed))
@@ -90,6 +98,10 @@ def test_frame_timings_jitter_is_seeded_and_present(n, frames_per_cam, seed):
     late = [t for t in a if t.commanded_s > 1e-6]  # away from the clip at t = 0
     if len(late) >= 2:
         assert any(t.trigger_s != t.commanded_s for t in late)
+    for cam in order:  # one board's frames: the same skew, but a fresh jitter on every trigger
+        mine = [t.trigger_s - t.commanded_s for t in late if t.camera == cam]
+        if len(mine) >= 2:
+            assert 0 < np.ptp(mine) <= 2 * cfg.trigger_jitter_s + 1e-15
 
 
 @st.composite

@@ -24,7 +24,12 @@ from pipeline.colorcorrect import (
     fit_luts,
     flag_outliers,
 )
-from pipeline.radiometric import configure_sensors
+from pipeline.radiometric import (
+    configure_sensors,
+    grey_fit_residual,
+    grey_line_error,
+    solve_registers,
+)
 from pipeline.whitecard import match_response, white_card_response
 from scenes.targets import (
     BOARD_REFLECTANCE,
@@ -136,13 +141,16 @@ def test_no_chart_gives_none():
 def test_register_loop_converges(rig):
     cams, _, _, capture, result = rig
     print("\niterations per camera:", {k: c.iterations for k, c in result.cameras.items()})
-    for k, c in result.cameras.items():
-        assert c.status == "ok" and c.converged, (k, c.status)
+    for k, c in result.cameras.items():  # converged, or stopped at the gain-code step ≈ 200/(16 + code) DN
+        assert c.status == "ok" and (c.converged or "quantisation" in c.note), (k, c.status, c.note)
         assert c.iterations <= 5
-        assert np.abs(c.history[-1][1]).max() <= 2.0  # end greys of the last capture, all channels
+        i = next(i for i, (r, _) in enumerate(c.history) if r == c.registers)
+        limit = 2.0 if c.converged else 100.0 / (16 + min(c.registers.gain)) + 1.0
+        assert np.abs(c.history[i][1]).max() <= limit  # line errors of the kept capture, all channels
         assert c.residual_dn < 3.0
+    assert sum(c.converged for c in result.cameras.values()) >= N_CAM - 2
     again = measure(capture, result.registers, result)[:, GREY_PATCHES]  # fresh noise
-    assert np.abs(again[:, 0] - 220).max() < 3.0 and np.abs(again[:, -1] - 20).max() < 3.0
+    assert np.abs(again[:, 0] - 220).max() < 4.0 and np.abs(again[:, -1] - 20).max() < 4.0
 
 
 def test_luts_and_ccms_match_the_cameras(rig):
@@ -270,8 +278,9 @@ def test_loop_stops_at_the_quantisation_limit(rig):
     cam = res.cameras[0]
     assert cam.status == "ok" and not cam.converged and "quantisation" in cam.note
     assert cam.iterations < 8
-    best = min(np.abs(e).max() for _, e in cam.history)
-    assert best < 3.0 and any(r == cam.registers and np.abs(e).max() == best for r, e in cam.history)
+    best = int(np.argmin(grey_fit_residual(np.stack(cam.grey_history), res.shape)))  # the best-fitting capture
+    assert cam.registers == cam.history[best][0] and np.array_equal(cam.greys, cam.grey_history[best])
+    assert np.abs(cam.history[best][1]).max() < 3.0
 
 
 def test_unmeasured_camera_is_reported_not_averaged(rig):
@@ -283,3 +292,130 @@ def test_unmeasured_camera_is_reported_not_averaged(rig):
     assert set(cal.flagged) == {2} and "not measured" in cal.flagged[2]
     de = delta_e_table(cal.corrected, cal.included)
     assert np.isfinite(cal.ccms[4]).all() and de["mean"] <= 1.0 and de["max"] <= 3.0
+
+
+
+# --- the six-grey least-squares fit (CVPR04 §3.4 step 1), on a fake capture: no sensor model ----------------
+
+GREY_RADIANCE = REFL[GREY_PATCHES] * TARGET_WHITE_LEVEL  # (6, 3) linear radiance of the greys, white → black
+
+
+def linear(y):
+    return y
+
+
+def bowed(y, beta=0.1):
+    """A curved response: identity at 20 and 220 DN, up to 100·β DN above that line in between."""
+    return y + beta * (y - 20.0) * (220.0 - y) / 100.0
+
+
+def fake_rig(responses, seed=7):
+    """Noise-free cameras: DN = response(offset + gain · scale_c · radiance), dithered, rounded to 8 bits.
+
+    Returns ``capture`` for :func:`configure_sensors` and the (n, 3) scales [DN per unit radiance].
+    """
+    rng = np.random.default_rng(seed)
+    scale = 280.0 * rng.uniform(0.8, 1.2, (len(responses), 3))
+    radiance, _ = chart(angle_deg=0.5, centre=(160.0, 120.0))
+    ch = cfa_channels("BGGR", RES[1], RES[0])
+    rad = np.take_along_axis(radiance, ch[..., None], axis=2)[..., 0]
+    dither = rng.uniform(-0.5, 0.5, rad.shape)
+
+    def capture(regs):
+        out = {}
+        for k, r in regs.items():
+            g, o = np.array(r.gains())[ch], np.array(r.offset, float)[ch]
+            out[k] = np.clip(np.round(responses[k](o + g * scale[k][ch] * rad) + dither), 0, 255).astype(np.uint8)
+        return out
+
+    return capture, scale
+
+
+def model_greys(response, scale, registers):
+    """(6, 3) greys [DN] the fake camera gives with ``registers`` (no rounding)."""
+    return response(np.array(registers.offset) + np.array(registers.gains()) * scale * GREY_RADIANCE)
+
+
+def brute_force(response, scale, shape, criterion):
+    """Best integer registers over every gain code × offset, per channel: 'ends' puts the end greys
+    nearest 20 and 220 (the largest of the two errors), 'fit' minimises the six-grey squared misfit."""
+    t = 20.0 + 200.0 * np.asarray(shape)
+    gains = 1.0 + np.arange(64) / 16.0
+    best = []
+    for c in range(3):
+        y = response(np.arange(128)[None, :, None] + gains[:, None, None] * scale[c] * GREY_RADIANCE[:, c])
+        score = (np.maximum(np.abs(y[..., 0] - 220.0), np.abs(y[..., -1] - 20.0)) if criterion == "ends"
+                 else np.sum((y - t) ** 2, axis=-1))
+        best.append(np.unravel_index(np.argmin(score), score.shape))
+    return Registers(gain=tuple(int(b[0]) for b in best), offset=tuple(int(b[1]) for b in best))
+
+
+def test_solve_registers_linear_hits_the_ends():
+    """Linear greys on their own positions: the least-squares fit is the end-grey solution, exactly."""
+    shape = (GREY_RADIANCE.mean(axis=1) - GREY_RADIANCE.mean(axis=1)[-1]) / np.ptp(GREY_RADIANCE.mean(axis=1))
+    greys = np.repeat((10.0 + 200.0 / 1.5 * shape)[:, None], 3, axis=1)  # white − black = 200 / 1.5 DN
+    for sh in (shape, None):  # the rig's positions (here the camera's own) or none
+        regs, predicted = solve_registers(greys, Registers(gain=(0, 0, 0), offset=(0, 0, 0)), 20.0, 220.0, sh)
+        assert regs.gain == (8, 8, 8) and regs.offset == (5, 5, 5)  # gain 1.5, offset 20 − 1.5 · 10
+        assert np.allclose(predicted, 0.0, atol=1e-6)
+        assert np.allclose(grey_line_error(greys, sh), greys[[0, -1]] - np.array([[220.0], [20.0]]))
+
+
+def test_solve_registers_least_squares_on_a_curved_response():
+    """A bowed response: the solve spreads the misfit over the six greys and beats hitting the ends."""
+    scale = np.array([260.0, 300.0, 240.0])
+    shape = (GREY_RADIANCE.mean(axis=1) - GREY_RADIANCE.mean(axis=1)[-1]) / np.ptp(GREY_RADIANCE.mean(axis=1))
+    regs = Registers()
+    for _ in range(4):  # a few Newton steps on the bowed response
+        regs, _ = solve_registers(model_greys(bowed, scale, regs), regs, 20.0, 220.0, shape)
+    fit = float(grey_fit_residual(model_greys(bowed, scale, regs), shape))
+    ends = float(grey_fit_residual(model_greys(bowed, scale, brute_force(bowed, scale, shape, "ends")), shape))
+    best = float(grey_fit_residual(model_greys(bowed, scale, brute_force(bowed, scale, shape, "fit")), shape))
+    print(f"\nsix-grey RMS misfit [DN]: least squares {fit:.2f}, end greys hit {ends:.2f}, optimum {best:.2f}")
+    assert fit < 0.8 * ends and fit <= best + 0.3
+
+
+@pytest.fixture(scope="module")
+def curved_rig():
+    """Six linear cameras and one with a bowed response (camera 6), from the default registers."""
+    responses = [linear] * 6 + [bowed]
+    capture, scale = fake_rig(responses)
+    result = configure_sensors(capture, len(responses), {k: Registers() for k in range(len(responses))})
+    return responses, scale, result
+
+
+def test_six_grey_fit_beats_end_greys_on_a_nonlinear_camera(curved_rig):
+    responses, scale, result = curved_rig
+    shape = result.shape
+    for k, c in result.cameras.items():  # converged, or at the gain-code step (≈ 200/(16 + code) DN)
+        assert c.status == "ok" and (c.converged or "quantisation" in c.note) and c.iterations <= 5, (k, c.note)
+        assert np.abs(c.history[-1][1]).max() <= (2.0 if c.converged else 100.0 / (16 + min(c.registers.gain)) + 1)
+    misfit = {}
+    for k in range(7):
+        r = {"fit": result.cameras[k].registers,
+             "ends": brute_force(responses[k], scale[k], shape, "ends"),
+             "best": brute_force(responses[k], scale[k], shape, "fit")}
+        misfit[k] = {n: float(grey_fit_residual(model_greys(responses[k], scale[k], v), shape)) for n, v in r.items()}
+    print("\nsix-grey RMS misfit [DN] per camera:", {k: {n: round(v, 2) for n, v in m.items()} for k, m in misfit.items()})
+    bent = misfit[6]
+    assert bent["fit"] < 0.8 * bent["ends"] and bent["fit"] <= bent["best"] + 0.3
+    assert abs(result.cameras[6].residual_dn - bent["fit"]) < 0.3  # measured = model
+    for k in range(6):  # linear cameras: fitting the six greys and hitting the ends agree (up to the code step)
+        m = misfit[k]
+        assert m["fit"] <= m["best"] + 0.1 and 0 <= m["ends"] - m["fit"] + 0.1 < 1.0, (k, m)
+        c = result.cameras[k]
+        limit = 4.0 if c.converged else 100.0 / (16 + min(c.registers.gain)) + 3  # + the greys' tint per channel
+        assert np.abs(c.greys[0] - 220).max() <= limit and np.abs(c.greys[-1] - 20).max() <= limit
+
+
+def test_six_grey_fit_converges_from_far_registers():
+    """From gain codes 0 and 63 (white clipped), the loop converges within its iteration bound."""
+    responses = [linear, bowed, linear, bowed, linear]
+    capture, _ = fake_rig(responses, seed=3)
+    init = {k: Registers(gain=(63, 63, 63) if k % 2 else (0, 0, 0), offset=(16, 16, 16)) for k in range(5)}
+    result = configure_sensors(capture, 5, init, max_iterations=8)
+    print("\niterations:", {k: c.iterations for k, c in result.cameras.items()})
+    for k, c in result.cameras.items():
+        assert c.status == "ok" and (c.converged or "quantisation" in c.note), (k, c.note)
+        assert c.iterations <= 6
+        assert c.greys.max() < 240

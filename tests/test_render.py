@@ -79,7 +79,7 @@ def test_rolling_shutter_rows_see_different_times():
     rig = RigConfig(preset="grid", grid_rows=1, grid_cols=1, resolution=(64, 48), variation=False)
     edges = {}
     for shutter in ("rolling", "global"):
-        cfg = tiny_config(rig=rig, timing=TimingConfig(shutter=shutter, trigger_jitter_s=0.0),
+        cfg = tiny_config(rig=rig, timing=TimingConfig(shutter=shutter, board_skew_max_s=0.0, trigger_jitter_s=0.0),
                           render=RenderConfig(spp=8), duration_s=1e-4)
         img = next(iter(render_all(scene, cfg)[2].values()))[..., 0]
         edges[shutter] = (img > 0.4).sum(axis=1)  # edge column per row
@@ -104,7 +104,8 @@ def test_motion_blur_of_moving_edge_matches_analytic_integral():
     scene = ambient_scene([plate("plate", 1, -2.0, 0.0, -1.5, 1.5, 3.0, (albedo,) * 3, move, speed)])
     rig = RigConfig(preset="grid", grid_rows=1, grid_cols=1, resolution=(320, 4), variation=False)
     exposure = 12 * 205e-6
-    cfg = tiny_config(rig=rig, timing=TimingConfig(shutter="global", exposure_s=exposure, trigger_jitter_s=0.0),
+    cfg = tiny_config(rig=rig, timing=TimingConfig(shutter="global", exposure_s=exposure, board_skew_max_s=0.0,
+                                                    trigger_jitter_s=0.0),
                       render=RenderConfig(spp=256, max_motion_px=0.05), duration_s=1e-4)
     plan, r, out = render_all(scene, cfg)
     img = next(iter(out.values()))[..., 0].mean(axis=0)

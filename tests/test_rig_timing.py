@@ -120,7 +120,7 @@ def test_high_speed_rate():
 @pytest.mark.parametrize("order", list(FIRING_ORDERS))
 def test_row_timing_exact(order):
     r = rig()
-    cfg = TimingConfig(order=order, trigger_jitter_s=0.0)
+    cfg = TimingConfig(order=order, board_skew_max_s=0.0, trigger_jitter_s=0.0)
     fo = firing_order(order, [c.hole for c in r.cameras], r.positions_m)
     frames = frame_timings(cfg, fo, 480, 2 / 30, np.random.default_rng(0))
     assert len(frames) == 52 * 2
@@ -138,7 +138,7 @@ def test_row_timing_exact(order):
     assert 650 * NATIVE_ROW_TIME_S == pytest.approx(1 / 30, rel=0.001)
 
 
-def test_trigger_jitter_bounded_and_phase_offsets():
+def test_trigger_error_bounded_and_phase_offsets():
     r = rig(preset="grid", grid_rows=2, grid_cols=2)
     fo = firing_order("row-major", [c.hole for c in r.cameras], r.positions_m)
     offsets = (0.0, -1e-3, 2e-4, 0.0)
@@ -147,7 +147,120 @@ def test_trigger_jitter_bounded_and_phase_offsets():
     h = 4 * 30.0
     for ft in frames:
         nominal = 1e-3 + ft.slot / h + offsets[ft.camera]  # everything shifted so no trigger precedes 0
-        assert abs(ft.trigger_s - nominal) <= 200e-9
+        assert abs(ft.trigger_s - nominal) <= 100e-9  # half the 200 ns bound between two boards
+
+
+BOUND_S = 200e-9  # "accurate to within 200ns across the entire array" (CVPR04 §3.1)
+
+
+def _deviations(seed, order="adjacent", frames=10):
+    """A 52-camera capture's planned timings: (plan, {camera: [(frame, trigger − commanded, FrameTiming)]})."""
+    from simulator.capture import plan_capture
+    from simulator.config import CaptureConfig
+
+    plan = plan_capture(CaptureConfig(seed=seed, duration_s=frames / 30, timing=TimingConfig(order=order)))
+    by_cam = {}
+    for ft in plan.frames:
+        by_cam.setdefault(ft.camera, []).append((ft.frame, ft.trigger_s - ft.commanded_s, ft))
+    return plan, by_cam
+
+
+def test_default_trigger_error_model():
+    cfg = TimingConfig()
+    assert cfg.board_skew_max_s == BOUND_S
+    assert cfg.trigger_jitter_s == 2e-9  # frequency-locked boards: clock-edge jitter only (our assumption)
+    assert cfg.board_skew_half_width_s == pytest.approx(98e-9)  # 2 · (98 + 2) ns = 200 ns
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_board_skew_bound_holds_between_every_pair_of_boards(seed):
+    """Every pair of boards, every frame (and across frames): their trigger errors differ by ≤ 200 ns."""
+    plan, by_cam = _deviations(seed)
+    assert len(by_cam) == 52
+    dev = np.array([[d for _, d, _ in sorted(v, key=lambda x: x[0])] for _, v in sorted(by_cam.items())])
+    assert dev.shape == (52, 10)  # 52 boards × 10 frames in 10/30 s
+    pairwise = np.abs(dev[:, None, :] - dev[None, :, :]).max()  # same frame, every pair of boards
+    assert pairwise <= BOUND_S + 1e-15
+    assert np.ptp(dev) <= BOUND_S + 1e-15  # any two triggers of any two boards, any frames
+    assert np.ptp(dev) > 0.8 * BOUND_S  # 52 boards use most of the bound: the skew is real, not negligible
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_board_skew_is_fixed_over_frames(seed):
+    """A board's error is its fixed skew (recorded in the plan) plus jitter: it moves by ≤ 2·jitter between frames,
+    while the boards differ from one another by up to the skew bound."""
+    plan, by_cam = _deviations(seed)
+    jitter = plan.cfg.timing.trigger_jitter_s
+    assert len(plan.board_skews_s) == 52
+    spreads = []
+    for cam, entries in by_cam.items():
+        unclipped = [(d, ft) for _, d, ft in entries if ft.trigger_s > 0.0]
+        assert len(unclipped) >= len(entries) - 1  # only the capture's first trigger may be clipped at t = 0
+        for d, ft in unclipped:
+            assert ft.board_skew_s == plan.board_skews_s[cam]
+            assert abs(d - ft.board_skew_s) <= jitter + 1e-15
+        spreads.append(np.ptp([d for d, _ in unclipped]))
+        assert abs(plan.board_skews_s[cam]) <= plan.cfg.timing.board_skew_half_width_s
+    assert max(spreads) <= 2 * jitter + 1e-15
+    assert np.ptp(plan.board_skews_s) > 20 * max(spreads)
+
+
+def test_trigger_jitter_and_board_skew_statistics():
+    """Seeded: the per-trigger jitter is uniform in ±2 ns (σ = 2/√3 ns), the board skews uniform in ±98 ns."""
+    from scipy import stats
+
+    jitter, skews = [], []
+    for seed in range(10):
+        plan, by_cam = _deviations(seed, frames=29)
+        skews += plan.board_skews_s
+        jitter += [d - ft.board_skew_s for entries in by_cam.values() for _, d, ft in entries if ft.trigger_s > 0]
+    jitter, skews = np.array(jitter), np.array(skews)
+    j, a = TimingConfig().trigger_jitter_s, TimingConfig().board_skew_half_width_s
+    assert len(jitter) > 15000 and len(skews) == 520
+    assert np.abs(jitter).max() <= j + 1e-15 and np.abs(jitter).max() > 0.99 * j
+    assert abs(jitter.mean()) < 4 * j / np.sqrt(3 * len(jitter))  # unbiased
+    assert jitter.std() == pytest.approx(j / np.sqrt(3), rel=0.03)
+    assert stats.kstest(jitter, "uniform", args=(-j, 2 * j)).pvalue > 1e-3
+    assert np.abs(skews).max() <= a and skews.std() == pytest.approx(a / np.sqrt(3), rel=0.1)
+    assert stats.kstest(skews, "uniform", args=(-a, 2 * a)).pvalue > 1e-3
+
+
+def test_board_skews_are_seeded_and_belong_to_the_boards():
+    """Same config + seed ⇒ the same draws; another seed ⇒ other skews; the firing order does not change which
+    board has which skew (they are drawn per camera index, before any trigger)."""
+    a, _ = _deviations(3)
+    b, _ = _deviations(3)
+    assert a.board_skews_s == b.board_skews_s and a.frames == b.frames
+    assert _deviations(4)[0].board_skews_s != a.board_skews_s
+    assert _deviations(3, order="distant")[0].board_skews_s == a.board_skews_s
+
+
+def test_trigger_error_config_is_checked_and_old_manifests_replay():
+    with pytest.raises(ConfigError, match="jitter"):
+        TimingConfig(board_skew_max_s=200e-9, trigger_jitter_s=150e-9)
+    with pytest.raises(ConfigError, match="non-negative"):
+        TimingConfig(board_skew_max_s=-1e-9, trigger_jitter_s=0.0)
+    from simulator.config import CaptureConfig, capture_config_from_dict, to_dict
+
+    cfg = CaptureConfig(duration_s=2 / 30)
+    assert capture_config_from_dict(to_dict(cfg)) == cfg
+    # a version-2 manifest: ±200 ns independent jitter, no board skew field
+    old = to_dict(cfg)
+    del old["timing"]["board_skew_max_s"]
+    old["timing"]["trigger_jitter_s"] = 200e-9
+    legacy = capture_config_from_dict(old).timing
+    assert (legacy.board_skew_max_s, legacy.trigger_jitter_s, legacy.board_skew_half_width_s) == (400e-9, 200e-9, 0)
+    r = rig(preset="grid", grid_rows=2, grid_cols=2)
+    fo = firing_order("row-major", [c.hole for c in r.cameras], r.positions_m)
+    frames = frame_timings(legacy, fo, 480, 2 / 30, np.random.default_rng(5))
+    rng = np.random.default_rng(5)  # the version-2 draws: one uniform per trigger, nothing per board
+    for cam in fo:  # in firing order, every frame the loop plans (the last lies past the duration)
+        for f in range(int(np.ceil(2 / 30 * 30)) + 1):
+            jit = rng.uniform(-200e-9, 200e-9)
+            mine = [t for t in frames if (t.camera, t.frame) == (cam, f)]
+            if mine:
+                assert mine[0].board_skew_s == 0.0
+                assert mine[0].trigger_s == max(0.0, mine[0].commanded_s + jit)
 
 
 def test_rendered_row_time_and_global_shutter():

@@ -10,7 +10,7 @@ from sensors.model import electrons, expose, invert, mean_electrons
 from sensors.presets import SensorError, sensor_preset
 from sensors.registers import Registers
 from sensors.response import ResponseCurve, apply_response, invert_response
-from sensors.stream import decode_mpeg2, encode_mpeg2
+from sensors.stream import decode_mpeg2, encode_mpeg2, stream_info
 
 K = np.array([[100.0, 0, 32], [0, 100.0, 24], [0, 0, 1]])
 RES = (64, 48)
@@ -171,7 +171,60 @@ def test_mpeg2_round_trip_and_compression():
     data = encode_mpeg2(frames, 30, 4_000_000)
     decoded = decode_mpeg2(data)
     assert len(decoded) == 30
-    ratio = 30 * 640 * 480 / len(data)
+    info = stream_info(data)
+    ratio_es, ratio_file = 30 * 640 * 480 / info.es_bytes, 30 * 640 * 480 / len(data)
     psnr = min(psnr_db(a, b) for a, b in zip(frames, decoded, strict=True))
-    print(f"MPEG-2 at 4 Mb/s: compression {ratio:.1f}:1, min PSNR {psnr:.1f} dB")
-    assert 15 < ratio < 22 and psnr > 30  # the paper: ≈ 17.5–18:1
+    print(f"MPEG-2 at 4 Mb/s: compression {ratio_es:.1f}:1 (file {ratio_file:.1f}:1), min PSNR {psnr:.1f} dB")
+    assert 17.5 < ratio_file < ratio_es < 18.5 and psnr > 30  # the paper: ≈ 17.5–18:1; 4 Mb/s of VGA: 18.4:1
+
+
+def noisy_moving_texture(n=30, w=320, h=240, noise=8.0, seed=0):
+    """A texture panning 3 px a frame under fresh Gaussian noise: hard to compress, as the rendered fan is."""
+    import cv2
+
+    rng = np.random.default_rng(seed)
+    base = cv2.resize((rng.random((h // 16, w // 16 + n, 3)) * 255).astype(np.uint8), (w + 3 * n, h),
+                      interpolation=cv2.INTER_CUBIC).astype(float)
+    return [np.clip(base[:, 3 * i:3 * i + w] + rng.normal(0, noise, (h, w, 3)), 0, 255).astype(np.uint8)
+            for i in range(n)]
+
+
+# 1 Mb/s at 320×240: the bits per pixel of 4 Mb/s at 640×480; I-frame only needs more (at 1 Mb/s even the
+# coarsest quantiser makes 37 kbit pictures of this texture, 12 % over the 33 kbit a frame allows)
+@pytest.mark.parametrize("n,noise,gop,rate", [(30, 8.0, 12, 1_000_000), (9, 12.0, 12, 1_000_000),
+                                              (30, 8.0, 1, 2_000_000)])
+def test_mpeg2_delivers_the_set_rate(n, noise, gop, rate):
+    """The elementary stream carries the set rate × the clip's duration (within 5 %; FFmpeg's one-pass rate
+    control alone overshot short clips by ≈ 10 %), mostly as picture data, and the file a little more."""
+    frames = noisy_moving_texture(n, noise=noise)
+    info = stream_info(encode_mpeg2(frames, 30, rate, gop))
+    assert info.frames == n
+    assert abs(info.bitrate_bps(30) / rate - 1) < 0.05, info
+    assert info.stuffing_bytes < 0.1 * info.es_bytes, info  # the encoder's own pictures, not padding
+    assert info.file_bytes > info.es_bytes and info.bitrate_bps(30, "file") > info.bitrate_bps(30)
+
+
+def test_mpeg2_intra_only_and_gop():
+    """--intra-only (GOP 1): every picture an I-frame (SIG05 §3.1: "I-frame only video"), and it decodes;
+    the default GOP: an I-frame every 12."""
+    import io
+
+    import av
+
+    frames = noisy_moving_texture(30)
+    intra = encode_mpeg2(frames, 30, 2_000_000, gop=1)
+    assert stream_info(intra).picture_types == "I" * 30
+    with av.open(io.BytesIO(intra), format="mpeg") as c:
+        decoded = list(c.decode(video=0))
+    assert len(decoded) == 30 and all(f.key_frame for f in decoded)
+    assert min(psnr_db(a, f.to_ndarray(format="rgb24")) for a, f in zip(frames, decoded, strict=True)) > 20
+    assert stream_info(encode_mpeg2(frames, 30, 1_000_000)).picture_types == ("I" + "P" * 11) * 2 + "I" + "P" * 5
+    with pytest.raises(SensorError, match="GOP"):
+        encode_mpeg2(frames, 30, 1_000_000, gop=0)
+
+
+def test_mpeg2_same_frames_same_bytes():
+    frames = noisy_moving_texture(12)
+    for gop in (12, 1):
+        assert encode_mpeg2(frames, 30, 1_000_000, gop) == encode_mpeg2(frames, 30, 1_000_000, gop)
+    assert encode_mpeg2(frames, 30, 1_000_000, 1) != encode_mpeg2(frames, 30, 1_000_000, 12)

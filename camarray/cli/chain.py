@@ -6,6 +6,7 @@ import os
 
 from camarray.cli.options import (
     add_capture_options,
+    add_gop_options,
     capture_config_from_args,
     check_writable,
     resolution,
@@ -29,6 +30,7 @@ def add_parsers(sub) -> dict:
     p.add_argument("--sensor", default="ov8610", help="sensor preset (default %(default)s)")
     p.add_argument("--sensor-seed", type=int, default=0)
     p.add_argument("--stream", default="mpeg2", help="mpeg2 (default) or raw")
+    add_gop_options(p)
     p.add_argument("--overlap", type=int, default=0,
                    help="also capture under low light with exposures of 1 and K frame times and deconvolve")
     p.add_argument("--quiet", action="store_true")
@@ -73,12 +75,12 @@ def _run(args) -> int:
     from simulator.capture import check_capture_fits  # noqa: PLC0415
 
     cfg = capture_config_from_args(args)
-    check_sensor_options(args.sensor, args.stream, seed=args.sensor_seed, resolution=cfg.rig.resolution)
+    check_sensor_options(args.sensor, args.stream, seed=args.sensor_seed, resolution=cfg.rig.resolution, gop=args.gop)
     check_overlap(cfg, args.overlap)
     check_capture_fits(cfg)  # before the output directory is made
     check_writable(args.out)
     run_highspeed(args.scene, args.out, cfg, args.sensor, args.sensor_seed, args.stream,
-                  progress=not args.quiet, overlap=args.overlap)
+                  progress=not args.quiet, overlap=args.overlap, gop=args.gop)
     _print_scores(args.out)
     return 0
 

@@ -15,7 +15,7 @@ import tempfile
 
 from simulator.config import CaptureConfig, ConfigError, RenderConfig, RigConfig, TimingConfig
 
-__all__ = ["Parser", "resolution", "positive", "add_capture_options", "add_sensor_options", "capture_config_from_args",
+__all__ = ["Parser", "resolution", "positive", "add_capture_options", "add_sensor_options", "add_gop_options", "capture_config_from_args",
            "check_writable", "progress_bar"]
 
 
@@ -115,6 +115,18 @@ def add_sensor_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--sensor", default="ov8610", help=f"sensor preset: {', '.join(SENSOR_PRESETS)}")
     p.add_argument("--stream", default="raw", help="raw (all raw frames) or mpeg2 (streams + 20 raw frames)")
     p.add_argument("--bitrate", type=int, default=DEFAULT_BITRATE_BPS, help="MPEG-2 bits/s (default 4 Mb/s)")
+    add_gop_options(p)
+
+
+def add_gop_options(p: argparse.ArgumentParser) -> None:
+    """``--gop N`` / ``--intra-only``: the MPEG-2 streams' group of pictures (SIG05 §3.1: "I-frame only")."""
+    from sensors.stream import DEFAULT_GOP  # noqa: PLC0415
+
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--gop", type=int, default=DEFAULT_GOP, metavar="N",
+                   help="MPEG-2: an I-frame every N frames, P-frames between (default %(default)s)")
+    g.add_argument("--intra-only", dest="gop", action="store_const", const=1,
+                   help="MPEG-2: I-frames only (as --gop 1)")
 
 
 def capture_config_from_args(a: argparse.Namespace) -> CaptureConfig:

@@ -67,11 +67,18 @@ def _run_capture(directory: str, args, seed: int, registers_file: str | None, qu
 
             registers = load_calibration(registers_file).register_overrides()
     m = apply_sensors(directory, args.sensor, args.stream, args.bitrate, seed, registers,
-                      progress=(lambda it: it) if quiet else progress_bar("camarray capture", "camera"))
+                      progress=(lambda it: it) if quiet else progress_bar("camarray capture", "camera"), gop=args.gop)
     line = f"camarray: sensor {args.sensor}: {len(m['frames'])} frames to {m['_dir']}"
     if "compression_ratio" in m:
-        line += (f"; MPEG-2 at {args.bitrate / 1e6:g} Mb/s: compression {m['compression_ratio']:.1f}:1, "
+        gop = "I-frame only" if m["gop"] == 1 else f"GOP {m['gop']}"
+        line += (f"; MPEG-2 at {args.bitrate / 1e6:g} Mb/s ({gop}): delivered "
+                 f"{m['mpeg2_es_bitrate_bps'] / 1e6:.2f} Mb/s elementary stream "
+                 f"({m['mpeg2_file_bitrate_bps'] / 1e6:.2f} Mb/s with the program stream), compression "
+                 f"{m['compression_ratio_es']:.1f}:1 (file {m['compression_ratio_file']:.1f}:1), "
                  f"round-trip PSNR {m['mpeg2_psnr_db_mean']:.1f} dB (min {m['mpeg2_psnr_db_min']:.1f})")
+        if m["mpeg2_es_bitrate_bps"] > 1.05 * args.bitrate:
+            line += ("; above the set rate even at the coarsest quantiser: raise --bitrate"
+                     + (" or drop --intra-only" if m["gop"] == 1 else ""))
     print(line)
 
 
@@ -81,7 +88,7 @@ def _render(args) -> int:
 
     cfg = capture_config_from_args(args)
     if args.capture:  # the sensor pass's settings too, before anything is rendered
-        check_sensor_options(args.sensor, args.stream, args.bitrate, args.seed, cfg.rig.resolution)
+        check_sensor_options(args.sensor, args.stream, args.bitrate, args.seed, cfg.rig.resolution, args.gop)
     check_capture_fits(cfg)  # before the output directory is made
     check_writable(args.out)
     manifest = render_capture(cfg, args.out, progress=not args.quiet)
@@ -101,7 +108,7 @@ def _capture(args) -> int:
         raise ConfigError(f"{args.dir} is a file, not a capture directory; give the --out of a camarray render")
     if not os.path.isdir(args.dir):
         raise ConfigError(f"{args.dir} is not a directory; render a capture with camarray render --out {args.dir}")
-    check_sensor_options(args.sensor, args.stream, args.bitrate, args.seed)
+    check_sensor_options(args.sensor, args.stream, args.bitrate, args.seed, gop=args.gop)
     check_writable(args.dir, "DIR")
     _run_capture(args.dir, args, args.seed, args.registers, args.quiet)
     return 0
