@@ -29,13 +29,13 @@ def write_frames(out: str, sequences: dict) -> None:
 
 def write_table(out: str, scores: dict) -> None:
     """``scores.md``: one row per method; the rupture table for the balloon."""
-    lines = ["| method | frames | PSNR dB | PSNR centre dB | PSNR in DoF dB | PSNR subject dB | SSIM | SSIM centre | "
-             "SSIM in DoF | moving IoU centre | timing error, row times (median / max) |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| method | frames | PSNR dB | PSNR centre dB | PSNR in DoF dB | PSNR off plane dB | PSNR subject dB | SSIM | "
+             "SSIM centre | SSIM in DoF | moving IoU centre | timing error, row times (median / max) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for name, s in scores["methods"].items():
         lines.append(f"| {name} | {s['frames']} | {s['psnr_db']:.2f} | {s['psnr_center_db']:.2f} | "
-                     f"{s['psnr_dof_db']:.2f} | {s['psnr_moving_db']:.2f} | {s['ssim']:.3f} | "
-                     f"{s['ssim_center']:.3f} | {s['ssim_dof']:.3f} | {s['moving_iou_center']:.3f} | "
+                     f"{s['psnr_dof_db']:.2f} | {s['psnr_off_plane_db']:.2f} | {s['psnr_moving_db']:.2f} | "
+                     f"{s['ssim']:.3f} | {s['ssim_center']:.3f} | {s['ssim_dof']:.3f} | {s['moving_iou_center']:.3f} | "
                      f"{s['timing_error_rows_median']:.2f} / {s['timing_error_rows_max']:.2f} |")
     if "rupture" in scores:
         r = scores["rupture"]

@@ -158,6 +158,7 @@ def score_methods(recon: Reconstruction, gt: GroundTruth, colour_map: np.ndarray
         iou_center = [iou(est_moving[i][centre], truth_moving[j][centre]) for i, j in enumerate(idx)]
         subject = [mask_full & (gt.ids[j] == MOVING_ID) for j in idx]
         focused = [mask_full & in_dof[j] for j in idx]
+        off_plane = [mask_full & ~in_dof[j] & np.isfinite(gt.depth_m[j]) for j in idx]
         scores["methods"][name] = {
             "frames": len(idx),
             "psnr_db": float(np.mean([psnr_db(seq[i], ideal[j], mask_full) for i, j in enumerate(idx)])),
@@ -165,6 +166,8 @@ def score_methods(recon: Reconstruction, gt: GroundTruth, colour_map: np.ndarray
             "psnr_dof_db": _mean([psnr_db(seq[i], ideal[j], focused[i]) for i, j in enumerate(idx) if focused[i].any()]),
             "ssim": float(np.mean([ssim(np.nan_to_num(seq[i]), ideal[j], full) for i, j in enumerate(idx)])),
             "ssim_center": float(np.mean([ssim(np.nan_to_num(seq[i]), ideal[j], centre) for i, j in enumerate(idx)])),
+            "psnr_off_plane_db": _mean([psnr_db(seq[i], ideal[j], off_plane[i]) for i, j in enumerate(idx)
+                                        if off_plane[i].any()]),
             "ssim_dof": _mean([ssim(np.nan_to_num(seq[i]), ideal[j], full, focused[i][full])
                                for i, j in enumerate(idx) if focused[i].any()]),
             "moving_iou_center": float(np.mean(iou_center)),

@@ -38,6 +38,8 @@ def test_methods_are_ordered_as_in_the_paper(run):
     assert centre[0] < centre[1] < centre[2]
     dof = [m[k]["psnr_dof_db"] for k in order]
     assert dof[0] < dof[2] and dof[1] < dof[2]
+    # off the plane parallax, not timing, sets the error: slicing cannot help there (CVPR04 §5)
+    assert m["retimed_sliced"]["psnr_off_plane_db"] < m["retimed_sliced"]["psnr_dof_db"] - 1.0
     assert scores["depth_of_field_m"]["near_m"] < 3.0 < scores["depth_of_field_m"]["far_m"]
     assert len(scores["retiming_phases_s"]) == 6
     assert (out / "comparison.png").exists() and (out / "comparison.mp4").exists()
