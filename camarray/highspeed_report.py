@@ -99,7 +99,7 @@ def plot_per_frame(out: str, scores: dict) -> None:
     plt.close(fig)
 
 
-def write_overlap_table(out: str, r: dict) -> None:
+def write_overlap_table(out: str, r: dict, deconvolution: dict) -> None:
     """Append the overlapped-exposure table to ``scores.md``."""
     lines = ["", f"Overlapped exposures under {r['light_factor']:.3g} of the light (retimed + sliced):", "",
              "| capture | exposure µs | frames | PSNR centre dB | PSNR subject dB | edge contrast vs ideal, centre | "
@@ -109,5 +109,10 @@ def write_overlap_table(out: str, r: dict) -> None:
             continue
         lines.append(f"| {name} | {v['exposure_s'] * 1e6:.0f} | {v['frames']} | {v['psnr_center_db']:.2f} | "
                      f"{v['psnr_subject_db']:.2f} | {v['edge_contrast_center']:.3f} | {v['edge_contrast_subject']:.3f} |")
+    for name, d in deconvolution.items():
+        lines += ["", f"{name}: Huber space-time regulariser, L-curve corners (R, G, B): "
+                      f"λ_t = {', '.join(f'{v:.3g}' for v in d['lambda_t'])}; "
+                      f"λ_s = {', '.join(f'{v:.3g}' for v in d['lambda_s'])}; "
+                      f"noise σ = {', '.join(f'{v:.2f}' for v in d['noise_sigma_dn'])} DN."]
     with open(os.path.join(out, "scores.md"), "a") as f:
         f.write("\n".join(lines) + "\n")

@@ -166,7 +166,7 @@ def _reconstruct(run_dir: str, out: str) -> tuple[dict, Calibration, Reconstruct
         "kind": RECONSTRUCTION_KIND, "run": os.path.abspath(run_dir), "sensor_seed": run["sensor_seed"],
         "methods": {name: {"frames": len(seq.times_s), "times_s": seq.times_s.tolist(),
                            "files": f"frames/{name}/frame_NNNN.png"} for name, seq in recon.sequences.items()},
-        "missing_frames": recon.missing_frames, "excluded_cameras": {str(k): v for k, v in cal.excluded.items()}})
+        "missing_frames": recon.missing_frames, "deconvolution": recon.deconvolution, "excluded_cameras": {str(k): v for k, v in cal.excluded.items()}})
     return run, cal, recon
 
 
@@ -205,7 +205,8 @@ def evaluate_run(out: str) -> dict:
     plot_per_frame(out, scores)
     if run["overlap"] > 1:
         scores["overlapped"] = score_overlap(recon, gt, colour_map, cal.registers[cal.reference]["exposure"])
-        write_overlap_table(out, scores["overlapped"])
+        scores["deconvolution"] = recon.deconvolution
+        write_overlap_table(out, scores["overlapped"], recon.deconvolution)
     scores["seed"] = cfg.seed
     scores["sensor_seed"] = run["sensor_seed"]
     write_json(os.path.join(out, "scores.json"), scores)

@@ -55,6 +55,7 @@ class Reconstruction:
     volumes: dict[str, AlignedVolume]
     missing_frames: dict[str, list[tuple[int, int]]] = field(default_factory=dict)
     exposures_s: dict[str, float] = field(default_factory=dict)
+    deconvolution: dict[str, dict] = field(default_factory=dict)  #: per deconvolved method, the λ chosen and σ
 
 
 def slicing_instants(volume: AlignedVolume, high_speed_hz: float) -> np.ndarray:
@@ -101,7 +102,8 @@ def reconstruct_run(captures: dict[str, HostCapture], calibration: Calibration) 
         long = lowlight[-1]
         deconvolved = deconvolve_volume(out.volumes[long], hz, out.exposures_s[long])
         name = f"{long}_deconvolved"
-        out.volumes[name] = deconvolved
+        out.volumes[name] = deconvolved.volume
         out.exposures_s[name] = out.exposures_s[long]
-        out.sequences[name] = _sliced(deconvolved, hz)
+        out.deconvolution[name] = deconvolved.summary()
+        out.sequences[name] = _sliced(deconvolved.volume, hz)
     return out

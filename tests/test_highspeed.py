@@ -35,31 +35,84 @@ def test_slicing_recovers_a_moving_edge_from_rolling_shutter_frames():
     assert np.ptp(raw_edges) > 50  # the rolling-shutter frame itself is sheared
 
 
+def _box_samples_of_step(times_s, exposure_s, t_step_s, lo=40.0, hi=200.0):
+    """Exact box averages over [t − E/2, t + E/2) of a scene that steps from lo to hi DN at t_step."""
+    after = np.clip((times_s + exposure_s / 2 - t_step_s) / exposure_s, 0.0, 1.0)
+    return lo + (hi - lo) * after
+
+
+def _volume(samples, times_s, valid=None):
+    k = len(times_s)
+    valid = np.ones(times_s.shape, bool) if valid is None else valid
+    return AlignedVolume(samples[..., None].repeat(3, -1).astype(np.float32), times_s, valid, np.arange(k),
+                         times_s.reshape(k, -1).mean(axis=1))
+
+
+def _rise_frames(x):  # 10 %→90 % transition length of a pixel's series, frames
+    lo, hi = x[:15].mean(), x[-10:].mean()
+    return np.argmax(x > lo + 0.9 * (hi - lo)) - np.argmax(x > lo + 0.1 * (hi - lo))
+
+
 def test_deconvolution_of_overlapped_box_exposures():
     """Samples that are box averages over 3.84 frame times (12 × 205 µs at 1560 fps), staggered by one:
     deconvolution makes a sharp temporal edge (an object boundary passing a pixel) sharp again (CVPR04
-    fig. 11), where the blurred samples spread it over ~4 frames."""
-    from pipeline.deconvolve import box_matrix, deconvolve_volume
+    fig. 11), where the blurred samples spread it over ~4 frames; λ by the L-curve rule."""
+    from pipeline.deconvolve import deconvolve_volume
 
     hz, k = 1560.0, 60
-    e_frames = 12 * 205e-6 * hz
-    n = box_matrix(k, e_frames).shape[1]
-    truth = np.where(np.arange(n) >= 30, 200.0, 40.0)[:, None, None] * np.ones((1, 4, 4))
+    exposure = 12 * 205e-6
+    times = (np.arange(k) / hz + exposure / 2)[:, None, None] + np.zeros((1, 6, 6))
     rng = np.random.default_rng(0)
-    samples = np.tensordot(box_matrix(k, e_frames), truth, axes=1) + rng.normal(0, 1.0, (k, 4, 4))
-    times = (np.arange(k) / hz + e_frames / hz / 2)[:, None, None] + np.zeros((1, 4, 4))
-    vol = AlignedVolume(samples[..., None].repeat(3, -1).astype(np.float32), times, np.ones((k, 4, 4), bool),
-                        np.arange(k), times[:, 0, 0])
-    out = deconvolve_volume(vol, hz, e_frames / hz, regularisation=0.002)  # noise σ = 1 DN: little needed
+    samples = _box_samples_of_step(times, exposure, 30 / hz) + rng.normal(0, 1.0, times.shape)
+    out = deconvolve_volume(_volume(samples, times), hz, exposure)
+    assert _rise_frames(samples[:, 0, 0]) >= 3
+    assert all(_rise_frames(out.volume.images[:, r, c, 0]) <= 1 for r in range(6) for c in range(6))
+    np.testing.assert_allclose(out.volume.times_s[1] - out.volume.times_s[0], 1 / hz)
+    assert all(0.01 < v < 100 for v in out.lambda_t)
 
-    def rise_frames(x):  # 10 %→90 % transition length, frames
-        x = x.mean(axis=(1, 2))
-        lo, hi = x[:20].mean(), x[-10:].mean()
-        return np.argmax(x > lo + 0.9 * (hi - lo)) - np.argmax(x > lo + 0.1 * (hi - lo))
 
-    assert rise_frames(samples) >= 3
-    assert rise_frames(out.images[..., 0]) <= 1
-    np.testing.assert_allclose(out.times_s[1] - out.times_s[0], 1 / hz)
+def test_deconvolution_uses_each_pixels_own_times_and_skips_missing_samples():
+    """Every row samples at its own times (a rolling-shutter offset of 0.45 frame per row, ±0.1 frame
+    trigger jitter per sample) and a fifth of the samples are missing (NaN, outside the view): the step
+    comes back at the right instant in every pixel. Solving as if the samples sat 1/h apart from the first
+    one — the old solver's assumption — puts it up to 2.3 frames off."""
+    from pipeline.deconvolve import deconvolve_volume
+
+    hz, k, size = 1560.0, 60, 6
+    exposure = 12 * 205e-6
+    rng = np.random.default_rng(1)
+    row_offset = 0.45 * np.arange(size)[None, :, None] / hz
+    times = (np.arange(k)[:, None, None] / hz + exposure / 2 + row_offset
+             + rng.uniform(-0.1, 0.1, (k, size, size)) / hz)
+    t_step = 31.3 / hz
+    samples = _box_samples_of_step(times, exposure, t_step) + rng.normal(0, 1.0, times.shape)
+    valid = rng.random(times.shape) > 0.2
+    samples[~valid] = np.nan
+
+    def crossing_errors_frames(times_told):
+        out = deconvolve_volume(_volume(samples, times_told, valid), hz, exposure).volume
+        assert np.isfinite(out.images).all()
+        first_past_half = np.argmax(out.images[..., 0] > 120.0, axis=0)
+        # each pixel's step instant, read on the times the samples really had
+        crossing = np.take_along_axis(out.times_s, first_past_half[None], axis=0)[0]
+        return (crossing - t_step) * hz, out
+
+    own, out = crossing_errors_frames(times)
+    assert np.abs(own).max() < 0.75, own
+    assert _rise_frames(out.images[:, size - 1, 0, 0]) <= 2
+    idealised = np.arange(k)[:, None, None] / hz + exposure / 2 + np.zeros((1, size, size))
+    shifted, _ = crossing_errors_frames(idealised)
+    assert np.abs(shifted).max() > 1.5  # the last row 2.25 frames early
+
+
+def test_l_curve_corner_is_the_knee():
+    from pipeline.deconvolve import l_curve_corner
+
+    lambdas = 10.0 ** np.arange(-3, 3.01, 0.25)
+    s = np.log(lambdas / 2.0)  # knee at λ = 2: residual flat then rising, penalty falling then flat
+    residual = np.exp(np.logaddexp(0, 3 * s))
+    penalty = np.exp(np.logaddexp(0, -3 * s))
+    assert l_curve_corner(residual, penalty, lambdas) == pytest.approx(2.0, rel=0.5)
 
 
 def test_missing_frames_are_reported():
