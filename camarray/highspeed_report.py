@@ -50,6 +50,12 @@ def write_table(out: str, scores: dict) -> None:
             else:
                 y, x = v["first_cleared_row_col_px"]
                 lines.append(f"| {name} | ({y:.0f}, {x:.0f}) | {v['distance_to_tack_px']:.1f} | {v['rows_below_tack']:.1f} |")
+    lines += ["", "Background colour errors, frame to frame (CVPR04 §5, the sliding pattern after slicing): the scroll "
+              "that best matches one frame's change to the next, and that correlation (unshifted in brackets):", ""]
+    for name, s in scores["methods"].items():
+        c = s["colour_error_scroll"]
+        slide = "no scroll" if np.isnan(c["rows_per_frame"]) else f"{c['rows_per_frame']:+.0f} rows/frame"
+        lines.append(f"- {name}: {slide}, correlation {c['correlation']:.2f} ({c['correlation_unshifted']:.2f})")
     dof = scores["depth_of_field_m"]
     lines += ["", f"Depth of field of the alignment (±1 px over the {dof['baseline_m'] * 1e3:.0f} mm baseline): "
               f"{dof['near_m']:.3f}–{dof['far_m']:.3f} m."]

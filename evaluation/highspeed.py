@@ -25,6 +25,12 @@ each point of the centre third, how far the time a reconstruction assumes is fro
 that point — naive: the camera's vertical shift less the median shift (the constant part is a time origin);
 retimed: the shift left after cancelling it at the image centre with the calibrated homography; sliced: the
 shift left after the per-pixel correction with the calibrated homography.
+
+Sliding colour errors (CVPR04 §5: "once we slice the images, the color offsets of the images also create a
+sliding pattern in the video"): :func:`colour_error_scroll` follows each row's mean colour error over the
+static background from frame to frame and reports the shift, rows per frame, at which consecutive changes
+correlate best. Unsliced, each camera's colour offset fills one whole frame; nothing slides. Sliced, each frame
+is a stack of bands from different cameras, and the bands move down by (1/h) / row time per frame.
 """
 
 from __future__ import annotations
@@ -44,9 +50,13 @@ from simulator.config import CaptureConfig
 from simulator.rig import Rig
 from simulator.timing import rendered_row_time_s
 
-__all__ = ["score_methods", "ideal_camera", "timing_errors", "dof_limits_m", "matched", "DOF_TOLERANCE_PX"]
+__all__ = ["score_methods", "ideal_camera", "timing_errors", "dof_limits_m", "matched", "colour_error_scroll",
+           "DOF_TOLERANCE_PX"]
 
 DOF_TOLERANCE_PX = 1.0  #: alignment error allowed inside the depth of field, px (CVPR04 §3.3: "one pixel")
+SCROLL_MAX_ROWS = 16  #: largest scroll searched by :func:`colour_error_scroll`, rows per frame
+SCROLL_SMOOTHING_ROWS = 5  #: box over rows against each row's noise and Bayer-row structure, rows
+SCROLL_MIN_CORRELATION = 0.3  #: below this best correlation, nothing is said to slide
 
 
 def ideal_camera(light: np.ndarray, delivered: np.ndarray, region) -> np.ndarray:
@@ -95,6 +105,40 @@ def _moving(seq: np.ndarray) -> np.ndarray:
         warnings.simplefilter("ignore", RuntimeWarning)
         background = np.nanmedian(seq, axis=0)
     return np.linalg.norm(np.nan_to_num(seq - background), axis=-1) > MOTION_THRESHOLD_DN
+
+
+def colour_error_scroll(seq: np.ndarray, ideal: np.ndarray, static: np.ndarray) -> dict:
+    """How the colour errors of the static background move between frames: ``seq`` and ``ideal`` (F, H, W, 3),
+    ``static`` (H, W) the pixels whose object never changes. Colour error: each channel's error less the
+    pixel's mean error (brightness), R and B. Per frame, its mean over each row's static pixels. Then the
+    change from one frame to the next, smoothed over :data:`SCROLL_SMOOTHING_ROWS` rows. Then the shift s
+    (rows per frame) that maximises the mean correlation of change f with change f + 1 shifted by s; NaN when
+    that correlation is below :data:`SCROLL_MIN_CORRELATION` (nothing slides)."""
+    err = seq - ideal
+    chroma = (err - err.mean(axis=-1, keepdims=True))[..., [0, 2]]
+    ok = static & np.isfinite(chroma).all(axis=(0, -1))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        profile = np.nanmean(np.where(ok[None, ..., None], chroma, np.nan), axis=2)  # (F, H, 2)
+    profile = profile[:, np.isfinite(profile).all(axis=(0, 2))]
+    change = np.diff(profile, axis=0)
+    kernel = np.ones(SCROLL_SMOOTHING_ROWS) / SCROLL_SMOOTHING_ROWS
+    change = np.apply_along_axis(np.convolve, 1, change, kernel, mode="same")
+    n_rows = change.shape[1]
+    lags = np.arange(-SCROLL_MAX_ROWS, SCROLL_MAX_ROWS + 1)
+    if len(change) < 2 or n_rows <= 2 * SCROLL_MAX_ROWS:
+        return {"rows_per_frame": float("nan"), "correlation": float("nan"), "correlation_unshifted": float("nan")}
+    corr = np.zeros(len(lags))
+    for a, b in zip(change[:-1], change[1:], strict=True):
+        for i, s in enumerate(lags):
+            x, y = (a[:n_rows - s], b[s:]) if s >= 0 else (a[-s:], b[:n_rows + s])
+            x, y = (x - x.mean(axis=0)).ravel(), (y - y.mean(axis=0)).ravel()
+            corr[i] += float(x @ y / max(np.sqrt((x @ x) * (y @ y)), 1e-12))
+    corr /= len(change) - 1
+    best = int(np.argmax(corr))
+    slides = corr[best] >= SCROLL_MIN_CORRELATION
+    return {"rows_per_frame": float(lags[best]) if slides else float("nan"), "correlation": float(corr[best]),
+            "correlation_unshifted": float(corr[SCROLL_MAX_ROWS])}
 
 
 def matched(recon: Reconstruction, gt_times: np.ndarray, hz: float) -> dict:
@@ -153,6 +197,7 @@ def score_methods(recon: Reconstruction, gt: GroundTruth, colour_map: np.ndarray
               "depth_of_field_m": dof, "methods": {}}
     for name, (seq, idx) in sequences.items():
         mask_full = common & np.isfinite(seq).all(-1).all(0)
+        static = np.all(gt.ids[idx] == gt.ids[idx][:1], axis=0) & np.all(gt.ids[idx] != MOVING_ID, axis=0)
         est_moving = _moving(seq)
         psnr_center = [psnr_db(seq[i][centre], ideal[j][centre], mask_full[centre]) for i, j in enumerate(idx)]
         iou_center = [iou(est_moving[i][centre], truth_moving[j][centre]) for i, j in enumerate(idx)]
@@ -173,6 +218,7 @@ def score_methods(recon: Reconstruction, gt: GroundTruth, colour_map: np.ndarray
             "moving_iou_center": float(np.mean(iou_center)),
             "psnr_moving_db": _mean([psnr_db(seq[i], ideal[j], subject[i]) for i, j in enumerate(idx)
                                      if subject[i].any()]),
+            "colour_error_scroll": colour_error_scroll(seq, ideal[idx], static & mask_full),
             "timing_error_rows_median": timing[name][0],
             "timing_error_rows_max": timing[name][1],
             "ground_truth_time_s_per_frame": gt.times_s[idx].tolist(),

@@ -116,17 +116,17 @@ def _sorted_samples(volume: AlignedVolume) -> tuple[np.ndarray, np.ndarray, np.n
 class _System:
     """Each pixel's box weights and normal equations on the common bin grid (float32)."""
 
-    weights: np.ndarray  # (m, K, P): overlap of each sample with bin first_bin + i, / E·h
-    first_bin: np.ndarray  # (K, P)
-    samples: np.ndarray  # (K, P, C), 0 where missing
+    weights: np.ndarray | None  # (m, K, P): overlap of each sample with bin first_bin + i, / E·h
+    first_bin: np.ndarray | None  # (K, P)
+    samples: np.ndarray | None  # (K, P, C), 0 where missing (the three kept only for residuals)
     band: np.ndarray  # (m, J, P): band[d][j, p] = (AᵀA)[j, j + d] of pixel p
     rhs: np.ndarray  # (J, P, C): Aᵀy
     cover: np.ndarray  # (J, P): Aᵀ1, how much of each bin the samples saw
     t0_bins: float  # the grid's origin, in bins of 1/h
 
     @classmethod
-    def build(cls, t: np.ndarray, y: np.ndarray, ok: np.ndarray, high_speed_hz: float,
-              exposure_s: float) -> _System:
+    def build(cls, t: np.ndarray, y: np.ndarray, ok: np.ndarray, high_speed_hz: float, exposure_s: float,
+              keep_samples: bool = True) -> _System:
         k, n_pix = ok.shape
         e = exposure_s * high_speed_hz
         m = int(np.ceil(e)) + 1
@@ -152,6 +152,8 @@ class _System:
             cover += np.bincount(idx, w[a].ravel(), size).reshape(n_bins, n_pix)
             for c in range(y.shape[-1]):
                 rhs[..., c] += np.bincount(idx, (w[a] * y0[..., c]).ravel(), size).reshape(n_bins, n_pix)
+        if not keep_samples:  # the full-size solve needs only the normal equations
+            return cls(None, None, None, band, rhs, cover, t0)
         return cls(w, j0, y0, band, rhs, cover, t0)
 
     @property
@@ -345,7 +347,8 @@ def deconvolve_volume(volume: AlignedVolume, high_speed_hz: float, exposure_s: f
         lam_t, lam_s = _choose_lambdas(t, y, ok, (hgt, wid), high_speed_hz, exposure_s, delta, settings)
     else:
         lam_t, lam_s = np.full(n_ch, float(regularisation[0])), np.full(n_ch, float(regularisation[1]))
-    system = _System.build(t, y, ok, high_speed_hz, exposure_s)
+    system = _System.build(t, y, ok, high_speed_hz, exposure_s, keep_samples=False)
+    del t, y, ok
     x = np.stack([_solve_channel(system, c, lam_t[c], lam_s[c], delta[c], (hgt, wid), settings)
                   for c in range(n_ch)], axis=-1)
     n_bins = system.n_bins

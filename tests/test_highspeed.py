@@ -115,6 +115,28 @@ def test_l_curve_corner_is_the_knee():
     assert l_curve_corner(residual, penalty, lambdas) == pytest.approx(2.0, rel=0.5)
 
 
+def test_colour_error_scroll_sees_sliding_bands_only():
+    """Bands of colour error, one per camera, that move down 5 rows per frame (sliced frames) are found to
+    scroll at +5; one colour offset per whole frame (interleaved frames) does not scroll."""
+    from evaluation.highspeed import colour_error_scroll
+
+    rng = np.random.default_rng(3)
+    frames, h, w = 12, 96, 8
+    offsets = rng.normal(0, 4.0, (200, 3))  # each "camera's" colour offset, DN
+    rows = np.arange(h)
+    sliding = np.stack([offsets[(rows + 200 - 5 * f) // 6 % 200] for f in range(frames)])  # (F, H, 3)
+    whole = np.stack([np.broadcast_to(offsets[f], (h, 3)) for f in range(frames)])
+    ideal = np.full((frames, h, w, 3), 100.0)
+    static = np.ones((h, w), bool)
+    for pattern, expect in ((sliding, 5.0), (whole, None)):
+        seq = ideal + pattern[:, :, None, :] + rng.normal(0, 0.5, ideal.shape)
+        scroll = colour_error_scroll(seq, ideal, static)
+        if expect is None:
+            assert np.isnan(scroll["rows_per_frame"]) and scroll["correlation"] < 0.3
+        else:
+            assert scroll["rows_per_frame"] == expect and scroll["correlation"] > 0.6
+
+
 def test_missing_frames_are_reported():
     from pipeline.highspeed import missing_frames
 
