@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Regenerates everything under results/ (about 20 minutes on 2 cores). Run after `make setup`.
+# Regenerates everything under results/ (about 25 minutes on 2 cores). Run after `make setup`.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 C=.venv/bin/camarray
