@@ -50,7 +50,19 @@ def write_png(path: str, image8: np.ndarray) -> None:
 
 
 def write_mp4(path: str, frames: list[np.ndarray], fps: float = 30.0) -> None:
-    """Encode 8-bit RGB frames as H.264 (yuv420p) with PyAV; sizes are padded to even."""
+    """Encode 8-bit RGB frames as H.264 (yuv420p) with PyAV; sizes are padded to even.
+
+    The encoder runs in a fresh process: in a process where Dr.Jit has run kernels, the same frames came
+    out as different bytes from one call to the next (x264's floating-point decisions depend on the thread's
+    floating-point state, which the JIT's threads leave changed), so the video was not reproducible."""
+    import multiprocessing  # noqa: PLC0415
+    from concurrent.futures import ProcessPoolExecutor  # noqa: PLC0415
+
+    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
+        pool.submit(_encode_mp4, path, frames, fps).result()
+
+
+def _encode_mp4(path: str, frames: list[np.ndarray], fps: float) -> None:
     import av  # noqa: PLC0415
 
     h, w = frames[0].shape[:2]
