@@ -159,19 +159,32 @@ def slice_volume(volume: AlignedVolume, times_s: np.ndarray) -> np.ndarray:
     out = np.empty((len(times_s),) + volume.images.shape[1:], np.float32)
     ahead = pixels.copy()  # per pixel: sorted position of its first sample after the instant
     first, last = n_pixels + pixels, (k - 1) * n_pixels + pixels
+    # every per-instant array lives in a buffer allocated once: fresh ones cost a page fault per 4 KiB
+    # (most of the time spent here was in the kernel); the arithmetic is the same, so are the results
+    t_ahead, step, advance = np.empty(n_pixels), np.empty(n_pixels, bool), np.empty(n_pixels, np.int64)
+    after, before, sample = (np.empty(n_pixels, np.int64) for _ in range(3))
+    t0, t1, a, gap = (np.empty(n_pixels) for _ in range(4))
+    f0, f1 = (np.empty((n_pixels, images.shape[-1]), np.float32) for _ in range(2))
+    w0, w1 = (np.empty((n_pixels, images.shape[-1])) for _ in range(2))
+    missing = np.empty(f0.shape, bool)
     for j in np.argsort(times_s, kind="stable"):  # instants in time order: the counts only grow
         tj = times_s[j]
         while True:
-            step = t.take(ahead) <= tj
+            np.less_equal(np.take(t, ahead, out=t_ahead), tj, out=step)
             if not step.any():
                 break
-            ahead += step * n_pixels
-        after = np.clip(ahead, first, last)  # clamped at the ends of the capture
-        before = after - n_pixels
-        t0, t1 = t.take(before), t.take(after)
-        a = np.clip((tj - t0) / np.maximum(t1 - t0, 1e-12), 0.0, 1.0)[:, None]
-        f0, f1 = images.take(source.take(before), axis=0), images.take(source.take(after), axis=0)
-        np.copyto(f0, f1, where=np.isnan(f0))  # a sample outside one camera's view: use the other
-        np.copyto(f1, f0, where=np.isnan(f1))
-        out[j] = ((1 - a) * f0 + a * f1).reshape(out.shape[1:])
+            ahead += np.multiply(step, n_pixels, out=advance)
+        np.clip(ahead, first, last, out=after)  # clamped at the ends of the capture
+        np.subtract(after, n_pixels, out=before)
+        np.take(t, before, out=t0)
+        np.take(t, after, out=t1)
+        np.maximum(np.subtract(t1, t0, out=gap), 1e-12, out=gap)
+        np.clip(np.divide(np.subtract(tj, t0, out=a), gap, out=a), 0.0, 1.0, out=a)
+        np.take(images, np.take(source, before, out=sample), axis=0, out=f0)
+        np.take(images, np.take(source, after, out=sample), axis=0, out=f1)
+        np.copyto(f0, f1, where=np.isnan(f0, out=missing))  # a sample outside one camera's view: use the other
+        np.copyto(f1, f0, where=np.isnan(f1, out=missing))
+        np.multiply(np.subtract(1, a, out=gap)[:, None], f0, out=w0)
+        np.multiply(a[:, None], f1, out=w1)
+        out[j] = np.add(w0, w1, out=w0).reshape(out.shape[1:])
     return out
