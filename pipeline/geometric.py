@@ -3,7 +3,7 @@
 From images of a planar checkerboard at the object plane, as the paper's
 array did: detect the inner corners (OpenCV's sector-based detector,
 ``findChessboardCornersSB`` with ``EXHAUSTIVE | ACCURACY``: 0.016 px RMS in
-``shared/notes/libraries.md``), fit a robust homography from each camera's
+``docs/notes/libraries.md``), fit a robust homography from each camera's
 corners to the reference camera's (USAC_ACCURATE, then a least-squares
 refinement on the inliers), and report the reprojection RMS.
 

@@ -2,7 +2,7 @@
 
 Mitsuba's ``aov`` integrator gives distance along the ray (not z) and internal
 shape ids that become fractional at edges with several samples per pixel
-(``shared/notes/mitsuba.md``), so ground truth is traced directly: one ray per
+(``docs/notes/mitsuba.md``), so ground truth is traced directly: one ray per
 pixel centre (u + ½, v + ½), intersected with ``scene.ray_intersect``.
 """
 

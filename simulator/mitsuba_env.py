@@ -5,7 +5,7 @@ Debian 12 ships, Dr.Jit aborts the whole process (``LLVM ERROR: Cannot select:
 fminimum``) rather than raising. So camarray never lets Dr.Jit search for a
 library itself: it sets ``DRJIT_LIBLLVM_PATH`` to a libLLVM ≥ 16 it found, or,
 when there is none, selects ``scalar_rgb`` (same images, slower) with a
-one-line warning. See ``shared/notes/mitsuba.md``.
+one-line warning. See ``docs/notes/mitsuba.md``.
 
 Nothing happens on import; :func:`load_mitsuba` does the work once.
 """
@@ -22,7 +22,7 @@ import numpy as np
 
 __all__ = ["find_libllvm", "choose_variant", "load_mitsuba", "to_jit", "MIN_LLVM_MAJOR"]
 
-MIN_LLVM_MAJOR = 16  # first libLLVM Dr.Jit 1.5 runs on (shared/notes/mitsuba.md)
+MIN_LLVM_MAJOR = 16  # first libLLVM Dr.Jit 1.5 runs on (docs/notes/mitsuba.md)
 _SEARCH_GLOBS = (
     "/usr/lib/x86_64-linux-gnu/libLLVM*.so*",
     "/usr/lib/aarch64-linux-gnu/libLLVM*.so*",

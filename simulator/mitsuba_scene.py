@@ -1,6 +1,6 @@
 """Mitsuba back end for :mod:`scenes`: build a scene once, move it to any time t.
 
-Following the measured facts in ``shared/notes/mitsuba.md``: the scene graph is
+Following the measured facts in ``docs/notes/mitsuba.md``: the scene graph is
 fixed after loading, so every object is created up front; rigidly moving
 objects live in a ``shapegroup`` + ``instance`` so that moving them only
 rebuilds the top-level BVH (≈ 3 ms); deforming objects have their

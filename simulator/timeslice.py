@@ -1,6 +1,6 @@
 """Row-exact time-sliced rendering of many cameras' exposures.
 
-Mitsuba 3.9 has no motion blur, so time is sliced (``shared/notes/mitsuba.md``):
+Mitsuba 3.9 has no motion blur, so time is sliced (``docs/notes/mitsuba.md``):
 
 * Time is cut into a lattice of bins of width Δt = 205 µs / m, with sample
   instants at the bin centres (j + ½)·Δt. m adapts to the scene: the fastest
