@@ -156,7 +156,7 @@ def _load_run(run_dir: str) -> tuple[dict, Calibration, dict]:
 
 def _reconstruct(run_dir: str, out: str) -> tuple[dict, Calibration, Reconstruction]:
     run, cal, captures = _load_run(run_dir)
-    recon = reconstruct_run(captures, cal)
+    recon = reconstruct_run(captures, cal, log=_log)
     os.makedirs(out, exist_ok=True)
     write_frames(out, recon.sequences)
     for name, gaps in recon.missing_frames.items():

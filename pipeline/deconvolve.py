@@ -44,6 +44,7 @@ mean, regularised time only, and used λ = 0.1 from a sweep scored on the fan. I
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 
 import numpy as np
 
@@ -334,23 +335,29 @@ def _choose_lambdas(t: np.ndarray, y: np.ndarray, ok: np.ndarray, shape: tuple[i
 
 def deconvolve_volume(volume: AlignedVolume, high_speed_hz: float, exposure_s: float,
                       regularisation: tuple[float, float] | None = None,
-                      settings: DeconvolutionSettings = DeconvolutionSettings()) -> Deconvolution:
+                      settings: DeconvolutionSettings = DeconvolutionSettings(),
+                      log: Callable[[str], None] = lambda message: None) -> Deconvolution:
     """High-speed frames from overlapped box exposures at each pixel's own times. The result is a volume of
     instantaneous samples (bin middles t₀ + (j + ½)/h, common to all pixels), ready for
-    :func:`pipeline.highspeed.slice_volume`. ``regularisation``: fixed (λ_t, λ_s) instead of the L-curve rule."""
+    :func:`pipeline.highspeed.slice_volume`. ``regularisation``: fixed (λ_t, λ_s) instead of the L-curve rule;
+    ``log`` hears of each step (a minute or more each at 640×480)."""
     _, hgt, wid = volume.times_s.shape
     t, y, ok = _sorted_samples(volume)
     n_ch = y.shape[-1]
     sigma = noise_sigma(y)
     delta = settings.huber_sigmas * sigma
     if regularisation is None:
+        log("choosing λ_t and λ_s (L-curves on a subset)")
         lam_t, lam_s = _choose_lambdas(t, y, ok, (hgt, wid), high_speed_hz, exposure_s, delta, settings)
     else:
         lam_t, lam_s = np.full(n_ch, float(regularisation[0])), np.full(n_ch, float(regularisation[1]))
     system = _System.build(t, y, ok, high_speed_hz, exposure_s, keep_samples=False)
     del t, y, ok
-    x = np.stack([_solve_channel(system, c, lam_t[c], lam_s[c], delta[c], (hgt, wid), settings)
-                  for c in range(n_ch)], axis=-1)
+    channels = []
+    for c in range(n_ch):
+        log(f"solving channel {c + 1} of {n_ch} (λ_t = {lam_t[c]:.3g}, λ_s = {lam_s[c]:.3g})")
+        channels.append(_solve_channel(system, c, lam_t[c], lam_s[c], delta[c], (hgt, wid), settings))
+    x = np.stack(channels, axis=-1)
     n_bins = system.n_bins
     bin_times = (system.t0_bins + np.arange(n_bins) + 0.5) / high_speed_hz
     supported = (system.cover > 0).reshape(n_bins, hgt, wid)

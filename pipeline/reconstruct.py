@@ -17,6 +17,7 @@ then score its output.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -81,9 +82,10 @@ def _sliced(volume: AlignedVolume, high_speed_hz: float) -> Sequence:
     return Sequence(slice_volume(volume, instants), instants)
 
 
-def reconstruct_run(captures: dict[str, HostCapture], calibration: Calibration) -> Reconstruction:
+def reconstruct_run(captures: dict[str, HostCapture], calibration: Calibration,
+                    log: Callable[[str], None] = lambda message: None) -> Reconstruction:
     """Reconstruct every method the captures allow: ``naive`` and ``retimed`` (required), and the
-    overlapped low-light captures ``lowlight-k<N>`` when present."""
+    overlapped low-light captures ``lowlight-k<N>`` when present; ``log`` hears of each long step."""
     out = Reconstruction({}, {})
     for name in ("naive", "retimed"):
         volume, out.missing_frames[name] = _aligned(captures[name], calibration)
@@ -100,7 +102,8 @@ def reconstruct_run(captures: dict[str, HostCapture], calibration: Calibration) 
         out.sequences[name] = _sliced(volume, hz)
     if len(lowlight) > 1:  # the longest exposure overlaps the most: deconvolve it with its known boxes
         long = lowlight[-1]
-        deconvolved = deconvolve_volume(out.volumes[long], hz, out.exposures_s[long])
+        deconvolved = deconvolve_volume(out.volumes[long], hz, out.exposures_s[long],
+                                        log=lambda message: log(f"deconvolving {long}: {message}"))
         name = f"{long}_deconvolved"
         out.volumes[name] = deconvolved.volume
         out.exposures_s[name] = out.exposures_s[long]
