@@ -151,18 +151,24 @@ def slice_volume(volume: AlignedVolume, times_s: np.ndarray) -> np.ndarray:
     pixels mostly read the same frame (a pixel-major layout was measured 2× slower)."""
     k = len(volume.times_s)
     n_pixels = volume.times_s[0].size
-    order = np.argsort(volume.times_s.reshape(k, -1), axis=0, kind="stable")  # per pixel: samples in time order
-    pixels = np.arange(n_pixels)
-    source = (order * n_pixels + pixels).ravel()  # sorted position (count·P + pixel) → flat (frame·P + pixel)
-    t = np.append(volume.times_s.reshape(-1).take(source), np.full(n_pixels, np.inf))  # +inf: never past k
+    index = np.int32 if (k + 1) * n_pixels < 2**31 else np.int64  # half the memory for the flat indices
+    order = np.argsort(volume.times_s.reshape(k, -1), axis=0, kind="stable").astype(index)  # per pixel, in time
+    pixels = np.arange(n_pixels, dtype=index)
+    order *= index(n_pixels)
+    order += pixels
+    source = order.reshape(-1)  # sorted position (count·P + pixel) → flat (frame·P + pixel)
+    t = np.empty((k + 1) * n_pixels)
+    np.take(volume.times_s.reshape(-1), source, out=t[:k * n_pixels])
+    t[k * n_pixels:] = np.inf  # never past the last sample
     images = volume.images.reshape(-1, volume.images.shape[-1])
     out = np.empty((len(times_s),) + volume.images.shape[1:], np.float32)
-    ahead = pixels.copy()  # per pixel: sorted position of its first sample after the instant
-    first, last = n_pixels + pixels, (k - 1) * n_pixels + pixels
+    ahead = pixels.astype(np.intp)  # per pixel: sorted position of its first sample after the instant
+    first, last = n_pixels + ahead, (k - 1) * n_pixels + ahead
     # every per-instant array lives in a buffer allocated once: fresh ones cost a page fault per 4 KiB
     # (most of the time spent here was in the kernel); the arithmetic is the same, so are the results
-    t_ahead, step, advance = np.empty(n_pixels), np.empty(n_pixels, bool), np.empty(n_pixels, np.int64)
-    after, before, sample = (np.empty(n_pixels, np.int64) for _ in range(3))
+    t_ahead, step, advance = np.empty(n_pixels), np.empty(n_pixels, bool), np.empty(n_pixels, np.intp)
+    after, before = np.empty(n_pixels, np.intp), np.empty(n_pixels, np.intp)  # np.take indexes with intp
+    sample = np.empty(n_pixels, index)
     t0, t1, a, gap = (np.empty(n_pixels) for _ in range(4))
     f0, f1 = (np.empty((n_pixels, images.shape[-1]), np.float32) for _ in range(2))
     w0, w1 = (np.empty((n_pixels, images.shape[-1])) for _ in range(2))
