@@ -37,13 +37,14 @@ from evaluation.highspeed import ideal_camera, score_methods
 from evaluation.overlap import LOW_LIGHT_PRESET, score_overlap
 from evaluation.truth import camera_radiance, load_config, load_ground_truth, load_rig
 from pipeline.calibration_file import Calibration, load_calibration
+from pipeline.deconvolve import working_memory_bytes
 from pipeline.highspeed import retiming_phases
 from pipeline.reconstruct import Reconstruction, reconstruct_run
 from pipeline.regions import centre_third
 from pipeline.streams import load_host_capture
 from sensors.registers import EXPOSURE_STEP_S
 from sensors.stream import DEFAULT_GOP
-from simulator.capture import read_json, render_capture, write_json
+from simulator.capture import available_memory_bytes, read_json, render_capture, write_json
 from simulator.config import CaptureConfig, ConfigError
 from simulator.timing import rendered_row_time_s
 
@@ -154,8 +155,32 @@ def _load_run(run_dir: str) -> tuple[dict, Calibration, dict]:
     return run, load_calibration(os.path.join(run_dir, "calibration.json")), captures
 
 
+#: bytes per aligned sample and pixel: float32 RGB, float64 time, a validity flag (pipeline.highspeed.AlignedVolume)
+ALIGNED_BYTES_PER_SAMPLE_PIXEL = 21
+
+
+def check_reconstruction_fits(captures: dict) -> None:
+    """Stop with one line, before minutes of work, when the aligned volumes plus the deconvolution of the
+    longest low-light capture would not fit in the memory available now."""
+    lowlight = [c for name, c in captures.items() if name.startswith("lowlight-k")]
+    if len(lowlight) < 2:
+        return
+    longest = max(lowlight, key=lambda c: c.exposure_s)
+    w, h = longest.resolution
+    volumes = sum(len(c.manifest["frames"]) for c in captures.values()) * w * h * ALIGNED_BYTES_PER_SAMPLE_PIXEL
+    need = volumes + working_memory_bytes(len(longest.manifest["frames"]), (w, h), longest.n_cameras * longest.fps,
+                                          longest.exposure_s, longest.row_time_s)
+    have = available_memory_bytes()
+    if have is not None and need > have:
+        raise ConfigError(f"reconstructing this run needs about {need / 1e9:.1f} GB of memory (the deconvolution of "
+                          f"the overlapped exposures at {w}x{h}) and {have / 1e9:.1f} GB is available; free memory "
+                          f"or run at a lower resolution (--resolution 320x240); the captures are kept, so "
+                          f"camarray evaluate on this run can finish it where there is more memory")
+
+
 def _reconstruct(run_dir: str, out: str) -> tuple[dict, Calibration, Reconstruction]:
     run, cal, captures = _load_run(run_dir)
+    check_reconstruction_fits(captures)
     recon = reconstruct_run(captures, cal, log=_log)
     os.makedirs(out, exist_ok=True)
     write_frames(out, recon.sequences)

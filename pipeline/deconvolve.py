@@ -50,7 +50,12 @@ import numpy as np
 
 from pipeline.highspeed import AlignedVolume
 
-__all__ = ["Deconvolution", "DeconvolutionSettings", "box_matrix", "deconvolve_volume", "noise_sigma", "l_curve_corner"]
+__all__ = ["Deconvolution", "DeconvolutionSettings", "box_matrix", "deconvolve_volume", "noise_sigma", "l_curve_corner",
+           "working_memory_bytes"]
+
+#: peak memory of :func:`deconvolve_volume` per (box overlap × (sample or bin) × pixel), bytes: tracemalloc peak
+#: 2.10 GB on the fan's low-light volume at 320×240 (104 samples, 149 bins, 6 overlaps per sample)
+WORKING_BYTES_PER_CELL = 18.1
 
 
 @dataclasses.dataclass(frozen=True)
@@ -79,6 +84,16 @@ class Deconvolution:
     def summary(self) -> dict:
         return {"lambda_t": list(self.lambda_t), "lambda_s": list(self.lambda_s),
                 "noise_sigma_dn": list(self.noise_sigma_dn)}
+
+
+def working_memory_bytes(n_samples: int, resolution: tuple[int, int], high_speed_hz: float, exposure_s: float,
+                         row_time_s: float) -> int:
+    """The memory :func:`deconvolve_volume` needs for ``n_samples`` frames at ``resolution``, bytes: the bins
+    span the samples plus one frame's rolling-shutter readout (each pixel's own times)."""
+    w, h = resolution
+    m = int(np.ceil(exposure_s * high_speed_hz)) + 1
+    n_bins = n_samples + int(np.ceil(h * row_time_s * high_speed_hz)) + m + 1
+    return int(WORKING_BYTES_PER_CELL * m * (n_samples + n_bins) * w * h)
 
 
 def box_matrix(n_samples: int, exposure_frames: float) -> np.ndarray:

@@ -37,7 +37,7 @@ from simulator.timing import (
 )
 
 __all__ = ["CapturePlan", "plan_capture", "render_capture", "load_render", "check_capture_fits", "read_json", "write_json", "CaptureError",
-           "MANIFEST_KIND"]
+           "MANIFEST_KIND", "available_memory_bytes"]
 
 MANIFEST_KIND = "camarray-capture"
 MANIFEST_VERSION = 3  #: 2: frames carry commanded_trigger_s; rig.json its config; scene configs take the caller's
@@ -154,7 +154,8 @@ FRAME_RECORD_BYTES = 1024  #: per camera or ground-truth frame of the whole capt
 #: manifest entry, held until the end (measured: ≈ 250 B planned + ≈ 360 B manifest entry, plus its JSON text)
 
 
-def _available_memory_bytes() -> int | None:
+def available_memory_bytes() -> int | None:
+    """The memory the system can give this process now (MemAvailable), bytes; None where unknown."""
     try:
         with open("/proc/meminfo") as f:
             for line in f:
@@ -184,7 +185,7 @@ def render_memory_bytes(cfg: CaptureConfig) -> int:
 
 def check_capture_fits(cfg: CaptureConfig) -> None:
     """Refuse, before any work starts, a render that cannot fit in this machine's memory."""
-    need, have = render_memory_bytes(cfg), _available_memory_bytes()
+    need, have = render_memory_bytes(cfg), available_memory_bytes()
     if have is not None and need > have:
         w, h = cfg.rig.resolution
         gib = need / 2**30

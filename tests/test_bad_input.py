@@ -175,3 +175,26 @@ def test_a_reader_that_goes_away_is_no_error():
         p.stdout.close()
         stderr = p.stderr.read()
         assert p.wait(timeout=60) in (0, 1) and "Traceback" not in stderr, stderr
+
+
+def test_a_reconstruction_that_would_not_fit_in_memory_stops_before_it_starts(monkeypatch):
+    """A 640×480 run with overlapped exposures needs ≈ 11 GB to reconstruct; with less available it stops with
+    one line naming the need and the fix, instead of being killed minutes later."""
+    from camarray import highspeed_run
+    from pipeline.streams import HostCapture
+    from simulator.config import ConfigError
+
+    def capture(exposure_s):
+        frames = [{"row_time_s": 51.25e-6, "exposure_s": exposure_s}] * 104
+        return HostCapture("x", {"fps": 30.0, "cameras": 52, "resolution": [640, 480], "frames": frames})
+
+    captures = {"naive": capture(205e-6), "retimed": capture(205e-6), "lowlight-k1": capture(615e-6),
+                "lowlight-k4": capture(2665e-6)}
+    monkeypatch.setattr(highspeed_run, "available_memory_bytes", lambda: 64 * 2**30)
+    highspeed_run.check_reconstruction_fits(captures)  # fits in 64 GiB
+    monkeypatch.setattr(highspeed_run, "available_memory_bytes", lambda: 4 * 2**30)
+    with pytest.raises(ConfigError, match=r"needs about 11\.\d GB .* 4\.3 GB is available; free memory or run at a "
+                                          r"lower resolution"):
+        highspeed_run.check_reconstruction_fits(captures)
+    del captures["lowlight-k1"]  # nothing to deconvolve: no deconvolution memory to check
+    highspeed_run.check_reconstruction_fits(captures)
