@@ -19,6 +19,7 @@ file deleted.
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 import sys
 
@@ -53,6 +54,8 @@ __all__ = ["run_highspeed", "check_overlap", "read_run_record", "reconstruct", "
 
 RUN_KIND = "camarray-run"
 RECONSTRUCTION_KIND = "camarray-reconstruction"
+#: bytes per aligned sample and pixel: float32 RGB, float64 time, a validity flag (pipeline.highspeed.AlignedVolume)
+ALIGNED_BYTES_PER_SAMPLE_PIXEL = 21
 
 
 def _log(msg: str) -> None:
@@ -88,6 +91,11 @@ def check_overlap(base: CaptureConfig, overlap: int) -> None:
         fix = f"use --overlap {best} or less" if best else "use more cameras"
         raise ConfigError(f"--overlap {overlap}: an exposure of {overlap} high-speed frame times is longer than "
                           f"the {period * 1e3:.1f} ms frame period with {n} cameras; {fix}")
+    # and the reconstruction must fit in memory: known now, before any rendering (at most this many frames)
+    frames = n * math.ceil(base.duration_s * base.timing.fps - 1e-9)
+    hz = n * base.timing.fps
+    _check_memory([frames] * 4, frames, base.rig.resolution, hz, _low_light_exposures(hz, overlap)[f"k{overlap}"],
+                  rendered_row_time_s(base.timing, base.rig.resolution[1]), "nothing has been rendered yet")
 
 
 def run_highspeed(scene: str, out: str, base: CaptureConfig, preset: str = "ov8610", sensor_seed: int = 0,
@@ -155,10 +163,6 @@ def _load_run(run_dir: str) -> tuple[dict, Calibration, dict]:
     return run, load_calibration(os.path.join(run_dir, "calibration.json")), captures
 
 
-#: bytes per aligned sample and pixel: float32 RGB, float64 time, a validity flag (pipeline.highspeed.AlignedVolume)
-ALIGNED_BYTES_PER_SAMPLE_PIXEL = 21
-
-
 def check_reconstruction_fits(captures: dict) -> None:
     """Stop with one line, before minutes of work, when the aligned volumes plus the deconvolution of the
     longest low-light capture would not fit in the memory available now."""
@@ -166,16 +170,21 @@ def check_reconstruction_fits(captures: dict) -> None:
     if len(lowlight) < 2:
         return
     longest = max(lowlight, key=lambda c: c.exposure_s)
-    w, h = longest.resolution
-    volumes = sum(len(c.manifest["frames"]) for c in captures.values()) * w * h * ALIGNED_BYTES_PER_SAMPLE_PIXEL
-    need = volumes + working_memory_bytes(len(longest.manifest["frames"]), (w, h), longest.n_cameras * longest.fps,
-                                          longest.exposure_s, longest.row_time_s)
+    _check_memory([len(c.manifest["frames"]) for c in captures.values()], len(longest.manifest["frames"]),
+                  longest.resolution, longest.n_cameras * longest.fps, longest.exposure_s, longest.row_time_s,
+                  "the captures are kept, so camarray evaluate on this run can finish it where there is more memory")
+
+
+def _check_memory(frames_per_capture: list[int], long_frames: int, resolution: tuple[int, int], hz: float,
+                  long_exposure_s: float, row_time_s: float, note: str) -> None:
+    w, h = resolution
+    need = (sum(frames_per_capture) * w * h * ALIGNED_BYTES_PER_SAMPLE_PIXEL
+            + working_memory_bytes(long_frames, (w, h), hz, long_exposure_s, row_time_s))
     have = available_memory_bytes()
     if have is not None and need > have:
         raise ConfigError(f"reconstructing this run needs about {need / 1e9:.1f} GB of memory (the deconvolution of "
                           f"the overlapped exposures at {w}x{h}) and {have / 1e9:.1f} GB is available; free memory "
-                          f"or run at a lower resolution (--resolution 320x240); the captures are kept, so "
-                          f"camarray evaluate on this run can finish it where there is more memory")
+                          f"or run at a lower resolution (--resolution 320x240); {note}")
 
 
 def _reconstruct(run_dir: str, out: str) -> tuple[dict, Calibration, Reconstruction]:

@@ -198,3 +198,14 @@ def test_a_reconstruction_that_would_not_fit_in_memory_stops_before_it_starts(mo
         highspeed_run.check_reconstruction_fits(captures)
     del captures["lowlight-k1"]  # nothing to deconvolve: no deconvolution memory to check
     highspeed_run.check_reconstruction_fits(captures)
+
+
+def test_a_run_whose_reconstruction_would_not_fit_stops_before_rendering(monkeypatch):
+    from camarray import highspeed_run
+    from simulator.config import CaptureConfig, ConfigError, RigConfig
+
+    base = CaptureConfig(scene="fan", rig=RigConfig(resolution=(640, 480)), duration_s=2 / 30)
+    monkeypatch.setattr(highspeed_run, "available_memory_bytes", lambda: 4 * 2**30)
+    with pytest.raises(ConfigError, match=r"needs about 11\.\d GB .*; nothing has been rendered yet"):
+        highspeed_run.check_overlap(base, 4)
+    highspeed_run.check_overlap(base, 0)  # no overlapped exposures: nothing to deconvolve
