@@ -39,7 +39,7 @@ from evaluation.overlap import LOW_LIGHT_PRESET, score_overlap
 from evaluation.truth import camera_radiance, load_config, load_ground_truth, load_rig
 from pipeline.calibration_file import Calibration, load_calibration
 from pipeline.deconvolve import working_memory_bytes
-from pipeline.highspeed import retiming_phases
+from pipeline.highspeed import AlignedVolume, retiming_phases
 from pipeline.reconstruct import Reconstruction, reconstruct_run
 from pipeline.regions import centre_third
 from pipeline.streams import load_host_capture
@@ -54,8 +54,6 @@ __all__ = ["run_highspeed", "check_overlap", "read_run_record", "reconstruct", "
 
 RUN_KIND = "camarray-run"
 RECONSTRUCTION_KIND = "camarray-reconstruction"
-#: bytes per aligned sample and pixel: float32 RGB, float64 time, a validity flag (pipeline.highspeed.AlignedVolume)
-ALIGNED_BYTES_PER_SAMPLE_PIXEL = 21
 
 
 def _log(msg: str) -> None:
@@ -178,7 +176,7 @@ def check_reconstruction_fits(captures: dict) -> None:
 def _check_memory(frames_per_capture: list[int], long_frames: int, resolution: tuple[int, int], hz: float,
                   long_exposure_s: float, row_time_s: float, note: str) -> None:
     w, h = resolution
-    need = (sum(frames_per_capture) * w * h * ALIGNED_BYTES_PER_SAMPLE_PIXEL
+    need = (sum(frames_per_capture) * w * h * AlignedVolume.BYTES_PER_SAMPLE_PIXEL
             + working_memory_bytes(long_frames, (w, h), hz, long_exposure_s, row_time_s))
     have = available_memory_bytes()
     if have is not None and need > have:

@@ -13,6 +13,7 @@ import numpy as np
 
 from evaluation.metrics import homography_error_px
 from evaluation.truth import load_rig
+from pipeline.geometric import scale_homography
 from pipeline.regions import central_grid
 
 __all__ = ["CALIBRATION_EVAL_KIND", "evaluate_calibration"]
@@ -29,13 +30,12 @@ def evaluate_calibration(calibration: dict, target_dir: str) -> dict:
     resolution = tuple(calibration["resolution"])
     grid = central_grid(resolution)
     s = resolution[0] / rig.config.resolution[0]  # binning from the targets' rig to the run's pixels
-    S = np.diag([s, s, 1.0])
     cameras = {}
     for k, c in calibration["cameras"].items():
         if "homography" not in c:
             continue
-        true = S @ rig.homography_to_reference(int(k), distance) @ np.linalg.inv(S)
-        err = homography_error_px(np.array(c["homography"]), true / true[2, 2], grid)
+        true = scale_homography(rig.homography_to_reference(int(k), distance), s)
+        err = homography_error_px(np.array(c["homography"]), true, grid)
         true_pos = (rig.cameras[int(k)].center_m - ref.center_m)[:2]
         cameras[k] = {"true_homography_error_rms_px": err["rms_px"], "true_homography_error_max_px": err["max_px"],
                       "true_position_m": true_pos.tolist()}

@@ -160,11 +160,12 @@ def matched(recon: Reconstruction, gt_times: np.ndarray, hz: float) -> dict:
                                       for n in interleaved]))  # the same frames for both
     sliced = recon.sequences["retimed_sliced"]
     keep = [i for i, t in enumerate(sliced.times_s) if np.min(np.abs(gt_times - t)) < 1e-9]
-    spans = [(min(times[n][s] for s in slots), max(times[n][s] for s in slots)) for n in interleaved]
-    spans.append((sliced.times_s[keep[0]], sliced.times_s[keep[-1]]))
-    t_lo, t_hi = max(a for a, _ in spans), min(b for _, b in spans)
-    slots = [s for s in slots if all(t_lo <= times[n][s] <= t_hi for n in interleaved)]
-    keep = [i for i in keep if t_lo <= sliced.times_s[i] <= t_hi]
+    if slots and keep:  # the span all three cover (with none, there is nothing to narrow)
+        spans = [(min(times[n][s] for s in slots), max(times[n][s] for s in slots)) for n in interleaved]
+        spans.append((sliced.times_s[keep[0]], sliced.times_s[keep[-1]]))
+        t_lo, t_hi = max(a for a, _ in spans), min(b for _, b in spans)
+        slots = [s for s in slots if all(t_lo <= times[n][s] <= t_hi for n in interleaved)]
+        keep = [i for i in keep if t_lo <= sliced.times_s[i] <= t_hi]
     out = {}
     for n in interleaved:
         index = {s: i for i, s in enumerate(np.round(recon.volumes[n].slots_s, 9))}

@@ -37,8 +37,7 @@ as signal what the cameras disagree on (parallax off the focal plane, small colo
 varies with the firing order; CHANGELOG, issue 10.
 
 The old solver assumed every pixel's samples sit exactly 1/h apart, filled missing samples with the temporal
-mean, regularised time only, and used λ = 0.1 from a sweep scored on the fan. It survives as
-:func:`box_matrix`, the idealised system.
+mean, regularised time only, and used λ = 0.1 from a sweep scored on the fan.
 """
 
 from __future__ import annotations
@@ -50,7 +49,7 @@ import numpy as np
 
 from pipeline.highspeed import AlignedVolume
 
-__all__ = ["Deconvolution", "DeconvolutionSettings", "box_matrix", "deconvolve_volume", "noise_sigma", "l_curve_corner",
+__all__ = ["Deconvolution", "DeconvolutionSettings", "deconvolve_volume", "noise_sigma", "l_curve_corner",
            "working_memory_bytes"]
 
 #: peak memory of :func:`deconvolve_volume` per (box overlap × (sample or bin) × pixel), bytes: tracemalloc peak
@@ -86,24 +85,19 @@ class Deconvolution:
                 "noise_sigma_dn": list(self.noise_sigma_dn)}
 
 
+def _bins_per_sample(exposure_s: float, high_speed_hz: float) -> int:
+    """m: how many 1/h bins one exposure can overlap."""
+    return int(np.ceil(exposure_s * high_speed_hz)) + 1
+
+
 def working_memory_bytes(n_samples: int, resolution: tuple[int, int], high_speed_hz: float, exposure_s: float,
                          row_time_s: float) -> int:
     """The memory :func:`deconvolve_volume` needs for ``n_samples`` frames at ``resolution``, bytes: the bins
     span the samples plus one frame's rolling-shutter readout (each pixel's own times)."""
     w, h = resolution
-    m = int(np.ceil(exposure_s * high_speed_hz)) + 1
+    m = _bins_per_sample(exposure_s, high_speed_hz)
     n_bins = n_samples + int(np.ceil(h * row_time_s * high_speed_hz)) + m + 1
     return int(WORKING_BYTES_PER_CELL * m * (n_samples + n_bins) * w * h)
-
-
-def box_matrix(n_samples: int, exposure_frames: float) -> np.ndarray:
-    """A (K, J) of the idealised system: sample k's window [k, k + e) against frame j's [j, j + 1), / e
-    (frame units)."""
-    n_frames = n_samples + int(np.ceil(exposure_frames))
-    k = np.arange(n_samples)[:, None]
-    j = np.arange(n_frames)[None, :]
-    overlap = np.clip(np.minimum(k + exposure_frames, j + 1) - np.maximum(k, j), 0.0, 1.0)
-    return overlap / exposure_frames
 
 
 def noise_sigma(y: np.ndarray) -> np.ndarray:
@@ -145,7 +139,7 @@ class _System:
               keep_samples: bool = True) -> _System:
         k, n_pix = ok.shape
         e = exposure_s * high_speed_hz
-        m = int(np.ceil(e)) + 1
+        m = _bins_per_sample(exposure_s, high_speed_hz)
         start = (t - exposure_s / 2) * high_speed_hz  # exposure starts, bins
         t0 = float(np.floor(np.min(start[ok])))
         rel = np.where(ok, start - t0, 0.0)
@@ -182,7 +176,7 @@ class _System:
         pred = np.zeros(self.first_bin.shape, np.float64)
         for a in range(len(self.weights)):
             pred += self.weights[a] * x[np.minimum(self.first_bin + a, self.n_bins - 1), pix]
-        r = (pred - self.samples[..., c]) * (self.weights.sum(axis=0) > 0)
+        r = pred - self.samples[..., c]  # a missing sample has zero weight and zero value: no residual
         return float(np.sum(r * r))
 
 
@@ -381,6 +375,7 @@ def deconvolve_volume(volume: AlignedVolume, high_speed_hz: float, exposure_s: f
     idx = np.arange(n_bins)[:, None, None]
     first = np.where(supported, idx, n_bins).min(axis=0)
     last = np.where(supported, idx, -1).max(axis=0)
+    first = np.minimum(first, n_bins - 1)  # a pixel no sample saw: any bin, it stays not valid
     times = bin_times[np.clip(idx, first, np.maximum(last, first))]
     images = x.reshape(n_bins, hgt, wid, n_ch)
     volume = AlignedVolume(images.astype(np.float32), times, supported, np.arange(n_bins), bin_times)

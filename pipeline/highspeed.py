@@ -36,6 +36,9 @@ class AlignedVolume:
     time of each reference pixel's sample, ``valid`` (K, H, W) inside the source image, ``cameras`` (K,),
     ``slots_s`` (K,) the evenly staggered instants the frames were scheduled for (:func:`slot_s`)."""
 
+    #: bytes per sample and pixel: float32 RGB, float64 time, a validity flag
+    BYTES_PER_SAMPLE_PIXEL = 3 * 4 + 8 + 1
+
     images: np.ndarray
     times_s: np.ndarray
     valid: np.ndarray
