@@ -125,6 +125,8 @@ def _skin(cfg: BalloonConfig) -> SceneObject:
     return SceneObject(
         "balloon", BALLOON_ID, rest, mesh.faces, mat, uv=mesh.uv,
         vertices_at=vertices_at, max_speed_m_per_s=cfg.tear_speed_m_per_s,
+        # torn triangles collapse onto their centroids, inside the intact sphere (whose facets it circumscribes)
+        bounding_sphere_m=(tuple(map(float, cfg.center_m)), float(cfg.radius_m) + 1e-3),  # + 1 mm: float32
     )
 
 

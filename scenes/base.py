@@ -97,7 +97,12 @@ class SceneObject:
         For deformation: ``t -> (V, 3)`` world positions of the same vertices.
     max_speed_m_per_s
         Upper bound on the speed of any point of this object, m/s (0 if
-        static). Renderers use it to choose how finely to sample time.
+        static). Renderers use it to choose how finely to sample time, and to
+        bound the object's sweep between samples of its motion.
+    bounding_sphere_m
+        Optional ``(centre (x, y, z), radius)``, m: a sphere that holds the
+        object at every instant, where the scene knows one tighter than its
+        sampled sweep (e.g. a skin that only collapses inward).
     """
 
     name: str
@@ -109,6 +114,7 @@ class SceneObject:
     transform_at: Callable[[float], np.ndarray] | None = None
     vertices_at: Callable[[float], np.ndarray] | None = None
     max_speed_m_per_s: float = 0.0
+    bounding_sphere_m: tuple[tuple[float, float, float], float] | None = None
 
     @property
     def is_static(self) -> bool:

@@ -2,7 +2,8 @@
 
 Layout of a capture directory::
 
-    manifest.json                 config, seed, versions, board_skews_s, frames, ground_truth, "complete"
+    manifest.json                 config, seed, versions, board_skews_s, frames, ground_truth, static_reuse,
+                                  "complete"
     rig.json                      true camera geometry (evaluation side only)
     cameras/cam_CC/frame_FFFF.exr mean radiance over each row's exposure (R, G, B)
     ground_truth/gt_KKKK.exr      reference view, global shutter: R, G, B, Z (m), id
@@ -255,6 +256,7 @@ def render_capture(cfg: CaptureConfig, out: str, progress: bool = True, ground_t
     manifest["ground_truth"] = sorted(gts, key=lambda g: g["index"])
     manifest["object_ids"] = {str(k): v for k, v in scene.object_names().items()}
     manifest["time_lattice_s"] = stats["dt_s"]
+    manifest["static_reuse"] = stats["static_reuse"]  # per camera: the fraction of pixels rendered once
     manifest["complete"] = True
     write_json(os.path.join(out, "manifest.json"), manifest)
     manifest["_stats"] = stats  # not written: wall times would break bit-identical output

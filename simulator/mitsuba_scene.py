@@ -129,9 +129,9 @@ class MitsubaScene:
         self.mi_scene = mi.load_dict(d, parallel=False)
         self.params = mi.traverse(self.mi_scene)
         self._dynamic = [o for o in scene.objects if not o.is_static]
-        self._id_table = self._build_id_table()
+        self.shape_object_ids = self._buildshape_object_ids()
 
-    def _build_id_table(self) -> tuple[np.ndarray, np.ndarray]:
+    def _buildshape_object_ids(self) -> tuple[np.ndarray, np.ndarray]:
         import drjit as dr  # noqa: PLC0415 — loaded after load_mitsuba() set up the environment
 
         mi = self.mi
@@ -163,7 +163,7 @@ class MitsubaScene:
 
     def object_ids(self, shape_ptr_ids: np.ndarray) -> np.ndarray:
         """Map Mitsuba shape registry ids (0 = no hit) to scene object ids (0 = none)."""
-        ptrs, ids = self._id_table
+        ptrs, ids = self.shape_object_ids
         out = np.zeros(shape_ptr_ids.shape, np.int32)
         for p, i in zip(ptrs, ids, strict=True):
             out[shape_ptr_ids == p] = i

@@ -9,13 +9,14 @@ passes as the camera frames.
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 import time
 
 import numpy as np
 
 from scenes.base import Scene
-from simulator.timeslice import Exposure, choose_lattice, render_exposures
+from simulator.timeslice import Exposure, TimeLattice, choose_lattice, render_exposures
 
 __all__ = ["CaptureRenderer", "camera_tables", "max_image_speed_px_per_s"]
 
@@ -45,7 +46,12 @@ def max_image_speed_px_per_s(scene: Scene, cameras) -> float:
 
 
 class CaptureRenderer:
-    """Renders the frames of a :class:`simulator.capture.CapturePlan`."""
+    """Renders the frames of a :class:`simulator.capture.CapturePlan`.
+
+    With static-pixel reuse (``RenderConfig.static_reuse``), each camera's static pixels
+    (:mod:`simulator.static_mask`) are rendered once and written into all its frames; the ground truth's are
+    rendered once more, independently, at the truth's spp. Only the dynamic pixels are time-sliced.
+    """
 
     def __init__(self, scene: Scene, plan, ground_truth: bool = True):
         from simulator.flat_sensor import PixelListRenderer  # noqa: PLC0415 — imports Mitsuba
@@ -53,13 +59,14 @@ class CaptureRenderer:
 
         cfg = plan.cfg
         self.plan = plan
+        self.scene = scene
         self.backend = MitsubaScene(scene, cfg.render.max_depth, cfg.render.variant, cfg.render.integrator)
         centers, q = camera_tables(plan.rig.cameras)
         w, h = cfg.rig.resolution
 
         self.renderer_factory = lambda size: PixelListRenderer(self.backend.mi_scene, centers, q, size)
         spp = cfg.render.spp
-        gt_spp = cfg.render.gt_spp or 4 * spp
+        self.gt_spp = cfg.render.gt_spp or 4 * spp
         self.exposures = []
         self.timing_of = {}
         for ft in plan.frames:
@@ -70,19 +77,98 @@ class CaptureRenderer:
         if ground_truth:
             for k, t in enumerate(plan.gt_times_s):
                 self.exposures.append(Exposure(f"gt_{k:04d}", plan.rig.reference, t, 0.0,
-                                               plan.gt_exposure_s, w, h, gt_spp, 10**9 + k))
+                                               plan.gt_exposure_s, w, h, self.gt_spp, 10**9 + k))
         speed = max_image_speed_px_per_s(scene, plan.rig.cameras)
         self.lattice = choose_lattice(speed, cfg.render.max_motion_px, cfg.timing.exposure_s, spp)
+        self.reuse_note = _reuse_note(scene, cfg.render)
+
+    def _time_span_s(self) -> tuple[float, float]:
+        ends = [e.trigger_s + (e.height - 1) * e.row_time_s + e.exposure_s for e in self.exposures]
+        return min(e.trigger_s for e in self.exposures), max(ends)
+
+    def _static_spp(self, camera: int) -> int:
+        render = self.plan.cfg.render
+        if render.static_spp is not None:
+            return render.static_spp
+        frames = sum(1 for e in self.exposures if e.camera == camera and not e.key.startswith("gt"))
+        return max(1, min(frames * render.spp, self.gt_spp))
 
     def run(self, seed: int, on_done, progress: bool = True) -> dict:
-        """Render everything; return statistics (samples, wall time, lattice)."""
+        """Render everything; return statistics (samples, wall time, lattice, per-camera static fractions)."""
         bar = _progress_bar if progress else (lambda it: it)
+        batch = self.plan.cfg.render.batch_pixels
         t0 = time.perf_counter()
-        samples = render_exposures(self.renderer_factory, self.backend.set_time, self.exposures,
-                                   self.lattice, seed, self.plan.cfg.render.batch_pixels, on_done, bar)
-        wall = time.perf_counter() - t0
-        return {"samples": samples, "wall_s": wall, "dt_s": self.lattice.dt_s,
-                "spp_per_instant": self.lattice.spp_per_instant}
+        if self.reuse_note is not None:
+            samples = render_exposures(self.renderer_factory, self.backend.set_time, self.exposures,
+                                       self.lattice, seed, batch, on_done, bar)
+            return self._stats(samples, t0, None, None)
+        masks = self._dynamic_masks(bar)
+        static: dict[str, np.ndarray] = {}
+        static_exposures = []
+        for cam, dynamic in masks.items():
+            e = next(x for x in self.exposures if x.camera == cam and not x.key.startswith("gt"))
+            static_exposures.append(Exposure(f"static{cam:02d}", cam, 0.0, 0.0, 0.0, e.width, e.height,
+                                             self._static_spp(cam), 2 * 10**9 + cam, np.flatnonzero(~dynamic)))
+        if any(e.key.startswith("gt") for e in self.exposures):
+            e = next(x for x in self.exposures if x.key.startswith("gt"))
+            static_exposures.append(Exposure("static_gt", e.camera, 0.0, 0.0, 0.0, e.width, e.height,
+                                             self.gt_spp, 3 * 10**9, np.flatnonzero(~masks[e.camera])))
+
+        def keep(e, values):
+            static[e.key] = values
+
+        samples = render_exposures(self.renderer_factory, self.backend.set_time, static_exposures,
+                                   _STATIC, seed, batch, keep)
+        w, h = self.plan.cfg.rig.resolution
+        images = {}
+        for e in static_exposures:
+            images[e.key] = np.zeros((h * w, 3), np.float32)
+            images[e.key][e.pixels] = static.pop(e.key)
+        dynamic_exposures = [dataclasses.replace(e, pixels=np.flatnonzero(masks[e.camera]))
+                             for e in self.exposures]
+
+        def compose(e, values):
+            base = images["static_gt" if e.key.startswith("gt") else f"static{e.camera:02d}"]
+            image = base.copy()
+            image[e.pixels] = values
+            on_done(e, image.reshape(h, w, 3))
+
+        samples += render_exposures(self.renderer_factory, self.backend.set_time, dynamic_exposures,
+                                    self.lattice, seed, batch, compose, bar)
+        n_cameras = len(self.plan.rig.cameras)
+        fractions = [round(float(1 - masks[c].mean()), 6) if c in masks else None for c in range(n_cameras)]
+        spp = [self._static_spp(c) if c in masks else None for c in range(n_cameras)]
+        return self._stats(samples, t0, fractions, spp)
+
+    def _dynamic_masks(self, bar) -> dict[int, np.ndarray]:
+        """Per camera that renders anything: (H, W) bool, True where the pixel is time-sliced."""
+        from simulator.static_mask import dynamic_mask, swept_spheres  # noqa: PLC0415
+
+        spheres = swept_spheres(self.scene, *self._time_span_s())
+        self.backend.set_time(self._time_span_s()[0])
+        cameras = sorted({e.camera for e in self.exposures})
+        return {c: dynamic_mask(self.backend, self.plan.rig.cameras[c], self.plan.cfg.rig.resolution, spheres,
+                                self.plan.cfg.render.static_tolerance) for c in cameras}
+
+    def _stats(self, samples, t0, fractions, static_spp) -> dict:
+        return {"samples": samples, "wall_s": time.perf_counter() - t0, "dt_s": self.lattice.dt_s,
+                "spp_per_instant": self.lattice.spp_per_instant,
+                "static_reuse": {"enabled": self.reuse_note is None, "note": self.reuse_note,
+                                 "tolerance_radiance": self.plan.cfg.render.static_tolerance,
+                                 "static_fraction_per_camera": fractions, "static_spp_per_camera": static_spp,
+                                 "ground_truth_static_spp": self.gt_spp if fractions else None}}
+
+
+_STATIC = TimeLattice(None, 1)  #: render_exposures' lattice for pixels rendered once
+
+
+def _reuse_note(scene: Scene, render) -> str | None:
+    """Why every pixel is time-sliced, or None when static pixels are reused."""
+    if not render.static_reuse:
+        return "static-pixel reuse turned off (static_reuse = false): every pixel is time-sliced"
+    from simulator.static_mask import reuse_blocker  # noqa: PLC0415
+
+    return reuse_blocker(scene, render.integrator if not render.variant.startswith("scalar") else "path")
 
 
 def _progress_bar(it):

@@ -24,13 +24,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from simulator.constants import EXPOSURE_STEP_S
 
-__all__ = ["Exposure", "TimeLattice", "choose_lattice", "render_exposures"]
+__all__ = ["Exposure", "TimeLattice", "choose_lattice", "render_exposures", "render_once"]
 
 
 @dataclass(frozen=True)
@@ -39,7 +39,8 @@ class Exposure:
 
     ``camera`` indexes the camera table given to :func:`render_exposures`;
     ``uid`` is a stable integer used to seed its random time offsets; ``spp`` its
-    sample budget per pixel.
+    sample budget per pixel. ``pixels``: the row-major flat indices of the pixels
+    to render (sorted), or None for all of them.
     """
 
     key: str
@@ -51,6 +52,10 @@ class Exposure:
     height: int
     spp: int
     uid: int
+    pixels: np.ndarray | None = field(default=None, compare=False, repr=False)
+
+    def pixel_indices(self) -> np.ndarray:
+        return np.arange(self.width * self.height) if self.pixels is None else self.pixels
 
 
 @dataclass(frozen=True)
@@ -97,7 +102,12 @@ class _Plan:
         if (self.n < 1).any():
             raise ValueError(f"exposure {e.key} is shorter than one time bin")
         self.t = np.minimum(self.n, math.ceil(e.spp / lattice.spp_per_instant))
-        self.j0, self.j1 = int(self.first.min()), int(last.max())
+        self.pixels = e.pixel_indices()
+        self.pixel_row = self.pixels // e.width
+        self.pixels_per_row = np.bincount(self.pixel_row, minlength=e.height)
+        present = self.pixels_per_row > 0
+        self.j0 = int(self.first[present].min()) if present.any() else int(self.first.min())
+        self.j1 = int(last[present].max()) if present.any() else self.j0 - 1
         self.e = e
         self.seed = seed
 
@@ -105,31 +115,33 @@ class _Plan:
         """Draw the time offsets and build the sorted schedule (memory is held until finish)."""
         e = self.e
         rng = np.random.default_rng(np.random.SeedSequence([self.seed, 0x5EED, e.uid]))
-        u = rng.random((e.height, e.width), dtype=np.float32)
-        t_max = int(self.t.max())
+        u = rng.random(e.height * e.width, dtype=np.float32)  # every pixel's draw, rendered or not
+        u = u if e.pixels is None else u[self.pixels]
+        r = self.pixel_row
+        n, t = self.n[r], self.t[r]
+        t_max = int(t.max()) if len(t) else 1
         k = np.arange(t_max, dtype=np.float64)
-        step = (self.n / self.t)[:, None, None]
         # float64, and clipped: in float32, k + u rounds up to k + 1 for u within 2⁻²⁴ of 1, which put a
         # sample one instant past its row's exposure — never rendered, left as uninitialised memory
-        offset = np.floor((k[None, None] + u[..., None].astype(np.float64)) * step)
-        offset = np.minimum(offset, (self.n - 1)[:, None, None])
-        j = (self.first - self.j0).astype(np.int32)[:, None, None] + offset.astype(np.int32)
+        offset = np.floor((k[None] + u[:, None].astype(np.float64)) * (n / t)[:, None])
+        offset = np.minimum(offset, (n - 1)[:, None])
+        j = (self.first[r] - self.j0).astype(np.int32)[:, None] + offset.astype(np.int32)
         span = self.j1 - self.j0 + 1
         small = np.int16 if span < 2**15 else np.int32
-        self.uniform = bool((self.t == t_max).all())
+        self.uniform = bool((t == t_max).all())
         if self.uniform:  # every pixel has t_max samples: sample s belongs to pixel s // t_max
             jv = j.reshape(-1).astype(small)
             self.order = np.argsort(jv, kind="stable")  # radix sort for 16-bit keys
             self.pix = (self.order // t_max).astype(np.int32)
         else:
-            valid = (k[None, None] < self.t[:, None, None]).repeat(e.width, axis=1)
-            flat = np.flatnonzero(valid)
+            flat = np.flatnonzero(k[None] < t[:, None])
             jv = j.reshape(-1)[flat].astype(small)
             self.order = np.argsort(jv, kind="stable")
             self.pix = (flat[self.order] // t_max).astype(np.int32)
         self.t_max = t_max
-        self.col = (self.pix % e.width).astype(np.float32)
-        self.row = (self.pix // e.width).astype(np.float32)
+        flat_pixel = self.pixels[self.pix]
+        self.col = (flat_pixel % e.width).astype(np.float32)
+        self.row = (flat_pixel // e.width).astype(np.float32)
         self.bounds = np.concatenate([[0], np.cumsum(np.bincount(jv, minlength=span))])
         self.vals = np.empty((len(self.pix), 3), np.float32)
 
@@ -137,23 +149,25 @@ class _Plan:
         return int(self.bounds[j - self.j0]), int(self.bounds[j - self.j0 + 1])
 
     def finish(self) -> np.ndarray:
-        """Mean over each pixel's samples, (H, W, 3) float32; frees the schedule."""
+        """Mean over each pixel's samples: (H, W, 3) float32 for a whole exposure, (P, 3) for a pixel list;
+        frees the schedule."""
         e = self.e
-        npx = e.height * e.width
+        npx = len(self.pixels)
         if self.uniform:
             unsorted = np.empty_like(self.vals)
             unsorted[self.order] = self.vals
             per_pixel = unsorted.reshape(npx, self.t_max, 3)
-            image = per_pixel[:, 0].astype(np.float64)  # explicit sum: numpy's mean(axis=1) is slow here
+            values = per_pixel[:, 0].astype(np.float64)  # explicit sum: numpy's mean(axis=1) is slow here
             for i in range(1, self.t_max):
-                image += per_pixel[:, i]
-            image /= self.t_max
+                values += per_pixel[:, i]
+            values /= self.t_max
         else:
             sums = np.stack([np.bincount(self.pix, weights=self.vals[:, c], minlength=npx)
                              for c in range(3)], 1)
-            image = sums / np.repeat(self.t, e.width)[:, None]
+            values = sums / self.t[self.pixel_row][:, None]
         self.pix = self.col = self.row = self.vals = self.bounds = self.order = None
-        return image.reshape(e.height, e.width, 3).astype(np.float32)
+        values = values.astype(np.float32)
+        return values.reshape(e.height, e.width, 3) if e.pixels is None else values
 
 
 def _seeds(seed_root: int, tag: tuple[int, ...], count: int) -> list[int]:
@@ -170,14 +184,20 @@ def render_exposures(
     on_done: Callable[[Exposure, np.ndarray], None],
     progress: Callable[[Iterable], Iterable] = lambda it: it,
 ) -> int:
-    """Render every exposure; call ``on_done(exposure, (H, W, 3) float32)`` as each completes.
+    """Render every exposure; call ``on_done(exposure, values)`` as each completes, with values (H, W, 3)
+    float32 for a whole exposure and (P, 3) for one with a pixel list.
 
     ``renderer_factory(P)`` returns an object with ``render(cam, col, row, spp, seeds)``
     (see :class:`simulator.flat_sensor.PixelListRenderer`). Returns the number of
     samples traced, padding excluded.
     """
+    for e in [e for e in exposures if e.pixels is not None and len(e.pixels) == 0]:
+        on_done(e, np.zeros((0, 3), np.float32))  # nothing to render
+    exposures = [e for e in exposures if e.pixels is None or len(e.pixels)]
+    if not exposures:
+        return 0
     if lattice.dt_s is None:
-        return _render_static(renderer_factory, set_time, exposures, seed, batch_pixels, on_done, progress)
+        return render_once(renderer_factory, set_time, exposures, seed, batch_pixels, on_done, progress)
     plans = sorted((_Plan(e, lattice, seed) for e in exposures), key=lambda p: p.j0)
     j0, j1 = plans[0].j0, max(p.j1 for p in plans)
     expected = _expected_samples_per_instant(plans, j0, j1)
@@ -230,24 +250,26 @@ def _expected_samples_per_instant(plans: list[_Plan], j0: int, j1: int) -> np.nd
     """Expected number of pixel samples at each instant (to size the film once)."""
     diff = np.zeros(j1 - j0 + 2)
     for p in plans:
-        w = p.e.width * p.t / p.n
+        w = p.pixels_per_row * p.t / p.n
         np.add.at(diff, p.first - j0, w)
         np.add.at(diff, p.first + p.n - j0, -w)
     return np.cumsum(diff)[:-1]
 
 
-def _render_static(renderer_factory, set_time, exposures, seed, batch_pixels, on_done, progress):
-    """A static scene: each exposure rendered once with its full sample budget."""
-    set_time(0.0)
+def render_once(renderer_factory, set_time, exposures, seed, batch_pixels, on_done, progress=lambda it: it,
+                time_s: float = 0.0) -> int:
+    """Each exposure's pixels rendered once, at ``time_s``, with its full sample budget: a static scene, or the
+    static pixels of a moving one. Same callback and return value as :func:`render_exposures`."""
+    set_time(time_s)
     samples = 0
-    size = int(min(batch_pixels, max(1024, max(e.width * e.height for e in exposures))))
+    size = int(min(batch_pixels, max(1024, max(len(e.pixel_indices()) for e in exposures))))
     renderer = renderer_factory(size)
     for e in progress(exposures):
-        n = e.width * e.height
-        flat = np.arange(n)
+        flat = e.pixel_indices()
+        n = len(flat)
         cam = np.full(n, e.camera, np.uint32)
         vals = renderer.render(cam, (flat % e.width).astype(np.float32), (flat // e.width).astype(np.float32),
                                e.spp, _seeds(seed, (e.uid,), math.ceil(n / size)))
         samples += n * e.spp
-        on_done(e, vals.reshape(e.height, e.width, 3))
+        on_done(e, vals.reshape(e.height, e.width, 3) if e.pixels is None else vals)
     return samples

@@ -1,0 +1,239 @@
+"""Which pixels can see anything move: the dynamic mask behind static-pixel reuse.
+
+A pixel is **static** when no light path the integrator traces from it can be changed by the scene's motion
+by more than a tolerance ε (radiance units), at any instant of the capture. Static pixels have the same
+mean radiance over every interval, so the renderer renders them once per camera and writes the result into
+every frame (:mod:`simulator.render`); only the dynamic ones are time-sliced.
+
+The mask comes from the scene's motion, never from rendered pixels:
+
+1. **Swept bounds.** Each moving object's vertices are sampled over the capture's whole time span at steps
+   short enough that its declared speed bound (``SceneObject.max_speed_m_per_s``) moves no point more than
+   ``SWEEP_STEP_M``; each sample's bounding sphere, grown by that step, and the union of them all bound the
+   object at every instant (rigorous given the speed bound). Nearby spheres are merged into enclosing ones.
+   An object that declares a sphere holding it at every instant (``SceneObject.bounding_sphere_m``) uses
+   that instead.
+2. **Primary rays.** Per pixel, rays through its four corners and its centre are traced in the scene at the
+   capture's start. A pixel is dynamic when any of those rays passes through a swept sphere before its hit
+   (or forever, when it hits nothing). Its hit points are then static surface points.
+3. **Secondary paths** of ``camarray_direct`` (:mod:`simulator.integrator`: one shadow ray to every emitter,
+   one BSDF direction; nothing else). At a static point x, a moving object can only *remove* light: it is not
+   emissive, and a BSDF ray that hits it adds nothing (one bounce). Through a swept sphere of solid angle
+   Ω_s (seen from x) it can hide at most
+   * of an area light of radiance L_e and solid angle Ω_e (its bounding sphere, seen from x), when the two
+     cones overlap: ΔL ≤ f·L_e·min(Ω_s, Ω_e);
+   * of the ambient (radiance L_a, every direction), when the sphere is above x's horizon: ΔL ≤ f·L_a·Ω_s;
+
+   with f = ρ_max/π for a Lambertian surface of maximum reflectance ρ_max and f·Ω → 1 (energy conservation:
+   ∫ f cos ≤ 1) for every other BSDF. A pixel is dynamic when the sum over spheres and sources exceeds ε.
+   ε = 0 is the strictly conservative mask: then every surface that merely sees a moving object's sweep
+   above its horizon is dynamic (in the fan scene that is the whole backdrop and floor, through the
+   ambient). A moving object's own shadows from the area lights are orders of magnitude above ε and are
+   always dynamic.
+4. The mask is dilated by one pixel, for features thinner than the sample spacing.
+
+Where the motion cannot be bounded — a moving object with no finite positive speed bound — or the paths are
+not these (Mitsuba's ``path`` integrator traces interreflections), there is no mask: :func:`reuse_blocker`
+names the reason, and the renderer time-slices every pixel. Lights and cameras never move in camarray's
+scene model (:mod:`scenes.base`), so no case for them arises.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from scenes.base import Scene, SceneObject
+
+__all__ = ["SweptSpheres", "swept_spheres", "reuse_blocker", "dynamic_mask", "SWEEP_STEP_M"]
+
+SWEEP_STEP_M = 0.005  #: m; the farthest any point moves between two samples of the sweep (it grows each sphere)
+MERGE_SLACK_M = 0.02  #: m; two consecutive spheres merge when their enclosing sphere is at most this much larger
+MAX_SWEEP_SAMPLES = 2_000  #: per object; beyond it the step grows (and with it the spheres)
+DILATE_PX = 1  #: pixels the mask grows by
+
+
+@dataclass(frozen=True)
+class SweptSpheres:
+    """Spheres whose union holds every moving object at every instant of [t0, t1]: centres (K, 3) m, radii
+    (K,) m."""
+
+    centres_m: np.ndarray
+    radii_m: np.ndarray
+
+
+def reuse_blocker(scene: Scene, integrator: str) -> str | None:
+    """Why static-pixel reuse cannot be used for this scene and integrator, or None when it can."""
+    if integrator != "direct":
+        return (f"integrator {integrator!r} traces interreflections, whose paths the mask does not bound; "
+                "every pixel is time-sliced")
+    for obj in scene.objects:
+        bounded = obj.bounding_sphere_m is not None or (
+            math.isfinite(obj.max_speed_m_per_s) and obj.max_speed_m_per_s > 0)
+        if not obj.is_static and not bounded:
+            return (f"object {obj.name!r} moves but declares neither a finite speed bound (max_speed_m_per_s = "
+                    f"{obj.max_speed_m_per_s!r}) nor a bounding sphere, so its sweep cannot be bounded; every "
+                    "pixel is time-sliced")
+    return None
+
+
+def _world_vertices(obj: SceneObject, t: float) -> np.ndarray:
+    if obj.transform_at is not None:
+        m = np.asarray(obj.transform_at(t), float)
+        return obj.vertices @ m[:3, :3].T + m[:3, 3]
+    return np.asarray(obj.vertices_at(t), float)
+
+
+def _enclosing(c1, r1, c2, r2) -> tuple[np.ndarray, float]:
+    """The smallest sphere holding two spheres."""
+    d = float(np.linalg.norm(c2 - c1))
+    if d + r2 <= r1:
+        return c1, r1
+    if d + r1 <= r2:
+        return c2, r2
+    r = (d + r1 + r2) / 2
+    return c1 + (c2 - c1) * ((r - r1) / d), r
+
+
+def swept_spheres(scene: Scene, t0_s: float, t1_s: float) -> SweptSpheres:
+    """Bounding spheres of every moving object over [t0, t1] s (none for a static scene)."""
+    centres, radii = [], []
+    for obj in scene.objects:
+        if obj.is_static:
+            continue
+        if obj.bounding_sphere_m is not None:
+            centres.append(np.asarray(obj.bounding_sphere_m[0], float))
+            radii.append(float(obj.bounding_sphere_m[1]))
+            continue
+        span = max(t1_s - t0_s, 0.0)
+        n = min(MAX_SWEEP_SAMPLES, max(2, math.ceil(obj.max_speed_m_per_s * span / SWEEP_STEP_M) + 1))
+        grow = obj.max_speed_m_per_s * span / (n - 1) / 2  # no point is farther than this from a sample
+        current = None
+        for t in np.linspace(t0_s, t1_s, n):
+            v = _world_vertices(obj, float(t))
+            c = (v.min(0) + v.max(0)) / 2
+            r = float(np.sqrt(((v - c) ** 2).sum(1).max())) + grow
+            if current is None:
+                current = (c, r)
+                continue
+            merged = _enclosing(*current, c, r)
+            if merged[1] <= max(current[1], r) + MERGE_SLACK_M:
+                current = merged
+            else:
+                centres.append(current[0])
+                radii.append(current[1])
+                current = (c, r)
+        centres.append(current[0])
+        radii.append(current[1])
+    return SweptSpheres(np.reshape(np.array(centres, float), (-1, 3)), np.array(radii, float))
+
+
+def _solid_angle(dr, sin_half, inside):
+    """Solid angle (sr) of a cone of half-angle β from sin β: 2π·(1 − cos β); 4π where the point is inside."""
+    return dr.select(inside, 4 * math.pi, 2 * math.pi * (1 - dr.safe_sqrt(1 - dr.square(sin_half))))
+
+
+def _hidden_radiance_bound(dr, mi, x, n, f_bound, energy_bound, spheres: SweptSpheres, sources):
+    """Per point (Dr.Jit arrays): the most radiance the spheres can hide of ``sources`` ((centre, radius, L),
+    radius = inf for the ambient). ``f_bound`` ρ/π of a Lambertian point; ``energy_bound`` True where the BSDF
+    is not Lambertian (then f·Ω is bounded by 1). Cone overlap θ ≤ α + β is tested on cosines."""
+    total = mi.Float(0.0)
+    for c, r in zip(spheres.centres_m, spheres.radii_m.tolist(), strict=True):
+        v = mi.Vector3f(*map(float, c)) - x
+        d = dr.norm(v)
+        inside = d <= r
+        sin_b = dr.minimum(r / dr.maximum(d, 1e-12), 1.0)
+        cos_b = dr.safe_sqrt(1 - dr.square(sin_b))
+        omega_s = _solid_angle(dr, sin_b, inside)
+        above = dr.dot(v, n) > -r  # some of the sphere is above the point's horizon
+        for centre, radius, radiance in sources:
+            if math.isinf(radius):  # the ambient: every direction
+                hit, omega = above, omega_s
+            else:
+                vl = mi.Vector3f(*map(float, centre)) - x
+                dl = dr.norm(vl)
+                sin_a = dr.minimum(radius / dr.maximum(dl, 1e-12), 1.0)
+                cos_a = dr.safe_sqrt(1 - dr.square(sin_a))
+                cos_t = dr.dot(v, vl) / dr.maximum(d * dl, 1e-12)
+                overlap = cos_t >= cos_a * cos_b - sin_a * sin_b  # θ ≤ α + β (both ≤ π/2)
+                hit = above & overlap & (d - r <= dl + radius) | inside
+                omega = dr.minimum(omega_s, _solid_angle(dr, sin_a, dl <= radius))
+            bound = dr.select(energy_bound, 1.0, f_bound * omega) * radiance
+            total += dr.select(hit, bound, 0.0)
+    return total
+
+
+def _segment_touches(dr, mi, o, d, length, spheres: SweptSpheres):
+    """Rays o + s·d, 0 ≤ s ≤ length (inf: no hit), that pass through any sphere (Dr.Jit mask)."""
+    out = mi.Bool(False)
+    for c, r in zip(spheres.centres_m, spheres.radii_m.tolist(), strict=True):
+        cv = mi.Point3f(*map(float, c))
+        s = dr.clip(dr.dot(cv - o, d), 0.0, length)
+        out |= dr.squared_norm(o + d * s - cv) <= r * r
+    return out
+
+
+def _reflectance_bounds(scene: Scene) -> dict[int, tuple[float, bool]]:
+    """Object id → (ρ_max/π, whether the BSDF needs the energy bound)."""
+    out = {}
+    for obj in scene.objects:
+        m = obj.material
+        rho = float(np.max(m.texture)) if m.texture is not None else max(m.rgb)
+        out[obj.object_id] = (min(rho, 1.0) / np.pi, m.kind != "diffuse")
+    return out
+
+
+def _sources(scene: Scene) -> list[tuple[np.ndarray, float, float]]:
+    """Every emitter as (bounding-sphere centre, radius, max radiance); the ambient has radius inf."""
+    out = [(np.asarray(li.center, float), math.hypot(*li.size_m) / 2, max(li.radiance)) for li in scene.lights]
+    if max(scene.ambient) > 0:
+        out.append((np.zeros(3), math.inf, max(scene.ambient)))
+    return out
+
+
+def _dilate(mask: np.ndarray, px: int) -> np.ndarray:
+    import cv2  # noqa: PLC0415
+
+    kernel = np.ones((2 * px + 1, 2 * px + 1), np.uint8)
+    return cv2.dilate(mask.astype(np.uint8), kernel).astype(bool)
+
+
+def dynamic_mask(backend, camera, resolution: tuple[int, int], spheres: SweptSpheres,
+                 tolerance: float) -> np.ndarray:
+    """(H, W) bool: True where the pixel must be time-sliced. ``backend`` is a
+    :class:`simulator.mitsuba_scene.MitsubaScene` (a JIT variant); ``tolerance`` ε in radiance units."""
+    import drjit as dr  # noqa: PLC0415 — Mitsuba is loaded by the backend
+
+    w, h = resolution
+    if len(spheres.radii_m) == 0:
+        return np.zeros((h, w), bool)
+    mi = backend.mi
+    corner_v, corner_u = np.mgrid[0 : h + 1, 0 : w + 1]
+    centre_v, centre_u = np.mgrid[0:h, 0:w] + 0.5
+    u = np.concatenate([corner_u.ravel(), centre_u.ravel()]).astype(float)
+    v = np.concatenate([corner_v.ravel(), centre_v.ravel()]).astype(float)
+    dirs = np.stack([u, v, np.ones_like(u)], 1) @ (camera.R.T @ np.linalg.inv(camera.K)).T
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    o = mi.Point3f(*map(float, camera.center_m))
+    d = mi.Vector3f(*[mi.Float(dirs[:, k].astype(np.float32)) for k in range(3)])
+    si = backend.mi_scene.ray_intersect(mi.Ray3f(o, d))
+    valid = si.is_valid()
+    dyn = _segment_touches(dr, mi, o, d, dr.select(valid, si.t, dr.inf), spheres)
+    n = dr.select(dr.dot(si.n, d) > 0, -si.n, si.n)  # face the camera
+    ptr = dr.reinterpret_array(mi.UInt32, si.shape)
+    f, energy = mi.Float(0.0), mi.Bool(False)
+    bounds = _reflectance_bounds(backend.scene)
+    for p, oid in zip(*backend.shape_object_ids, strict=True):
+        fb, eb = bounds[int(oid)]
+        f = dr.select(ptr == int(p), fb, f)
+        energy = dr.select(ptr == int(p), eb, energy)
+    hidden = _hidden_radiance_bound(dr, mi, si.p, n, f, energy, spheres, _sources(backend.scene))
+    dyn |= valid & (hidden > tolerance)
+    dyn = np.asarray(dyn, bool)
+
+    corners = dyn[: (h + 1) * (w + 1)].reshape(h + 1, w + 1)
+    pixel = dyn[(h + 1) * (w + 1):].reshape(h, w)
+    pixel |= corners[:-1, :-1] | corners[:-1, 1:] | corners[1:, :-1] | corners[1:, 1:]
+    return _dilate(pixel, DILATE_PX)
