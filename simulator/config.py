@@ -187,8 +187,8 @@ class RenderConfig:
 
     Static-pixel reuse (:mod:`simulator.static_mask`): with ``static_reuse`` on, the pixels whose radiance the
     scene's motion can change by at most ``static_tolerance`` (linear radiance, Mitsuba units) are rendered
-    once per camera, at ``static_spp`` samples (None: min(frames × spp, ground-truth spp) — as many samples
-    as the truth's, never more than rendering every frame would have spent), and written into every frame.
+    once per camera, at ``static_spp`` samples (None: min(frames × spp, max(spp, ground-truth spp)) — as many
+    samples as the truth's, never more than rendering every frame would have spent), and written into every frame.
     The default tolerance, 10⁻³, is 0.15 % of the fan and balloon scenes' white level at the subject
     (0.65); it passes the fan's occlusion of the ambient behind it
     (≤ 3·10⁻⁴) and stops every shadow the moving objects cast from the area lights.
@@ -208,7 +208,7 @@ class RenderConfig:
 
     def __post_init__(self) -> None:
         if not (self.static_tolerance >= 0 and math.isfinite(self.static_tolerance)):
-            raise ConfigError(f"static_tolerance {self.static_tolerance!r} must be a non-negative radiance "
+            raise ConfigError(f"--static-tolerance {self.static_tolerance!r} must be a non-negative radiance "
                               "(0 gives the strictly conservative mask)")
         if self.static_spp is not None and self.static_spp < 1:
             raise ConfigError(f"static_spp {self.static_spp} must be at least 1 (leave it out for the default)")

@@ -10,12 +10,14 @@ passes as the camera frames.
 from __future__ import annotations
 
 import dataclasses
+import math
 import sys
 import time
 
 import numpy as np
 
 from scenes.base import Scene
+from simulator.config import ConfigError
 from simulator.timeslice import Exposure, TimeLattice, choose_lattice, render_exposures
 
 __all__ = ["CaptureRenderer", "camera_tables", "max_image_speed_px_per_s"]
@@ -33,8 +35,12 @@ def max_image_speed_px_per_s(scene: Scene, cameras) -> float:
     speed = 0.0
     f_px = max(c.K[0, 0] for c in cameras)
     for obj in scene.objects:
-        if obj.is_static or obj.max_speed_m_per_s <= 0:
+        if obj.is_static:
             continue
+        if not (math.isfinite(obj.max_speed_m_per_s) and obj.max_speed_m_per_s >= 0):
+            raise ConfigError(f"object {obj.name!r} moves but declares no finite speed bound (max_speed_m_per_s = "
+                              f"{obj.max_speed_m_per_s!r}); time slicing needs one: give the fastest speed of "
+                              "any of its points, m/s")
         if obj.transform_at is not None:
             T = np.asarray(obj.transform_at(0.0))
             v = obj.vertices @ T[:3, :3].T + T[:3, 3]
@@ -91,7 +97,7 @@ class CaptureRenderer:
         if render.static_spp is not None:
             return render.static_spp
         frames = sum(1 for e in self.exposures if e.camera == camera and not e.key.startswith("gt"))
-        return max(1, min(frames * render.spp, self.gt_spp))
+        return max(1, min(frames * render.spp, max(render.spp, self.gt_spp)))
 
     def run(self, seed: int, on_done, progress: bool = True) -> dict:
         """Render everything; return statistics (samples, wall time, lattice, per-camera static fractions)."""
@@ -106,7 +112,9 @@ class CaptureRenderer:
         static: dict[str, np.ndarray] = {}
         static_exposures = []
         for cam, dynamic in masks.items():
-            e = next(x for x in self.exposures if x.camera == cam and not x.key.startswith("gt"))
+            e = next((x for x in self.exposures if x.camera == cam and not x.key.startswith("gt")), None)
+            if e is None:  # a camera that renders only the truth in this capture
+                continue
             static_exposures.append(Exposure(f"static{cam:02d}", cam, 0.0, 0.0, 0.0, e.width, e.height,
                                              self._static_spp(cam), 2 * 10**9 + cam, np.flatnonzero(~dynamic)))
         if any(e.key.startswith("gt") for e in self.exposures):

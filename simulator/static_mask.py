@@ -25,7 +25,10 @@ The mask comes from the scene's motion, never from rendered pixels:
    * of the ambient (radiance L_a, every direction), when the sphere is above x's horizon: ΔL ≤ f·L_a·Ω_s;
 
    with f = ρ_max/π for a Lambertian surface of maximum reflectance ρ_max and f·Ω → 1 (energy conservation:
-   ∫ f cos ≤ 1) for every other BSDF. A pixel is dynamic when the sum over spheres and sources exceeds ε.
+   ∫ f cos ≤ 1) for every other BSDF. An object is in one of its spheres at any instant, so what it can hide
+   is the largest of its spheres' sums over the sources; the objects' add up. Every pixel value lies between
+   the unoccluded radiance and that much below it, so no two instants (and no static render and exposure)
+   differ by more: a pixel is dynamic when this bound exceeds ε.
    ε = 0 is the strictly conservative mask: then every surface that merely sees a moving object's sweep
    above its horizon is dynamic (in the fan scene that is the whole backdrop and floor, through the
    ambient). A moving object's own shadows from the area lights are orders of magnitude above ε and are
@@ -50,7 +53,7 @@ from scenes.base import Scene, SceneObject
 __all__ = ["SweptSpheres", "swept_spheres", "reuse_blocker", "dynamic_mask", "SWEEP_STEP_M"]
 
 SWEEP_STEP_M = 0.005  #: m; the farthest any point moves between two samples of the sweep (it grows each sphere)
-MERGE_SLACK_M = 0.02  #: m; two consecutive spheres merge when their enclosing sphere is at most this much larger
+MERGE_SLACK_M = 0.02  #: m; consecutive samples share a sphere while it is at most this much larger than each
 MAX_SWEEP_SAMPLES = 2_000  #: per object; beyond it the step grows (and with it the spheres)
 DILATE_PX = 1  #: pixels the mask grows by
 
@@ -58,10 +61,12 @@ DILATE_PX = 1  #: pixels the mask grows by
 @dataclass(frozen=True)
 class SweptSpheres:
     """Spheres whose union holds every moving object at every instant of [t0, t1]: centres (K, 3) m, radii
-    (K,) m."""
+    (K,) m, and ``owner`` (K,): which moving object each belongs to. At any one instant an object lies in
+    one of its spheres."""
 
     centres_m: np.ndarray
     radii_m: np.ndarray
+    owner: np.ndarray
 
 
 def reuse_blocker(scene: Scene, integrator: str) -> str | None:
@@ -71,7 +76,7 @@ def reuse_blocker(scene: Scene, integrator: str) -> str | None:
                 "every pixel is time-sliced")
     for obj in scene.objects:
         bounded = obj.bounding_sphere_m is not None or (
-            math.isfinite(obj.max_speed_m_per_s) and obj.max_speed_m_per_s > 0)
+            math.isfinite(obj.max_speed_m_per_s) and obj.max_speed_m_per_s >= 0)
         if not obj.is_static and not bounded:
             return (f"object {obj.name!r} moves but declares neither a finite speed bound (max_speed_m_per_s = "
                     f"{obj.max_speed_m_per_s!r}) nor a bounding sphere, so its sweep cannot be bounded; every "
@@ -99,35 +104,39 @@ def _enclosing(c1, r1, c2, r2) -> tuple[np.ndarray, float]:
 
 def swept_spheres(scene: Scene, t0_s: float, t1_s: float) -> SweptSpheres:
     """Bounding spheres of every moving object over [t0, t1] s (none for a static scene)."""
-    centres, radii = [], []
-    for obj in scene.objects:
+    centres, radii, owner = [], [], []
+    for index, obj in enumerate(scene.objects):
         if obj.is_static:
             continue
-        if obj.bounding_sphere_m is not None:
-            centres.append(np.asarray(obj.bounding_sphere_m[0], float))
-            radii.append(float(obj.bounding_sphere_m[1]))
+        spheres = ([(np.asarray(obj.bounding_sphere_m[0], float), float(obj.bounding_sphere_m[1]))]
+                   if obj.bounding_sphere_m is not None else _sampled_sweep(obj, t0_s, t1_s))
+        centres += [c for c, _ in spheres]
+        radii += [r for _, r in spheres]
+        owner += [index] * len(spheres)
+    return SweptSpheres(np.reshape(np.array(centres, float), (-1, 3)), np.array(radii, float),
+                        np.array(owner, int))
+
+
+def _sampled_sweep(obj: SceneObject, t0_s: float, t1_s: float) -> list[tuple[np.ndarray, float]]:
+    """One object's sweep: sample spheres grown by the speed bound, consecutive ones merged."""
+    span = max(t1_s - t0_s, 0.0)
+    n = min(MAX_SWEEP_SAMPLES, max(2, math.ceil(obj.max_speed_m_per_s * span / SWEEP_STEP_M) + 1))
+    grow = obj.max_speed_m_per_s * span / (n - 1) / 2  # no point is farther than this from a sample
+    out = []
+    current, largest = None, 0.0  # the group's enclosing sphere, and the largest sample sphere in it
+    for t in np.linspace(t0_s, t1_s, n):
+        v = _world_vertices(obj, float(t))
+        c = (v.min(0) + v.max(0)) / 2
+        r = float(np.sqrt(((v - c) ** 2).sum(1).max())) + grow
+        merged = None if current is None else _enclosing(*current, c, r)
+        if merged is not None and merged[1] <= max(largest, r) + MERGE_SLACK_M:
+            current, largest = merged, max(largest, r)
             continue
-        span = max(t1_s - t0_s, 0.0)
-        n = min(MAX_SWEEP_SAMPLES, max(2, math.ceil(obj.max_speed_m_per_s * span / SWEEP_STEP_M) + 1))
-        grow = obj.max_speed_m_per_s * span / (n - 1) / 2  # no point is farther than this from a sample
-        current = None
-        for t in np.linspace(t0_s, t1_s, n):
-            v = _world_vertices(obj, float(t))
-            c = (v.min(0) + v.max(0)) / 2
-            r = float(np.sqrt(((v - c) ** 2).sum(1).max())) + grow
-            if current is None:
-                current = (c, r)
-                continue
-            merged = _enclosing(*current, c, r)
-            if merged[1] <= max(current[1], r) + MERGE_SLACK_M:
-                current = merged
-            else:
-                centres.append(current[0])
-                radii.append(current[1])
-                current = (c, r)
-        centres.append(current[0])
-        radii.append(current[1])
-    return SweptSpheres(np.reshape(np.array(centres, float), (-1, 3)), np.array(radii, float))
+        if current is not None:
+            out.append(current)
+        current, largest = (c, r), r
+    out.append(current)
+    return out
 
 
 def _solid_angle(dr, sin_half, inside):
@@ -136,11 +145,13 @@ def _solid_angle(dr, sin_half, inside):
 
 
 def _hidden_radiance_bound(dr, mi, x, n, f_bound, energy_bound, spheres: SweptSpheres, sources):
-    """Per point (Dr.Jit arrays): the most radiance the spheres can hide of ``sources`` ((centre, radius, L),
-    radius = inf for the ambient). ``f_bound`` ρ/π of a Lambertian point; ``energy_bound`` True where the BSDF
-    is not Lambertian (then f·Ω is bounded by 1). Cone overlap θ ≤ α + β is tested on cosines."""
-    total = mi.Float(0.0)
-    for c, r in zip(spheres.centres_m, spheres.radii_m.tolist(), strict=True):
+    """Per point (Dr.Jit arrays): the most radiance the moving objects can hide of ``sources`` ((centre,
+    radius, L), radius = inf for the ambient) at any instant — so the most a pixel's radiance can differ
+    between two instants. An object lies in one of its spheres at a time: its bound is the largest over its
+    spheres; the objects' bounds add. ``f_bound`` ρ/π of a Lambertian point; ``energy_bound`` True where the
+    BSDF is not Lambertian (then f·Ω is bounded by 1). Cone overlap θ ≤ α + β is tested on cosines."""
+    worst: dict[int, object] = {}  # per moving object: the most its spheres can hide, over its spheres
+    for c, r, obj in zip(spheres.centres_m, spheres.radii_m.tolist(), spheres.owner.tolist(), strict=True):
         v = mi.Vector3f(*map(float, c)) - x
         d = dr.norm(v)
         inside = d <= r
@@ -148,6 +159,7 @@ def _hidden_radiance_bound(dr, mi, x, n, f_bound, energy_bound, spheres: SweptSp
         cos_b = dr.safe_sqrt(1 - dr.square(sin_b))
         omega_s = _solid_angle(dr, sin_b, inside)
         above = dr.dot(v, n) > -r  # some of the sphere is above the point's horizon
+        hidden = mi.Float(0.0)
         for centre, radius, radiance in sources:
             if math.isinf(radius):  # the ambient: every direction
                 hit, omega = above, omega_s
@@ -161,8 +173,9 @@ def _hidden_radiance_bound(dr, mi, x, n, f_bound, energy_bound, spheres: SweptSp
                 hit = above & overlap & (d - r <= dl + radius) | inside
                 omega = dr.minimum(omega_s, _solid_angle(dr, sin_a, dl <= radius))
             bound = dr.select(energy_bound, 1.0, f_bound * omega) * radiance
-            total += dr.select(hit, bound, 0.0)
-    return total
+            hidden += dr.select(hit, bound, 0.0)
+        worst[obj] = dr.maximum(worst[obj], hidden) if obj in worst else hidden
+    return sum(worst.values(), mi.Float(0.0))
 
 
 def _segment_touches(dr, mi, o, d, length, spheres: SweptSpheres):

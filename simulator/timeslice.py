@@ -250,9 +250,10 @@ def _expected_samples_per_instant(plans: list[_Plan], j0: int, j1: int) -> np.nd
     """Expected number of pixel samples at each instant (to size the film once)."""
     diff = np.zeros(j1 - j0 + 2)
     for p in plans:
-        w = p.pixels_per_row * p.t / p.n
-        np.add.at(diff, p.first - j0, w)
-        np.add.at(diff, p.first + p.n - j0, -w)
+        rows = p.pixels_per_row > 0  # rows without pixels to render may lie outside [j0, j1]
+        w = (p.pixels_per_row * p.t / p.n)[rows]
+        np.add.at(diff, p.first[rows] - j0, w)
+        np.add.at(diff, (p.first + p.n)[rows] - j0, -w)
     return np.cumsum(diff)[:-1]
 
 

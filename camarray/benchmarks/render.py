@@ -1,12 +1,18 @@
 """``camarray bench render``: the simulator's rendering against plain Mitsuba.
 
-Renders the fan through the 52-camera ``stanford-52`` rig at 640×480 for one
-frame period (33.3 ms) at 4 spp — rolling shutter, motion blur by time slicing,
-no ground truth, no file output — then, in the same process, a plain
-``mi.render`` of the **same number of samples** of the same scene held static
-(t = 0) through Mitsuba's own ``perspective`` sensor at the same resolution.
-Reports wall time, samples/s, the ratio of the two throughputs (target ≥ 0.8)
-and the process's peak resident memory (target < 4 GB).
+Two measurements of the fan through the 52-camera ``stanford-52`` rig at 640×480 and 4 spp, both without
+ground truth or file output, and plain ``mi.render`` in the same process:
+
+* **per sample** — the time-sliced renderer alone (static-pixel reuse off), one frame period (33.3 ms):
+  rolling shutter, motion blur by time slicing. Against it, plain ``mi.render`` of the **same number of
+  samples** of the same scene held static (t = 0) through Mitsuba's own ``perspective`` sensor at the same
+  resolution and spp. Ratio of the throughputs, target ≥ 0.8.
+* **effective** — what a user gets: ``frames`` frames per camera (default 6) with static-pixel reuse on,
+  camera pixel-frames delivered per second, against plain ``mi.render`` rendering every frame of every
+  camera at the same spp (the plain throughput measured above, per pixel-frame). Target ≥ 3.
+
+Also the process's peak resident memory (target < 4 GB) and, per camera, the fraction of pixels rendered
+as static.
 """
 
 from __future__ import annotations
@@ -20,6 +26,7 @@ import numpy as np
 import scenes
 from simulator.capture import check_capture_fits, plan_capture
 from simulator.config import CaptureConfig, RenderConfig, RigConfig
+from simulator.constants import FRAME_RATE_HZ
 
 __all__ = ["run_render_benchmark"]
 
@@ -45,32 +52,59 @@ def _plain_mitsuba(backend, camera, resolution, samples: int) -> tuple[float, in
     return time.perf_counter() - t0, calls * w * h * SPP
 
 
-def run_render_benchmark(resolution=(640, 480), cameras: int | None = None) -> dict:
-    """Run the benchmark; return its figures as a dict."""
+def _renderer(cfg: CaptureConfig, frames: int):
     from simulator.render import CaptureRenderer  # noqa: PLC0415 — imports Mitsuba
 
-    cfg = CaptureConfig(scene="fan", rig=RigConfig(resolution=tuple(resolution), cameras=cameras),
-                        render=RenderConfig(spp=SPP))
     check_capture_fits(cfg)
     plan = plan_capture(cfg)
-    plan.frames = [f for f in plan.frames if f.frame == 0]  # one frame period: one frame per camera
-    renderer = CaptureRenderer(scenes.make_scene("fan", cfg.rig.object_distance_m), plan, ground_truth=False)
+    plan.frames = [f for f in plan.frames if f.frame < frames]
+    return CaptureRenderer(scenes.make_scene("fan", cfg.rig.object_distance_m), plan, ground_truth=False)
+
+
+def _fan_config(resolution, cameras, frames: int, reuse: bool) -> CaptureConfig:
+    return CaptureConfig(scene="fan", duration_s=frames / FRAME_RATE_HZ,
+                         rig=RigConfig(resolution=tuple(resolution), cameras=cameras),
+                         render=RenderConfig(spp=SPP, static_reuse=reuse))
+
+
+def run_render_benchmark(resolution=(640, 480), cameras: int | None = None, frames: int = 6) -> dict:
+    """Run the benchmark; return its figures as a dict."""
+    sliced = _renderer(_fan_config(resolution, cameras, 1, reuse=False), 1)
     # warm-up: compile the kernels on a short piece so that compilation is not timed
-    warm = CaptureRenderer(scenes.make_scene("fan", cfg.rig.object_distance_m), plan, ground_truth=False)
+    warm = _renderer(_fan_config(resolution, cameras, 1, reuse=False), 1)
     warm.exposures = warm.exposures[:2]
     warm.run(1, lambda e, img: None, progress=False)
-    stats = renderer.run(cfg.seed, lambda e, img: None, progress=False)
+    stats = sliced.run(sliced.plan.cfg.seed, lambda e, img: None, progress=False)
     ours = stats["samples"] / stats["wall_s"]
-    plain_s, plain_samples = _plain_mitsuba(renderer.backend, plan.rig.cameras[plan.rig.reference],
+    plain_s, plain_samples = _plain_mitsuba(sliced.backend, sliced.plan.rig.cameras[sliced.plan.rig.reference],
                                             resolution, stats["samples"])
     plain = plain_samples / plain_s
+    n_sliced = len(sliced.exposures)
+    del sliced, warm
+
+    reused = _renderer(_fan_config(resolution, cameras, frames, reuse=True), frames)
+    delivered = len(reused.exposures) * resolution[0] * resolution[1]
+    reuse_stats = reused.run(reused.plan.cfg.seed, lambda e, img: None, progress=False)
+    fractions = reuse_stats["static_reuse"]["static_fraction_per_camera"]
+    effective = delivered / reuse_stats["wall_s"] / (plain / SPP)
     peak_gb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024 / 1e9
     return {
-        "scene": "fan", "cameras": len(plan.rig.cameras), "resolution": f"{resolution[0]}x{resolution[1]}",
-        "spp": SPP, "camera_frames": len(plan.frames), "time_bin_s": stats["dt_s"],
-        "wall_s": round(stats["wall_s"], 3), "samples": stats["samples"],
-        "samples_per_s": round(ours), "plain_mitsuba_samples_per_s": round(plain),
-        "ratio": round(ours / plain, 3), "target_ratio": 0.8,
+        "scene": "fan", "cameras": len(reused.plan.rig.cameras),
+        "resolution": f"{resolution[0]}x{resolution[1]}", "spp": SPP, "variant": reused.backend.variant,
+        "per_sample": {
+            "camera_frames": n_sliced, "time_bin_s": stats["dt_s"],
+            "wall_s": round(stats["wall_s"], 3), "samples": stats["samples"],
+            "samples_per_s": round(ours), "plain_mitsuba_samples_per_s": round(plain),
+            "ratio": round(ours / plain, 3), "target_ratio": 0.8,
+        },
+        "effective": {
+            "frames_per_camera": frames, "camera_frames": len(reused.exposures),
+            "wall_s": round(reuse_stats["wall_s"], 3), "samples": reuse_stats["samples"],
+            "pixel_frames_per_s": round(delivered / reuse_stats["wall_s"]),
+            "plain_mitsuba_pixel_frames_per_s": round(plain / SPP),
+            "ratio": round(effective, 3), "target_ratio": 3.0,
+            "static_fraction_mean": round(float(np.mean(fractions)), 4),
+            "static_fraction_min": round(float(np.min(fractions)), 4),
+        },
         "peak_memory_gb": round(peak_gb, 3), "target_peak_memory_gb": 4.0,
-        "variant": renderer.backend.variant,
     }

@@ -100,6 +100,12 @@ def add_capture_options(p: argparse.ArgumentParser, defaults: CaptureConfig) -> 
     p.add_argument("--gt-spp", type=int, default=None, help="ground-truth samples per pixel (default 4×spp)")
     p.add_argument("--integrator", default=render.integrator,
                    help="direct (every light at every shading point, low noise) or path (default %(default)s)")
+    p.add_argument("--no-static-reuse", action="store_true",
+                   help="time-slice every pixel (default: pixels nothing moving can reach are rendered once "
+                        "per camera)")
+    p.add_argument("--static-tolerance", type=float, default=render.static_tolerance,
+                   help="radiance a static pixel may differ by through the motion (default %(default)s; 0: "
+                        "strictly conservative)")
     p.add_argument("--no-variation", action="store_true", help="ideal cameras (no manufacturing variation)")
     p.add_argument("--seed", type=int, default=defaults.seed, help="root seed (default %(default)s)")
     p.add_argument("--gt-times", default="", metavar="T1,T2,…",
@@ -160,7 +166,8 @@ def capture_config_from_args(a: argparse.Namespace) -> CaptureConfig:
                       resolution=tuple(a.resolution), object_distance_m=a.distance,
                       variation=not a.no_variation),
         timing=TimingConfig(order=a.order, exposure_s=a.exposure, shutter=a.shutter),
-        render=RenderConfig(spp=a.spp, gt_spp=a.gt_spp, integrator=a.integrator),
+        render=RenderConfig(spp=a.spp, gt_spp=a.gt_spp, integrator=a.integrator, static_reuse=not a.no_static_reuse,
+                            static_tolerance=a.static_tolerance),
     )
     if a.grid and cfg.rig.preset != "grid":  # after the config's own checks (an unknown rig is named first)
         raise ConfigError(f"--grid {a.grid} only applies to --rig grid (rig {a.rig!r} has its own layout); "

@@ -36,6 +36,8 @@ def add_parsers(sub) -> dict:
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--resolution", type=resolution, default=(640, 480))
     p.add_argument("--cameras", type=int, default=None, help="fewer cameras for a quick run")
+    p.add_argument("--frames", type=positive(int), default=6,
+                   help="render: frames per camera for the effective ratio (default %(default)s)")
     return {"dof": _planning, "budget": _planning, "bench": _bench}
 
 
@@ -68,8 +70,8 @@ def _bench(args) -> int:
     else:
         from camarray.benchmarks.render import run_render_benchmark  # noqa: PLC0415
 
-        result = run_render_benchmark(tuple(args.resolution), args.cameras)
-    print(json.dumps(result, indent=1) if args.json else _format(result))
+        result = run_render_benchmark(tuple(args.resolution), args.cameras, args.frames)
+    print(json.dumps(result, indent=1) if args.json else _format(_flatten(result)))
     return 0
 
 
