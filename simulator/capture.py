@@ -149,8 +149,9 @@ def write_json(path: str, data: dict) -> None:
     os.replace(tmp, path)
 
 
-SCHEDULE_BYTES_PER_SAMPLE = 64  #: time-slicing schedule per sample: offsets, instants, order, pixel, values
-#: (measured from :class:`simulator.timeslice._Plan`: ≈ 40 B held + ≈ 24 B transient)
+SCHEDULE_BYTES_PER_PIXEL = 64  #: time-slicing schedule per pixel of an open exposure: sort key, order, column,
+#: row, sums (:class:`simulator.timeslice._Plan`: 36 B held + 28 B transient while it opens)
+STATIC_BYTES_PER_PIXEL = 12  #: each camera's static render, float32 RGB, held for the whole capture
 FRAME_RECORD_BYTES = 1024  #: per camera or ground-truth frame of the whole capture: its planned timing and its
 #: manifest entry, held until the end (measured: ≈ 250 B planned + ≈ 360 B manifest entry, plus its JSON text)
 
@@ -173,15 +174,16 @@ def available_memory_bytes() -> int | None:
 def render_memory_bytes(cfg: CaptureConfig) -> int:
     """A conservative estimate of a render's peak memory: every camera's exposure active at once (staggered
     triggers and a 24.6 ms readout keep most of them open together), each holding its time-slicing
-    schedule, plus two ground-truth exposures at their own spp, plus every frame's record (the frame count
-    grows with the duration: counted, not planned, so an absurd ``duration_s`` is refused at once)."""
+    schedule, plus two ground-truth exposures, plus each camera's static render, plus every frame's record
+    (the frame count grows with the duration: counted, not planned, so an absurd ``duration_s`` is refused
+    at once)."""
     w, h = cfg.rig.resolution
     n_cameras = len(build_rig(cfg.rig, np.random.default_rng(0)).cameras)
-    gt_spp = cfg.render.gt_spp or 4 * cfg.render.spp
-    samples = w * h * (n_cameras * cfg.render.spp + 2 * gt_spp)
+    open_pixels = w * h * (n_cameras + 2)
     n_frames = (n_cameras * (math.ceil(cfg.duration_s * cfg.timing.fps) + 1)
                 + math.ceil(cfg.duration_s * high_speed_rate_hz(n_cameras, cfg.timing.fps)) + len(cfg.gt_times_s))
-    return samples * SCHEDULE_BYTES_PER_SAMPLE + n_cameras * w * h * 3 * 8 + n_frames * FRAME_RECORD_BYTES
+    static = w * h * (n_cameras + 1) * STATIC_BYTES_PER_PIXEL
+    return open_pixels * SCHEDULE_BYTES_PER_PIXEL + static + n_cameras * w * h * 3 * 8 + n_frames * FRAME_RECORD_BYTES
 
 
 def check_capture_fits(cfg: CaptureConfig) -> None:

@@ -38,6 +38,7 @@ __all__ = [
     "rig_config_from_dict",
 ]
 
+MAX_LANES = 2**32  #: Dr.Jit's array size limit: the lanes (pixels × samples) of one render call
 INTEGRATORS = ("direct", "path")  #: simulator.integrator's all-emitter direct lighting; Mitsuba's path tracer
 
 
@@ -214,6 +215,11 @@ class RenderConfig:
             raise ConfigError(f"static_spp {self.static_spp} must be at least 1 (leave it out for the default)")
         if self.spp < 1:
             raise ConfigError(f"--spp {self.spp} must be at least 1")
+        most = max(self.spp, self.gt_spp or 4 * self.spp, self.static_spp or 0)
+        if most * self.batch_pixels >= MAX_LANES:  # a render call is batch_pixels × spp lanes at most
+            raise ConfigError(f"--spp {self.spp} (or --gt-spp) is too many samples: one render call of "
+                              f"{self.batch_pixels} pixels would exceed Dr.Jit's 2³² lanes; use --spp ≤ "
+                              f"{(MAX_LANES - 1) // self.batch_pixels // 4}")
         if self.gt_spp is not None and self.gt_spp < 1:
             raise ConfigError(f"--gt-spp {self.gt_spp} must be at least 1 (leave it out for 4×spp)")
         if self.integrator not in INTEGRATORS:

@@ -87,18 +87,21 @@ def choose_lattice(
 class _Plan:
     """One exposure's sample schedule: which pixels sample which instant.
 
-    Pixel p of row r (instants ``first[r] … first[r] + n[r] − 1``) takes T[r]
-    samples at instants ``first[r] + ⌊(k + U_p)·n[r]/T[r]⌋``, k = 0…T[r]−1, with
-    U_p uniform in [0, 1): stratified in time, all instants when T = n. The
-    schedule is sorted by instant once, so each instant's pixels are one
-    contiguous slice and results are stored without scattering.
+    Pixel p of row r (instants ``first[r] … first[r] + n[r] − 1``) takes T[r] samples at the instants
+    ``first[r] + ⌊(k + U_p)·s[r]⌋``, k = 0…T[r]−1, s = n/T ≥ 1, with U_p uniform in [0, 1): stratified in
+    time, all instants when T = n. Read the other way, the row's samples at offset o = j − first[r] are the
+    pixels whose U_p lies in [o/s − k, (o + 1)/s − k) for k = ⌊o/s⌋ and k + 1 — at most two ranges of U.
+    Each row's pixels are kept sorted by U, so those ranges are two contiguous runs found by binary search:
+    no per-sample schedule is built or sorted, and each pixel's samples are summed as they arrive.
     """
 
     def __init__(self, e: Exposure, lattice: TimeLattice, seed: int):
+        if e.row_time_s < 0:
+            raise ValueError(f"exposure {e.key}: rows must be read top to bottom (row time ≥ 0)")
         rows = np.arange(e.height)
         start = e.trigger_s + rows * e.row_time_s
-        self.first, last = lattice.instants(start, start + e.exposure_s)
-        self.n = last - self.first + 1
+        self.first, self.last = lattice.instants(start, start + e.exposure_s)
+        self.n = self.last - self.first + 1
         if (self.n < 1).any():
             raise ValueError(f"exposure {e.key} is shorter than one time bin")
         self.t = np.minimum(self.n, math.ceil(e.spp / lattice.spp_per_instant))
@@ -107,66 +110,49 @@ class _Plan:
         self.pixels_per_row = np.bincount(self.pixel_row, minlength=e.height)
         present = self.pixels_per_row > 0
         self.j0 = int(self.first[present].min()) if present.any() else int(self.first.min())
-        self.j1 = int(last[present].max()) if present.any() else self.j0 - 1
+        self.j1 = int(self.last[present].max()) if present.any() else self.j0 - 1
         self.e = e
         self.seed = seed
 
     def activate(self) -> None:
-        """Draw the time offsets and build the sorted schedule (memory is held until finish)."""
+        """Draw the time offsets and sort each row's pixels by them (memory is held until finish)."""
         e = self.e
         rng = np.random.default_rng(np.random.SeedSequence([self.seed, 0x5EED, e.uid]))
         u = rng.random(e.height * e.width, dtype=np.float32)  # every pixel's draw, rendered or not
         u = u if e.pixels is None else u[self.pixels]
-        r = self.pixel_row
-        n, t = self.n[r], self.t[r]
-        t_max = int(t.max()) if len(t) else 1
-        k = np.arange(t_max, dtype=np.float64)
-        # float64, and clipped: in float32, k + u rounds up to k + 1 for u within 2⁻²⁴ of 1, which put a
-        # sample one instant past its row's exposure — never rendered, left as uninitialised memory
-        offset = np.floor((k[None] + u[:, None].astype(np.float64)) * (n / t)[:, None])
-        offset = np.minimum(offset, (n - 1)[:, None])
-        j = (self.first[r] - self.j0).astype(np.int32)[:, None] + offset.astype(np.int32)
-        span = self.j1 - self.j0 + 1
-        small = np.int16 if span < 2**15 else np.int32
-        self.uniform = bool((t == t_max).all())
-        if self.uniform:  # every pixel has t_max samples: sample s belongs to pixel s // t_max
-            jv = j.reshape(-1).astype(small)
-            self.order = np.argsort(jv, kind="stable")  # radix sort for 16-bit keys
-            self.pix = (self.order // t_max).astype(np.int32)
-        else:
-            flat = np.flatnonzero(k[None] < t[:, None])
-            jv = j.reshape(-1)[flat].astype(small)
-            self.order = np.argsort(jv, kind="stable")
-            self.pix = (flat[self.order] // t_max).astype(np.int32)
-        self.t_max = t_max
-        flat_pixel = self.pixels[self.pix]
-        self.col = (flat_pixel % e.width).astype(np.float32)
-        self.row = (flat_pixel // e.width).astype(np.float32)
-        self.bounds = np.concatenate([[0], np.cumsum(np.bincount(jv, minlength=span))])
-        self.vals = np.empty((len(self.pix), 3), np.float32)
+        key = self.pixel_row + u.astype(np.float64)  # row + U: sorted, each row's pixels in order of U
+        self.order = np.argsort(key, kind="stable")
+        self.key = key[self.order]
+        flat = self.pixels[self.order]
+        self.col = (flat % e.width).astype(np.float32)
+        self.row = (flat // e.width).astype(np.float32)
+        self.sums = np.zeros((len(flat), 3), np.float32)  # ≤ T (≪ 2¹⁰) terms: float32 is exact to 1e-4 relative
 
-    def segment(self, j: int) -> tuple[int, int]:
-        return int(self.bounds[j - self.j0]), int(self.bounds[j - self.j0 + 1])
+    def runs(self, j: int) -> tuple[np.ndarray, np.ndarray]:
+        """Start and end (exclusive) of the runs of sorted pixels that sample instant j."""
+        r0 = int(np.searchsorted(self.last, j, "left"))  # the first row still open at j
+        r1 = int(np.searchsorted(self.first, j, "right"))  # the rows opened by j
+        if r1 <= r0:
+            return np.zeros(0, np.int64), np.zeros(0, np.int64)
+        r = np.arange(r0, r1)
+        o = j - self.first[r0:r1]
+        per = self.t[r0:r1] / self.n[r0:r1]  # 1/s: the share of U one instant covers
+        k = np.floor(o * per)
+        lo_a, hi_a = o * per - k, np.minimum((o + 1) * per - k, 1.0)  # U range of sample k
+        hi_b = np.maximum((o + 1) * per - k - 1, 0.0)  # U range [0, hi_b) of sample k + 1
+        a_lo, a_hi, b_lo, b_hi = np.searchsorted(
+            self.key, np.concatenate([r + lo_a, r + hi_a, r + 0.0, r + hi_b]), "left").reshape(4, -1)
+        starts, ends = np.concatenate([a_lo, b_lo]), np.concatenate([a_hi, b_hi])
+        keep = ends > starts
+        return starts[keep], ends[keep]
 
     def finish(self) -> np.ndarray:
         """Mean over each pixel's samples: (H, W, 3) float32 for a whole exposure, (P, 3) for a pixel list;
         frees the schedule."""
         e = self.e
-        npx = len(self.pixels)
-        if self.uniform:
-            unsorted = np.empty_like(self.vals)
-            unsorted[self.order] = self.vals
-            per_pixel = unsorted.reshape(npx, self.t_max, 3)
-            values = per_pixel[:, 0].astype(np.float64)  # explicit sum: numpy's mean(axis=1) is slow here
-            for i in range(1, self.t_max):
-                values += per_pixel[:, i]
-            values /= self.t_max
-        else:
-            sums = np.stack([np.bincount(self.pix, weights=self.vals[:, c], minlength=npx)
-                             for c in range(3)], 1)
-            values = sums / self.t[self.pixel_row][:, None]
-        self.pix = self.col = self.row = self.vals = self.bounds = self.order = None
-        values = values.astype(np.float32)
+        values = np.empty((len(self.pixels), 3), np.float32)
+        values[self.order] = self.sums / self.t[self.pixel_row[self.order]][:, None]
+        self.key = self.col = self.row = self.sums = self.order = None
         return values.reshape(e.height, e.width, 3) if e.pixels is None else values
 
 
@@ -210,23 +196,33 @@ def render_exposures(
             plans[nxt].activate()
             active.append(plans[nxt])
             nxt += 1
-        parts = [(p, *p.segment(j)) for p in active]
-        parts = [(p, lo, hi) for p, lo, hi in parts if hi > lo]
+        parts = [(p, _expand(*p.runs(j))) for p in active]
+        parts = [(p, idx) for p, idx in parts if len(idx)]
         if parts:
             set_time((j + 0.5) * lattice.dt_s)
-            cam = np.concatenate([np.full(hi - lo, p.e.camera, np.uint32) for p, lo, hi in parts])
-            col = np.concatenate([p.col[lo:hi] for p, lo, hi in parts])
-            row = np.concatenate([p.row[lo:hi] for p, lo, hi in parts])
+            cam = np.concatenate([np.full(len(idx), p.e.camera, np.uint32) for p, idx in parts])
+            col = np.concatenate([p.col[idx] for p, idx in parts])
+            row = np.concatenate([p.row[idx] for p, idx in parts])
             vals = renderer.render(cam, col, row, lattice.spp_per_instant, seed, (j,))
             samples += len(cam) * lattice.spp_per_instant
             at = 0
-            for p, lo, hi in parts:
-                p.vals[lo:hi] = vals[at : at + hi - lo]
-                at += hi - lo
+            for p, idx in parts:
+                p.sums[idx] += vals[at : at + len(idx)]  # a pixel samples an instant at most once
+                at += len(idx)
         for p in [p for p in active if p.j1 <= j]:
             active.remove(p)
             on_done(p.e, p.finish())
     return samples
+
+
+def _expand(starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
+    """The indices of the runs [start, end), concatenated."""
+    lengths = ends - starts
+    total = int(lengths.sum())
+    if total == 0:
+        return np.zeros(0, np.int64)
+    offsets = np.repeat(starts - np.concatenate([[0], np.cumsum(lengths)[:-1]]), lengths)
+    return offsets + np.arange(total)
 
 
 class _SizeClasses:

@@ -176,9 +176,10 @@ def test_fan_rotates_in_ground_truth():
 @pytest.mark.parametrize("offset", ["drawn", "largest float32 below 1"])
 def test_every_scheduled_sample_lies_inside_its_rows_exposure(monkeypatch, offset):
     """Regression: float32 rounding once scheduled a sample one instant past its row's exposure, which was
-    never rendered (uninitialised memory in one pixel of one ground-truth frame)."""
+    never rendered (uninitialised memory in one pixel of one ground-truth frame). Every pixel gets exactly its
+    T samples, each at a distinct instant inside its row's exposure, none outside [j0, j1]."""
     import simulator.timeslice as timeslice
-    from simulator.timeslice import Exposure, TimeLattice, _Plan
+    from simulator.timeslice import Exposure, TimeLattice, _expand, _Plan
 
     if offset != "drawn":
         class Extreme:
@@ -190,8 +191,12 @@ def test_every_scheduled_sample_lies_inside_its_rows_exposure(monkeypatch, offse
     e = Exposure("gt", 0, 0.0346153846, 0.0, 1 / 1560, 64, 48, 16, 10**9 + 54)
     plan = _Plan(e, lattice, seed=0)
     plan.activate()
-    rows = plan.pix // 64
-    j = np.repeat(np.arange(len(plan.bounds) - 1), np.diff(plan.bounds)) + plan.j0
-    assert len(plan.bounds) - 1 == plan.j1 - plan.j0 + 1  # no instant beyond the exposure
-    assert np.all(j >= plan.first[rows]) and np.all(j <= plan.first[rows] + plan.n[rows] - 1)
-    assert np.bincount(plan.pix, minlength=64 * 48).min() == plan.t.min()  # every pixel gets its samples
+    counts = np.zeros(64 * 48, int)
+    for j in range(plan.j0 - 3, plan.j1 + 4):
+        idx = _expand(*plan.runs(j))
+        assert len(np.unique(idx)) == len(idx)  # at most once per instant
+        assert len(idx) == 0 or plan.j0 <= j <= plan.j1
+        rows = plan.row[idx].astype(int)
+        assert np.all(j >= plan.first[rows]) and np.all(j <= plan.last[rows])
+        counts[idx] += 1
+    assert np.all(counts == plan.t[plan.row.astype(int)])  # every pixel gets its T samples
