@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["pixel_centre_rays", "trace_depth_and_ids"]
+__all__ = ["pixel_centre_rays", "trace_depth_and_ids", "GroundTruthTracer"]
 
 
 def pixel_centre_rays(camera, resolution: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
@@ -23,16 +23,57 @@ def pixel_centre_rays(camera, resolution: tuple[int, int]) -> tuple[np.ndarray, 
     return np.broadcast_to(camera.center_m, d.shape), d
 
 
-def trace_depth_and_ids(backend, camera, resolution: tuple[int, int], time_s: float):
-    """(H, W) z-depth in metres (inf where nothing is hit) and (H, W) uint32 object ids (0 = none)."""
+class GroundTruthTracer:
+    """Depth and ids of one camera at any instant, tracing only the pixels that can change.
+
+    ``dynamic`` (H, W) bool, or None for all pixels: the pixels whose centre ray may meet a moving object
+    (:mod:`simulator.static_mask`); every other pixel's first hit is a static object at every instant, so
+    its depth and id are traced once (at the first call) and kept."""
+
+    def __init__(self, backend, camera, resolution: tuple[int, int], dynamic=None):
+        self.backend, self.camera, self.resolution = backend, camera, resolution
+        self.rays = pixel_centre_rays(camera, resolution)
+        self.dynamic = None if dynamic is None else np.flatnonzero(dynamic)
+        self.static: tuple[np.ndarray, np.ndarray] | None = None
+
+    def __call__(self, time_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """(H, W) z-depth in metres (inf where nothing is hit) and (H, W) uint32 object ids (0 = none)."""
+        w, h = self.resolution
+        if self.dynamic is None or self.static is None:
+            z, ids = trace_depth_and_ids(self.backend, self.camera, self.resolution, time_s, self.rays)
+            if self.dynamic is not None:
+                self.static = (z.copy(), ids.copy())
+            return z, ids
+        if len(self.dynamic) == 0:
+            return self.static[0].copy(), self.static[1].copy()
+        o, d = self.rays
+        z_dyn, ids_dyn = _trace(self.backend, self.camera, o[self.dynamic], d[self.dynamic], time_s)
+        z, ids = self.static[0].copy().reshape(-1), self.static[1].copy().reshape(-1)
+        z[self.dynamic], ids[self.dynamic] = z_dyn, ids_dyn
+        return z.reshape(h, w), ids.reshape(h, w)
+
+
+def trace_depth_and_ids(backend, camera, resolution: tuple[int, int], time_s: float, rays=None):
+    """(H, W) z-depth in metres (inf where nothing is hit) and (H, W) uint32 object ids (0 = none);
+    ``rays``: :func:`pixel_centre_rays` of this camera, when the caller keeps them."""
+    import drjit as dr  # noqa: PLC0415 — Mitsuba is loaded by the backend
+
+    mi = backend.mi
+    w, h = resolution
+    o, d = rays if rays is not None else pixel_centre_rays(camera, resolution)
+    if not dr.is_jit_v(mi.Float):
+        backend.set_time(time_s)
+        return _trace_scalar(backend, camera, o, d, (h, w))
+    z, ids = _trace(backend, camera, o, d, time_s)
+    return z.reshape(h, w), ids.reshape(h, w)
+
+
+def _trace(backend, camera, o, d, time_s):
+    """Depth and ids of the rays (o, d) at ``time_s`` (JIT variants), flat."""
     import drjit as dr  # noqa: PLC0415 — Mitsuba is loaded by the backend
 
     mi = backend.mi
     backend.set_time(time_s)
-    w, h = resolution
-    o, d = pixel_centre_rays(camera, resolution)
-    if not dr.is_jit_v(mi.Float):
-        return _trace_scalar(backend, camera, o, d, (h, w))
     ray = mi.Ray3f(mi.Point3f(*[mi.Float(o[:, k].astype(np.float32)) for k in range(3)]),
                    mi.Vector3f(*[mi.Float(d[:, k].astype(np.float32)) for k in range(3)]))
     si = backend.mi_scene.ray_intersect(ray)
@@ -42,7 +83,7 @@ def trace_depth_and_ids(backend, camera, resolution: tuple[int, int], time_s: fl
     z = np.where(valid, z, np.inf).astype(np.float32)
     ptr = np.asarray(dr.reinterpret_array(mi.UInt32, si.shape)).astype(np.int64)
     ids = np.where(valid, backend.object_ids(ptr), 0).astype(np.uint32)
-    return z.reshape(h, w), ids.reshape(h, w)
+    return z, ids
 
 
 def _trace_scalar(backend, camera, o, d, shape):

@@ -87,6 +87,7 @@ class CaptureRenderer:
         speed = max_image_speed_px_per_s(scene, plan.rig.cameras)
         self.lattice = choose_lattice(speed, cfg.render.max_motion_px, cfg.timing.exposure_s, spp)
         self.reuse_note = _reuse_note(scene, cfg.render)
+        self.masks: dict[int, np.ndarray] | None = None  #: per camera, once run: True where time-sliced
 
     def _time_span_s(self) -> tuple[float, float]:
         ends = [e.trigger_s + (e.height - 1) * e.row_time_s + e.exposure_s for e in self.exposures]
@@ -108,7 +109,7 @@ class CaptureRenderer:
             samples = render_exposures(self.renderer_factory, self.backend.set_time, self.exposures,
                                        self.lattice, seed, batch, on_done, bar)
             return self._stats(samples, t0, None, None)
-        masks = self._dynamic_masks(bar)
+        masks = self.masks = self._dynamic_masks(bar)
         static: dict[str, np.ndarray] = {}
         static_exposures = []
         for cam, dynamic in masks.items():

@@ -201,3 +201,17 @@ def test_bad_reuse_settings_are_refused():
         RenderConfig(static_tolerance=-1.0)
     with pytest.raises(ConfigError, match="static_spp"):
         RenderConfig(static_spp=0)
+
+
+def test_truth_depth_and_ids_traced_only_where_they_can_change_equal_a_full_trace():
+    from simulator.ground_truth import GroundTruthTracer, trace_depth_and_ids
+
+    cfg = one_camera()
+    r, _, _ = render(shadow_scene(cfg.duration_s), cfg)
+    cam = r.plan.rig.cameras[0]
+    tracer = GroundTruthTracer(r.backend, cam, cfg.rig.resolution, r.masks[0])
+    for t in (0.0, 0.03, 0.06, 0.09):
+        z, ids = tracer(t)
+        z_full, ids_full = trace_depth_and_ids(r.backend, cam, cfg.rig.resolution, t)
+        assert np.array_equal(z, z_full) and np.array_equal(ids, ids_full)
+        assert (ids == 1).any()  # the ball is in view
