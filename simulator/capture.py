@@ -41,8 +41,9 @@ __all__ = ["CapturePlan", "plan_capture", "render_capture", "load_render", "chec
            "MANIFEST_KIND", "available_memory_bytes"]
 
 MANIFEST_KIND = "camarray-capture"
-MANIFEST_VERSION = 3  #: 2: frames carry commanded_trigger_s; rig.json its config; scene configs take the caller's
-#: distance. 3: board_skews_s (each board's fixed trigger skew); config.timing.board_skew_max_s
+MANIFEST_VERSION = 4  #: 2: frames carry commanded_trigger_s; rig.json its config; scene configs take the caller's
+#: distance. 3: board_skews_s (each board's fixed trigger skew); config.timing.board_skew_max_s. 4: static_reuse
+#: (per camera: the fraction of pixels rendered once); config.render.static_reuse, static_tolerance, static_spp
 
 
 class CaptureError(RuntimeError):

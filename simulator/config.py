@@ -276,6 +276,8 @@ def capture_config_from_dict(d: dict) -> CaptureConfig:
         # manifests before version 3: the jitter was the whole trigger error, independent per trigger, so two
         # boards differed by up to 2·jitter; that is this bound with no board skew, which replays their draws
         timing["board_skew_max_s"] = 2 * timing["trigger_jitter_s"]
+    render = _plain(d["render"])
+    render.setdefault("static_reuse", False)  # manifests before version 4 time-sliced every pixel
     nested = {"rig": rig_config_from_dict(d["rig"]), "timing": TimingConfig(**timing),
-              "render": RenderConfig(**_plain(d["render"]))}
+              "render": RenderConfig(**render)}
     return CaptureConfig(**_plain({k: v for k, v in d.items() if k not in nested}), **nested)

@@ -126,15 +126,16 @@ class CaptureRenderer:
         def keep(e, values):
             static[e.key] = values
 
+        # at the start of the span the mask was made for (every instant of it gives these pixels alike)
         samples = render_exposures(self.renderer_factory, self.backend.set_time, static_exposures,
-                                   _STATIC, seed, batch, keep)
+                                   _STATIC, seed, batch, keep, static_time_s=self._time_span_s()[0])
         w, h = self.plan.cfg.rig.resolution
         images = {}
         for e in static_exposures:
             images[e.key] = np.zeros((h * w, 3), np.float32)
             images[e.key][e.pixels] = static.pop(e.key)
-        dynamic_exposures = [dataclasses.replace(e, pixels=np.flatnonzero(masks[e.camera]))
-                             for e in self.exposures]
+        dynamic_pixels = {cam: np.flatnonzero(m) for cam, m in masks.items()}  # one list per camera, shared
+        dynamic_exposures = [dataclasses.replace(e, pixels=dynamic_pixels[e.camera]) for e in self.exposures]
 
         def compose(e, values):
             base = images["static_gt" if e.key.startswith("gt") else f"static{e.camera:02d}"]
@@ -146,7 +147,8 @@ class CaptureRenderer:
                                     self.lattice, seed, batch, compose, bar)
         n_cameras = len(self.plan.rig.cameras)
         fractions = [round(float(1 - masks[c].mean()), 6) if c in masks else None for c in range(n_cameras)]
-        spp = [self._static_spp(c) if c in masks else None for c in range(n_cameras)]
+        rendered = {e.camera for e in static_exposures if e.key != "static_gt"}
+        spp = [self._static_spp(c) if c in rendered else None for c in range(n_cameras)]
         return self._stats(samples, t0, fractions, spp)
 
     def _dynamic_masks(self, bar) -> dict[int, np.ndarray]:

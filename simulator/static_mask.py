@@ -15,7 +15,9 @@ The mask comes from the scene's motion, never from rendered pixels:
    that instead.
 2. **Primary rays.** Per pixel, rays through its four corners and its centre are traced in the scene at the
    capture's start. A pixel is dynamic when any of those rays passes through a swept sphere before its hit
-   (or forever, when it hits nothing). Its hit points are then static surface points.
+   (or forever, when it hits nothing), each sphere grown by the angle of half a pixel's diagonal (no ray of
+   the pixel is farther than that from one of the five), so that even a sweep smaller than a pixel is found.
+   Their hit points are then static surface points.
 3. **Secondary paths** of ``camarray_direct`` (:mod:`simulator.integrator`: one shadow ray to every emitter,
    one BSDF direction; nothing else). At a static point x, a moving object can only *remove* light: it is not
    emissive, and a BSDF ray that hits it adds nothing (one bounce). Through a swept sphere of solid angle
@@ -33,7 +35,10 @@ The mask comes from the scene's motion, never from rendered pixels:
    above its horizon is dynamic (in the fan scene that is the whole backdrop and floor, through the
    ambient). A moving object's own shadows from the area lights are orders of magnitude above ε and are
    always dynamic.
-4. The mask is dilated by one pixel, for features thinner than the sample spacing.
+4. The mask is dilated by one pixel. The secondary bound is evaluated at the five hit points of each pixel
+   only: a static surface feature thinner than their spacing whose light a moving object can hide, but that
+   none of the five rays of its pixel or of its neighbours hits, would be missed — the one place where the
+   mask is conservative up to sub-pixel features rather than rigorously.
 
 Where the motion cannot be bounded — a moving object with no finite positive speed bound — or the paths are
 not these (Mitsuba's ``path`` integrator traces interreflections), there is no mask: :func:`reuse_blocker`
@@ -170,7 +175,8 @@ def _hidden_radiance_bound(dr, mi, x, n, f_bound, energy_bound, spheres: SweptSp
                 cos_a = dr.safe_sqrt(1 - dr.square(sin_a))
                 cos_t = dr.dot(v, vl) / dr.maximum(d * dl, 1e-12)
                 overlap = cos_t >= cos_a * cos_b - sin_a * sin_b  # θ ≤ α + β (both ≤ π/2)
-                hit = above & overlap & (d - r <= dl + radius) | inside
+                hit = above & (overlap | (dl <= radius)) & (d - r <= dl + radius) | inside  # in the light's
+                # bounding sphere, the light may lie in any direction
                 omega = dr.minimum(omega_s, _solid_angle(dr, sin_a, dl <= radius))
             bound = dr.select(energy_bound, 1.0, f_bound * omega) * radiance
             hidden += dr.select(hit, bound, 0.0)
@@ -178,13 +184,15 @@ def _hidden_radiance_bound(dr, mi, x, n, f_bound, energy_bound, spheres: SweptSp
     return sum(worst.values(), mi.Float(0.0))
 
 
-def _segment_touches(dr, mi, o, d, length, spheres: SweptSpheres):
-    """Rays o + s·d, 0 ≤ s ≤ length (inf: no hit), that pass through any sphere (Dr.Jit mask)."""
+def _segment_touches(dr, mi, o, d, length, spheres: SweptSpheres, spread_rad: float):
+    """Rays o + s·d, 0 ≤ s ≤ length (inf: no hit), of which a ray within ``spread_rad`` of it passes through a
+    sphere (Dr.Jit mask): each sphere is grown by s·spread at the distance s of the closest approach."""
     out = mi.Bool(False)
     for c, r in zip(spheres.centres_m, spheres.radii_m.tolist(), strict=True):
         cv = mi.Point3f(*map(float, c))
         s = dr.clip(dr.dot(cv - o, d), 0.0, length)
-        out |= dr.squared_norm(o + d * s - cv) <= r * r
+        grown = r + dr.norm(cv - o) * spread_rad
+        out |= dr.squared_norm(o + d * s - cv) <= dr.square(grown)
     return out
 
 
@@ -233,7 +241,9 @@ def dynamic_mask(backend, camera, resolution: tuple[int, int], spheres: SweptSph
     d = mi.Vector3f(*[mi.Float(dirs[:, k].astype(np.float32)) for k in range(3)])
     si = backend.mi_scene.ray_intersect(mi.Ray3f(o, d))
     valid = si.is_valid()
-    dyn = _segment_touches(dr, mi, o, d, dr.select(valid, si.t, dr.inf), spheres)
+    # every ray of a pixel lies within half a pixel (its edge midpoints) of one of its five rays
+    spread = 0.5 * math.sqrt(2) / float(min(camera.K[0, 0], camera.K[1, 1]))
+    dyn = _segment_touches(dr, mi, o, d, dr.select(valid, si.t, dr.inf), spheres, spread)
     n = dr.select(dr.dot(si.n, d) > 0, -si.n, si.n)  # face the camera
     ptr = dr.reinterpret_array(mi.UInt32, si.shape)
     f, energy = mi.Float(0.0), mi.Bool(False)

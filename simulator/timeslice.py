@@ -105,9 +105,10 @@ class _Plan:
         if (self.n < 1).any():
             raise ValueError(f"exposure {e.key} is shorter than one time bin")
         self.t = np.minimum(self.n, math.ceil(e.spp / lattice.spp_per_instant))
-        self.pixels = e.pixel_indices()
-        self.pixel_row = self.pixels // e.width
-        self.pixels_per_row = np.bincount(self.pixel_row, minlength=e.height)
+        # per-row counts only: a plan waits, from the start of the capture, for its turn (pixel lists are
+        # made in activate and freed in finish, so the memory held grows with the open exposures only)
+        rows = np.arange(e.height) if e.pixels is None else e.pixels // e.width
+        self.pixels_per_row = np.bincount(rows, minlength=e.height) * (e.width if e.pixels is None else 1)
         present = self.pixels_per_row > 0
         self.j0 = int(self.first[present].min()) if present.any() else int(self.first.min())
         self.j1 = int(self.last[present].max()) if present.any() else self.j0 - 1
@@ -117,6 +118,8 @@ class _Plan:
     def activate(self) -> None:
         """Draw the time offsets and sort each row's pixels by them (memory is held until finish)."""
         e = self.e
+        self.pixels = e.pixel_indices()
+        self.pixel_row = self.pixels // e.width
         rng = np.random.default_rng(np.random.SeedSequence([self.seed, 0x5EED, e.uid]))
         u = rng.random(e.height * e.width, dtype=np.float32)  # every pixel's draw, rendered or not
         u = u if e.pixels is None else u[self.pixels]
@@ -152,7 +155,7 @@ class _Plan:
         e = self.e
         values = np.empty((len(self.pixels), 3), np.float32)
         values[self.order] = self.sums / self.t[self.pixel_row[self.order]][:, None]
-        self.key = self.col = self.row = self.sums = self.order = None
+        self.key = self.col = self.row = self.sums = self.order = self.pixels = self.pixel_row = None
         return values.reshape(e.height, e.width, 3) if e.pixels is None else values
 
 
@@ -169,9 +172,11 @@ def render_exposures(
     batch_pixels: int,
     on_done: Callable[[Exposure, np.ndarray], None],
     progress: Callable[[Iterable], Iterable] = lambda it: it,
+    static_time_s: float = 0.0,
 ) -> int:
     """Render every exposure; call ``on_done(exposure, values)`` as each completes, with values (H, W, 3)
-    float32 for a whole exposure and (P, 3) for one with a pixel list.
+    float32 for a whole exposure and (P, 3) for one with a pixel list. With a static lattice each exposure
+    is rendered once, at ``static_time_s``.
 
     ``renderer_factory(P)`` returns an object with ``render(cam, col, row, spp, seeds)``
     (see :class:`simulator.flat_sensor.PixelListRenderer`). Returns the number of
@@ -183,7 +188,8 @@ def render_exposures(
     if not exposures:
         return 0
     if lattice.dt_s is None:
-        return render_once(renderer_factory, set_time, exposures, seed, batch_pixels, on_done, progress)
+        return render_once(renderer_factory, set_time, exposures, seed, batch_pixels, on_done, progress,
+                           static_time_s)
     plans = sorted((_Plan(e, lattice, seed) for e in exposures), key=lambda p: p.j0)
     j0, j1 = plans[0].j0, max(p.j1 for p in plans)
     expected = _expected_samples_per_instant(plans, j0, j1)
