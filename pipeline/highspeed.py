@@ -90,8 +90,10 @@ def _warp(image: np.ndarray, H: np.ndarray, size: tuple[int, int]) -> np.ndarray
     s = OPENCV_TO_CAMARRAY_PX
     T = np.array([[1, 0, s], [0, 1, s], [0, 0, 1.0]])
     H_cv = np.linalg.inv(T) @ H @ T  # OpenCV's pixel centres are at integers
+    # NaN in every channel: a bare NaN is the scalar (NaN, 0, 0, 0), which blended green and blue with 0
+    # wherever a tap fell outside the source (a dark one-pixel rim on every warped frame)
     return cv2.warpPerspective(image, H_cv, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
-                               borderValue=np.nan)
+                               borderValue=(np.nan,) * 4)
 
 
 def _source_pixels(H_inv: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -102,8 +102,9 @@ def test_integer_translation_shifts_the_image_and_times_follow_the_source_row():
 
 
 def test_subpixel_translation_uses_the_pixel_centre_convention():
-    """A fractional shift of a linear ramp: bilinear resampling is exact up to OpenCV's 1/32-px position
-    quantisation, so a half-pixel slip in the convention (≥ 1 DN here) would show."""
+    """A fractional shift of a linear ramp: bilinear resampling is exact (OpenCV 5 interpolates at the float
+    position; older versions quantised it to 1/32 px), so a half-pixel slip in the convention (≥ 1 DN here)
+    would show."""
     dx, dy = 3.25, 2.75
     cal = _identity_calibration({0: _translation(dx, dy)})
     vol = align([(_entry(0, 0, 0, 0.0), _ramp_image())], cal, FPS, 1, ROW_TIME, EXPOSURE)
@@ -114,6 +115,17 @@ def test_subpixel_translation_uses_the_pixel_centre_convention():
     np.testing.assert_array_equal(vol.valid[0], (xs >= 0) & (xs < W) & (ys >= 0) & (ys < H))
     want = (ys - 0.5) * ROW_TIME + EXPOSURE / 2
     np.testing.assert_allclose(vol.times_s[0], want, rtol=0, atol=1e-12)
+
+
+def test_a_pixel_whose_taps_leave_the_source_is_missing_in_every_channel():
+    """Regression: the warp's border value was (NaN, 0, 0, 0), so green and blue were blended with 0 along a
+    one-pixel rim of every warped frame while red was missing there."""
+    cal = _identity_calibration({0: _translation(2.5, -1.25)})
+    vol = align([(_entry(0, 0, 0, 0.0), _ramp_image())], cal, FPS, 1, ROW_TIME, EXPOSURE)
+    missing = np.isnan(vol.images[0])
+    assert missing.any()
+    assert (missing == missing[..., :1]).all()  # all three channels missing together, or none
+    assert np.nanmin(vol.images[0][..., 1]) >= _ramp_image()[..., 1].min() - 1e-3  # no value pulled toward 0
 
 
 def test_small_rotation_warp_validity_and_row_time_map():
