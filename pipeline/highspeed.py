@@ -26,7 +26,7 @@ import numpy as np
 from pipeline.geometric import OPENCV_TO_CAMARRAY_PX, apply_homography
 from sensors.presets import SensorError
 
-__all__ = ["AlignedVolume", "align", "missing_frames", "retiming_phases", "interleave", "slice_volume", "nominal_trigger_s",
+__all__ = ["AlignedVolume", "align", "usable_frames", "missing_frames", "retiming_phases", "interleave", "slice_volume", "nominal_trigger_s",
            "slot_s", "frame_times_s", "vertical_shift_rows"]
 
 
@@ -104,14 +104,20 @@ def _source_pixels(H_inv: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> tuple[n
             (H_inv[1, 0] * xs + H_inv[1, 1] * ys + H_inv[1, 2]) / den)
 
 
-def align(frames: list[tuple[dict, np.ndarray]], calibration, fps: float, n_cameras: int,
-          row_time_s: float, exposure_s: float) -> AlignedVolume:
-    """Colour-correct and warp every frame into the reference view; excluded cameras are skipped."""
+def usable_frames(frames: list[tuple[dict, np.ndarray]], calibration, fps: float,
+                  n_cameras: int) -> list[tuple[dict, np.ndarray]]:
+    """The frames of calibrated cameras, in slot order (excluded cameras are skipped)."""
     usable = [(e, rgb) for e, rgb in frames if e["camera"] in calibration.homographies]
     if not usable:
         raise SensorError("no frame comes from a calibrated camera (all excluded or none streamed); "
                           "calibrate the rig again with camarray calibrate")
-    usable.sort(key=lambda x: slot_s(x[0], fps, n_cameras))
+    return sorted(usable, key=lambda x: slot_s(x[0], fps, n_cameras))
+
+
+def align(frames: list[tuple[dict, np.ndarray]], calibration, fps: float, n_cameras: int,
+          row_time_s: float, exposure_s: float) -> AlignedVolume:
+    """Colour-correct and warp every frame into the reference view; excluded cameras are skipped."""
+    usable = usable_frames(frames, calibration, fps, n_cameras)
     h, w = usable[0][1].shape[:2]
     xs, ys = np.arange(w)[None, :] + 0.5, np.arange(h)[:, None] + 0.5  # reference pixel centres
     images = np.empty((len(usable), h, w, 3), np.float32)

@@ -1,10 +1,17 @@
 """``camarray bench reconstruct``: alignment + slicing of 52 streams against plain ``cv2.warpPerspective``.
 
 52 cameras × 2 frames of 640×480 8-bit RGB (synthetic texture; near-translation homographies like the
-calibrated rig's), a calibration with identity LUTs and CCMs: :func:`pipeline.highspeed.align` (colour
-correction, warp into the reference view, per-pixel exposure times) then :func:`slice_volume` for as many
-output frames as input frames, against warping the same frames with ``cv2.warpPerspective`` alone, in the same
-run. Reports output frames/s and the ratio (target ≥ 0.5).
+calibrated rig's), a calibration with identity LUTs and CCMs, as many output frames as input frames, three
+ways in the same run:
+
+* the compiled kernel, :class:`pipeline.kernels.SliceKernel` (colour correction, warp, per-pixel exposure
+  times and slicing fused; one output frame at a time, no volume) — measured first, so that the peak
+  resident memory it reports is its own (target < 1 GB);
+* the NumPy reference, :func:`pipeline.highspeed.align` then :func:`slice_volume`, and the largest difference
+  between the two (≤ 1e-3 DN);
+* plain ``cv2.warpPerspective`` of the same 8-bit frames.
+
+Reports output frames/s and the ratios to the plain warps (target ≥ 0.5).
 """
 
 from __future__ import annotations
@@ -43,6 +50,7 @@ def run_reconstruct_benchmark(resolution=(640, 480)) -> dict:
     frames = [({"camera": k, "frame": f, "slot": k, "registers": {"phase_s": 0.0}}, base)
               for f in range(FRAMES) for k in range(CAMERAS)]
     n = len(frames)
+    kernel = _kernel(frames, cal, n)
     t0 = time.perf_counter()
     for e, rgb in frames:
         cv2.warpPerspective(rgb, H[e["camera"]], (w, h), flags=cv2.INTER_LINEAR)
@@ -50,12 +58,52 @@ def run_reconstruct_benchmark(resolution=(640, 480)) -> dict:
     t0 = time.perf_counter()
     volume = align(frames, cal, FPS, CAMERAS, ROW_TIME_S, EXPOSURE_S)
     align_s = time.perf_counter() - t0
-    times = np.linspace(volume.times_s.min(), volume.times_s.max(), n)
+    times = _output_times(volume.times_s.min(), volume.times_s.max(), n)
     t0 = time.perf_counter()
     slice_volume(volume, times)
     slice_s = time.perf_counter() - t0
     ours = n / (align_s + slice_s)
     plain = n / warp_s
-    return {"streams": CAMERAS, "frames": n, "resolution": f"{w}x{h}", "align_s": round(align_s, 3),
-            "slice_s": round(slice_s, 3), "output_frames_per_s": round(ours, 2),
-            "warpPerspective_frames_per_s": round(plain, 2), "ratio": round(ours / plain, 4), "target_ratio": 0.5}
+    checked_times, checked = kernel.pop("_checked")
+    reference = slice_volume(volume, checked_times)
+    diff = max(float(np.nanmax(np.abs(a - b))) for a, b in zip(checked, reference, strict=True))
+    same_missing = all(np.array_equal(np.isnan(a), np.isnan(b)) for a, b in zip(checked, reference, strict=True))
+    return {"streams": CAMERAS, "frames": n, "resolution": f"{w}x{h}",
+            "warpPerspective_frames_per_s": round(plain, 2),
+            "kernel": {**kernel, "ratio": round(kernel["output_frames_per_s"] / plain, 4), "target_ratio": 0.5,
+                       "max_abs_diff_vs_reference_dn": diff, "target_max_abs_diff_dn": 1e-3,
+                       "same_missing_pixels_as_reference": same_missing},
+            "numpy_reference": {"align_s": round(align_s, 3), "slice_s": round(slice_s, 3),
+                                "output_frames_per_s": round(ours, 2), "ratio": round(ours / plain, 4)}}
+
+
+def _kernel(frames, cal, n: int) -> dict:
+    """The compiled kernel's figures (and a few of its frames, to check against the reference)."""
+    import resource  # noqa: PLC0415
+
+    from simulator.mitsuba_env import load_mitsuba  # noqa: PLC0415
+
+    load_mitsuba()  # Dr.Jit's LLVM backend: DRJIT_LIBLLVM_PATH first
+    from pipeline.kernels import SliceKernel  # noqa: PLC0415
+
+    t0 = time.perf_counter()
+    kernel = SliceKernel(frames, cal, FPS, CAMERAS, ROW_TIME_S, EXPOSURE_S)
+    setup_s = time.perf_counter() - t0
+    times = _output_times(kernel.t_range.min(), kernel.t_range.max(), n)
+    kernel.frame(times[n // 2])  # compile once, outside the timing
+    checked = {0, n // 3, n // 2, n - 1}  # frames kept to compare with the reference
+    kept = []
+    t0 = time.perf_counter()
+    for j, t in enumerate(times):
+        frame = kernel.frame(t)  # a real run writes it out here: nothing accumulates
+        if j in checked:
+            kept.append(frame)
+    frames_s = time.perf_counter() - t0
+    rss_gb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024 / 1e9
+    return {"setup_s": round(setup_s, 3), "frames_s": round(frames_s, 3),
+            "output_frames_per_s": round(n / (setup_s + frames_s), 2), "peak_memory_gb": round(rss_gb, 3),
+            "target_peak_memory_gb": 1.0, "_checked": (times[sorted(checked)], kept)}
+
+
+def _output_times(first_s: float, last_s: float, n: int) -> np.ndarray:
+    return np.linspace(first_s, last_s, n)
