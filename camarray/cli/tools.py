@@ -31,8 +31,8 @@ def add_parsers(sub) -> dict:
     p.add_argument("--bitrate", type=number, default=4e6, help="MPEG-2 bits/s per camera")
     p.add_argument("--json", action="store_true")
 
-    p = sub.add_parser("bench", help="benchmarks (speed targets): camarray bench render|sensor|reconstruct")
-    p.add_argument("what", choices=["render", "sensor", "reconstruct"])
+    p = sub.add_parser("bench", help="benchmarks (speed targets): camarray bench render|video|sensor|reconstruct")
+    p.add_argument("what", choices=["render", "video", "sensor", "reconstruct"])
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--resolution", type=resolution, default=(640, 480))
     p.add_argument("--cameras", type=int, default=None, help="fewer cameras for a quick run")
@@ -67,6 +67,10 @@ def _bench(args) -> int:
         from camarray.benchmarks.sensor import run_sensor_benchmark  # noqa: PLC0415
 
         result = run_sensor_benchmark(tuple(args.resolution))
+    elif args.what == "video":
+        from camarray.benchmarks.video import run_video_benchmark  # noqa: PLC0415
+
+        result = run_video_benchmark(tuple(args.resolution), args.cameras)
     else:
         from camarray.benchmarks.render import run_render_benchmark  # noqa: PLC0415
 
