@@ -14,7 +14,10 @@ Mitsuba 3.9 has no motion blur, so time is sliced (``docs/notes/mitsuba.md``):
 * Per instant, the scene is moved once and every (camera, row, column) pixel
   that samples that instant is rendered in **one** ``mi.render`` call through
   :class:`simulator.flat_sensor.PixelListSensor` (fixed P, padded).
-* A static scene needs no time sampling: each exposure is rendered once.
+* An exposure may list only some of its pixels (``Exposure.pixels``): the
+  dynamic ones, when :mod:`simulator.render` reuses the static ones.
+* A static scene — or an exposure's static pixels — needs no time sampling:
+  each is rendered once (:func:`render_once`).
 
 The value of a pixel is the mean linear-sRGB radiance over its row's exposure
 (Mitsuba units); the sensor model turns it into photons.
