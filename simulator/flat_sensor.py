@@ -21,6 +21,9 @@ renders only.
 
 from __future__ import annotations
 
+import contextlib
+import gc
+
 import numpy as np
 
 from simulator.mitsuba_env import load_mitsuba, to_jit
@@ -127,6 +130,20 @@ def make_pixel_list_sensor(size: int) -> PixelListSensor:
     return sensor
 
 
+@contextlib.contextmanager
+def _no_cyclic_gc():
+    """Python's cyclic garbage collector held off for a frozen call: a collection that ran while ``dr.freeze``
+    was recording freed Dr.Jit variables of dead renderers mid-recording and aborted the process (seen once in a
+    test that builds many renderers; reference counting still frees everything acyclic meanwhile)."""
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
+
+
 class PixelListRenderer:
     """Renders pixel lists of any length through one fixed-size :class:`PixelListSensor`.
 
@@ -165,9 +182,10 @@ class PixelListRenderer:
             col_c = np.concatenate([col[lo:hi], np.zeros(pad, np.float32)])
             row_c = np.concatenate([row[lo:hi], np.zeros(pad, np.float32)])
             if JIT:
-                img = self._call(self.scene, to_jit(mi.UInt32, cam_c.astype(np.uint32)),
-                                 to_jit(mi.Float, col_c), to_jit(mi.Float, row_c), mi.UInt32(seeds[c]),
-                                 int(spp))
+                cam_j, col_j, row_j = (to_jit(mi.UInt32, cam_c.astype(np.uint32)), to_jit(mi.Float, col_c),
+                                       to_jit(mi.Float, row_c))
+                with _no_cyclic_gc():
+                    img = self._call(self.scene, cam_j, col_j, row_j, mi.UInt32(seeds[c]), int(spp))
             else:
                 img = self._call(self.scene, cam_c, col_c, row_c, int(seeds[c]), int(spp))
             out[lo:hi] = np.asarray(img).reshape(-1, 3)[: hi - lo]
