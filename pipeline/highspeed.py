@@ -26,7 +26,7 @@ import numpy as np
 from pipeline.geometric import OPENCV_TO_CAMARRAY_PX, apply_homography
 from sensors.presets import SensorError
 
-__all__ = ["AlignedVolume", "align", "usable_frames", "missing_frames", "retiming_phases", "interleave", "slice_volume", "nominal_trigger_s",
+__all__ = ["AlignedVolume", "align", "usable_frames", "opencv_homography", "missing_frames", "retiming_phases", "interleave", "slice_volume", "nominal_trigger_s",
            "slot_s", "frame_times_s", "vertical_shift_rows"]
 
 
@@ -84,12 +84,17 @@ def retiming_phases(homographies: dict[int, np.ndarray], resolution: tuple[int, 
     return {k: float(lead_s - vertical_shift_rows(H, centre)[0] * row_time_s) for k, H in homographies.items()}
 
 
+def opencv_homography(H: np.ndarray) -> np.ndarray:
+    """A camera → reference homography (camarray pixels) in OpenCV's convention, pixel centres at integers."""
+    s = OPENCV_TO_CAMARRAY_PX
+    T = np.array([[1, 0, s], [0, 1, s], [0, 0, 1.0]])
+    return np.linalg.inv(T) @ H @ T
+
+
 def _warp(image: np.ndarray, H: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     import cv2  # noqa: PLC0415
 
-    s = OPENCV_TO_CAMARRAY_PX
-    T = np.array([[1, 0, s], [0, 1, s], [0, 0, 1.0]])
-    H_cv = np.linalg.inv(T) @ H @ T  # OpenCV's pixel centres are at integers
+    H_cv = opencv_homography(H)
     # NaN in every channel: a bare NaN is the scalar (NaN, 0, 0, 0), which blended green and blue with 0
     # wherever a tap fell outside the source (a dark one-pixel rim on every warped frame)
     return cv2.warpPerspective(image, H_cv, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,

@@ -27,8 +27,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from pipeline.geometric import OPENCV_TO_CAMARRAY_PX
-from pipeline.highspeed import nominal_trigger_s, usable_frames
+from pipeline.highspeed import nominal_trigger_s, opencv_homography, usable_frames
 
 __all__ = ["SliceKernel", "WINDOW_FRAMES"]
 
@@ -62,13 +61,11 @@ class SliceKernel:
         m_cv, h_inv, trig, cam_table = [], [], [], []
         cams = sorted({e["camera"] for e, _ in usable})
         row = {c: i for i, c in enumerate(cams)}
-        s = OPENCV_TO_CAMARRAY_PX
-        T = np.array([[1, 0, s], [0, 1, s], [0, 0, 1.0]])
         for i, (e, rgb) in enumerate(usable):
             v = np.clip(np.asarray(rgb), 0, 255).astype(np.uint32)
             src[i] = v[..., 0] | (v[..., 1] << 8) | (v[..., 2] << 16)
             H = calibration.homographies[e["camera"]]
-            m_cv.append(cv2.invert(np.linalg.inv(T) @ H @ T, flags=cv2.DECOMP_LU)[1])  # as warpPerspective
+            m_cv.append(cv2.invert(opencv_homography(H), flags=cv2.DECOMP_LU)[1])  # as warpPerspective does
             h_inv.append(np.linalg.inv(H))
             trig.append(nominal_trigger_s(e, fps, n_cameras))
             cam_table.append(row[e["camera"]])
@@ -209,11 +206,11 @@ class SliceKernel:
 
         return dr.while_loop(state, cond, body)
 
-    def _pick(self, scan, total: int):
-        """(t0, i0, t1, i1): the bracketing pair, clamped to the first or last two samples at the ends."""
+    def _pick(self, scan, none_before, none_after):
+        """(t0, i0, t1, i1): the bracketing pair — the first two samples where there is none before the
+        instant, the last two where there is none after it."""
         dr = self.dr
-        count, tb, ib, ta, ia, t1, i1, t2, i2, u1, j1, u2, j2 = scan[1:]
-        none_before, none_after = count == 0, count == total
+        _, tb, ib, ta, ia, t1, i1, t2, i2, u1, j1, u2, j2 = scan[1:]
         t0 = dr.select(none_before, t1, dr.select(none_after, u2, tb))
         k0 = dr.select(none_before, i1, dr.select(none_after, j2, ib))
         tt1 = dr.select(none_before, t2, dr.select(none_after, u1, ta))
@@ -246,7 +243,7 @@ class SliceKernel:
         x, y = self.px, self.py
         n_band = jit.UInt32(counts.astype(np.uint32))
         scan = self._bracket(jit.UInt32(table.ravel()), n_band, dr.opaque(jit.UInt32, stride), self.band, t, x, y)
-        _, count, tb, ib, ta, ia, t1, i1, t2, i2, u1, j1, u2, j2 = scan
+        count, tb, ta = scan[1], scan[2], scan[4]
         # what the scan proves: a before and an after inside the window (no frame outside can be nearer); or,
         # at the ends of the capture, no sample on one side at all (the first or last two are always scanned)
         nothing_before = jit.Bool(~(self.t_range[..., 1] < t_s - window).any(0))  # per band: no frame wholly
@@ -254,8 +251,7 @@ class SliceKernel:
         mid = (count > 0) & (tb >= t - window) & (ta <= t + window)
         start = (count == 0) & dr.gather(jit.Bool, nothing_before, self.band)  # its first two are scanned
         end = (count == dr.gather(jit.UInt32, n_band, self.band)) & dr.gather(jit.Bool, nothing_after, self.band)
-        t0, k0 = dr.select(start, t1, dr.select(end, u2, tb)), dr.select(start, i1, dr.select(end, j2, ib))
-        tt1, k1 = dr.select(start, t2, dr.select(end, u1, ta)), dr.select(start, i2, dr.select(end, j1, ia))
+        t0, k0, tt1, k1 = self._pick(scan, start, end)
         proven = mid | start | end
         dr.eval(t0, k0, tt1, k1, proven)  # once: the blend and the compress below both read them
         out = self._blend(t, t0, k0, tt1, k1, x, y)
@@ -264,7 +260,7 @@ class SliceKernel:
             xr, yr = dr.gather(jit.Float64, x, rest), dr.gather(jit.Float64, y, rest)
             scan = self._bracket(self.all_frames, jit.UInt32([self.k]), 0, dr.zeros(jit.UInt32, dr.width(rest)),
                                  t, xr, yr)
-            full = self._blend(t, *self._pick(scan, self.k), xr, yr)
+            full = self._blend(t, *self._pick(scan, scan[1] == 0, scan[1] == self.k), xr, yr)
             for ch in range(3):
                 dr.scatter(out[ch], full[ch], rest)
         dr.eval(out)

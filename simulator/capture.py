@@ -202,7 +202,6 @@ def check_capture_fits(cfg: CaptureConfig) -> None:
 def render_capture(cfg: CaptureConfig, out: str, progress: bool = True, ground_truth: bool = True) -> dict:
     """Render ``cfg`` into the directory ``out``; return the final manifest."""
     check_capture_fits(cfg)
-    from simulator.ground_truth import GroundTruthTracer  # noqa: PLC0415 — imports Mitsuba
     from simulator.render import CaptureRenderer  # noqa: PLC0415
 
     try:
@@ -232,7 +231,6 @@ def render_capture(cfg: CaptureConfig, out: str, progress: bool = True, ground_t
 
     renderer = CaptureRenderer(scene, plan, ground_truth=ground_truth)
     frames, gts = [], []
-    tracer = []  # the reference camera's depth and ids: made at the first truth frame, once the masks exist
 
     def on_done(e, image):
         attrs = {"trigger_s": e.trigger_s, "row_time_s": e.row_time_s, "exposure_s": e.exposure_s,
@@ -241,11 +239,7 @@ def render_capture(cfg: CaptureConfig, out: str, progress: bool = True, ground_t
             k = int(e.key[3:])
             rel = f"ground_truth/gt_{k:04d}.exr"
             t = plan.gt_times_s[k]
-            if not tracer:
-                dynamic = None if renderer.masks is None else renderer.masks[e.camera]
-                tracer.append(GroundTruthTracer(renderer.backend, plan.rig.cameras[e.camera], cfg.rig.resolution,
-                                                dynamic))
-            depth, ids = tracer[0](t + plan.gt_exposure_s / 2)
+            depth, ids = renderer.truth_tracer(t + plan.gt_exposure_s / 2)
             write_exr(os.path.join(out, rel), image, {"Z": depth, "id": ids}, {**attrs, "time_s": t})
             gts.append({"index": k, "time_s": t, "exposure_s": plan.gt_exposure_s, "path": rel})
         else:

@@ -10,17 +10,22 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["pixel_centre_rays", "trace_depth_and_ids", "GroundTruthTracer"]
+__all__ = ["pixel_rays", "pixel_centre_rays", "trace_depth_and_ids", "GroundTruthTracer"]
+
+
+def pixel_rays(camera, u: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Origins (N, 3) and unit directions (N, 3) of the rays through continuous pixel positions (u, v)."""
+    pix = np.stack([np.ravel(u), np.ravel(v), np.ones(np.size(u))], axis=1).astype(float)
+    d = pix @ (camera.R.T @ np.linalg.inv(camera.K)).T
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    return np.broadcast_to(camera.center_m, d.shape), d
 
 
 def pixel_centre_rays(camera, resolution: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
     """Origins (N, 3) and unit directions (N, 3) of the rays through every pixel centre, row-major."""
     w, h = resolution
     v, u = np.mgrid[0:h, 0:w]
-    pix = np.stack([u.ravel() + 0.5, v.ravel() + 0.5, np.ones(w * h)], axis=1)
-    d = pix @ (camera.R.T @ np.linalg.inv(camera.K)).T
-    d /= np.linalg.norm(d, axis=1, keepdims=True)
-    return np.broadcast_to(camera.center_m, d.shape), d
+    return pixel_rays(camera, u + 0.5, v + 0.5)
 
 
 class GroundTruthTracer:

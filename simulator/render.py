@@ -10,9 +10,11 @@ passes as the camera frames.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import sys
 import time
+from collections import Counter
 
 import numpy as np
 
@@ -88,17 +90,17 @@ class CaptureRenderer:
         self.lattice = choose_lattice(speed, cfg.render.max_motion_px, cfg.timing.exposure_s, spp)
         self.reuse_note = _reuse_note(scene, cfg.render)
         self.masks: dict[int, np.ndarray] | None = None  #: per camera, once run: True where time-sliced
-
-    def _time_span_s(self) -> tuple[float, float]:
-        ends = [e.trigger_s + (e.height - 1) * e.row_time_s + e.exposure_s for e in self.exposures]
-        return min(e.trigger_s for e in self.exposures), max(ends)
+        self.frames_per_camera = Counter(ft.camera for ft in plan.frames)
+        self.has_truth = ground_truth and bool(plan.gt_times_s)
+        #: the capture's time span: from the first trigger to the end of the last row's exposure, s
+        self.span_s = (min(e.trigger_s for e in self.exposures),
+                       max(e.trigger_s + (e.height - 1) * e.row_time_s + e.exposure_s for e in self.exposures))
 
     def _static_spp(self, camera: int) -> int:
         render = self.plan.cfg.render
         if render.static_spp is not None:
             return render.static_spp
-        frames = sum(1 for e in self.exposures if e.camera == camera and not e.key.startswith("gt"))
-        return max(1, min(frames * render.spp, max(render.spp, self.gt_spp)))
+        return max(1, min(self.frames_per_camera[camera] * render.spp, max(render.spp, self.gt_spp)))
 
     def run(self, seed: int, on_done, progress: bool = True) -> dict:
         """Render everything; return statistics (samples, wall time, lattice, per-camera static fractions)."""
@@ -110,26 +112,22 @@ class CaptureRenderer:
                                        self.lattice, seed, batch, on_done, bar)
             return self._stats(samples, t0, None, None)
         masks = self.masks = self._dynamic_masks(bar)
+        w, h = self.plan.cfg.rig.resolution
+        ref = self.plan.rig.reference
         static: dict[str, np.ndarray] = {}
-        static_exposures = []
-        for cam, dynamic in masks.items():
-            e = next((x for x in self.exposures if x.camera == cam and not x.key.startswith("gt")), None)
-            if e is None:  # a camera that renders only the truth in this capture
-                continue
-            static_exposures.append(Exposure(f"static{cam:02d}", cam, 0.0, 0.0, 0.0, e.width, e.height,
-                                             self._static_spp(cam), 2 * 10**9 + cam, np.flatnonzero(~dynamic)))
-        if any(e.key.startswith("gt") for e in self.exposures):
-            e = next(x for x in self.exposures if x.key.startswith("gt"))
-            static_exposures.append(Exposure("static_gt", e.camera, 0.0, 0.0, 0.0, e.width, e.height,
-                                             self.gt_spp, 3 * 10**9, np.flatnonzero(~masks[e.camera])))
+        static_exposures = [Exposure(f"static{cam:02d}", cam, 0.0, 0.0, 0.0, w, h, self._static_spp(cam),
+                                     2 * 10**9 + cam, np.flatnonzero(~dynamic))
+                            for cam, dynamic in masks.items() if self.frames_per_camera[cam]]  # not truth-only
+        if self.has_truth:
+            static_exposures.append(Exposure("static_gt", ref, 0.0, 0.0, 0.0, w, h, self.gt_spp, 3 * 10**9,
+                                             np.flatnonzero(~masks[ref])))
 
         def keep(e, values):
             static[e.key] = values
 
         # at the start of the span the mask was made for (every instant of it gives these pixels alike)
         samples = render_exposures(self.renderer_factory, self.backend.set_time, static_exposures,
-                                   _STATIC, seed, batch, keep, static_time_s=self._time_span_s()[0])
-        w, h = self.plan.cfg.rig.resolution
+                                   _STATIC, seed, batch, keep, static_time_s=self.span_s[0])
         images = {}
         for e in static_exposures:
             images[e.key] = np.zeros((h * w, 3), np.float32)
@@ -147,16 +145,25 @@ class CaptureRenderer:
                                     self.lattice, seed, batch, compose, bar)
         n_cameras = len(self.plan.rig.cameras)
         fractions = [round(float(1 - masks[c].mean()), 6) if c in masks else None for c in range(n_cameras)]
-        rendered = {e.camera for e in static_exposures if e.key != "static_gt"}
-        spp = [self._static_spp(c) if c in rendered else None for c in range(n_cameras)]
+        spp = [self._static_spp(c) if c in masks and self.frames_per_camera[c] else None for c in range(n_cameras)]
         return self._stats(samples, t0, fractions, spp)
+
+    @functools.cached_property
+    def truth_tracer(self):
+        """The reference camera's depth and ids at any instant (:class:`simulator.ground_truth.GroundTruthTracer`),
+        retracing only its dynamic pixels; made at first use, which must follow the masks (during :meth:`run`)."""
+        from simulator.ground_truth import GroundTruthTracer  # noqa: PLC0415
+
+        ref = self.plan.rig.reference
+        return GroundTruthTracer(self.backend, self.plan.rig.cameras[ref], self.plan.cfg.rig.resolution,
+                                 None if self.masks is None else self.masks[ref])
 
     def _dynamic_masks(self, bar) -> dict[int, np.ndarray]:
         """Per camera that renders anything: (H, W) bool, True where the pixel is time-sliced."""
         from simulator.static_mask import dynamic_mask, swept_spheres  # noqa: PLC0415
 
-        spheres = swept_spheres(self.scene, *self._time_span_s())
-        self.backend.set_time(self._time_span_s()[0])
+        spheres = swept_spheres(self.scene, *self.span_s)
+        self.backend.set_time(self.span_s[0])
         cameras = sorted({e.camera for e in self.exposures})
         return {c: dynamic_mask(self.backend, self.plan.rig.cameras[c], self.plan.cfg.rig.resolution, spheres,
                                 self.plan.cfg.render.static_tolerance) for c in cameras}

@@ -54,6 +54,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from scenes.base import Scene, SceneObject
+from simulator.ground_truth import pixel_rays
 
 __all__ = ["SweptSpheres", "swept_spheres", "reuse_blocker", "dynamic_mask", "SWEEP_STEP_M"]
 
@@ -233,10 +234,8 @@ def dynamic_mask(backend, camera, resolution: tuple[int, int], spheres: SweptSph
     mi = backend.mi
     corner_v, corner_u = np.mgrid[0 : h + 1, 0 : w + 1]
     centre_v, centre_u = np.mgrid[0:h, 0:w] + 0.5
-    u = np.concatenate([corner_u.ravel(), centre_u.ravel()]).astype(float)
-    v = np.concatenate([corner_v.ravel(), centre_v.ravel()]).astype(float)
-    dirs = np.stack([u, v, np.ones_like(u)], 1) @ (camera.R.T @ np.linalg.inv(camera.K)).T
-    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    _, dirs = pixel_rays(camera, np.concatenate([corner_u.ravel(), centre_u.ravel()]),
+                         np.concatenate([corner_v.ravel(), centre_v.ravel()]))
     o = mi.Point3f(*map(float, camera.center_m))
     d = mi.Vector3f(*[mi.Float(dirs[:, k].astype(np.float32)) for k in range(3)])
     si = backend.mi_scene.ray_intersect(mi.Ray3f(o, d))

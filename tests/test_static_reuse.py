@@ -11,6 +11,7 @@ from scenes.base import AreaLight, Material, Scene, SceneObject
 from scenes.geometry import uv_sphere
 from simulator.capture import plan_capture
 from simulator.config import ConfigError, RenderConfig, RigConfig
+from simulator.ground_truth import pixel_centre_rays
 from simulator.render import CaptureRenderer
 from simulator.static_mask import reuse_blocker, swept_spheres
 
@@ -55,12 +56,8 @@ def render(scene, cfg, seed=0, ground_truth=False):
 def crossed_by_shadow(cfg, span_s) -> np.ndarray:
     """(H, W): wall pixels (at their centres) that the ball hides some of the light from at some instant of
     the capture's time span, found by brute force: 200 instants × a 5×5 grid of points on the light."""
-    plan = plan_capture(cfg)
-    cam = plan.rig.cameras[0]
-    w, h = cfg.rig.resolution
-    v, u = np.mgrid[0:h, 0:w] + 0.5
-    d = np.stack([u.ravel(), v.ravel(), np.ones(w * h)], 1) @ (cam.R.T @ np.linalg.inv(cam.K)).T
-    x = cam.center_m + d * ((WALL_Z_M - cam.center_m[2]) / d[:, 2])[:, None]
+    o, d = pixel_centre_rays(plan_capture(cfg).rig.cameras[0], cfg.rig.resolution)
+    x = o + d * ((WALL_Z_M - o[:, 2]) / d[:, 2])[:, None]
     n = np.asarray(LIGHT.normal) / np.linalg.norm(LIGHT.normal)
     a = np.cross(n, [1.0, 0, 0])
     a /= np.linalg.norm(a)
@@ -74,22 +71,17 @@ def crossed_by_shadow(cfg, span_s) -> np.ndarray:
             seg = p - x
             k = np.clip(((c - x) * seg).sum(1) / (seg * seg).sum(1), 0, 1)
             hit |= ((x + seg * k[:, None] - c) ** 2).sum(1) <= BALL_RADIUS_M**2
-    return hit.reshape(h, w)
+    return hit.reshape(cfg.rig.resolution[::-1])
 
 
 def seen_directly(cfg, span_s) -> np.ndarray:
     """(H, W): pixels whose centre ray passes through the ball at some instant of the capture."""
-    plan = plan_capture(cfg)
-    cam = plan.rig.cameras[0]
-    w, h = cfg.rig.resolution
-    v, u = np.mgrid[0:h, 0:w] + 0.5
-    d = np.stack([u.ravel(), v.ravel(), np.ones(w * h)], 1) @ (cam.R.T @ np.linalg.inv(cam.K)).T
-    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    o, d = pixel_centre_rays(plan_capture(cfg).rig.cameras[0], cfg.rig.resolution)
     out = np.zeros(len(d), bool)
     for t in np.linspace(*span_s, 200):
-        c = ball_path_m(t, cfg.duration_s) - cam.center_m
+        c = ball_path_m(t, cfg.duration_s) - o[0]
         out |= ((c - d * (d @ c)[:, None]) ** 2).sum(1) <= BALL_RADIUS_M**2
-    return out.reshape(h, w)
+    return out.reshape(cfg.rig.resolution[::-1])
 
 
 def test_moving_shadow_on_static_wall_is_classified_dynamic():
@@ -99,8 +91,8 @@ def test_moving_shadow_on_static_wall_is_classified_dynamic():
     scene = shadow_scene(cfg.duration_s)
     r = CaptureRenderer(scene, plan_capture(cfg), ground_truth=False)
     dynamic = r._dynamic_masks(lambda it: it)[0]
-    shadow = crossed_by_shadow(cfg, r._time_span_s())
-    direct = seen_directly(cfg, r._time_span_s())
+    shadow = crossed_by_shadow(cfg, r.span_s)
+    direct = seen_directly(cfg, r.span_s)
     assert (shadow & ~direct).sum() > 100, "test scene: the shadow must fall outside the ball's own image"
     assert dynamic[shadow].all(), f"{(shadow & ~dynamic).sum()} shadow pixels were classified static"
     assert dynamic[direct].all()

@@ -58,7 +58,7 @@ def run_reconstruct_benchmark(resolution=(640, 480)) -> dict:
     t0 = time.perf_counter()
     volume = align(frames, cal, FPS, CAMERAS, ROW_TIME_S, EXPOSURE_S)
     align_s = time.perf_counter() - t0
-    times = _output_times(volume.times_s.min(), volume.times_s.max(), n)
+    times = np.linspace(volume.times_s.min(), volume.times_s.max(), n)
     t0 = time.perf_counter()
     slice_volume(volume, times)
     slice_s = time.perf_counter() - t0
@@ -89,7 +89,7 @@ def _kernel(frames, cal, n: int) -> dict:
     t0 = time.perf_counter()
     kernel = SliceKernel(frames, cal, FPS, CAMERAS, ROW_TIME_S, EXPOSURE_S)
     setup_s = time.perf_counter() - t0
-    times = _output_times(kernel.t_range.min(), kernel.t_range.max(), n)
+    times = np.linspace(kernel.t_range.min(), kernel.t_range.max(), n)
     kernel.frame(times[n // 2])  # compile once, outside the timing
     checked = {0, n // 3, n // 2, n - 1}  # frames kept to compare with the reference
     kept = []
@@ -104,6 +104,3 @@ def _kernel(frames, cal, n: int) -> dict:
             "output_frames_per_s": round(n / (setup_s + frames_s), 2), "peak_memory_gb": round(rss_gb, 3),
             "target_peak_memory_gb": 1.0, "_checked": (times[sorted(checked)], kept)}
 
-
-def _output_times(first_s: float, last_s: float, n: int) -> np.ndarray:
-    return np.linspace(first_s, last_s, n)
