@@ -1,12 +1,13 @@
 """``camarray calibrate DIR``: the array's calibration, closed loop, as on the hardware (CVPR04 §3.3, §3.4).
 
-1. Targets: a checkerboard, a ColorChecker 24 and a white card at the object plane are rendered through
-   the rig of DIR (or a new default rig) into ``DIR/targets/<name>/`` — unless they are there already.
+1. Targets: a checkerboard, a ColorChecker 24, a white card and a light box (the flat field) at the object
+   plane, and the checkerboard nearer (plane + parallax), are rendered through the rig of DIR (or a new default rig) into ``DIR/targets/<name>/`` — unless they are there already.
    A rig binned below 320 px wide is calibrated at the sensor's native width (640×480 for 4:3): the same
    physical cameras unbinned, where the targets are big enough to find (:func:`calibration_resolution`);
    its homographies are then scaled to the run's pixels.
 2. Calibration through the virtual host (:mod:`pipeline.calibrate`): checkerboard homographies and plane +
-   parallax positions, gain/offset registers, LUTs and CCMs, white-card fits.
+   parallax positions, gain/offset registers, LUTs and CCMs, white-card fits, flat fields
+   (:mod:`pipeline.flatfield`).
 3. Scoring (:mod:`evaluation.calibration`): each homography against the true one, positions against the rig.
 
 Writes ``DIR/calibration.json`` (estimates only: what later captures reuse), ``DIR/calibration_eval.json``
@@ -27,6 +28,7 @@ from camarray.host import ArrayHost
 from evaluation.calibration import evaluate_calibration
 from pipeline.calibrate import colour_calibration, geometric_calibration
 from pipeline.calibration_file import CALIBRATION_KIND
+from pipeline.flatfield import FLAT_FRAMES, flat_field
 from pipeline.geometric import scale_homography
 from sensors.presets import SensorError
 from simulator.capture import MANIFEST_KIND, render_capture, write_json
@@ -36,7 +38,7 @@ from simulator.constants import NATIVE_RESOLUTION
 __all__ = ["calibrate", "ensure_targets", "calibration_resolution", "target_rig", "TARGETS",
            "MIN_CALIBRATION_WIDTH"]
 
-TARGETS = ("checkerboard", "colorchecker", "white", "checkerboard-near")
+TARGETS = ("checkerboard", "colorchecker", "white", "checkerboard-near", "flat")
 #: the second checkerboard of plane + parallax, nearer than the object plane by this factor of its distance
 #: (1.8 m for the 3 m plane: 7 px of parallax per 33 mm of camera offset at 640×480; its corners stay in every view)
 NEAR_TARGET_FRACTION = 0.6
@@ -120,6 +122,17 @@ def _complete(path: str) -> bool:
         return False
 
 
+def _flat_fields(box: ArrayHost, colour: dict) -> dict[int, np.ndarray]:
+    """Each camera's flat field (:mod:`pipeline.flatfield`) from the light box, with its calibrated gains and
+    offsets."""
+    for k, c in colour.items():
+        r = c["registers"]
+        box.set_registers(k, box.registers(k).with_(gain=tuple(r["gain"]), offset=tuple(r["offset"])))
+    takes = [box.capture_rgb() for _ in range(FLAT_FRAMES)]
+    return {k: flat_field([t[k] for t in takes], np.asarray(c["registers"]["offset"], float))
+            for k, c in colour.items()}
+
+
 def calibrate(directory: str, preset: str = "ov8610", sensor_seed: int = 0, use_existing: bool = False,
               progress: bool = True, base: CaptureConfig | None = None) -> dict:
     """Run the whole calibration for the rig of ``directory`` (or of ``base``); write calibration.json
@@ -136,13 +149,15 @@ def calibrate(directory: str, preset: str = "ov8610", sensor_seed: int = 0, use_
     excluded = {k for k, g in geometry.items() if g["status"] != "ok"}
     homographies = {k: np.array(g["homography"]) for k, g in geometry.items() if g["status"] == "ok"}
     colour = colour_calibration(host("colorchecker"), host("white"), excluded, homographies)
+    flats = _flat_fields(host("flat"), colour["cameras"])
     scale = run_res[0] / resolution[0]  # 1 unless calibrated at the native resolution for a binned run
     cameras = {}
     for k in range(board.n_cameras):
         g, c = geometry[k], colour["cameras"][k]
         status = g["status"] if g["status"] != "ok" else c["status"]
         cameras[str(k)] = {**{key: v for key, v in g.items() if key != "status"},
-                           **{key: v for key, v in c.items() if key != "status"}, "status": status}
+                           **{key: v for key, v in c.items() if key != "status"},
+                           "flat_field": flats[k].round(4).tolist(), "status": status}
         if "homography" in g and scale != 1:  # the run's pixels; what was measured is kept beside it
             cameras[str(k)]["homography_at_calibration"] = g["homography"]
             cameras[str(k)]["homography"] = scale_homography(np.array(g["homography"]), scale).tolist()

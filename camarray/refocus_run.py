@@ -52,10 +52,12 @@ def _kind(path: str) -> str | None:
         return None
 
 
-def load_frames(directory: str, frames=None, capture: str | None = None) -> tuple[dict, Calibration, HostCapture]:
+def load_frames(directory: str, frames=None, capture: str | None = None,
+                cal_path: str | None = None) -> tuple[dict, Calibration, HostCapture]:
     """Every calibrated camera's frames (those in ``frames``, default all), colour-corrected (float DN), as
-    {frame: {camera: image}}, decoded once; the calibration and the capture."""
-    cal_path = os.path.join(directory, "calibration.json")
+    {frame: {camera: image}}, decoded once; the calibration (``cal_path``, default DIR/calibration.json) and
+    the capture."""
+    cal_path = cal_path or os.path.join(directory, "calibration.json")
     if not os.path.exists(cal_path):
         raise SensorError(f"{directory} has no calibration.json; run camarray calibrate {directory}")
     cal = load_calibration(cal_path)

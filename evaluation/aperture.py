@@ -13,9 +13,9 @@ from __future__ import annotations
 import numpy as np
 
 from evaluation.metrics import ideal_camera_dn, psnr_db, ssim
-from evaluation.truth import load_ground_truth
+from evaluation.truth import camera_radiance, load_config, load_ground_truth, load_rig
 
-__all__ = ["score_apertures"]
+__all__ = ["score_apertures", "score_hybrid", "subject_disc_mask"]
 
 
 def score_apertures(truth_dir: str, instant_s: float, colour_map: np.ndarray, subject_ids: tuple[int, ...],
@@ -37,3 +37,45 @@ def score_apertures(truth_dir: str, instant_s: float, colour_map: np.ndarray, su
             "visible_fraction": float((visible & subject).sum() / subject.sum()),
         }
     return scores, ideal, subject
+
+
+def subject_disc_mask(capture_dir: str, camera: int) -> np.ndarray:
+    """(H, W) bool: where ``camera`` sees the disc the room scene's fan sweeps (:func:`scenes.room.fan_disc`)."""
+    import cv2  # noqa: PLC0415
+
+    import scenes  # noqa: PLC0415
+    from scenes.room import fan_disc  # noqa: PLC0415
+
+    cfg = load_config(capture_dir)
+    if cfg.scene != "room":
+        raise ValueError(f"{capture_dir} renders scene {cfg.scene!r}; the hybrid aperture is scored on 'room'")
+    centre, radius = fan_disc(scenes.scene_config("room", cfg.rig.object_distance_m, **cfg.scene_params))
+    a = np.linspace(0, 2 * np.pi, 256, endpoint=False)
+    rim = np.stack([centre[0] + radius * np.cos(a), centre[1] + radius * np.sin(a), np.full_like(a, centre[2])], 1)
+    px = load_rig(capture_dir).cameras[camera].project(rim)
+    w, h = cfg.rig.resolution
+    mask = np.zeros((h, w), np.uint8)
+    cv2.fillPoly(mask, [np.round((px - 0.5) * 16).astype(np.int32)], 1, cv2.LINE_8, shift=4)
+    return mask.astype(bool)
+
+
+def score_hybrid(take_dir: str, camera: int, colour_map: np.ndarray, exposure_ratio: float,
+                 pictures: dict[str, np.ndarray]) -> tuple[dict, np.ndarray, np.ndarray]:
+    """Hybrid-aperture pictures (SIG05 §6.2) against the truth: the light ``camera`` gathered in the take
+    ``take_dir`` (the short exposure's instant, no sensor noise), through the ideal camera exposed
+    ``exposure_ratio`` times longer than ``colour_map`` was fitted at; PSNR and SSIM on the fan's disc and on
+    the rest (the background). Returns the scores, the ideal image and the fan's mask."""
+    ideal = ideal_camera_dn(colour_map, camera_radiance(take_dir, camera), exposure_ratio)
+    fan = subject_disc_mask(take_dir, camera)
+    h, w = fan.shape
+    ys, xs = np.nonzero(fan)
+    box = (slice(max(ys.min() - 4, 0), ys.max() + 5), slice(max(xs.min() - 4, 0), xs.max() + 5))
+    whole = (slice(0, h), slice(0, w))
+    scores = {"fan_pixels": int(fan.sum()), "background_pixels": int((~fan).sum()), "methods": {}}
+    for name, image in pictures.items():
+        shown = np.nan_to_num(image)
+        scores["methods"][name] = {"psnr_fan_db": psnr_db(shown, ideal, fan),
+                                   "psnr_background_db": psnr_db(shown, ideal, ~fan),
+                                   "ssim_fan": ssim(shown, ideal, box, fan[box]),
+                                   "ssim_background": ssim(shown, ideal, whole, ~fan)}
+    return scores, ideal, fan

@@ -78,9 +78,10 @@ def apply_affine_colour(M: np.ndarray, rgb: np.ndarray) -> np.ndarray:
 FULL_SCALE_DN = 255.0  #: the array's 8-bit frames: no camera delivers more, an ideal one included
 
 
-def ideal_camera_dn(M: np.ndarray, rgb: np.ndarray) -> np.ndarray:
+def ideal_camera_dn(M: np.ndarray, rgb: np.ndarray, exposure_ratio: float = 1.0) -> np.ndarray:
     """What the ideal calibrated camera (:func:`fit_affine_colour`'s ``M``) delivers of radiance ``rgb``: the
     affine map, saturating at 0 and :data:`FULL_SCALE_DN` as every camera does. Unclipped, a highlight
     above full scale (the balloon's speculars, ≈ 18 subject pixels per frame) scores as an error no camera
-    can avoid, of a size set by the truth's own render noise there."""
-    return np.clip(apply_affine_colour(M, rgb), 0.0, FULL_SCALE_DN)
+    can avoid, of a size set by the truth's own render noise there. ``exposure_ratio``: exposed that many
+    times longer than ``M`` was fitted at (the signal scales, the offset ``M[:, 3]`` stays)."""
+    return np.clip(apply_affine_colour(M * [[exposure_ratio] * 3 + [1.0]], rgb), 0.0, FULL_SCALE_DN)

@@ -31,6 +31,7 @@ class Calibration:
     plane_from_reference: np.ndarray | None = None  #: reference pixels → reference-plane units (board squares)
     plane_unit_m: float | None = None  #: one reference-plane unit, m
     object_distance_m: float | None = None  #: the reference plane's distance, m
+    flat_fields: dict[int, np.ndarray] = field(default_factory=dict)  #: per camera, :mod:`pipeline.flatfield`'s grid
 
     def register_overrides(self, phases_s: dict[int, float] | None = None) -> dict[str, dict]:
         """Registers for the next capture, as ``camarray capture --registers`` takes them: each camera's
@@ -70,4 +71,5 @@ def load_calibration(path: str) -> Calibration:
         positions_m={k: np.array(v["position_m"]) for k, v in ok.items() if "position_m" in v},
         plane_from_reference=np.array(pp["plane_from_reference_px"]) if "plane_from_reference_px" in pp else None,
         plane_unit_m=pp.get("square_m"), object_distance_m=data.get("object_distance_m"),
+        flat_fields={k: np.array(v["flat_field"]) for k, v in ok.items() if "flat_field" in v},
     )

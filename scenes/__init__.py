@@ -20,12 +20,15 @@ from .balloon import BalloonConfig, make_balloon
 from .base import AreaLight, Material, Scene, SceneObject
 from .fan import FanConfig, make_fan
 from .foliage import FoliageConfig, make_foliage
+from .room import RoomConfig, make_room
 from .targets import (
     CheckerboardConfig,
     ColorCheckerConfig,
+    FlatFieldConfig,
     WhiteCardConfig,
     make_checkerboard,
     make_colorchecker,
+    make_flat_field,
     make_white_card,
 )
 
@@ -44,9 +47,11 @@ SCENES: dict[str, tuple[type, Callable[[Any], Scene]]] = {
     "fan": (FanConfig, make_fan),
     "balloon": (BalloonConfig, make_balloon),
     "foliage": (FoliageConfig, make_foliage),
+    "room": (RoomConfig, make_room),
     "checkerboard": (CheckerboardConfig, make_checkerboard),
     "colorchecker": (ColorCheckerConfig, make_colorchecker),
     "white": (WhiteCardConfig, make_white_card),
+    "flat": (FlatFieldConfig, make_flat_field),
 }
 
 

@@ -28,7 +28,7 @@ from .geometry import (
 )
 from .lighting import subject_lights
 
-__all__ = ["FanConfig", "make_fan", "blade_angle_rad", "FAN_ID", "FOREGROUND_ID", "GUARD_ID"]
+__all__ = ["FanConfig", "make_fan", "fan_object", "blade_angle_rad", "FAN_ID", "FOREGROUND_ID", "GUARD_ID"]
 
 FAN_ID, FOREGROUND_ID, GUARD_ID = 1, 3, 4
 
@@ -93,7 +93,8 @@ def _blade(cfg: FanConfig, k: int) -> Mesh:
     return Mesh(verts, faces)
 
 
-def _fan_object(cfg: FanConfig) -> SceneObject:
+def fan_object(cfg: FanConfig) -> SceneObject:
+    """The fan itself (blades + hub, id 1), turning about its axis at (0, 0, ``distance_m``)."""
     hub = cylinder(cfg.hub_radius_m, HUB_LENGTH_M, HUB_SEGMENTS)
     blades = merge(*(_blade(cfg, k) for k in range(cfg.blades)))
     mesh = merge(blades, hub._replace(uv=None))
@@ -135,7 +136,7 @@ def _guard(cfg: FanConfig) -> SceneObject:
 
 def make_fan(cfg: FanConfig) -> Scene:
     """Build the fan :class:`~scenes.base.Scene` (fan id 1, backdrop 2, post 3, guard 4)."""
-    objects = [_fan_object(cfg), make_backdrop(cfg.backdrop_distance_m), _foreground(cfg)]
+    objects = [fan_object(cfg), make_backdrop(cfg.backdrop_distance_m), _foreground(cfg)]
     assert objects[1].object_id == BACKDROP_ID
     if cfg.guard:
         objects.append(_guard(cfg))

@@ -25,7 +25,7 @@ from types import ModuleType
 import numpy as np
 
 from .backdrop import make_backdrop
-from .base import Material, Scene, SceneObject, check_subject_distance
+from .base import AreaLight, Material, Scene, SceneObject, check_subject_distance
 from .geometry import merge, rectangle
 from .lighting import uniform_lights
 
@@ -39,6 +39,8 @@ __all__ = [
     "checkerboard_corners_world",
     "colorchecker_patches",
     "COLORCHECKER_NAME",
+    "FlatFieldConfig",
+    "make_flat_field",
 ]
 
 BLACK, WHITE = 0.05, 0.85  # reflectance of printed black / matte white paper (typical)
@@ -199,3 +201,28 @@ def make_white_card(cfg: WhiteCardConfig) -> Scene:
     card = SceneObject("white_card", 1, mesh.vertices, mesh.faces,
                        Material("diffuse", rgb=(cfg.reflectance,) * 3), uv=mesh.uv)
     return _scene("white", cfg.distance_m, [card])
+
+
+FLAT_RADIANCE = 0.35  #: the light box's radiance (linear): about 140 DN at the calibration exposure
+FLAT_SIZE_M = 12.0  #: the light box's side, m: it fills the view of every camera of any rig in front of it
+
+
+@dataclass(frozen=True, kw_only=True)
+class FlatFieldConfig:
+    """A uniform light box filling every view (a diffuser on a light panel): the flat-field target that
+    measures each camera's vignetting. ``distance_m`` (required) its depth [m]; ``radiance`` (linear)."""
+
+    radiance: float = FLAT_RADIANCE
+    distance_m: float
+
+    def __post_init__(self) -> None:
+        check_subject_distance("flat", self.distance_m)
+        if not self.radiance > 0:
+            raise ValueError(f"scene 'flat': radiance {self.radiance!r} must be positive")
+
+
+def make_flat_field(cfg: FlatFieldConfig) -> Scene:
+    """One emitter of uniform radiance facing the array, nothing else (no ambient)."""
+    light = AreaLight(center=(0.0, 0.0, cfg.distance_m), normal=(0.0, 0.0, -1.0), size_m=(FLAT_SIZE_M,) * 2,
+                      radiance=(cfg.radiance,) * 3)
+    return Scene("flat", [], [light], ambient=(0.0, 0.0, 0.0), distance_m=cfg.distance_m)

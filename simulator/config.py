@@ -236,7 +236,7 @@ class RigConfig:
 _FILE = RigPreset("file", MOUNT_PITCH_M, LensConfig(), False)  # a rig file's defaults: its own lens, no aim
 
 
-def _check_exposure(exposure_s: float, fps: float, what: str) -> None:
+def check_exposure(exposure_s: float, fps: float, what: str) -> None:
     """An exposure is a positive multiple of 205 µs that fits in a frame period (CVPR04 §3.1)."""
     if not math.isfinite(exposure_s):
         raise ConfigError(f"{what} {exposure_s} s is not a finite number; use a multiple of 205 µs, "
@@ -284,9 +284,9 @@ class TimingConfig:
             raise ConfigError(f"unknown shutter {self.shutter!r}; choose 'rolling' or 'global'")
         if self.fps <= 0:
             raise ConfigError(f"fps {self.fps} must be positive")
-        _check_exposure(self.exposure_s, self.fps, "exposure")
+        check_exposure(self.exposure_s, self.fps, "exposure")
         for k, e in enumerate(self.exposures_s):
-            _check_exposure(e, self.fps, f"camera {k}'s exposure")
+            check_exposure(e, self.fps, f"camera {k}'s exposure")
         if self.row_time_s < 0 or self.trigger_jitter_s < 0 or self.board_skew_max_s < 0:
             raise ConfigError("row time, board skew and trigger jitter must be non-negative")
         if 2 * self.trigger_jitter_s > self.board_skew_max_s:
@@ -383,8 +383,15 @@ class CaptureConfig:
     timing: TimingConfig = field(default_factory=TimingConfig)
     render: RenderConfig = field(default_factory=RenderConfig)
     gt_times_s: tuple[float, ...] = ()
+    #: render only these cameras' frames (indices; empty: every camera). The whole rig is still planned, drawn
+    #: and recorded, so a take of a few cameras is of the same physical cameras as a take of all of them.
+    only_cameras: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:
+        n = self.rig.camera_count
+        strays = [k for k in self.only_cameras if not 0 <= k < n]
+        if strays:
+            raise ConfigError(f"only_cameras: camera {strays[0]} is not one of the rig's {n} cameras (0..{n - 1})")
         if not (self.duration_s > 0 and math.isfinite(self.duration_s)):
             raise ConfigError(f"--duration {self.duration_s} must be a positive number of seconds")
         if self.seed < 0:

@@ -49,7 +49,42 @@ def add_parsers(sub) -> dict:
     p.add_argument("--sensor", default="ov8610", help="sensor preset (default %(default)s)")
     p.add_argument("--sensor-seed", type=int, default=0)
     p.add_argument("--quiet", action="store_true")
-    return {"refocus": _refocus, "view": _view, "sap": _sap}
+
+    p = sub.add_parser("hybrid", help="hybrid aperture: a fast fan in a deep, dim room, sharp and deep in focus "
+                                      "from one long, many short and many long exposures (SIG05 §6.2)")
+    add_capture_options(p, CaptureConfig(scene="room", rig=RigConfig(preset="sig05-tight", resolution=(320, 240)),
+                                         timing=TimingConfig(trigger="synchronous")))
+    p.add_argument("--out", required=True, help="run directory (renders and calibration are reused)")
+    p.add_argument("--depth", type=float, default=None, help="focus, m (default: the object plane, the fan's)")
+    p.add_argument("--short", type=float, default=None, help="the short exposure, s (default 615e-6)")
+    p.add_argument("--long", type=float, default=None, help="the long exposure, s (default 16 × the short)")
+    p.add_argument("--sensor", default="ov8610", help="sensor preset (default %(default)s)")
+    p.add_argument("--sensor-seed", type=int, default=0)
+    p.add_argument("--quiet", action="store_true")
+    return {"refocus": _refocus, "view": _view, "sap": _sap, "hybrid": _hybrid}
+
+
+def _hybrid(args) -> int:
+    from camarray.cli.options import capture_config_from_args  # noqa: PLC0415
+    from camarray.hybrid_run import LONG_EXPOSURE_S, SHORT_EXPOSURE_S, run_hybrid  # noqa: PLC0415
+
+    if args.scene != "room":
+        raise ConfigError(f"camarray hybrid {args.scene}: the hybrid aperture is scored on the room scene (its "
+                          "fan's disc); use camarray hybrid room")
+    if args.trigger != "synchronous":
+        raise ConfigError("camarray hybrid needs --trigger synchronous: the three apertures expose at once")
+    short = args.short or SHORT_EXPOSURE_S
+    long = args.long or (16 * short if args.short else LONG_EXPOSURE_S)
+    cfg = capture_config_from_args(args)
+    from simulator.config import check_exposure  # noqa: PLC0415
+
+    check_exposure(short, cfg.timing.fps, "--short")
+    check_exposure(long, cfg.timing.fps, "--long")
+    check_writable(args.out)
+    run_hybrid(args.out, cfg, args.depth, args.sensor, args.sensor_seed, short, long, progress=not args.quiet)
+    with open(os.path.join(args.out, "scores.md")) as f:
+        print(f.read(), end="")
+    return 0
 
 
 def _sap(args) -> int:

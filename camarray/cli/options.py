@@ -93,7 +93,7 @@ def progress_bar(desc: str, unit: str):
 def add_capture_options(p: argparse.ArgumentParser, defaults: CaptureConfig) -> None:
     rig, timing, render = defaults.rig, defaults.timing, defaults.render
     p.add_argument("scene", nargs="?", default=defaults.scene,
-                   help="scene name: fan, balloon, foliage, checkerboard, colorchecker, white (default %(default)s)")
+                   help="scene name: fan, balloon, foliage, room, checkerboard, colorchecker, white (default %(default)s)")
     p.add_argument("--rig", default=rig.preset,
                    help=f"rig preset ({', '.join(RIG_PRESET_TABLE)}; default %(default)s) or a rig file "
                         "(.toml/.json: simulator/rig_file.py)")
