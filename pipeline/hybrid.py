@@ -105,12 +105,12 @@ def alias_matte(views: np.ndarray, valid: np.ndarray, sigma_px: float = ALIAS_FI
 
 
 def hybrid_aperture(images: dict[int, np.ndarray], exposures_s: dict[int, float], roles: dict[int, str],
-                    cal: Calibration, plane: FocalPlane) -> dict[str, np.ndarray]:
+                    cal: Calibration, plane: FocalPlane, sigma_px: float = ALIAS_FILTER_SIGMA_PX) -> dict[str, np.ndarray]:
     """The pictures of SIG05 fig. 12 from one synchronous frame of every camera (colour-corrected float DN),
     each camera's exposure [s] and its aperture (:func:`checkerboard_roles`), focused on ``plane``: ``single``
     (I_s), ``short_sap`` (I_t), ``long_sap`` (I_w), ``hybrid`` (I_s + I_t − I_w), ``hybrid_matted`` (I_s +
     m·(I_t − I_w)), ``matte`` (m) and ``variance`` (what m was thresholded from); every image at the
-    reference's exposure."""
+    reference's exposure; ``sigma_px`` the alias matte's reconstruction filter."""
     ref = cal.reference
     if roles.get(ref) != "s" or ref not in images:
         raise SensorError(f"the reference camera {ref} must be the single aperture and have a frame")
@@ -127,7 +127,7 @@ def hybrid_aperture(images: dict[int, np.ndarray], exposures_s: dict[int, float]
         views, valid = warp_views(group, H, (w, h))
         out[name] = combine(views, valid, "mean")[0]
         if role == "w":
-            out["matte"], out["variance"] = alias_matte(views, valid)
+            out["matte"], out["variance"] = alias_matte(views, valid, sigma_px)
     difference = np.nan_to_num(out["short_sap"] - out["long_sap"])  # where an aperture sees nothing: I_s alone
     out["hybrid"] = out["single"] + difference
     out["hybrid_matted"] = out["single"] + out["matte"][..., None] * difference

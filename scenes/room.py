@@ -7,9 +7,10 @@
   ``statue_distance_m``; a tiled floor (id 7) receding to a brick back wall (id 2) at ``back_distance_m``:
   detail at every depth, so that a synthetic aperture focused on the fan blurs (and, sampled by a few
   cameras, aliases) everything else.
-* Dim light: the lights give a white surface ``light_level`` (linear radiance) at the fan, the statue and
-  the back wall — a sixteenth of the calibration targets' (:data:`scenes.targets.TARGET_WHITE_LEVEL`,
-  0.6), so that a long exposure is needed to fill the sensor's range and one short exposure is noisy.
+* Dim light: the lights give a white surface ``light_level`` (linear radiance) at the fan and the back wall
+  (a third of it at the statue, which is pale and near its lamp) — a sixtieth of the calibration targets'
+  (:data:`scenes.targets.TARGET_WHITE_LEVEL`, 0.6), so that a long exposure is needed to fill the sensor's
+  range and one short exposure is dark and noisy.
 
 Ids: fan 1, back wall 2, statue 5, pedestal 6, floor 7, stand 8.
 """
@@ -56,7 +57,7 @@ class RoomConfig:
     statue_distance_m: float = 1.8
     back_distance_m: float = 7.5
     floor_y_m: float = 0.5
-    light_level: float = 0.03
+    light_level: float = 0.01
     ambient: float = 0.002
     rev_per_s: float = 20.0
 

@@ -37,3 +37,8 @@ $C view out/refocus-fan --screenshot results/refocus/view.png   # the live page,
 $C sap foliage --out out/sap-foliage --quiet
 mkdir -p results/foliage
 cp out/sap-foliage/{foliage.png,scores.md,scores.json,focal_stack.mp4} results/foliage/
+
+# results/hybrid/: hybrid aperture, a fast fan in a dim room through sig05-tight (SIG05 §6.2; 4 minutes)
+$C hybrid --out out/hybrid --quiet
+mkdir -p results/hybrid
+cp out/hybrid/{hybrid.png,scores.md,scores.json} results/hybrid/

@@ -54,14 +54,14 @@ def scenes():
 
 
 def test_registry_keys():
-    assert set(ALL) == {"fan", "balloon", "foliage", "checkerboard", "colorchecker", "white"}
+    assert set(ALL) == {"fan", "balloon", "foliage", "room", "checkerboard", "colorchecker", "white", "flat"}
 
 
 @pytest.mark.parametrize("name", ALL)
 def test_scene_is_well_formed(scenes, name):
     s = scenes[name]
     ids = [o.object_id for o in s.objects]
-    assert len(set(ids)) == len(ids) and min(ids) >= 1
+    assert len(set(ids)) == len(ids) and min(ids, default=1) >= 1  # the light box (flat) is a light alone
     assert len({o.name for o in s.objects}) == len(s.objects)
     for o in s.objects:
         assert re.fullmatch(r"[a-z0-9_]+", o.name)
@@ -88,11 +88,23 @@ def test_scene_is_well_formed(scenes, name):
     json.dumps(dataclasses.asdict(scene_config(name, D)))
 
 
-@pytest.mark.parametrize("name", ALL)
+def _level(s) -> float:
+    return sum(white_level(li, (0.0, 0.0, s.distance_m)) for li in s.lights) + s.ambient[0]
+
+
+@pytest.mark.parametrize("name", [n for n in ALL if n not in ("room", "flat")])
 def test_white_level_at_object_plane(scenes, name):
-    s = scenes[name]
-    level = sum(white_level(li, (0.0, 0.0, s.distance_m)) for li in s.lights) + s.ambient[0]
-    assert 0.5 <= level <= 0.8
+    assert 0.5 <= _level(scenes[name]) <= 0.8
+
+
+def test_the_room_is_dim_and_the_light_box_uniform(scenes):
+    """The hybrid aperture's room is lit at about its light_level, far below the targets' 0.6; the light box
+    is one emitter of its radiance, facing the array, with nothing else in the scene."""
+    level = scene_config("room", D).light_level
+    assert level <= 0.6 / 20 and level <= _level(scenes["room"]) <= 3 * level
+    box = scenes["flat"]
+    assert box.objects == [] and len(box.lights) == 1 and box.ambient == (0.0, 0.0, 0.0)
+    assert box.lights[0].normal == (0.0, 0.0, -1.0) and box.lights[0].radiance == (scene_config("flat", D).radiance,) * 3
 
 
 def test_targets_lit_uniformly(scenes):
@@ -299,7 +311,10 @@ def test_registry_errors_and_overrides():
 
 
 def _subject_centre(scene) -> np.ndarray:
-    """World centre [m] of the subject (object id 1) at t = 0: bounding-box middle."""
+    """World centre [m] of the subject (object id 1) at t = 0: bounding-box middle; for the light box (no
+    object), its light's centre."""
+    if not scene.objects:
+        return np.asarray(scene.lights[0].center)
     o = next(o for o in scene.objects if o.object_id == 1)
     v = o.vertices if o.transform_at is None else transform_points(o.transform_at(0.0), o.vertices)
     return (v.min(0) + v.max(0)) / 2

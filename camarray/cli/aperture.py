@@ -57,7 +57,7 @@ def add_parsers(sub) -> dict:
     p.add_argument("--out", required=True, help="run directory (renders and calibration are reused)")
     p.add_argument("--depth", type=float, default=None, help="focus, m (default: the object plane, the fan's)")
     p.add_argument("--short", type=float, default=None, help="the short exposure, s (default 615e-6)")
-    p.add_argument("--long", type=float, default=None, help="the long exposure, s (default 16 × the short)")
+    p.add_argument("--long", type=float, default=None, help="the long exposure, s (default 48 × the short)")
     p.add_argument("--sensor", default="ov8610", help="sensor preset (default %(default)s)")
     p.add_argument("--sensor-seed", type=int, default=0)
     p.add_argument("--quiet", action="store_true")
@@ -74,7 +74,7 @@ def _hybrid(args) -> int:
     if args.trigger != "synchronous":
         raise ConfigError("camarray hybrid needs --trigger synchronous: the three apertures expose at once")
     short = args.short or SHORT_EXPOSURE_S
-    long = args.long or (16 * short if args.short else LONG_EXPOSURE_S)
+    long = args.long or (LONG_EXPOSURE_S / SHORT_EXPOSURE_S * short if args.short else LONG_EXPOSURE_S)
     cfg = capture_config_from_args(args)
     from simulator.config import check_exposure  # noqa: PLC0415
 

@@ -1,0 +1,129 @@
+"""Hybrid aperture photography (SIG05 §6.2): the apertures' split, the flat field, exposure normalisation,
+the alias matte, a take of some cameras, the room scene, and the whole chain on a small rig."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import scenes
+from pipeline.calibration_file import Calibration
+from pipeline.flatfield import expand_flat_field, flat_field
+from pipeline.hybrid import alias_matte, checkerboard_roles, normalise_exposure
+from pipeline.regions import centre_third
+from scenes.room import fan_disc
+from simulator.capture import plan_capture
+from simulator.config import CaptureConfig, ConfigError, RigConfig, TimingConfig
+
+CAMARRAY = [sys.executable, "-m", "camarray.cli"]
+
+
+def test_checkerboard_roles_put_the_reference_alone_and_its_neighbours_short():
+    positions = {4 * i + j: np.array([0.033 * (j - 1), 0.033 * (i - 1)]) for i in range(4) for j in range(4)}
+    roles = checkerboard_roles(positions, 5, 0.033)  # camera 5 at (0, 0)
+    assert roles[5] == "s" and [roles[k] for k in (1, 4, 6, 9)] == ["t"] * 4  # its four neighbours
+    assert [roles[k] for k in (0, 2, 8, 10)] == ["w"] * 4  # its diagonals
+    assert sorted(roles.values()).count("t") == 8 and sorted(roles.values()).count("w") == 7
+
+
+def _vignetted(rng, h=240, w=320):
+    y, x = np.mgrid[:h, :w]
+    r2 = ((x + 0.5 - w / 2 - 7) ** 2 + (y + 0.5 - h / 2 + 4) ** 2) / (w / 2) ** 2  # off-centre, as a lens is
+    return 1.0 / (1.0 + 0.35 * r2) ** 2
+
+
+def test_flat_field_recovers_a_vignetting_from_noisy_light_box_frames():
+    rng = np.random.default_rng(0)
+    vig = _vignetted(rng)
+    black = np.array([12.0, 13.0, 11.0])
+    frames = [black + 140 * vig[..., None] * [1.0, 0.9, 1.1] + rng.normal(0, 3, (240, 320, 3)) for _ in range(4)]
+    flat = expand_flat_field(flat_field(frames, black), (320, 240))
+    truth = vig / vig[centre_third((320, 240))].mean()
+    inner = (slice(8, -8), slice(8, -8))  # the outermost half block extrapolates flat
+    assert np.abs(flat[inner] / truth[inner] - 1).max() < 0.015
+    assert abs(flat[centre_third((320, 240))].mean() - 1) < 1e-3
+
+
+def _calibration_with_flat(flat_grid):
+    identity_lut = np.tile(np.arange(256.0), (3, 1))
+    return Calibration(0, {0: np.eye(3)}, {0: {"gain": [8] * 3, "offset": [12, 12, 12], "exposure": 3}},
+                       {0: identity_lut}, {0: np.eye(3)}, {}, flat_fields={0: flat_grid})
+
+
+def test_normalise_exposure_scales_the_signal_above_black_and_divides_out_the_flat_field():
+    flat = np.full((24, 32), 0.5)
+    cal = _calibration_with_flat(flat)
+    image = np.full((24, 32, 3), 22.0, np.float32)  # 10 DN above the black of 12
+    out = normalise_exposure(cal, 0, image, 4.0)
+    np.testing.assert_allclose(out, 12 + 10 * 4 / 0.5, rtol=1e-5)
+    with pytest.raises(Exception, match="no flat field"):
+        normalise_exposure(Calibration(0, {}, {0: {"offset": [12] * 3}}, {0: np.tile(np.arange(256.0), (3, 1))},
+                                       {0: np.eye(3)}, {}), 0, image, 1.0)
+
+
+def test_alias_matte_keeps_what_the_views_agree_on_and_drops_what_parallax_moves():
+    """In focus (left half): the same texture in every view, plus noise; off focus (right half): a texture
+    shifted by a different amount in each view, as parallax does. The matte passes the first, not the second."""
+    rng = np.random.default_rng(1)
+    h, w, k = 60, 120, 12
+    texture = rng.uniform(40, 200, (h, 3 * w))
+    views = np.empty((k, h, w, 3), np.float32)
+    for i in range(k):
+        shifted = np.roll(texture, 3 * i, axis=1)[:, :w]
+        scene = np.where(np.arange(w) < w // 2, texture[:, :w], shifted)
+        views[i] = (scene + rng.normal(0, 2, (h, w)))[..., None]
+    matte, variance = alias_matte(views, np.ones((k, h, w), bool))
+    assert matte[:, 5 : w // 2 - 8].mean() > 0.95
+    assert matte[:, w // 2 + 8 : -5].mean() < 0.05
+    assert np.isfinite(variance).all()
+
+
+def test_a_take_of_one_camera_is_timed_as_in_the_whole_rig():
+    cfg = CaptureConfig(rig=RigConfig(preset="grid", grid_rows=2, grid_cols=3, resolution=(64, 48)),
+                        timing=TimingConfig(trigger="synchronous"))
+    whole = plan_capture(cfg)
+    take = plan_capture(CaptureConfig(rig=cfg.rig, timing=cfg.timing, only_cameras=(4,)))
+    assert {f.camera for f in take.frames} == {4}
+    assert [f.trigger_s for f in take.frames] == [f.trigger_s for f in whole.frames if f.camera == 4]
+    assert [c.center_m.tolist() for c in take.rig.cameras] == [c.center_m.tolist() for c in whole.rig.cameras]
+    with pytest.raises(ConfigError, match="camera 6 is not one of the rig's 6 cameras"):
+        CaptureConfig(rig=cfg.rig, only_cameras=(6,))
+
+
+def test_room_scene_has_its_subjects_at_their_depths():
+    scene = scenes.make_scene("room", 3.0)
+    names = {o.name: o for o in scene.objects}
+    assert {"fan", "statue", "floor", "backdrop", "stand", "pedestal"} <= set(names)
+    assert not names["fan"].is_static and names["statue"].is_static
+    assert names["statue"].vertices[:, 2].mean() < 3.0 < names["backdrop"].vertices[:, 2].mean()
+    centre, radius = fan_disc(scenes.scene_config("room", 3.0))
+    assert centre == (0.0, 0.0, 3.0) and radius == pytest.approx(0.18)
+    with pytest.raises(ValueError, match="between the array and the fan"):
+        scenes.make_scene("room", 3.0, statue_distance_m=4.0)
+
+
+def test_camarray_hybrid_end_to_end_on_a_small_rig(tmp_path):
+    """16 cameras: the hybrid keeps the single camera's background and the short aperture's sharp fan, so it
+    beats the long single camera on the fan (motion blur), the short synthetic aperture on the background
+    (defocus) and the short single camera on the background (noise)."""
+    out = tmp_path / "hybrid"
+    p = subprocess.run([*CAMARRAY, "hybrid", "--rig", "grid", "--grid", "4x4", "--spp", "2", "--quiet", "--out",
+                        str(out)], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr[-3000:]
+    scores = json.loads((out / "scores.json").read_text())
+    m = scores["methods"]
+    assert set(m) == {"single", "short_sap", "long_sap", "hybrid", "hybrid_matted", "single_short"}
+    assert m["hybrid_matted"]["psnr_fan_db"] > m["single"]["psnr_fan_db"] + 2
+    assert m["hybrid_matted"]["psnr_background_db"] > m["short_sap"]["psnr_background_db"] + 1
+    assert m["hybrid_matted"]["psnr_background_db"] > m["single_short"]["psnr_background_db"] + 1
+    assert m["hybrid_matted"]["psnr_background_db"] >= m["hybrid"]["psnr_background_db"]
+    assert scores["matte_in_focus_fraction_on_fan"] > 0.9 > scores["matte_in_focus_fraction"]
+    assert len(scores["cameras"]["s"]) == 1 and len(scores["cameras"]["t"]) + len(scores["cameras"]["w"]) == 15
+    assert (out / "hybrid.png").stat().st_size > 50_000
+    for args, message in ((["fan"], "scored on the room scene"), (["--trigger", "staggered"], "synchronous"),
+                          (["--long", "0.05002"], "longer than the frame period")):
+        bad = subprocess.run([*CAMARRAY, "hybrid", *args, "--out", str(tmp_path / "x")], capture_output=True,
+                             text=True)
+        assert bad.returncode == 2 and message in bad.stderr and "Traceback" not in bad.stderr, bad.stderr
