@@ -28,7 +28,7 @@ from camarray.highspeed_report import u8
 from camarray.pictures import write_mp4, write_png
 from camarray.refocus_run import load_frames, stack_depths
 from camarray.sensor_pass import apply_sensors
-from evaluation.aperture import score_apertures
+from evaluation.aperture import contrast_gain, score_apertures
 from evaluation.truth import load_ground_truth
 from pipeline.calibration_file import load_calibration
 from pipeline.matting import matted_refocus, temporal_mattes
@@ -105,6 +105,11 @@ def run_foliage(out: str, base: CaptureConfig, depth_m: float | None = None, fra
                    "matted_fraction_mean": float(np.mean([m.mean() for m in mattes.values()])),
                    "seed": cfg.seed, "sensor_seed": sensor_seed})
     scores["snr"] = _noise_gains(paths["capture"], cal, preset, sensor_seed, frame, plane, mattes, subject)
+    seen = subject & (matted_w > 0)
+    scores["signal"] = {"pixels": int(seen.sum()),  # §6.1: plain keeps K/N of the subject's contrast, matted all
+                        "plain": {"measured_gain": contrast_gain(plain, ideal, seen),
+                                  "predicted_k_over_n": float(np.mean(matted_w[seen] / plain_w[seen]))},
+                        "matted": {"measured_gain": contrast_gain(matted, ideal, seen), "predicted": 1.0}}
     _write(out, scores, pictures, ideal, mattes[ref], true_matte)
     stack = [u8(matted_refocus(views, mattes, cal, FocalPlane(float(z)))[0])
              for z in stack_depths(0.6 * depth, 1.6 * depth, 9)]
@@ -160,6 +165,9 @@ def _write(out: str, scores: dict, pictures: dict, ideal: np.ndarray, matte: np.
               f"matted {scores['snr']['noise_dn']['matted_sap']:.2f} DN (gain {scores['snr']['matted']['measured_gain']:.1f}, "
               f"√K predicts {scores['snr']['matted']['predicted_gain_sqrt_k']:.1f}, mean K {scores['snr']['matted']['k_mean']:.1f} "
               f"of N = {scores['snr']['matted']['n']}).",
+              "", f"Signal (SIG05 §6.1): the share of the truth's contrast on the subject each aperture keeps — plain "
+              f"{scores['signal']['plain']['measured_gain']:.2f} (K/N predicts {scores['signal']['plain']['predicted_k_over_n']:.2f}), "
+              f"matted {scores['signal']['matted']['measured_gain']:.2f} (predicted 1).",
               "", "foliage.png: single camera | plain SAP | matted SAP | ground truth (no leaves); below, the "
               "reference camera's matte from temporal variance | its true matte (subject ids)."]
     with open(os.path.join(out, "scores.md"), "w") as f:

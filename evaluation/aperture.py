@@ -15,7 +15,7 @@ import numpy as np
 from evaluation.metrics import ideal_camera_dn, psnr_db, ssim
 from evaluation.truth import camera_radiance, load_config, load_ground_truth, load_rig
 
-__all__ = ["score_apertures", "score_hybrid", "subject_disc_mask"]
+__all__ = ["score_apertures", "score_hybrid", "subject_disc_mask", "contrast_gain"]
 
 
 def score_apertures(truth_dir: str, instant_s: float, colour_map: np.ndarray, subject_ids: tuple[int, ...],
@@ -37,6 +37,16 @@ def score_apertures(truth_dir: str, instant_s: float, colour_map: np.ndarray, su
             "visible_fraction": float((visible & subject).sum() / subject.sum()),
         }
     return scores, ideal, subject
+
+
+def contrast_gain(image: np.ndarray, ideal: np.ndarray, mask: np.ndarray) -> float:
+    """How much of the truth's contrast ``image`` keeps over ``mask``: the least-squares slope of its values
+    against the ideal image's, each less its mean there (1: all of it; an aperture whose rays reach the
+    subject from K of N cameras and a still occluder from the rest keeps K/N, SIG05 §6.1)."""
+    x = np.asarray(ideal, float)[mask].ravel()
+    y = np.nan_to_num(np.asarray(image, float))[mask].ravel()
+    x, y = x - x.mean(), y - y.mean()
+    return float((x @ y) / (x @ x))
 
 
 def subject_disc_mask(capture_dir: str, camera: int) -> np.ndarray:

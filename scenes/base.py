@@ -51,7 +51,8 @@ class Material:
     kind
         ``'diffuse'`` (Lambertian), ``'plastic'`` (diffuse base under a smooth
         dielectric coat: sharp specular highlights) or ``'roughplastic'``
-        (GGX-rough coat with ``roughness`` α).
+        (GGX-rough coat with ``roughness`` α) or ``'translucent'`` (a thin leaf: Lambertian reflection
+        ``rgb`` on the side of the light and Lambertian transmission ``transmittance`` through it).
     rgb
         Linear-sRGB diffuse reflectance, each in [0, 1].
     texture
@@ -65,11 +66,12 @@ class Material:
         GGX α for ``'roughplastic'``, dimensionless, (0, 1].
     """
 
-    kind: Literal["diffuse", "plastic", "roughplastic"] = "diffuse"
+    kind: Literal["diffuse", "plastic", "roughplastic", "translucent"] = "diffuse"
     rgb: tuple[float, float, float] = (0.5, 0.5, 0.5)
     texture: np.ndarray | None = field(default=None, compare=False, repr=False)
     nearest: bool = False
     roughness: float = 0.1
+    transmittance: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
 @dataclass

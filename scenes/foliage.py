@@ -6,12 +6,16 @@ fig. 11: "filming people through foliage").
   little (a few cm side to side, under 1 Hz): the moving subjects that a camera's temporal variance finds.
 * A layer of leaves at ``leaves_distance_m``, nearer than the subjects: ``n_leaves`` small quads at random
   positions and orientations, drawn from ``seed``, dense enough to hide much of the subjects from any one
-  camera (id 3). ``leaves = false`` removes them: the occluder-free ground truth.
+  camera (id 3). They are translucent (``camarray_translucent``: Lambertian reflection and transmission,
+  so the lights behind them make them glow) and sway slightly in the wind: each turns about its own axis
+  through its centre by up to ``leaf_sway_deg`` at its own rate around ``leaf_sway_hz`` — a leaf's edge
+  moves about a millimetre, a third of a pixel at 320×240. ``leaves = false`` removes them: the
+  occluder-free ground truth.
 * A brick backdrop behind (id 2), two lights between the leaves and the people (so the leaves cast no
   shadow on them), off to the sides.
 
-Not (yet) modelled, where SIG05 had them: translucent leaves (ours are opaque, diffuse), leaves swaying in
-the wind (ours are still: what moves is the subjects).
+Not modelled: light transmitted through a leaf onto what lies behind it (the direct integrator has one
+bounce; the lights sit behind the leaves anyway), leaves that flutter more than the people move.
 """
 
 from __future__ import annotations
@@ -46,6 +50,10 @@ class FoliageConfig:
     leaf_m: float = 0.05
     sway_m: float = 0.04
     sway_hz: float = 0.7
+    leaf_sway_deg: float = 2.0
+    leaf_sway_hz: float = 1.0
+    leaf_rgb: tuple[float, float, float] = (0.12, 0.32, 0.08)
+    leaf_transmittance: tuple[float, float, float] = (0.05, 0.2, 0.03)
     backdrop_distance_m: float = 4.5
     seed: int = 0
 
@@ -56,6 +64,8 @@ class FoliageConfig:
                              f"array and the people (0 < leaves < {self.distance_m:g} m)")
         if self.n_leaves < 0 or self.leaf_m <= 0:
             raise ValueError("scene 'foliage': n_leaves must be ≥ 0 and leaf_m > 0")
+        if self.leaf_sway_deg < 0 or self.leaf_sway_hz < 0:
+            raise ValueError("scene 'foliage': leaf_sway_deg and leaf_sway_hz must be ≥ 0 (0: still leaves)")
 
 
 def _swaying(name: str, object_id: int, mesh, rgb, phase: float, cfg: FoliageConfig) -> SceneObject:
@@ -99,7 +109,7 @@ def _leaves(cfg: FoliageConfig) -> SceneObject:
     w, h = cfg.leaves_extent_m
     s = cfg.leaf_m / 2
     quad = np.array([[-s, -s, 0], [s, -s, 0], [s, s, 0], [-s, s, 0]], float)
-    verts, faces = [], []
+    verts, faces, centres = [], [], []
     for i in range(cfg.n_leaves):
         R = rotation_about_axis(tuple(rng.normal(size=3)), rng.uniform(-0.9, 0.9))
         R = R @ rotation_about_axis((0.0, 0.0, 1.0), rng.uniform(0, math.pi))
@@ -108,8 +118,30 @@ def _leaves(cfg: FoliageConfig) -> SceneObject:
         M = rigid_transform(R, centre)
         verts.append(quad @ M[:3, :3].T + M[:3, 3])
         faces.append(np.array([[0, 2, 1], [0, 3, 2]]) + 4 * i)  # facing the array (−z)
-    mat = Material("diffuse", rgb=(0.12, 0.32, 0.08))
-    return SceneObject("leaves", LEAVES_ID, np.concatenate(verts), np.concatenate(faces), mat)
+        centres.append(centre)
+    mat = Material("translucent", rgb=cfg.leaf_rgb, transmittance=cfg.leaf_transmittance)
+    rest, faces = np.concatenate(verts), np.concatenate(faces)
+    if cfg.leaf_sway_deg == 0 or cfg.leaf_sway_hz == 0:
+        return SceneObject("leaves", LEAVES_ID, rest, faces, mat)
+    # the wind: each leaf turns about its own (random) axis through its centre, in its own rhythm; drawn
+    # after the leaves, so the still layout does not depend on the sway
+    axes = rng.normal(size=(cfg.n_leaves, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    amplitude = np.deg2rad(cfg.leaf_sway_deg) * rng.uniform(0.5, 1.0, cfg.n_leaves)
+    omega = 2 * math.pi * cfg.leaf_sway_hz * rng.uniform(0.6, 1.4, cfg.n_leaves)
+    phase = rng.uniform(0, 2 * math.pi, cfg.n_leaves)
+    c = np.repeat(np.asarray(centres), 4, 0)
+    k, arm = np.repeat(axes, 4, 0), rest - c
+
+    def vertices_at(t: float) -> np.ndarray:
+        a = np.repeat(amplitude * np.sin(omega * t + phase), 4)[:, None]
+        # Rodrigues: arm·cos a + (k × arm)·sin a + k (k·arm)(1 − cos a)
+        turned = (arm * np.cos(a) + np.cross(k, arm) * np.sin(a)
+                  + k * np.einsum("ij,ij->i", k, arm)[:, None] * (1 - np.cos(a)))
+        return c + turned
+
+    speed = float((amplitude * omega).max()) * s * math.sqrt(2) * 1.01  # a corner's largest speed (+1 %)
+    return SceneObject("leaves", LEAVES_ID, rest, faces, mat, vertices_at=vertices_at, max_speed_m_per_s=speed)
 
 
 def make_foliage(cfg: FoliageConfig) -> Scene:

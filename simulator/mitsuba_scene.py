@@ -19,6 +19,14 @@ __all__ = ["MitsubaScene"]
 
 
 def _bsdf(mi, m: Material) -> dict:
+    if m.kind == "translucent":
+        if m.texture is not None:
+            raise ValueError("a translucent material takes one colour (rgb), not a texture")
+        from simulator.translucent import TRANSLUCENT_NAME, register  # noqa: PLC0415
+
+        register(mi.variant())
+        return {"type": TRANSLUCENT_NAME, "reflectance": list(map(float, m.rgb)),
+                "transmittance": list(map(float, m.transmittance))}
     if m.texture is not None:
         tex = np.ascontiguousarray(np.clip(m.texture, 0.0, 1.0), dtype=np.float32)
         refl = {

@@ -46,3 +46,31 @@ def test_direct_sees_lights_and_smooth_specular_highlights():
     direct = _render("balloon", "direct", 256, 6)
     hi = path.max(axis=-1) > np.percentile(path.max(axis=-1), 99.5)
     assert direct[hi].mean() == pytest.approx(path[hi].mean(), rel=0.15)
+
+
+@pytest.mark.parametrize("integrator", ["direct", "path"])
+def test_a_translucent_leaf_reflects_and_transmits_lambertian_light(integrator):
+    """A translucent quad (reflectance ρ, transmittance τ) seen from the front: lit only from the front it
+    shows ρ·E/π, lit only from behind τ·E/π (E/π a white Lambertian's radiance there: scenes.lighting)."""
+    from scenes.base import Material, Scene, SceneObject
+    from scenes.geometry import rectangle
+    from scenes.lighting import light_for_white_level
+
+    rho, tau = (0.3, 0.5, 0.2), (0.1, 0.4, 0.05)
+    quad = rectangle(1.0, 1.0, (0.0, 0.0, 2.0))
+    leaf = SceneObject("leaf", 1, quad.vertices, quad.faces, Material("translucent", rgb=rho, transmittance=tau))
+    out = {}
+    for side, (centre, normal) in {"front": ((0.0, -0.8, 1.2), (0.0, 0.0, -1.0)),
+                                   "back": ((0.0, -0.8, 2.8), (0.0, 0.0, 1.0))}.items():
+        light = light_for_white_level(centre, (0.0, 0.0, 2.0), (0.3, 0.3), 0.5, normal)
+        backend = MitsubaScene(Scene("leaf", [leaf], [light], ambient=(0.0, 0.0, 0.0), distance_m=2.0),
+                               integrator=integrator)
+        mi = backend.mi
+        backend.set_time(0.0)
+        sensor = mi.load_dict({
+            "type": "perspective", "fov": 4,
+            "to_world": mi.ScalarTransform4f().look_at(origin=[0, 0, 0], target=[0, 0, 1], up=[0, -1, 0]),
+            "film": {"type": "hdrfilm", "width": 8, "height": 8, "rfilter": {"type": "box"}}})
+        out[side] = np.array(mi.render(backend.mi_scene, sensor=sensor, spp=256, seed=1)).reshape(-1, 3).mean(0)
+    np.testing.assert_allclose(out["front"], 0.5 * np.array(rho), rtol=0.03)
+    np.testing.assert_allclose(out["back"], 0.5 * np.array(tau), rtol=0.03)

@@ -336,23 +336,29 @@ def test_subject_on_the_callers_object_plane(name):
         SCENES[name][0]()  # no default depth
 
 
-def test_foliage_hides_swaying_people_behind_still_leaves_and_can_drop_them():
-    """SIG05 fig. 11's setting: leaves (3) between the array and the toy (1) and people (4, 5), who sway
-    within their declared speed bound; leaves=false is the occluder-free truth."""
+def test_foliage_hides_swaying_people_behind_swaying_leaves_and_can_drop_them():
+    """SIG05 fig. 11's setting: translucent leaves (3) between the array and the toy (1) and people (4, 5);
+    people and leaves sway within their declared speed bounds, the leaves' edges far less than the people
+    (about a millimetre); leaves=false is the occluder-free truth, leaf_sway_deg=0 still leaves."""
     import scenes
     from scenes.foliage import LEAVES_ID, SUBJECT_IDS
 
     scene = scenes.make_scene("foliage", 3.0)
     ids = {o.object_id: o for o in scene.objects}
-    assert LEAVES_ID in ids and ids[LEAVES_ID].is_static and all(i in ids for i in SUBJECT_IDS)
+    assert LEAVES_ID in ids and all(i in ids for i in SUBJECT_IDS)
+    assert ids[LEAVES_ID].material.kind == "translucent" and max(ids[LEAVES_ID].material.transmittance) > 0
     leaves_z = ids[LEAVES_ID].vertices[:, 2]
     assert leaves_z.max() < 2.0 < 3.0 - 0.2  # in front of every subject
-    for i in SUBJECT_IDS:
+    ts = np.linspace(0, 1, 201)
+    for i in (*SUBJECT_IDS, LEAVES_ID):
         o = ids[i]
-        ts = np.linspace(0, 1, 201)
         v = np.stack([o.vertices_at(t) for t in ts])
         speed = np.linalg.norm(np.diff(v, axis=0), axis=-1).max() / (ts[1] - ts[0])
-        assert 0.05 < speed <= o.max_speed_m_per_s  # they move, and no faster than declared
+        assert 0.005 < speed <= o.max_speed_m_per_s  # they move, and no faster than declared
+        sweep = np.linalg.norm(v - o.vertices, axis=-1).max()
+        assert (0.0005 < sweep < 0.003) if i == LEAVES_ID else sweep > 0.02  # m: leaves tremble, people sway
+    still = scenes.make_scene("foliage", 3.0, leaf_sway_deg=0.0)
+    assert next(o for o in still.objects if o.object_id == LEAVES_ID).is_static
     bare = scenes.make_scene("foliage", 3.0, leaves=False)
     assert LEAVES_ID not in {o.object_id for o in bare.objects}
     with pytest.raises(ValueError, match="between the array and the people"):
