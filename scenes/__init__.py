@@ -31,6 +31,7 @@ from .targets import (
     make_flat_field,
     make_white_card,
 )
+from .vista import VistaConfig, make_vista
 
 __all__ = [
     "SCENES",
@@ -48,6 +49,7 @@ SCENES: dict[str, tuple[type, Callable[[Any], Scene]]] = {
     "balloon": (BalloonConfig, make_balloon),
     "foliage": (FoliageConfig, make_foliage),
     "room": (RoomConfig, make_room),
+    "vista": (VistaConfig, make_vista),
     "checkerboard": (CheckerboardConfig, make_checkerboard),
     "colorchecker": (ColorCheckerConfig, make_colorchecker),
     "white": (WhiteCardConfig, make_white_card),

@@ -16,6 +16,7 @@ from simulator.constants import (
     FOCAL_LENGTH_M,
     FRAME_RATE_HZ,
     HIGH_SPEED_EXPOSURE_S,
+    MARSHALL_V4350,
     MOUNT_GRID,
     MOUNT_PITCH_M,
     NATIVE_RESOLUTION,
@@ -23,6 +24,9 @@ from simulator.constants import (
     OBJECT_DISTANCE_M,
     PIXEL_PITCH_M,
     SIG05_GRID,
+    SIG05_MOSAIC_OVERLAP,
+    SIG05_MOSAIC_SPACING_M,
+    SIG05_MOSAIC_WIDE_OVERLAP,
     SIG05_WIDE_SPACING_M,
     SUNEX_DSL841B,
     TRIGGER_ACCURACY_S,
@@ -76,6 +80,7 @@ class LensConfig:
 
 
 SUNEX_LENS = LensConfig(*SUNEX_DSL841B)
+MARSHALL_LENS = LensConfig(*MARSHALL_V4350)
 
 
 @dataclass(frozen=True)
@@ -106,6 +111,9 @@ class RigPreset:
     grid: tuple[int, int] | None = None
     cameras: int | None = None  # the N holes nearest the centre
     about: str = ""
+    #: splayed: each camera turned from straight ahead by its column × (1 − overlap) × the lens's horizontal
+    #: field of view (yaw) and its row × that of the vertical (pitch), so adjacent views overlap by this much
+    splay_overlap: float | None = None
 
 
 #: The rig presets; a rig file (:mod:`simulator.rig_file`) describes any other.
@@ -122,6 +130,12 @@ RIG_PRESET_TABLE = {
     "sig05-foliage-90": RigPreset("grid", 0.080, SUNEX_LENS, True, (9, 10),
                                   about="SIG05 fig. 11: 90 cameras, 10×9 at 80 mm (our spacing: the paper "
                                         "gives none), aimed at a common point"),
+    "sig05-mosaic": RigPreset("grid", SIG05_MOSAIC_SPACING_M, MARSHALL_LENS, False, SIG05_GRID,
+                              about="SIG05 fig. 1a, §4.1: 12×8 telephoto cameras at 34 mm, splayed so that adjacent "
+                                    "views overlap by 50 % (≈ 30° × 15° in all)", splay_overlap=SIG05_MOSAIC_OVERLAP),
+    "sig05-mosaic-10": RigPreset("grid", SIG05_MOSAIC_SPACING_M, MARSHALL_LENS, False, SIG05_GRID,
+                                 about="SIG05 §4.1's larger mosaic: the same cameras splayed to overlap by 10 %",
+                                 splay_overlap=SIG05_MOSAIC_WIDE_OVERLAP),
 }
 
 

@@ -25,6 +25,10 @@ __all__ = [
     "SIG05_GRID",
     "SIG05_WIDE_SPACING_M",
     "SUNEX_DSL841B",
+    "MARSHALL_V4350",
+    "SIG05_MOSAIC_SPACING_M",
+    "SIG05_MOSAIC_OVERLAP",
+    "SIG05_MOSAIC_WIDE_OVERLAP",
     "CAMERA_TILE_M",
     "FOLIAGE_CAMERAS",
 ]
@@ -53,6 +57,13 @@ SIG05_WIDE_SPACING_M = 3 * 0.0254  #: 76.2 mm, the widely spaced array (SIG05 §
 #: 2.6, and relatively wide diagonal field of view of 57°"): (name, focal length m, F-number, rated diagonal
 #: field of view °). The rating is the lens's image circle; a 640×480 sensor of 6.2 µm pixels sees 44° of it.
 SUNEX_DSL841B = ("Sunex DSL841B", 6.1e-3, 2.6, 57.0)
+#: the telephoto lens of the mosaic (SIG05 §3: "Marshall Electronics V-4350-2.5 lenses with a 50mm fixed focal
+#: length, an F/# of 2.5, and a diagonal field of view of 6°"): (name, focal length m, F-number, diagonal °).
+#: On a 640×480 sensor of 6.2 µm pixels it sees 4.55° × 3.41° (5.7° diagonal).
+MARSHALL_V4350 = ("Marshall V-4350-2.5", 0.050, 2.5, 6.0)
+SIG05_MOSAIC_SPACING_M = 0.034  #: the mosaic's camera separation, m (SIG05 §4.1: "the 34mm separation of our cameras")
+SIG05_MOSAIC_OVERLAP = 0.5  #: adjacent views overlap by half (SIG05 §4.1: "approximately 50% overlapping fields of view")
+SIG05_MOSAIC_WIDE_OVERLAP = 0.1  #: the larger mosaic's overlap (SIG05 §4.1: "reducing the camera overlap to 10%")
 CAMERA_TILE_M = 0.030  #: a camera tile's side, m (SIG05 §3: "The camera tiles measure 30mm on a side"): two
 #: cameras closer than this overlap
 FOLIAGE_CAMERAS = 90  #: cameras of the foliage experiment (SIG05 §6.1, fig. 11: "one of 90 cameras")

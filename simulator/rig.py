@@ -22,11 +22,13 @@ Conventions (also in the README's "Conventions" and ``tests/test_rig_timing.py``
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from simulator.config import RIG_PRESET_TABLE, CameraSpec, RigConfig, rig_config_from_dict, to_dict
+from simulator.constants import NATIVE_RESOLUTION
 from simulator.layouts import RIG_PRESETS, grid_holes
 
 __all__ = ["Camera", "Rig", "build_rig", "camera_specs"]
@@ -116,6 +118,17 @@ def _rotation_xyz(angles_rad: np.ndarray) -> np.ndarray:
     return Rz @ Ry @ Rx
 
 
+def _splay(spec: CameraSpec) -> np.ndarray:
+    """The turn of a camera from its aim (base-camera → camera rotation): pan right by ``yaw_deg`` (about the
+    vertical), then tilt down by ``pitch_deg`` (about its own, still level, x axis), then roll by ``roll_deg``
+    (its x axis toward its y). A column of cameras that differ only in pitch is a fan of exactly those angles."""
+    y, p, r = np.deg2rad([spec.yaw_deg, spec.pitch_deg, spec.roll_deg])
+    z = np.array([np.sin(y) * np.cos(p), np.sin(p), np.cos(y) * np.cos(p)])
+    x = np.array([np.cos(y), 0.0, -np.sin(y)])
+    down = np.cross(z, x)
+    return np.stack([np.cos(r) * x + np.sin(r) * down, -np.sin(r) * x + np.cos(r) * down, z])
+
+
 def _look_at(position_m: np.ndarray, target_m: np.ndarray) -> np.ndarray:
     """World → camera rotation of a camera at ``position_m`` whose optical axis passes through ``target_m``,
     its x axis kept level (perpendicular to the world's y): the OpenCV camera frame."""
@@ -148,7 +161,13 @@ def _layout(cfg: RigConfig) -> tuple[list[tuple[int, int]], list[CameraSpec], np
         holes = [holes[i] for i in _nearest_centre(np.array(holes, float), cfg.cameras)]
     rc = np.array(holes, float)
     rc -= rc.mean(0)
-    specs = [CameraSpec((c * cfg.spacing_m, r * cfg.spacing_m, 0.0)) for r, c in rc]
+    step = (0.0, 0.0)
+    if preset.splay_overlap is not None:
+        w, h = (n * cfg.pixel_pitch_m for n in NATIVE_RESOLUTION)  # the sensor, m: binning keeps the view
+        step = tuple(2 * math.degrees(math.atan(side / 2 / cfg.default_lens.focal_length_m)) * (1 - preset.splay_overlap)
+                     for side in (w, h))
+    specs = [CameraSpec((c * cfg.spacing_m, r * cfg.spacing_m, 0.0), yaw_deg=c * step[0], pitch_deg=r * step[1])
+             for r, c in rc]
     return [(int(r), int(c)) for r, c in holes], specs, rc
 
 
@@ -176,7 +195,7 @@ def build_rig(cfg: RigConfig, rng: np.random.Generator) -> Rig:
         pos = np.array(spec.position_m, float)
         f_px = (spec.lens or cfg.default_lens).focal_length_m / cfg.pixel_pitch_at_resolution_m
         base = np.eye(3) if np.isinf(aim) else _look_at(pos, np.array([0.0, 0.0, aim]))
-        splay = _rotation_xyz(np.deg2rad([spec.pitch_deg, spec.yaw_deg, spec.roll_deg]))
+        splay = _splay(spec)
         if cfg.variation:
             angles = np.deg2rad(rng.normal(0.0, cfg.orientation_sigma_deg, 3))
             f = f_px * (1.0 + rng.normal(0.0, cfg.focal_sigma_rel))

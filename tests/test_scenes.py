@@ -54,7 +54,8 @@ def scenes():
 
 
 def test_registry_keys():
-    assert set(ALL) == {"fan", "balloon", "foliage", "room", "checkerboard", "colorchecker", "white", "flat"}
+    assert set(ALL) == {"fan", "balloon", "foliage", "room", "vista", "checkerboard", "colorchecker", "white",
+                        "flat"}
 
 
 @pytest.mark.parametrize("name", ALL)
@@ -92,7 +93,7 @@ def _level(s) -> float:
     return sum(white_level(li, (0.0, 0.0, s.distance_m)) for li in s.lights) + s.ambient[0]
 
 
-@pytest.mark.parametrize("name", [n for n in ALL if n not in ("room", "flat")])
+@pytest.mark.parametrize("name", [n for n in ALL if n not in ("room", "flat", "vista")])
 def test_white_level_at_object_plane(scenes, name):
     assert 0.5 <= _level(scenes[name]) <= 0.8
 
@@ -363,3 +364,17 @@ def test_foliage_hides_swaying_people_behind_swaying_leaves_and_can_drop_them():
     assert LEAVES_ID not in {o.object_id for o in bare.objects}
     with pytest.raises(ValueError, match="between the array and the people"):
         scenes.make_scene("foliage", 3.0, leaves_distance_m=3.5)
+
+
+def test_vista_lies_within_a_fifth_of_its_distance_and_is_lit_by_sun_and_sky():
+    """SIG05 §4.1: a scene ≈ 120 m away, ± 20 m, so 34 mm of camera separation gives < 0.5 px of parallax;
+    the sun far behind the array, the sky the brightest thing seen directly, a lamp in the walkway."""
+    scene = make_scene("vista", 120.0)
+    for o in scene.objects:
+        z = o.vertices[:, 2]
+        assert 0.75 * 120 < z.min() and z.max() < 1.65 * 120, o.name  # the meadow reaches the farthest
+    assert {o.name for o in scene.objects} == {"hills", "meadow", "trees", "walkway", "radar"}
+    sun, lamp = scene.lights
+    assert sun.center[2] < -500 and max(sun.radiance) > 1e4  # 1 km away, behind the array
+    assert white_level(lamp, (0.0, 0.0, 0.0)) == 0 or lamp.center[2] > 100  # the lamp is in the walkway
+    assert max(scene.ambient) == scene_config("vista", 120.0).sky_level

@@ -1,0 +1,221 @@
+"""A far vista whose dynamic range no single exposure holds: the scene of SIG05 §4.1's mosaics (figs. 6–7:
+"sunlit hills", "dark foreground trees", "the covered walkway").
+
+Everything lies ``distance_m`` (≈ 120 m) ± 20 % from the array, so the 34 mm between the mosaic's cameras
+gives under half a pixel of parallax (SIG05 §4.1):
+
+* sunlit hills (id 1, a heightfield of grass and rock) rising to a ridge at ``distance_m``, on a
+  meadow (id 2) that reaches from 0.8 to 1.6 × ``distance_m``;
+* a bright sky: the scene's ambient, a constant environment of radiance ``sky_level`` (blue), seen where no
+  surface is and lighting every surface it can see;
+* the sun: a 10 m square emitter 1 km away behind the array, up and to the left (0.6°, as the sun is),
+  giving a white surface facing the array ``sun_level``;
+* dark trees (id 3) in front of the hills, at 0.85 × ``distance_m``;
+* a covered walkway (id 4): a deep gallery behind a parapet under a low roof, painted dark inside, which sees
+  only a sliver of sky; a dim lamp under its roof (``shade_level``) keeps its inside from the exact black a
+  one-bounce renderer would give it — the scene's deepest shade, about 14 stops below the sky;
+* a radar dish (id 5) on a mast on the ridge, white.
+
+Ids: hills 1, meadow 2, trees 3, walkway 4, radar 5.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from .base import Material, Scene, SceneObject, check_subject_distance
+from .geometry import (
+    Mesh,
+    box,
+    cylinder,
+    face_normals,
+    grid_faces,
+    merge,
+    rectangle,
+    rigid_transform,
+    rotation_about_axis,
+    transform_mesh,
+    uv_sphere,
+)
+from .lighting import facing_light, light_for_white_level, white_level
+
+__all__ = ["VistaConfig", "make_vista", "HILLS_ID", "MEADOW_ID", "TREES_ID", "WALKWAY_ID", "RADAR_ID"]
+
+HILLS_ID, MEADOW_ID, TREES_ID, WALKWAY_ID, RADAR_ID = 1, 2, 3, 4, 5
+SUN_DISTANCE_M = 1000.0  #: the sun emitter's distance, m (far: its light is nearly parallel)
+SUN_SIZE_M = 10.0  #: its side, m: 0.57° seen from the scene, about the real sun's 0.53°
+SUN_DIRECTION = (-0.35, -0.6, -0.72)  #: from the scene towards the sun: behind the array, up, to the left
+TEXELS_PER_M = 24  #: 4 cm texels: 2.7 of the mosaic cameras' pixels at 120 m (8065 px focal length)
+TEXTURE_SEED = 20050703  #: fixed: the vista is the same in every run
+
+
+@dataclass(frozen=True, kw_only=True)
+class VistaConfig:
+    """``distance_m`` the ridge's depth (required, ≈ 120 m); ``sky_level`` the sky's radiance (linear; its
+    blue channel, red and green lower); ``sun_level`` what the sun gives a white surface facing the array
+    (linear radiance)."""
+
+    distance_m: float
+    sky_level: float = 1.0
+    sun_level: float = 2.5
+    ground_drop: float = 0.07  #: the meadow lies this fraction of distance_m below the rig
+    shade_level: float = 1e-3  #: the walkway's lamp: what it gives a white surface at the gallery's back wall
+
+    def __post_init__(self) -> None:
+        check_subject_distance("vista", self.distance_m)
+        if not (self.sky_level > 0 and self.sun_level > 0 and self.shade_level > 0 and 0 < self.ground_drop < 0.3):
+            raise ValueError("scene 'vista': sky_level, sun_level and shade_level must be > 0 and ground_drop in "
+                             "(0, 0.3)")
+
+
+def _fractal(shape: tuple[int, int], rng: np.random.Generator, octaves: int = 6) -> np.ndarray:
+    """Noise with detail at every scale, in [0, 1]: random grids from 4×4 up, resized and summed (½ per
+    octave)."""
+    import cv2  # noqa: PLC0415
+
+    h, w = shape
+    out = np.zeros(shape, np.float32)
+    for k in range(octaves):
+        n = 4 * 2**k
+        grid = rng.uniform(-1, 1, (max(2, n * h // max(h, w)), n)).astype(np.float32)
+        out += cv2.resize(grid, (w, h), interpolation=cv2.INTER_CUBIC) * 0.5**k
+    return (out - out.min()) / (out.max() - out.min())
+
+
+@lru_cache(maxsize=4)
+def _texture(kind: str, width_m: float, height_m: float) -> np.ndarray:
+    """Grass, rock, foliage or stone reflectance (H, W, 3), linear, read-only."""
+    rng = np.random.default_rng([TEXTURE_SEED, len(kind), int(width_m * 10)])
+    shape = (max(8, round(height_m * TEXELS_PER_M)), max(8, round(width_m * TEXELS_PER_M)))
+    n = _fractal(shape, rng)[..., None]
+    if kind == "grass":
+        base = np.array([0.10, 0.22, 0.05]) + n * np.array([0.18, 0.18, 0.05])
+        rock = _fractal(shape, rng)[..., None] > 0.72
+        img = np.where(rock, 0.25 + 0.3 * n, base)
+    elif kind == "foliage":
+        img = np.array([0.02, 0.06, 0.02]) + n * np.array([0.05, 0.08, 0.03])
+    else:  # stone: the walkway's walls and roof
+        img = (0.35 + 0.3 * n) * np.array([1.0, 0.95, 0.88])
+    out = np.clip(img * rng.uniform(0.85, 1.15, shape + (1,)), 0.01, 0.95).astype(np.float32)
+    out.setflags(write=False)
+    return out
+
+
+def _hills(cfg: VistaConfig, ground_y: float) -> SceneObject:
+    """A heightfield from 0.87 to 1.13 × distance_m: low in front, rising to an uneven ridge."""
+    d = cfg.distance_m
+    nx, nz = 160, 40
+    xs = np.linspace(-0.55 * d, 0.55 * d, nx + 1)
+    zs = np.linspace(0.87 * d, 1.13 * d, nz + 1)
+    X, Z = np.meshgrid(xs, zs)
+    s = (Z - zs[0]) / (zs[-1] - zs[0])  # 0 in front, 1 at the back
+    ridge = 0.0875 * d * (1 + 0.35 * np.sin(X / (0.11 * d)) + 0.25 * np.sin(X / (0.043 * d) + 1.3))
+    height = ridge * np.sin(np.pi * np.clip(s * 1.15, 0, 1) / 2) ** 1.5
+    verts = np.stack([X, ground_y - height, Z], -1).reshape(-1, 3)
+    uv = np.stack([(X - xs[0]) / (xs[-1] - xs[0]), s], -1).reshape(-1, 2)
+    faces = grid_faces(nx, nz)
+    up = face_normals(verts, faces)[:, 1] > 0  # facing down (+y): flip to face the sky and the array
+    faces[up] = faces[up][:, [0, 2, 1]]
+    tex = _texture("grass", round(xs[-1] - xs[0], 1), round(zs[-1] - zs[0], 1))
+    return SceneObject("hills", HILLS_ID, verts, faces, Material("diffuse", texture=tex), uv=uv)
+
+
+def _flat_on_ground(width: float, depth: float, y: float, z_mid: float) -> Mesh:
+    flat = rectangle(width, depth, (0.0, 0.0, 0.0))
+    return transform_mesh(flat, rigid_transform(rotation_about_axis((1.0, 0.0, 0.0), -np.pi / 2), (0.0, y, z_mid)))
+
+
+def _trees(cfg: VistaConfig, ground_y: float) -> SceneObject:
+    """A row of dark trees: ellipsoid crowns on trunks, at 0.8–0.88 × distance_m."""
+    d = cfg.distance_m
+    rng = np.random.default_rng(TEXTURE_SEED + 3)
+    parts = []
+    for x in np.linspace(0.05 * d, 0.5 * d, 9) + rng.uniform(-0.015 * d, 0.015 * d, 9):
+        z = d * rng.uniform(0.8, 0.86)
+        h = d * rng.uniform(0.06, 0.09)
+        crown = uv_sphere(1.0, 10, 16)
+        crown = crown._replace(vertices=crown.vertices * [0.35 * h, 0.5 * h, 0.35 * h] + [x, ground_y - 0.85 * h, z])
+        trunk = cylinder(0.04 * h, 0.5 * h, 8, (x, ground_y - 0.25 * h, z), axis=(0.0, 1.0, 0.0))
+        parts += [crown._replace(uv=None), trunk]
+    mesh = merge(*parts)
+    return SceneObject("trees", TREES_ID, mesh.vertices, mesh.faces, Material("diffuse", rgb=(0.03, 0.07, 0.03)))
+
+
+def _walkway(cfg: VistaConfig, ground_y: float) -> SceneObject:
+    """A covered walkway at 0.9 × distance_m, left of centre: a deep gallery behind a parapet, under a low
+    roof, its inside painted dark — it sees only a sliver of sky, the scene's deepest shade."""
+    d = cfg.distance_m
+    z, x0, x1 = 0.9 * d, -0.42 * d, -0.12 * d
+    length, depth, height = x1 - x0, 0.07 * d, 0.03 * d
+    xm = (x0 + x1) / 2
+    t = 0.003 * d  # wall thickness
+    front = z - depth / 2
+    roof = box((length, t, depth + 2 * t), (xm, ground_y - height, z))
+    back = box((length, height, t), (xm, ground_y - height / 2, z + depth / 2))
+    floor = box((length, t, depth), (xm, ground_y - t / 2, z))
+    parapet = box((length, 0.45 * height, t), (xm, ground_y - 0.225 * height, front))
+    ends = [box((t, height, depth), (x, ground_y - height / 2, z)) for x in (x0, x1)]
+    posts = [box((t, 0.55 * height, t), (x, ground_y - 0.725 * height, front)) for x in np.linspace(x0, x1, 12)]
+    mesh = merge(roof, back, floor, parapet, *ends, *posts)
+    return SceneObject("walkway", WALKWAY_ID, mesh.vertices, mesh.faces, Material("diffuse", rgb=(0.05, 0.045, 0.04)))
+
+
+def _walkway_lamp(cfg: VistaConfig, ground_y: float):
+    """A strip light under the gallery's roof, behind the parapet, facing its back wall."""
+    d = cfg.distance_m
+    z, x0, x1 = 0.9 * d, -0.42 * d, -0.12 * d
+    depth, height = 0.07 * d, 0.03 * d
+    centre = ((x0 + x1) / 2, ground_y - 0.85 * height, z - 0.4 * depth)
+    back = ((x0 + x1) / 2, ground_y - 0.5 * height, z + depth / 2 - 0.003 * d)
+    return light_for_white_level(centre, back, (0.8 * (x1 - x0), 0.2), cfg.shade_level)
+
+
+def _radar(cfg: VistaConfig, ground_y: float) -> SceneObject:
+    """A white dish on a mast on the ridge, right of centre, turned up toward the sky."""
+    d = cfg.distance_m
+    x, z = 0.2 * d, 1.08 * d
+    top = ground_y - 0.16 * d
+    r = 0.035 * d
+    dish = uv_sphere(1.0, 12, 32)
+    v = dish.vertices
+    keep = v[:, 2] < -0.55  # the front cap of a sphere: a shallow bowl
+    idx = np.flatnonzero(keep)
+    remap = -np.ones(len(v), int)
+    remap[idx] = np.arange(len(idx))
+    faces = remap[dish.faces[np.all(keep[dish.faces], axis=1)]]
+    bowl = Mesh(v[idx] * r, faces)
+    m = rigid_transform(rotation_about_axis((1.0, 0.0, 0.0), np.deg2rad(35)), (x, top, z))
+    bowl = transform_mesh(bowl, m)
+    mast = cylinder(0.004 * d, 0.06 * d, 10, (x, top + 0.03 * d, z + 0.3 * r), axis=(0.0, 1.0, 0.0))
+    mesh = merge(bowl, mast)
+    return SceneObject("radar", RADAR_ID, mesh.vertices, mesh.faces, Material("diffuse", rgb=(0.8, 0.8, 0.78)))
+
+
+def _two_sided(obj: SceneObject) -> SceneObject:
+    """Mitsuba's diffuse is one-sided: give every triangle its reverse too (thin shells seen from inside)."""
+    return SceneObject(obj.name, obj.object_id, obj.vertices, np.concatenate([obj.faces, obj.faces[:, [0, 2, 1]]]),
+                       obj.material, uv=obj.uv)
+
+
+def make_vista(cfg: VistaConfig) -> Scene:
+    """Hills (1), meadow (2), trees (3), walkway (4), radar (5) under a bright sky and the sun."""
+    d = cfg.distance_m
+    ground_y = cfg.ground_drop * d
+    meadow = _flat_on_ground(1.4 * d, 0.8 * d, ground_y, 1.2 * d)
+    tex = _texture("grass", 1.4 * d, 0.8 * d)
+    objects = [_hills(cfg, ground_y),
+               SceneObject("meadow", MEADOW_ID, meadow.vertices, meadow.faces, Material("diffuse", texture=tex),
+                           uv=meadow.uv),
+               _trees(cfg, ground_y), _two_sided(_walkway(cfg, ground_y)), _two_sided(_radar(cfg, ground_y))]
+    toward = np.asarray(SUN_DIRECTION) / np.linalg.norm(SUN_DIRECTION)
+    target = (0.0, ground_y - 0.08 * d, d)
+    centre = tuple(np.asarray(target) + SUN_DISTANCE_M * toward)
+    unit = facing_light(centre, target, (SUN_SIZE_M, SUN_SIZE_M), 1.0)
+    sun = facing_light(centre, target, (SUN_SIZE_M, SUN_SIZE_M), cfg.sun_level / white_level(unit, target))
+    sky = cfg.sky_level * np.array([0.55, 0.7, 1.0])
+    return Scene("vista", objects, [sun, _walkway_lamp(cfg, ground_y)], ambient=tuple(float(c) for c in sky),
+                 distance_m=float(d))
+
