@@ -148,20 +148,27 @@ def colour_calibration(host, white, excluded: set[int],
             "white_card": white_card_fits(white, config.registers), "_cal": cal, "_config": config}
 
 
-def white_card_fits(white, registers: dict, steps=(1, 2, 3, 4, 6, 8)) -> dict:
-    """SIG05 §4.1: several exposures of a white card → per camera, per channel slope and offset."""
-    n = white.n_cameras
-    h, w = white.capture(cameras=[0])[0].shape
+def exposure_sweep(target, registers: dict, steps) -> np.ndarray:
+    """(n_cam, n_steps, 3): each camera's mean raw DN per channel over its centre third, photographing a
+    static target at each exposure of ``steps`` (205 µs units) with ``registers`` otherwise."""
+    n = target.n_cameras
+    h, w = target.capture(cameras=[0])[0].shape
     centre = centre_third((w, h))
-    ch = cfa_channels(white.cfa, h, w)[centre]
+    ch = cfa_channels(target.cfa, h, w)[centre]
     values = np.zeros((n, len(steps), 3))
     for i, s in enumerate(steps):
         for k in range(n):
-            white.set_registers(k, registers[k].with_(exposure=s))
-        raws = white.capture()
+            target.set_registers(k, registers[k].with_(exposure=s))
+        raws = target.capture()
         for k in range(n):
             crop = raws[k][centre].astype(float)
             values[k, i] = [crop[ch == c].mean() for c in range(3)]
+    return values
+
+
+def white_card_fits(white, registers: dict, steps=(1, 2, 3, 4, 6, 8)) -> dict:
+    """SIG05 §4.1: several exposures of a white card → per camera, per channel slope and offset."""
+    values = exposure_sweep(white, registers, steps)
     exposure = np.array(steps) * EXPOSURE_STEP_S
     slopes, offsets = white_card_response(exposure, values)
     match = match_response(slopes, offsets, exposure)

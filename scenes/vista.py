@@ -4,8 +4,9 @@
 Everything lies ``distance_m`` (≈ 120 m) ± 20 % from the array, so the 34 mm between the mosaic's cameras
 gives under half a pixel of parallax (SIG05 §4.1):
 
-* sunlit hills (id 1, a heightfield of grass and rock) rising to a ridge at ``distance_m``, on a
-  meadow (id 2) that reaches from 0.8 to 1.6 × ``distance_m``;
+* sunlit hills (id 1, a heightfield of grass and rock) rising to a ridge at ``distance_m``, behind a
+  meadow (id 2) from 0.8 to 1.0 × ``distance_m``; their textures have detail down to 2.5 cm (under two of the
+  telephoto cameras' pixels), so that overlapping views find features to match;
 * a bright sky: the scene's ambient, a constant environment of radiance ``sky_level`` (blue), seen where no
   surface is and lighting every surface it can see;
 * the sun: a 10 m square emitter 1 km away behind the array, up and to the left (0.6°, as the sun is),
@@ -48,7 +49,9 @@ HILLS_ID, MEADOW_ID, TREES_ID, WALKWAY_ID, RADAR_ID = 1, 2, 3, 4, 5
 SUN_DISTANCE_M = 1000.0  #: the sun emitter's distance, m (far: its light is nearly parallel)
 SUN_SIZE_M = 10.0  #: its side, m: 0.57° seen from the scene, about the real sun's 0.53°
 SUN_DIRECTION = (-0.35, -0.6, -0.72)  #: from the scene towards the sun: behind the array, up, to the left
-TEXELS_PER_M = 24  #: 4 cm texels: 2.7 of the mosaic cameras' pixels at 120 m (8065 px focal length)
+TEXELS_PER_M = 40  #: 2.5 cm texels: 1.7 of the mosaic cameras' pixels at 120 m (8065 px focal length), so that
+#: a telephoto view finds detail to match everywhere (grass, stones, leaves)
+ROUGHNESS = 0.8  #: each finer octave of the fractal textures keeps this share of the coarser one's contrast
 TEXTURE_SEED = 20050703  #: fixed: the vista is the same in every run
 
 
@@ -71,17 +74,18 @@ class VistaConfig:
                              "(0, 0.3)")
 
 
-def _fractal(shape: tuple[int, int], rng: np.random.Generator, octaves: int = 6) -> np.ndarray:
-    """Noise with detail at every scale, in [0, 1]: random grids from 4×4 up, resized and summed (½ per
-    octave)."""
+def _fractal(shape: tuple[int, int], rng: np.random.Generator) -> np.ndarray:
+    """Noise with detail at every scale down to two texels, in [0, 1]: random grids from 4 cells across up,
+    doubling, resized and summed (each octave :data:`ROUGHNESS` of the one before)."""
     import cv2  # noqa: PLC0415
 
     h, w = shape
     out = np.zeros(shape, np.float32)
-    for k in range(octaves):
-        n = 4 * 2**k
-        grid = rng.uniform(-1, 1, (max(2, n * h // max(h, w)), n)).astype(np.float32)
-        out += cv2.resize(grid, (w, h), interpolation=cv2.INTER_CUBIC) * 0.5**k
+    n, amplitude = 4, 1.0
+    while n <= max(h, w) // 2:
+        grid = rng.uniform(-1, 1, (max(2, n * h // max(h, w)), max(2, n * w // max(h, w)))).astype(np.float32)
+        out += cv2.resize(grid, (w, h), interpolation=cv2.INTER_CUBIC) * amplitude
+        n, amplitude = 2 * n, amplitude * ROUGHNESS
     return (out - out.min()) / (out.max() - out.min())
 
 
@@ -92,23 +96,44 @@ def _texture(kind: str, width_m: float, height_m: float) -> np.ndarray:
     shape = (max(8, round(height_m * TEXELS_PER_M)), max(8, round(width_m * TEXELS_PER_M)))
     n = _fractal(shape, rng)[..., None]
     if kind == "grass":
-        base = np.array([0.10, 0.22, 0.05]) + n * np.array([0.18, 0.18, 0.05])
-        rock = _fractal(shape, rng)[..., None] > 0.72
-        img = np.where(rock, 0.25 + 0.3 * n, base)
+        base = np.array([0.06, 0.16, 0.03]) + n * np.array([0.22, 0.24, 0.07])
+        rock = _fractal(shape, rng)[..., None] > 0.7
+        img = np.where(rock, 0.2 + 0.45 * n, base)
     elif kind == "foliage":
-        img = np.array([0.02, 0.06, 0.02]) + n * np.array([0.05, 0.08, 0.03])
+        img = np.array([0.01, 0.03, 0.01]) + n * np.array([0.06, 0.12, 0.04])
     else:  # stone: the walkway's walls and roof
         img = (0.35 + 0.3 * n) * np.array([1.0, 0.95, 0.88])
-    out = np.clip(img * rng.uniform(0.85, 1.15, shape + (1,)), 0.01, 0.95).astype(np.float32)
+    img = img * rng.uniform(0.85, 1.15, shape + (1,))
+    if kind in ("grass", "foliage"):
+        _spots(img, rng, 0.08 if kind == "grass" else 0.12)
+    out = np.clip(img, 0.01, 0.95).astype(np.float32)
     out.setflags(write=False)
     return out
+
+
+def _spots(img: np.ndarray, rng: np.random.Generator, radius_m: float) -> None:
+    """Scatter dark and pale spots (stones and tufts, clumps of leaves) of up to ``radius_m``: blobs a few
+    pixels across in the telephoto views, what features are found on; one per 0.3 m²."""
+    import cv2  # noqa: PLC0415
+
+    h, w = img.shape[:2]
+    count = int(h * w / TEXELS_PER_M**2 / 0.3)
+    xs, ys = rng.uniform(0, w, count).astype(int), rng.uniform(0, h, count).astype(int)
+    radii = (rng.uniform(0.25, 1.0, count) * radius_m * TEXELS_PER_M).astype(int) + 1
+    shades = rng.choice([0.25, 2.2], count) * rng.uniform(0.8, 1.2, count)
+    for x, y, r, g in zip(xs, ys, radii, shades, strict=True):
+        y0, y1, x0, x1 = max(y - r, 0), min(y + r + 1, h), max(x - r, 0), min(x + r + 1, w)
+        patch = img[y0:y1, x0:x1]
+        disc = np.zeros(patch.shape[:2], np.uint8)
+        cv2.circle(disc, (x - x0, y - y0), r, 1, -1)
+        patch[disc.astype(bool)] *= g
 
 
 def _hills(cfg: VistaConfig, ground_y: float) -> SceneObject:
     """A heightfield from 0.87 to 1.13 × distance_m: low in front, rising to an uneven ridge."""
     d = cfg.distance_m
     nx, nz = 160, 40
-    xs = np.linspace(-0.55 * d, 0.55 * d, nx + 1)
+    xs = np.linspace(-0.5 * d, 0.5 * d, nx + 1)
     zs = np.linspace(0.87 * d, 1.13 * d, nz + 1)
     X, Z = np.meshgrid(xs, zs)
     s = (Z - zs[0]) / (zs[-1] - zs[0])  # 0 in front, 1 at the back
@@ -139,9 +164,10 @@ def _trees(cfg: VistaConfig, ground_y: float) -> SceneObject:
         crown = uv_sphere(1.0, 10, 16)
         crown = crown._replace(vertices=crown.vertices * [0.35 * h, 0.5 * h, 0.35 * h] + [x, ground_y - 0.85 * h, z])
         trunk = cylinder(0.04 * h, 0.5 * h, 8, (x, ground_y - 0.25 * h, z), axis=(0.0, 1.0, 0.0))
-        parts += [crown._replace(uv=None), trunk]
+        parts += [crown, trunk._replace(uv=np.zeros((len(trunk.vertices), 2)))]
     mesh = merge(*parts)
-    return SceneObject("trees", TREES_ID, mesh.vertices, mesh.faces, Material("diffuse", rgb=(0.03, 0.07, 0.03)))
+    tex = _texture("foliage", 40.0, 20.0)  # the leaves: one texture around every crown
+    return SceneObject("trees", TREES_ID, mesh.vertices, mesh.faces, Material("diffuse", texture=tex), uv=mesh.uv)
 
 
 def _walkway(cfg: VistaConfig, ground_y: float) -> SceneObject:
@@ -204,8 +230,8 @@ def make_vista(cfg: VistaConfig) -> Scene:
     """Hills (1), meadow (2), trees (3), walkway (4), radar (5) under a bright sky and the sun."""
     d = cfg.distance_m
     ground_y = cfg.ground_drop * d
-    meadow = _flat_on_ground(1.4 * d, 0.8 * d, ground_y, 1.2 * d)
-    tex = _texture("grass", 1.4 * d, 0.8 * d)
+    meadow = _flat_on_ground(1.0 * d, 0.2 * d, ground_y, 0.9 * d)  # in front of the hills' foot
+    tex = _texture("grass", 1.0 * d, 0.2 * d)
     objects = [_hills(cfg, ground_y),
                SceneObject("meadow", MEADOW_ID, meadow.vertices, meadow.faces, Material("diffuse", texture=tex),
                            uv=meadow.uv),

@@ -176,6 +176,20 @@ def camera_specs(cfg: RigConfig) -> list[CameraSpec]:
     return _layout(cfg)[1]
 
 
+def _designed_rotation(cfg: RigConfig, spec: CameraSpec) -> np.ndarray:
+    """World → camera rotation as the mount was designed: aimed (or straight), then splayed."""
+    aim = cfg.aim_distance_m
+    pos = np.array(spec.position_m, float)
+    base = np.eye(3) if np.isinf(aim) else _look_at(pos, np.array([0.0, 0.0, aim]))
+    return _splay(spec) @ base
+
+
+def design_rotations(cfg: RigConfig) -> list[np.ndarray]:
+    """Each camera's designed world → camera rotation (its aim and splay, without the manufacturing
+    variation): what the host knows of where the cameras point."""
+    return [_designed_rotation(cfg, spec) for spec in camera_specs(cfg)]
+
+
 def build_rig(cfg: RigConfig, rng: np.random.Generator) -> Rig:
     """Place the cameras of ``cfg`` and draw their manufacturing variation from ``rng``.
 
@@ -189,13 +203,11 @@ def build_rig(cfg: RigConfig, rng: np.random.Generator) -> Rig:
     """
     holes, specs, points = _layout(cfg)
     w, h = cfg.resolution
-    aim = cfg.aim_distance_m
     cams = []
     for i, (hole, spec) in enumerate(zip(holes, specs, strict=True)):
         pos = np.array(spec.position_m, float)
         f_px = (spec.lens or cfg.default_lens).focal_length_m / cfg.pixel_pitch_at_resolution_m
-        base = np.eye(3) if np.isinf(aim) else _look_at(pos, np.array([0.0, 0.0, aim]))
-        splay = _splay(spec)
+        designed = _designed_rotation(cfg, spec)
         if cfg.variation:
             angles = np.deg2rad(rng.normal(0.0, cfg.orientation_sigma_deg, 3))
             f = f_px * (1.0 + rng.normal(0.0, cfg.focal_sigma_rel))
@@ -203,6 +215,6 @@ def build_rig(cfg: RigConfig, rng: np.random.Generator) -> Rig:
         else:
             angles, f, pp = np.zeros(3), f_px, np.zeros(2)
         K = np.array([[f, 0.0, w / 2 + pp[0]], [0.0, f, h / 2 + pp[1]], [0.0, 0.0, 1.0]])
-        cams.append(Camera(i, hole, pos, _rotation_xyz(angles) @ splay @ base, K))
+        cams.append(Camera(i, hole, pos, _rotation_xyz(angles) @ designed, K))
     reference = cfg.reference_camera if cfg.reference_camera is not None else int(_nearest_centre(points, 1)[0])
     return Rig(cfg, tuple(cams), reference)

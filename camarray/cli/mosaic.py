@@ -1,0 +1,37 @@
+"""``camarray mosaic``: the array as one camera with far more pixels and dynamic range (SIG05 §4.1)."""
+
+from __future__ import annotations
+
+import os
+
+from camarray.cli.options import add_capture_options, check_writable
+from simulator.config import CaptureConfig, ConfigError, RenderConfig, RigConfig
+
+__all__ = ["add_parsers"]
+
+
+def add_parsers(sub) -> dict:
+    p = sub.add_parser("mosaic", help="an HDR mosaic of the vista from splayed telephoto cameras, metered three "
+                                      "ways, scored against a wide truth render (SIG05 §4.1)")
+    add_capture_options(p, CaptureConfig(scene="vista", rig=RigConfig(preset="sig05-mosaic", object_distance_m=120.0),
+                                         render=RenderConfig(spp=4)))
+    p.add_argument("--out", required=True, help="run directory (renders are reused)")
+    p.add_argument("--sensor", default="ov8610", help="sensor preset (default %(default)s)")
+    p.add_argument("--sensor-seed", type=int, default=0)
+    p.add_argument("--quiet", action="store_true")
+    return {"mosaic": _mosaic}
+
+
+def _mosaic(args) -> int:
+    from camarray.cli.options import capture_config_from_args  # noqa: PLC0415
+    from camarray.mosaic_run import run_mosaic  # noqa: PLC0415
+
+    cfg = capture_config_from_args(args)
+    if cfg.scene != "vista":
+        raise ConfigError(f"camarray mosaic {cfg.scene}: the mosaic is scored on the vista (its wide truth); use "
+                          "camarray mosaic vista")
+    check_writable(args.out)
+    run_mosaic(args.out, cfg, args.sensor, args.sensor_seed, progress=not args.quiet)
+    with open(os.path.join(args.out, "scores.md")) as f:
+        print(f.read(), end="")
+    return 0

@@ -1,0 +1,168 @@
+"""``camarray mosaic --out DIR``: a high-resolution, high-dynamic-range mosaic of the vista, end to end (SIG05
+§4.1, figs. 6–7).
+
+1. Render the static ``vista`` through the splayed telephoto rig (default ``sig05-mosaic``): one frame per
+   camera (``DIR/capture``), and the light box through the same cameras (``DIR/lightbox``).
+2. Radiometric calibration on the light box, through the host: an exposure sweep → each camera's inverted
+   response (:mod:`pipeline.hdr`); its flat field (:mod:`pipeline.flatfield`).
+3. For each metering (uniform, metered, four-exposure; :func:`pipeline.mosaic.meter`): set the exposure
+   registers, capture, convert to relative irradiance; register the cameras once, on the metered capture
+   (the rig does not move between exposures); composite (:mod:`pipeline.mosaic`).
+4. The truth: the vista through a virtual wide camera with the mosaic's field of view and pixels
+   (``DIR/truth``); scores (:mod:`evaluation.mosaic`); ``DIR/mosaic.png`` (uniform | metered | four-exposure |
+   truth, one tone map for all), ``DIR/errors.png``, ``DIR/<method>.exr``, ``DIR/scores.md``, ``DIR/scores.json``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import sys
+import time
+
+import numpy as np
+
+from camarray.host import ArrayHost
+from camarray.pictures import contact_sheet, to_srgb8, write_png
+from evaluation.mosaic import LUMA, score_mosaics
+from pipeline.calibrate import exposure_sweep
+from pipeline.flatfield import FLAT_FRAMES, flat_field
+from pipeline.hdr import inverse_response
+from pipeline.mosaic import METHODS, composite, meter, mosaic_camera, register
+from sensors.registers import EXPOSURE_STEP_S
+from simulator.capture import read_json, render_capture, write_json
+from simulator.config import CameraSpec, CaptureConfig, ConfigError, LensConfig, RigConfig
+from simulator.exr import write_exr
+
+__all__ = ["run_mosaic", "SWEEP_STEPS", "LIGHTBOX_DISTANCE_M"]
+
+SWEEP_STEPS = (1, 2, 3, 4, 5, 6, 7, 8)  #: the light-box sweep's exposures, 205 µs steps: 40 DN to saturation
+LIGHTBOX_DISTANCE_M = 3.0  #: the light box stands close, filling every splayed view (SIG05 §4.1: "close enough
+#: to the array to fill the field of view of all cameras")
+FLAT_STEPS = 3  #: the flat field's exposure, steps (≈ 130 DN)
+TRUTH_SPP_FACTOR = 4  #: the truth's samples per pixel, × the capture's
+
+
+def _log(msg: str) -> None:
+    print(f"camarray mosaic: {msg}", file=sys.stderr)
+
+
+def _render(cfg: CaptureConfig, out: str, progress: bool) -> None:
+    manifest = os.path.join(out, "manifest.json")
+    if not os.path.exists(manifest) or not read_json(manifest, ConfigError, "").get("complete"):
+        render_capture(cfg, out, progress=progress, ground_truth=False)
+
+
+def run_mosaic(out: str, base: CaptureConfig, preset: str = "ov8610", sensor_seed: int = 0,
+               progress: bool = True) -> dict:
+    t0 = time.perf_counter()
+    cfg = dataclasses.replace(base, duration_s=1.0 / base.timing.fps)
+    paths = {name: os.path.join(out, name) for name in ("capture", "lightbox", "truth")}
+    _log(f"rendering the {cfg.scene} through {cfg.rig.camera_count} cameras, and the light box")
+    _render(cfg, paths["capture"], progress)
+    _render(dataclasses.replace(cfg, scene="flat", scene_params={"distance_m": LIGHTBOX_DISTANCE_M}),
+            paths["lightbox"], progress)
+    t_render = time.perf_counter() - t0
+    # radiometric calibration on the light box, through the host
+    box = ArrayHost(paths["lightbox"], preset, sensor_seed)
+    registers = {k: box.registers(k) for k in range(box.n_cameras)}
+    sweep = exposure_sweep(box, registers, SWEEP_STEPS)
+    exposures = np.array(SWEEP_STEPS) * EXPOSURE_STEP_S
+    responses = {k: inverse_response(exposures, sweep[k]) for k in range(box.n_cameras)}
+    for k in range(box.n_cameras):
+        box.set_registers(k, registers[k].with_(exposure=FLAT_STEPS))
+    takes = [box.capture_rgb() for _ in range(FLAT_FRAMES)]
+    offsets = {k: np.asarray(registers[k].offset, float) for k in registers}
+    flats = {k: flat_field([t[k] for t in takes], offsets[k]) for k in range(box.n_cameras)}
+    # the capture, metered three ways
+    host = ArrayHost(paths["capture"], preset, sensor_seed)
+    holes = _holes(host)
+    frames, steps = {}, {}
+    for method in METHODS:
+        steps[method] = meter(host, method, holes)
+        frames[method] = host.capture_rgb()
+        _log(f"{method}: exposures {min(steps[method].values())}–{max(steps[method].values())} steps")
+    # registration on the metered frames, as log-irradiance greys (the same scale for every camera)
+    seconds = {m: {k: s * EXPOSURE_STEP_S for k, s in st.items()} for m, st in steps.items()}
+    greys = {k: _log_grey(responses[k].irradiance(frames["metered"][k], seconds["metered"][k]))
+             for k in frames["metered"]}
+    _log("registering the cameras (SIFT, matching, ray bundle adjustment)")
+    t1 = time.perf_counter()
+    reg = register(greys, host.nominal_rotations, host.nominal_focal_length_px, host.resolution)
+    K, size = mosaic_camera(reg, host.resolution)
+    mosaics = {m: composite(frames[m], seconds[m], responses, flats, reg, K, size) for m in METHODS}
+    t_pipeline = time.perf_counter() - t1
+    _log(f"mosaic {size[0]}x{size[1]}; rendering the truth through a virtual wide camera")
+    _render(_truth_config(cfg, K, size), paths["truth"], progress)
+    scores, truth, aligned = score_mosaics(paths["truth"], paths["capture"], reg.rotations, K,
+                                           {m: (v.irradiance, v.weight, v.coverage) for m, v in mosaics.items()})
+    scores.update({"mosaic_size": list(size), "registered_cameras": len(reg.rotations), "matched_pairs": reg.pairs,
+                   "matches": reg.matches, "exposure_steps": {m: {str(k): s for k, s in st.items()}
+                                                              for m, st in steps.items()},
+                   "seconds": {"render": t_render, "pipeline": t_pipeline, "total": time.perf_counter() - t0},
+                   "seed": cfg.seed, "sensor_seed": sensor_seed})
+    _write(out, scores, truth, aligned)
+    return scores
+
+
+def _holes(host: ArrayHost) -> dict[int, tuple[int, int]]:
+    """Each camera's (row, column) on the mount, from its designed view direction (rows share a pitch)."""
+    axes = {k: R[2] for k, R in host.nominal_rotations.items()}
+    pitch = np.round([np.arcsin(a[1]) for a in axes.values()], 6)
+    yaw = np.round([np.arctan2(a[0], a[2]) for a in axes.values()], 3)
+    rows, cols = np.unique(pitch), np.unique(np.round(yaw, 3))
+    return {k: (int(np.searchsorted(rows, p)), int(np.argmin(np.abs(cols - y))))
+            for k, p, y in zip(axes, pitch, yaw, strict=True)}
+
+
+def _log_grey(E: np.ndarray) -> np.ndarray:
+    """8-bit grey of log₂ relative irradiance, its 0.5th–99.5th percentiles stretched over 0–255 (SIFT is
+    indifferent to each camera's own stretch; the common log scale keeps clipped and dark areas apart)."""
+    y = np.log2(np.maximum(E @ LUMA, 2.0**-16))
+    lo, hi = np.percentile(y, [0.5, 99.5])
+    return np.clip((y - lo) / max(hi - lo, 1e-6) * 255, 0, 255).astype(np.uint8)
+
+
+def _truth_config(cfg: CaptureConfig, K: np.ndarray, size: tuple[int, int]) -> CaptureConfig:
+    """One ideal pinhole camera at the rig's centre, looking forward, with the mosaic's K and size."""
+    pitch = cfg.rig.pixel_pitch_m * 640 / size[0]  # the rig's pixel pitch at this width (RigConfig's binning)
+    lens = LensConfig("virtual wide camera", float(K[0, 0]) * pitch)
+    rig = RigConfig(preset="file", specs=(CameraSpec((0.0, 0.0, 0.0)),), lens=lens, resolution=size,
+                    object_distance_m=cfg.rig.object_distance_m, variation=False)
+    return dataclasses.replace(cfg, rig=rig, render=dataclasses.replace(
+        cfg.render, spp=TRUTH_SPP_FACTOR * cfg.render.spp, static_reuse=False))
+
+
+def _write(out: str, scores: dict, truth: np.ndarray, aligned: dict) -> None:
+    scale = 0.18 / float(np.median(truth @ LUMA))  # one exposure for every picture: the truth's median grey
+    tiles = [to_srgb8(np.nan_to_num(aligned[m]), scale) for m in METHODS] + [to_srgb8(truth, scale)]
+    small = [t[::4, ::4] for t in tiles]
+    write_png(os.path.join(out, "mosaic.png"), contact_sheet(small, [*METHODS, "truth"], cols=2))
+    y_truth = np.maximum(truth @ LUMA, 1e-12)
+    errs = []
+    for m in METHODS:
+        e = np.abs(np.log2(np.maximum(np.nan_to_num(aligned[m]) @ LUMA, 1e-12) / y_truth))
+        rgb = np.stack([np.clip(e / 2, 0, 1)] * 3, -1)  # 0 (black) … 2 stops or more (white)
+        rgb[np.isnan(aligned[m][..., 0])] = (0.6, 0.0, 0.6)  # unmeasured: magenta
+        errs.append((rgb[::4, ::4] * 255).astype(np.uint8))
+    write_png(os.path.join(out, "errors.png"), contact_sheet(errs, [f"{m}: |log2 error|" for m in METHODS], cols=3))
+    for m in METHODS:
+        write_exr(os.path.join(out, f"{m}.exr"), np.nan_to_num(aligned[m]))
+    lines = ["| metering | RMS log₂ error (stops) | median abs error | unmeasured | dynamic range measured (stops) |",
+             "|---|---|---|---|---|"]
+    for m, s in scores["methods"].items():
+        lines.append(f"| {m} | {s['log2_error_rms_stops']:.3f} | {s['log2_error_median_abs_stops']:.3f} | "
+                     f"{s['unmeasured_fraction']:.4f} | {s['dynamic_range_stops']:.1f} |")
+    w, h = scores["mosaic_size"]
+    t = scores["seconds"]
+    lines += ["", f"Mosaic {w}×{h} px from {scores['registered_cameras']} cameras ({scores['matched_pairs']} "
+              f"matched pairs, {scores['matches']} inlier matches); the truth spans "
+              f"{scores['truth_dynamic_range_stops']:.1f} stops; the mosaic's world orientation was off the true "
+              f"one by {scores['alignment_deg']:.3f}° (aligned before scoring).",
+              f"Time: render {t['render']:.0f} s, pipeline {t['pipeline']:.0f} s, total {t['total']:.0f} s.",
+              "", "mosaic.png: uniform | metered | four-exposure | truth (one tone map, ¼ size); errors.png: "
+              "|log₂ error| per metering (white ≥ 2 stops, magenta unmeasured)."]
+    with open(os.path.join(out, "scores.md"), "w") as f:
+        f.write("\n".join(lines) + "\n")
+    write_json(os.path.join(out, "scores.json"), scores)
+

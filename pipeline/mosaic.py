@@ -1,0 +1,227 @@
+"""High-resolution, high-dynamic-range video mosaics from splayed telephoto cameras (SIG05 §4.1, figs. 6–7).
+
+1. **Metering** (:func:`meter`): every camera's exposure register so that its frame's mean sits mid-range
+   (fig. 6b), or one exposure for all (fig. 6a: the median camera's), or the four-exposure tiling of fig. 7
+   (:data:`FOUR_EXPOSURE_STEPS` in 2×2 tiles of the mount, so every scene point is seen at all four).
+2. **Registration** (:func:`register`): SIFT features, matching between cameras whose designed views
+   overlap, and a ray bundle adjustment of every camera's rotation and focal length with OpenCV's stitching
+   ``detail`` module (Brown & Lowe's Autostitch, as the paper), started from the mount's design. The scene
+   is ≈ 120 m away and the cameras 34 mm apart: rotations alone explain the views to < 0.5 px (SIG05 §4.1).
+3. **Compositing** (:func:`composite`): each camera's relative irradiance (:mod:`pipeline.hdr`), flat-fielded,
+   warped into one rectilinear mosaic (the rig's forward view, the cameras' focal length) and averaged with the
+   confidence weights. The paper blended multi-band; this is the single-band weighted average (the weights
+   already fade at every camera's edges).
+
+Host data only: frames, registers, the mount's design and the radiometric calibration.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from pipeline.flatfield import expand_flat_field
+from pipeline.hdr import InverseResponse, confidence
+from sensors.presets import SensorError
+from sensors.registers import EXPOSURE_MAX_STEPS
+
+__all__ = ["meter", "register", "composite", "Registration", "Mosaic", "FOUR_EXPOSURE_STEPS", "METER_TARGET_DN",
+           "METHODS"]
+
+METHODS = ("uniform", "metered", "four-exposure")
+METER_TARGET_DN = 110.0  #: a metered camera's mean, DN: mid-range of the usable 16–240 (CVPR04 §3.4)
+METER_ITERATIONS = 5  #: captures per camera to settle its exposure
+#: SIG05 §4.1, fig. 7: "one of four exposure times (0.20ms, 0.62ms, 1.4ms, and 3.07ms)": 1, 3, 7, 15 steps
+FOUR_EXPOSURE_STEPS = ((1, 3), (7, 15))
+SIFT_FEATURES = 2000  #: per camera
+MATCH_CONFIDENCE = 0.3  #: BestOf2NearestMatcher's threshold (OpenCV's stitching default for SIFT)
+MIN_FEATURES = 30  #: a camera with fewer keypoints (sky) is not matched
+
+
+def meter(host, method: str, holes: dict[int, tuple[int, int]]) -> dict[int, int]:
+    """Each camera's exposure in 205 µs steps for ``method`` (one of :data:`METHODS`); sets the host's
+    registers. ``holes``: each camera's (row, column) on the mount (the four-exposure tiling)."""
+    if method not in METHODS:
+        raise SensorError(f"unknown metering {method!r}; choose one of {', '.join(METHODS)}")
+    cams = range(host.n_cameras)
+    if method == "four-exposure":
+        steps = {k: FOUR_EXPOSURE_STEPS[holes[k][0] % 2][holes[k][1] % 2] for k in cams}
+    else:
+        steps = {k: host.registers(k).exposure for k in cams}
+        for _ in range(METER_ITERATIONS):
+            means = {k: float(v.mean()) for k, v in host.capture_rgb().items()}
+            if method == "uniform":  # one exposure for all: the median camera's metering
+                k_med = sorted(cams, key=lambda k: means[k])[len(means) // 2]
+                s = _next_steps(steps[k_med], means[k_med])
+                steps = {k: s for k in cams}
+            else:
+                steps = {k: _next_steps(steps[k], means[k]) for k in cams}
+            for k in cams:
+                host.set_registers(k, host.registers(k).with_(exposure=steps[k]))
+    for k in cams:
+        host.set_registers(k, host.registers(k).with_(exposure=steps[k]))
+    return steps
+
+
+def _next_steps(steps: int, mean_dn: float) -> int:
+    """Proportional metering: the exposure that would put the mean at the target (halved when clipped)."""
+    wanted = steps / 2 if mean_dn >= 250 else steps * METER_TARGET_DN / max(mean_dn, 1.0)
+    return int(np.clip(round(wanted), 1, EXPOSURE_MAX_STEPS))
+
+
+@dataclass(frozen=True)
+class Registration:
+    """Every registered camera's world → camera rotation (the mosaic's gauge: the design's on average) and
+    focal length [px]; the matches that registered it."""
+
+    rotations: dict[int, np.ndarray]
+    focal_px: dict[int, float]
+    pairs: int
+    matches: int
+    adjusted: list[int]  #: the cameras the bundle adjustment placed (the others keep their design)
+
+
+def register(images: dict[int, np.ndarray], nominal: dict[int, np.ndarray], focal_px: float,
+             resolution: tuple[int, int]) -> Registration:
+    """Rotations and focal lengths of the cameras from their 8-bit grey frames (``images``), the mount's
+    designed rotations (``nominal``, world → camera) and the lens's nominal focal length; matches only pairs
+    whose designed views overlap. Cameras outside the largest connected set of confident matches (a view of
+    featureless sky) keep their designed rotation, in the adjusted cameras' gauge."""
+    import cv2  # noqa: PLC0415
+
+    keys = sorted(images)
+    w, h = resolution
+    mask = _overlap_mask([nominal[k] for k in keys], focal_px, resolution)
+    lonely = [k for k, row in zip(keys, mask, strict=True) if not row.any()]
+    if lonely:
+        raise SensorError(f"cameras {lonely} share no view with any other (a mosaic needs overlapping views): "
+                          "splay the rig less or add cameras between them")
+    finder = cv2.SIFT_create(SIFT_FEATURES)
+    features = [cv2.detail.computeImageFeatures2(finder, images[k]) for k in keys]
+    textured = [i for i, f in enumerate(features) if len(f.getKeypoints()) >= MIN_FEATURES]
+    sub = [features[i] for i in textured]
+    for j, f in enumerate(sub):
+        f.img_idx = j
+    matcher = cv2.detail_BestOf2NearestMatcher(False, MATCH_CONFIDENCE)
+    pairwise = matcher.apply2(sub, np.ascontiguousarray(mask[np.ix_(textured, textured)]))
+    matcher.collectGarbage()
+    component = [textured[j] for j in np.ravel(cv2.detail.leaveBiggestComponent(sub, pairwise, 1.0))]
+    if len(component) < 2:
+        raise SensorError("no two cameras' views could be matched: the scene needs texture where views overlap")
+    sub = [features[i] for i in component]
+    for j, f in enumerate(sub):
+        f.img_idx = j
+    pairwise = cv2.detail_BestOf2NearestMatcher(False, MATCH_CONFIDENCE).apply2(
+        sub, np.ascontiguousarray(mask[np.ix_(component, component)]))
+    cameras = []
+    for i in component:
+        c = cv2.detail.CameraParams()
+        c.focal, c.aspect, c.ppx, c.ppy = float(focal_px), 1.0, w / 2, h / 2
+        c.R = np.ascontiguousarray(nominal[keys[i]].T, np.float32)  # OpenCV's: camera → mosaic
+        cameras.append(c)
+    adjuster = cv2.detail_BundleAdjusterRay()
+    adjuster.setConfThresh(1.0)
+    refine = np.zeros((3, 3), np.uint8)
+    refine[0, 0] = 1  # the focal length (the ray adjuster refines focal and rotation only)
+    adjuster.setRefinementMask(refine)
+    ok, cameras = adjuster.apply(sub, pairwise, cameras)
+    if not ok:
+        raise SensorError("the bundle adjustment of the cameras' rotations failed (too few matches between "
+                          "overlapping views): the scene needs texture where the views overlap")
+    adjusted = {keys[i]: np.asarray(c.R, float).T for i, c in zip(component, cameras, strict=True)}
+    gauge = _procrustes(list(adjusted.values()), [nominal[k] for k in adjusted])
+    focal = {keys[i]: float(c.focal) for i, c in zip(component, cameras, strict=True)}
+    rotations = {k: adjusted[k] @ gauge if k in adjusted else nominal[k] for k in keys}
+    f_median = float(np.median(list(focal.values())))
+    good = [m for m in pairwise if m.src_img_idx != m.dst_img_idx and m.confidence > 1.0]
+    return Registration(rotations, {k: focal.get(k, f_median) for k in keys}, len(good) // 2,
+                        sum(int(np.sum(m.inliers_mask)) for m in good) // 2, sorted(adjusted))
+
+
+def _overlap_mask(rotations: list[np.ndarray], focal_px: float, resolution: tuple[int, int]) -> np.ndarray:
+    """(N, N) uint8: 1 where two cameras' designed optical axes are closer than their diagonal field of view."""
+    w, h = resolution
+    diagonal = 2 * np.arctan(np.hypot(w, h) / 2 / focal_px)
+    axes = np.array([R[2] for R in rotations])
+    angle = np.arccos(np.clip(axes @ axes.T, -1, 1))
+    mask = (angle < diagonal).astype(np.uint8)
+    np.fill_diagonal(mask, 0)
+    return mask
+
+
+def _procrustes(estimated: list[np.ndarray], nominal: list[np.ndarray]) -> np.ndarray:
+    """The rotation G minimising Σ‖R̂_k·G − R_k‖ (the bundle adjustment leaves the world's orientation free)."""
+    m = sum(e.T @ n for e, n in zip(estimated, nominal, strict=True))
+    u, _, vt = np.linalg.svd(m)
+    d = np.sign(np.linalg.det(u @ vt))
+    return u @ np.diag([1.0, 1.0, d]) @ vt
+
+
+@dataclass(frozen=True)
+class Mosaic:
+    """The composite: ``irradiance`` (H, W, 3) float32 (NaN where no camera's pixel was usable), ``weight``
+    (H, W) the summed confidence, ``coverage`` (H, W) how many cameras saw each pixel (usable or not), and
+    the rectilinear camera it is in: ``K`` (world → mosaic pixels, looking along +z)."""
+
+    irradiance: np.ndarray
+    weight: np.ndarray
+    coverage: np.ndarray
+    K: np.ndarray
+
+
+def mosaic_camera(registration: Registration, resolution: tuple[int, int]) -> tuple[np.ndarray, tuple[int, int]]:
+    """The mosaic's K and size: the cameras' median focal length, every camera's footprint inside."""
+    w, h = resolution
+    f = float(np.median(list(registration.focal_px.values())))
+    corners = np.array([[0, 0, 1], [w, 0, 1], [0, h, 1], [w, h, 1]], float)
+    pts = []
+    for k, R in registration.rotations.items():
+        Ki = np.linalg.inv(_K(registration.focal_px[k], w, h))
+        d = corners @ Ki.T @ R  # rays in the world (R world → camera: d_world = Rᵀ d_cam)
+        pts.append(f * d[:, :2] / d[:, 2:3])
+    pts = np.concatenate(pts)
+    lo, hi = pts.min(0), pts.max(0)
+    half = np.maximum(-lo, hi)  # centred on the forward direction
+    size = (int(np.ceil(2 * half[0])), int(np.ceil(2 * half[1])))
+    return _K(f, *size), size
+
+
+def _K(f: float, w: float, h: float) -> np.ndarray:
+    return np.array([[f, 0.0, w / 2], [0.0, f, h / 2], [0.0, 0.0, 1.0]])
+
+
+def composite(frames: dict[int, np.ndarray], exposures_s: dict[int, float], responses: dict[int, InverseResponse],
+              flats: dict[int, np.ndarray], registration: Registration, K: np.ndarray,
+              size: tuple[int, int]) -> Mosaic:
+    """Σ w·E / Σ w over the cameras in the mosaic camera (K, size): E each frame's relative irradiance,
+    flat-fielded; w its confidence (:func:`pipeline.hdr.confidence`)."""
+    import cv2  # noqa: PLC0415
+
+    W, H = size
+    num = np.zeros((H, W, 3), np.float64)
+    den = np.zeros((H, W), np.float64)
+    cover = np.zeros((H, W), np.int32)
+    for k, rgb in frames.items():
+        if k not in registration.rotations:
+            continue
+        h, w = rgb.shape[:2]
+        E = responses[k].irradiance(rgb, exposures_s[k]) / expand_flat_field(flats[k], (w, h))[..., None]
+        wk = confidence(rgb)
+        Hk = K @ registration.rotations[k].T @ np.linalg.inv(_K(registration.focal_px[k], w, h))
+        corners = cv2.perspectiveTransform(np.array([[[0, 0]], [[w, 0]], [[0, h]], [[w, h]]], np.float64), Hk)[:, 0]
+        x0, y0 = np.maximum(np.floor(corners.min(0)).astype(int), 0)
+        x1, y1 = np.minimum(np.ceil(corners.max(0)).astype(int), [W, H])
+        if x1 <= x0 or y1 <= y0:
+            continue
+        shift = np.array([[1.0, 0, -x0], [0, 1.0, -y0], [0, 0, 1.0]]) @ Hk
+        roi = (x1 - x0, y1 - y0)
+        E_w = cv2.warpPerspective(E, shift, roi, flags=cv2.INTER_LINEAR, borderValue=0)
+        w_w = cv2.warpPerspective(wk, shift, roi, flags=cv2.INTER_LINEAR, borderValue=0)
+        seen = cv2.warpPerspective(np.ones((h, w), np.uint8), shift, roi, flags=cv2.INTER_NEAREST, borderValue=0)
+        num[y0:y1, x0:x1] += w_w[..., None] * E_w
+        den[y0:y1, x0:x1] += w_w
+        cover[y0:y1, x0:x1] += seen
+    with np.errstate(invalid="ignore", divide="ignore"):
+        E = np.where(den[..., None] > 1e-6, num / den[..., None], np.nan).astype(np.float32)
+    return Mosaic(E, den.astype(np.float32), cover, K)
