@@ -28,7 +28,7 @@ from evaluation.mosaic import LUMA, score_mosaics
 from pipeline.calibrate import exposure_sweep
 from pipeline.flatfield import FLAT_FRAMES, flat_field
 from pipeline.hdr import inverse_response
-from pipeline.mosaic import METHODS, composite, meter, mosaic_camera, register
+from pipeline.mosaic import METHODS, check_overlap, composite, meter, mosaic_camera, register
 from sensors.registers import EXPOSURE_STEP_S
 from simulator.capture import read_json, render_capture, write_json
 from simulator.config import CameraSpec, CaptureConfig, ConfigError, LensConfig, RigConfig
@@ -58,13 +58,14 @@ def run_mosaic(out: str, base: CaptureConfig, preset: str = "ov8610", sensor_see
     t0 = time.perf_counter()
     cfg = dataclasses.replace(base, duration_s=1.0 / base.timing.fps)
     paths = {name: os.path.join(out, name) for name in ("capture", "lightbox", "truth")}
-    _log(f"rendering the {cfg.scene} through {cfg.rig.camera_count} cameras, and the light box")
-    _render(cfg, paths["capture"], progress)
+    _log(f"rendering the light box and the {cfg.scene} through {cfg.rig.camera_count} cameras")
     _render(dataclasses.replace(cfg, scene="flat", scene_params={"distance_m": LIGHTBOX_DISTANCE_M}),
             paths["lightbox"], progress)
+    box = ArrayHost(paths["lightbox"], preset, sensor_seed)
+    check_overlap(box.nominal_rotations, box.nominal_focal_length_px, box.resolution)  # before the long render
+    _render(cfg, paths["capture"], progress)
     t_render = time.perf_counter() - t0
     # radiometric calibration on the light box, through the host
-    box = ArrayHost(paths["lightbox"], preset, sensor_seed)
     registers = {k: box.registers(k) for k in range(box.n_cameras)}
     sweep = exposure_sweep(box, registers, SWEEP_STEPS)
     exposures = np.array(SWEEP_STEPS) * EXPOSURE_STEP_S

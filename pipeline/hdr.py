@@ -7,7 +7,8 @@ camera").
 **The response curve**, per camera and channel, from a sweep of exposures of the light box (scene ``flat``:
 uniform radiance, so every exposure gives one DN per channel; :func:`pipeline.calibrate.exposure_sweep`): the
 pairs (DN, exposure) are the curve itself, knees included — the camera's DN for the light box's radiance
-exposed that long. Inverted (monotone interpolation; below the sweep, the straight line of its linear part
+exposed that long. Inverted (monotone cubic interpolation, PCHIP, which follows a knee's curvature between
+sweep points; below the sweep, the straight line of its linear part
 down to its zero-exposure offset), a DN gives the *light-box-equivalent exposure*; divided by the frame's own
 exposure it is the **relative irradiance** E, in units of the light box's radiance (1: as bright as the box).
 The flat field (:mod:`pipeline.flatfield`) then divides the vignetting out.
@@ -32,7 +33,8 @@ EDGE_FRACTION = 0.1  #: the confidence falls to 0 over this fraction of the imag
 @dataclass(frozen=True)
 class InverseResponse:
     """One camera's inverted response: per channel, increasing DN (``dn[c]``) and the light-box exposure that
-    gives it (``exposure_s[c]``); beyond the last point the line of the linear part continues."""
+    gives it (``exposure_s[c]``), interpolated by PCHIP; beyond the last point the line of the linear part
+    continues (DN below the first point, its zero-exposure offset, give 0)."""
 
     dn: tuple[np.ndarray, np.ndarray, np.ndarray]
     exposure_s: tuple[np.ndarray, np.ndarray, np.ndarray]
@@ -40,11 +42,13 @@ class InverseResponse:
 
     def irradiance(self, rgb: np.ndarray, exposure_s: float) -> np.ndarray:
         """(H, W, 3) float32 relative irradiance of a frame (8-bit RGB) exposed ``exposure_s``."""
+        from scipy.interpolate import PchipInterpolator  # noqa: PLC0415
+
         v = np.asarray(rgb, np.float64)
         out = np.empty(v.shape, np.float32)
         for c in range(3):
             x, t = self.dn[c], self.exposure_s[c]
-            e = np.interp(v[..., c], x, t)
+            e = PchipInterpolator(x, t, extrapolate=False)(np.clip(v[..., c], x[0], x[-1]))
             above = v[..., c] > x[-1]
             e[above] = t[-1] + (v[..., c][above] - x[-1]) / self.slope_dn_per_s[c]
             out[..., c] = e / exposure_s

@@ -26,7 +26,7 @@ from pipeline.hdr import InverseResponse, confidence
 from sensors.presets import SensorError
 from sensors.registers import EXPOSURE_MAX_STEPS
 
-__all__ = ["meter", "register", "composite", "Registration", "Mosaic", "FOUR_EXPOSURE_STEPS", "METER_TARGET_DN",
+__all__ = ["meter", "register", "composite", "check_overlap", "mosaic_camera", "Registration", "Mosaic", "FOUR_EXPOSURE_STEPS", "METER_TARGET_DN",
            "METHODS"]
 
 METHODS = ("uniform", "metered", "four-exposure")
@@ -92,11 +92,7 @@ def register(images: dict[int, np.ndarray], nominal: dict[int, np.ndarray], foca
 
     keys = sorted(images)
     w, h = resolution
-    mask = _overlap_mask([nominal[k] for k in keys], focal_px, resolution)
-    lonely = [k for k, row in zip(keys, mask, strict=True) if not row.any()]
-    if lonely:
-        raise SensorError(f"cameras {lonely} share no view with any other (a mosaic needs overlapping views): "
-                          "splay the rig less or add cameras between them")
+    mask = check_overlap({k: nominal[k] for k in keys}, focal_px, resolution)
     finder = cv2.SIFT_create(SIFT_FEATURES)
     features = [cv2.detail.computeImageFeatures2(finder, images[k]) for k in keys]
     textured = [i for i, f in enumerate(features) if len(f.getKeypoints()) >= MIN_FEATURES]
@@ -137,6 +133,18 @@ def register(images: dict[int, np.ndarray], nominal: dict[int, np.ndarray], foca
     good = [m for m in pairwise if m.src_img_idx != m.dst_img_idx and m.confidence > 1.0]
     return Registration(rotations, {k: focal.get(k, f_median) for k in keys}, len(good) // 2,
                         sum(int(np.sum(m.inliers_mask)) for m in good) // 2, sorted(adjusted))
+
+
+def check_overlap(nominal: dict[int, np.ndarray], focal_px: float, resolution: tuple[int, int]) -> np.ndarray:
+    """The designed-overlap mask (:func:`_overlap_mask`) of the cameras in ``nominal`` (index order); refuses a
+    design in which some camera shares its view with no other, naming them."""
+    keys = sorted(nominal)
+    mask = _overlap_mask([nominal[k] for k in keys], focal_px, resolution)
+    lonely = [k for k, row in zip(keys, mask, strict=True) if not row.any()]
+    if lonely:
+        raise SensorError(f"cameras {lonely} share no view with any other (a mosaic needs overlapping views): "
+                          "splay the rig less or add cameras between them")
+    return mask
 
 
 def _overlap_mask(rotations: list[np.ndarray], focal_px: float, resolution: tuple[int, int]) -> np.ndarray:
