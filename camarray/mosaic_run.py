@@ -28,7 +28,15 @@ from evaluation.mosaic import LUMA, score_mosaics
 from pipeline.calibrate import exposure_sweep
 from pipeline.flatfield import FLAT_FRAMES, flat_field
 from pipeline.hdr import inverse_response
-from pipeline.mosaic import METHODS, check_overlap, composite, meter, mosaic_camera, register
+from pipeline.mosaic import (
+    METHODS,
+    Registration,
+    check_overlap,
+    composite,
+    meter,
+    mosaic_camera,
+    register,
+)
 from sensors.registers import EXPOSURE_STEP_S
 from simulator.capture import read_json, render_capture, write_json
 from simulator.config import CameraSpec, CaptureConfig, ConfigError, LensConfig, RigConfig
@@ -51,6 +59,31 @@ def _render(cfg: CaptureConfig, out: str, progress: bool) -> None:
     manifest = os.path.join(out, "manifest.json")
     if not os.path.exists(manifest) or not read_json(manifest, ConfigError, "").get("complete"):
         render_capture(cfg, out, progress=progress, ground_truth=False)
+
+
+def design_size(host: ArrayHost) -> tuple[int, int]:
+    """The mosaic's size, px, as the mount was designed (its cameras' designed rotations, the nominal lens)."""
+    f = host.nominal_focal_length_px
+    w, h = host.resolution
+    K = np.array([[f, 0.0, w / 2], [0.0, f, h / 2], [0.0, 0.0, 1.0]])
+    design = Registration(host.nominal_rotations, {k: K for k in host.nominal_rotations}, 0, 0, [])
+    return mosaic_camera(design, host.resolution)[1]
+
+
+def plan_mosaic(out: str, base: CaptureConfig, preset: str = "ov8610", sensor_seed: int = 0,
+                progress: bool = True) -> dict:
+    """``camarray mosaic --plan``: the designed mosaic's size and field of view, rendering only the light box."""
+    cfg = dataclasses.replace(base, duration_s=1.0 / base.timing.fps)
+    path = os.path.join(out, "lightbox")
+    _render(dataclasses.replace(cfg, scene="flat", scene_params={"distance_m": LIGHTBOX_DISTANCE_M}), path, progress)
+    box = ArrayHost(path, preset, sensor_seed)
+    check_overlap(box.nominal_rotations, box.nominal_focal_length_px, box.resolution)
+    size = design_size(box)
+    f = box.nominal_focal_length_px
+    fov = [float(2 * np.degrees(np.arctan(n / 2 / f))) for n in size]
+    plan = {"rig": cfg.rig.preset, "cameras": box.n_cameras, "design_size": list(size), "field_of_view_deg": fov}
+    write_json(os.path.join(out, "plan.json"), plan)
+    return plan
 
 
 def run_mosaic(out: str, base: CaptureConfig, preset: str = "ov8610", sensor_seed: int = 0,
@@ -95,9 +128,10 @@ def run_mosaic(out: str, base: CaptureConfig, preset: str = "ov8610", sensor_see
     t_pipeline = time.perf_counter() - t1
     _log(f"mosaic {size[0]}x{size[1]}; rendering the truth through a virtual wide camera")
     _render(_truth_config(cfg, K, size), paths["truth"], progress)
-    scores, truth, aligned = score_mosaics(paths["truth"], paths["capture"], reg.rotations, K,
+    scores, truth, aligned = score_mosaics(paths["truth"], paths["capture"], reg.rotations, reg.intrinsics, K,
                                            {m: (v.irradiance, v.weight, v.coverage) for m, v in mosaics.items()})
-    scores.update({"mosaic_size": list(size), "registered_cameras": len(reg.rotations), "matched_pairs": reg.pairs,
+    scores.update({"mosaic_size": list(size), "design_size": list(design_size(host)),
+                   "registered_cameras": len(reg.adjusted), "matched_pairs": reg.pairs,
                    "matches": reg.matches, "exposure_steps": {m: {str(k): s for k, s in st.items()}
                                                               for m, st in steps.items()},
                    "seconds": {"render": t_render, "pipeline": t_pipeline, "total": time.perf_counter() - t0},
@@ -156,8 +190,12 @@ def _write(out: str, scores: dict, truth: np.ndarray, aligned: dict) -> None:
                      f"{s['unmeasured_fraction']:.4f} | {s['dynamic_range_stops']:.1f} |")
     w, h = scores["mosaic_size"]
     t = scores["seconds"]
-    lines += ["", f"Mosaic {w}×{h} px from {scores['registered_cameras']} cameras ({scores['matched_pairs']} "
-              f"matched pairs, {scores['matches']} inlier matches); the truth spans "
+    r = scores["registration_error_px"]
+    lines += ["", f"Mosaic {w}×{h} px (designed: {scores['design_size'][0]}×{scores['design_size'][1]}); "
+              f"{scores['registered_cameras']} of {len(scores['exposure_steps']['metered'])} cameras registered by "
+              f"features ({scores['matched_pairs']} matched pairs, {scores['matches']} inlier matches; the rest, seeing "
+              f"only sky, keep their designed aim); registration error on the object plane median {r['median']:.2f} "
+              f"px, max {r['max']:.1f} px. The truth spans "
               f"{scores['truth_dynamic_range_stops']:.1f} stops; the mosaic's world orientation was off the true "
               f"one by {scores['alignment_deg']:.3f}° (aligned before scoring).",
               f"Time: render {t['render']:.0f} s, pipeline {t['pipeline']:.0f} s, total {t['total']:.0f} s.",

@@ -10,7 +10,9 @@ field of view and resolution.
   one 3×3 matrix per method, least squares against the truth over the pixels it measured.
 * **Scores** on luminance (Rec. 709 weights): the RMS log₂ error in stops over the measured pixels; the
   share of the mosaic's pixels with no usable measurement (every camera there clipped or underexposed); the
-  dynamic range the measured pixels span in the truth (stops between its 0.1st and 99.9th percentiles).
+  dynamic range measured: the stops between the 0.1st and 99.9th percentiles of the truth's radiance over the
+  pixels the mosaic got right (within :data:`GOOD_STOPS`); and each camera's registration error, the angle
+  between its estimated and its true rotation (after the alignment) in mosaic pixels.
 """
 
 from __future__ import annotations
@@ -19,9 +21,10 @@ import numpy as np
 
 from evaluation.truth import camera_radiance, load_rig
 
-__all__ = ["align_to_truth", "score_mosaics", "LUMA"]
+__all__ = ["align_to_truth", "registration_errors_px", "score_mosaics", "LUMA"]
 
 LUMA = np.array([0.2126, 0.7152, 0.0722])  #: Rec. 709 luminance weights of linear sRGB
+GOOD_STOPS = 0.5  #: a pixel within this of the truth counts as measured right, for the dynamic range
 
 
 def align_to_truth(capture_dir: str, rotations: dict[int, np.ndarray]) -> np.ndarray:
@@ -32,8 +35,30 @@ def align_to_truth(capture_dir: str, rotations: dict[int, np.ndarray]) -> np.nda
     return u @ np.diag([1.0, 1.0, np.sign(np.linalg.det(u @ vt))]) @ vt
 
 
-def score_mosaics(truth_dir: str, capture_dir: str, rotations: dict[int, np.ndarray], K: np.ndarray,
-                  mosaics: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]) -> tuple[dict, np.ndarray, dict]:
+def registration_errors_px(capture_dir: str, rotations: dict[int, np.ndarray], intrinsics: dict[int, np.ndarray],
+                           Q: np.ndarray, mosaic_focal_px: float) -> np.ndarray:
+    """Per registered camera, the mean angle — in mosaic pixels — between where its image's centre and
+    corners truly look, seen from the rig's centre (the truth camera's) on the object plane (the cameras sit
+    up to 0.2 m apart: a rotation-only registration aligns them there), and the ray the registration assigns
+    them (its estimated K and rotation, in the truth's orientation)."""
+    rig = load_rig(capture_dir)
+    z0 = rig.config.object_distance_m
+    out = []
+    for k, R in rotations.items():
+        cam = rig.cameras[k]
+        w, h = rig.config.resolution
+        pix = np.array([[w / 2, h / 2, 1], [0, 0, 1], [w, 0, 1], [0, h, 1], [w, h, 1]], float)
+        rays = pix @ np.linalg.inv(cam.K).T @ cam.R
+        true = cam.center_m + rays * ((z0 - cam.center_m[2]) / rays[:, 2:3])  # on the object plane
+        est = pix @ np.linalg.inv(intrinsics[k]).T @ R @ Q.T  # the estimated rays, turned into the truth's frame
+        cos = np.sum(true * est, 1) / np.linalg.norm(true, axis=1) / np.linalg.norm(est, axis=1)
+        out.append(float(np.mean(np.arccos(np.clip(cos, -1, 1)))) * mosaic_focal_px)
+    return np.array(out)
+
+
+def score_mosaics(truth_dir: str, capture_dir: str, rotations: dict[int, np.ndarray], intrinsics: dict[int, np.ndarray],
+                  K: np.ndarray, mosaics: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]
+                  ) -> tuple[dict, np.ndarray, dict]:
     """``mosaics``: name → (irradiance (H, W, 3), weight (H, W), coverage (H, W)). Returns the scores, the
     truth (H, W, 3) linear radiance and each mosaic aligned and colour-mapped into it (NaN where unmeasured)."""
     import cv2  # noqa: PLC0415
@@ -41,10 +66,13 @@ def score_mosaics(truth_dir: str, capture_dir: str, rotations: dict[int, np.ndar
     truth = camera_radiance(truth_dir, 0)
     h, w = truth.shape[:2]
     Q = align_to_truth(capture_dir, rotations)
+    px = registration_errors_px(capture_dir, rotations, intrinsics, Q, K[0, 0])
     warp = K @ Q.T @ np.linalg.inv(K)  # truth pixel → mosaic pixel
     y_truth = truth @ LUMA
     scores = {"alignment_deg": float(np.degrees(np.arccos(np.clip((np.trace(Q) - 1) / 2, -1, 1)))),
-              "truth_size": [w, h], "methods": {}}
+              "truth_size": [w, h], "methods": {},
+              "registration_error_px": {"median": float(np.median(px)), "max": float(np.max(px)),
+                                        "cameras_over_2px": int(np.sum(px > 2))}}
     aligned = {}
     for name, (E, weight, cover) in mosaics.items():
         E_t = cv2.warpPerspective(np.nan_to_num(E), warp, (w, h), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP)
@@ -58,11 +86,12 @@ def score_mosaics(truth_dir: str, capture_dir: str, rotations: dict[int, np.ndar
         y = mapped[measured] @ LUMA
         ok = y > 0
         err = np.log2(y[ok] / y_truth[measured][ok])
-        yt = y_truth[measured]
+        yt = y_truth[measured][ok][np.abs(err) < GOOD_STOPS]  # the radiances the mosaic got right
         scores["methods"][name] = {
             "log2_error_rms_stops": float(np.sqrt(np.mean(err**2))),
             "log2_error_median_abs_stops": float(np.median(np.abs(err))),
             "unmeasured_fraction": float((covered & ~measured).sum() / max(covered.sum(), 1)),
+            "within_0.1_stop_fraction": float(np.mean(np.abs(err) < 0.1)),
             "dynamic_range_stops": float(np.log2(np.percentile(yt, 99.9) / max(np.percentile(yt, 0.1), 1e-12))),
             "colour_matrix": M.T.tolist(),
         }

@@ -37,6 +37,7 @@ FOUR_EXPOSURE_STEPS = ((1, 3), (7, 15))
 SIFT_FEATURES = 2000  #: per camera
 MATCH_CONFIDENCE = 0.3  #: BestOf2NearestMatcher's threshold (OpenCV's stitching default for SIFT)
 MIN_FEATURES = 30  #: a camera with fewer keypoints (sky) is not matched
+ADJUSTER = "reproj"
 
 
 def meter(host, method: str, holes: dict[int, tuple[int, int]]) -> dict[int, int]:
@@ -72,11 +73,11 @@ def _next_steps(steps: int, mean_dn: float) -> int:
 
 @dataclass(frozen=True)
 class Registration:
-    """Every registered camera's world → camera rotation (the mosaic's gauge: the design's on average) and
-    focal length [px]; the matches that registered it."""
+    """Every camera's world → camera rotation (the mosaic's gauge: the design's on average) and intrinsic
+    matrix K (focal length and principal point, px); the matches that registered them."""
 
     rotations: dict[int, np.ndarray]
-    focal_px: dict[int, float]
+    intrinsics: dict[int, np.ndarray]
     pairs: int
     matches: int
     adjusted: list[int]  #: the cameras the bundle adjustment placed (the others keep their design)
@@ -116,10 +117,10 @@ def register(images: dict[int, np.ndarray], nominal: dict[int, np.ndarray], foca
         c.focal, c.aspect, c.ppx, c.ppy = float(focal_px), 1.0, w / 2, h / 2
         c.R = np.ascontiguousarray(nominal[keys[i]].T, np.float32)  # OpenCV's: camera → mosaic
         cameras.append(c)
-    adjuster = cv2.detail_BundleAdjusterRay()
+    adjuster = cv2.detail_BundleAdjusterReproj() if ADJUSTER == "reproj" else cv2.detail_BundleAdjusterRay()
     adjuster.setConfThresh(1.0)
     refine = np.zeros((3, 3), np.uint8)
-    refine[0, 0] = 1  # the focal length (the ray adjuster refines focal and rotation only)
+    refine[0, 0] = 1  # the focal length (a principal point would trade against the rotation)
     adjuster.setRefinementMask(refine)
     ok, cameras = adjuster.apply(sub, pairwise, cameras)
     if not ok:
@@ -127,11 +128,11 @@ def register(images: dict[int, np.ndarray], nominal: dict[int, np.ndarray], foca
                           "overlapping views): the scene needs texture where the views overlap")
     adjusted = {keys[i]: np.asarray(c.R, float).T for i, c in zip(component, cameras, strict=True)}
     gauge = _procrustes(list(adjusted.values()), [nominal[k] for k in adjusted])
-    focal = {keys[i]: float(c.focal) for i, c in zip(component, cameras, strict=True)}
+    found = {keys[i]: np.asarray(c.K(), float) for i, c in zip(component, cameras, strict=True)}
     rotations = {k: adjusted[k] @ gauge if k in adjusted else nominal[k] for k in keys}
-    f_median = float(np.median(list(focal.values())))
+    f_median = float(np.median([K[0, 0] for K in found.values()]))
     good = [m for m in pairwise if m.src_img_idx != m.dst_img_idx and m.confidence > 1.0]
-    return Registration(rotations, {k: focal.get(k, f_median) for k in keys}, len(good) // 2,
+    return Registration(rotations, {k: found.get(k, _K(f_median, w, h)) for k in keys}, len(good) // 2,
                         sum(int(np.sum(m.inliers_mask)) for m in good) // 2, sorted(adjusted))
 
 
@@ -181,11 +182,11 @@ class Mosaic:
 def mosaic_camera(registration: Registration, resolution: tuple[int, int]) -> tuple[np.ndarray, tuple[int, int]]:
     """The mosaic's K and size: the cameras' median focal length, every camera's footprint inside."""
     w, h = resolution
-    f = float(np.median(list(registration.focal_px.values())))
+    f = float(np.median([K[0, 0] for K in registration.intrinsics.values()]))
     corners = np.array([[0, 0, 1], [w, 0, 1], [0, h, 1], [w, h, 1]], float)
     pts = []
     for k, R in registration.rotations.items():
-        Ki = np.linalg.inv(_K(registration.focal_px[k], w, h))
+        Ki = np.linalg.inv(registration.intrinsics[k])
         d = corners @ Ki.T @ R  # rays in the world (R world → camera: d_world = Rᵀ d_cam)
         pts.append(f * d[:, :2] / d[:, 2:3])
     pts = np.concatenate(pts)
@@ -216,7 +217,7 @@ def composite(frames: dict[int, np.ndarray], exposures_s: dict[int, float], resp
         h, w = rgb.shape[:2]
         E = responses[k].irradiance(rgb, exposures_s[k]) / expand_flat_field(flats[k], (w, h))[..., None]
         wk = confidence(rgb)
-        Hk = K @ registration.rotations[k].T @ np.linalg.inv(_K(registration.focal_px[k], w, h))
+        Hk = K @ registration.rotations[k].T @ np.linalg.inv(registration.intrinsics[k])
         corners = cv2.perspectiveTransform(np.array([[[0, 0]], [[w, 0]], [[0, h]], [[w, h]]], np.float64), Hk)[:, 0]
         x0, y0 = np.maximum(np.floor(corners.min(0)).astype(int), 0)
         x1, y1 = np.minimum(np.ceil(corners.max(0)).astype(int), [W, H])

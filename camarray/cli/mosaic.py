@@ -18,15 +18,24 @@ def add_parsers(sub) -> dict:
     p.add_argument("--out", required=True, help="run directory (renders are reused)")
     p.add_argument("--sensor", default="ov8610", help="sensor preset (default %(default)s)")
     p.add_argument("--sensor-seed", type=int, default=0)
+    p.add_argument("--plan", action="store_true",
+                   help="only the designed mosaic's size and field of view (renders the light box alone)")
     p.add_argument("--quiet", action="store_true")
     return {"mosaic": _mosaic}
 
 
 def _mosaic(args) -> int:
     from camarray.cli.options import capture_config_from_args  # noqa: PLC0415
-    from camarray.mosaic_run import run_mosaic  # noqa: PLC0415
+    from camarray.mosaic_run import plan_mosaic, run_mosaic  # noqa: PLC0415
 
     cfg = capture_config_from_args(args)
+    if args.plan:
+        check_writable(args.out)
+        plan = plan_mosaic(args.out, cfg, args.sensor, args.sensor_seed, progress=not args.quiet)
+        w, h = plan["design_size"]
+        print(f"camarray mosaic: {plan['rig']}, {plan['cameras']} cameras: a {w}×{h} px mosaic, "
+              f"{plan['field_of_view_deg'][0]:.1f}° × {plan['field_of_view_deg'][1]:.1f}° → {args.out}/plan.json")
+        return 0
     if cfg.scene != "vista":
         raise ConfigError(f"camarray mosaic {cfg.scene}: the mosaic is scored on the vista (its wide truth); use "
                           "camarray mosaic vista")
