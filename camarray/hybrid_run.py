@@ -31,7 +31,7 @@ from evaluation.aperture import score_hybrid
 from pipeline.calibration_file import load_calibration
 from pipeline.hybrid import checkerboard_roles, hybrid_aperture, normalise_exposure
 from pipeline.refocus import FocalPlane
-from simulator.capture import read_json, render_capture, write_json
+from simulator.capture import ensure_capture, read_json, write_json
 from simulator.config import CaptureConfig, ConfigError
 from simulator.constants import EXPOSURE_STEP_S, HIGH_SPEED_EXPOSURE_S
 
@@ -49,12 +49,6 @@ LABELS = {"single": "Is: one camera, long", "short_sap": "It: SAP, short", "long
 
 def _log(msg: str) -> None:
     print(f"camarray hybrid: {msg}", file=sys.stderr)
-
-
-def _render(cfg: CaptureConfig, out: str, progress: bool) -> None:
-    manifest = os.path.join(out, "manifest.json")
-    if not os.path.exists(manifest) or not read_json(manifest, ConfigError, "").get("complete"):
-        render_capture(cfg, out, progress=progress, ground_truth=False)
 
 
 def _timing(base: CaptureConfig, roles: dict[int, str], short_s: float, long_s: float):
@@ -95,9 +89,9 @@ def run_hybrid(out: str, base: CaptureConfig, depth_m: float | None = None, pres
         cfg.render, spp=TAKE_SPP_FACTOR * cfg.render.spp))
     _log(f"rendering one frame: camera {ref} alone long, {sum(r == 't' for r in roles.values())} short, "
          f"{sum(r == 'w' for r in roles.values())} long ({short_s * 1e3:.3g} / {long_s * 1e3:.3g} ms)")
-    _render(capture_cfg, paths["capture"], progress)
+    ensure_capture(capture_cfg, paths["capture"], progress, ground_truth=False)
     _log(f"rendering camera {ref} again, alone, with the short exposure (the take; its light is the truth)")
-    _render(take_cfg, paths["take"], progress)
+    ensure_capture(take_cfg, paths["take"], progress, ground_truth=False)
     registers = cal.register_overrides()
     pictures, exposures = {}, {}
     for name in ("capture", "take"):

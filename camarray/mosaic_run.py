@@ -38,8 +38,8 @@ from pipeline.mosaic import (
     register,
 )
 from sensors.registers import EXPOSURE_STEP_S
-from simulator.capture import read_json, render_capture, write_json
-from simulator.config import CameraSpec, CaptureConfig, ConfigError, LensConfig, RigConfig
+from simulator.capture import ensure_capture, write_json
+from simulator.config import CameraSpec, CaptureConfig, LensConfig, RigConfig
 from simulator.exr import write_exr
 
 __all__ = ["run_mosaic", "SWEEP_STEPS", "LIGHTBOX_DISTANCE_M"]
@@ -55,10 +55,8 @@ def _log(msg: str) -> None:
     print(f"camarray mosaic: {msg}", file=sys.stderr)
 
 
-def _render(cfg: CaptureConfig, out: str, progress: bool) -> None:
-    manifest = os.path.join(out, "manifest.json")
-    if not os.path.exists(manifest) or not read_json(manifest, ConfigError, "").get("complete"):
-        render_capture(cfg, out, progress=progress, ground_truth=False)
+def _lightbox_config(cfg: CaptureConfig) -> CaptureConfig:
+    return dataclasses.replace(cfg, scene="flat", scene_params={"distance_m": LIGHTBOX_DISTANCE_M})
 
 
 def design_size(host: ArrayHost) -> tuple[int, int]:
@@ -75,7 +73,7 @@ def plan_mosaic(out: str, base: CaptureConfig, preset: str = "ov8610", sensor_se
     """``camarray mosaic --plan``: the designed mosaic's size and field of view, rendering only the light box."""
     cfg = dataclasses.replace(base, duration_s=1.0 / base.timing.fps)
     path = os.path.join(out, "lightbox")
-    _render(dataclasses.replace(cfg, scene="flat", scene_params={"distance_m": LIGHTBOX_DISTANCE_M}), path, progress)
+    ensure_capture(_lightbox_config(cfg), path, progress, ground_truth=False)
     box = ArrayHost(path, preset, sensor_seed)
     check_overlap(box.nominal_rotations, box.nominal_focal_length_px, box.resolution)
     size = design_size(box)
@@ -92,11 +90,10 @@ def run_mosaic(out: str, base: CaptureConfig, preset: str = "ov8610", sensor_see
     cfg = dataclasses.replace(base, duration_s=1.0 / base.timing.fps)
     paths = {name: os.path.join(out, name) for name in ("capture", "lightbox", "truth")}
     _log(f"rendering the light box and the {cfg.scene} through {cfg.rig.camera_count} cameras")
-    _render(dataclasses.replace(cfg, scene="flat", scene_params={"distance_m": LIGHTBOX_DISTANCE_M}),
-            paths["lightbox"], progress)
+    ensure_capture(_lightbox_config(cfg), paths["lightbox"], progress, ground_truth=False)
     box = ArrayHost(paths["lightbox"], preset, sensor_seed)
     check_overlap(box.nominal_rotations, box.nominal_focal_length_px, box.resolution)  # before the long render
-    _render(cfg, paths["capture"], progress)
+    ensure_capture(cfg, paths["capture"], progress, ground_truth=False)
     t_render = time.perf_counter() - t0
     # radiometric calibration on the light box, through the host
     registers = {k: box.registers(k) for k in range(box.n_cameras)}
@@ -127,7 +124,7 @@ def run_mosaic(out: str, base: CaptureConfig, preset: str = "ov8610", sensor_see
     mosaics = {m: composite(frames[m], seconds[m], responses, flats, reg, K, size) for m in METHODS}
     t_pipeline = time.perf_counter() - t1
     _log(f"mosaic {size[0]}x{size[1]}; rendering the truth through a virtual wide camera")
-    _render(_truth_config(cfg, K, size), paths["truth"], progress)
+    ensure_capture(_truth_config(cfg, K, size), paths["truth"], progress, ground_truth=False)
     scores, truth, aligned = score_mosaics(paths["truth"], paths["capture"], reg.rotations, reg.intrinsics, K,
                                            {m: (v.irradiance, v.weight, v.coverage) for m, v in mosaics.items()})
     scores.update({"mosaic_size": list(size), "design_size": list(design_size(host)),

@@ -34,19 +34,13 @@ from pipeline.calibration_file import load_calibration
 from pipeline.matting import matted_refocus, temporal_mattes
 from pipeline.refocus import FocalPlane, refocus
 from scenes.foliage import SUBJECT_IDS
-from simulator.capture import read_json, render_capture, write_json
+from simulator.capture import ensure_capture, read_json, write_json
 from simulator.config import CaptureConfig, ConfigError
 
 __all__ = ["run_foliage"]
 
 def _log(msg: str) -> None:
     print(f"camarray sap: {msg}", file=sys.stderr)
-
-
-def _render(cfg: CaptureConfig, out: str, progress: bool, ground_truth: bool) -> None:
-    if not os.path.exists(os.path.join(out, "manifest.json")) or not read_json(
-            os.path.join(out, "manifest.json"), ConfigError, "").get("complete"):
-        render_capture(cfg, out, progress=progress, ground_truth=ground_truth)
 
 
 def run_foliage(out: str, base: CaptureConfig, depth_m: float | None = None, frame: int = 0,
@@ -58,10 +52,10 @@ def run_foliage(out: str, base: CaptureConfig, depth_m: float | None = None, fra
     one = dataclasses.replace(cfg, duration_s=1.0 / cfg.timing.fps)
     paths = {name: os.path.join(out, name) for name in ("capture", "leaves", "truth")}
     _log(f"rendering {cfg.duration_s:g} s of the foliage scene through {cfg.rig.camera_count} cameras")
-    _render(cfg, paths["capture"], progress, ground_truth=False)
+    ensure_capture(cfg, paths["capture"], progress, ground_truth=False)
     _log("rendering one frame with ground truth, with and without the leaves")
-    _render(one, paths["leaves"], progress, ground_truth=True)
-    _render(dataclasses.replace(one, scene_params={**one.scene_params, "leaves": False}), paths["truth"], progress,
+    ensure_capture(one, paths["leaves"], progress, ground_truth=True)
+    ensure_capture(dataclasses.replace(one, scene_params={**one.scene_params, "leaves": False}), paths["truth"], progress,
             ground_truth=True)
     cal_path = os.path.join(paths["capture"], "calibration.json")
     if not os.path.exists(cal_path):

@@ -37,7 +37,7 @@ from simulator.timing import (
     high_speed_rate_hz,
 )
 
-__all__ = ["CapturePlan", "plan_capture", "render_capture", "load_render", "check_capture_fits", "read_json", "write_json", "CaptureError",
+__all__ = ["CapturePlan", "plan_capture", "render_capture", "ensure_capture", "load_render", "check_capture_fits", "read_json", "write_json", "CaptureError",
            "MANIFEST_KIND", "available_memory_bytes"]
 
 MANIFEST_KIND = "camarray-capture"
@@ -199,6 +199,17 @@ def check_capture_fits(cfg: CaptureConfig) -> None:
         raise ConfigError(f"rendering {w}x{h} at {cfg.render.spp} spp for {cfg.duration_s:g} s needs ≈ {size} GiB, "
                           f"more than the {have / 2**30:.1f} GiB available; use a smaller --resolution, fewer "
                           "--cameras, a lower --spp or a shorter --duration")
+
+
+def ensure_capture(cfg: CaptureConfig, out: str, progress: bool = True, ground_truth: bool = True) -> None:
+    """Render ``cfg`` into ``out`` unless a complete capture of the very same config is there already (a
+    different one is rendered over: a changed config never reuses stale frames)."""
+    manifest = os.path.join(out, "manifest.json")
+    if os.path.exists(manifest):
+        found = read_json(manifest, CaptureError, f"{manifest} is unreadable; delete {out}")
+        if found.get("complete") and found.get("config") == json.loads(json.dumps(to_dict(cfg))):
+            return
+    render_capture(cfg, out, progress=progress, ground_truth=ground_truth)
 
 
 def render_capture(cfg: CaptureConfig, out: str, progress: bool = True, ground_truth: bool = True) -> dict:
