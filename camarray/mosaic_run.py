@@ -94,7 +94,8 @@ def run_mosaic(out: str, base: CaptureConfig, preset: str = "ov8610", sensor_see
     box = ArrayHost(paths["lightbox"], preset, sensor_seed)
     check_overlap(box.nominal_rotations, box.nominal_focal_length_px, box.resolution)  # before the long render
     ensure_capture(cfg, paths["capture"], progress, ground_truth=False)
-    t_render = time.perf_counter() - t0
+    clock = {"render_s": time.perf_counter() - t0}
+    t = time.perf_counter()
     # radiometric calibration on the light box, through the host
     registers = {k: box.registers(k) for k in range(box.n_cameras)}
     sweep = exposure_sweep(box, registers, SWEEP_STEPS)
@@ -104,7 +105,8 @@ def run_mosaic(out: str, base: CaptureConfig, preset: str = "ov8610", sensor_see
         box.set_registers(k, registers[k].with_(exposure=FLAT_STEPS))
     takes = [box.capture_rgb() for _ in range(FLAT_FRAMES)]
     offsets = {k: np.asarray(registers[k].offset, float) for k in registers}
-    flats = {k: flat_field([t[k] for t in takes], offsets[k]) for k in range(box.n_cameras)}
+    flats = {k: flat_field([take[k] for take in takes], offsets[k]) for k in range(box.n_cameras)}
+    clock["calibration_s"], t = time.perf_counter() - t, time.perf_counter()
     # the capture, metered three ways
     host = ArrayHost(paths["capture"], preset, sensor_seed)
     holes = _holes(host)
@@ -113,25 +115,27 @@ def run_mosaic(out: str, base: CaptureConfig, preset: str = "ov8610", sensor_see
         steps[method] = meter(host, method, holes)
         frames[method] = host.capture_rgb()
         _log(f"{method}: exposures {min(steps[method].values())}–{max(steps[method].values())} steps")
+    clock["metering_s"], t = time.perf_counter() - t, time.perf_counter()
     # registration on the metered frames, as log-irradiance greys (the same scale for every camera)
     seconds = {m: {k: s * EXPOSURE_STEP_S for k, s in st.items()} for m, st in steps.items()}
     greys = {k: _log_grey(responses[k].irradiance(frames["metered"][k], seconds["metered"][k]))
              for k in frames["metered"]}
-    _log("registering the cameras (SIFT, matching, ray bundle adjustment)")
-    t1 = time.perf_counter()
+    _log("registering the cameras (SIFT, matching, bundle adjustment)")
     reg = register(greys, host.nominal_rotations, host.nominal_focal_length_px, host.resolution)
     K, size = mosaic_camera(reg, host.resolution)
+    clock["registration_s"], t = time.perf_counter() - t, time.perf_counter()
     mosaics = {m: composite(frames[m], seconds[m], responses, flats, reg, K, size) for m in METHODS}
-    t_pipeline = time.perf_counter() - t1
+    clock["compositing_s"], t = time.perf_counter() - t, time.perf_counter()
     _log(f"mosaic {size[0]}x{size[1]}; rendering the truth through a virtual wide camera")
     ensure_capture(_truth_config(cfg, K, size), paths["truth"], progress, ground_truth=False)
+    clock["truth_render_s"], t = time.perf_counter() - t, time.perf_counter()
     scores, truth, aligned = score_mosaics(paths["truth"], paths["capture"], reg.rotations, reg.intrinsics, K,
                                            {m: (v.irradiance, v.weight, v.coverage) for m, v in mosaics.items()})
     scores.update({"mosaic_size": list(size), "design_size": list(design_size(host)),
                    "registered_cameras": len(reg.adjusted), "matched_pairs": reg.pairs,
                    "matches": reg.matches, "exposure_steps": {m: {str(k): s for k, s in st.items()}
                                                               for m, st in steps.items()},
-                   "seconds": {"render": t_render, "pipeline": t_pipeline, "total": time.perf_counter() - t0},
+                   "seconds": {**clock, "total_s": time.perf_counter() - t0},
                    "seed": cfg.seed, "sensor_seed": sensor_seed})
     _write(out, scores, truth, aligned)
     return scores
@@ -186,7 +190,7 @@ def _write(out: str, scores: dict, truth: np.ndarray, aligned: dict) -> None:
         lines.append(f"| {m} | {s['log2_error_rms_stops']:.3f} | {s['log2_error_median_abs_stops']:.3f} | "
                      f"{s['unmeasured_fraction']:.4f} | {s['dynamic_range_stops']:.1f} |")
     w, h = scores["mosaic_size"]
-    t = scores["seconds"]
+    c = scores["seconds"]
     r = scores["registration_error_px"]
     lines += ["", f"Mosaic {w}×{h} px (designed: {scores['design_size'][0]}×{scores['design_size'][1]}); "
               f"{scores['registered_cameras']} of {len(scores['exposure_steps']['metered'])} cameras registered by "
@@ -195,7 +199,9 @@ def _write(out: str, scores: dict, truth: np.ndarray, aligned: dict) -> None:
               f"px, max {r['max']:.1f} px. The truth spans "
               f"{scores['truth_dynamic_range_stops']:.1f} stops; the mosaic's world orientation was off the true "
               f"one by {scores['alignment_deg']:.3f}° (aligned before scoring).",
-              f"Time: render {t['render']:.0f} s, pipeline {t['pipeline']:.0f} s, total {t['total']:.0f} s.",
+              f"Time (s): renders {c['render_s']:.0f} (reused when present), light-box calibration "
+              f"{c['calibration_s']:.0f}, metering {c['metering_s']:.0f}, registration {c['registration_s']:.0f}, "
+              f"compositing {c['compositing_s']:.0f}, truth render {c['truth_render_s']:.0f}; total {c['total_s']:.0f}.",
               "", "mosaic.png: uniform | metered | four-exposure | truth (one tone map, ¼ size); errors.png: "
               "|log₂ error| per metering (white ≥ 2 stops, magenta unmeasured)."]
     with open(os.path.join(out, "scores.md"), "w") as f:

@@ -37,7 +37,8 @@ FOUR_EXPOSURE_STEPS = ((1, 3), (7, 15))
 SIFT_FEATURES = 2000  #: per camera
 MATCH_CONFIDENCE = 0.3  #: BestOf2NearestMatcher's threshold (OpenCV's stitching default for SIFT)
 MIN_FEATURES = 30  #: a camera with fewer keypoints (sky) is not matched
-ADJUSTER = "reproj"
+ADJUSTER = "ray"  #: "reproj" was a little closer on 16 cameras and diverged on 96 (a 6589×9749 mosaic)
+MAX_DEPARTURE_DEG = 1.0  #: a camera the adjustment turned farther than this from its design keeps its design
 
 
 def meter(host, method: str, holes: dict[int, tuple[int, int]]) -> dict[int, int]:
@@ -88,7 +89,8 @@ def register(images: dict[int, np.ndarray], nominal: dict[int, np.ndarray], foca
     """Rotations and focal lengths of the cameras from their 8-bit grey frames (``images``), the mount's
     designed rotations (``nominal``, world → camera) and the lens's nominal focal length; matches only pairs
     whose designed views overlap. Cameras outside the largest connected set of confident matches (a view of
-    featureless sky) keep their designed rotation, in the adjusted cameras' gauge."""
+    featureless sky), or that the adjustment turned more than :data:`MAX_DEPARTURE_DEG` from their design,
+    keep their designed rotation, in the adjusted cameras' gauge."""
     import cv2  # noqa: PLC0415
 
     keys = sorted(images)
@@ -127,8 +129,15 @@ def register(images: dict[int, np.ndarray], nominal: dict[int, np.ndarray], foca
         raise SensorError("the bundle adjustment of the cameras' rotations failed (too few matches between "
                           "overlapping views): the scene needs texture where the views overlap")
     adjusted = {keys[i]: np.asarray(c.R, float).T for i, c in zip(component, cameras, strict=True)}
-    gauge = _procrustes(list(adjusted.values()), [nominal[k] for k in adjusted])
     found = {keys[i]: np.asarray(c.K(), float) for i, c in zip(component, cameras, strict=True)}
+    gauge = _procrustes(list(adjusted.values()), [nominal[k] for k in adjusted])
+    for k in list(adjusted):  # a wild solution (a weakly matched camera) is worse than the design
+        turn = np.degrees(np.arccos(np.clip((np.trace((adjusted[k] @ gauge).T @ nominal[k]) - 1) / 2, -1, 1)))
+        if turn > MAX_DEPARTURE_DEG or abs(found[k][0, 0] / focal_px - 1) > 0.05:
+            del adjusted[k], found[k]
+    if not adjusted:
+        raise SensorError("the bundle adjustment placed no camera near its design: the matches are wrong")
+    gauge = _procrustes(list(adjusted.values()), [nominal[k] for k in adjusted])
     rotations = {k: adjusted[k] @ gauge if k in adjusted else nominal[k] for k in keys}
     f_median = float(np.median([K[0, 0] for K in found.values()]))
     good = [m for m in pairwise if m.src_img_idx != m.dst_img_idx and m.confidence > 1.0]

@@ -1,10 +1,10 @@
 #!/usr/bin/env bash
-# Regenerates results/benchmarks/*.json (about 25 minutes on 2 cores, most of it `bench video`). Run after
+# Regenerates results/benchmarks/*.json (about 30 minutes on 2 cores, most of it `bench video`). Run after
 # `make setup`, on an otherwise idle machine: the figures are timings.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 mkdir -p results/benchmarks
-for what in render reconstruct sensor refocus video; do
+for what in render reconstruct sensor refocus mosaic video; do
   .venv/bin/camarray bench "$what" --json > "results/benchmarks/$what.json.partial"
   mv "results/benchmarks/$what.json.partial" "results/benchmarks/$what.json"
 done

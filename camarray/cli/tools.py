@@ -32,8 +32,8 @@ def add_parsers(sub) -> dict:
     p.add_argument("--json", action="store_true")
 
     p = sub.add_parser("bench", help="benchmarks (speed targets): camarray bench "
-                                     "render|video|sensor|reconstruct|refocus")
-    p.add_argument("what", choices=["render", "video", "sensor", "reconstruct", "refocus"])
+                                     "render|video|sensor|reconstruct|refocus|mosaic")
+    p.add_argument("what", choices=["render", "video", "sensor", "reconstruct", "refocus", "mosaic"])
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--resolution", type=resolution, default=None,
                    help="WxH (default 640x480; refocus: 320x240)")
@@ -75,6 +75,10 @@ def _bench(args) -> int:
         from camarray.benchmarks.sensor import run_sensor_benchmark  # noqa: PLC0415
 
         result = run_sensor_benchmark(tuple(args.resolution))
+    elif args.what == "mosaic":
+        from camarray.benchmarks.mosaic import run_mosaic_benchmark  # noqa: PLC0415
+
+        result = run_mosaic_benchmark(tuple(args.resolution), args.cameras)
     elif args.what == "video":
         from camarray.benchmarks.video import run_video_benchmark  # noqa: PLC0415
 
