@@ -151,12 +151,16 @@ def _holes(host: ArrayHost) -> dict[int, tuple[int, int]]:
             for k, p, y in zip(axes, pitch, yaw, strict=True)}
 
 
+GREY_STOPS = 6.0  #: the features' grey scale: this many stops of log₂ irradiance around each camera's median
+
+
 def _log_grey(E: np.ndarray) -> np.ndarray:
-    """8-bit grey of log₂ relative irradiance, its 0.5th–99.5th percentiles stretched over 0–255 (SIFT is
-    indifferent to each camera's own stretch; the common log scale keeps clipped and dark areas apart)."""
+    """8-bit grey for feature detection: log₂ relative irradiance over :data:`GREY_STOPS` around the frame's
+    median — the same contrast in every camera whatever its exposure (SIFT is indifferent to the offset), so
+    that a view of featureless sky stays flat instead of having its noise stretched into keypoints."""
     y = np.log2(np.maximum(E @ LUMA, 2.0**-16))
-    lo, hi = np.percentile(y, [0.5, 99.5])
-    return np.clip((y - lo) / max(hi - lo, 1e-6) * 255, 0, 255).astype(np.uint8)
+    grey = (y - np.median(y)) / GREY_STOPS + 0.5
+    return np.clip(grey * 255, 0, 255).astype(np.uint8)
 
 
 def _truth_config(cfg: CaptureConfig, K: np.ndarray, size: tuple[int, int]) -> CaptureConfig:

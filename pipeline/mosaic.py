@@ -38,6 +38,9 @@ SIFT_FEATURES = 2000  #: per camera
 MATCH_CONFIDENCE = 0.3  #: BestOf2NearestMatcher's threshold (OpenCV's stitching default for SIFT)
 MIN_FEATURES = 30  #: a camera with fewer keypoints (sky) is not matched
 ADJUSTER = "ray"  #: "reproj" was a little closer on 16 cameras and diverged on 96 (a 6589×9749 mosaic)
+DESIGN_TOLERANCE_DEG = 0.6  #: a matched pair farther than this from the design's relative turn is a false match
+#: (the cameras' orientation errors, σ 0.12° per axis, rarely put two neighbours 0.6° from their design)
+PAIR_RESIDUAL_PX = 3.0  #: after the first adjustment, a pair whose matches still disagree by more is dropped
 MAX_DEPARTURE_DEG = 1.0  #: a camera the adjustment turned farther than this from its design keeps its design
 
 
@@ -113,23 +116,9 @@ def register(images: dict[int, np.ndarray], nominal: dict[int, np.ndarray], foca
         f.img_idx = j
     pairwise = cv2.detail_BestOf2NearestMatcher(False, MATCH_CONFIDENCE).apply2(
         sub, np.ascontiguousarray(mask[np.ix_(component, component)]))
-    cameras = []
-    for i in component:
-        c = cv2.detail.CameraParams()
-        c.focal, c.aspect, c.ppx, c.ppy = float(focal_px), 1.0, w / 2, h / 2
-        c.R = np.ascontiguousarray(nominal[keys[i]].T, np.float32)  # OpenCV's: camera → mosaic
-        cameras.append(c)
-    adjuster = cv2.detail_BundleAdjusterReproj() if ADJUSTER == "reproj" else cv2.detail_BundleAdjusterRay()
-    adjuster.setConfThresh(1.0)
-    refine = np.zeros((3, 3), np.uint8)
-    refine[0, 0] = 1  # the focal length (a principal point would trade against the rotation)
-    adjuster.setRefinementMask(refine)
-    ok, cameras = adjuster.apply(sub, pairwise, cameras)
-    if not ok:
-        raise SensorError("the bundle adjustment of the cameras' rotations failed (too few matches between "
-                          "overlapping views): the scene needs texture where the views overlap")
-    adjusted = {keys[i]: np.asarray(c.R, float).T for i, c in zip(component, cameras, strict=True)}
-    found = {keys[i]: np.asarray(c.K(), float) for i, c in zip(component, cameras, strict=True)}
+    rotations_in, focal_in = _adjust([nominal[keys[i]] for i in component], focal_px, sub, pairwise, (w, h))
+    adjusted = {keys[i]: R for i, R in zip(component, rotations_in, strict=True)}
+    found = {keys[i]: _K(f, w, h) for i, f in zip(component, focal_in, strict=True)}
     gauge = _procrustes(list(adjusted.values()), [nominal[k] for k in adjusted])
     for k in list(adjusted):  # a wild solution (a weakly matched camera) is worse than the design
         turn = np.degrees(np.arccos(np.clip((np.trace((adjusted[k] @ gauge).T @ nominal[k]) - 1) / 2, -1, 1)))
@@ -143,6 +132,94 @@ def register(images: dict[int, np.ndarray], nominal: dict[int, np.ndarray], foca
     good = [m for m in pairwise if m.src_img_idx != m.dst_img_idx and m.confidence > 1.0]
     return Registration(rotations, {k: found.get(k, _K(f_median, w, h)) for k in keys}, len(good) // 2,
                         sum(int(np.sum(m.inliers_mask)) for m in good) // 2, sorted(adjusted))
+
+
+def _adjust(nominal: list[np.ndarray], focal_px: float, features, pairwise, resolution) -> tuple[list, list]:
+    """Bundle adjustment of every camera's rotation and focal length on the rays of the matched features
+    (robust: Huber over 1 px), started from the design and held to it by a weak prior (a 100 px departure
+    costs 1 px: it fixes the world's orientation, which the rays alone leave free). Pairs whose matches sit
+    more than :data:`DESIGN_TOLERANCE_DEG` from the design's relative turn are false (a repeated pattern) and
+    left out. (OpenCV's ray adjuster, given the same matches, false pairs included, left 96 cameras within a
+    few pixels of their design.)"""
+    from scipy.optimize import least_squares  # noqa: PLC0415
+    from scipy.spatial.transform import Rotation  # noqa: PLC0415
+
+    w, h = resolution
+    n = len(nominal)
+    R0 = np.stack(nominal)
+    K0i = np.linalg.inv(_K(focal_px, w, h))
+    ci, cj, xi, xj = [], [], [], []
+    for m in pairwise:
+        if not (0 <= m.src_img_idx < m.dst_img_idx and m.confidence > 1.0):
+            continue
+        kp_i, kp_j = features[m.src_img_idx].getKeypoints(), features[m.dst_img_idx].getKeypoints()
+        pairs = [(kp_i[d.queryIdx].pt, kp_j[d.trainIdx].pt)
+                 for d, ok in zip(m.getMatches(), np.ravel(m.inliers_mask), strict=True) if ok]
+        a, b = (np.c_[np.array(p) + 0.5, np.ones(len(pairs))] for p in zip(*pairs, strict=True))
+        # the design's homography between the two views: a pair far from it matched something else (a
+        # repeated pattern); its camera errors are a few tenths of a degree
+        H = _K(focal_px, w, h) @ R0[m.dst_img_idx] @ R0[m.src_img_idx].T @ K0i
+        q = a @ H.T
+        off = np.median(np.linalg.norm(q[:, :2] / q[:, 2:] - b[:, :2], axis=1))
+        if off > focal_px * np.tan(np.radians(DESIGN_TOLERANCE_DEG)):
+            continue
+        ci += [m.src_img_idx] * len(pairs)
+        cj += [m.dst_img_idx] * len(pairs)
+        xi += [p[0] for p in pairs]
+        xj += [p[1] for p in pairs]
+    if not ci:
+        raise SensorError("no confident matches between overlapping views: the scene needs texture there")
+    ci, cj = np.array(ci), np.array(cj)
+    xi = np.c_[np.array(xi) - [w / 2 - 0.5, h / 2 - 0.5], np.ones(len(ci))]  # OpenCV keypoints: centres at .0
+    xj = np.c_[np.array(xj) - [w / 2 - 0.5, h / 2 - 0.5], np.ones(len(ci))]
+
+    def rays(params, cams, x):
+        omega, scale = params[: 3 * n].reshape(n, 3), 1 + params[3 * n:]
+        R = Rotation.from_rotvec(omega[cams]).as_matrix() @ R0[cams]  # a turn of the camera from its design
+        d = x / np.c_[scale[cams] * focal_px, scale[cams] * focal_px, np.ones(len(cams))]
+        d = np.einsum("mji,mj->mi", R, d)  # world = Rᵀ·camera
+        return d / np.linalg.norm(d, axis=1, keepdims=True)
+
+    def residuals(params):
+        r = focal_px * (rays(params, ci, xi) - rays(params, cj, xj)).ravel()
+        return np.concatenate([r, 0.01 * focal_px * params[: 3 * n]])
+
+    m = len(ci)
+    sparsity = _sparsity(ci, cj, n)
+    fit = least_squares(residuals, np.zeros(4 * n), jac_sparsity=sparsity, loss="huber", f_scale=1.0,
+                        x_scale="jac", max_nfev=200)
+    # a second pass without the pairs the first could not reconcile (false matches the design let through)
+    per_match = np.linalg.norm(residuals(fit.x)[: 3 * m].reshape(m, 3), axis=1)
+    pair = ci * n + cj
+    bad = {p for p in np.unique(pair) if np.median(per_match[pair == p]) > PAIR_RESIDUAL_PX}
+    if bad:
+        keep = ~np.isin(pair, list(bad))
+        ci, cj, xi, xj = ci[keep], cj[keep], xi[keep], xj[keep]
+        m = len(ci)
+        sparsity = _sparsity(ci, cj, n)
+        fit = least_squares(residuals, fit.x, jac_sparsity=sparsity, loss="huber", f_scale=1.0, x_scale="jac",
+                            max_nfev=200)
+    omega, scale = fit.x[: 3 * n].reshape(n, 3), 1 + fit.x[3 * n:]
+    R = Rotation.from_rotvec(omega).as_matrix() @ R0
+    return list(R), list(focal_px * scale)
+
+
+def _sparsity(ci: np.ndarray, cj: np.ndarray, n: int):
+    """Which parameters (3 rotation + 1 focal per camera) each residual (3 per match, then 3 per camera's
+    prior) depends on."""
+    from scipy.sparse import lil_matrix  # noqa: PLC0415
+
+    m = len(ci)
+    out = lil_matrix((3 * m + 3 * n, 4 * n), dtype=np.uint8)
+    rows = np.arange(m)
+    for cams in (ci, cj):
+        for a in range(3):
+            for b in range(3):
+                out[3 * rows + a, 3 * cams + b] = 1
+            out[3 * rows + a, 3 * n + cams] = 1
+    for a in range(3 * n):
+        out[3 * m + a, a] = 1
+    return out
 
 
 def check_overlap(nominal: dict[int, np.ndarray], focal_px: float, resolution: tuple[int, int]) -> np.ndarray:

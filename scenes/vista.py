@@ -90,9 +90,10 @@ def _fractal(shape: tuple[int, int], rng: np.random.Generator) -> np.ndarray:
 
 
 @lru_cache(maxsize=4)
-def _texture(kind: str, width_m: float, height_m: float) -> np.ndarray:
-    """Grass, rock, foliage or stone reflectance (H, W, 3), linear, read-only."""
-    rng = np.random.default_rng([TEXTURE_SEED, len(kind), int(width_m * 10)])
+def _texture(kind: str, width_m: float, height_m: float, surface: int) -> np.ndarray:
+    """Grass, rock, foliage or stone reflectance (H, W, 3), linear, read-only; ``surface`` tells the
+    surfaces apart (each its own draws: a pattern repeated on two surfaces would be matched across them)."""
+    rng = np.random.default_rng([TEXTURE_SEED, surface])
     shape = (max(8, round(height_m * TEXELS_PER_M)), max(8, round(width_m * TEXELS_PER_M)))
     n = _fractal(shape, rng)[..., None]
     if kind == "grass":
@@ -144,7 +145,7 @@ def _hills(cfg: VistaConfig, ground_y: float) -> SceneObject:
     faces = grid_faces(nx, nz)
     up = face_normals(verts, faces)[:, 1] > 0  # facing down (+y): flip to face the sky and the array
     faces[up] = faces[up][:, [0, 2, 1]]
-    tex = _texture("grass", round(xs[-1] - xs[0], 1), round(zs[-1] - zs[0], 1))
+    tex = _texture("grass", round(xs[-1] - xs[0], 1), round(zs[-1] - zs[0], 1), HILLS_ID)
     return SceneObject("hills", HILLS_ID, verts, faces, Material("diffuse", texture=tex), uv=uv)
 
 
@@ -158,15 +159,17 @@ def _trees(cfg: VistaConfig, ground_y: float) -> SceneObject:
     d = cfg.distance_m
     rng = np.random.default_rng(TEXTURE_SEED + 3)
     parts = []
-    for x in np.linspace(0.05 * d, 0.5 * d, 9) + rng.uniform(-0.015 * d, 0.015 * d, 9):
+    n_trees = 9
+    for i, x in enumerate(np.linspace(0.05 * d, 0.5 * d, n_trees) + rng.uniform(-0.015 * d, 0.015 * d, n_trees)):
         z = d * rng.uniform(0.8, 0.86)
         h = d * rng.uniform(0.06, 0.09)
         crown = uv_sphere(1.0, 10, 16)
         crown = crown._replace(vertices=crown.vertices * [0.35 * h, 0.5 * h, 0.35 * h] + [x, ground_y - 0.85 * h, z])
         trunk = cylinder(0.04 * h, 0.5 * h, 8, (x, ground_y - 0.25 * h, z), axis=(0.0, 1.0, 0.0))
+        crown = crown._replace(uv=crown.uv * [1.0 / n_trees, 1.0] + [i / n_trees, 0.0])  # its own strip
         parts += [crown, trunk._replace(uv=np.zeros((len(trunk.vertices), 2)))]
     mesh = merge(*parts)
-    tex = _texture("foliage", 40.0, 20.0)  # the leaves: one texture around every crown
+    tex = _texture("foliage", 9 * 20.0, 20.0, TREES_ID)  # one strip of leaves per crown
     return SceneObject("trees", TREES_ID, mesh.vertices, mesh.faces, Material("diffuse", texture=tex), uv=mesh.uv)
 
 
@@ -231,7 +234,7 @@ def make_vista(cfg: VistaConfig) -> Scene:
     d = cfg.distance_m
     ground_y = cfg.ground_drop * d
     meadow = _flat_on_ground(1.0 * d, 0.2 * d, ground_y, 0.9 * d)  # in front of the hills' foot
-    tex = _texture("grass", 1.0 * d, 0.2 * d)
+    tex = _texture("grass", 1.0 * d, 0.2 * d, MEADOW_ID)
     objects = [_hills(cfg, ground_y),
                SceneObject("meadow", MEADOW_ID, meadow.vertices, meadow.faces, Material("diffuse", texture=tex),
                            uv=meadow.uv),
