@@ -130,7 +130,8 @@ def run_mosaic(out: str, base: CaptureConfig, preset: str = "ov8610", sensor_see
     ensure_capture(_truth_config(cfg, K, size), paths["truth"], progress, ground_truth=False)
     clock["truth_render_s"], t = time.perf_counter() - t, time.perf_counter()
     scores, truth, aligned = score_mosaics(paths["truth"], paths["capture"], reg.rotations, reg.intrinsics, K,
-                                           {m: (v.irradiance, v.weight, v.coverage) for m, v in mosaics.items()})
+                                           {m: (v.irradiance, v.weight, v.coverage) for m, v in mosaics.items()},
+                                           reg.adjusted)
     scores.update({"mosaic_size": list(size), "design_size": list(design_size(host)),
                    "registered_cameras": len(reg.adjusted), "matched_pairs": reg.pairs,
                    "matches": reg.matches, "exposure_steps": {m: {str(k): s for k, s in st.items()}
@@ -195,12 +196,14 @@ def _write(out: str, scores: dict, truth: np.ndarray, aligned: dict) -> None:
                      f"{s['unmeasured_fraction']:.4f} | {s['dynamic_range_stops']:.1f} |")
     w, h = scores["mosaic_size"]
     c = scores["seconds"]
-    r = scores["registration_error_px"]
+    r = scores["registration_error_px"]["registered"]
+    d = scores["registration_error_px"].get("design_only")
     lines += ["", f"Mosaic {w}×{h} px (designed: {scores['design_size'][0]}×{scores['design_size'][1]}); "
               f"{scores['registered_cameras']} of {len(scores['exposure_steps']['metered'])} cameras registered by "
               f"features ({scores['matched_pairs']} matched pairs, {scores['matches']} inlier matches; the rest, seeing "
-              f"only sky, keep their designed aim); registration error on the object plane median {r['median']:.2f} "
-              f"px, max {r['max']:.1f} px. The truth spans "
+              f"only sky, keep their designed aim); registration error on the object plane: registered cameras median "
+              f"{r['median']:.2f} px, max {r['max']:.1f} px"
+              + (f"; design-only median {d['median']:.1f} px" if d else "") + ". The truth spans "
               f"{scores['truth_dynamic_range_stops']:.1f} stops; the mosaic's world orientation was off the true "
               f"one by {scores['alignment_deg']:.3f}° (aligned before scoring).",
               f"Time (s): renders {c['render_s']:.0f} (reused when present), light-box calibration "

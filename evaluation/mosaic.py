@@ -56,9 +56,20 @@ def registration_errors_px(capture_dir: str, rotations: dict[int, np.ndarray], i
     return np.array(out)
 
 
+def _error_stats(px: np.ndarray, cameras: list[int], adjusted: list[int] | None) -> dict:
+    """Median and max of the registration errors, over the cameras the features placed and over those left at
+    their design."""
+    placed = np.isin(cameras, adjusted if adjusted is not None else cameras)
+    out = {}
+    for name, sel in (("registered", placed), ("design_only", ~placed)):
+        if sel.any():
+            out[name] = {"cameras": int(sel.sum()), "median": float(np.median(px[sel])), "max": float(px[sel].max())}
+    return out
+
+
 def score_mosaics(truth_dir: str, capture_dir: str, rotations: dict[int, np.ndarray], intrinsics: dict[int, np.ndarray],
-                  K: np.ndarray, mosaics: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]
-                  ) -> tuple[dict, np.ndarray, dict]:
+                  K: np.ndarray, mosaics: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]],
+                  adjusted: list[int] | None = None) -> tuple[dict, np.ndarray, dict]:
     """``mosaics``: name → (irradiance (H, W, 3), weight (H, W), coverage (H, W)). Returns the scores, the
     truth (H, W, 3) linear radiance and each mosaic aligned and colour-mapped into it (NaN where unmeasured)."""
     import cv2  # noqa: PLC0415
@@ -71,8 +82,7 @@ def score_mosaics(truth_dir: str, capture_dir: str, rotations: dict[int, np.ndar
     y_truth = truth @ LUMA
     scores = {"alignment_deg": float(np.degrees(np.arccos(np.clip((np.trace(Q) - 1) / 2, -1, 1)))),
               "truth_size": [w, h], "methods": {},
-              "registration_error_px": {"median": float(np.median(px)), "max": float(np.max(px)),
-                                        "cameras_over_2px": int(np.sum(px > 2))}}
+              "registration_error_px": _error_stats(px, list(rotations), adjusted)}
     aligned = {}
     for name, (E, weight, cover) in mosaics.items():
         E_t = cv2.warpPerspective(np.nan_to_num(E), warp, (w, h), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP)
