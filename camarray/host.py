@@ -63,8 +63,8 @@ class ArrayHost:
         #: the spacing the mount was built with (the grid's, or the rig file's): nominal, as the lens
         self.nominal_spacing_m = (rig_cfg.spacing_m if rig_cfg.preset != "file" else
                                   adjacent_spacing(np.array([s.position_m for s in rig_cfg.specs])[:, :2]))
-        #: the mount's design: each camera's world → camera rotation as aimed and splayed, not as built
-        self.nominal_rotations = {k: R for k, R in enumerate(design_rotations(rig_cfg))}
+        #: the mount's design: each camera's world → camera rotation as aimed and splayed, not as built (by index)
+        self.nominal_rotations: tuple[np.ndarray, ...] = tuple(design_rotations(rig_cfg))
         self._light: dict[tuple[int, int], np.ndarray] = {}
         self._triggers = 0
         steps = {f["camera"]: Registers.exposure_steps(f["exposure_s"]) for f in self._manifest["frames"]}

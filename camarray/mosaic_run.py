@@ -64,7 +64,7 @@ def design_size(host: ArrayHost) -> tuple[int, int]:
     f = host.nominal_focal_length_px
     w, h = host.resolution
     K = np.array([[f, 0.0, w / 2], [0.0, f, h / 2], [0.0, 0.0, 1.0]])
-    design = Registration(host.nominal_rotations, {k: K for k in host.nominal_rotations}, 0, 0, [])
+    design = Registration(dict(enumerate(host.nominal_rotations)), {k: K for k in range(host.n_cameras)}, 0, 0, [])
     return mosaic_camera(design, host.resolution)[1]
 
 
@@ -75,7 +75,7 @@ def plan_mosaic(out: str, base: CaptureConfig, preset: str = "ov8610", sensor_se
     path = os.path.join(out, "lightbox")
     ensure_capture(_lightbox_config(cfg), path, progress, ground_truth=False)
     box = ArrayHost(path, preset, sensor_seed)
-    check_overlap(box.nominal_rotations, box.nominal_focal_length_px, box.resolution)
+    check_overlap(dict(enumerate(box.nominal_rotations)), box.nominal_focal_length_px, box.resolution)
     size = design_size(box)
     f = box.nominal_focal_length_px
     fov = [float(2 * np.degrees(np.arctan(n / 2 / f))) for n in size]
@@ -92,7 +92,7 @@ def run_mosaic(out: str, base: CaptureConfig, preset: str = "ov8610", sensor_see
     _log(f"rendering the light box and the {cfg.scene} through {cfg.rig.camera_count} cameras")
     ensure_capture(_lightbox_config(cfg), paths["lightbox"], progress, ground_truth=False)
     box = ArrayHost(paths["lightbox"], preset, sensor_seed)
-    check_overlap(box.nominal_rotations, box.nominal_focal_length_px, box.resolution)  # before the long render
+    check_overlap(dict(enumerate(box.nominal_rotations)), box.nominal_focal_length_px, box.resolution)  # before the long render
     ensure_capture(cfg, paths["capture"], progress, ground_truth=False)
     clock = {"render_s": time.perf_counter() - t0}
     t = time.perf_counter()
@@ -121,7 +121,7 @@ def run_mosaic(out: str, base: CaptureConfig, preset: str = "ov8610", sensor_see
     greys = {k: _log_grey(responses[k].irradiance(frames["metered"][k], seconds["metered"][k]))
              for k in frames["metered"]}
     _log("registering the cameras (SIFT, matching, bundle adjustment)")
-    reg = register(greys, host.nominal_rotations, host.nominal_focal_length_px, host.resolution)
+    reg = register(greys, dict(enumerate(host.nominal_rotations)), host.nominal_focal_length_px, host.resolution)
     K, size = mosaic_camera(reg, host.resolution)
     clock["registration_s"], t = time.perf_counter() - t, time.perf_counter()
     mosaics = {m: composite(frames[m], seconds[m], responses, flats, reg, K, size) for m in METHODS}
@@ -144,7 +144,7 @@ def run_mosaic(out: str, base: CaptureConfig, preset: str = "ov8610", sensor_see
 
 def _holes(host: ArrayHost) -> dict[int, tuple[int, int]]:
     """Each camera's (row, column) on the mount, from its designed view direction (rows share a pitch)."""
-    axes = {k: R[2] for k, R in host.nominal_rotations.items()}
+    axes = {k: R[2] for k, R in enumerate(host.nominal_rotations)}
     pitch = np.round([np.arcsin(a[1]) for a in axes.values()], 6)
     yaw = np.round([np.arctan2(a[0], a[2]) for a in axes.values()], 3)
     rows, cols = np.unique(pitch), np.unique(np.round(yaw, 3))

@@ -42,3 +42,11 @@ cp out/sap-foliage/{foliage.png,scores.md,scores.json,focal_stack.mp4} results/f
 $C hybrid --out out/hybrid --quiet
 mkdir -p results/hybrid
 cp out/hybrid/{hybrid.png,scores.md,scores.json} results/hybrid/
+
+# results/mosaic/: HDR mosaics of the vista through sig05-mosaic, metered three ways (SIG05 §4.1; 5 minutes), and
+# the designed size of the 10 %-overlap mosaic (the float EXRs stay in out/mosaic: 100 MB each)
+$C mosaic --out out/mosaic --quiet
+$C mosaic --plan --rig sig05-mosaic-10 --out out/mosaic-plan-10 --quiet
+mkdir -p results/mosaic
+cp out/mosaic/{mosaic.png,errors.png,scores.md,scores.json} results/mosaic/
+cp out/mosaic-plan-10/plan.json results/mosaic/plan-10.json
