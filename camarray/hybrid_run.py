@@ -68,7 +68,7 @@ def run_hybrid(out: str, base: CaptureConfig, depth_m: float | None = None, pres
 
     if not short_s < long_s:
         raise ConfigError(f"the short exposure {short_s:g} s must be shorter than the long one {long_s:g} s")
-    cfg = dataclasses.replace(base, scene=base.scene, duration_s=1.0 / base.timing.fps,
+    cfg = dataclasses.replace(base, duration_s=1.0 / base.timing.fps,
                               timing=dataclasses.replace(base.timing, exposure_s=short_s, exposures_s=(),
                                                          phase_offsets_s=()))
     paths = {name: os.path.join(out, name) for name in ("calibration", "capture", "take")}

@@ -3,10 +3,11 @@
 1. **Metering** (:func:`meter`): every camera's exposure register so that its frame's mean sits mid-range
    (fig. 6b), or one exposure for all (fig. 6a: the median camera's), or the four-exposure tiling of fig. 7
    (:data:`FOUR_EXPOSURE_STEPS` in 2×2 tiles of the mount, so every scene point is seen at all four).
-2. **Registration** (:func:`register`): SIFT features, matching between cameras whose designed views
-   overlap, and a ray bundle adjustment of every camera's rotation and focal length with OpenCV's stitching
-   ``detail`` module (Brown & Lowe's Autostitch, as the paper), started from the mount's design. The scene
-   is ≈ 120 m away and the cameras 34 mm apart: rotations alone explain the views to < 0.5 px (SIG05 §4.1).
+2. **Registration** (:func:`register`): SIFT features and BestOf2Nearest matching from OpenCV's stitching
+   ``detail`` module (Brown & Lowe's Autostitch, as the paper) between cameras whose designed views overlap,
+   then a bundle adjustment of every camera's rotation and focal length on the matched rays
+   (:func:`_adjust`), started from the mount's design. The scene is ≈ 120 m away and the cameras 34 mm apart:
+   rotations alone explain neighbouring views to < 0.5 px (SIG05 §4.1).
 3. **Compositing** (:func:`composite`): each camera's relative irradiance (:mod:`pipeline.hdr`), flat-fielded,
    warped into one rectilinear mosaic (the rig's forward view, the cameras' focal length) and averaged with the
    confidence weights. The paper blended multi-band; this is the single-band weighted average (the weights
@@ -37,7 +38,6 @@ FOUR_EXPOSURE_STEPS = ((1, 3), (7, 15))
 SIFT_FEATURES = 2000  #: per camera
 MATCH_CONFIDENCE = 0.3  #: BestOf2NearestMatcher's threshold (OpenCV's stitching default for SIFT)
 MIN_FEATURES = 30  #: a camera with fewer keypoints (sky) is not matched
-ADJUSTER = "ray"  #: "reproj" was a little closer on 16 cameras and diverged on 96 (a 6589×9749 mosaic)
 DESIGN_TOLERANCE_DEG = 0.6  #: a matched pair farther than this from the design's relative turn is a false match
 #: (the cameras' orientation errors, σ 0.12° per axis, rarely put two neighbours 0.6° from their design)
 PAIR_RESIDUAL_PX = 3.0  #: after the first adjustment, a pair whose matches still disagree by more is dropped
