@@ -189,11 +189,11 @@ def _write(out: str, scores: dict, truth: np.ndarray, aligned: dict) -> None:
     write_png(os.path.join(out, "errors.png"), contact_sheet(errs, [f"{m}: |log2 error|" for m in METHODS], cols=3))
     for m in METHODS:
         write_exr(os.path.join(out, f"{m}.exr"), np.nan_to_num(aligned[m]))
-    lines = ["| metering | RMS log₂ error (stops) | median abs error | unmeasured | dynamic range measured (stops) |",
-             "|---|---|---|---|---|"]
+    lines = ["| metering | RMS log₂ error (stops) | median abs error | HDR-FLIP | unmeasured | dynamic range measured "
+             "(stops) |", "|---|---|---|---|---|---|"]
     for m, s in scores["methods"].items():
         lines.append(f"| {m} | {s['log2_error_rms_stops']:.3f} | {s['log2_error_median_abs_stops']:.3f} | "
-                     f"{s['unmeasured_fraction']:.4f} | {s['dynamic_range_stops']:.1f} |")
+                     f"{s['hdr_flip']:.4f} | {s['unmeasured_fraction']:.4f} | {s['dynamic_range_stops']:.1f} |")
     w, h = scores["mosaic_size"]
     c = scores["seconds"]
     r = scores["registration_error_px"]["registered"]
@@ -209,6 +209,7 @@ def _write(out: str, scores: dict, truth: np.ndarray, aligned: dict) -> None:
               f"Time (s): renders {c['render_s']:.0f} (reused when present), light-box calibration "
               f"{c['calibration_s']:.0f}, metering {c['metering_s']:.0f}, registration {c['registration_s']:.0f}, "
               f"compositing {c['compositing_s']:.0f}, truth render {c['truth_render_s']:.0f}; total {c['total_s']:.0f}.",
+              f"HDR-FLIP over one exposure range for all, FLIP's own for the truth: {scores['flip_exposures']}.",
               "", "mosaic.png: uniform | metered | four-exposure | truth (one tone map, ¼ size); errors.png: "
               "|log₂ error| per metering (white ≥ 2 stops, magenta unmeasured)."]
     with open(os.path.join(out, "scores.md"), "w") as f:

@@ -8,6 +8,9 @@ field of view and resolution.
 * **Colour.** The mosaic's relative irradiance is in the cameras' own RGB and in units of the light box
   ("our final mosaics can be converted to another color space with one last transformation", SIG05 §4.1):
   one 3×3 matrix per method, least squares against the truth over the pixels it measured.
+* **HDR-FLIP** (``flip-evaluator``, NVIDIA's perceptual difference of HDR images, over a range of exposures),
+  with **one fixed exposure range for every method** — FLIP's own choice for the truth, computed once — so
+  the methods are judged alike; unmeasured pixels count as black.
 * **Scores** on luminance (Rec. 709 weights): the RMS log₂ error in stops over the measured pixels; the
   share of the mosaic's pixels with no usable measurement (every camera there clipped or underexposed); the
   dynamic range measured: the stops between the 0.1st and 99.9th percentiles of the truth's radiance over the
@@ -67,6 +70,20 @@ def _error_stats(px: np.ndarray, cameras: list[int], adjusted: list[int] | None)
     return out
 
 
+def _add_flip(scores: dict, truth: np.ndarray, aligned: dict) -> None:
+    """Mean HDR-FLIP of every method against the truth, over the exposure range FLIP picks for the truth."""
+    import flip_evaluator  # noqa: PLC0415
+
+    reference = np.ascontiguousarray(np.maximum(truth, 0), np.float32)
+    _, _, params = flip_evaluator.evaluate(reference, reference, "HDR", applyMagma=False)
+    fixed = {k: params[k] for k in ("startExposure", "stopExposure", "numExposures") if k in params}
+    scores["flip_exposures"] = {k: float(v) for k, v in fixed.items()}
+    for name, image in aligned.items():
+        test = np.ascontiguousarray(np.maximum(np.nan_to_num(image), 0), np.float32)
+        _, mean, _ = flip_evaluator.evaluate(reference, test, "HDR", applyMagma=False, parameters=dict(fixed))
+        scores["methods"][name]["hdr_flip"] = float(mean)
+
+
 def score_mosaics(truth_dir: str, capture_dir: str, rotations: dict[int, np.ndarray], intrinsics: dict[int, np.ndarray],
                   K: np.ndarray, mosaics: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]],
                   adjusted: list[int] | None = None) -> tuple[dict, np.ndarray, dict]:
@@ -106,6 +123,7 @@ def score_mosaics(truth_dir: str, capture_dir: str, rotations: dict[int, np.ndar
             "colour_matrix": M.T.tolist(),
         }
         aligned[name] = mapped
+    _add_flip(scores, truth, aligned)
     scores["truth_dynamic_range_stops"] = float(np.log2(np.percentile(y_truth, 99.9)
                                                         / max(np.percentile(y_truth[y_truth > 0], 0.1), 1e-12)))
     return scores, truth, aligned

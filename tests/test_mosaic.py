@@ -85,6 +85,7 @@ def test_camarray_mosaic_end_to_end_on_16_cameras(tmp_path):
     assert set(m) == {"uniform", "metered", "four-exposure"}
     assert scores["matched_pairs"] >= 15 and scores["alignment_deg"] < 0.3
     assert m["metered"]["log2_error_median_abs_stops"] < 0.1 and m["metered"]["unmeasured_fraction"] < 0.01
+    assert all(0 < s["hdr_flip"] < 1 for s in m.values()) and scores["flip_exposures"]["numExposures"] >= 2
     assert set(scores["exposure_steps"]["four-exposure"].values()) == {1, 3, 7, 15}
     for name in ("mosaic.png", "errors.png", "metered.exr", "scores.md"):
         assert (out / name).stat().st_size > 500
