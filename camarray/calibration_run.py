@@ -28,7 +28,7 @@ from camarray.host import ArrayHost
 from evaluation.calibration import evaluate_calibration
 from pipeline.calibrate import colour_calibration, geometric_calibration
 from pipeline.calibration_file import CALIBRATION_KIND
-from pipeline.flatfield import FLAT_FRAMES, flat_field
+from pipeline.flatfield import measure_flat_fields
 from pipeline.geometric import scale_homography
 from sensors.presets import SensorError
 from simulator.capture import MANIFEST_KIND, render_capture, write_json
@@ -122,17 +122,6 @@ def _complete(path: str) -> bool:
         return False
 
 
-def _flat_fields(box: ArrayHost, colour: dict) -> dict[int, np.ndarray]:
-    """Each camera's flat field (:mod:`pipeline.flatfield`) from the light box, with its calibrated gains and
-    offsets."""
-    for k, c in colour.items():
-        r = c["registers"]
-        box.set_registers(k, box.registers(k).with_(gain=tuple(r["gain"]), offset=tuple(r["offset"])))
-    takes = [box.capture_rgb() for _ in range(FLAT_FRAMES)]
-    return {k: flat_field([t[k] for t in takes], np.asarray(c["registers"]["offset"], float))
-            for k, c in colour.items()}
-
-
 def calibrate(directory: str, preset: str = "ov8610", sensor_seed: int = 0, use_existing: bool = False,
               progress: bool = True, base: CaptureConfig | None = None) -> dict:
     """Run the whole calibration for the rig of ``directory`` (or of ``base``); write calibration.json
@@ -149,7 +138,10 @@ def calibrate(directory: str, preset: str = "ov8610", sensor_seed: int = 0, use_
     excluded = {k for k, g in geometry.items() if g["status"] != "ok"}
     homographies = {k: np.array(g["homography"]) for k, g in geometry.items() if g["status"] == "ok"}
     colour = colour_calibration(host("colorchecker"), host("white"), excluded, homographies)
-    flats = _flat_fields(host("flat"), colour["cameras"])
+    box = host("flat")  # the light box, with each camera's calibrated gains and offsets
+    flats = measure_flat_fields(box, {k: box.registers(k).with_(gain=tuple(c["registers"]["gain"]),
+                                                                 offset=tuple(c["registers"]["offset"]))
+                                      for k, c in colour["cameras"].items()})
     scale = run_res[0] / resolution[0]  # 1 unless calibrated at the native resolution for a binned run
     cameras = {}
     for k in range(board.n_cameras):

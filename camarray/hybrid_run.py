@@ -24,14 +24,14 @@ import sys
 import numpy as np
 
 from camarray.highspeed_report import u8
-from camarray.pictures import contact_sheet, write_png
+from camarray.pictures import contact_sheet, write_png, write_scores
 from camarray.refocus_run import load_frames
 from camarray.sensor_pass import apply_sensors
 from evaluation.aperture import score_hybrid
 from pipeline.calibration_file import load_calibration
 from pipeline.hybrid import checkerboard_roles, hybrid_aperture, normalise_exposure
 from pipeline.refocus import FocalPlane
-from simulator.capture import ensure_capture, read_json, write_json
+from simulator.capture import ensure_capture, read_json
 from simulator.config import CaptureConfig, ConfigError
 from simulator.constants import EXPOSURE_STEP_S, HIGH_SPEED_EXPOSURE_S
 
@@ -139,6 +139,4 @@ def _write(out: str, scores: dict, pictures: dict, ideal: np.ndarray, matte: np.
               f"{scores['matte_in_focus_fraction_on_fan']:.3f} of the fan's disc.",
               "", "hybrid.png: I_s | I_t | I_w | the alias matte; I_s + I_t − I_w | matted | one camera with the "
               "short exposure | truth."]
-    with open(os.path.join(out, "scores.md"), "w") as f:
-        f.write("\n".join(lines) + "\n")
-    write_json(os.path.join(out, "scores.json"), scores)
+    write_scores(out, lines, scores)

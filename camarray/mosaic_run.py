@@ -23,10 +23,10 @@ import time
 import numpy as np
 
 from camarray.host import ArrayHost
-from camarray.pictures import contact_sheet, to_srgb8, write_png
+from camarray.pictures import contact_sheet, to_srgb8, write_png, write_scores
 from evaluation.mosaic import LUMA, score_mosaics
 from pipeline.calibrate import exposure_sweep
-from pipeline.flatfield import FLAT_FRAMES, flat_field
+from pipeline.flatfield import measure_flat_fields
 from pipeline.hdr import inverse_response
 from pipeline.mosaic import (
     METHODS,
@@ -101,11 +101,7 @@ def run_mosaic(out: str, base: CaptureConfig, preset: str = "ov8610", sensor_see
     sweep = exposure_sweep(box, registers, SWEEP_STEPS)
     exposures = np.array(SWEEP_STEPS) * EXPOSURE_STEP_S
     responses = {k: inverse_response(exposures, sweep[k]) for k in range(box.n_cameras)}
-    for k in range(box.n_cameras):
-        box.set_registers(k, registers[k].with_(exposure=FLAT_STEPS))
-    takes = [box.capture_rgb() for _ in range(FLAT_FRAMES)]
-    offsets = {k: np.asarray(registers[k].offset, float) for k in registers}
-    flats = {k: flat_field([take[k] for take in takes], offsets[k]) for k in range(box.n_cameras)}
+    flats = measure_flat_fields(box, {k: r.with_(exposure=FLAT_STEPS) for k, r in registers.items()})
     clock["calibration_s"], t = time.perf_counter() - t, time.perf_counter()
     # the capture, metered three ways
     host = ArrayHost(paths["capture"], preset, sensor_seed)
@@ -212,7 +208,5 @@ def _write(out: str, scores: dict, truth: np.ndarray, aligned: dict) -> None:
               f"HDR-FLIP over one exposure range for all, FLIP's own for the truth: {scores['flip_exposures']}.",
               "", "mosaic.png: uniform | metered | four-exposure | truth (one tone map, ¼ size); errors.png: "
               "|log₂ error| per metering (white ≥ 2 stops, magenta unmeasured)."]
-    with open(os.path.join(out, "scores.md"), "w") as f:
-        f.write("\n".join(lines) + "\n")
-    write_json(os.path.join(out, "scores.json"), scores)
+    write_scores(out, lines, scores)
 

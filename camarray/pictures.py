@@ -1,4 +1,4 @@
-"""Pictures of a capture: tone mapping, contact sheets and MP4 videos.
+"""Pictures of a capture: tone mapping, contact sheets and MP4 videos; and the score files beside them.
 
 Linear radiance is shown through a fixed exposure scale and the sRGB transfer
 curve (IEC 61966-2-1), so brightness is comparable between images.
@@ -10,7 +10,7 @@ import os
 
 import numpy as np
 
-__all__ = ["to_srgb8", "contact_sheet", "write_png", "write_mp4"]
+__all__ = ["to_srgb8", "contact_sheet", "write_png", "write_mp4", "write_scores"]
 
 
 def to_srgb8(linear: np.ndarray, scale: float = 1.0) -> np.ndarray:
@@ -38,6 +38,15 @@ def contact_sheet(images: list[np.ndarray], labels: list[str] | None = None, col
                         (255, 255, 0), 1, cv2.LINE_AA)
         sheet[y : y + h, x : x + w] = tile
     return sheet
+
+
+def write_scores(out: str, lines: list[str], scores: dict) -> None:
+    """``out/scores.md`` (the lines, for people) and ``out/scores.json`` (the scores, for programs)."""
+    from simulator.capture import write_json  # noqa: PLC0415
+
+    with open(os.path.join(out, "scores.md"), "w") as f:
+        f.write("\n".join(lines) + "\n")
+    write_json(os.path.join(out, "scores.json"), scores)
 
 
 def write_png(path: str, image8: np.ndarray) -> None:

@@ -25,7 +25,7 @@ import sys
 import numpy as np
 
 from camarray.highspeed_report import u8
-from camarray.pictures import write_mp4, write_png
+from camarray.pictures import write_mp4, write_png, write_scores
 from camarray.refocus_run import load_frames, stack_depths
 from camarray.sensor_pass import apply_sensors
 from evaluation.aperture import contrast_gain, score_apertures
@@ -34,7 +34,7 @@ from pipeline.calibration_file import load_calibration
 from pipeline.matting import matted_refocus, temporal_mattes
 from pipeline.refocus import FocalPlane, refocus
 from scenes.foliage import SUBJECT_IDS
-from simulator.capture import ensure_capture, read_json, write_json
+from simulator.capture import ensure_capture, read_json
 from simulator.config import CaptureConfig, ConfigError
 
 __all__ = ["run_foliage"]
@@ -164,6 +164,4 @@ def _write(out: str, scores: dict, pictures: dict, ideal: np.ndarray, matte: np.
               f"matted {scores['signal']['matted']['measured_gain']:.2f} (predicted 1).",
               "", "foliage.png: single camera | plain SAP | matted SAP | ground truth (no leaves); below, the "
               "reference camera's matte from temporal variance | its true matte (subject ids)."]
-    with open(os.path.join(out, "scores.md"), "w") as f:
-        f.write("\n".join(lines) + "\n")
-    write_json(os.path.join(out, "scores.json"), scores)
+    write_scores(out, lines, scores)

@@ -14,10 +14,19 @@ import numpy as np
 
 from pipeline.regions import centre_third
 
-__all__ = ["flat_field", "expand_flat_field", "flatten", "FLAT_GRID", "FLAT_FRAMES"]
+__all__ = ["measure_flat_fields", "flat_field", "expand_flat_field", "flatten", "FLAT_GRID", "FLAT_FRAMES"]
 
 FLAT_GRID = (32, 24)  #: (columns, rows) of the stored flat field
 FLAT_FRAMES = 4  #: light-box frames averaged per camera
+
+
+def measure_flat_fields(box, registers: dict) -> dict[int, np.ndarray]:
+    """Every camera's flat field through the host ``box`` photographing the light box: :data:`FLAT_FRAMES`
+    captures with ``registers`` (camera → :class:`sensors.registers.Registers`), black from their offsets."""
+    for k, r in registers.items():
+        box.set_registers(k, r)
+    takes = [box.capture_rgb() for _ in range(FLAT_FRAMES)]
+    return {k: flat_field([t[k] for t in takes], np.asarray(r.offset, float)) for k, r in registers.items()}
 
 
 def flat_field(frames: list[np.ndarray], black: np.ndarray) -> np.ndarray:

@@ -111,6 +111,9 @@ def register(images: dict[int, np.ndarray], nominal: dict[int, np.ndarray], foca
     component = [textured[j] for j in np.ravel(cv2.detail.leaveBiggestComponent(sub, pairwise, 1.0))]
     if len(component) < 2:
         raise SensorError("no two cameras' views could be matched: the scene needs texture where views overlap")
+    # the component's cameras matched again among themselves: the matcher's results depend on the set it is
+    # given (reusing the first pass's pairs gave 186 pairs for 185 and another solution), so this is the pass
+    # the scores were made with
     sub = [features[i] for i in component]
     for j, f in enumerate(sub):
         f.img_idx = j
