@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Regenerates everything under results/ (about 45 minutes on 2 cores). Run after `make setup`.
+# Regenerates everything under results/ (about 65 minutes on 2 cores). Run after `make setup`.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 C=.venv/bin/camarray
@@ -33,7 +33,7 @@ $C refocus out/refocus-fan --stack 2.0,5.0,7 --out out/refocus-fan/stack
 mkdir -p results/refocus
 cp out/refocus-fan/stack/*.png out/refocus-fan/stack/*.json out/refocus-fan/stack/focal_stack.mp4 results/refocus/  # pictures, records, video, contact sheet
 $C view out/refocus-fan --screenshot results/refocus/view.png   # the live page, in headless chromium
-# results/foliage/: seeing through foliage, single camera | plain | matted synthetic aperture (SIG05 §6.1; 8 minutes)
+# results/foliage/: seeing through foliage, single camera | plain | matted synthetic aperture (SIG05 §6.1; 12 minutes)
 $C sap foliage --out out/sap-foliage --quiet
 mkdir -p results/foliage
 cp out/sap-foliage/{foliage.png,scores.md,scores.json,focal_stack.mp4} results/foliage/
