@@ -25,10 +25,12 @@ from .targets import (
     CheckerboardConfig,
     ColorCheckerConfig,
     FlatFieldConfig,
+    LensChartConfig,
     WhiteCardConfig,
     make_checkerboard,
     make_colorchecker,
     make_flat_field,
+    make_lens_chart,
     make_white_card,
 )
 from .vista import VistaConfig, make_vista
@@ -54,6 +56,7 @@ SCENES: dict[str, tuple[type, Callable[[Any], Scene]]] = {
     "colorchecker": (ColorCheckerConfig, make_colorchecker),
     "white": (WhiteCardConfig, make_white_card),
     "flat": (FlatFieldConfig, make_flat_field),
+    "lens-chart": (LensChartConfig, make_lens_chart),
 }
 
 

@@ -9,6 +9,8 @@ Each target lies on the plane z = ``distance_m`` that the caller gives (see
 * :func:`make_colorchecker` — the 24-patch ColorChecker (colour-science
   reference data) on a dark board; patches from :func:`colorchecker_patches`.
 * :func:`make_white_card` — a uniform white card.
+* :func:`make_flat_field` — a light box; :func:`make_lens_chart` — the light box behind tilted black squares
+  (slanted edges and glare).
 
 Each sits in front of a plain grey wall ``WALL_BEHIND_M`` behind it (the wall and
 the lights move with the target). Ids:
@@ -41,6 +43,8 @@ __all__ = [
     "COLORCHECKER_NAME",
     "FlatFieldConfig",
     "make_flat_field",
+    "LensChartConfig",
+    "make_lens_chart",
 ]
 
 BLACK, WHITE = 0.05, 0.85  # reflectance of printed black / matte white paper (typical)
@@ -226,3 +230,45 @@ def make_flat_field(cfg: FlatFieldConfig) -> Scene:
     light = AreaLight(center=(0.0, 0.0, cfg.distance_m), normal=(0.0, 0.0, -1.0), size_m=(FLAT_SIZE_M,) * 2,
                       radiance=(cfg.radiance,) * 3)
     return Scene("flat", [], [light], ambient=(0.0, 0.0, 0.0), distance_m=cfg.distance_m)
+
+
+CHART_SQUARE_M = 0.05  #: the lens chart's black squares, m: 134 px across in a 50 mm camera at 3 m
+CHART_PITCH_M = 0.10  #: their pitch, m: every 0.24 × 0.18 m view of a 50 mm camera at 3 m holds a whole square
+CHART_TILT_DEG = 5.0  #: their tilt: ISO 12233's slanted edge (a few degrees off the pixel grid)
+CHART_EXTENT_M = 3.0  #: the side of the chart's square field of squares, m
+CHART_IN_FRONT_M = 0.005  #: the squares hang this far in front of the light box, m
+
+
+@dataclass(frozen=True, kw_only=True)
+class LensChartConfig:
+    """The light box behind a grid of opaque black squares tilted by ``tilt_deg``: the slanted-edge chart that
+    measures each camera's sharpness (ISO 12233) and its veiling glare (no light comes from a square: what a
+    camera reads inside one is glare). ``distance_m`` (required) its depth [m]."""
+
+    distance_m: float
+    radiance: float = FLAT_RADIANCE
+    square_m: float = CHART_SQUARE_M
+    pitch_m: float = CHART_PITCH_M
+    tilt_deg: float = CHART_TILT_DEG
+    extent_m: float = CHART_EXTENT_M
+
+    def __post_init__(self) -> None:
+        check_subject_distance("lens-chart", self.distance_m)
+        if not 0 < self.square_m < self.pitch_m < self.extent_m:
+            raise ValueError(f"scene 'lens-chart': need 0 < square_m ({self.square_m}) < pitch_m ({self.pitch_m}) "
+                             f"< extent_m ({self.extent_m})")
+
+
+def make_lens_chart(cfg: LensChartConfig) -> Scene:
+    """The light box of :func:`make_flat_field` with the black squares (id 1) just in front of it."""
+    from .geometry import rigid_transform, rotation_about_axis, transform_mesh  # noqa: PLC0415
+
+    box = make_flat_field(FlatFieldConfig(radiance=cfg.radiance, distance_m=cfg.distance_m))
+    n = int(cfg.extent_m / cfg.pitch_m)
+    centres = (np.arange(n) - (n - 1) / 2) * cfg.pitch_m
+    turn = rotation_about_axis((0.0, 0.0, 1.0), np.deg2rad(cfg.tilt_deg))
+    z = cfg.distance_m - CHART_IN_FRONT_M
+    squares = merge(*[transform_mesh(rectangle(cfg.square_m, cfg.square_m), rigid_transform(turn, (x, y, z)))
+                      for y in centres for x in centres])
+    chart = SceneObject("squares", 1, squares.vertices, squares.faces, Material("diffuse", rgb=(0.0, 0.0, 0.0)))
+    return Scene("lens-chart", [chart], box.lights, ambient=(0.0, 0.0, 0.0), distance_m=cfg.distance_m)

@@ -28,6 +28,7 @@ import numpy as np
 import scenes
 from simulator.config import CaptureConfig, ConfigError, to_dict
 from simulator.exr import write_exr
+from simulator.optics import apply_optics
 from simulator.rig import Rig, build_rig
 from simulator.timing import (
     FrameTiming,
@@ -259,6 +260,7 @@ def render_capture(cfg: CaptureConfig, out: str, progress: bool = True, ground_t
             ft = renderer.timing_of[e.key]
             rel = f"cameras/cam_{ft.camera:02d}/frame_{ft.frame:04d}.exr"
             os.makedirs(os.path.join(out, os.path.dirname(rel)), exist_ok=True)
+            image = apply_optics(image, plan.rig.cameras[ft.camera].optics)  # the pinhole's light through the lens
             write_exr(os.path.join(out, rel), image, None, {**attrs, "frame": ft.frame, "slot": ft.slot})
             frames.append({"camera": ft.camera, "frame": ft.frame, "slot": ft.slot,
                            "trigger_s": ft.trigger_s, "commanded_trigger_s": ft.commanded_s,

@@ -17,6 +17,7 @@ from simulator.constants import (
     FRAME_RATE_HZ,
     HIGH_SPEED_EXPOSURE_S,
     MARSHALL_V4350,
+    MARSHALL_V4350_QUALITY,
     MOUNT_GRID,
     MOUNT_PITCH_M,
     NATIVE_RESOLUTION,
@@ -62,12 +63,22 @@ class ConfigError(ValueError):
 class LensConfig:
     """A lens as its datasheet gives it: focal length, F-number and rated diagonal field of view (the image
     circle it is rated for; the sensor crops it). Geometry stays pinhole: the focal length sets each camera's
-    K. ``None``: not on the datasheet."""
+    K. ``None``: not on the datasheet.
+
+    Its image quality (:mod:`simulator.optics`; zero: ideal): ``blur_sigma_m`` the PSF's Gaussian σ on the
+    sensor [m]; ``glare_fraction`` the share of the light scattered into veiling glare and ``glare_scale_m``
+    the glare kernel's core radius on the sensor [m]; ``*_rel`` their lens-to-lens variation (relative σ), each
+    camera's drawn into the rig's truth."""
 
     name: str = "6 mm M12"
     focal_length_m: float = FOCAL_LENGTH_M
     f_number: float | None = None
     diagonal_fov_deg: float | None = None
+    blur_sigma_m: float = 0.0
+    blur_sigma_rel: float = 0.0
+    glare_fraction: float = 0.0
+    glare_fraction_rel: float = 0.0
+    glare_scale_m: float = 0.0
 
     def __post_init__(self) -> None:
         if not (self.focal_length_m > 0 and math.isfinite(self.focal_length_m)):
@@ -77,10 +88,24 @@ class LensConfig:
             raise ConfigError(f"lens {self.name!r}: f_number {self.f_number!r} must be positive, e.g. 2.6")
         if self.diagonal_fov_deg is not None and not 0 < self.diagonal_fov_deg < 180:
             raise ConfigError(f"lens {self.name!r}: diagonal_fov_deg {self.diagonal_fov_deg!r} must lie in (0, 180)")
+        for key in ("blur_sigma_m", "blur_sigma_rel", "glare_fraction_rel", "glare_scale_m"):
+            if not (getattr(self, key) >= 0 and math.isfinite(getattr(self, key))):
+                raise ConfigError(f"lens {self.name!r}: {key} {getattr(self, key)!r} must be zero or positive")
+        if not 0 <= self.glare_fraction < 1:
+            raise ConfigError(f"lens {self.name!r}: glare_fraction {self.glare_fraction!r} must lie in [0, 1), "
+                              "e.g. 0.03")
+        if self.glare_fraction > 0 and not self.glare_scale_m > 0:
+            raise ConfigError(f"lens {self.name!r}: a glare_fraction needs a positive glare_scale_m (the glare "
+                              "kernel's core radius on the sensor, m), e.g. 2e-4")
+
+    @property
+    def ideal(self) -> bool:
+        """No blur and no glare: the pinhole render is the sensor's image."""
+        return self.blur_sigma_m == 0 and self.glare_fraction == 0
 
 
 SUNEX_LENS = LensConfig(*SUNEX_DSL841B)
-MARSHALL_LENS = LensConfig(*MARSHALL_V4350)
+MARSHALL_LENS = LensConfig(*MARSHALL_V4350, **MARSHALL_V4350_QUALITY)
 
 
 @dataclass(frozen=True)

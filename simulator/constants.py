@@ -26,6 +26,7 @@ __all__ = [
     "SIG05_WIDE_SPACING_M",
     "SUNEX_DSL841B",
     "MARSHALL_V4350",
+    "MARSHALL_V4350_QUALITY",
     "SIG05_MOSAIC_SPACING_M",
     "SIG05_MOSAIC_OVERLAP",
     "SIG05_MOSAIC_WIDE_OVERLAP",
@@ -61,6 +62,13 @@ SUNEX_DSL841B = ("Sunex DSL841B", 6.1e-3, 2.6, 57.0)
 #: length, an F/# of 2.5, and a diagonal field of view of 6°"): (name, focal length m, F-number, diagonal °).
 #: On a 640×480 sensor of 6.2 µm pixels it sees 4.55° × 3.41° (5.7° diagonal).
 MARSHALL_V4350 = ("Marshall V-4350-2.5", 0.050, 2.5, 6.0)
+#: its image quality (:mod:`simulator.optics`), our assumption, set by what SIG05 §4.1 measured of these cameras:
+#: "resolution chart measurements ... indicate that their effective resolution is about 400 pixels
+#: horizontally, not 640" (with the Bayer demosaic: ``camarray mosaic`` measures it, results/mosaic), and a
+#: contrast "noticeably worse" than a good camera's "due to light leakage and aberrations in the lenses" (a
+#: few per cent of veiling glare is typical of cheap uncoated lenses). Lens to lens: 10 % in blur, 25 % in glare.
+MARSHALL_V4350_QUALITY = {"blur_sigma_m": 0.8 * 6.2e-6, "blur_sigma_rel": 0.1, "glare_fraction": 0.03,
+                          "glare_fraction_rel": 0.25, "glare_scale_m": 30 * 6.2e-6}
 SIG05_MOSAIC_SPACING_M = 0.034  #: the mosaic's camera separation, m (SIG05 §4.1: "the 34mm separation of our cameras")
 SIG05_MOSAIC_OVERLAP = 0.5  #: adjacent views overlap by half (SIG05 §4.1: "approximately 50% overlapping fields of view")
 SIG05_MOSAIC_WIDE_OVERLAP = 0.1  #: the larger mosaic's overlap (SIG05 §4.1: "reducing the camera overlap to 10%")

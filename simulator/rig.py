@@ -22,6 +22,7 @@ Conventions (also in the README's "Conventions" and ``tests/test_rig_timing.py``
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -30,6 +31,7 @@ import numpy as np
 from simulator.config import RIG_PRESET_TABLE, CameraSpec, RigConfig, rig_config_from_dict, to_dict
 from simulator.constants import NATIVE_RESOLUTION
 from simulator.layouts import RIG_PRESETS, grid_holes
+from simulator.optics import LensOptics
 
 __all__ = ["Camera", "Rig", "build_rig", "camera_specs"]
 
@@ -40,7 +42,8 @@ class Camera:
 
     ``R`` rotates world to camera coordinates, ``center_m`` is the centre of
     projection in world metres, ``K`` the 3×3 intrinsic matrix in pixels.
-    ``hole`` is the (row, col) of its hole in the mount.
+    ``hole`` is the (row, col) of its hole in the mount; ``optics`` its lens's blur and glare
+    (:mod:`simulator.optics`).
     """
 
     index: int
@@ -48,6 +51,7 @@ class Camera:
     center_m: np.ndarray
     R: np.ndarray
     K: np.ndarray
+    optics: LensOptics = LensOptics()
 
     def project(self, points_m: np.ndarray) -> np.ndarray:
         """World points (N, 3) → continuous pixel coordinates (N, 2)."""
@@ -94,6 +98,7 @@ class Rig:
                     "center_m": c.center_m.tolist(),
                     "R": c.R.tolist(),
                     "K": c.K.tolist(),
+                    **({} if c.optics.ideal else {"optics": dataclasses.asdict(c.optics)}),
                 }
                 for c in self.cameras
             ],
@@ -104,7 +109,8 @@ class Rig:
     def from_json(cls, data: dict) -> Rig:
         """The inverse of :meth:`to_json` (``rig.json`` → :class:`Rig`)."""
         cams = tuple(Camera(int(c["index"]), (int(c["hole"][0]), int(c["hole"][1])), np.array(c["center_m"], float),
-                            np.array(c["R"], float), np.array(c["K"], float)) for c in data["cameras"])
+                            np.array(c["R"], float), np.array(c["K"], float), LensOptics(**c.get("optics", {})))
+                     for c in data["cameras"])
         return cls(rig_config_from_dict(data["config"]), cams, int(data["reference"]))
 
 
@@ -190,6 +196,15 @@ def design_rotations(cfg: RigConfig) -> list[np.ndarray]:
     return [_designed_rotation(cfg, spec) for spec in camera_specs(cfg)]
 
 
+def _draw_optics(lens, cfg: RigConfig, rng: np.random.Generator) -> LensOptics:
+    """One camera's lens quality: its model's, varied lens to lens (unless the rig has no variation)."""
+    pitch = cfg.pixel_pitch_at_resolution_m
+    blur, glare = (rng.normal(0.0, 1.0, 2) if cfg.variation else np.zeros(2))
+    return LensOptics(blur_sigma_px=float(max(lens.blur_sigma_m * (1 + lens.blur_sigma_rel * blur), 0.0) / pitch),
+                      glare_fraction=float(np.clip(lens.glare_fraction * (1 + lens.glare_fraction_rel * glare), 0, 0.5)),
+                      glare_scale_px=float(lens.glare_scale_m / pitch))
+
+
 def build_rig(cfg: RigConfig, rng: np.random.Generator) -> Rig:
     """Place the cameras of ``cfg`` and draw their manufacturing variation from ``rng``.
 
@@ -216,5 +231,8 @@ def build_rig(cfg: RigConfig, rng: np.random.Generator) -> Rig:
             angles, f, pp = np.zeros(3), f_px, np.zeros(2)
         K = np.array([[f, 0.0, w / 2 + pp[0]], [0.0, f, h / 2 + pp[1]], [0.0, 0.0, 1.0]])
         cams.append(Camera(i, hole, pos, _rotation_xyz(angles) @ designed, K))
+    lenses = [spec.lens or cfg.default_lens for spec in specs]
+    if not all(lens.ideal for lens in lenses):  # drawn after the geometry: rigs of ideal lenses draw as before
+        cams = [dataclasses.replace(c, optics=_draw_optics(lens, cfg, rng)) for c, lens in zip(cams, lenses, strict=True)]
     reference = cfg.reference_camera if cfg.reference_camera is not None else int(_nearest_centre(points, 1)[0])
     return Rig(cfg, tuple(cams), reference)

@@ -16,6 +16,11 @@ metres, x right, y down, z forward (``simulator/rig.py``).
     focal_length_m = 0.0061
     f_number = 2.6
     diagonal_fov_deg = 57.0       # the lens's rated field (its image circle; the sensor crops it)
+    blur_sigma_m = 5e-6           # image quality (default: ideal; simulator.optics): the PSF's σ on the sensor,
+    blur_sigma_rel = 0.1          #   its lens-to-lens variation (relative σ),
+    glare_fraction = 0.03         #   the share of light scattered into veiling glare,
+    glare_fraction_rel = 0.25     #   its variation,
+    glare_scale_m = 1.9e-4        #   and the glare kernel's core radius on the sensor
 
     [[camera]]                    # one table per camera, in index order
     position_m = [-0.0381, 0.0, 0.0]
@@ -50,7 +55,8 @@ __all__ = ["load_rig_file", "is_rig_file", "timing_from_specs", "RIG_FILE_KEYS",
 
 RIG_FILE_KEYS = ("name", "converge_m", "reference", "object_distance_m", "lens", "camera")
 CAMERA_KEYS = ("position_m", "yaw_deg", "pitch_deg", "roll_deg", "lens", "exposure_s", "phase_s")
-LENS_KEYS = ("name", "focal_length_m", "f_number", "diagonal_fov_deg")
+LENS_KEYS = ("name", "focal_length_m", "f_number", "diagonal_fov_deg", "blur_sigma_m", "blur_sigma_rel",
+             "glare_fraction", "glare_fraction_rel", "glare_scale_m")
 PHASE_MAX_S = 1 / 30  #: as the phase register (sensors.registers): beyond a frame period it means nothing
 
 

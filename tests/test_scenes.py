@@ -55,7 +55,7 @@ def scenes():
 
 def test_registry_keys():
     assert set(ALL) == {"fan", "balloon", "foliage", "room", "vista", "checkerboard", "colorchecker", "white",
-                        "flat"}
+                        "flat", "lens-chart"}
 
 
 @pytest.mark.parametrize("name", ALL)
@@ -93,7 +93,7 @@ def _level(s) -> float:
     return sum(white_level(li, (0.0, 0.0, s.distance_m)) for li in s.lights) + s.ambient[0]
 
 
-@pytest.mark.parametrize("name", [n for n in ALL if n not in ("room", "flat", "vista")])
+@pytest.mark.parametrize("name", [n for n in ALL if n not in ("room", "flat", "lens-chart", "vista")])
 def test_white_level_at_object_plane(scenes, name):
     assert 0.5 <= _level(scenes[name]) <= 0.8
 
@@ -106,6 +106,18 @@ def test_the_room_is_dim_and_the_light_box_uniform(scenes):
     box = scenes["flat"]
     assert box.objects == [] and len(box.lights) == 1 and box.ambient == (0.0, 0.0, 0.0)
     assert box.lights[0].normal == (0.0, 0.0, -1.0) and box.lights[0].radiance == (scene_config("flat", D).radiance,) * 3
+
+
+def test_the_lens_chart_hangs_tilted_black_squares_before_the_light_box(scenes):
+    chart, cfg = scenes["lens-chart"], scene_config("lens-chart", D)
+    assert chart.lights == scenes["flat"].lights and chart.ambient == (0.0, 0.0, 0.0)
+    (squares,) = chart.objects
+    assert squares.material.rgb == (0.0, 0.0, 0.0) and np.all(squares.vertices[:, 2] < D)
+    first = squares.vertices[:4]  # one square's corners: its sides turned by the tilt
+    side = first[1] - first[0]
+    turn = np.degrees(np.arctan2(side[1], side[0])) % 90
+    assert min(turn, 90 - turn) == pytest.approx(cfg.tilt_deg, abs=1e-6)
+    assert np.linalg.norm(side) == pytest.approx(cfg.square_m)
 
 
 def test_targets_lit_uniformly(scenes):
