@@ -24,18 +24,22 @@ import numpy as np
 
 from camarray.host import ArrayHost
 from camarray.pictures import contact_sheet, to_srgb8, write_png, write_scores
-from evaluation.mosaic import LUMA, score_mosaics
+from evaluation.mosaic import LUMA, score_lens_calibration, score_mosaics, score_resolution
 from pipeline.calibrate import exposure_sweep
 from pipeline.flatfield import measure_flat_fields
 from pipeline.hdr import inverse_response
+from pipeline.lens import measure_lenses
 from pipeline.mosaic import (
     METHODS,
     Registration,
+    blend,
+    camera_irradiance,
     check_overlap,
     composite,
     meter,
     mosaic_camera,
     register,
+    remove_veils,
 )
 from sensors.registers import EXPOSURE_STEP_S
 from simulator.capture import ensure_capture, write_json
@@ -55,8 +59,9 @@ def _log(msg: str) -> None:
     print(f"camarray mosaic: {msg}", file=sys.stderr)
 
 
-def _lightbox_config(cfg: CaptureConfig) -> CaptureConfig:
-    return dataclasses.replace(cfg, scene="flat", scene_params={"distance_m": LIGHTBOX_DISTANCE_M})
+def _lightbox_config(cfg: CaptureConfig, scene: str = "flat") -> CaptureConfig:
+    """The light box (``flat``) or the lens chart in front of it, close to the rig."""
+    return dataclasses.replace(cfg, scene=scene, scene_params={"distance_m": LIGHTBOX_DISTANCE_M})
 
 
 def design_size(host: ArrayHost) -> tuple[int, int]:
@@ -84,24 +89,32 @@ def plan_mosaic(out: str, base: CaptureConfig, preset: str = "ov8610", sensor_se
     return plan
 
 
+#: the pipeline's variants scored beside the three meterings (all: glare removed, multi-band blended)
+ABLATIONS = {"four-exposure, single-band": {"multiband": False}, "four-exposure, glare kept": {"deglare": False}}
+
+
 def run_mosaic(out: str, base: CaptureConfig, preset: str = "ov8610", sensor_seed: int = 0,
                progress: bool = True) -> dict:
     t0 = time.perf_counter()
     cfg = dataclasses.replace(base, duration_s=1.0 / base.timing.fps)
-    paths = {name: os.path.join(out, name) for name in ("capture", "lightbox", "truth")}
-    _log(f"rendering the light box and the {cfg.scene} through {cfg.rig.camera_count} cameras")
+    paths = {name: os.path.join(out, name) for name in ("capture", "lightbox", "chart", "truth")}
+    _log(f"rendering the light box, the lens chart and the {cfg.scene} through {cfg.rig.camera_count} cameras")
     ensure_capture(_lightbox_config(cfg), paths["lightbox"], progress, ground_truth=False)
     box = ArrayHost(paths["lightbox"], preset, sensor_seed)
     check_overlap(dict(enumerate(box.nominal_rotations)), box.nominal_focal_length_px, box.resolution)  # before the long render
+    ensure_capture(_lightbox_config(cfg, "lens-chart"), paths["chart"], progress, ground_truth=False)
     ensure_capture(cfg, paths["capture"], progress, ground_truth=False)
     clock = {"render_s": time.perf_counter() - t0}
     t = time.perf_counter()
-    # radiometric calibration on the light box, through the host
+    # radiometric and lens calibration on the light box and the chart, through the host
     registers = {k: box.registers(k) for k in range(box.n_cameras)}
     sweep = exposure_sweep(box, registers, SWEEP_STEPS)
     exposures = np.array(SWEEP_STEPS) * EXPOSURE_STEP_S
     responses = {k: inverse_response(exposures, sweep[k]) for k in range(box.n_cameras)}
     flats = measure_flat_fields(box, {k: r.with_(exposure=FLAT_STEPS) for k, r in registers.items()})
+    lenses = measure_lenses(ArrayHost(paths["chart"], preset, sensor_seed), registers, responses, flats)
+    mtf50 = np.median([m.mtf50 for m in lenses.values()])
+    sharpness = {k: m.mtf50 / mtf50 for k, m in lenses.items()}
     clock["calibration_s"], t = time.perf_counter() - t, time.perf_counter()
     # the capture, metered three ways
     host = ArrayHost(paths["capture"], preset, sensor_seed)
@@ -114,13 +127,16 @@ def run_mosaic(out: str, base: CaptureConfig, preset: str = "ov8610", sensor_see
     clock["metering_s"], t = time.perf_counter() - t, time.perf_counter()
     # registration on the metered frames, as log-irradiance greys (the same scale for every camera)
     seconds = {m: {k: s * EXPOSURE_STEP_S for k, s in st.items()} for m, st in steps.items()}
-    greys = {k: _log_grey(responses[k].irradiance(frames["metered"][k], seconds["metered"][k]))
-             for k in frames["metered"]}
+    irradiance = {m: camera_irradiance(frames[m], seconds[m], responses, flats) for m in METHODS}
+    greys = {k: _log_grey(E) for k, E in irradiance["metered"][0].items()}
     _log("registering the cameras (SIFT, matching, bundle adjustment)")
     reg = register(greys, dict(enumerate(host.nominal_rotations)), host.nominal_focal_length_px, host.resolution)
     K, size = mosaic_camera(reg, host.resolution)
     clock["registration_s"], t = time.perf_counter() - t, time.perf_counter()
-    mosaics = {m: composite(frames[m], seconds[m], responses, flats, reg, K, size) for m in METHODS}
+    _log(f"compositing {size[0]}x{size[1]}: glare removed, multi-band blended")
+    variants = {m: (m, {}) for m in METHODS} | {name: ("four-exposure", o) for name, o in ABLATIONS.items()}
+    mosaics = {name: _mosaic(*irradiance[m], lenses, {k: sharpness[k] * t for k, t in seconds[m].items()}, reg, K,
+                             size, **o) for name, (m, o) in variants.items()}
     clock["compositing_s"], t = time.perf_counter() - t, time.perf_counter()
     _log(f"mosaic {size[0]}x{size[1]}; rendering the truth through a virtual wide camera")
     ensure_capture(_truth_config(cfg, K, size), paths["truth"], progress, ground_truth=False)
@@ -128,14 +144,27 @@ def run_mosaic(out: str, base: CaptureConfig, preset: str = "ov8610", sensor_see
     scores, truth, aligned = score_mosaics(paths["truth"], paths["capture"], reg.rotations, reg.intrinsics, K,
                                            {m: (v.irradiance, v.weight, v.coverage) for m, v in mosaics.items()},
                                            reg.adjusted)
+    scores["resolution"] = score_resolution(paths["truth"], paths["capture"], truth, aligned,
+                                            irradiance["metered"][0])
+    scores["lens_calibration"] = score_lens_calibration(paths["capture"], lenses)
     scores.update({"mosaic_size": list(size), "design_size": list(design_size(host)),
                    "registered_cameras": len(reg.adjusted), "matched_pairs": reg.pairs,
                    "matches": reg.matches, "exposure_steps": {m: {str(k): s for k, s in st.items()}
                                                               for m, st in steps.items()},
+                   "lenses": {str(k): m.to_json() for k, m in lenses.items()},
                    "seconds": {**clock, "total_s": time.perf_counter() - t0},
                    "seed": cfg.seed, "sensor_seed": sensor_seed})
     _write(out, scores, truth, aligned)
     return scores
+
+
+def _mosaic(E: dict, w: dict, lenses: dict, priority: dict, reg: Registration, K: np.ndarray,
+            size: tuple[int, int], deglare: bool = True, multiband: bool = True):
+    """One mosaic: the average as the scene estimate, each camera's veil taken out, then blended (each camera's
+    ``priority`` its exposure × its lens's sharpness)."""
+    if deglare:
+        E = remove_veils(E, w, lenses, reg, composite(E, w, reg, K, size))
+    return blend(E, w, reg, K, size, priority) if multiband else composite(E, w, reg, K, size)
 
 
 def _holes(host: ArrayHost) -> dict[int, tuple[int, int]]:
@@ -158,6 +187,27 @@ def _log_grey(E: np.ndarray) -> np.ndarray:
     y = np.log2(np.maximum(E @ LUMA, 2.0**-16))
     grey = (y - np.median(y)) / GREY_STOPS + 0.5
     return np.clip(grey * 255, 0, 255).astype(np.uint8)
+
+
+def _resolution_lines(scores: dict) -> list[str]:
+    """The slanted-edge table (the vista's chart) and the lens calibration's accuracy."""
+    res, cal = scores["resolution"], scores["lens_calibration"]
+    lines = ["", "Effective resolution, slanted-edge SFR of the vista's chart (horizontal; MTF10 limit):", "",
+             "| image | MTF50 (cycles/px) | effective pixels across its width |", "|---|---|---|"]
+    rows = [("truth (virtual wide camera)", res["truth"]), *res["methods"].items()]
+    if "single_camera" in res:
+        rows.insert(1, (f"one camera ({res['single_camera']['camera']})", res["single_camera"]))
+    for name, r in rows:
+        lines.append(f"| {name} | {r['mtf50_cy_per_px']:.3f} | {r['effective_px']:.0f} of {r['width_px']} |"
+                     if r and "mtf50_cy_per_px" in r else f"| {name} | — | no usable edge |")
+    g, sc, b = cal["glare_fraction_rel_error"], cal["glare_scale_rel_error"], cal["blur_sigma_px"]
+    lines += ["", f"Lens chart, {cal['cameras']} cameras (measured against the rig's truth): glare share off by "
+              f"{100 * g['median_abs']:.1f} % median ({100 * g['max_abs']:.1f} % max), its radius by "
+              f"{100 * sc['median_abs']:.1f} % median; blur σ of the whole chain {b['measured_chain_median']:.2f} px "
+              f"median (the lenses' own {b['true_lens_median']:.2f} px; correlation {b['correlation']:.2f}); one "
+              f"camera resolves {cal['effective_px_median']:.0f} of {cal['width_px']} pixels (median; SIG05 §4.1: about 400 "
+              "of 640)."]
+    return lines
 
 
 def _truth_config(cfg: CaptureConfig, K: np.ndarray, size: tuple[int, int]) -> CaptureConfig:
@@ -206,6 +256,7 @@ def _write(out: str, scores: dict, truth: np.ndarray, aligned: dict) -> None:
               f"{c['calibration_s']:.0f}, metering {c['metering_s']:.0f}, registration {c['registration_s']:.0f}, "
               f"compositing {c['compositing_s']:.0f}, truth render {c['truth_render_s']:.0f}; total {c['total_s']:.0f}.",
               f"HDR-FLIP over one exposure range for all, FLIP's own for the truth: {scores['flip_exposures']}.",
+              *_resolution_lines(scores),
               "", "mosaic.png: uniform | metered | four-exposure | truth (one tone map, ¼ size); errors.png: "
               "|log₂ error| per metering (white ≥ 2 stops, magenta unmeasured)."]
     write_scores(out, lines, scores)

@@ -22,9 +22,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from evaluation.truth import camera_radiance, load_rig
+from evaluation.truth import camera_radiance, load_config, load_rig
 
-__all__ = ["align_to_truth", "registration_errors_px", "score_mosaics", "LUMA"]
+__all__ = ["align_to_truth", "registration_errors_px", "score_mosaics", "score_resolution", "score_lens_calibration",
+           "LUMA"]
 
 LUMA = np.array([0.2126, 0.7152, 0.0722])  #: Rec. 709 luminance weights of linear sRGB
 GOOD_STOPS = 0.5  #: a pixel within this of the truth counts as measured right, for the dynamic range
@@ -127,3 +128,69 @@ def score_mosaics(truth_dir: str, capture_dir: str, rotations: dict[int, np.ndar
     scores["truth_dynamic_range_stops"] = float(np.log2(np.percentile(y_truth, 99.9)
                                                         / max(np.percentile(y_truth[y_truth > 0], 0.1), 1e-12)))
     return scores, truth, aligned
+
+
+SINGLE_CAMERA_MARGIN_PX = 20  #: the single camera scored is one that sees the chart's square this far inside
+
+
+def score_resolution(truth_dir: str, capture_dir: str, truth: np.ndarray, aligned: dict[str, np.ndarray],
+                     cameras: dict[int, np.ndarray]) -> dict:
+    """Effective resolution by the slanted-edge SFR (:mod:`pipeline.sfr`) of the vista's chart: the truth, each
+    aligned mosaic (in the truth camera's pixels) and one camera of the rig (``cameras``: camera → its (H, W, 3)
+    relative irradiance; the one seeing the chart nearest its centre). Per image: MTF50 (cycles/px), the
+    effective pixels across its width (MTF10) and the SFR curve."""
+    from pipeline.sfr import SFR_FREQUENCIES, effective_pixels, mtf_frequency, square_sfr  # noqa: PLC0415
+    from scenes import scene_config  # noqa: PLC0415
+    from scenes.vista import chart_square_corners  # noqa: PLC0415
+
+    cfg = load_config(capture_dir)
+    corners = chart_square_corners(scene_config(cfg.scene, cfg.rig.object_distance_m, **cfg.scene_params))
+    wide = load_rig(truth_dir).cameras[0]
+    rig = load_rig(capture_dir)
+
+    def score(image, at, width):
+        try:
+            sfr = square_sfr(image @ LUMA, at)
+        except ValueError:
+            return None
+        return {"mtf50_cy_per_px": mtf_frequency(SFR_FREQUENCIES, sfr, 0.5),
+                "effective_px": effective_pixels(SFR_FREQUENCIES, sfr, width), "width_px": width,
+                "sfr": np.round(sfr, 4).tolist()}
+
+    out = {"frequencies_cy_per_px": SFR_FREQUENCIES.tolist(), "truth": score(truth, wide.project(corners),
+                                                                               truth.shape[1])}
+    out["methods"] = {m: score(a, wide.project(corners), a.shape[1])
+                      for m, a in aligned.items()}
+    inside = {}
+    for k, E in cameras.items():
+        px = rig.cameras[k].project(corners)
+        h, w = E.shape[:2]
+        if (px.min(0) > SINGLE_CAMERA_MARGIN_PX).all() and (px.max(0) < [w - SINGLE_CAMERA_MARGIN_PX,
+                                                                          h - SINGLE_CAMERA_MARGIN_PX]).all():
+            inside[k] = np.linalg.norm(px.mean(0) - [w / 2, h / 2])
+    if inside:
+        k = min(inside, key=inside.get)
+        out["single_camera"] = {"camera": k, **(score(cameras[k], rig.cameras[k].project(corners),
+                                                      cameras[k].shape[1]) or {})}
+    return out
+
+
+def score_lens_calibration(capture_dir: str, lenses: dict) -> dict:
+    """How well the chart measured each camera's lens (``lenses``: camera → :class:`pipeline.lens.LensMeasurement`)
+    against the rig's truth: the glare share's and core radius's relative errors (median, max), and how the
+    measured blur (the whole chain's σ: lens, pixel, demosaic) follows the lens's true σ (correlation)."""
+    rig = load_rig(capture_dir)
+    true = [rig.cameras[k].optics for k in lenses]
+    got = list(lenses.values())
+    g_err = np.array([m.glare_fraction / t.glare_fraction - 1 for m, t in zip(got, true, strict=True)])
+    s_err = np.array([m.glare_scale_px / t.glare_scale_px - 1 for m, t in zip(got, true, strict=True)])
+    sigma_true = np.array([t.blur_sigma_px for t in true])
+    sigma_got = np.array([m.blur_sigma_px for m in got])
+    return {"cameras": len(got),
+            "glare_fraction_rel_error": {"median_abs": float(np.median(np.abs(g_err))), "max_abs": float(np.abs(g_err).max())},
+            "glare_scale_rel_error": {"median_abs": float(np.median(np.abs(s_err))), "max_abs": float(np.abs(s_err).max())},
+            "blur_sigma_px": {"true_lens_median": float(np.median(sigma_true)),
+                              "measured_chain_median": float(np.median(sigma_got)),
+                              "correlation": float(np.corrcoef(sigma_true, sigma_got)[0, 1])},
+            "effective_px_median": float(np.median([m.effective_px for m in got])),
+            "width_px": int(rig.config.resolution[0])}

@@ -25,7 +25,14 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from pipeline.sfr import edge_sfr, effective_pixels, gaussian_sigma_px, mtf_frequency
+from pipeline.sfr import (
+    SFR_FREQUENCIES,
+    edge_sfr,
+    effective_pixels,
+    gaussian_sigma_px,
+    mean_sfr,
+    mtf_frequency,
+)
 
 __all__ = ["LensMeasurement", "measure_lens", "measure_lenses", "remove_glare", "veil", "CHART_SHORT_STEPS",
            "CHART_LONG_STEPS"]
@@ -35,7 +42,6 @@ CHART_LONG_STEPS = 120  #: the glare exposure: 40× longer, the squares' insides
 EDGE_MARGIN_PX = 16  #: the slanted-edge ROI's reach either side of the edge, px
 INSIDE_MARGIN_PX = 12  #: the glare is read this far inside a square (clear of the PSF and the demosaic)
 GLARE_SCALES_PX = tuple(float(s) for s in np.geomspace(4, 160, 25))  #: the core radii tried, px
-SFR_FREQUENCIES = np.linspace(0.0, 1.0, 101)  #: the common grid the edges' SFRs are averaged on, cycles/px
 DARK_FRACTION = 0.5  #: a pixel below this share of the chart's bright level is on a square
 
 
@@ -118,8 +124,7 @@ def measure_lens(short: np.ndarray, long: np.ndarray) -> LensMeasurement:
                 continue
     if not curves:
         raise ValueError("no usable slanted edge on the lens chart (too little contrast?)")
-    freqs = SFR_FREQUENCIES
-    sfr = np.mean([np.interp(freqs, f, v) for f, v in curves], 0)
+    freqs, sfr = SFR_FREQUENCIES, mean_sfr(curves)
     inside = cv2.erode((labels > 0).astype(np.uint8) * np.isin(labels, whole).astype(np.uint8),
                        np.ones((2 * INSIDE_MARGIN_PX + 1,) * 2, np.uint8)).astype(bool)
     g, s = _fit_glare(long[inside], bright.astype(np.float32), inside, level)

@@ -8,12 +8,15 @@
    then a bundle adjustment of every camera's rotation and focal length on the matched rays
    (:func:`_adjust`), started from the mount's design. The scene is ≈ 120 m away and the cameras 34 mm apart:
    rotations alone explain neighbouring views to < 0.5 px (SIG05 §4.1).
-3. **Compositing** (:func:`composite`): each camera's relative irradiance (:mod:`pipeline.hdr`), flat-fielded,
-   warped into one rectilinear mosaic (the rig's forward view, the cameras' focal length) and averaged with the
-   confidence weights. The paper blended multi-band; this is the single-band weighted average (the weights
-   already fade at every camera's edges).
+3. **Compositing**: each camera's relative irradiance (:mod:`pipeline.hdr`), flat-fielded
+   (:func:`camera_irradiance`), warped into one rectilinear mosaic (the rig's forward view, the cameras' focal
+   length). First the confidence-weighted average (:func:`composite`); it is the scene estimate from which
+   every camera's veiling glare, measured on the lens chart (:mod:`pipeline.lens`), is taken out of its frame
+   (:func:`remove_veils`: where a camera clipped, the others saw the light that veiled it); then the
+   multi-band blend of the paper, on float log irradiance with the confidence (× the exposure and the lens's
+   measured sharpness) choosing each pixel's camera (:func:`blend`, :mod:`pipeline.blend`).
 
-Host data only: frames, registers, the mount's design and the radiometric calibration.
+Host data only: frames, registers, the mount's design, the radiometric calibration and the lens chart.
 """
 
 from __future__ import annotations
@@ -22,12 +25,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pipeline.blend import BANDS
 from pipeline.flatfield import expand_flat_field
 from pipeline.hdr import InverseResponse, confidence
+from pipeline.lens import remove_glare
 from sensors.presets import SensorError
 from sensors.registers import EXPOSURE_MAX_STEPS
 
-__all__ = ["meter", "register", "composite", "check_overlap", "mosaic_camera", "Registration", "Mosaic", "FOUR_EXPOSURE_STEPS", "METER_TARGET_DN",
+__all__ = ["meter", "register", "camera_irradiance", "composite", "remove_veils", "blend", "check_overlap", "mosaic_camera", "Registration", "Mosaic", "FOUR_EXPOSURE_STEPS", "METER_TARGET_DN",
            "METHODS"]
 
 METHODS = ("uniform", "metered", "four-exposure")
@@ -289,37 +294,122 @@ def _K(f: float, w: float, h: float) -> np.ndarray:
     return np.array([[f, 0.0, w / 2], [0.0, f, h / 2], [0.0, 0.0, 1.0]])
 
 
-def composite(frames: dict[int, np.ndarray], exposures_s: dict[int, float], responses: dict[int, InverseResponse],
-              flats: dict[int, np.ndarray], registration: Registration, K: np.ndarray,
-              size: tuple[int, int]) -> Mosaic:
-    """Σ w·E / Σ w over the cameras in the mosaic camera (K, size): E each frame's relative irradiance,
-    flat-fielded; w its confidence (:func:`pipeline.hdr.confidence`)."""
+def camera_irradiance(frames: dict[int, np.ndarray], exposures_s: dict[int, float],
+                      responses: dict[int, InverseResponse], flats: dict[int, np.ndarray]) -> tuple[dict, dict]:
+    """Each camera's (H, W, 3) relative irradiance, flat-fielded, and its (H, W) confidence."""
+    E, w = {}, {}
+    for k, rgb in frames.items():
+        h, wd = rgb.shape[:2]
+        E[k] = responses[k].irradiance(rgb, exposures_s[k]) / expand_flat_field(flats[k], (wd, h))[..., None]
+        w[k] = confidence(rgb)
+    return E, w
+
+
+def _placement(registration: Registration, k: int, K: np.ndarray, resolution: tuple[int, int],
+               size: tuple[int, int]):
+    """Camera ``k``'s footprint in the mosaic: (camera → footprint homography, footprint size, its corner), or
+    None outside it."""
     import cv2  # noqa: PLC0415
 
+    w, h = resolution
+    W, H = size
+    Hk = K @ registration.rotations[k].T @ np.linalg.inv(registration.intrinsics[k])
+    corners = cv2.perspectiveTransform(np.array([[[0, 0]], [[w, 0]], [[0, h]], [[w, h]]], np.float64), Hk)[:, 0]
+    x0, y0 = np.maximum(np.floor(corners.min(0)).astype(int), 0)
+    x1, y1 = np.minimum(np.ceil(corners.max(0)).astype(int), [W, H])
+    if x1 <= x0 or y1 <= y0:
+        return None
+    return np.array([[1.0, 0, -x0], [0, 1.0, -y0], [0, 0, 1.0]]) @ Hk, (int(x1 - x0), int(y1 - y0)), (int(x0), int(y0))
+
+
+def _warped(registration: Registration, K: np.ndarray, size: tuple[int, int], E: dict, w: dict):
+    """Per camera in the mosaic: (its irradiance, confidence and seen mask warped into its footprint, the
+    footprint's corner)."""
+    import cv2  # noqa: PLC0415
+
+    for k in sorted(E):
+        if k not in registration.rotations:
+            continue
+        h, wd = E[k].shape[:2]
+        place = _placement(registration, k, K, (wd, h), size)
+        if place is None:
+            continue
+        shift, roi, corner = place
+        yield (k, cv2.warpPerspective(E[k], shift, roi, flags=cv2.INTER_LINEAR, borderValue=0),
+               cv2.warpPerspective(w[k], shift, roi, flags=cv2.INTER_LINEAR, borderValue=0),
+               cv2.warpPerspective(np.ones((h, wd), np.uint8), shift, roi, flags=cv2.INTER_NEAREST, borderValue=0),
+               corner)
+
+
+def composite(E: dict[int, np.ndarray], w: dict[int, np.ndarray], registration: Registration, K: np.ndarray,
+              size: tuple[int, int]) -> Mosaic:
+    """The single-band mosaic: Σ w·E / Σ w over the cameras (``E`` their relative irradiance, ``w`` their
+    confidence, :func:`camera_irradiance`) in the mosaic camera (K, size)."""
     W, H = size
     num = np.zeros((H, W, 3), np.float64)
     den = np.zeros((H, W), np.float64)
     cover = np.zeros((H, W), np.int32)
-    for k, rgb in frames.items():
-        if k not in registration.rotations:
-            continue
-        h, w = rgb.shape[:2]
-        E = responses[k].irradiance(rgb, exposures_s[k]) / expand_flat_field(flats[k], (w, h))[..., None]
-        wk = confidence(rgb)
-        Hk = K @ registration.rotations[k].T @ np.linalg.inv(registration.intrinsics[k])
-        corners = cv2.perspectiveTransform(np.array([[[0, 0]], [[w, 0]], [[0, h]], [[w, h]]], np.float64), Hk)[:, 0]
-        x0, y0 = np.maximum(np.floor(corners.min(0)).astype(int), 0)
-        x1, y1 = np.minimum(np.ceil(corners.max(0)).astype(int), [W, H])
-        if x1 <= x0 or y1 <= y0:
-            continue
-        shift = np.array([[1.0, 0, -x0], [0, 1.0, -y0], [0, 0, 1.0]]) @ Hk
-        roi = (x1 - x0, y1 - y0)
-        E_w = cv2.warpPerspective(E, shift, roi, flags=cv2.INTER_LINEAR, borderValue=0)
-        w_w = cv2.warpPerspective(wk, shift, roi, flags=cv2.INTER_LINEAR, borderValue=0)
-        seen = cv2.warpPerspective(np.ones((h, w), np.uint8), shift, roi, flags=cv2.INTER_NEAREST, borderValue=0)
+    for _, E_w, w_w, seen, (x0, y0) in _warped(registration, K, size, E, w):
+        y1, x1 = y0 + E_w.shape[0], x0 + E_w.shape[1]
         num[y0:y1, x0:x1] += w_w[..., None] * E_w
         den[y0:y1, x0:x1] += w_w
         cover[y0:y1, x0:x1] += seen
     with np.errstate(invalid="ignore", divide="ignore"):
-        E = np.where(den[..., None] > 1e-6, num / den[..., None], np.nan).astype(np.float32)
-    return Mosaic(E, den.astype(np.float32), cover, K)
+        out = np.where(den[..., None] > 1e-6, num / den[..., None], np.nan).astype(np.float32)
+    return Mosaic(out, den.astype(np.float32), cover, K)
+
+
+def remove_veils(E: dict[int, np.ndarray], w: dict[int, np.ndarray], lenses: dict, registration: Registration,
+                 estimate: Mosaic) -> dict[int, np.ndarray]:
+    """Each camera's irradiance without its lens's veiling glare (:func:`pipeline.lens.remove_glare`, its
+    ``lenses[k]`` measured on the chart). The light that made the veil is the camera's own where it measured
+    it, and elsewhere — where it clipped — the scene as the ``estimate`` mosaic has it from the other cameras."""
+    import cv2  # noqa: PLC0415
+
+    scene = np.nan_to_num(estimate.irradiance)
+    out = {}
+    for k, Ek in E.items():
+        lens = lenses[k]
+        if k not in registration.rotations or lens.glare_fraction <= 0:
+            out[k] = Ek
+            continue
+        h, wd = Ek.shape[:2]
+        Hk = estimate.K @ registration.rotations[k].T @ np.linalg.inv(registration.intrinsics[k])
+        back = cv2.warpPerspective(scene, Hk, (wd, h), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderValue=0)
+        own = (w[k] > 0)[..., None] | (back.max(-1, keepdims=True) <= 0)
+        out[k] = remove_glare(Ek, np.where(own, Ek, np.maximum(back, Ek)), lens.glare_fraction, lens.glare_scale_px)
+    return out
+
+
+LOG_FLOOR = 1e-6  #: the blend works on log irradiance: values below this share of the frame's median are raised to it
+
+
+def blend(E: dict[int, np.ndarray], w: dict[int, np.ndarray], registration: Registration, K: np.ndarray,
+          size: tuple[int, int], priority: dict[int, float] | None = None, bands: int = BANDS) -> Mosaic:
+    """The multi-band mosaic (Burt & Adelson; Brown & Lowe 2007 §6, as Autostitch and SIG05 §4.1): at each pixel
+    the camera of the highest confidence × ``priority`` (per camera: its exposure, as HDR merging weighs
+    longer exposures for their signal-to-noise, and its lens's measured sharpness) gives the fine bands, the
+    coarse bands mix their neighbours over wider seams; on log irradiance (an HDR image's bands do not ring
+    negative). Where the single-band average measured nothing, NaN; its weight and coverage are kept."""
+    from pipeline.blend import MultiBandBlender  # noqa: PLC0415
+
+    W, H = size
+    gain = {k: np.float32(v) for k, v in (priority or {}).items()}  # float32 throughout: a winner must equal the best
+    best = np.zeros((H, W), np.float32)
+    for k, _, w_w, _, (x0, y0) in _warped(registration, K, size, E, w):
+        view = best[y0:y0 + w_w.shape[0], x0:x0 + w_w.shape[1]]
+        np.maximum(view, w_w * gain.get(k, np.float32(1)), out=view)
+    average = composite(E, w, registration, K, size)
+    blender = MultiBandBlender(size, bands)
+    for k, E_w, w_w, seen, (x0, y0) in _warped(registration, K, size, E, w):
+        g = w_w * gain.get(k, np.float32(1))
+        window = (slice(y0, y0 + g.shape[0]), slice(x0, x0 + g.shape[1]))
+        wins = (g > 0) & (g >= best[window])
+        # where this camera clipped or saw too little, its coarse bands would spread that: the average stands in
+        consensus = average.irradiance[window]
+        filled = np.where(((w_w > 0) | np.isnan(consensus[..., 0]))[..., None], E_w, np.nan_to_num(consensus))
+        floor = LOG_FLOOR * max(float(np.median(E[k])), 1e-12)
+        blender.feed(np.log(np.maximum(filled, floor)), wins.astype(np.float32), seen > 0, (x0, y0))
+    out = np.exp(blender.result()).astype(np.float32)
+    out[np.isnan(average.irradiance[..., 0])] = np.nan
+    return Mosaic(out, average.weight, average.coverage, K)

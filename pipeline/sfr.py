@@ -32,7 +32,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["edge_sfr", "mtf_frequency", "gaussian_sigma_px", "effective_pixels", "OVERSAMPLE",
+__all__ = ["edge_sfr", "mtf_frequency", "gaussian_sigma_px", "effective_pixels", "mean_sfr", "square_sfr",
+           "SFR_FREQUENCIES", "OVERSAMPLE",
            "HAMMING_A0", "DERIVATIVE_CORRECTION_MAX", "MAX_FREQUENCY_CY_PER_PX", "MIN_ROWS",
            "MIN_MODULATION", "MIN_STEP_SNR", "EDGE_MARGIN_PX", "CENTROID_PASSES", "FIT_FLOOR"]
 
@@ -206,3 +207,42 @@ def effective_pixels(freqs: np.ndarray, sfr: np.ndarray, width_px: int) -> float
     pixels. The definition is ours: SIG05 gives the figure, not how it was measured."""
     f10 = mtf_frequency(freqs, sfr, 0.1)
     return float(width_px * min(2.0 * f10, 1.0))
+
+
+SFR_FREQUENCIES = np.linspace(0.0, 1.0, 101)  #: the common grid several edges' SFRs are averaged on, cycles/px
+SIDE_MARGIN_PX = 16  #: a side's ROI reaches this far either side of it, px
+
+
+def mean_sfr(curves: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
+    """Several edges' SFRs, each (freqs, sfr), averaged on :data:`SFR_FREQUENCIES`."""
+    return np.mean([np.interp(SFR_FREQUENCIES, f, v) for f, v in curves], 0)
+
+
+def square_sfr(image: np.ndarray, corners_px: np.ndarray) -> np.ndarray:
+    """The horizontal SFR (on :data:`SFR_FREQUENCIES`) of a slightly tilted square seen in ``image`` (H, W),
+    its four corners (4, 2) in pixels (x, y; any order round it): the mean over its two near-vertical sides,
+    each read over the middle half of its length. Raises ValueError when neither side gives an edge."""
+    c = np.asarray(corners_px, float)
+    c = c[np.argsort(np.arctan2(c[:, 1] - c[:, 1].mean(), c[:, 0] - c[:, 0].mean()))]  # round the square
+    h, w = image.shape[:2]
+    curves = []
+    for i in range(4):
+        a, b = c[i], c[(i + 1) % 4]
+        if abs(b[0] - a[0]) > abs(b[1] - a[1]):
+            continue  # a near-horizontal side
+        top, bottom = sorted((a, b), key=lambda p: p[1])
+        y0, y1 = (int(round(top[1] + f * (bottom[1] - top[1]))) for f in (0.25, 0.75))
+        xs = [top[0] + (bottom[0] - top[0]) * (y - top[1]) / (bottom[1] - top[1]) for y in (y0, y1)]
+        x0, x1 = int(np.floor(min(xs))) - SIDE_MARGIN_PX, int(np.ceil(max(xs))) + SIDE_MARGIN_PX + 1
+        if x0 < 0 or y0 < 0 or x1 > w or y1 > h:
+            continue
+        roi = np.asarray(image[y0:y1, x0:x1], float)
+        if not np.isfinite(roi).all():
+            continue
+        try:
+            curves.append(edge_sfr(roi))
+        except ValueError:
+            continue
+    if not curves:
+        raise ValueError("no side of the square gives a usable edge")
+    return mean_sfr(curves)

@@ -15,9 +15,12 @@ gives under half a pixel of parallax (SIG05 §4.1):
 * a covered walkway (id 4): a deep gallery behind a parapet under a low roof, painted dark inside, which sees
   only a sliver of sky; a dim lamp under its roof (``shade_level``) keeps its inside from the exact black a
   one-bounce renderer would give it — the scene's deepest shade, about 14 stops below the sky;
-* a radar dish (id 5) on a mast on the ridge, white.
+* a radar dish (id 5) on a mast on the ridge, white;
+* a resolution chart (ids 6 and 7, as SIG05 §4.1 measured its cameras with "resolution chart measurements"):
+  a grey board standing in the meadow with a black square tilted 5° on it, whose near-vertical edges give
+  the mosaic's slanted-edge SFR (:func:`chart_square_corners`).
 
-Ids: hills 1, meadow 2, trees 3, walkway 4, radar 5.
+Ids: hills 1, meadow 2, trees 3, walkway 4, radar 5, chart board 6, chart square 7.
 """
 
 from __future__ import annotations
@@ -43,9 +46,18 @@ from .geometry import (
 )
 from .lighting import facing_light, light_for_white_level, white_level
 
-__all__ = ["VistaConfig", "make_vista", "HILLS_ID", "MEADOW_ID", "TREES_ID", "WALKWAY_ID", "RADAR_ID"]
+__all__ = ["VistaConfig", "make_vista", "chart_square_corners", "HILLS_ID", "MEADOW_ID", "TREES_ID", "WALKWAY_ID",
+           "RADAR_ID", "CHART_ID", "CHART_SQUARE_ID"]
 
-HILLS_ID, MEADOW_ID, TREES_ID, WALKWAY_ID, RADAR_ID = 1, 2, 3, 4, 5
+HILLS_ID, MEADOW_ID, TREES_ID, WALKWAY_ID, RADAR_ID, CHART_ID, CHART_SQUARE_ID = 1, 2, 3, 4, 5, 6, 7
+CHART_PLACE = (-0.025, 0.82)  #: the chart's (x, z) as fractions of distance_m: left of the trees, in the meadow
+CHART_BOARD_M = 0.02  #: the board's side as a fraction of distance_m (2.4 m at 120 m: 200 mosaic pixels)
+CHART_SQUARE = 0.6  #: the black square's side, a fraction of the board's (115 mosaic pixels at 120 m)
+CHART_TILT_DEG = 5.0  #: the square's tilt (ISO 12233's slanted edge)
+CHART_LIFT = 1.6  #: the board stands on a post, its bottom edge this many of its sides above the ground (a
+#: billboard near the middle of the mosaic's view, 2° below the horizon, where the central cameras see it)
+CHART_POST = 0.05  #: the post's width, a fraction of the board's side
+CHART_GREY, CHART_BLACK = 0.4, 0.04  #: reflectances: a grey board (sunlit below the sky's clipping) and black
 SUN_DISTANCE_M = 1000.0  #: the sun emitter's distance, m (far: its light is nearly parallel)
 SUN_SIZE_M = 10.0  #: its side, m: 0.57° seen from the scene, about the real sun's 0.53°
 SUN_DIRECTION = (-0.35, -0.6, -0.72)  #: from the scene towards the sun: behind the array, up, to the left
@@ -223,6 +235,42 @@ def _radar(cfg: VistaConfig, ground_y: float) -> SceneObject:
     return SceneObject("radar", RADAR_ID, mesh.vertices, mesh.faces, Material("diffuse", rgb=(0.8, 0.8, 0.78)))
 
 
+def _chart_frame(cfg: VistaConfig) -> tuple[float, np.ndarray]:
+    """The board's side (m) and its centre (world, m)."""
+    d = cfg.distance_m
+    side = CHART_BOARD_M * d
+    x, z = CHART_PLACE
+    return side, np.array([x * d, cfg.ground_drop * d - (CHART_LIFT + 0.5) * side, z * d])
+
+
+def chart_square_corners(cfg: VistaConfig) -> np.ndarray:
+    """(4, 3) world corners of the chart's black square (its face toward the array), in order round it."""
+    side, centre = _chart_frame(cfg)
+    half = CHART_SQUARE * side / 2
+    t = np.deg2rad(CHART_TILT_DEG)
+    rot = np.array([[np.cos(t), -np.sin(t)], [np.sin(t), np.cos(t)]])
+    xy = np.array([[-half, -half], [half, -half], [half, half], [-half, half]]) @ rot.T
+    return np.c_[xy + centre[:2], np.full(4, centre[2] - CHART_IN_FRONT * side)]
+
+
+CHART_IN_FRONT = 0.005  #: the square stands this fraction of the board's side in front of it
+
+
+def _chart(cfg: VistaConfig) -> list[SceneObject]:
+    """The grey board on its post and, just in front of it, the black square tilted by :data:`CHART_TILT_DEG`."""
+    side, centre = _chart_frame(cfg)
+    ground = cfg.ground_drop * cfg.distance_m
+    lift = CHART_LIFT * side
+    post = box((CHART_POST * side, lift, CHART_POST * side), (centre[0], ground - lift / 2, centre[2] + CHART_POST * side))
+    board = merge(rectangle(side, side, tuple(centre))._replace(uv=None), post)
+    turn = rotation_about_axis((0.0, 0.0, 1.0), np.deg2rad(CHART_TILT_DEG))
+    square = transform_mesh(rectangle(CHART_SQUARE * side, CHART_SQUARE * side),
+                            rigid_transform(turn, tuple(centre - [0.0, 0.0, CHART_IN_FRONT * side])))
+    return [SceneObject("chart", CHART_ID, board.vertices, board.faces, Material("diffuse", rgb=(CHART_GREY,) * 3)),
+            SceneObject("chart_square", CHART_SQUARE_ID, square.vertices, square.faces,
+                        Material("diffuse", rgb=(CHART_BLACK,) * 3))]
+
+
 def _two_sided(obj: SceneObject) -> SceneObject:
     """Mitsuba's diffuse is one-sided: give every triangle its reverse too (thin shells seen from inside)."""
     return SceneObject(obj.name, obj.object_id, obj.vertices, np.concatenate([obj.faces, obj.faces[:, [0, 2, 1]]]),
@@ -230,7 +278,7 @@ def _two_sided(obj: SceneObject) -> SceneObject:
 
 
 def make_vista(cfg: VistaConfig) -> Scene:
-    """Hills (1), meadow (2), trees (3), walkway (4), radar (5) under a bright sky and the sun."""
+    """Hills (1), meadow (2), trees (3), walkway (4), radar (5), chart (6, 7) under a bright sky and the sun."""
     d = cfg.distance_m
     ground_y = cfg.ground_drop * d
     meadow = _flat_on_ground(1.0 * d, 0.2 * d, ground_y, 0.9 * d)  # in front of the hills' foot
@@ -238,7 +286,8 @@ def make_vista(cfg: VistaConfig) -> Scene:
     objects = [_hills(cfg, ground_y),
                SceneObject("meadow", MEADOW_ID, meadow.vertices, meadow.faces, Material("diffuse", texture=tex),
                            uv=meadow.uv),
-               _trees(cfg, ground_y), _two_sided(_walkway(cfg, ground_y)), _two_sided(_radar(cfg, ground_y))]
+               _trees(cfg, ground_y), _two_sided(_walkway(cfg, ground_y)), _two_sided(_radar(cfg, ground_y)),
+               *_chart(cfg)]
     toward = np.asarray(SUN_DIRECTION) / np.linalg.norm(SUN_DIRECTION)
     target = (0.0, ground_y - 0.08 * d, d)
     centre = tuple(np.asarray(target) + SUN_DISTANCE_M * toward)

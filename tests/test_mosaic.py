@@ -69,8 +69,9 @@ def test_inverse_response_undoes_a_kneed_response_and_confidence_fades_at_the_en
 
 
 def test_camarray_mosaic_end_to_end_on_16_cameras(tmp_path):
-    """16 of the mosaic rig's cameras at 320×240: registered by features, composited three ways and scored;
-    a rig whose views share nothing gets a one-line error naming the cameras."""
+    """16 of the mosaic rig's cameras at 320×240: lenses measured on the chart, registered by features,
+    composited three ways (and two ablations) and scored, resolution included; a rig whose views share nothing
+    gets a one-line error naming the cameras."""
     import json
     import subprocess
     import sys
@@ -82,11 +83,17 @@ def test_camarray_mosaic_end_to_end_on_16_cameras(tmp_path):
     assert p.returncode == 0, p.stderr[-3000:]
     scores = json.loads((out / "scores.json").read_text())
     m = scores["methods"]
-    assert set(m) == {"uniform", "metered", "four-exposure"}
+    assert set(m) == {"uniform", "metered", "four-exposure", "four-exposure, single-band", "four-exposure, glare kept"}
     assert scores["matched_pairs"] >= 15 and scores["alignment_deg"] < 0.3
     assert m["metered"]["log2_error_median_abs_stops"] < 0.1 and m["metered"]["unmeasured_fraction"] < 0.01
     assert all(0 < s["hdr_flip"] < 1 for s in m.values()) and scores["flip_exposures"]["numExposures"] >= 2
     assert set(scores["exposure_steps"]["four-exposure"].values()) == {1, 3, 7, 15}
+    res, cal = scores["resolution"], scores["lens_calibration"]
+    one, metered = res["single_camera"], res["methods"]["metered"]
+    assert res["truth"]["mtf50_cy_per_px"] > max(one["mtf50_cy_per_px"], metered["mtf50_cy_per_px"])
+    assert 0.6 < metered["mtf50_cy_per_px"] / one["mtf50_cy_per_px"] < 1.6  # "not much worse" (SIG05 §4.1)
+    assert one["mtf50_cy_per_px"] < 0.7 * res["truth"]["mtf50_cy_per_px"]  # the lens and the demosaic blur
+    assert cal["glare_fraction_rel_error"]["median_abs"] < 0.15 and cal["blur_sigma_px"]["correlation"] > 0.5
     for name in ("mosaic.png", "errors.png", "metered.exr", "scores.md"):
         assert (out / name).stat().st_size > 500
     rig = tmp_path / "apart.toml"

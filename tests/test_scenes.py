@@ -35,6 +35,7 @@ from scenes.targets import (
     make_checkerboard,
     make_colorchecker,
 )
+from scenes.vista import chart_square_corners
 from simulator.constants import OBJECT_DISTANCE_M
 
 with warnings.catch_warnings():
@@ -385,7 +386,10 @@ def test_vista_lies_within_a_fifth_of_its_distance_and_is_lit_by_sun_and_sky():
     for o in scene.objects:
         z = o.vertices[:, 2]
         assert 0.75 * 120 < z.min() and z.max() < 1.65 * 120, o.name  # the meadow reaches the farthest
-    assert {o.name for o in scene.objects} == {"hills", "meadow", "trees", "walkway", "radar"}
+    assert {o.name for o in scene.objects} == {"hills", "meadow", "trees", "walkway", "radar", "chart", "chart_square"}
+    corners = chart_square_corners(scene_config("vista", 120.0))
+    square = next(o for o in scene.objects if o.name == "chart_square")
+    assert np.allclose(np.sort(square.vertices, 0), np.sort(corners, 0))  # where the evaluation looks for it
     sun, lamp = scene.lights
     assert sun.center[2] < -500 and max(sun.radiance) > 1e4  # 1 km away, behind the array
     assert white_level(lamp, (0.0, 0.0, 0.0)) == 0 or lamp.center[2] > 100  # the lamp is in the walkway
