@@ -28,7 +28,7 @@ from evaluation.mosaic import LUMA, score_lens_calibration, score_mosaics, score
 from pipeline.calibrate import exposure_sweep
 from pipeline.flatfield import measure_flat_fields
 from pipeline.hdr import inverse_response
-from pipeline.lens import measure_lenses
+from pipeline.lens import ChartLayout, measure_lenses
 from pipeline.mosaic import (
     METHODS,
     Registration,
@@ -41,6 +41,7 @@ from pipeline.mosaic import (
     register,
     remove_veils,
 )
+from scenes import scene_config
 from sensors.registers import EXPOSURE_STEP_S
 from simulator.capture import ensure_capture, write_json
 from simulator.config import CameraSpec, CaptureConfig, LensConfig, RigConfig
@@ -112,7 +113,9 @@ def run_mosaic(out: str, base: CaptureConfig, preset: str = "ov8610", sensor_see
     exposures = np.array(SWEEP_STEPS) * EXPOSURE_STEP_S
     responses = {k: inverse_response(exposures, sweep[k]) for k in range(box.n_cameras)}
     flats = measure_flat_fields(box, {k: r.with_(exposure=FLAT_STEPS) for k, r in registers.items()})
-    lenses = measure_lenses(ArrayHost(paths["chart"], preset, sensor_seed), registers, responses, flats)
+    layout = _chart_layout()
+    lenses = measure_lenses(ArrayHost(paths["chart"], preset, sensor_seed), registers, responses, flats, layout,
+                            box.nominal_focal_length_px)
     mtf50 = np.median([m.mtf50 for m in lenses.values()])
     sharpness = {k: m.mtf50 / mtf50 for k, m in lenses.items()}
     clock["calibration_s"], t = time.perf_counter() - t, time.perf_counter()
@@ -127,7 +130,8 @@ def run_mosaic(out: str, base: CaptureConfig, preset: str = "ov8610", sensor_see
     clock["metering_s"], t = time.perf_counter() - t, time.perf_counter()
     # registration on the metered frames, as log-irradiance greys (the same scale for every camera)
     seconds = {m: {k: s * EXPOSURE_STEP_S for k, s in st.items()} for m, st in steps.items()}
-    irradiance = {m: camera_irradiance(frames[m], seconds[m], responses, flats) for m in METHODS}
+    focal = host.nominal_focal_length_px
+    irradiance = {m: camera_irradiance(frames[m], seconds[m], responses, flats, lenses, focal) for m in METHODS}
     greys = {k: _log_grey(E) for k, E in irradiance["metered"][0].items()}
     _log("registering the cameras (SIFT, matching, bundle adjustment)")
     reg = register(greys, dict(enumerate(host.nominal_rotations)), host.nominal_focal_length_px, host.resolution)
@@ -167,6 +171,12 @@ def _mosaic(E: dict, w: dict, lenses: dict, priority: dict, reg: Registration, K
     return blend(E, w, reg, K, size, priority) if multiband else composite(E, w, reg, K, size)
 
 
+def _chart_layout() -> ChartLayout:
+    """The lens chart's layout as the lab printed it (scene ``lens-chart``'s design: no camera's truth)."""
+    chart = scene_config("lens-chart", LIGHTBOX_DISTANCE_M, distance_m=LIGHTBOX_DISTANCE_M)
+    return ChartLayout(chart.square_m / chart.pitch_m, chart.tilt_deg)
+
+
 def _holes(host: ArrayHost) -> dict[int, tuple[int, int]]:
     """Each camera's (row, column) on the mount, from its designed view direction (rows share a pitch)."""
     axes = {k: R[2] for k, R in enumerate(host.nominal_rotations)}
@@ -200,11 +210,13 @@ def _resolution_lines(scores: dict) -> list[str]:
     for name, r in rows:
         lines.append(f"| {name} | {r['mtf50_cy_per_px']:.3f} | {r['effective_px']:.0f} of {r['width_px']} |"
                      if r and "mtf50_cy_per_px" in r else f"| {name} | — | no usable edge |")
-    g, sc, b = cal["glare_fraction_rel_error"], cal["glare_scale_rel_error"], cal["blur_sigma_px"]
+    g, sc, b, k1 = (cal[k] for k in ("glare_fraction_rel_error", "glare_scale_rel_error", "blur_sigma_px", "radial_k1"))
     lines += ["", f"Lens chart, {cal['cameras']} cameras (measured against the rig's truth): glare share off by "
               f"{100 * g['median_abs']:.1f} % median ({100 * g['max_abs']:.1f} % max), its radius by "
               f"{100 * sc['median_abs']:.1f} % median; blur σ of the whole chain {b['measured_chain_median']:.2f} px "
-              f"median (the lenses' own {b['true_lens_median']:.2f} px; correlation {b['correlation']:.2f}); one "
+              f"median (the lenses' own {b['true_lens_median']:.2f} px; correlation {b['correlation']:.2f}); radial "
+              f"distortion k1 {k1['measured_median']:.2f} median (true {k1['true_median']:.2f}; off by "
+              f"{k1['abs_error_median']:.2f} median); one "
               f"camera resolves {cal['effective_px_median']:.0f} of {cal['width_px']} pixels (median; SIG05 §4.1: about 400 "
               "of 640)."]
     return lines

@@ -177,8 +177,9 @@ def score_resolution(truth_dir: str, capture_dir: str, truth: np.ndarray, aligne
 
 def score_lens_calibration(capture_dir: str, lenses: dict) -> dict:
     """How well the chart measured each camera's lens (``lenses``: camera → :class:`pipeline.lens.LensMeasurement`)
-    against the rig's truth: the glare share's and core radius's relative errors (median, max), and how the
-    measured blur (the whole chain's σ: lens, pixel, demosaic) follows the lens's true σ (correlation)."""
+    against the rig's truth: the glare share's and core radius's relative errors (median, max), how the
+    measured blur (the whole chain's σ: lens, pixel, demosaic) follows the lens's true σ (correlation), and
+    the radial distortion's k1 (true, measured, error)."""
     rig = load_rig(capture_dir)
     true = [rig.cameras[k].optics for k in lenses]
     got = list(lenses.values())
@@ -192,5 +193,9 @@ def score_lens_calibration(capture_dir: str, lenses: dict) -> dict:
             "blur_sigma_px": {"true_lens_median": float(np.median(sigma_true)),
                               "measured_chain_median": float(np.median(sigma_got)),
                               "correlation": float(np.corrcoef(sigma_true, sigma_got)[0, 1])},
+            "radial_k1": {"true_median": float(np.median([t.radial_k1 for t in true])),
+                          "measured_median": float(np.median([m.radial_k1 for m in got])),
+                          "abs_error_median": float(np.median([abs(m.radial_k1 - t.radial_k1)
+                                                               for m, t in zip(got, true, strict=True)]))},
             "effective_px_median": float(np.median([m.effective_px for m in got])),
             "width_px": int(rig.config.resolution[0])}

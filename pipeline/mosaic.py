@@ -28,7 +28,7 @@ import numpy as np
 from pipeline.blend import BANDS
 from pipeline.flatfield import expand_flat_field
 from pipeline.hdr import InverseResponse, confidence
-from pipeline.lens import remove_glare
+from pipeline.lens import remove_glare, undistort
 from sensors.presets import SensorError
 from sensors.registers import EXPOSURE_MAX_STEPS
 
@@ -295,13 +295,19 @@ def _K(f: float, w: float, h: float) -> np.ndarray:
 
 
 def camera_irradiance(frames: dict[int, np.ndarray], exposures_s: dict[int, float],
-                      responses: dict[int, InverseResponse], flats: dict[int, np.ndarray]) -> tuple[dict, dict]:
-    """Each camera's (H, W, 3) relative irradiance, flat-fielded, and its (H, W) confidence."""
+                      responses: dict[int, InverseResponse], flats: dict[int, np.ndarray],
+                      lenses: dict | None = None, focal_px: float | None = None) -> tuple[dict, dict]:
+    """Each camera's (H, W, 3) relative irradiance, flat-fielded, and its (H, W) confidence; with its lens's
+    measured radial distortion (``lenses``, :class:`pipeline.lens.LensMeasurement`, and the nominal
+    ``focal_px``), both undistorted into the pinhole camera that registration and compositing assume (the
+    corners a pincushion pushed out of the frame get no confidence)."""
     E, w = {}, {}
     for k, rgb in frames.items():
         h, wd = rgb.shape[:2]
         E[k] = responses[k].irradiance(rgb, exposures_s[k]) / expand_flat_field(flats[k], (wd, h))[..., None]
         w[k] = confidence(rgb)
+        if lenses is not None and focal_px is not None:
+            E[k], w[k] = (undistort(x, lenses[k].radial_k1, focal_px) for x in (E[k], w[k]))
     return E, w
 
 

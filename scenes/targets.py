@@ -232,8 +232,8 @@ def make_flat_field(cfg: FlatFieldConfig) -> Scene:
     return Scene("flat", [], [light], ambient=(0.0, 0.0, 0.0), distance_m=cfg.distance_m)
 
 
-CHART_SQUARE_M = 0.05  #: the lens chart's black squares, m: 134 px across in a 50 mm camera at 3 m
-CHART_PITCH_M = 0.10  #: their pitch, m: every 0.24 × 0.18 m view of a 50 mm camera at 3 m holds a whole square
+CHART_SQUARE_M = 0.03  #: the lens chart's black squares, m: 80 px across in a 50 mm camera at 3 m
+CHART_PITCH_M = 0.06  #: their pitch, m: every 0.24 × 0.18 m view of a 50 mm camera at 3 m holds 6–12 whole squares
 CHART_TILT_DEG = 5.0  #: their tilt: ISO 12233's slanted edge (a few degrees off the pixel grid)
 CHART_EXTENT_M = 3.0  #: the side of the chart's square field of squares, m
 CHART_IN_FRONT_M = 0.005  #: the squares hang this far in front of the light box, m

@@ -260,7 +260,8 @@ def render_capture(cfg: CaptureConfig, out: str, progress: bool = True, ground_t
             ft = renderer.timing_of[e.key]
             rel = f"cameras/cam_{ft.camera:02d}/frame_{ft.frame:04d}.exr"
             os.makedirs(os.path.join(out, os.path.dirname(rel)), exist_ok=True)
-            image = apply_optics(image, plan.rig.cameras[ft.camera].optics)  # the pinhole's light through the lens
+            cam = plan.rig.cameras[ft.camera]
+            image = apply_optics(image, cam.optics, cam.K)  # the pinhole's light through the lens
             write_exr(os.path.join(out, rel), image, None, {**attrs, "frame": ft.frame, "slot": ft.slot})
             frames.append({"camera": ft.camera, "frame": ft.frame, "slot": ft.slot,
                            "trigger_s": ft.trigger_s, "commanded_trigger_s": ft.commanded_s,

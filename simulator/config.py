@@ -67,7 +67,8 @@ class LensConfig:
 
     Its image quality (:mod:`simulator.optics`; zero: ideal): ``blur_sigma_m`` the PSF's Gaussian σ on the
     sensor [m]; ``glare_fraction`` the share of the light scattered into veiling glare and ``glare_scale_m``
-    the glare kernel's core radius on the sensor [m]; ``*_rel`` their lens-to-lens variation (relative σ), each
+    the glare kernel's core radius on the sensor [m]; ``radial_k1`` its radial distortion (Brown's k1 in
+    normalised image coordinates, ≥ 0: pincushion); ``*_rel`` their lens-to-lens variation (relative σ), each
     camera's drawn into the rig's truth."""
 
     name: str = "6 mm M12"
@@ -79,6 +80,8 @@ class LensConfig:
     glare_fraction: float = 0.0
     glare_fraction_rel: float = 0.0
     glare_scale_m: float = 0.0
+    radial_k1: float = 0.0
+    radial_k1_rel: float = 0.0
 
     def __post_init__(self) -> None:
         if not (self.focal_length_m > 0 and math.isfinite(self.focal_length_m)):
@@ -88,7 +91,7 @@ class LensConfig:
             raise ConfigError(f"lens {self.name!r}: f_number {self.f_number!r} must be positive, e.g. 2.6")
         if self.diagonal_fov_deg is not None and not 0 < self.diagonal_fov_deg < 180:
             raise ConfigError(f"lens {self.name!r}: diagonal_fov_deg {self.diagonal_fov_deg!r} must lie in (0, 180)")
-        for key in ("blur_sigma_m", "blur_sigma_rel", "glare_fraction_rel", "glare_scale_m"):
+        for key in ("blur_sigma_m", "blur_sigma_rel", "glare_fraction_rel", "glare_scale_m", "radial_k1", "radial_k1_rel"):
             if not (getattr(self, key) >= 0 and math.isfinite(getattr(self, key))):
                 raise ConfigError(f"lens {self.name!r}: {key} {getattr(self, key)!r} must be zero or positive")
         if not 0 <= self.glare_fraction < 1:
@@ -101,7 +104,7 @@ class LensConfig:
     @property
     def ideal(self) -> bool:
         """No blur and no glare: the pinhole render is the sensor's image."""
-        return self.blur_sigma_m == 0 and self.glare_fraction == 0
+        return self.blur_sigma_m == 0 and self.glare_fraction == 0 and self.radial_k1 == 0
 
 
 SUNEX_LENS = LensConfig(*SUNEX_DSL841B)

@@ -66,9 +66,12 @@ MARSHALL_V4350 = ("Marshall V-4350-2.5", 0.050, 2.5, 6.0)
 #: "resolution chart measurements ... indicate that their effective resolution is about 400 pixels
 #: horizontally, not 640" (with the Bayer demosaic: ``camarray mosaic`` measures it, results/mosaic), and a
 #: contrast "noticeably worse" than a good camera's "due to light leakage and aberrations in the lenses" (a
-#: few per cent of veiling glare is typical of cheap uncoated lenses). Lens to lens: 10 % in blur, 25 % in glare.
+#: few per cent of veiling glare is typical of cheap uncoated lenses), and the pincushion of a telephoto lens:
+#: Brown's k1 = 2 moves a 640×480 view's corners 2 px out (0.5 %). Lens to lens: 10 % in blur and distortion,
+#: 25 % in glare.
 MARSHALL_V4350_QUALITY = {"blur_sigma_m": 0.8 * 6.2e-6, "blur_sigma_rel": 0.1, "glare_fraction": 0.03,
-                          "glare_fraction_rel": 0.25, "glare_scale_m": 30 * 6.2e-6}
+                          "glare_fraction_rel": 0.25, "glare_scale_m": 30 * 6.2e-6, "radial_k1": 2.0,
+                          "radial_k1_rel": 0.1}
 SIG05_MOSAIC_SPACING_M = 0.034  #: the mosaic's camera separation, m (SIG05 §4.1: "the 34mm separation of our cameras")
 SIG05_MOSAIC_OVERLAP = 0.5  #: adjacent views overlap by half (SIG05 §4.1: "approximately 50% overlapping fields of view")
 SIG05_MOSAIC_WIDE_OVERLAP = 0.1  #: the larger mosaic's overlap (SIG05 §4.1: "reducing the camera overlap to 10%")

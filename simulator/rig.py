@@ -199,10 +199,11 @@ def design_rotations(cfg: RigConfig) -> list[np.ndarray]:
 def _draw_optics(lens, cfg: RigConfig, rng: np.random.Generator) -> LensOptics:
     """One camera's lens quality: its model's, varied lens to lens (unless the rig has no variation)."""
     pitch = cfg.pixel_pitch_at_resolution_m
-    blur, glare = (rng.normal(0.0, 1.0, 2) if cfg.variation else np.zeros(2))
+    blur, glare, radial = (rng.normal(0.0, 1.0, 3) if cfg.variation else np.zeros(3))
     return LensOptics(blur_sigma_px=float(max(lens.blur_sigma_m * (1 + lens.blur_sigma_rel * blur), 0.0) / pitch),
                       glare_fraction=float(np.clip(lens.glare_fraction * (1 + lens.glare_fraction_rel * glare), 0, 0.5)),
-                      glare_scale_px=float(lens.glare_scale_m / pitch))
+                      glare_scale_px=float(lens.glare_scale_m / pitch),
+                      radial_k1=float(max(lens.radial_k1 * (1 + lens.radial_k1_rel * radial), 0.0)))
 
 
 def build_rig(cfg: RigConfig, rng: np.random.Generator) -> Rig:

@@ -20,7 +20,9 @@ metres, x right, y down, z forward (``simulator/rig.py``).
     blur_sigma_rel = 0.1          #   its lens-to-lens variation (relative σ),
     glare_fraction = 0.03         #   the share of light scattered into veiling glare,
     glare_fraction_rel = 0.25     #   its variation,
-    glare_scale_m = 1.9e-4        #   and the glare kernel's core radius on the sensor
+    glare_scale_m = 1.9e-4        #   the glare kernel's core radius on the sensor,
+    radial_k1 = 2.0               #   radial distortion (Brown's k1, ≥ 0: pincushion)
+    radial_k1_rel = 0.1           #   and its variation
 
     [[camera]]                    # one table per camera, in index order
     position_m = [-0.0381, 0.0, 0.0]
@@ -56,7 +58,7 @@ __all__ = ["load_rig_file", "is_rig_file", "timing_from_specs", "RIG_FILE_KEYS",
 RIG_FILE_KEYS = ("name", "converge_m", "reference", "object_distance_m", "lens", "camera")
 CAMERA_KEYS = ("position_m", "yaw_deg", "pitch_deg", "roll_deg", "lens", "exposure_s", "phase_s")
 LENS_KEYS = ("name", "focal_length_m", "f_number", "diagonal_fov_deg", "blur_sigma_m", "blur_sigma_rel",
-             "glare_fraction", "glare_fraction_rel", "glare_scale_m")
+             "glare_fraction", "glare_fraction_rel", "glare_scale_m", "radial_k1", "radial_k1_rel")
 PHASE_MAX_S = 1 / 30  #: as the phase register (sensors.registers): beyond a frame period it means nothing
 
 
