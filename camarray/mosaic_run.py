@@ -2,15 +2,20 @@
 §4.1, figs. 6–7).
 
 1. Render the static ``vista`` through the splayed telephoto rig (default ``sig05-mosaic``): one frame per
-   camera (``DIR/capture``), and the light box through the same cameras (``DIR/lightbox``).
-2. Radiometric calibration on the light box, through the host: an exposure sweep → each camera's inverted
-   response (:mod:`pipeline.hdr`); its flat field (:mod:`pipeline.flatfield`).
+   camera (``DIR/capture``); the light box (``DIR/lightbox``) and the lens chart (``DIR/chart``) through the
+   same cameras. Every camera's lens blurs, veils and distorts its light (:mod:`simulator.optics`).
+2. Calibration through the host: on the light box an exposure sweep → each camera's inverted response
+   (:mod:`pipeline.hdr`) and its flat field (:mod:`pipeline.flatfield`); on the chart its lens — sharpness,
+   veiling glare, radial distortion (:mod:`pipeline.lens`).
 3. For each metering (uniform, metered, four-exposure; :func:`pipeline.mosaic.meter`): set the exposure
-   registers, capture, convert to relative irradiance; register the cameras once, on the metered capture
-   (the rig does not move between exposures); composite (:mod:`pipeline.mosaic`).
-4. The truth: the vista through a virtual wide camera with the mosaic's field of view and pixels
-   (``DIR/truth``); scores (:mod:`evaluation.mosaic`); ``DIR/mosaic.png`` (uniform | metered | four-exposure |
-   truth, one tone map for all), ``DIR/errors.png``, ``DIR/<method>.exr``, ``DIR/scores.md``, ``DIR/scores.json``.
+   registers, capture, convert to relative irradiance and undistort; register the cameras once, on the
+   metered capture (the rig does not move between exposures); composite: the average, each camera's glare
+   taken out, the multi-band blend (:mod:`pipeline.mosaic`); two ablations of the four-exposure mosaic
+   (:data:`ABLATIONS`).
+4. The truth: the vista through a virtual wide camera with the mosaic's field of view and pixels, an ideal
+   lens (``DIR/truth``); scores (:mod:`evaluation.mosaic`), the slanted-edge resolution and the lens
+   calibration's accuracy included; ``DIR/mosaic.png`` (uniform | metered | four-exposure | truth, one tone
+   map for all), ``DIR/errors.png``, ``DIR/<method>.exr``, ``DIR/scores.md``, ``DIR/scores.json``.
 """
 
 from __future__ import annotations
@@ -139,8 +144,7 @@ def run_mosaic(out: str, base: CaptureConfig, preset: str = "ov8610", sensor_see
     clock["registration_s"], t = time.perf_counter() - t, time.perf_counter()
     _log(f"compositing {size[0]}x{size[1]}: glare removed, multi-band blended")
     variants = {m: (m, {}) for m in METHODS} | {name: ("four-exposure", o) for name, o in ABLATIONS.items()}
-    mosaics = {name: _mosaic(*irradiance[m], lenses, {k: sharpness[k] * t for k, t in seconds[m].items()}, reg, K,
-                             size, **o) for name, (m, o) in variants.items()}
+    mosaics = {name: _mosaic(*irradiance[m], lenses, sharpness, reg, K, size, **o) for name, (m, o) in variants.items()}
     clock["compositing_s"], t = time.perf_counter() - t, time.perf_counter()
     _log(f"mosaic {size[0]}x{size[1]}; rendering the truth through a virtual wide camera")
     ensure_capture(_truth_config(cfg, K, size), paths["truth"], progress, ground_truth=False)
@@ -165,7 +169,7 @@ def run_mosaic(out: str, base: CaptureConfig, preset: str = "ov8610", sensor_see
 def _mosaic(E: dict, w: dict, lenses: dict, priority: dict, reg: Registration, K: np.ndarray,
             size: tuple[int, int], deglare: bool = True, multiband: bool = True):
     """One mosaic: the average as the scene estimate, each camera's veil taken out, then blended (each camera's
-    ``priority`` its exposure × its lens's sharpness)."""
+    ``priority`` its lens's sharpness)."""
     if deglare:
         E = remove_veils(E, w, lenses, reg, composite(E, w, reg, K, size))
     return blend(E, w, reg, K, size, priority) if multiband else composite(E, w, reg, K, size)

@@ -16,6 +16,12 @@ field of view and resolution.
   dynamic range measured: the stops between the 0.1st and 99.9th percentiles of the truth's radiance over the
   pixels the mosaic got right (within :data:`GOOD_STOPS`); and each camera's registration error, the angle
   between its estimated and its true rotation (after the alignment) in mosaic pixels.
+* **Effective resolution** (:func:`score_resolution`): the ISO 12233 slanted-edge SFR (:mod:`pipeline.sfr`) of
+  the vista's chart — a black square tilted 5° on a grey board — in the truth, in every mosaic and in one
+  camera of the rig (the one that sees it nearest its centre): MTF50 and the effective pixels (MTF10 limit;
+  SIG05 §4.1: one camera resolves "about 400 pixels horizontally, not 640").
+* **Lens calibration** (:func:`score_lens_calibration`): what the lens chart measured of every camera's glare,
+  blur and distortion against the rig's truth.
 """
 
 from __future__ import annotations

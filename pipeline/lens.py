@@ -244,10 +244,11 @@ def undistort_points(points_px: np.ndarray, k1: float, focal_px: float, centre: 
     return xu * focal_px + centre
 
 
-def undistort(image: np.ndarray, k1: float, focal_px: float, fill: float = 0.0) -> np.ndarray:
+def undistort(image: np.ndarray, k1: float, focal_px: float, fill: float | None = None) -> np.ndarray:
     """The frame as a pinhole camera would have taken it: each output pixel's centre x_u samples the frame at
     x_d = x_u·(1 + k1·r_u²) (about the image's centre; bilinear). Pixels whose x_d leaves the frame take
-    ``fill`` (give them no confidence)."""
+    ``fill`` (give a confidence 0 there), or, with None, the frame's nearest edge (so that an irradiance is not
+    darkened by mixing with a fill)."""
     import cv2  # noqa: PLC0415
 
     if not k1:
@@ -258,8 +259,9 @@ def undistort(image: np.ndarray, k1: float, focal_px: float, fill: float = 0.0) 
     scale = 1.0 + k1 * (xu * xu + yu * yu)
     map_x = (focal_px * xu * scale + w / 2 - 0.5).astype(np.float32)
     map_y = (focal_px * yu * scale + h / 2 - 0.5).astype(np.float32)
-    return cv2.remap(np.asarray(image, np.float32), map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
-                     borderValue=fill)
+    border = {"borderMode": cv2.BORDER_REPLICATE} if fill is None else {"borderMode": cv2.BORDER_CONSTANT,
+                                                                          "borderValue": fill}
+    return cv2.remap(np.asarray(image, np.float32), map_x, map_y, cv2.INTER_LINEAR, **border)
 
 
 def _fit_glare(inside_values: np.ndarray, bright: np.ndarray, inside: np.ndarray, level: float) -> tuple[float, float]:

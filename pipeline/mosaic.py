@@ -13,8 +13,8 @@
    length). First the confidence-weighted average (:func:`composite`); it is the scene estimate from which
    every camera's veiling glare, measured on the lens chart (:mod:`pipeline.lens`), is taken out of its frame
    (:func:`remove_veils`: where a camera clipped, the others saw the light that veiled it); then the
-   multi-band blend of the paper, on float log irradiance with the confidence (× the exposure and the lens's
-   measured sharpness) choosing each pixel's camera (:func:`blend`, :mod:`pipeline.blend`).
+   multi-band blend of the paper, on float log irradiance, weighted by the confidence (× the lens's measured
+   sharpness) (:func:`blend`, :mod:`pipeline.blend`).
 
 Host data only: frames, registers, the mount's design, the radiometric calibration and the lens chart.
 """
@@ -307,7 +307,8 @@ def camera_irradiance(frames: dict[int, np.ndarray], exposures_s: dict[int, floa
         E[k] = responses[k].irradiance(rgb, exposures_s[k]) / expand_flat_field(flats[k], (wd, h))[..., None]
         w[k] = confidence(rgb)
         if lenses is not None and focal_px is not None:
-            E[k], w[k] = (undistort(x, lenses[k].radial_k1, focal_px) for x in (E[k], w[k]))
+            k1 = lenses[k].radial_k1
+            E[k], w[k] = undistort(E[k], k1, focal_px), undistort(w[k], k1, focal_px, fill=0.0)
     return E, w
 
 
@@ -341,7 +342,9 @@ def _warped(registration: Registration, K: np.ndarray, size: tuple[int, int], E:
         if place is None:
             continue
         shift, roi, corner = place
-        yield (k, cv2.warpPerspective(E[k], shift, roi, flags=cv2.INTER_LINEAR, borderValue=0),
+        # the irradiance's border replicated, not mixed with black (a footprint's rim would read dark); its
+        # confidence falls to 0 there
+        yield (k, cv2.warpPerspective(E[k], shift, roi, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE),
                cv2.warpPerspective(w[k], shift, roi, flags=cv2.INTER_LINEAR, borderValue=0),
                cv2.warpPerspective(np.ones((h, wd), np.uint8), shift, roi, flags=cv2.INTER_NEAREST, borderValue=0),
                corner)
@@ -391,18 +394,22 @@ LOG_FLOOR = 1e-6  #: the blend works on log irradiance: values below this share 
 
 
 def blend(E: dict[int, np.ndarray], w: dict[int, np.ndarray], registration: Registration, K: np.ndarray,
-          size: tuple[int, int], priority: dict[int, float] | None = None, bands: int = BANDS) -> Mosaic:
-    """The multi-band mosaic (Burt & Adelson; Brown & Lowe 2007 §6, as Autostitch and SIG05 §4.1): at each pixel
-    the camera of the highest confidence × ``priority`` (per camera: its exposure, as HDR merging weighs
-    longer exposures for their signal-to-noise, and its lens's measured sharpness) gives the fine bands, the
-    coarse bands mix their neighbours over wider seams; on log irradiance (an HDR image's bands do not ring
-    negative). Where the single-band average measured nothing, NaN; its weight and coverage are kept."""
+          size: tuple[int, int], priority: dict[int, float] | None = None, bands: int = BANDS,
+          winner_take_all: bool = False) -> Mosaic:
+    """The multi-band mosaic (Burt & Adelson; Brown & Lowe 2007 §6, as Autostitch and SIG05 §4.1) on log
+    irradiance (an HDR image's bands do not ring negative), its weights the paper's modification: each
+    camera's confidence, × its ``priority`` (its lens's measured sharpness, relative). Every band is the
+    weighted mean of the cameras' bands, the coarse ones with the weights blurred to their scale, so exposure
+    and vignetting seams spread out instead of showing. ``winner_take_all``: Brown & Lowe's weights instead, 1
+    for the camera of the highest weight at each pixel (on the vista it kept one camera's noise and its
+    systematic error where four would average them: larger errors, no sharper edges). Where the single-band
+    average measured nothing, NaN; its weight and coverage are kept."""
     from pipeline.blend import MultiBandBlender  # noqa: PLC0415
 
     W, H = size
     gain = {k: np.float32(v) for k, v in (priority or {}).items()}  # float32 throughout: a winner must equal the best
     best = np.zeros((H, W), np.float32)
-    for k, _, w_w, _, (x0, y0) in _warped(registration, K, size, E, w):
+    for k, _, w_w, _, (x0, y0) in (_warped(registration, K, size, E, w) if winner_take_all else ()):
         view = best[y0:y0 + w_w.shape[0], x0:x0 + w_w.shape[1]]
         np.maximum(view, w_w * gain.get(k, np.float32(1)), out=view)
     average = composite(E, w, registration, K, size)
@@ -410,12 +417,15 @@ def blend(E: dict[int, np.ndarray], w: dict[int, np.ndarray], registration: Regi
     for k, E_w, w_w, seen, (x0, y0) in _warped(registration, K, size, E, w):
         g = w_w * gain.get(k, np.float32(1))
         window = (slice(y0, y0 + g.shape[0]), slice(x0, x0 + g.shape[1]))
-        wins = (g > 0) & (g >= best[window])
-        # where this camera clipped or saw too little, its coarse bands would spread that: the average stands in
+        # where this camera clipped or saw too little its coarse bands would spread that: the average stands in;
+        # where no camera measured anything, the blender fills from the nearest data (no made-up values)
         consensus = average.irradiance[window]
-        filled = np.where(((w_w > 0) | np.isnan(consensus[..., 0]))[..., None], E_w, np.nan_to_num(consensus))
+        usable = w_w > 0
+        filled = np.where(usable[..., None], E_w, np.nan_to_num(consensus))
+        known = (seen > 0) & (usable | ~np.isnan(consensus[..., 0]))
         floor = LOG_FLOOR * max(float(np.median(E[k])), 1e-12)
-        blender.feed(np.log(np.maximum(filled, floor)), wins.astype(np.float32), seen > 0, (x0, y0))
+        weight = ((g > 0) & (g >= best[window])).astype(np.float32) if winner_take_all else g
+        blender.feed(np.log(np.maximum(filled, floor)), weight, known, (x0, y0))
     out = np.exp(blender.result()).astype(np.float32)
     out[np.isnan(average.irradiance[..., 0])] = np.nan
     return Mosaic(out, average.weight, average.coverage, K)

@@ -1,8 +1,9 @@
 """``camarray bench mosaic``: the 96-camera HDR mosaic of the vista on this machine, from nothing (SIG05 §4.1).
 
-The vista is static, so the capture costs one render per camera (checked: the manifest's frames); the rest is
-host work — the light-box calibration, metering three ways, registration (SIFT, matching, bundle adjustment),
-compositing — and, for scoring only, the truth through the virtual wide camera. Everything is timed in one run,
+The vista is static, so the capture costs one render per camera (checked: the manifest's frames), as do the
+light box and the lens chart; the rest is host work — the light-box and lens calibration, metering three ways,
+registration (SIFT, matching, bundle adjustment), compositing (five mosaics: three meterings, two ablations) —
+and, for scoring only, the truth through the virtual wide camera. Everything is timed in one run,
 into a temporary directory.
 """
 
