@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Regenerates everything under results/ (about 65 minutes on 2 cores). Run after `make setup`.
+# Regenerates everything under results/ (about 70 minutes on 2 cores). Run after `make setup`.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 C=.venv/bin/camarray
@@ -43,7 +43,7 @@ $C hybrid --out out/hybrid --quiet
 mkdir -p results/hybrid
 cp out/hybrid/{hybrid.png,scores.md,scores.json} results/hybrid/
 
-# results/mosaic/: HDR mosaics of the vista through sig05-mosaic, metered three ways (SIG05 §4.1; 5 minutes), and
+# results/mosaic/: HDR mosaics of the vista through sig05-mosaic, metered three ways, lenses measured on a chart (SIG05 §4.1; 8 minutes), and
 # the designed size of the 10 %-overlap mosaic (the float EXRs stay in out/mosaic: 100 MB each)
 $C mosaic --out out/mosaic --quiet
 $C mosaic --plan --rig sig05-mosaic-10 --out out/mosaic-plan-10 --quiet
