@@ -1,4 +1,5 @@
-"""``camarray dof``, ``budget`` and ``bench``: planning numbers from the papers, and the speed benchmarks."""
+"""``camarray dof``, ``budget``, ``sampling`` and ``bench``: planning numbers from the papers, and the speed
+benchmarks."""
 
 from __future__ import annotations
 
@@ -31,6 +32,17 @@ def add_parsers(sub) -> dict:
     p.add_argument("--bitrate", type=number, default=4e6, help="MPEG-2 bits/s per camera")
     p.add_argument("--json", action="store_true")
 
+    p = sub.add_parser("sampling", help="SIG05 eq. 1's time step and how triggers sample (x, y, t) (§5.1)")
+    p.add_argument("--rig", default="sig05-wide", help="a grid rig preset (default %(default)s)")
+    p.add_argument("--near-m", type=number, default=1.0,
+                   help="the near depth limit's distance in front of the reference plane, m (default %(default)s)")
+    p.add_argument("--plane-m", type=number, default=OBJECT_DISTANCE_M, help="the reference plane's depth Z0, m")
+    p.add_argument("--speed-m-s", type=number, default=2.0, help="the scene's top speed, m/s (default %(default)s)")
+    p.add_argument("--fps", type=number, default=FRAME_RATE_HZ)
+    p.add_argument("--q", type=positive(int), default=None, help="the stagger's Q (default: nearest N/3, coprime)")
+    p.add_argument("--plot", default=None, metavar="DIR", help="write sampling-xt.png, sampling-xy.png, sampling.json")
+    p.add_argument("--json", action="store_true")
+
     p = sub.add_parser("bench", help="benchmarks (speed targets): camarray bench "
                                      "render|video|sensor|reconstruct|refocus|mosaic")
     p.add_argument("what", choices=["render", "video", "sensor", "reconstruct", "refocus", "mosaic"])
@@ -40,7 +52,15 @@ def add_parsers(sub) -> dict:
     p.add_argument("--cameras", type=int, default=None, help="fewer cameras for a quick run")
     p.add_argument("--frames", type=positive(int), default=6,
                    help="render: frames per camera for the effective ratio (default %(default)s)")
-    return {"dof": _planning, "budget": _planning, "bench": _bench}
+    return {"dof": _planning, "budget": _planning, "sampling": _sampling, "bench": _bench}
+
+
+def _sampling(args) -> int:
+    from camarray.sampling_run import run_sampling  # noqa: PLC0415
+
+    result = run_sampling(args.rig, args.near_m, args.plane_m, args.speed_m_s, args.fps, args.q, args.plot)
+    print(json.dumps(result, indent=1) if args.json else _format(_flatten(result)))
+    return 0
 
 
 def _planning(args) -> int:
