@@ -7,11 +7,14 @@ random views; spatial Euclidean + temporal, in camera spacings and Δt) and writ
 * ``DIR/sampling-xt.png``: fig. 9's (x, t) plot of one row of cameras over three frames, one panel per pattern;
 * ``DIR/sampling-xy.png``: each camera's trigger phase over the array, one panel per pattern (the (x, y, t)
   samples seen from above: colour is t within the frame);
-* ``DIR/sampling.json``: the numbers.
+* ``DIR/sampling.json``: the numbers;
+* ``DIR/<pattern>.toml``: the rig as a rig file (:mod:`simulator.rig_file`) whose cameras carry that pattern's
+  trigger phases — ``camarray render --rig DIR/staggered.toml …`` renders with them.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import os
 
 import numpy as np
@@ -31,7 +34,7 @@ from simulator.capture import write_json
 from simulator.config import RIG_PRESET_TABLE, ConfigError
 from simulator.layouts import grid_holes
 
-__all__ = ["run_sampling", "SAMPLED_FRAMES"]
+__all__ = ["run_sampling", "write_rig_file", "SAMPLED_FRAMES"]
 
 SAMPLED_FRAMES = 3  #: frames of samples; the views scored lie in the middle one
 PLOT_SIZE = (720, 360)  #: one (x, t) panel, px
@@ -72,7 +75,25 @@ def run_sampling(preset: str, z_near_m: float, plane_m: float, speed_m_s: float,
         os.makedirs(plot_dir, exist_ok=True)
         _plot(plot_dir, holes, phases, samples, period)
         write_json(os.path.join(plot_dir, "sampling.json"), out)
+        for name in PATTERNS:
+            write_rig_file(os.path.join(plot_dir, f"{name}.toml"), preset, pos, phases[name] * frame, plane_m)
     return out
+
+
+def write_rig_file(path: str, preset: str, positions_m: np.ndarray, phases_s: np.ndarray, plane_m: float) -> None:
+    """The grid preset as a rig file: its lens, its aim (converging on the plane, as the preset does), every
+    camera's position and trigger phase."""
+    p = RIG_PRESET_TABLE[preset]
+    lens = {k: v for k, v in dataclasses.asdict(p.lens).items() if v is not None and v != 0}
+    lines = [f"# {preset} with trigger phases (camarray sampling)", f'name = "{preset}-{os.path.basename(path)[:-5]}"',
+             f"object_distance_m = {plane_m!r}"]
+    if p.converge:
+        lines.append(f"converge_m = {plane_m!r}")
+    lines += ["", "[lens]", *(f"{k} = {v!r}" if not isinstance(v, str) else f'{k} = "{v}"' for k, v in lens.items())]
+    for (x, y), phase in zip(positions_m, phases_s, strict=True):
+        lines += ["", "[[camera]]", f"position_m = [{float(x)!r}, {float(y)!r}, 0.0]", f"phase_s = {float(phase)!r}"]
+    with open(path, "w") as f:
+        f.write("\n".join(lines) + "\n")
 
 
 def _plot(out: str, holes: np.ndarray, phases: dict, samples: dict, period: float) -> None:

@@ -85,7 +85,13 @@ def test_camarray_sampling_prints_plots_and_refuses_a_bad_q(tmp_path):
     assert out["cameras"] == 96 and out["time_step_s"] == pytest.approx(0.0127)
     for name in ("sampling-xt.png", "sampling-xy.png", "sampling.json"):
         assert (tmp_path / name).stat().st_size > 500
+    from simulator.rig_file import load_rig_file, timing_from_specs
+
+    rig = load_rig_file(str(tmp_path / "staggered.toml"))  # the rig, its cameras carrying the stagger
+    phases = timing_from_specs(rig, 0.000615)["phase_offsets_s"]
+    assert rig.camera_count == 96 and rig.converge_m == 3.0 and rig.lens.name == "Sunex DSL841B"
+    assert np.allclose(phases, staggered_phases(96) / 30)
     bad = subprocess.run([*cli, "--q", "12"], capture_output=True, text=True)
     assert bad.returncode == 2 and "coprime" in bad.stderr and "Traceback" not in bad.stderr
-    rig = subprocess.run([*cli, "--rig", "stanford-52"], capture_output=True, text=True)
-    assert rig.returncode == 2 and "grid rig" in rig.stderr
+    other = subprocess.run([*cli, "--rig", "stanford-52"], capture_output=True, text=True)
+    assert other.returncode == 2 and "grid rig" in other.stderr
