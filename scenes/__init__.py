@@ -16,6 +16,7 @@ import dataclasses
 from collections.abc import Callable
 from typing import Any
 
+from .ball import BallConfig, make_ball
 from .balloon import BalloonConfig, make_balloon
 from .base import AreaLight, Material, Scene, SceneObject
 from .fan import FanConfig, make_fan
@@ -52,6 +53,7 @@ SCENES: dict[str, tuple[type, Callable[[Any], Scene]]] = {
     "foliage": (FoliageConfig, make_foliage),
     "room": (RoomConfig, make_room),
     "vista": (VistaConfig, make_vista),
+    "ball": (BallConfig, make_ball),
     "checkerboard": (CheckerboardConfig, make_checkerboard),
     "colorchecker": (ColorCheckerConfig, make_colorchecker),
     "white": (WhiteCardConfig, make_white_card),

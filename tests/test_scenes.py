@@ -56,7 +56,7 @@ def scenes():
 
 def test_registry_keys():
     assert set(ALL) == {"fan", "balloon", "foliage", "room", "vista", "checkerboard", "colorchecker", "white",
-                        "flat", "lens-chart"}
+                        "flat", "lens-chart", "ball"}
 
 
 @pytest.mark.parametrize("name", ALL)
@@ -377,6 +377,23 @@ def test_foliage_hides_swaying_people_behind_swaying_leaves_and_can_drop_them():
     assert LEAVES_ID not in {o.object_id for o in bare.objects}
     with pytest.raises(ValueError, match="between the array and the people"):
         scenes.make_scene("foliage", 3.0, leaves_distance_m=3.5)
+
+
+def test_the_ball_flies_and_spins_at_its_configured_speeds():
+    from scenes.ball import ball_centre_m
+
+    cfg = scene_config("ball", D)
+    (ball, wall) = make_scene("ball", D).objects
+    a, b = ball.transform_at(0.0), ball.transform_at(0.01)
+    assert np.allclose(b[:3, 3] - a[:3, 3], [cfg.speed_m_s * 0.01, 0, 0])  # flying right
+    assert np.allclose(b[:3, 3], ball_centre_m(cfg, 0.01))
+    turn = np.degrees(np.arccos(np.clip((np.trace(b[:3, :3] @ a[:3, :3].T) - 1) / 2, -1, 1)))
+    assert turn == pytest.approx(360 * cfg.spin_rev_per_s * 0.01)  # spinning about its vertical axis
+    tip = ball.vertices @ b[:3, :3].T + b[:3, 3] - (ball.vertices @ a[:3, :3].T + a[:3, 3])
+    assert np.linalg.norm(tip, axis=1).max() / 0.01 <= ball.max_speed_m_per_s + 1e-9  # the bound holds
+    assert wall.is_static and wall.vertices[:, 2].min() > D + cfg.radius_m
+    with pytest.raises(ValueError, match="in front of the wall"):
+        make_scene("ball", D, backdrop_distance_m=D + 0.05)
 
 
 def test_vista_lies_within_a_fifth_of_its_distance_and_is_lit_by_sun_and_sky():
