@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["pixel_rays", "pixel_centre_rays", "trace_depth_and_ids", "GroundTruthTracer"]
+__all__ = ["pixel_rays", "pixel_centre_rays", "trace_depth_and_ids", "motion_vectors", "GroundTruthTracer"]
 
 
 def pixel_rays(camera, u: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -103,3 +103,30 @@ def _trace_scalar(backend, camera, o, d, shape):
             z[i] = (np.array([si.p.x, si.p.y, si.p.z]) - camera.center_m) @ camera.R[2]
             ids[i] = names.get(si.shape.id(), 0)
     return z.reshape(shape), ids.reshape(shape)
+
+
+def motion_vectors(scene, camera, depth: np.ndarray, ids: np.ndarray, time_s: float, to_s: float) -> np.ndarray:
+    """(H, W, 2) float32 image-space motion (px, x then y) of the surface each pixel centre sees at ``time_s``
+    (its ``depth`` z and object ``ids``, as :class:`GroundTruthTracer` gives them), carried to ``to_s``: where
+    that point of its object will be (or was) in this camera. Static objects give 0; a rigidly moving one
+    carries the point by M(to)·M(t)⁻¹; pixels that hit nothing, or an object that deforms (``vertices_at``:
+    its points are not tracked), give NaN. The camera does not move."""
+    h, w = depth.shape
+    o, d = pixel_centre_rays(camera, (w, h))
+    along = d @ camera.R[2]  # z per unit of ray length
+    p = o + d * (depth.reshape(-1) / along)[:, None]  # the surface points, world
+    flow = np.full((h * w, 2), np.nan, np.float32)
+    flat_ids = ids.reshape(-1)
+    hit = np.isfinite(depth.reshape(-1)) & (flat_ids > 0)
+    pix = np.stack(np.meshgrid(np.arange(w) + 0.5, np.arange(h) + 0.5), -1).reshape(-1, 2)
+    for obj in scene.objects:
+        sel = hit & (flat_ids == obj.object_id)
+        if not sel.any() or obj.vertices_at is not None:
+            continue
+        if obj.transform_at is None:
+            flow[sel] = 0.0
+            continue
+        carry = obj.transform_at(to_s) @ np.linalg.inv(obj.transform_at(time_s))
+        q = p[sel] @ carry[:3, :3].T + carry[:3, 3]
+        flow[sel] = camera.project(q) - pix[sel]
+    return flow.reshape(h, w, 2)
