@@ -43,6 +43,7 @@ overlap), a value out of range.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -57,8 +58,7 @@ __all__ = ["load_rig_file", "is_rig_file", "timing_from_specs", "RIG_FILE_KEYS",
 
 RIG_FILE_KEYS = ("name", "converge_m", "reference", "object_distance_m", "lens", "camera")
 CAMERA_KEYS = ("position_m", "yaw_deg", "pitch_deg", "roll_deg", "lens", "exposure_s", "phase_s")
-LENS_KEYS = ("name", "focal_length_m", "f_number", "diagonal_fov_deg", "blur_sigma_m", "blur_sigma_rel",
-             "glare_fraction", "glare_fraction_rel", "glare_scale_m", "radial_k1", "radial_k1_rel")
+LENS_KEYS = tuple(f.name for f in dataclasses.fields(LensConfig))  #: a lens table's keys: LensConfig's fields
 PHASE_MAX_S = 1 / 30  #: as the phase register (sensors.registers): beyond a frame period it means nothing
 
 
