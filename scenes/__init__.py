@@ -34,6 +34,7 @@ from .targets import (
     make_lens_chart,
     make_white_card,
 )
+from .top import TopConfig, make_top
 from .vista import VistaConfig, make_vista
 
 __all__ = [
@@ -54,6 +55,7 @@ SCENES: dict[str, tuple[type, Callable[[Any], Scene]]] = {
     "room": (RoomConfig, make_room),
     "vista": (VistaConfig, make_vista),
     "ball": (BallConfig, make_ball),
+    "top": (TopConfig, make_top),
     "checkerboard": (CheckerboardConfig, make_checkerboard),
     "colorchecker": (ColorCheckerConfig, make_colorchecker),
     "white": (WhiteCardConfig, make_white_card),

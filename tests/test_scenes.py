@@ -56,7 +56,7 @@ def scenes():
 
 def test_registry_keys():
     assert set(ALL) == {"fan", "balloon", "foliage", "room", "vista", "checkerboard", "colorchecker", "white",
-                        "flat", "lens-chart", "ball"}
+                        "flat", "lens-chart", "ball", "top"}
 
 
 @pytest.mark.parametrize("name", ALL)
@@ -394,6 +394,31 @@ def test_the_ball_flies_and_spins_at_its_configured_speeds():
     assert wall.is_static and wall.vertices[:, 2].min() > D + cfg.radius_m
     with pytest.raises(ValueError, match="in front of the wall"):
         make_scene("ball", D, backdrop_distance_m=D + 0.05)
+
+
+def test_the_top_spins_leans_precesses_and_glides_on_the_table_at_its_configured_rates():
+    from scenes.top import table_height_m, top_centre_m, top_pose
+
+    cfg = scene_config("top", D)
+    top, wall, table = make_scene("top", D).objects
+    axis = [top_pose(cfg, t)[:3, :3] @ [0.0, -1.0, 0.0] for t in (0.0, 0.1)]
+    for a in axis:  # the body axis leans tilt_deg from the vertical (up is −y) …
+        assert np.degrees(np.arccos(-a[1])) == pytest.approx(cfg.tilt_deg)
+    swing = np.degrees(np.arctan2(axis[0][2], axis[0][0]) - np.arctan2(axis[1][2], axis[1][0])) % 360
+    assert min(swing, 360 - swing) == pytest.approx(360 * cfg.precession_rev_per_s * 0.1)  # … and precesses
+    dt = 1e-4  # … spins about it at spin + precession (the two are about nearly the same axis)
+    a, b = top_pose(cfg, 0.0), top_pose(cfg, dt)
+    turn = np.degrees(np.arccos(np.clip((np.trace(b[:3, :3] @ a[:3, :3].T) - 1) / 2, -1, 1))) / dt
+    assert 360 * cfg.spin_rev_per_s < turn <= 360 * (cfg.spin_rev_per_s + cfg.precession_rev_per_s) + 1e-6
+    middle = [m[:3, :3] @ [0.0, -np.ptp(top.vertices[:, 1]) / 2, 0.0] + m[:3, 3] for m in (a, b)]
+    assert np.allclose(middle[1] - middle[0], [cfg.speed_m_s * dt, 0, 0]) and np.allclose(middle[0], top_centre_m(cfg, 0))
+    moved = top.vertices @ b[:3, :3].T + b[:3, 3] - (top.vertices @ a[:3, :3].T + a[:3, 3])
+    assert np.linalg.norm(moved, axis=1).max() / dt <= top.max_speed_m_per_s  # the renderer's bound holds
+    for m in (a, top_pose(cfg, 0.3)):  # the tip stands on the table
+        assert m[1, 3] == pytest.approx(table_height_m(cfg)) and np.allclose(table.vertices[:, 1], m[1, 3])
+    assert table.is_static and wall.is_static and wall.vertices[:, 2].min() > D + 2 * cfg.radius_m
+    with pytest.raises(ValueError, match="falls over"):
+        make_scene("top", D, tilt_deg=70)
 
 
 def test_vista_lies_within_a_fifth_of_its_distance_and_is_lit_by_sun_and_sky():

@@ -13,6 +13,7 @@ import os
 import sys
 import tempfile
 
+import scenes
 from simulator.config import (
     RIG_PRESET_TABLE,
     CaptureConfig,
@@ -93,7 +94,7 @@ def progress_bar(desc: str, unit: str):
 def add_capture_options(p: argparse.ArgumentParser, defaults: CaptureConfig) -> None:
     rig, timing, render = defaults.rig, defaults.timing, defaults.render
     p.add_argument("scene", nargs="?", default=defaults.scene,
-                   help="scene name: fan, balloon, foliage, room, checkerboard, colorchecker, white (default %(default)s)")
+                   help=f"scene name: {', '.join(scenes.scene_names())} (default %(default)s)")
     p.add_argument("--rig", default=rig.preset,
                    help=f"rig preset ({', '.join(RIG_PRESET_TABLE)}; default %(default)s) or a rig file "
                         "(.toml/.json: simulator/rig_file.py)")
