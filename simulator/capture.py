@@ -7,6 +7,10 @@ Layout of a capture directory::
     rig.json                      true camera geometry (evaluation side only)
     cameras/cam_CC/frame_FFFF.exr mean radiance over each row's exposure (R, G, B)
     ground_truth/gt_KKKK.exr      reference view, global shutter: R, G, B, Z (m), id
+    ground_truth/cameras/cam_CC/frame_FFFF.exr
+                                  with ``render.camera_truth``: that camera frame's truth, each row at its own
+                                  mid-exposure: Z (m), id, motion.x, motion.y (px, to ``render.motion_to_s``
+                                  or, when None, to one frame period later)
 
 The manifest is first written with ``"complete": false`` and an empty frame
 list; only when every file is on disk is it rewritten with the full lists and
@@ -39,7 +43,8 @@ from simulator.timing import (
 )
 
 __all__ = ["CapturePlan", "plan_capture", "render_capture", "ensure_capture", "load_render", "check_capture_fits", "read_json", "write_json", "CaptureError",
-           "MANIFEST_KIND", "available_memory_bytes"]
+           "MANIFEST_KIND", "available_memory_bytes",
+           "CAMERA_TRUTH_CHANNELS"]
 
 MANIFEST_KIND = "camarray-capture"
 MANIFEST_VERSION = 4  #: 2: frames carry commanded_trigger_s; rig.json its config; scene configs take the caller's
@@ -202,6 +207,23 @@ def check_capture_fits(cfg: CaptureConfig) -> None:
                           "--cameras, a lower --spp or a shorter --duration")
 
 
+CAMERA_TRUTH_CHANNELS = ("Z", "id", "motion.x", "motion.y")  #: of ``ground_truth/cameras/…`` files
+
+
+def _write_camera_truth(out: str, renderer, ft: FrameTiming, cfg: CaptureConfig) -> str:
+    """One camera frame's ground truth (its pinhole's: lens distortion is not applied), beside the frame."""
+    rel = f"ground_truth/cameras/cam_{ft.camera:02d}/frame_{ft.frame:04d}.exr"
+    os.makedirs(os.path.join(out, os.path.dirname(rel)), exist_ok=True)
+    period = 1.0 / cfg.timing.fps
+    z, ids, flow = renderer.camera_truth(ft.camera).frame(ft.trigger_s, ft.row_time_s, ft.exposure_s,
+                                                          cfg.render.motion_to_s, period)
+    to = "next frame" if cfg.render.motion_to_s is None else cfg.render.motion_to_s
+    write_exr(os.path.join(out, rel), None, dict(zip(CAMERA_TRUTH_CHANNELS, (z, ids, flow[..., 0], flow[..., 1]), strict=True)),
+              {"camera": int(ft.camera), "frame": int(ft.frame), "trigger_s": ft.trigger_s,
+               "row_time_s": ft.row_time_s, "exposure_s": ft.exposure_s, "motion_to": str(to)})
+    return rel
+
+
 def ensure_capture(cfg: CaptureConfig, out: str, progress: bool = True, ground_truth: bool = True) -> None:
     """Render ``cfg`` into ``out`` unless a complete capture of the very same config is there already (a
     different one is rendered over: a changed config never reuses stale frames)."""
@@ -263,12 +285,18 @@ def render_capture(cfg: CaptureConfig, out: str, progress: bool = True, ground_t
             cam = plan.rig.cameras[ft.camera]
             image = apply_optics(image, cam.optics, cam.K)  # the pinhole's light through the lens
             write_exr(os.path.join(out, rel), image, None, {**attrs, "frame": ft.frame, "slot": ft.slot})
-            frames.append({"camera": ft.camera, "frame": ft.frame, "slot": ft.slot,
-                           "trigger_s": ft.trigger_s, "commanded_trigger_s": ft.commanded_s,
-                           "row_time_s": ft.row_time_s,
-                           "exposure_s": ft.exposure_s, "path": rel})
+            entry = {"camera": ft.camera, "frame": ft.frame, "slot": ft.slot,
+                     "trigger_s": ft.trigger_s, "commanded_trigger_s": ft.commanded_s, "row_time_s": ft.row_time_s,
+                     "exposure_s": ft.exposure_s, "path": rel}
+            if cfg.render.camera_truth:
+                entry["truth_path"] = _write_camera_truth(out, renderer, ft, cfg)
+            frames.append(entry)
 
     stats = renderer.run(cfg.seed, on_done, progress)
+    if cfg.render.camera_truth:
+        manifest["camera_truth"] = {"motion_to_s": cfg.render.motion_to_s, "period_s": 1.0 / cfg.timing.fps,
+                                    "band_motion_px": cfg.render.truth_band_motion_px,
+                                    "channels": list(CAMERA_TRUTH_CHANNELS)}
     manifest["frames"] = sorted(frames, key=lambda f: (f["trigger_s"], f["camera"]))
     manifest["ground_truth"] = sorted(gts, key=lambda g: g["index"])
     manifest["object_ids"] = {str(k): v for k, v in scene.object_names().items()}

@@ -389,8 +389,18 @@ class RenderConfig:
     static_reuse: bool = True
     static_tolerance: float = 1e-3
     static_spp: int | None = None
+    #: write, beside every camera frame, its ground truth (``ground_truth/cameras/``): each pixel's z-depth and
+    #: object id at its own row's mid-exposure, and its motion vector to ``motion_to_s`` (None: one frame
+    #: period later); traced in row bands short enough that the scene moves ≤ ``truth_band_motion_px``
+    camera_truth: bool = False
+    motion_to_s: float | None = None
+    truth_band_motion_px: float = 0.25
 
     def __post_init__(self) -> None:
+        if not (self.truth_band_motion_px > 0 and math.isfinite(self.truth_band_motion_px)):
+            raise ConfigError(f"truth_band_motion_px {self.truth_band_motion_px!r} must be a positive number of pixels")
+        if self.motion_to_s is not None and not math.isfinite(self.motion_to_s):
+            raise ConfigError(f"motion_to_s {self.motion_to_s!r} must be an instant in seconds (or left out)")
         if not (self.static_tolerance >= 0 and math.isfinite(self.static_tolerance)):
             raise ConfigError(f"--static-tolerance {self.static_tolerance!r} must be a non-negative radiance "
                               "(0 gives the strictly conservative mask)")

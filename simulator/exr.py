@@ -19,13 +19,15 @@ __all__ = ["write_exr", "read_exr"]
 
 def write_exr(
     path: str,
-    rgb: np.ndarray,
+    rgb: np.ndarray | None,
     extra: dict[str, np.ndarray] | None = None,
     attrs: dict[str, float | int | str] | None = None,
 ) -> None:
-    """Write ``rgb`` (H, W, 3) and ``extra`` (H, W) channels with header ``attrs``."""
-    rgb = np.asarray(rgb, np.float32)
-    channels = {"R": rgb[..., 0].copy(), "G": rgb[..., 1].copy(), "B": rgb[..., 2].copy()}
+    """Write ``rgb`` (H, W, 3; None: no colour channels) and ``extra`` (H, W) channels with header ``attrs``."""
+    channels = {}
+    if rgb is not None:
+        rgb = np.asarray(rgb, np.float32)
+        channels = {"R": rgb[..., 0].copy(), "G": rgb[..., 1].copy(), "B": rgb[..., 2].copy()}
     for name, arr in (extra or {}).items():
         arr = np.ascontiguousarray(arr)
         channels[name] = arr.astype(np.uint32 if arr.dtype.kind in "iu" else np.float32)
@@ -39,13 +41,16 @@ def write_exr(
     os.replace(tmp, path)
 
 
-def read_exr(path: str) -> tuple[np.ndarray, dict[str, np.ndarray], dict]:
-    """Read an EXR written by :func:`write_exr`: ``(rgb, extra channels, header)``."""
+def read_exr(path: str) -> tuple[np.ndarray | None, dict[str, np.ndarray], dict]:
+    """Read an EXR written by :func:`write_exr`: ``(rgb (None where it has no colour), extra channels,
+    header)``."""
     with OpenEXR.File(path, separate_channels=True) as f:
         ch = {k: np.array(v.pixels) for k, v in f.channels().items()}
         header = {
             k: (float(v[0]) if isinstance(v, np.ndarray) and v.shape == (1,) else v)
             for k, v in f.header().items()
         }
+    if "R" not in ch:
+        return None, ch, header
     rgb = np.stack([ch.pop("R"), ch.pop("G"), ch.pop("B")], axis=-1).astype(np.float32)
     return rgb, ch, header

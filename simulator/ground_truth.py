@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["pixel_rays", "pixel_centre_rays", "trace_depth_and_ids", "motion_vectors", "GroundTruthTracer"]
+__all__ = ["pixel_rays", "pixel_centre_rays", "trace_depth_and_ids", "motion_vectors", "GroundTruthTracer",
+           "CameraFrameTruth"]
 
 
 def pixel_rays(camera, u: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -105,20 +106,23 @@ def _trace_scalar(backend, camera, o, d, shape):
     return z.reshape(shape), ids.reshape(shape)
 
 
-def motion_vectors(scene, camera, depth: np.ndarray, ids: np.ndarray, time_s: float, to_s: float) -> np.ndarray:
+def motion_vectors(scene, camera, depth: np.ndarray, ids: np.ndarray, time_s: float, to_s: float,
+                   row0: int = 0) -> np.ndarray:
     """(H, W, 2) float32 image-space motion (px, x then y) of the surface each pixel centre sees at ``time_s``
     (its ``depth`` z and object ``ids``, as :class:`GroundTruthTracer` gives them), carried to ``to_s``: where
     that point of its object will be (or was) in this camera. Static objects give 0; a rigidly moving one
     carries the point by M(to)·M(t)⁻¹; pixels that hit nothing, or an object that deforms (``vertices_at``:
-    its points are not tracked), give NaN. The camera does not move."""
+    its points are not tracked), give NaN. The camera does not move. ``depth`` and ``ids`` may be a band of
+    rows of the image, starting at row ``row0``."""
     h, w = depth.shape
-    o, d = pixel_centre_rays(camera, (w, h))
+    v, u = np.mgrid[row0:row0 + h, 0:w] + 0.5
+    o, d = pixel_rays(camera, u, v)
     along = d @ camera.R[2]  # z per unit of ray length
     p = o + d * (depth.reshape(-1) / along)[:, None]  # the surface points, world
     flow = np.full((h * w, 2), np.nan, np.float32)
     flat_ids = ids.reshape(-1)
     hit = np.isfinite(depth.reshape(-1)) & (flat_ids > 0)
-    pix = np.stack(np.meshgrid(np.arange(w) + 0.5, np.arange(h) + 0.5), -1).reshape(-1, 2)
+    pix = np.stack([u.ravel(), v.ravel()], -1)
     for obj in scene.objects:
         sel = hit & (flat_ids == obj.object_id)
         if not sel.any() or obj.vertices_at is not None:
@@ -130,3 +134,61 @@ def motion_vectors(scene, camera, depth: np.ndarray, ids: np.ndarray, time_s: fl
         q = p[sel] @ carry[:3, :3].T + carry[:3, 3]
         flow[sel] = camera.project(q) - pix[sel]
     return flow.reshape(h, w, 2)
+
+
+class CameraFrameTruth:
+    """A rolling-shutter camera's ground truth, frame by frame: each row's z-depth and object ids at that
+    row's own mid-exposure, and its motion vectors to another instant.
+
+    Rows are traced in bands of ``rows_per_band`` at the band's middle row's instant (choose it so that the
+    scene moves less than a fraction of a pixel across a band). ``dynamic`` (H, W) bool or None, as for
+    :class:`GroundTruthTracer`: pixels outside it are traced once and kept. Holds only that cache, not the
+    rays, so that one per camera of a large rig stays small."""
+
+    def __init__(self, backend, scene, camera, resolution: tuple[int, int], rows_per_band: int, dynamic=None):
+        self.backend, self.scene, self.camera, self.resolution = backend, scene, camera, resolution
+        self.rows_per_band = max(1, int(rows_per_band))
+        self.dynamic = dynamic
+        self.static: tuple[np.ndarray, np.ndarray] | None = None
+
+    def frame(self, trigger_s: float, row_time_s: float, exposure_s: float, to_s=None, period_s: float = 0.0):
+        """(H, W) depth (m), (H, W) uint32 ids and (H, W, 2) motion (px) of a frame triggered at ``trigger_s``
+        whose row r is exposed from trigger + r·row_time for ``exposure_s``; each row's motion carries it to
+        ``to_s`` or, when that is None, to ``period_s`` after its own instant (the next frame's same row)."""
+        w, h = self.resolution
+        z = np.empty((h, w), np.float32)
+        ids = np.empty((h, w), np.uint32)
+        flow = np.empty((h, w, 2), np.float32)
+        for r0 in range(0, h, self.rows_per_band):
+            r1 = min(h, r0 + self.rows_per_band)
+            t = trigger_s + row_time_s * (r0 + r1 - 1) / 2 + exposure_s / 2
+            z[r0:r1], ids[r0:r1] = self._rows(t, r0, r1)
+            flow[r0:r1] = motion_vectors(self.scene, self.camera, z[r0:r1], ids[r0:r1], t,
+                                         t + period_s if to_s is None else to_s, row0=r0)
+        return z, ids, flow
+
+    def _rows(self, time_s: float, r0: int, r1: int) -> tuple[np.ndarray, np.ndarray]:
+        w, h = self.resolution
+        if self.static is None and self.dynamic is not None:  # the first band: trace every pixel once
+            self.static = trace_depth_and_ids(self.backend, self.camera, self.resolution, time_s)
+        if self.static is None:
+            v, u = np.mgrid[r0:r1, 0:w] + 0.5
+            return _trace_rays(self.backend, self.camera, pixel_rays(self.camera, u, v), time_s, (r1 - r0, w))
+        z, ids = self.static[0][r0:r1].copy(), self.static[1][r0:r1].copy()
+        rows, cols = np.nonzero(self.dynamic[r0:r1])
+        if len(rows):
+            o, d = pixel_rays(self.camera, cols + 0.5, rows + r0 + 0.5)
+            z[rows, cols], ids[rows, cols] = _trace_rays(self.backend, self.camera, (o, d), time_s, (len(rows),))
+        return z, ids
+
+
+def _trace_rays(backend, camera, rays, time_s: float, shape) -> tuple[np.ndarray, np.ndarray]:
+    """Depth and ids of ``rays`` at ``time_s``, shaped ``shape`` (any variant)."""
+    import drjit as dr  # noqa: PLC0415 — Mitsuba is loaded by the backend
+
+    o, d = rays
+    if not dr.is_jit_v(backend.mi.Float):
+        backend.set_time(time_s)
+        return _trace_scalar(backend, camera, np.broadcast_to(o, d.shape), d, shape)
+    z, ids = _trace(backend, camera, np.broadcast_to(o, d.shape), d, time_s)
+    return z.reshape(shape), ids.reshape(shape)

@@ -86,7 +86,8 @@ class CaptureRenderer:
             for k, t in enumerate(plan.gt_times_s):
                 self.exposures.append(Exposure(f"gt_{k:04d}", plan.rig.reference, t, 0.0,
                                                plan.gt_exposure_s, w, h, self.gt_spp, 10**9 + k))
-        speed = max_image_speed_px_per_s(scene, plan.rig.cameras)
+        speed = self.speed_px_per_s = max_image_speed_px_per_s(scene, plan.rig.cameras)
+        self._camera_truth: dict = {}
         self.lattice = choose_lattice(speed, cfg.render.max_motion_px, cfg.timing.shortest_exposure_s, spp)
         self.reuse_note = _reuse_note(scene, cfg.render)
         self.masks: dict[int, np.ndarray] | None = None  #: per camera, once run: True where time-sliced
@@ -157,6 +158,23 @@ class CaptureRenderer:
         ref = self.plan.rig.reference
         return GroundTruthTracer(self.backend, self.plan.rig.cameras[ref], self.plan.cfg.rig.resolution,
                                  None if self.masks is None else self.masks[ref])
+
+    def camera_truth(self, camera: int):
+        """Camera ``camera``'s frame-by-frame ground truth (:class:`simulator.ground_truth.CameraFrameTruth`), in
+        row bands over which the fastest image point moves ≤ ``render.truth_band_motion_px``; made at first
+        use (during :meth:`run`, after the masks)."""
+        if camera not in self._camera_truth:
+            from simulator.ground_truth import CameraFrameTruth  # noqa: PLC0415
+            from simulator.timing import rendered_row_time_s  # noqa: PLC0415
+
+            cfg = self.plan.cfg
+            height = cfg.rig.resolution[1]
+            row_motion = self.speed_px_per_s * rendered_row_time_s(cfg.timing, height)
+            band = int(cfg.render.truth_band_motion_px // row_motion) if row_motion > 0 else height
+            self._camera_truth[camera] = CameraFrameTruth(
+                self.backend, self.scene, self.plan.rig.cameras[camera], cfg.rig.resolution, band,
+                None if self.masks is None else self.masks[camera])
+        return self._camera_truth[camera]
 
     def _dynamic_masks(self, bar) -> dict[int, np.ndarray]:
         """Per camera that renders anything: (H, W) bool, True where the pixel is time-sliced."""

@@ -123,6 +123,11 @@ def add_capture_options(p: argparse.ArgumentParser, defaults: CaptureConfig) -> 
     p.add_argument("--static-tolerance", type=float, default=render.static_tolerance,
                    help="radiance a static pixel may differ by through the motion (default %(default)s; 0: "
                         "strictly conservative)")
+    p.add_argument("--camera-truth", action="store_true",
+                   help="also write every camera frame's ground truth (ground_truth/cameras/: depth, ids and "
+                        "motion vectors, each row at its own instant)")
+    p.add_argument("--motion-to", type=float, default=None, metavar="S",
+                   help="with --camera-truth: motion vectors to this instant, s (default: one frame later)")
     p.add_argument("--no-variation", action="store_true", help="ideal cameras (no manufacturing variation)")
     p.add_argument("--seed", type=int, default=defaults.seed, help="root seed (default %(default)s)")
     p.add_argument("--gt-times", default="", metavar="T1,T2,…",
@@ -189,8 +194,11 @@ def capture_config_from_args(a: argparse.Namespace) -> CaptureConfig:
         timing=TimingConfig(order=a.order, exposure_s=a.exposure, shutter=a.shutter, trigger=a.trigger,
                             **(timing_from_specs(rig, a.exposure) if rig.preset == "file" else {})),
         render=RenderConfig(spp=a.spp, gt_spp=a.gt_spp, integrator=a.integrator, static_reuse=not a.no_static_reuse,
-                            static_tolerance=a.static_tolerance),
+                            static_tolerance=a.static_tolerance, camera_truth=a.camera_truth,
+                            motion_to_s=a.motion_to),
     )
+    if a.motion_to is not None and not a.camera_truth:
+        raise ConfigError("--motion-to only applies with --camera-truth; add --camera-truth")
     if a.grid and cfg.rig.preset != "grid":  # after the config's own checks (an unknown rig is named first)
         raise ConfigError(f"--grid {a.grid} only applies to --rig grid (rig {a.rig!r} has its own layout); "
                           f"add --rig grid")
