@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["pixel_rays", "pixel_centre_rays", "trace_depth_and_ids", "motion_vectors", "GroundTruthTracer",
-           "CameraFrameTruth"]
+           "CameraFrameTruth", "carry_points"]
 
 
 def pixel_rays(camera, u: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -119,21 +119,36 @@ def motion_vectors(scene, camera, depth: np.ndarray, ids: np.ndarray, time_s: fl
     o, d = pixel_rays(camera, u, v)
     along = d @ camera.R[2]  # z per unit of ray length
     p = o + d * (depth.reshape(-1) / along)[:, None]  # the surface points, world
+    q = carry_points(scene, p, ids.reshape(-1), time_s, to_s)
     flow = np.full((h * w, 2), np.nan, np.float32)
-    flat_ids = ids.reshape(-1)
-    hit = np.isfinite(depth.reshape(-1)) & (flat_ids > 0)
-    pix = np.stack([u.ravel(), v.ravel()], -1)
+    known = np.isfinite(q).all(1)
+    flow[known] = camera.project(q[known]) - camera.project(p[known])  # exactly 0 where nothing moves
+    return flow.reshape(h, w, 2)
+
+
+def carry_points(scene, points_m: np.ndarray, ids: np.ndarray, time_s, to_s) -> np.ndarray:
+    """(N, 3) where the surface points ``points_m`` (world, m) of objects ``ids`` at ``time_s`` are (or were)
+    at ``to_s``; either instant a scalar or one per point (s). Static objects' points stay; points of nothing
+    (id 0) or of an object that deforms (its points are not tracked) give NaN."""
+    p = np.asarray(points_m, float)
+    ids = np.asarray(ids).reshape(-1)
+    t_from = np.broadcast_to(np.asarray(time_s, float), ids.shape)
+    t_to = np.broadcast_to(np.asarray(to_s, float), ids.shape)
+    out = np.full(p.shape, np.nan)
     for obj in scene.objects:
-        sel = hit & (flat_ids == obj.object_id)
+        sel = ids == obj.object_id
         if not sel.any() or obj.vertices_at is not None:
             continue
         if obj.transform_at is None:
-            flow[sel] = 0.0
+            out[sel] = p[sel]
             continue
-        carry = obj.transform_at(to_s) @ np.linalg.inv(obj.transform_at(time_s))
-        q = p[sel] @ carry[:3, :3].T + carry[:3, 3]
-        flow[sel] = camera.project(q) - pix[sel]
-    return flow.reshape(h, w, 2)
+        pairs, groups = np.unique(np.c_[t_from[sel], t_to[sel]], axis=0, return_inverse=True)
+        idx = np.flatnonzero(sel)
+        for g, (a, b) in enumerate(pairs):  # one rigid carry per pair of instants
+            carry = obj.transform_at(b) @ np.linalg.inv(obj.transform_at(a))
+            rows = idx[groups.ravel() == g]
+            out[rows] = p[rows] @ carry[:3, :3].T + carry[:3, 3]
+    return out
 
 
 class CameraFrameTruth:

@@ -1,0 +1,54 @@
+"""``camarray interpolate``: virtual views at any (x, y, t) of a wide array (SIG05 §5.2)."""
+
+from __future__ import annotations
+
+import os
+
+from camarray.cli.options import add_capture_options, check_writable, positive
+from simulator.config import CaptureConfig, ConfigError, RigConfig, TimingConfig
+
+__all__ = ["add_parsers"]
+
+
+def _block(text: str) -> tuple[int, int]:
+    try:
+        r, c = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise ConfigError(f"--block {text!r} must look like ROWSxCOLS, e.g. 4x6") from None
+    return r, c
+
+
+def add_parsers(sub) -> dict:
+    from camarray.viewinterp_run import DEFAULT_BLOCK, DEFAULT_VIDEO_FRAMES, DEFAULT_VIEWS  # noqa: PLC0415
+
+    p = sub.add_parser("interpolate", help="view interpolation in space and time: spatiotemporal flow against "
+                                           "blending and cross-dissolves, scored against the truth (SIG05 §5)")
+    add_capture_options(p, CaptureConfig(scene="ball", duration_s=0.1,
+                                         rig=RigConfig(preset="sig05-wide", resolution=(320, 240)),
+                                         timing=TimingConfig(trigger="synchronous")))
+    p.add_argument("--out", required=True, help="run directory (renders and calibration are reused)")
+    p.add_argument("--block", default="x".join(map(str, DEFAULT_BLOCK)),
+                   help="ROWSxCOLS of cameras rendered around the reference (default %(default)s)")
+    p.add_argument("--views", type=positive(int), default=DEFAULT_VIEWS, help="virtual views scored (default %(default)s)")
+    p.add_argument("--video-frames", type=int, default=DEFAULT_VIDEO_FRAMES,
+                   help="frames of each video (default %(default)s; 0: no videos)")
+    p.add_argument("--sensor", default="ov8610", help="sensor preset (default %(default)s)")
+    p.add_argument("--sensor-seed", type=int, default=0)
+    p.add_argument("--quiet", action="store_true")
+    return {"interpolate": _interpolate}
+
+
+def _interpolate(args) -> int:
+    from camarray.cli.options import capture_config_from_args  # noqa: PLC0415
+    from camarray.viewinterp_run import check_duration, run_interpolation  # noqa: PLC0415
+
+    cfg = capture_config_from_args(args)
+    check_duration(cfg)
+    if args.video_frames < 0:
+        raise ConfigError(f"--video-frames {args.video_frames} must be 0 (no videos) or more")
+    check_writable(args.out)
+    run_interpolation(args.scene, args.out, cfg, _block(args.block), args.views, args.video_frames, args.sensor,
+                      args.sensor_seed, progress=not args.quiet)
+    with open(os.path.join(args.out, "scores.md")) as f:
+        print(f.read(), end="")
+    return 0
