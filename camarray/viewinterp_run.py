@@ -50,7 +50,8 @@ DEFAULT_VIEWS = 8  #: virtual views scored
 PICTURED_VIEWS = 3  #: of them, in comparison.png
 DEFAULT_VIDEO_FRAMES = 24
 VIDEO_FPS = 12.0
-Z_NEAR_M = 0.8  #: eq. 1's near limit in front of the reference plane, m: the subjects stand 0.6–0.8 m in front
+Z_NEAR_M = 0.8  #: the subject stands this far in front of the reference plane (unless --set distance_m=…), m:
+#: eq. 1's near limit (the wall behind it, 0.7 m behind the plane, is the far one)
 SPEED_M_S = 2.0  #: eq. 1's top speed, m/s: the ball's flight (the top's rim spins at ≈ 3.8 m/s, its glide 0.5)
 SEED = 0  #: the views scored
 
@@ -133,6 +134,8 @@ def run_interpolation(scene: str, out: str, base: CaptureConfig, block: tuple[in
     fps, plane = base.timing.fps, base.rig.object_distance_m
     dt = time_step_s(spacing, Z_NEAR_M, plane, SPEED_M_S)
     cameras = centre_block(rows_cols, block)
+    if "distance_m" not in base.scene_params:  # the subject off the reference plane: parallax to separate
+        base = dataclasses.replace(base, scene_params={**base.scene_params, "distance_m": plane - Z_NEAR_M})
     timings: dict[str, float] = {}
     clock = time.perf_counter()
 
