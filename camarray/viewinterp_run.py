@@ -22,7 +22,6 @@
 from __future__ import annotations
 
 import dataclasses
-import math
 import os
 import sys
 import time
@@ -122,20 +121,11 @@ def run_interpolation(scene: str, out: str, base: CaptureConfig, block: tuple[in
     from camarray.highspeed_run import ideal_colour_map  # noqa: PLC0415
     from camarray.sampling_run import run_sampling  # noqa: PLC0415
 
-    if scene not in SCENES:
-        raise ConfigError(f"camarray interpolate {scene}: choose {' or '.join(SCENES)} (rigid subjects: their "
-                          "true correspondences are exact)")
-    rig_preset = RIG_PRESET_TABLE.get(base.rig.preset)
-    if rig_preset is None or (rig_preset.grid is None and base.rig.preset != "grid"):
-        raise ConfigError(f"--rig {base.rig.preset}: view interpolation needs a grid rig preset, e.g. sig05-wide "
-                          "(or --rig grid --grid RxC)")
-    rows_cols = (base.rig.grid_rows, base.rig.grid_cols) if base.rig.preset == "grid" else rig_preset.grid
-    spacing = rig_preset.spacing_m
+    base, rows_cols, cameras = check_interpolation(scene, base, block)
+    spacing = RIG_PRESET_TABLE[base.rig.preset].spacing_m
     fps, plane = base.timing.fps, base.rig.object_distance_m
     dt = time_step_s(spacing, Z_NEAR_M, plane, SPEED_M_S)
-    cameras = centre_block(rows_cols, block)
-    if "distance_m" not in base.scene_params:  # the subject off the reference plane: parallax to separate
-        base = dataclasses.replace(base, scene_params={**base.scene_params, "distance_m": plane - Z_NEAR_M})
+    rig_preset = RIG_PRESET_TABLE[base.rig.preset]
     timings: dict[str, float] = {}
     clock = time.perf_counter()
 
@@ -277,10 +267,31 @@ def _write(out: str, scores: dict) -> None:
     write_scores(out, lines, scores)
 
 
-def check_duration(base: CaptureConfig) -> None:
-    """Three frame periods at least: a view needs frames on both sides of it in time."""
+def check_interpolation(scene: str, base: CaptureConfig, block: tuple[int, int]):
+    """Refuse, before any work starts, what cannot be interpolated; return the config (the subject placed
+    ``Z_NEAR_M`` in front of the reference plane unless ``distance_m`` is set), the grid's rows × columns and
+    the block's cameras."""
+    import scenes  # noqa: PLC0415
+
+    if scene not in SCENES:
+        raise ConfigError(f"camarray interpolate {scene}: choose {' or '.join(SCENES)} (rigid subjects: their "
+                          "true correspondences are exact)")
+    rig_preset = RIG_PRESET_TABLE.get(base.rig.preset)
+    if rig_preset is None or (rig_preset.grid is None and base.rig.preset != "grid"):
+        raise ConfigError(f"--rig {base.rig.preset}: view interpolation needs a grid rig preset, e.g. sig05-wide "
+                          "(or --rig grid --grid RxC)")
     if base.duration_s < 3 / base.timing.fps - 1e-9:
         raise ConfigError(f"--duration {base.duration_s:g} s: view interpolation needs at least three frame periods "
                           f"({3 / base.timing.fps:.4f} s), so that every view has frames before and after it")
-    if math.isclose(base.timing.fps, 0):
-        raise ConfigError("--fps must be positive")
+    rows_cols = (base.rig.grid_rows, base.rig.grid_cols) if base.rig.preset == "grid" else rig_preset.grid
+    cameras = centre_block(rows_cols, block)
+    if len(cameras) < 4:
+        raise ConfigError(f"--block {block[0]}x{block[1]}: view interpolation needs at least 2x2 cameras")
+    if "distance_m" not in base.scene_params:  # the subject off the reference plane: parallax to separate
+        base = dataclasses.replace(base, scene_params={**base.scene_params,
+                                                       "distance_m": base.rig.object_distance_m - Z_NEAR_M})
+    try:
+        scenes.scene_config(scene, base.rig.object_distance_m, **base.scene_params)
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
+    return base, rows_cols, cameras

@@ -40,6 +40,15 @@ CASES = {
     "resolution-0x0": (["render", "fan", "--resolution", "0x0", "--out", OUT], "positive"),
     "resolution-abc": (["render", "fan", "--resolution", "abc", "--out", OUT], "WIDTHxHEIGHT"),
     "distance-nan": (["render", "fan", "--distance", "nan", "--out", OUT], "distance"),
+    # view interpolation
+    "interpolate-fan": (["interpolate", "fan", "--out", OUT], "choose ball or top"),
+    "interpolate-block-9x13": (["interpolate", "ball", "--block", "9x13", "--out", OUT], "does not fit"),
+    "interpolate-block-abc": (["interpolate", "ball", "--block", "abc", "--out", OUT], "must look like ROWSxCOLS"),
+    "interpolate-block-1x3": (["interpolate", "ball", "--block", "1x3", "--out", OUT], "at least 2x2"),
+    "interpolate-short": (["interpolate", "ball", "--duration", "0.05", "--out", OUT], "three frame periods"),
+    "interpolate-stanford-52": (["interpolate", "ball", "--rig", "stanford-52", "--out", OUT], "grid rig preset"),
+    "interpolate-set-unknown": (["interpolate", "top", "--set", "wobble=1", "--out", OUT], "unknown parameter"),
+    "motion-to-without-truth": (["render", "ball", "--motion-to", "0.01", "--out", OUT], "add --camera-truth"),
     # scene, timing, rendering
     "unknown-scene": (["render", "windmill", "--out", OUT], "unknown scene"),
     "unknown-order": (["render", "fan", "--order", "spiral", "--out", OUT], "unknown firing order"),

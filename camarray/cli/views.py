@@ -40,10 +40,10 @@ def add_parsers(sub) -> dict:
 
 def _interpolate(args) -> int:
     from camarray.cli.options import capture_config_from_args  # noqa: PLC0415
-    from camarray.viewinterp_run import check_duration, run_interpolation  # noqa: PLC0415
+    from camarray.viewinterp_run import check_interpolation, run_interpolation  # noqa: PLC0415
 
     cfg = capture_config_from_args(args)
-    check_duration(cfg)
+    check_interpolation(args.scene, cfg, _block(args.block))
     if args.video_frames < 0:
         raise ConfigError(f"--video-frames {args.video_frames} must be 0 (no videos) or more")
     check_writable(args.out)
