@@ -36,12 +36,13 @@ from pipeline.calibration_file import load_calibration
 from pipeline.hybrid import normalise_exposure
 from pipeline.sampling import synchronous_phases, tiled_phases, time_step_s
 from pipeline.viewinterp import METHODS, ArrayViews, SourceFrame
-from simulator.capture import ensure_capture, read_json
+from simulator.capture import ensure_capture, read_json, write_json
 from simulator.config import RIG_PRESET_TABLE, CaptureConfig, ConfigError
 from simulator.layouts import grid_holes
 
-__all__ = ["run_interpolation", "centre_block", "DEFAULT_BLOCK", "TRIGGERS", "SCENES"]
+__all__ = ["run_interpolation", "load_host_views", "check_interpolation", "centre_block", "RUN_KIND", "DEFAULT_BLOCK", "TRIGGERS", "SCENES"]
 
+RUN_KIND = "camarray-interpolation"
 SCENES = ("ball", "top")  #: the subjects with rigid motion (the truth's correspondences are exact)
 TRIGGERS = ("synchronous", "tiled")
 DEFAULT_BLOCK = (4, 6)  #: rows × columns of cameras rendered around the reference (the rig is still all there)
@@ -83,9 +84,18 @@ def _capture(cfg: CaptureConfig, out: str, cal, preset: str, sensor_seed: int, p
     return os.path.relpath(apply_sensors(out, preset, "raw", seed=sensor_seed, registers=regs)["_dir"], out)
 
 
+def load_host_views(run_dir: str, trigger: str) -> tuple[dict, ArrayViews]:
+    """The host side of a run's ``trigger`` capture, from host files only (``run.json``, the calibration, the
+    streamed frames): frames {(camera, frame): image, colour-corrected and unvignetted} and the samples."""
+    run = read_json(os.path.join(run_dir, "run.json"), ConfigError,
+                    f"{run_dir} is not a camarray interpolate run (no readable run.json)")
+    if run.get("kind") != RUN_KIND or trigger not in run.get("captures", {}):
+        raise ConfigError(f"{run_dir} is not a camarray interpolate run with a {trigger} capture")
+    return _host_views(os.path.join(run_dir, trigger), run["captures"][trigger],
+                       os.path.join(run_dir, "calibration", "calibration.json"), run["spacing_m"], run["time_step_s"])
+
+
 def _host_views(capture_dir: str, capture: str, cal_path: str, spacing_m: float, dt_s: float):
-    """The host side: frames {(camera, frame): image, colour-corrected and unvignetted} and the samples
-    (:class:`ArrayViews`)."""
     by_frame, cal, host = load_frames(capture_dir, None, capture, cal_path)
     images = {(k, f): normalise_exposure(cal, k, im, 1.0) for f, views in by_frame.items() for k, im in views.items()}
     frames = [SourceFrame(e["camera"], e["frame"], e["trigger_s"], e["row_time_s"], e["exposure_s"])
@@ -144,16 +154,19 @@ def run_interpolation(scene: str, out: str, base: CaptureConfig, block: tuple[in
     cal = load_calibration(cal_path)
     calibration = read_json(cal_path, ConfigError, f"{cal_path} is unreadable")
     lap("calibration")
-    hosts = {}
+    hosts, captures = {}, {}
     for name in TRIGGERS:
         timing = dataclasses.replace(base.timing, trigger="synchronous", phase_offsets_s=_phases(name, rows_cols, fps))
         render = dataclasses.replace(base.render, camera_truth=name == "tiled")
         cfg = dataclasses.replace(base, scene=scene, timing=timing, render=render, only_cameras=cameras)
         _log(f"capturing {scene} through {len(cameras)} cameras with {name} triggers")
         capture_dir = os.path.join(out, name)
-        capture = _capture(cfg, capture_dir, cal, preset, sensor_seed, timing.phase_offsets_s, progress)
+        captures[name] = _capture(cfg, capture_dir, cal, preset, sensor_seed, timing.phase_offsets_s, progress)
         lap(f"capture ({name})")
-        hosts[name] = _host_views(capture_dir, capture, cal_path, spacing, dt)
+    write_json(os.path.join(out, "run.json"), {"kind": RUN_KIND, "scene": scene, "spacing_m": spacing, "time_step_s": dt,
+                                               "sensor": preset, "sensor_seed": sensor_seed, "captures": captures})
+    for name in TRIGGERS:
+        hosts[name] = load_host_views(out, name)
         lap("host: decode and samples")
     (tiled_images, tiled), (sync_images, sync) = hosts["tiled"], hosts["synchronous"]
     views = _pick_views(tiled, sync, n_views, np.random.default_rng(SEED))

@@ -1,0 +1,64 @@
+"""``camarray interpolate`` end to end on a small rig: the run's files, its scores, the flow against the
+truth's correspondences, and the host side run again with every truth file deleted."""
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+CAMARRAY = [sys.executable, "-m", "camarray.cli"]
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("interp") / "ball"
+    cmd = CAMARRAY + ["interpolate", "ball", "--rig", "grid", "--grid", "3x3", "--block", "3x3",
+                      "--resolution", "320x240", "--spp", "1", "--gt-spp", "4", "--views", "2", "--video-frames", "2",
+                      "--quiet", "--out", str(out)]
+    done = subprocess.run(cmd, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr[-2000:]
+    return out, done.stdout
+
+
+@pytest.mark.slow
+def test_the_run_writes_its_pictures_videos_and_scores(run):
+    out, stdout = run
+    for name in ("comparison.png", "time_dilation.mp4", "bullet_time.mp4", "scores.md", "scores.json", "run.json"):
+        assert (out / name).stat().st_size > 0, name
+    assert "| flow |" in stdout  # the table is printed
+    scores = json.loads((out / "scores.json").read_text())
+    m = scores["methods"]
+    assert set(m) == {"flow", "blend", "cross-dissolve"}
+    for s in m.values():
+        assert np.isfinite([s["ie_dn"], s["nie"], s["flip"]]).all() and s["covered"] > 0.5
+    # the flow finds the subject's correspondences: its error is well below that of not warping at all
+    assert m["flow"]["endpoint_error_subject_px"] < 0.5 * m["blend"]["endpoint_error_subject_px"]
+    assert m["flow"]["ie_subject_dn"] < m["blend"]["ie_subject_dn"]
+    # every camera frame of the tiled capture carries its truth: depth, ids and motion vectors
+    manifest = json.loads((out / "tiled" / "manifest.json").read_text())
+    assert all(os.path.exists(out / "tiled" / f["truth_path"]) for f in manifest["frames"])
+
+
+@pytest.mark.slow
+def test_the_host_interpolates_with_every_truth_file_deleted(run, tmp_path):
+    from camarray.viewinterp_run import load_host_views
+
+    out, _ = run
+    view = tuple(json.loads((out / "scores.json").read_text())["per_view"][0]["view"])
+    images, views = load_host_views(str(out), "tiled")
+    before = views.interpolate(images, view, "flow").image
+    bare = tmp_path / "bare"
+    shutil.copytree(out, bare)
+    for root, dirs, files in os.walk(bare):
+        for d in [d for d in dirs if d in ("ground_truth", "cameras", "truth")]:
+            shutil.rmtree(os.path.join(root, d))
+        for f in files:
+            if f in ("rig.json",) or f.endswith(".exr"):
+                os.remove(os.path.join(root, f))
+    assert not list(bare.rglob("rig.json")) and not list(bare.rglob("*.exr"))
+    images, views = load_host_views(str(bare), "tiled")
+    np.testing.assert_array_equal(views.interpolate(images, view, "flow").image, before)
