@@ -106,7 +106,7 @@ def _host_views(capture_dir: str, capture: str, cal_path: str, spacing_m: float,
 def _pick_views(tiled: ArrayViews, sync: ArrayViews, n: int, rng: np.random.Generator) -> list[tuple]:
     """``n`` random views (x, y, t s) that both captures can make: inside the tiled samples' hull, a frame of
     the nearest synchronous camera on either side, half a spacing inside the block."""
-    xy = np.array(list(tiled.positions.values()))
+    xy = tiled.captured_positions
     lo, hi = xy.min(0) + 0.5, xy.max(0) - 0.5
     t_lo, t_hi = tiled.samples[:, 2].min() * tiled.time_step_s, tiled.samples[:, 2].max() * tiled.time_step_s
     views = []
@@ -213,7 +213,7 @@ def _video_paths(tiled: ArrayViews, sync: ArrayViews, n: int) -> dict[str, list[
     bullet time: the same glide at one instant."""
     if n < 2:
         return {}
-    xy = np.array(list(tiled.positions.values()))
+    xy = tiled.captured_positions
     x0, x1 = xy[:, 0].min() + 0.5, xy[:, 0].max() - 0.5
     y = float(np.median(xy[:, 1]))
     times = np.array([tiled.sample_time_s(f) for f in tiled.frames])

@@ -131,6 +131,11 @@ class ArrayViews:
                                  for f in self.frames])
         self.sampler = ViewSampler(self.samples)
 
+    @property
+    def captured_positions(self) -> np.ndarray:
+        """(M, 2) the normalised positions of the cameras that have frames here."""
+        return np.array([self.positions[k] for k in sorted({f.camera for f in self.frames})])
+
     def sample_time_s(self, f: SourceFrame) -> float:
         """A frame's instant as a sample: its middle row's mid-exposure."""
         return float(f.time_of_row_s(self.resolution[1] / 2))
