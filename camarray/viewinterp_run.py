@@ -170,7 +170,7 @@ def run_interpolation(scene: str, out: str, base: CaptureConfig, block: tuple[in
         lap("host: decode and samples")
     (tiled_images, tiled), (sync_images, sync) = hosts["tiled"], hosts["synchronous"]
     views = _pick_views(tiled, sync, n_views, np.random.default_rng(SEED))
-    paths = _video_paths(tiled, sync, video_frames)
+    paths = _video_paths(tiled, sync, video_frames, 1.0 / fps)
 
     def make(view) -> dict:
         t0 = time.perf_counter()
@@ -208,19 +208,22 @@ def run_interpolation(scene: str, out: str, base: CaptureConfig, block: tuple[in
     return scores
 
 
-def _video_paths(tiled: ArrayViews, sync: ArrayViews, n: int) -> dict[str, list[tuple]]:
-    """Time dilation: the camera glides along the middle row while one frame period passes (30 Hz → n frames);
-    bullet time: the same glide at one instant."""
+def _video_paths(tiled: ArrayViews, sync: ArrayViews, n: int, period_s: float) -> dict[str, list[tuple]]:
+    """Time dilation: the camera glides along the middle row while (up to) one frame period passes; bullet
+    time: the same glide at one instant. Both inside both captures' samples, with a margin."""
     if n < 2:
         return {}
     xy = tiled.captured_positions
     x0, x1 = xy[:, 0].min() + 0.5, xy[:, 0].max() - 0.5
     y = float(np.median(xy[:, 1]))
-    times = np.array([tiled.sample_time_s(f) for f in tiled.frames])
-    period = float(np.ptp(times) / max(1, round(np.ptp(times) * 30)))
-    t_mid = float(np.median(times))
+    spans = [[h.sample_time_s(f) for f in h.frames] for h in (tiled, sync)]
+    lo, hi = max(min(t) for t in spans) + period_s / 9, min(max(t) for t in spans) - period_s / 9
+    span = min(period_s, hi - lo)
+    if span <= 0:
+        raise ConfigError("the captures are too short for the videos; render a longer --duration")
+    t_mid = (lo + hi) / 2
     xs = np.linspace(x0, x1, n)
-    return {"time_dilation": [(float(x), y, t_mid - period / 2 + period * i / (n - 1)) for i, x in enumerate(xs)],
+    return {"time_dilation": [(float(x), y, t_mid - span / 2 + span * i / (n - 1)) for i, x in enumerate(xs)],
             "bullet_time": [(float(x), y, t_mid) for x in xs]}
 
 
