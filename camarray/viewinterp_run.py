@@ -195,7 +195,8 @@ def run_interpolation(scene: str, out: str, base: CaptureConfig, block: tuple[in
     rest = truth[len(views):]
     for name, frames in videos.items():
         tv, rest = rest[:len(frames)], rest[len(frames):]
-        write_mp4(os.path.join(out, f"{name}.mp4"), [_row(m, t) for m, t in zip(frames, tv, strict=True)], VIDEO_FPS)
+        rows = [_row(m, t, v) for m, t, v in zip(frames, tv, paths[name], strict=True)]
+        write_mp4(os.path.join(out, f"{name}.mp4"), rows, VIDEO_FPS)
     if rig_preset.grid is not None:  # the preset's own layout (a --rig grid is drawn in the capture only)
         run_sampling(base.rig.preset, Z_NEAR_M, plane, SPEED_M_S, fps, plot_dir=os.path.join(out, "sampling"))
     lap("pictures and videos")
@@ -247,8 +248,10 @@ def _score(capture_dir: str, tiled: ArrayViews, views, made, truths) -> dict:
     return score_views(capture_dir, tiled, views, made, truths)
 
 
-def _row(m: dict, truth) -> np.ndarray:
-    return np.concatenate([u8(truth.ideal)] + [u8(m[k].image) for k in METHODS], 1)
+def _row(m: dict, truth, view: tuple) -> np.ndarray:
+    """One video frame: truth | flow | blend | cross-dissolve, labelled."""
+    labels = [f"truth ({view[0]:.2f}, {view[1]:.2f}, {view[2] * 1e3:.1f} ms)", *METHODS]
+    return contact_sheet([u8(truth.ideal)] + [u8(m[k].image) for k in METHODS], labels, cols=1 + len(METHODS))
 
 
 def _pictures(out: str, views, made, truths) -> None:
