@@ -126,7 +126,10 @@ def _pick_views(tiled: ArrayViews, sync: ArrayViews, n: int, rng: np.random.Gene
 
 def run_interpolation(scene: str, out: str, base: CaptureConfig, block: tuple[int, int] = DEFAULT_BLOCK,
                       n_views: int = DEFAULT_VIEWS, video_frames: int = DEFAULT_VIDEO_FRAMES,
-                      preset: str = "ov8610", sensor_seed: int = 0, progress: bool = True) -> dict:
+                      preset: str = "ov8610", sensor_seed: int = 0, progress: bool = True,
+                      at: list[tuple[float, float, float]] | None = None) -> dict:
+    """The whole run into ``out``; ``at``: the views to score (x, y in camera spacings from the reference
+    camera, t in s) instead of ``n_views`` random ones. Returns the scores."""
     from camarray.calibration_run import calibrate  # noqa: PLC0415
     from camarray.highspeed_run import ideal_colour_map  # noqa: PLC0415
     from camarray.sampling_run import run_sampling  # noqa: PLC0415
@@ -169,7 +172,7 @@ def run_interpolation(scene: str, out: str, base: CaptureConfig, block: tuple[in
         hosts[name] = load_host_views(out, name)
         lap("host: decode and samples")
     (tiled_images, tiled), (sync_images, sync) = hosts["tiled"], hosts["synchronous"]
-    views = _pick_views(tiled, sync, n_views, np.random.default_rng(SEED))
+    views = _check_views(tiled, sync, at) if at else _pick_views(tiled, sync, n_views, np.random.default_rng(SEED))
     paths = _video_paths(tiled, sync, video_frames, 1.0 / fps)
 
     def make(view) -> dict:
@@ -207,6 +210,23 @@ def run_interpolation(scene: str, out: str, base: CaptureConfig, block: tuple[in
                    "timings_s": {k: round(v, 3) for k, v in timings.items()}})
     _write(out, scores)
     return scores
+
+
+def _check_views(tiled: ArrayViews, sync: ArrayViews, at: list[tuple]) -> list[tuple]:
+    """The user's views, each refused in one line when a method cannot make it (outside the samples' hull)."""
+    (x0, y0, t0), (x1, y1, t1) = tiled.samples.min(0), tiled.samples.max(0)
+    for x, y, t in at:
+        try:
+            tiled.sampler.sources((x, y, t / tiled.time_step_s))
+        except ValueError:
+            raise ConfigError(f"--at {x:g},{y:g},{t:g} lies outside the captured views' convex hull (x {x0:.2f}…"
+                              f"{x1:.2f}, y {y0:.2f}…{y1:.2f} camera spacings, t {t0 * tiled.time_step_s:.4f}…"
+                              f"{t1 * tiled.time_step_s:.4f} s, less the hull's corners); choose a view inside it") from None
+        try:
+            sync._dissolve_pair(x, y, t)
+        except ValueError as exc:
+            raise ConfigError(f"--at {x:g},{y:g},{t:g}: {exc}") from None
+    return [tuple(float(a) for a in v) for v in at]
 
 
 def _video_paths(tiled: ArrayViews, sync: ArrayViews, n: int, period_s: float) -> dict[str, list[tuple]]:

@@ -50,3 +50,14 @@ $C mosaic --plan --rig sig05-mosaic-10 --out out/mosaic-plan-10 --quiet
 mkdir -p results/mosaic
 cp out/mosaic/{mosaic.png,errors.png,scores.md,scores.json} results/mosaic/
 cp out/mosaic-plan-10/plan.json results/mosaic/plan-10.json
+
+# results/view-interpolation/: virtual views at any (x, y, t) of the wide rig, flow | blend | cross-dissolve
+# against the truth, for the ball and the spinning top, with the sampling plots (SIG05 §5; 6 minutes)
+for scene in ball top; do
+  $C interpolate "$scene" --out "out/interpolate-$scene" --quiet
+  mkdir -p "results/view-interpolation/$scene"
+  cp "out/interpolate-$scene"/{comparison.png,time_dilation.mp4,bullet_time.mp4,scores.md,scores.json} \
+    "results/view-interpolation/$scene/"
+done
+mkdir -p results/view-interpolation/sampling
+cp out/interpolate-ball/sampling/{sampling-xt.png,sampling-xy.png,sampling.json} results/view-interpolation/sampling/

@@ -47,6 +47,7 @@ CASES = {
     "interpolate-block-1x3": (["interpolate", "ball", "--block", "1x3", "--out", OUT], "at least 2x2"),
     "interpolate-short": (["interpolate", "ball", "--duration", "0.05", "--out", OUT], "three frame periods"),
     "interpolate-stanford-52": (["interpolate", "ball", "--rig", "stanford-52", "--out", OUT], "grid rig preset"),
+    "interpolate-at-abc": (["interpolate", "ball", "--at", "1,2", "--out", OUT], "must look like X,Y,T"),
     "interpolate-set-unknown": (["interpolate", "top", "--set", "wobble=1", "--out", OUT], "unknown parameter"),
     "motion-to-without-truth": (["render", "ball", "--motion-to", "0.01", "--out", OUT], "add --camera-truth"),
     # scene, timing, rendering

@@ -13,13 +13,16 @@ import pytest
 CAMARRAY = [sys.executable, "-m", "camarray.cli"]
 
 
+def _command(out, *extra):
+    return CAMARRAY + ["interpolate", "ball", "--rig", "grid", "--grid", "3x3", "--block", "3x3",
+                       "--resolution", "320x240", "--spp", "1", "--gt-spp", "4", "--views", "2", "--video-frames", "2",
+                       "--quiet", "--out", str(out), *extra]
+
+
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
     out = tmp_path_factory.mktemp("interp") / "ball"
-    cmd = CAMARRAY + ["interpolate", "ball", "--rig", "grid", "--grid", "3x3", "--block", "3x3",
-                      "--resolution", "320x240", "--spp", "1", "--gt-spp", "4", "--views", "2", "--video-frames", "2",
-                      "--quiet", "--out", str(out)]
-    done = subprocess.run(cmd, capture_output=True, text=True)
+    done = subprocess.run(_command(out), capture_output=True, text=True)
     assert done.returncode == 0, done.stderr[-2000:]
     return out, done.stdout
 
@@ -62,3 +65,14 @@ def test_the_host_interpolates_with_every_truth_file_deleted(run, tmp_path):
     assert not list(bare.rglob("rig.json")) and not list(bare.rglob("*.exr"))
     images, views = load_host_views(str(bare), "tiled")
     np.testing.assert_array_equal(views.interpolate(images, view, "flow").image, before)
+
+
+@pytest.mark.slow
+def test_a_view_outside_the_samples_hull_is_refused_in_one_line(run):
+    out, _ = run
+    before = (out / "scores.json").read_bytes()
+    done = subprocess.run(_command(out, "--at", "50,0,0.05"), capture_output=True, text=True)
+    assert done.returncode == 2 and "Traceback" not in done.stderr
+    (line,) = [x for x in done.stderr.splitlines() if "error" in x]  # the progress lines aside
+    assert "outside the captured views' convex hull" in line and "--at 50,0,0.05" in line
+    assert (out / "scores.json").read_bytes() == before  # nothing rewritten

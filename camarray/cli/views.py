@@ -18,6 +18,14 @@ def _block(text: str) -> tuple[int, int]:
     return r, c
 
 
+def _view(text: str) -> tuple[float, float, float]:
+    try:
+        x, y, t = (float(v) for v in text.split(","))
+    except ValueError:
+        raise ConfigError(f"--at {text!r} must look like X,Y,T, e.g. --at 0.5,0.25,0.05") from None
+    return x, y, t
+
+
 def add_parsers(sub) -> dict:
     from camarray.viewinterp_run import DEFAULT_BLOCK, DEFAULT_VIDEO_FRAMES, DEFAULT_VIEWS  # noqa: PLC0415
 
@@ -30,6 +38,9 @@ def add_parsers(sub) -> dict:
     p.add_argument("--block", default="x".join(map(str, DEFAULT_BLOCK)),
                    help="ROWSxCOLS of cameras rendered around the reference (default %(default)s)")
     p.add_argument("--views", type=positive(int), default=DEFAULT_VIEWS, help="virtual views scored (default %(default)s)")
+    p.add_argument("--at", action="append", default=[], metavar="X,Y,T",
+                   help="a view to make and score: X, Y in camera spacings from the reference camera (along the "
+                        "image's axes), T in s; repeatable (default: --views random ones)")
     p.add_argument("--video-frames", type=int, default=DEFAULT_VIDEO_FRAMES,
                    help="frames of each video (default %(default)s; 0: no videos)")
     p.add_argument("--sensor", default="ov8610", help="sensor preset (default %(default)s)")
@@ -46,9 +57,10 @@ def _interpolate(args) -> int:
     check_interpolation(args.scene, cfg, _block(args.block))
     if args.video_frames < 0:
         raise ConfigError(f"--video-frames {args.video_frames} must be 0 (no videos) or more")
+    at = [_view(v) for v in args.at]
     check_writable(args.out)
     run_interpolation(args.scene, args.out, cfg, _block(args.block), args.views, args.video_frames, args.sensor,
-                      args.sensor_seed, progress=not args.quiet)
+                      args.sensor_seed, progress=not args.quiet, at=at or None)
     with open(os.path.join(args.out, "scores.md")) as f:
         print(f.read(), end="")
     return 0
