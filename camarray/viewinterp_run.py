@@ -114,7 +114,7 @@ def _pick_views(tiled: ArrayViews, sync: ArrayViews, n: int, rng: np.random.Gene
         v = (*rng.uniform(lo, hi), float(rng.uniform(t_lo, t_hi)))
         try:
             tiled.sampler.sources((v[0], v[1], v[2] / tiled.time_step_s))
-            sync._dissolve_pair(*v)
+            sync.dissolve_pair(*v)
         except ValueError:
             continue
         views.append(tuple(float(a) for a in v))
@@ -223,7 +223,7 @@ def _check_views(tiled: ArrayViews, sync: ArrayViews, at: list[tuple]) -> list[t
                               f"{x1:.2f}, y {y0:.2f}…{y1:.2f} camera spacings, t {t0 * tiled.time_step_s:.4f}…"
                               f"{t1 * tiled.time_step_s:.4f} s, less the hull's corners); choose a view inside it") from None
         try:
-            sync._dissolve_pair(x, y, t)
+            sync.dissolve_pair(x, y, t)
         except ValueError as exc:
             raise ConfigError(f"--at {x:g},{y:g},{t:g}: {exc}") from None
     return [tuple(float(a) for a in v) for v in at]

@@ -176,7 +176,7 @@ class ArrayViews:
             raise ValueError(f"view interpolation method {method!r} is not one of {', '.join(METHODS)}")
         x, y, t = view
         if method == "cross-dissolve":
-            picked, weights = self._dissolve_pair(x, y, t)
+            picked, weights = self.dissolve_pair(x, y, t)
         else:
             src = self.sampler.sources((x, y, t / self.time_step_s))
             picked, weights = [int(i) for i in src.indices], src.weights
@@ -198,7 +198,7 @@ class ArrayViews:
         return Interpolated(image.astype(np.float32), weight, tuple(picked), np.asarray(weights, float), flow,
                             offsets, taus)
 
-    def _dissolve_pair(self, x: float, y: float, t: float) -> tuple[list[int], np.ndarray]:
+    def dissolve_pair(self, x: float, y: float, t: float) -> tuple[list[int], np.ndarray]:
         """The camera nearest (x, y) and its two frames around ``t``, weighted by nearness in time."""
         cams = sorted({f.camera for f in self.frames})
         near = min(cams, key=lambda k: (np.hypot(*(self.positions[k] - [x, y])), k))
