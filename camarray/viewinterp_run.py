@@ -1,7 +1,7 @@
 """``camarray interpolate SCENE --out DIR``: spatiotemporal view interpolation end to end (SIG05 §5, fig. 10).
 
 1. Calibrate the rig (``DIR/calibration``: homographies, plane + parallax positions, colour).
-2. Capture ``--duration`` (three frame periods) of the scene through a block of the rig's cameras twice:
+2. Capture ``--duration`` (three frame periods) of the scene through the rig (or a ``--block`` of it) twice:
    with synchronous triggers (``DIR/synchronous``) and with the replicated 3×3 tile of nine staggers, 1/270 s
    apart (``DIR/tiled``: fig. 10's triggers, set through each camera's phase register); the tiled capture
    carries every camera frame's ground truth (depth, ids, motion vectors: ``ground_truth/cameras/``).
@@ -45,7 +45,8 @@ __all__ = ["run_interpolation", "load_host_views", "check_interpolation", "centr
 RUN_KIND = "camarray-interpolation"
 SCENES = ("ball", "top")  #: the subjects with rigid motion (the truth's correspondences are exact)
 TRIGGERS = ("synchronous", "tiled")
-DEFAULT_BLOCK = (4, 6)  #: rows × columns of cameras rendered around the reference (the rig is still all there)
+DEFAULT_BLOCK = None  #: rows × columns of cameras rendered around the reference; None: all of the rig (a block
+#: renders fewer cameras quickly: the rig is still all there, planned and calibrated)
 DEFAULT_VIEWS = 8  #: virtual views scored
 PICTURED_VIEWS = 3  #: of them, in comparison.png
 DEFAULT_VIDEO_FRAMES = 24
@@ -60,10 +61,10 @@ def _log(msg: str) -> None:
     print(f"camarray interpolate: {msg}", file=sys.stderr)
 
 
-def centre_block(rows_cols: tuple[int, int], block: tuple[int, int]) -> tuple[int, ...]:
-    """Camera indices (row-major holes) of the ``block`` rows × columns nearest the grid's centre."""
+def centre_block(rows_cols: tuple[int, int], block: tuple[int, int] | None) -> tuple[int, ...]:
+    """Camera indices (row-major holes) of the ``block`` rows × columns nearest the grid's centre (None: all)."""
     rows, cols = rows_cols
-    br, bc = block
+    br, bc = block or rows_cols
     if not (1 <= br <= rows and 1 <= bc <= cols):
         raise ConfigError(f"--block {br}x{bc} does not fit the rig's {rows}x{cols} grid")
     r0, c0 = (rows - br) // 2, (cols - bc) // 2
@@ -124,7 +125,7 @@ def _pick_views(tiled: ArrayViews, sync: ArrayViews, n: int, rng: np.random.Gene
                       "larger --block")
 
 
-def run_interpolation(scene: str, out: str, base: CaptureConfig, block: tuple[int, int] = DEFAULT_BLOCK,
+def run_interpolation(scene: str, out: str, base: CaptureConfig, block: tuple[int, int] | None = DEFAULT_BLOCK,
                       n_views: int = DEFAULT_VIEWS, video_frames: int = DEFAULT_VIDEO_FRAMES,
                       preset: str = "ov8610", sensor_seed: int = 0, progress: bool = True,
                       at: list[tuple[float, float, float]] | None = None) -> dict:
@@ -203,7 +204,7 @@ def run_interpolation(scene: str, out: str, base: CaptureConfig, block: tuple[in
     if rig_preset.grid is not None:  # the preset's own layout (a --rig grid is drawn in the capture only)
         run_sampling(base.rig.preset, Z_NEAR_M, plane, SPEED_M_S, fps, plot_dir=os.path.join(out, "sampling"))
     lap("pictures and videos")
-    scores.update({"scene": scene, "cameras": len(cameras), "block": list(block), "time_step_s": dt,
+    scores.update({"scene": scene, "cameras": len(cameras), "block": list(block or rows_cols), "time_step_s": dt,
                    "z_near_m": Z_NEAR_M, "speed_m_s": SPEED_M_S, "plane_m": plane, "seed": base.seed,
                    "sensor_seed": sensor_seed, "videos": {k: {"frames": len(v), "views": [list(x) for x in paths[k]]}
                                                           for k, v in videos.items()},
@@ -306,7 +307,7 @@ def _write(out: str, scores: dict) -> None:
     write_scores(out, lines, scores)
 
 
-def check_interpolation(scene: str, base: CaptureConfig, block: tuple[int, int]):
+def check_interpolation(scene: str, base: CaptureConfig, block: tuple[int, int] | None):
     """Refuse, before any work starts, what cannot be interpolated; return the config (the subject placed
     ``Z_NEAR_M`` in front of the reference plane unless ``distance_m`` is set), the grid's rows × columns and
     the block's cameras."""
@@ -324,8 +325,9 @@ def check_interpolation(scene: str, base: CaptureConfig, block: tuple[int, int])
                           f"({3 / base.timing.fps:.4f} s), so that every view has frames before and after it")
     rows_cols = (base.rig.grid_rows, base.rig.grid_cols) if base.rig.preset == "grid" else rig_preset.grid
     cameras = centre_block(rows_cols, block)
-    if len(cameras) < 4:
-        raise ConfigError(f"--block {block[0]}x{block[1]}: view interpolation needs at least 2x2 cameras")
+    if len(cameras) < 4 or min(block or rows_cols) < 2:
+        br, bc = block or rows_cols
+        raise ConfigError(f"--block {br}x{bc}: view interpolation needs at least 2x2 cameras")
     if "distance_m" not in base.scene_params:  # the subject off the reference plane: parallax to separate
         base = dataclasses.replace(base, scene_params={**base.scene_params,
                                                        "distance_m": base.rig.object_distance_m - Z_NEAR_M})

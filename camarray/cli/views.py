@@ -10,7 +10,9 @@ from simulator.config import CaptureConfig, ConfigError, RigConfig, TimingConfig
 __all__ = ["add_parsers"]
 
 
-def _block(text: str) -> tuple[int, int]:
+def _block(text: str | None) -> tuple[int, int] | None:
+    if text is None:
+        return None
     try:
         r, c = (int(v) for v in text.lower().split("x"))
     except ValueError:
@@ -35,8 +37,8 @@ def add_parsers(sub) -> dict:
                                          rig=RigConfig(preset="sig05-wide", resolution=(320, 240)),
                                          timing=TimingConfig(trigger="synchronous")))
     p.add_argument("--out", required=True, help="run directory (renders and calibration are reused)")
-    p.add_argument("--block", default="x".join(map(str, DEFAULT_BLOCK)),
-                   help="ROWSxCOLS of cameras rendered around the reference (default %(default)s)")
+    p.add_argument("--block", default=DEFAULT_BLOCK,
+                   help="render only ROWSxCOLS cameras around the reference, e.g. 4x6 (default: the whole rig)")
     p.add_argument("--views", type=positive(int), default=DEFAULT_VIEWS, help="virtual views scored (default %(default)s)")
     p.add_argument("--at", action="append", default=[], metavar="X,Y,T",
                    help="a view to make and score: X, Y in camera spacings from the reference camera (along the "
