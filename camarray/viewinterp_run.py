@@ -298,6 +298,9 @@ def _write(out: str, scores: dict) -> None:
               f"plane {scores['plane_m']} m).",
               f"Ordering by IE (SIG05 fig. 10 expects flow < blend < cross-dissolve): {' < '.join(o['by_ie'])} "
               f"({'as expected' if o['as_expected'] else 'NOT as expected'}).",
+              "Views won (lower IE, all pixels / the subject's): " + "; ".join(
+                  f"{pair} in {n} of {scores['views']} / {o['views_won']['ie_subject_dn'][pair]}"
+                  for pair, n in o["views_won"]["ie_dn"].items()) + ".",
               "The blend's endpoint error is that of zero flow (it warps nothing): the image motion the flow had "
               "to find.",
               "", f"Flow run time per virtual view ({scores['resolution'][0]}x{scores['resolution'][1]}): "

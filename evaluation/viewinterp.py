@@ -34,6 +34,7 @@ from simulator.rig import Camera, Rig
 __all__ = ["TruthAtView", "world_from_plane", "virtual_camera", "homography_to_reference", "truth_at_views",
            "interpolation_errors", "flip_ldr", "true_displacement", "score_views", "NIE_EPS_DN2"]
 
+EXPECTED_ORDER = ("flow", "blend", "cross-dissolve")  #: SIG05 fig. 10: best first
 NIE_EPS_DN2 = 1.0  #: NIE's ε, DN² (Baker et al. 2011, §4.1: "ε = 1.0" for 8-bit images)
 
 
@@ -189,6 +190,9 @@ def score_views(capture_dir: str, views_host, views: list[tuple], made: list[dic
             rows.setdefault(name, []).append(s)
     methods = {name: {k: float(np.nanmean([r[k] for r in rs])) for k in rs[0]} for name, rs in rows.items()}
     order = sorted(methods, key=lambda k: methods[k]["ie_dn"])
+    pairs = [(a, b) for i, a in enumerate(EXPECTED_ORDER) for b in EXPECTED_ORDER[i + 1:] if a in rows and b in rows]
+    wins = {key: {f"{a} < {b}": int(sum(ra[key] < rb[key] for ra, rb in zip(rows[a], rows[b], strict=True)))
+                  for a, b in pairs} for key in ("ie_dn", "ie_subject_dn")}
     return {"views": len(views), "resolution": list(cfg.rig.resolution), "methods": methods,
             "per_view": [{"view": list(v), **{name: rows[name][i] for name in rows}} for i, v in enumerate(views)],
-            "ordering": {"by_ie": order, "as_expected": order == ["flow", "blend", "cross-dissolve"]}}
+            "ordering": {"by_ie": order, "as_expected": order == list(EXPECTED_ORDER), "views_won": wins}}
