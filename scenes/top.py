@@ -1,12 +1,14 @@
-"""A spinning top on a table before a brick wall: the harder subject for SIG05 §5.2's view interpolation.
+"""A spinning top on a counter before a brick wall: the harder subject for SIG05 §5.2's view interpolation.
 
 Harder than the ball because its image motion is not one vector: the top spins fast about its own axis
 (``spin_rev_per_s``; its painted sectors sweep past at up to 2π·r·spin), that axis leans ``tilt_deg`` from the
 vertical and precesses about it (``precession_rev_per_s``), and its tip glides across the table
-(``speed_m_s``). Every point of it moves differently, its rim occludes the table and the wall, and the wall
-stays still behind it. The top (id 1) is a body of revolution: a steel tip, a wide painted body, a stem. The
-table (id 3) is a grey plane at the tip's height; the wall (id 2) stands ``backdrop_distance_m`` away. Key, fill
-and wash lights as the ball's.
+(``speed_m_s``) along a counter. Every point of it moves differently, its rim occludes the counter and the wall,
+and the wall stays still behind it. The top (id 1) is a body of revolution: a tip, a wide painted body, a stem.
+It spins on a tiled counter top (id 3) at the tip's height, 3 m long and 0.5 m deep, on a grey body (id 4) that
+stands on a tiled floor (id 5) ``FLOOR_BELOW_M`` below the axis — below every camera of the SIG05 arrays, so that
+none looks at a surface from behind; the wall (id 2) stands ``backdrop_distance_m`` away. Key, fill and wash
+lights as the ball's.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from .backdrop import make_backdrop
 from .base import Material, Scene, SceneObject, check_subject_distance
 from .geometry import (
     Mesh,
+    box,
     grid_faces,
     rectangle,
     rigid_transform,
@@ -27,17 +30,20 @@ from .geometry import (
 )
 from .lighting import subject_lights
 
-__all__ = ["TopConfig", "make_top", "top_pose", "top_centre_m", "table_height_m", "TOP_ID", "TABLE_ID", "TOP_PROFILE"]
+__all__ = ["TopConfig", "make_top", "top_pose", "top_centre_m", "table_height_m", "TOP_ID", "COUNTER_ID", "FLOOR_ID",
+           "TOP_PROFILE"]
 
-TOP_ID, TABLE_ID = 1, 3
+TOP_ID, COUNTER_ID, COUNTER_BODY_ID, FLOOR_ID = 1, 3, 4, 5
 #: the top's profile, (radius, height above the tip) as fractions of its radius: tip, body, shoulder, stem
 TOP_PROFILE = ((0.0, 0.0), (0.12, 0.15), (0.7, 0.55), (1.0, 0.85), (0.95, 1.0), (0.55, 1.1), (0.12, 1.15),
                (0.12, 1.6), (0.0, 1.62))
 SECTORS = ((0.75, 0.08, 0.05), (0.85, 0.75, 0.1), (0.05, 0.15, 0.65), (0.85, 0.85, 0.85))  #: linear reflectance
 RINGS = 3  #: the body's rings of alternating sector phase: a checker that shows the spin
 TEXTURE_SIZE = (48, 192)  #: texels (rows along the profile, columns around)
-TABLE_FRONT_M = 0.2  #: the table's front edge, m from the array
-TILE_M, TILE_PX, TILE_SEED = 0.1, 16, 7  #: the table's tiles: size (m), texels per tile, their shades' seed
+COUNTER_SIZE_M = (3.0, 0.5)  #: the counter's length (along x) and depth (along z), m; centred under the top
+FLOOR_BELOW_M = 1.2  #: the floor's depth below the axis, m (the SIG05 arrays reach 0.27 m below it)
+FLOOR_FRONT_M = 0.2  #: the floor's front edge, m from the array
+TILE_M, TILE_PX, TILE_SEED = 0.1, 16, 7  #: the tiles: size (m), texels per tile, their shades' seed
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -45,7 +51,7 @@ class TopConfig:
     """``distance_m`` the depth of the top's middle (required); radius (m); spin (rev/s, about its own axis);
     the axis's lean (°) and precession (rev/s) about the vertical through the tip; the glide (m/s, + right) of
     the top's middle from ``start_x_m`` at t = 0, on the rig's axis; the wall's depth (default 1.5 m behind).
-    The table lies where the tip touches it."""
+    The counter's top lies where the tip touches it."""
 
     distance_m: float
     radius_m: float = 0.15
@@ -76,7 +82,7 @@ def top_centre_m(cfg: TopConfig, t: float) -> np.ndarray:
 
 
 def table_height_m(cfg: TopConfig) -> float:
-    """The table's y (world, down): the tip's, below the top's middle by half its height × cos(lean), m."""
+    """The counter top's y (world, down): the tip's, below the top's middle by half its height × cos(lean), m."""
     return float(_half_height_m(cfg) * np.cos(np.radians(cfg.tilt_deg)))
 
 
@@ -138,18 +144,29 @@ def _tiles(width_m: float, depth_m: float) -> np.ndarray:
 
 
 def make_top(cfg: TopConfig) -> Scene:
-    """The spinning, precessing, gliding top (1) on the table (3) before the brick wall (2)."""
+    """The spinning, precessing, gliding top (1) on the counter (3, 4) before the brick wall (2), over the floor
+    (5)."""
     mesh = _lathe(cfg.radius_m)
     top = SceneObject("top", TOP_ID, mesh.vertices, mesh.faces, Material("diffuse", texture=_paint()),
                       uv=mesh.uv, transform_at=lambda t: top_pose(cfg, t),
                       max_speed_m_per_s=abs(cfg.speed_m_s) + 2 * np.pi * (
                           abs(cfg.spin_rev_per_s) + abs(cfg.precession_rev_per_s)) * 1.7 * cfg.radius_m)
-    depth = cfg.backdrop_distance_m - TABLE_FRONT_M
-    flat = rectangle(4.0 * depth, depth, (0.0, 0.0, 0.0))  # facing −z: turned to face up (−y)
-    table_mesh = transform_mesh(flat, rigid_transform(rotation_about_axis((1.0, 0.0, 0.0), -np.pi / 2),
-                                                      (0.0, table_height_m(cfg), TABLE_FRONT_M + depth / 2)))
-    table = SceneObject("table", TABLE_ID, table_mesh.vertices, table_mesh.faces,
-                        Material("diffuse", texture=_tiles(4.0 * depth, depth)), uv=table_mesh.uv)
+    y = table_height_m(cfg)
+    length, deep = COUNTER_SIZE_M
+    counter = _tiled_floor("counter", COUNTER_ID, length, deep, (0.0, y, cfg.distance_m))
+    body = box((length, FLOOR_BELOW_M - y - 0.002, deep), (0.0, (FLOOR_BELOW_M + y + 0.002) / 2, cfg.distance_m))
+    counter_body = SceneObject("counter_body", COUNTER_BODY_ID, body.vertices, body.faces,
+                               Material("diffuse", rgb=(0.3, 0.22, 0.15)))
+    depth = cfg.backdrop_distance_m - FLOOR_FRONT_M
+    floor = _tiled_floor("floor", FLOOR_ID, 4.0 * depth, depth, (0.0, FLOOR_BELOW_M, FLOOR_FRONT_M + depth / 2))
     wall = make_backdrop(cfg.backdrop_distance_m, object_id=2, name="wall")
     lights = subject_lights(tuple(top_centre_m(cfg, 0.0)), cfg.backdrop_distance_m)
-    return Scene("top", [top, wall, table], lights, distance_m=float(cfg.distance_m))
+    return Scene("top", [top, wall, counter, counter_body, floor], lights, distance_m=float(cfg.distance_m))
+
+
+def _tiled_floor(name: str, object_id: int, width_m: float, depth_m: float, centre) -> SceneObject:
+    """A horizontal tiled rectangle facing up (−y), ``width_m`` along x, ``depth_m`` along z."""
+    flat = rectangle(width_m, depth_m, (0.0, 0.0, 0.0))  # facing −z: turned to face up
+    mesh = transform_mesh(flat, rigid_transform(rotation_about_axis((1.0, 0.0, 0.0), -np.pi / 2), tuple(centre)))
+    return SceneObject(name, object_id, mesh.vertices, mesh.faces, Material("diffuse", texture=_tiles(width_m, depth_m)),
+                       uv=mesh.uv)

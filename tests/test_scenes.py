@@ -400,7 +400,7 @@ def test_the_top_spins_leans_precesses_and_glides_on_the_table_at_its_configured
     from scenes.top import table_height_m, top_centre_m, top_pose
 
     cfg = scene_config("top", D)
-    top, wall, table = make_scene("top", D).objects
+    top, wall, table, body, floor = make_scene("top", D).objects
     axis = [top_pose(cfg, t)[:3, :3] @ [0.0, -1.0, 0.0] for t in (0.0, 0.1)]
     for a in axis:  # the body axis leans tilt_deg from the vertical (up is −y) …
         assert np.degrees(np.arccos(-a[1])) == pytest.approx(cfg.tilt_deg)
@@ -417,6 +417,8 @@ def test_the_top_spins_leans_precesses_and_glides_on_the_table_at_its_configured
     for m in (a, top_pose(cfg, 0.3)):  # the tip stands on the table
         assert m[1, 3] == pytest.approx(table_height_m(cfg)) and np.allclose(table.vertices[:, 1], m[1, 3])
     assert table.is_static and wall.is_static and wall.vertices[:, 2].min() > D + 2 * cfg.radius_m
+    assert floor.vertices[:, 1].min() > 0.3 and body.vertices[:, 1].max() > floor.vertices[:, 1].max() - 1e-9  # below
+    # every SIG05 camera (they reach 0.27 m below the axis), the counter's body standing on it
     with pytest.raises(ValueError, match="falls over"):
         make_scene("top", D, tilt_deg=70)
 
