@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Regenerates everything under results/ (about 70 minutes on 2 cores). Run after `make setup`.
+# Regenerates everything under results/ (about 90 minutes on 2 cores). Run after `make setup`.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 C=.venv/bin/camarray
@@ -52,7 +52,7 @@ cp out/mosaic/{mosaic.png,errors.png,scores.md,scores.json} results/mosaic/
 cp out/mosaic-plan-10/plan.json results/mosaic/plan-10.json
 
 # results/view-interpolation/: virtual views at any (x, y, t) of the wide rig, flow | blend | cross-dissolve
-# against the truth, for the ball and the spinning top, with the sampling plots (SIG05 §5; 6 minutes)
+# against the truth, for the ball and the spinning top, with the sampling plots (SIG05 §5; 20 minutes)
 for scene in ball top; do
   $C interpolate "$scene" --out "out/interpolate-$scene" --quiet
   mkdir -p "results/view-interpolation/$scene"
