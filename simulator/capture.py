@@ -82,6 +82,8 @@ def plan_capture(cfg: CaptureConfig) -> CapturePlan:
     frames = frame_timings(cfg.timing, order, height, cfg.duration_s, timing_rng, skews)
     if cfg.only_cameras:  # after every draw: the kept frames are timed as in a take of the whole rig
         frames = [f for f in frames if f.camera in cfg.only_cameras]
+    if cfg.only_frames:
+        frames = [f for f in frames if f.frame in cfg.only_frames]
     h = high_speed_rate_hz(len(rig.cameras), cfg.timing.fps)
     n_gt = max(1, math.ceil(cfg.duration_s * h - 1e-9))
     gt_times = sorted({k / h for k in range(n_gt)} | set(cfg.gt_times_s))

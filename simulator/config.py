@@ -438,9 +438,14 @@ class CaptureConfig:
     #: render only these cameras' frames (indices; empty: every camera). The whole rig is still planned, drawn
     #: and recorded, so a take of a few cameras is of the same physical cameras as a take of all of them.
     only_cameras: tuple[int, ...] = ()
+    #: render only these frame indices of each kept camera (empty: all): with ``only_cameras``, one part of a
+    #: capture rendered in parts (:mod:`simulator.parts`)
+    only_frames: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:
         n = self.rig.camera_count
+        if any(k < 0 for k in self.only_frames):
+            raise ConfigError(f"only_frames: frame indices must be non-negative, not {min(self.only_frames)}")
         strays = [k for k in self.only_cameras if not 0 <= k < n]
         if strays:
             raise ConfigError(f"only_cameras: camera {strays[0]} is not one of the rig's {n} cameras (0..{n - 1})")

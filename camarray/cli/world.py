@@ -18,12 +18,19 @@ from simulator.constants import MOUNT_GRID
 
 __all__ = ["add_parsers"]
 
+DEFAULT_PART_CAMERAS = 8  #: cameras per part of a camarray render (each part is resumable on its own)
+
 
 def add_parsers(sub) -> dict:
     p = sub.add_parser("render", help="render a scene through the array into a capture directory")
     add_capture_options(p, CaptureConfig())
     p.add_argument("--out", required=True, help="capture directory (new, or an earlier capture)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--part-cameras", type=int, default=DEFAULT_PART_CAMERAS, metavar="K",
+                   help="render in parts of K cameras (default %(default)s; 0: the whole rig in one pass): a killed "
+                        "render run again with the same options resumes from its finished parts")
+    p.add_argument("--part-frames", type=int, default=0, metavar="F",
+                   help="and of F frames per camera (default 0: all of a camera's frames in one part)")
     p.add_argument("--capture", action="store_true", help="then apply the sensor model (as camarray capture)")
     p.add_argument("--registers", default=None,
                    help="JSON {camera: {exposure|exposure_s, phase_s, gain, offset}}: each camera's exposure and "
@@ -118,6 +125,7 @@ def _run_capture(directory: str, args, seed: int, registers_file: str | None, qu
 def _render(args) -> int:
     from camarray.sensor_pass import check_sensor_options  # noqa: PLC0415 — keeps --help fast
     from simulator.capture import check_capture_fits, render_capture  # noqa: PLC0415
+    from simulator.parts import render_in_parts  # noqa: PLC0415
 
     cfg = capture_config_from_args(args)
     if args.registers:  # the host's exposure and phase registers decide when each camera gathers light
@@ -126,11 +134,18 @@ def _render(args) -> int:
         check_sensor_options(args.sensor, args.stream, args.bitrate, args.seed, cfg.rig.resolution, args.gop)
     check_capture_fits(cfg)  # before the output directory is made
     check_writable(args.out)
-    manifest = render_capture(cfg, args.out, progress=not args.quiet)
+    if args.part_cameras == 0 and args.part_frames == 0:
+        manifest = render_capture(cfg, args.out, progress=not args.quiet)
+        resumed = ""
+    else:
+        manifest = render_in_parts(cfg, args.out, args.part_cameras, args.part_frames, progress=not args.quiet,
+                                   log=(lambda m: None) if args.quiet else (lambda m: print(f"camarray render: {m}")))
+        n, before = manifest["_stats"]["parts"], manifest["_stats"]["parts_done_before"]
+        resumed = f"; {before} of {n} parts were already rendered" if before else ""
     s = manifest["_stats"]
     print(f"camarray: wrote {len(manifest['frames'])} camera frames and "
           f"{len(manifest['ground_truth'])} ground-truth frames to {args.out} "
-          f"({s['samples'] / 1e6:.1f} M samples in {s['wall_s']:.1f} s)")
+          f"({s['samples'] / 1e6:.1f} M samples in {s['wall_s']:.1f} s{resumed})")
     if args.capture:
         _run_capture(args.out, args, args.seed, args.registers, args.quiet)
     return 0
