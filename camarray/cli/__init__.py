@@ -5,7 +5,9 @@
 * :mod:`camarray.cli.aperture` — ``refocus``, ``view``, ``sap``, ``hybrid``;
 * :mod:`camarray.cli.mosaic` — ``mosaic``;
 * :mod:`camarray.cli.views` — ``interpolate``;
-* :mod:`camarray.cli.tools` — ``dof``, ``budget``, ``sampling``, ``bench``.
+* :mod:`camarray.cli.dataset` — ``dataset``;
+* :mod:`camarray.cli.tools` — ``dof``, ``budget``, ``sampling``, ``bench``;
+* :mod:`camarray.cli.report` — ``report``.
 
 Every user error (bad option, unknown scene or preset, an output that cannot be written, a render too large
 for memory) ends in one line on stderr, ``camarray: error: …``, and exit status 2 — never a traceback. An
@@ -17,7 +19,7 @@ from __future__ import annotations
 import os
 import sys
 
-from camarray.cli import aperture, chain, mosaic, tools, views, world
+from camarray.cli import aperture, chain, dataset, mosaic, tools, views, world
 from camarray.cli.options import Parser, capture_config_from_args
 from simulator.config import ConfigError
 
@@ -32,7 +34,7 @@ def build_parser() -> tuple[Parser, dict]:
                     "(Wilburn et al. 2004/2005), rendered row by row with Mitsuba 3.")
     sub = parser.add_subparsers(dest="command", parser_class=Parser, required=True)
     handlers = {}
-    for group in (world, chain, aperture, mosaic, views, tools):
+    for group in (world, chain, aperture, mosaic, views, dataset, tools):
         handlers.update(group.add_parsers(sub))
     return parser, handlers
 

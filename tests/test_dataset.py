@@ -1,0 +1,152 @@
+"""camarray dataset: samples of scene × rig × sensor × variation on Dask, resumable after SIGKILL with the same
+bytes as an uninterrupted run; the ArrayDataset loader; one-line refusals of bad configs and schedulers."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from camarray.dataset_config import load_dataset_config
+from simulator.config import ConfigError
+
+CONFIG = """
+[dataset]
+seed = 7
+duration_s = 0.034
+cameras_per_task = 2
+
+[render]
+spp = 1
+
+[[scene]]
+name = "fan"
+[[scene]]
+name = "balloon"
+
+[[rig]]
+preset = "stanford-52"
+cameras = 4
+resolution = [32, 24]
+
+[[sensor]]
+preset = "ov8610"
+stream = "raw"
+"""
+
+
+def _write(tmp_path, text: str, name: str = "ds.toml") -> str:
+    path = tmp_path / name
+    path.write_text(text)
+    return str(path)
+
+
+def _dataset(*args: str, **kw) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "camarray.cli", "dataset", *args, "--quiet"], capture_output=True,
+                          text=True, timeout=600, **kw)
+
+
+def _files(root: str) -> dict[str, bytes]:
+    out = {}
+    for d, _, names in os.walk(root):
+        for n in names:
+            with open(os.path.join(d, n), "rb") as f:
+                out[os.path.relpath(os.path.join(d, n), root)] = f.read()
+    return out
+
+
+def test_samples_are_every_combination_with_seeds_drawn_from_the_root_and_their_content(tmp_path):
+    text = CONFIG.replace("[[sensor]]", '[[rig]]\npreset = "grid"\ngrid = [2, 2]\nresolution = [32, 24]\n\n[[sensor]]')
+    spec = load_dataset_config(_write(tmp_path, text + '\n[vary]\n"render.spp" = [1, 2]\n'))
+    assert len(spec.samples) == 2 * 2 * 2
+    assert [s.id for s in spec.samples] == [f"s{k:04d}" for k in range(8)]
+    assert {(s.describe["scene"], s.describe["rig"], s.config.render.spp) for s in spec.samples} == {
+        (sc, rig, spp) for sc in ("fan", "balloon") for rig in ("stanford-52", "grid-2x2") for spp in (1, 2)}
+    assert len({s.seed for s in spec.samples}) == 8
+    fewer = load_dataset_config(_write(tmp_path, text.replace('[[scene]]\nname = "balloon"\n', "")
+                                       + '\n[vary]\n"render.spp" = [1, 2]\n', "fewer.toml"))
+    by_content = {(s.describe["scene"], s.describe["rig"], s.config.render.spp): s.seed for s in spec.samples}
+    assert all(by_content[(s.describe["scene"], s.describe["rig"], s.config.render.spp)] == s.seed
+               for s in fewer.samples)  # dropping a scene leaves the others' seeds alone
+
+
+@pytest.mark.parametrize("text, needle", [
+    ("[dataset\nseed = 1\n", "is not valid TOML"),
+    (CONFIG + "\n[vary]\nspp = [1]\n", "[vary] key 'spp'"),
+    (CONFIG.replace("cameras = 4", "camras = 4"), "unknown key 'camras' in [[rig]]"),
+    (CONFIG.replace('name = "balloon"', 'name = "baloon"'), "unknown scene 'baloon'"),
+    (CONFIG.replace('stream = "raw"', 'stream = "mp4"'), "unknown stream 'mp4'"),
+])
+def test_a_bad_config_is_refused_in_one_line_before_anything_is_written(tmp_path, text, needle):
+    out = tmp_path / "out"
+    proc = _dataset(_write(tmp_path, text), "--out", str(out))
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("camarray: error:") and needle in lines[0], proc.stderr
+    assert not out.exists()
+    with pytest.raises(ConfigError):
+        load_dataset_config(_write(tmp_path, text, "again.toml"))
+
+
+def test_a_scheduler_that_does_not_answer_is_refused_in_one_line(tmp_path):
+    out = tmp_path / "out"
+    proc = _dataset(_write(tmp_path, CONFIG), "--out", str(out), "--scheduler", "tcp://127.0.0.1:9",
+                    "--scheduler-timeout", "1")
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "--scheduler tcp://127.0.0.1:9 did not answer within 1 s" in lines[0], proc.stderr
+    assert not out.exists()
+
+
+@pytest.mark.slow
+def test_a_killed_dataset_resumes_to_the_same_bytes_and_the_loader_reads_it(tmp_path):
+    config = _write(tmp_path, CONFIG)
+    whole, killed = str(tmp_path / "whole"), str(tmp_path / "killed")
+    done = _dataset(config, "--out", whole, "--workers", "2")
+    assert done.returncode == 0, done.stderr
+
+    proc = subprocess.Popen([sys.executable, "-m", "camarray.cli", "dataset", config, "--out", killed,
+                             "--workers", "2", "--quiet"], start_new_session=True,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 300
+    parts = [os.path.join(killed, "samples", s, "capture", ".parts") for s in ("s0000", "s0001")]
+    while time.monotonic() < deadline and proc.poll() is None:
+        if any(os.path.isdir(p) and any(not e.count(".partial") for e in os.listdir(p)) for p in parts):
+            break  # a part is finished: kill it now, in the middle
+        time.sleep(0.05)
+    assert proc.poll() is None, "the dataset finished before it could be killed: give it more work"
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    with open(os.path.join(killed, "dataset.json")) as f:
+        assert json.load(f)["complete"] is False  # nothing half-written claims to be complete
+
+    again = _dataset(config, "--out", killed, "--workers", "2")
+    assert again.returncode == 0, again.stderr
+    a, b = _files(whole), _files(killed)
+    assert sorted(a) == sorted(b)
+    assert [k for k in a if a[k] != b[k]] == []
+    rerun = _dataset(config, "--out", killed)  # complete: nothing to do
+    assert rerun.returncode == 0 and "2 were already complete" in rerun.stdout
+
+    from camarray.data import ArrayDataset
+
+    ds = ArrayDataset(whole)
+    assert len(ds) == 2 and ds.incomplete == []
+    s = ds[1]
+    assert s["scene"] == "balloon" and s["rig"] == "stanford-52"
+    assert sorted(s["frames"]) == [0, 1, 2, 3]
+    frames, timing = s["frames"][0], s["timing"][0]
+    assert frames.dtype == np.uint8 and frames.shape[1:] == (24, 32, 3)
+    assert timing["row_start_s"].shape == (len(frames), 24)
+    np.testing.assert_allclose(np.diff(timing["row_start_s"], axis=1), timing["row_time_s"][:, None] * np.ones((1, 23)))
+    assert s["calibration"]["K"].shape == (4, 3, 3)
+    truth = s["truth"]
+    assert truth["depth_m"].shape[1:] == (24, 32) and truth["rgb"].shape[-1] == 3
+    assert set(np.unique(truth["ids"])) <= {int(k) for k in truth["object_ids"]}
+    assert "balloon" in truth["object_ids"].values()
