@@ -115,7 +115,8 @@ def connect(workers: int, scheduler: str | None, cluster: dict | None = None,
 
 def run_task(kind: str, payload: dict, threads: int) -> dict:
     """Run one dataset task in a fresh Python process (one render per process); return its report."""
-    env = {**os.environ, "CAMARRAY_TASK_THREADS": str(threads)}
+    env = {**os.environ, "CAMARRAY_TASK_THREADS": str(threads),  # Dr.Jit's and OpenCV's (camarray.dataset_task)
+           **{v: str(threads) for v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}}
     t0 = time.perf_counter()
     proc = subprocess.run([sys.executable, "-m", "camarray.dataset_task", kind], input=json.dumps(payload),
                           capture_output=True, text=True, env=env)

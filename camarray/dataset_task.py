@@ -24,9 +24,12 @@ def _threads(variant: str) -> None:
     from simulator.mitsuba_env import load_mitsuba  # noqa: PLC0415 — sets the environment before Dr.Jit loads
 
     load_mitsuba(variant)
+    import cv2  # noqa: PLC0415
     import drjit as dr  # noqa: PLC0415
 
-    dr.set_thread_count(int(os.environ.get("CAMARRAY_TASK_THREADS", "1")))
+    threads = int(os.environ.get("CAMARRAY_TASK_THREADS", "1"))
+    dr.set_thread_count(threads)
+    cv2.setNumThreads(threads)
 
 
 def part(payload: dict) -> dict:
@@ -50,6 +53,7 @@ def finish(payload: dict) -> dict:
 
     t0 = time.perf_counter()
     cfg = capture_config_from_dict(payload["config"])
+    _threads(cfg.render.variant)
     k, f = payload["cameras_per_task"], payload["frames_per_task"]
     capture = os.path.join(payload["dir"], "capture")
     manifest = assemble(cfg, capture, plan_parts(cfg, k, f), k, f)

@@ -44,11 +44,12 @@ def add_parsers(sub) -> dict:
     p.add_argument("--json", action="store_true")
 
     p = sub.add_parser("bench", help="benchmarks (speed targets): camarray bench "
-                                     "render|video|sensor|reconstruct|refocus|mosaic|interpolate")
-    p.add_argument("what", choices=["render", "video", "sensor", "reconstruct", "refocus", "mosaic", "interpolate"])
+                                     "render|video|sensor|reconstruct|refocus|mosaic|interpolate|dataset")
+    p.add_argument("what", choices=["render", "video", "sensor", "reconstruct", "refocus", "mosaic", "interpolate",
+                                    "dataset"])
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--resolution", type=resolution, default=None,
-                   help="WxH (default 640x480; refocus, interpolate: 320x240)")
+                   help="WxH (default 640x480; refocus, interpolate: 320x240; dataset: 160x120)")
     p.add_argument("--cameras", type=int, default=None, help="fewer cameras for a quick run")
     p.add_argument("--frames", type=positive(int), default=6,
                    help="render: frames per camera for the effective ratio (default %(default)s)")
@@ -82,8 +83,13 @@ def _planning(args) -> int:
 
 def _bench(args) -> int:
     if args.resolution is None:
-        args.resolution = (320, 240) if args.what in ("refocus", "interpolate") else (640, 480)
-    if args.what == "interpolate":
+        args.resolution = {"refocus": (320, 240), "interpolate": (320, 240), "dataset": (160, 120)}.get(
+            args.what, (640, 480))
+    if args.what == "dataset":
+        from camarray.benchmarks.dataset import run_dataset_benchmark  # noqa: PLC0415
+
+        result = run_dataset_benchmark(tuple(args.resolution), args.cameras)
+    elif args.what == "interpolate":
         from camarray.benchmarks.interpolate import run_interpolate_benchmark  # noqa: PLC0415
 
         result = run_interpolate_benchmark(tuple(args.resolution))
