@@ -4,6 +4,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 C=.venv/bin/camarray
 $C demo                                                   # results/demo/: run fan, 320x240, 52 cameras
+$C report results/demo --out results/report/demo.html --screenshot results/report/demo_report.png  # its page
 $C calibrate out/calibration --quiet                      # results/calibration/: 52 cameras at 640x480
 mkdir -p results/calibration
 cp out/calibration/calibration_colour.png out/calibration/calibration_errors.png results/calibration/

@@ -19,7 +19,7 @@ from __future__ import annotations
 import os
 import sys
 
-from camarray.cli import aperture, chain, dataset, mosaic, tools, views, world
+from camarray.cli import aperture, chain, dataset, mosaic, report, tools, views, world
 from camarray.cli.options import Parser, capture_config_from_args
 from simulator.config import ConfigError
 
@@ -34,7 +34,7 @@ def build_parser() -> tuple[Parser, dict]:
                     "(Wilburn et al. 2004/2005), rendered row by row with Mitsuba 3.")
     sub = parser.add_subparsers(dest="command", parser_class=Parser, required=True)
     handlers = {}
-    for group in (world, chain, aperture, mosaic, views, dataset, tools):
+    for group in (world, chain, aperture, mosaic, views, dataset, tools, report):
         handlers.update(group.add_parsers(sub))
     return parser, handlers
 
