@@ -10,7 +10,10 @@ import numpy as np
 
 from camarray.pictures import contact_sheet, write_mp4, write_png
 
-__all__ = ["write_table", "write_pictures", "plot_per_frame", "write_overlap_table", "write_frame", "u8"]
+__all__ = ["write_table", "write_pictures", "plot_per_frame", "overlap_table_lines", "write_frame", "u8",
+           "USER_MARK"]
+
+USER_MARK = "†"  #: after a user's method's name in ``scores.md``
 
 
 def u8(x: np.ndarray) -> np.ndarray:
@@ -25,16 +28,27 @@ def write_frame(out: str, method: str, i: int, frame: np.ndarray) -> None:
     write_png(os.path.join(d, f"frame_{i:04d}.png"), u8(frame))
 
 
-def write_table(out: str, scores: dict) -> None:
-    """``scores.md``: one row per method; the rupture table for the balloon."""
+def _num(value, fmt: str) -> str:
+    return "—" if value is None else format(value, fmt)
+
+
+def write_table(out: str, scores: dict, extra_lines: list[str] = ()) -> None:
+    """``scores.md``: one row per method (a user's marked :data:`USER_MARK`, with where it came from); the
+    rupture table for the balloon; then ``extra_lines``. Written to a temporary name and renamed."""
+    user = {name: s["user_method"] for name, s in scores["methods"].items() if "user_method" in s}
     lines = ["| method | frames | PSNR dB | PSNR centre dB | PSNR in DoF dB | PSNR off plane dB | PSNR subject dB | SSIM | "
              "SSIM centre | SSIM in DoF | moving IoU centre | timing error, row times (median / max) |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for name, s in scores["methods"].items():
-        lines.append(f"| {name} | {s['frames']} | {s['psnr_db']:.2f} | {s['psnr_center_db']:.2f} | "
+        label = f"{name} {USER_MARK}" if name in user else name
+        lines.append(f"| {label} | {s['frames']} | {s['psnr_db']:.2f} | {s['psnr_center_db']:.2f} | "
                      f"{s['psnr_dof_db']:.2f} | {s['psnr_off_plane_db']:.2f} | {s['psnr_moving_db']:.2f} | "
                      f"{s['ssim']:.3f} | {s['ssim_center']:.3f} | {s['ssim_dof']:.3f} | {s['moving_iou_center']:.3f} | "
-                     f"{s['timing_error_rows_median']:.2f} / {s['timing_error_rows_max']:.2f} |")
+                     f"{_num(s['timing_error_rows_median'], '.2f')} / {_num(s['timing_error_rows_max'], '.2f')} |")
+    if user:
+        lines += [""] + [f"{USER_MARK} {name}: your method, from {u.get('source', 'python')} ({u['frames_given']} "
+                         "frames given; scored on the ground-truth frames naive is scored on; timing error not known)"
+                         for name, u in user.items()]
     if "rupture" in scores:
         r = scores["rupture"]
         lines += ["", f"Rupture: the tack struck at row {r['tack_row_col_px'][0]:.0f}, column {r['tack_row_col_px'][1]:.0f}.",
@@ -57,8 +71,11 @@ def write_table(out: str, scores: dict) -> None:
     dof = scores["depth_of_field_m"]
     lines += ["", f"Depth of field of the alignment (±1 px over the {dof['baseline_m'] * 1e3:.0f} mm baseline): "
               f"{dof['near_m']:.3f}–{dof['far_m']:.3f} m."]
-    with open(os.path.join(out, "scores.md"), "w") as f:
+    lines += list(extra_lines)
+    path = os.path.join(out, "scores.md")
+    with open(path + ".partial", "w") as f:
         f.write("\n".join(lines) + "\n")
+    os.replace(path + ".partial", path)
 
 
 def write_pictures(out: str, sequences: dict, ideal: np.ndarray) -> None:
@@ -91,8 +108,10 @@ def plot_per_frame(out: str, scores: dict) -> None:
                         s["moving_iou_center_per_frame"]) for name, s in scores["methods"].items()}
     fig, (a, b) = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
     for name, (t, psnr, iou_) in per_frame.items():
-        a.plot(np.asarray(t) * 1e3, psnr, ".-", lw=0.8, ms=3, label=name)
-        b.plot(np.asarray(t) * 1e3, iou_, ".-", lw=0.8, ms=3, label=name)
+        user = "user_method" in scores["methods"][name]  # a user's method: dashed, marked
+        style, label = ("x--", f"{name} (yours)") if user else (".-", name)
+        a.plot(np.asarray(t) * 1e3, psnr, style, lw=0.8, ms=3, label=label)
+        b.plot(np.asarray(t) * 1e3, iou_, style, lw=0.8, ms=3, label=label)
     a.set_ylabel("PSNR centre third, dB")
     b.set_ylabel("moving-object IoU, centre third")
     b.set_xlabel("ground-truth instant, ms")
@@ -103,8 +122,8 @@ def plot_per_frame(out: str, scores: dict) -> None:
     plt.close(fig)
 
 
-def write_overlap_table(out: str, r: dict, deconvolution: dict) -> None:
-    """Append the overlapped-exposure table to ``scores.md``."""
+def overlap_table_lines(r: dict, deconvolution: dict) -> list[str]:
+    """The overlapped-exposure table, the lines :func:`write_table` appends to ``scores.md``."""
     lines = ["", f"Overlapped exposures under {r['light_factor']:.3g} of the light (retimed + sliced):", "",
              "| capture | exposure µs | frames | PSNR centre dB | PSNR subject dB | edge contrast vs ideal, centre | "
              "edge contrast vs ideal, subject |", "|---|---|---|---|---|---|---|"]
@@ -118,5 +137,4 @@ def write_overlap_table(out: str, r: dict, deconvolution: dict) -> None:
                       f"λ_t = {', '.join(f'{v:.3g}' for v in d['lambda_t'])}; "
                       f"λ_s = {', '.join(f'{v:.3g}' for v in d['lambda_s'])}; "
                       f"noise σ = {', '.join(f'{v:.2f}' for v in d['noise_sigma_dn'])} DN."]
-    with open(os.path.join(out, "scores.md"), "a") as f:
-        f.write("\n".join(lines) + "\n")
+    return lines

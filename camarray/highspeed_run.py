@@ -6,10 +6,13 @@
    (``retimed/``); with ``--overlap K`` also two low-light captures (exposures of 1 and K frame times);
 4. reconstruct (:func:`pipeline.reconstruct.reconstruct_run`, host-side data only — also ``camarray
    reconstruct RUN --out DIR``): naive interleave, retimed interleave, retimed + sliced, and the low-light
-   sequences; every frame to ``frames/<method>/`` (8-bit PNG) and ``frames/<method>.npy`` (float32 DN);
-5. evaluate against the ground truth of step 2 (:mod:`evaluation.highspeed`; also ``camarray evaluate RUN``):
-   ``scores.json``, ``scores.md``, ``comparison.png`` and ``comparison.mp4`` (ground truth | naive |
-   retimed | sliced), ``scores_per_frame.png``.
+   sequences; each method to ``frames/<method>/``: every frame as 8-bit PNG (``frame_NNNN.png``), all of
+   them as float32 DN (``frames.npy``) and their instants (``times.json``) — the form a user's own method is
+   read in (:mod:`evaluation.methods`);
+5. evaluate against the ground truth of step 2 (:mod:`evaluation.highspeed`; also ``camarray evaluate RUN``,
+   which scores a user's methods beside the built-in ones with ``--method NAME=DIR``, and
+   :func:`score_method`, the same from Python): ``scores.json``, ``scores.md``, ``comparison.png`` and
+   ``comparison.mp4`` (ground truth | naive | retimed | sliced), ``scores_per_frame.png``.
 
 ``run.json`` is the host's record of the run (sensor preset and seed, stream, retiming phases, where each
 host-side capture is), so that steps 4–5 can be redone from the files alone — and step 4 with every truth
@@ -22,25 +25,33 @@ import dataclasses
 import math
 import os
 import sys
+import tempfile
 
 import numpy as np
 
 from camarray.highspeed_report import (
+    overlap_table_lines,
     plot_per_frame,
     write_frame,
-    write_overlap_table,
     write_pictures,
     write_table,
 )
 from camarray.host import ArrayHost
 from camarray.sensor_pass import apply_sensors
 from evaluation.highspeed import ideal_camera, score_methods
+from evaluation.methods import (
+    capture_span_s,
+    check_method,
+    check_method_name,
+    check_near_truth,
+    read_method_dir,
+)
 from evaluation.overlap import LOW_LIGHT_PRESET, score_overlap
 from evaluation.truth import camera_radiance, load_config, load_ground_truth, load_rig
 from pipeline.calibration_file import Calibration, load_calibration
 from pipeline.deconvolve import working_memory_bytes
 from pipeline.highspeed import AlignedVolume, retiming_phases
-from pipeline.reconstruct import FrameStore, Reconstruction, reconstruct_run
+from pipeline.reconstruct import FrameStore, Reconstruction, Sequence, reconstruct_run
 from pipeline.regions import centre_third
 from pipeline.streams import load_host_capture
 from sensors.registers import EXPOSURE_STEP_S
@@ -50,8 +61,8 @@ from simulator.config import CaptureConfig, ConfigError
 from simulator.mitsuba_env import MIN_LLVM_MAJOR, prepare_llvm
 from simulator.timing import rendered_row_time_s
 
-__all__ = ["run_highspeed", "ideal_colour_map", "check_overlap", "read_run_record", "reconstruct", "evaluate_run", "RUN_KIND",
-           "RECONSTRUCTION_KIND"]
+__all__ = ["run_highspeed", "ideal_colour_map", "check_overlap", "read_run_record", "reconstruct", "evaluate_run",
+           "score_method", "RUN_KIND", "RECONSTRUCTION_KIND"]
 
 RUN_KIND = "camarray-run"
 RECONSTRUCTION_KIND = "camarray-reconstruction"
@@ -191,23 +202,42 @@ def _check_memory(long_frames: int, resolution: tuple[int, int], hz: float,
                           f"or run at a lower resolution (--resolution 320x240); {note}")
 
 
-def _reconstruct(run_dir: str, out: str) -> tuple[dict, Calibration, Reconstruction]:
-    run, cal, captures = _load_run(run_dir)
+def _tidy_frames(out: str, recon: Reconstruction) -> None:
+    """Remove what an earlier reconstruction into ``out`` left that this one did not write: PNGs past each
+    method's last frame, and the float frames of the former layout (``frames/<method>.npy``), so that
+    ``frames/<method>/`` holds one method, self-contained."""
+    for name, seq in recon.sequences.items():
+        old = os.path.join(out, "frames", f"{name}.npy")
+        if os.path.exists(old):
+            os.remove(old)
+        i = len(seq.times_s)
+        while os.path.exists(path := os.path.join(out, "frames", name, f"frame_{i:04d}.png")):
+            os.remove(path)
+            i += 1
+
+
+def _reconstruct(run_dir: str, out: str, loaded: tuple[dict, Calibration, dict] | None = None,
+                 pictures: bool = True) -> tuple[dict, Calibration, Reconstruction]:
+    run, cal, captures = loaded or _load_run(run_dir)
     check_reconstruction_fits(captures)
     kernel = prepare_llvm() is not None  # the compiled kernel runs on Dr.Jit's LLVM backend
     if not kernel:
         _log(f"no libLLVM >= {MIN_LLVM_MAJOR} (apt-get install libllvm19): slicing with the slower NumPy reference "
              "(the same frames to within 1e-3 DN)")
-    store = FrameStore(os.path.join(out, "frames"), on_frame=lambda name, i, frame: write_frame(out, name, i, frame))
+    on_frame = (lambda name, i, frame: write_frame(out, name, i, frame)) if pictures else None
+    store = FrameStore(os.path.join(out, "frames"), on_frame=on_frame)
     recon = reconstruct_run(captures, cal, log=_log, store=store, kernel=kernel)
+    _tidy_frames(out, recon)
     for name, gaps in recon.missing_frames.items():
         if gaps:
             _log(f"{name}: {len(gaps)} frames missing (camera, frame): {gaps[:8]}")
     write_json(os.path.join(out, "reconstruction.json"), {
         "kind": RECONSTRUCTION_KIND, "run": os.path.abspath(run_dir), "sensor_seed": run["sensor_seed"],
         "methods": {name: {"frames": len(seq.times_s), "times_s": seq.times_s.tolist(),
-                           "files": f"frames/{name}/frame_NNNN.png",
-                           "float_frames": os.path.relpath(store.path(name), out)} for name, seq in recon.sequences.items()},
+                           "dir": f"frames/{name}", "files": f"frames/{name}/frame_NNNN.png",
+                           "float_frames": os.path.relpath(store.path(name), out),
+                           "times_file": os.path.relpath(store.times_path(name), out)}
+                    for name, seq in recon.sequences.items()},
         "missing_frames": recon.missing_frames, "deconvolution": recon.deconvolution, "excluded_cameras": {str(k): v for k, v in cal.excluded.items()}})
     return run, cal, recon
 
@@ -235,27 +265,124 @@ def ideal_colour_map(run_dir: str, cal: Calibration, calibration: dict) -> np.nd
     return ideal_camera(light, _delivered_chart(run_dir, cal, calibration), centre_third(light.shape[1::-1]))
 
 
-def evaluate_run(out: str) -> dict:
-    """``camarray evaluate RUN``: rebuild every reconstruction from the run's host-side files, score it against
-    the ground truth; write ``scores.json``, ``scores.md`` and pictures."""
-    run, cal, recon = _reconstruct(out, out)
+def _score(run_dir: str, run: dict, cal: Calibration, recon: Reconstruction,
+           user: dict[str, Sequence]) -> tuple[dict, dict, np.ndarray]:
+    """The scores of every method (and of ``user``'s), the scored sequences and the ideal camera's truth."""
     _log("scoring against the ground truth")
-    truth_dir = os.path.join(out, "naive")
+    truth_dir = os.path.join(run_dir, "naive")
     cfg, rig, gt = load_config(truth_dir), load_rig(truth_dir), load_ground_truth(truth_dir)
-    calibration = read_json(os.path.join(out, "calibration.json"), ConfigError, f"{out}/calibration.json is unreadable")
-    colour_map = ideal_colour_map(out, cal, calibration)
-    scores, sequences, ideal = score_methods(recon, gt, colour_map, cal.homographies, rig, cfg)
+    calibration = read_json(os.path.join(run_dir, "calibration.json"), ConfigError,
+                            f"{run_dir}/calibration.json is unreadable")
+    colour_map = ideal_colour_map(run_dir, cal, calibration)
+    scores, sequences, ideal = score_methods(recon, gt, colour_map, cal.homographies, rig, cfg, user)
     scores["retiming_phases_s"] = run["retiming_phases_s"]
     scores["missing_frames"] = {name: recon.missing_frames[name] for name in ("naive", "retimed")}
     scores["excluded_cameras"] = {str(k): v for k, v in cal.excluded.items()}
-    write_table(out, scores)
-    write_pictures(out, sequences, ideal)
-    plot_per_frame(out, scores)
     if run["overlap"] > 1:
         scores["overlapped"] = score_overlap(recon, gt, colour_map, cal.registers[cal.reference]["exposure"])
         scores["deconvolution"] = recon.deconvolution
-        write_overlap_table(out, scores["overlapped"], recon.deconvolution)
     scores["seed"] = cfg.seed
     scores["sensor_seed"] = run["sensor_seed"]
+    return scores, sequences, ideal
+
+
+def _check_names(names) -> None:
+    taken: set[str] = set()
+    for name in names:
+        check_method_name(name, taken)
+        taken.add(name)
+
+
+def _user_methods(methods: dict[str, str], captures: dict, run_dir: str) -> tuple[dict, dict]:
+    """Each user's method read from its directory and checked against the run (before any work): its
+    :class:`Sequence` and where it came from. Frames mapped from a file under ``run_dir/frames`` (which the
+    reconstruction rewrites) are read into memory first."""
+    resolution, span = captures["naive"].resolution, capture_span_s(captures)
+    truth_dir, frames_dir = os.path.join(run_dir, "naive"), os.path.join(run_dir, "frames")
+    user, sources = {}, {}
+    for name, directory in methods.items():
+        label = f"--method {name}={directory}"
+        frames, times, source = read_method_dir(directory, label)
+        frames, times = check_method(frames, times, resolution, span, label, os.path.basename(source))
+        check_near_truth(times, truth_dir, label)
+        if isinstance(frames, np.memmap) and os.path.realpath(source).startswith(os.path.realpath(frames_dir) + os.sep):
+            frames = np.array(frames)
+        user[name] = Sequence(frames, times)
+        sources[name] = {"dir": os.path.abspath(directory), "source": os.path.abspath(source)}
+    return user, sources
+
+
+def evaluate_run(out: str, methods: dict[str, str] | None = None) -> dict:
+    """``camarray evaluate RUN [--method NAME=DIR ...]``: rebuild every reconstruction from the run's
+    host-side files, score it — and each of a user's ``methods`` ({name: directory in the
+    :mod:`evaluation.methods` format}) beside them — against the ground truth; write ``scores.json``,
+    ``scores.md`` (both replaced only once everything is scored) and pictures. A user's method that cannot be
+    scored is refused (:class:`ConfigError`) before anything is written — or, when none of its frames is near
+    a ground-truth frame that is scored (known once the built-in methods are reconstructed), before the
+    scores are."""
+    methods = methods or {}
+    _check_names(methods)
+    loaded = _load_run(out)
+    user, sources = _user_methods(methods, loaded[2], out)
+    run, cal, recon = _reconstruct(out, out, loaded)
+    scores, sequences, ideal = _score(out, run, cal, recon, user)
+    for name, where in sources.items():
+        scores["methods"][name]["user_method"].update(where)
+    write_pictures(out, sequences, ideal)
+    plot_per_frame(out, scores)
+    extra = overlap_table_lines(scores["overlapped"], recon.deconvolution) if "overlapped" in scores else []
+    write_table(out, scores, extra)
     write_json(os.path.join(out, "scores.json"), scores)
+    return scores
+
+
+def score_method(run_dir: str, frames, times_s, name: str = "mine") -> dict:
+    """Score your own reconstruction of a run's high-speed video with the metrics of ``camarray evaluate``,
+    beside the built-in methods; nothing is written into ``run_dir`` (the built-in methods are
+    reconstructed, again, into a temporary directory, from the run's host-side files).
+
+    Parameters
+    ----------
+    run_dir : str
+        A directory written by ``camarray run``.
+    frames : array_like, (T, H, W, 3) floating point
+        Your frames in the reference camera's view at the run's resolution, DN on the calibrated cameras'
+        scale (the built-in methods': 0–255; ``frames/<method>/frames.npy``); NaN where you have no estimate.
+        Scored as float32.
+    times_s : array_like, (T,)
+        The instant each frame stands for, seconds on the capture's clock (from its start), increasing.
+    name : str
+        Your method's name: a plain identifier, not a built-in method's.
+
+    Returns
+    -------
+    dict
+        The ``scores.json`` content: ``scores["methods"][name]`` has every metric the built-in methods have
+        (``scores["methods"]["naive"]`` …), scored on the ground-truth frames the naive interleave is scored
+        against (:func:`evaluation.methods.match_method`), with ``user_method`` (frames given) and timing
+        errors ``None`` (not known for frames from outside).
+
+    Raises :class:`simulator.config.ConfigError`, naming the problem, for a bad name, frames of the wrong shape
+    or type, a count that does not match the instants, instants outside the capture.
+
+    Example::
+
+        import json, numpy as np
+        from camarray.highspeed_run import score_method
+
+        frames = np.load("out/run-fan/frames/naive/frames.npy")  # or your own (T, H, W, 3) float DN
+        with open("out/run-fan/frames/naive/times.json") as f:
+            times_s = json.load(f)["times_s"]
+        scores = score_method("out/run-fan", frames, times_s, name="mine")
+        print(scores["methods"]["mine"]["psnr_center_db"], scores["methods"]["naive"]["psnr_center_db"])  # equal
+    """
+    _check_names([name])
+    loaded = _load_run(run_dir)
+    label = f"score_method(name={name!r})"
+    frames, times = check_method(frames, times_s, loaded[2]["naive"].resolution, capture_span_s(loaded[2]), label)
+    check_near_truth(times, os.path.join(run_dir, "naive"), label)
+    with tempfile.TemporaryDirectory(prefix="camarray-score-") as tmp:
+        run, cal, recon = _reconstruct(run_dir, tmp, loaded, pictures=False)
+        scores = _score(run_dir, run, cal, recon, {name: Sequence(frames, times)})[0]
+    scores["methods"][name]["user_method"]["source"] = "python"
     return scores

@@ -39,14 +39,15 @@ import warnings
 
 import numpy as np
 
+from evaluation.methods import match_method
 from evaluation.metrics import fit_affine_colour, ideal_camera_dn, iou, psnr_db, ssim
 from evaluation.rupture import MOTION_THRESHOLD_DN, MOVING_ID, rupture_origins
 from evaluation.truth import GroundTruth
 from pipeline.highspeed import vertical_shift_rows
 from pipeline.planning import alignment_depth_of_field
-from pipeline.reconstruct import Reconstruction
+from pipeline.reconstruct import Reconstruction, Sequence
 from pipeline.regions import central_grid, centre_third
-from simulator.config import CaptureConfig
+from simulator.config import CaptureConfig, ConfigError
 from simulator.rig import Rig
 from simulator.timing import rendered_row_time_s
 
@@ -122,12 +123,12 @@ def colour_error_scroll(seq: np.ndarray, ideal: np.ndarray, static: np.ndarray) 
         profile = np.nanmean(np.where(ok[None, ..., None], chroma, np.nan), axis=2)  # (F, H, 2)
     profile = profile[:, np.isfinite(profile).all(axis=(0, 2))]
     change = np.diff(profile, axis=0)
+    n_rows = change.shape[1]
+    if len(change) < 2 or n_rows <= 2 * SCROLL_MAX_ROWS:  # (before the smoothing, which refuses empty axes)
+        return {"rows_per_frame": float("nan"), "correlation": float("nan"), "correlation_unshifted": float("nan")}
     kernel = np.ones(SCROLL_SMOOTHING_ROWS) / SCROLL_SMOOTHING_ROWS
     change = np.apply_along_axis(np.convolve, 1, change, kernel, mode="same")
-    n_rows = change.shape[1]
     lags = np.arange(-SCROLL_MAX_ROWS, SCROLL_MAX_ROWS + 1)
-    if len(change) < 2 or n_rows <= 2 * SCROLL_MAX_ROWS:
-        return {"rows_per_frame": float("nan"), "correlation": float("nan"), "correlation_unshifted": float("nan")}
     corr = np.zeros(len(lags))
     for a, b in zip(change[:-1], change[1:], strict=True):
         for i, s in enumerate(lags):
@@ -175,9 +176,14 @@ def matched(recon: Reconstruction, gt_times: np.ndarray, hz: float) -> dict:
 
 
 def score_methods(recon: Reconstruction, gt: GroundTruth, colour_map: np.ndarray, homographies: dict,
-                  rig: Rig, cfg: CaptureConfig) -> tuple[dict, dict, np.ndarray]:
+                  rig: Rig, cfg: CaptureConfig, user: dict[str, Sequence] | None = None) -> tuple[dict, dict, np.ndarray]:
     """``scores.json`` content, the scored sequences ({method: (frames, ground-truth indices)}) and the
-    ground truth through the ideal camera."""
+    ground truth through the ideal camera.
+
+    ``user``: a user's methods ({name: frames (T, H, W, 3) float32 DN and their instants, checked by
+    :func:`evaluation.methods.check_method`}), scored with the same metrics beside the built-in ones, on the
+    ground-truth frames the naive interleave is scored against (:func:`evaluation.methods.match_method`);
+    their timing error is not known (None) and their entry says how many frames were given."""
     w, h = cfg.rig.resolution
     hz = gt.manifest["high_speed_hz"]
     centre = centre_third((w, h))
@@ -185,6 +191,15 @@ def score_methods(recon: Reconstruction, gt: GroundTruth, colour_map: np.ndarray
     rows, cols = np.nonzero(common.any(axis=1))[0], np.nonzero(common.any(axis=0))[0]
     full = (slice(rows[0], rows[-1] + 1), slice(cols[0], cols[-1] + 1))
     sequences = matched(recon, gt.times_s, hz)
+    for name, seq in (user or {}).items():
+        frames, idx = match_method(seq.times_s, gt.times_s, hz, sequences["naive"][1])
+        if not frames:
+            lo, hi = gt.times_s[sequences["naive"][1]][[0, -1]] if sequences["naive"][1] else (np.nan, np.nan)
+            raise ConfigError(f"method {name}: none of its {len(seq.times_s)} instants ({seq.times_s[0]:.6f}–"
+                              f"{seq.times_s[-1]:.6f} s) is within half a frame time ({0.5e3 / hz:.3f} ms) of the "
+                              f"ground-truth instants scored ({lo:.6f}–{hi:.6f} s); times are seconds on the "
+                              "capture's clock")
+        sequences[name] = (seq.frames[frames], idx)
 
     ideal = ideal_camera_dn(colour_map, gt.rgb)
     truth_moving = _moving(ideal)
@@ -220,12 +235,14 @@ def score_methods(recon: Reconstruction, gt: GroundTruth, colour_map: np.ndarray
             "psnr_moving_db": _mean([psnr_db(seq[i], ideal[j], subject[i]) for i, j in enumerate(idx)
                                      if subject[i].any()]),
             "colour_error_scroll": colour_error_scroll(seq, ideal[idx], static & mask_full),
-            "timing_error_rows_median": timing[name][0],
-            "timing_error_rows_max": timing[name][1],
+            "timing_error_rows_median": timing.get(name, (None, None))[0],  # (a user's: not known)
+            "timing_error_rows_max": timing.get(name, (None, None))[1],
             "ground_truth_time_s_per_frame": gt.times_s[idx].tolist(),
             "psnr_center_db_per_frame": psnr_center,
             "moving_iou_center_per_frame": iou_center,
         }
+        if name in (user or {}):
+            scores["methods"][name]["user_method"] = {"frames_given": len(user[name].times_s)}
     if cfg.scene == "balloon":
         scores["rupture"] = rupture_origins(sequences, ideal, gt.ids, gt.manifest["scene_config"], rig)
     return scores, sequences, ideal

@@ -12,7 +12,7 @@ instant each one stands for:
   deconvolved (:mod:`pipeline.deconvolve`) then sliced.
 
 The frames stream: each capture's 8-bit frames are decoded once, and every output frame is computed and
-written (:class:`FrameStore`: a memory-mapped ``frames/<method>.npy``) one at a time. The interleaves warp
+written (:class:`FrameStore`: a memory-mapped ``frames/<method>/frames.npy``) one at a time. The interleaves warp
 one frame at a time; the slicing runs the compiled kernel (:class:`pipeline.kernels.SliceKernel`), which
 never builds the aligned float volume. Only the deconvolution needs a whole volume (it solves along time
 at every pixel); it and ``kernel=False`` use the NumPy reference (:func:`pipeline.highspeed.align`,
@@ -24,6 +24,7 @@ then score its output.
 
 from __future__ import annotations
 
+import json
 import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -44,9 +45,13 @@ from pipeline.highspeed import (
 from pipeline.regions import centre_third
 from pipeline.streams import HostCapture, read_streamed_frames
 
-__all__ = ["METHODS", "Sequence", "Reconstruction", "FrameStore", "slicing_instants", "reconstruct_run"]
+__all__ = ["METHODS", "FRAMES_FILE", "TIMES_FILE", "FRAMES_KIND", "Sequence", "Reconstruction", "FrameStore",
+           "slicing_instants", "reconstruct_run"]
 
 METHODS = ("naive", "retimed", "retimed_sliced")
+FRAMES_FILE = "frames.npy"  #: a method's frames, (T, H, W, 3) float32 DN, in its own directory
+TIMES_FILE = "times.json"  #: beside it: ``{"times_s": [...]}``, the instant each frame stands for, s
+FRAMES_KIND = "camarray-frames"
 
 
 @dataclass(frozen=True)
@@ -70,23 +75,42 @@ class Reconstruction:
 
 
 class FrameStore:
-    """Where output frames go as they are computed: with a ``directory``, one memory-mapped float32 NumPy
-    file per method, ``<directory>/<method>.npy`` (the host keeps no sequence in memory); without, arrays in
-    memory."""
+    """Where output frames go as they are computed: with a ``directory``, one directory per method,
+    ``<directory>/<method>/``, holding a memory-mapped float32 NumPy file :data:`FRAMES_FILE` (the host keeps
+    no sequence in memory) and, once the sequence is known, its instants in :data:`TIMES_FILE`
+    (:meth:`write_times`) — a self-contained copy of the method that ``camarray evaluate --method`` reads;
+    without a ``directory``, arrays in memory."""
 
     def __init__(self, directory: str | None = None, on_frame: Callable[[str, int, np.ndarray], None] | None = None):
         self.directory = directory
         self.on_frame = on_frame  #: hears of every frame as it is computed (``camarray`` writes its PNG then)
 
     def path(self, name: str) -> str:
-        return os.path.join(self.directory, f"{name}.npy")
+        return os.path.join(self.directory, name, FRAMES_FILE)
+
+    def times_path(self, name: str) -> str:
+        return os.path.join(self.directory, name, TIMES_FILE)
 
     def new(self, name: str, count: int, shape: tuple[int, ...]) -> np.ndarray:
         """An array to write ``count`` frames of ``shape`` into."""
         if self.directory is None:
             return np.empty((count, *shape), np.float32)
-        os.makedirs(self.directory, exist_ok=True)
+        os.makedirs(os.path.dirname(self.path(name)), exist_ok=True)
         return np.lib.format.open_memmap(self.path(name), mode="w+", dtype=np.float32, shape=(count, *shape))
+
+    def write_times(self, name: str, times_s: np.ndarray) -> None:
+        """``<directory>/<method>/times.json``: the instant of each frame of :data:`FRAMES_FILE`, seconds on
+        the capture's clock (float64, written exactly), atomically."""
+        if self.directory is None:
+            return
+        record = {"kind": FRAMES_KIND, "method": name, "frames": len(times_s), "frames_file": FRAMES_FILE,
+                  "units": "frames: float32 DN (NaN: no camera saw); times_s: s from the capture's start",
+                  "times_s": [float(t) for t in times_s]}
+        tmp = self.times_path(name) + ".partial"
+        with open(tmp, "w") as f:
+            json.dump(record, f, indent=1)
+            f.write("\n")
+        os.replace(tmp, self.times_path(name))
 
     def put(self, name: str, frames: np.ndarray, i: int, frame: np.ndarray) -> None:
         frames[i] = frame
@@ -170,7 +194,8 @@ def reconstruct_run(captures: dict[str, HostCapture], calibration: Calibration,
     """Reconstruct every method the captures allow: ``naive`` and ``retimed`` (required), and the
     overlapped low-light captures ``lowlight-k<N>`` when present; ``log`` hears of each long step. Frames go
     to ``store`` (default: in memory); ``kernel=False`` slices with the NumPy reference instead of the
-    compiled kernel (the same frames to within 1e-3 DN, slower, and a whole float volume in memory)."""
+    compiled kernel (the same frames to within 1e-3 DN, slower, and a whole float volume in memory). A
+    ``store`` with a directory gets each method's instants too (:meth:`FrameStore.write_times`)."""
     store = store or FrameStore()
     out = Reconstruction({}, {})
     hz = captures["retimed"].n_cameras * captures["retimed"].fps
@@ -202,4 +227,6 @@ def reconstruct_run(captures: dict[str, HostCapture], calibration: Calibration,
             out.deconvolution[long] = deconvolved.summary()
             instants = slicing_instants(coverage, hz)
             out.sequences[long] = _stored(store, long, slice_volume(deconvolved.volume, instants), instants)
+    for name, seq in out.sequences.items():
+        store.write_times(name, seq.times_s)
     return out

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import os
 
 from camarray.cli.options import (
@@ -40,8 +41,12 @@ def add_parsers(sub) -> dict:
                                    "the host-side captures are read)")
     p.add_argument("--out", required=True, help="where the frames go: OUT/frames/<method>/, OUT/reconstruction.json")
 
-    p = sub.add_parser("evaluate", help="score a run's reconstructions against its ground truth again")
+    p = sub.add_parser("evaluate", help="score a run's reconstructions (and your own methods) against its ground truth")
     p.add_argument("run_dir", help="a directory written by camarray run")
+    p.add_argument("--method", action="append", default=[], type=_method, metavar="NAME=DIR",
+                   help="also score your own method NAME from DIR (DIR/times.json: the instant of each frame, s on "
+                        "the capture's clock; DIR/frames.npy: (T, H, W, 3) float DN, or frame_NNNN.exr/.png), "
+                        "beside the built-in ones; repeatable. A copy of OUT/frames/naive scores as naive")
 
     p = sub.add_parser("demo", help="the main job: render the fan and write pictures to results/demo/")
     p.add_argument("--out", default="results/demo", help="where the pictures go (default %(default)s)")
@@ -51,6 +56,14 @@ def add_parsers(sub) -> dict:
     p.add_argument("--seed", type=int, default=0)
     return {"calibrate": _calibrate, "run": _run, "reconstruct": _reconstruct, "evaluate": _evaluate,
             "demo": _demo}
+
+
+def _method(text: str) -> tuple[str, str]:
+    """``NAME=DIR`` → (NAME, DIR) (an argparse type: argparse names the option in its message)."""
+    name, sep, directory = text.partition("=")
+    if not sep or not name or not directory:
+        raise argparse.ArgumentTypeError(f"{text!r} must look like NAME=DIR, e.g. mine=out/my-frames")
+    return name, directory
 
 
 def _print_scores(directory: str) -> None:
@@ -97,9 +110,15 @@ def _reconstruct(args) -> int:
 
 
 def _evaluate(args) -> int:
-    from camarray.highspeed_run import evaluate_run  # noqa: PLC0415
+    from camarray.highspeed_run import evaluate_run, read_run_record  # noqa: PLC0415
+    from evaluation.methods import check_method_name  # noqa: PLC0415
 
-    evaluate_run(args.run_dir)
+    methods: dict[str, str] = {}
+    for name, directory in args.method:  # every name refused before the run is read
+        check_method_name(name, methods)
+        methods[name] = directory
+    read_run_record(args.run_dir)
+    evaluate_run(args.run_dir, methods)
     _print_scores(args.run_dir)
     return 0
 
