@@ -123,3 +123,26 @@ def _truth(capture: str) -> dict:
     gt = load_ground_truth(capture)
     return {"rgb": gt.rgb, "depth_m": gt.depth_m, "ids": gt.ids, "times_s": gt.times_s,
             "object_ids": gt.manifest.get("object_ids", {})}
+
+
+def describe(root: str) -> str:
+    """A few lines per sample of what the loader gives (``python -m camarray.data DATASET``)."""
+    ds = ArrayDataset(root)
+    lines = [f"{root}: {len(ds)} complete samples" + (f", incomplete: {', '.join(ds.incomplete)}" if ds.incomplete
+                                                       else "")]
+    for s in ds:
+        cams = sorted(s["frames"])
+        f0, t0, truth = s["frames"][cams[0]], s["timing"][cams[0]], s["truth"]
+        lines.append(
+            f"{s['id']} {s['scene']} × {s['rig']} {s['variation']} seed {s['seed']}: {len(cams)} cameras, frames "
+            f"{f0.shape} {f0.dtype} per camera, row_start_s {t0['row_start_s'].shape} (row time "
+            f"{t0['row_time_s'][0] * 1e6:.1f} µs, first trigger {t0['trigger_s'][0] * 1e3:.3f} ms), K "
+            f"{s['calibration']['K'].shape}, truth rgb {truth['rgb'].shape} depth {truth['depth_m'].shape} "
+            f"ids {sorted(truth['object_ids'].values())}")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    import sys
+
+    print(describe(sys.argv[1] if len(sys.argv) > 1 else "out/datasets/dataset"))

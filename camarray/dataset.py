@@ -48,8 +48,8 @@ DATASET_VERSION = 1
 SCHEDULER_TIMEOUT_S = 10.0  #: how long an existing scheduler has to answer, s
 
 
-class TaskFailed(RuntimeError):
-    """A dataset task's process failed; the message carries its last line."""
+class TaskFailed(ConfigError):
+    """A dataset task's process failed; the message carries its last line (and the fix, where it names one)."""
 
 
 def _index(spec: DatasetSpec, done: set[str]) -> dict:
@@ -120,10 +120,10 @@ def run_task(kind: str, payload: dict, threads: int) -> dict:
     t0 = time.perf_counter()
     proc = subprocess.run([sys.executable, "-m", "camarray.dataset_task", kind], input=json.dumps(payload),
                           capture_output=True, text=True, env=env)
-    if proc.returncode != 0:
+    if proc.returncode != 0:  # reported, not raised: the worker stays quiet and the parent says it in one line
         lines = [ln for ln in (proc.stderr or proc.stdout).splitlines() if ln.strip()]
-        raise TaskFailed(f"{kind} task of {payload.get('sample', '?')} failed (exit {proc.returncode}): "
-                         f"{lines[-1] if lines else 'no output'}")
+        return {"kind": kind, "error": f"{kind} task of {payload.get('sample', '?')} failed (exit "
+                                       f"{proc.returncode}): {lines[-1] if lines else 'no output'}"}
     report = json.loads(proc.stdout.strip().splitlines()[-1]) if proc.stdout.strip() else {}
     return {**report, "kind": kind, "wall_s": time.perf_counter() - t0}
 
@@ -195,10 +195,9 @@ def _submit_and_wait(client, spec: DatasetSpec, out: str, todo: list[Sample], do
     reports = []
     try:
         for fut in as_completed(futures):
-            try:
-                report = fut.result()
-            except TaskFailed as exc:
-                raise ConfigError(str(exc)) from None
+            report = fut.result()
+            if "error" in report:
+                raise TaskFailed(report["error"])
             reports.append(report)
             if fut.key in finishing:
                 done.add(finishing[fut.key].id)
@@ -211,9 +210,10 @@ def _submit_and_wait(client, spec: DatasetSpec, out: str, todo: list[Sample], do
     return reports
 
 
-def _after(_parts: list, kind: str, payload: dict, threads: int) -> dict:
-    """Run a task once the tasks it was given (Dask resolves them first) have finished."""
-    return run_task(kind, payload, threads)
+def _after(parts: list, kind: str, payload: dict, threads: int) -> dict:
+    """Run a task once the tasks it was given (Dask resolves them first) have finished well."""
+    failed = [p for p in parts if "error" in p]
+    return failed[0] if failed else run_task(kind, payload, threads)
 
 
 def _remove(path: str) -> None:
