@@ -75,6 +75,24 @@ def check_dataset_out(out: str, spec: DatasetSpec) -> None:
                           "to start again)")
 
 
+def check_tasks_fit(spec: DatasetSpec, workers: int) -> None:
+    """Refuse, before any work, a task that cannot fit in its worker's share of this machine's memory (each
+    worker renders one part at a time: memory per worker is bounded by the largest part)."""
+    from simulator.capture import available_memory_bytes, render_memory_bytes  # noqa: PLC0415
+
+    have = available_memory_bytes()
+    if have is None:
+        return
+    for sample in spec.samples:
+        for part in plan_parts(sample.config, spec.cameras_per_task, spec.frames_per_task):
+            need = render_memory_bytes(part.config(sample.config))
+            if need * workers > have:
+                raise ConfigError(f"sample {sample.id}: a task of {len(part.cameras)} cameras needs ≈ "
+                                  f"{need / 2**30:.1f} GiB, more than the {have / workers / 2**30:.1f} GiB each of "
+                                  f"{workers} workers has here; lower [dataset] cameras_per_task or set "
+                                  "frames_per_task, or use fewer --workers")
+
+
 def sample_dir(out: str, sample: Sample) -> str:
     return os.path.join(out, "samples", sample.id)
 
@@ -145,6 +163,8 @@ def run_dataset(spec: DatasetSpec, out: str, workers: int = 1, scheduler: str | 
                 scheduler_timeout_s: float = SCHEDULER_TIMEOUT_S) -> dict:
     """Generate (or finish) the dataset ``spec`` in ``out``; return its index with ``_stats`` (task reports)."""
     check_dataset_out(out, spec)
+    if scheduler is None and not spec.cluster:
+        check_tasks_fit(spec, workers)
     done = {s.id for s in spec.samples if sample_is_done(out, s)}
     todo = [s for s in spec.samples if s.id not in done]
     reports: list[dict] = []

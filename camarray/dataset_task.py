@@ -41,7 +41,8 @@ def part(payload: dict) -> dict:
     t0 = time.perf_counter()
     _, stats = render_part(cfg, payload["capture"], Part(tuple(p["cameras"]), tuple(p["frames"]), p["ground_truth"]))
     return {"sample": payload["sample"], "cameras": p["cameras"], "samples": stats["samples"] if stats else 0,
-            "render_s": time.perf_counter() - t0, "skipped": stats is None, "pid": os.getpid()}
+            "render_s": time.perf_counter() - t0, "skipped": stats is None, "pid": os.getpid(),
+            "peak_rss_bytes": _peak_rss_bytes()}
 
 
 def finish(payload: dict) -> dict:
@@ -73,7 +74,14 @@ def finish(payload: dict) -> dict:
         **payload["describe"], "config": payload["config"], "sensor_settings": s, "capture": "capture",
         "sensor_capture": sensor_dir, "preview": "preview.png", "cameras": len(first),
         "frames": len(manifest["frames"]), "ground_truth_frames": len(manifest["ground_truth"])})
-    return {"sample": payload["sample"], "finish_s": time.perf_counter() - t0, "pid": os.getpid()}
+    return {"sample": payload["sample"], "finish_s": time.perf_counter() - t0, "pid": os.getpid(),
+            "peak_rss_bytes": _peak_rss_bytes()}
+
+
+def _peak_rss_bytes() -> int:
+    import resource  # noqa: PLC0415
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024  # Linux: KiB
 
 
 def main(argv: list[str]) -> int:
