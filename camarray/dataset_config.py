@@ -35,6 +35,9 @@ line before anything is rendered.
 
     [vary]                   # lists; one sample per combination of their values
     "render.spp" = [1, 2]
+
+    [pipeline]               # optional: reconstruct and score every sample with staggered triggers
+    highspeed = true         # the high-speed chain (camarray run: calibrate, retime, slice, score)
 """
 
 from __future__ import annotations
@@ -63,7 +66,8 @@ from simulator.rig_file import is_rig_file, load_rig_file, timing_from_specs
 
 __all__ = ["DatasetSpec", "Sample", "load_dataset_config", "DATASET_SECTIONS"]
 
-DATASET_SECTIONS = ("dataset", "render", "timing", "scene", "rig", "sensor", "vary", "cluster")
+DATASET_SECTIONS = ("dataset", "render", "timing", "scene", "rig", "sensor", "vary", "cluster", "pipeline")
+PIPELINE_KEYS = ("highspeed",)  #: reconstructions a sample can be scored with
 DATASET_KEYS = ("seed", "duration_s", "cameras_per_task", "frames_per_task", "name")
 SENSOR_KEYS = ("preset", "stream", "bitrate_bps", "gop", "seed")
 SCENE_KEYS = ("name", "params", "xml", "motion")
@@ -94,6 +98,7 @@ class DatasetSpec:
     samples: list[Sample]
     raw: dict
     cluster: dict = field(default_factory=dict)
+    pipeline: dict = field(default_factory=dict)
 
 
 def _fail(path: str, message: str):
@@ -203,6 +208,10 @@ def load_dataset_config(path: str) -> DatasetSpec:
         _unknown(path, raw.get(section, {}), _fields(cls), f"[{section}]")
     cluster = raw.get("cluster", {})
     _unknown(path, cluster, CLUSTER_KEYS, "[cluster]")
+    pipeline = raw.get("pipeline", {})
+    _unknown(path, pipeline, PIPELINE_KEYS, "[pipeline]")
+    if not all(isinstance(v, bool) for v in pipeline.values()):
+        _fail(path, "[pipeline] values are true or false, e.g. highspeed = true")
     scenes_, rigs, sensors = raw.get("scene", []), raw.get("rig", []), raw.get("sensor", [{"preset": "ov8610"}])
     for what, items in (("scene", scenes_), ("rig", rigs), ("sensor", sensors)):
         if not isinstance(items, list) or not items:
@@ -256,4 +265,4 @@ def load_dataset_config(path: str) -> DatasetSpec:
             raise ConfigError(f"{path}: sample {sid}: {exc}") from None
         samples.append(Sample(sid, seed, cfg, sensor, {"scene": scene_label, "rig": rig_label,
                                                        "sensor": sensor["preset"], "variation": variation}))
-    return DatasetSpec(os.path.abspath(path), root, per_task[0], per_task[1], samples, raw, cluster)
+    return DatasetSpec(os.path.abspath(path), root, per_task[0], per_task[1], samples, raw, cluster, pipeline)

@@ -69,13 +69,31 @@ def finish(payload: dict) -> dict:
     write_png(os.path.join(payload["dir"], "preview.png"),
               contact_sheet([first[c] for c in sorted(first)], [f"cam {c}" for c in sorted(first)],
                             cols=min(8, len(first))))
+    scored = _score_highspeed(payload, cfg) if payload.get("highspeed") else {}
     write_json(os.path.join(payload["dir"], "sample.json"), {
         "kind": SAMPLE_KIND, "version": 1, "complete": True, "id": payload["sample"], "seed": payload["seed"],
         **payload["describe"], "config": payload["config"], "sensor_settings": s, "capture": "capture",
         "sensor_capture": sensor_dir, "preview": "preview.png", "cameras": len(first),
-        "frames": len(manifest["frames"]), "ground_truth_frames": len(manifest["ground_truth"])})
+        "frames": len(manifest["frames"]), "ground_truth_frames": len(manifest["ground_truth"]), **scored})
     return {"sample": payload["sample"], "finish_s": time.perf_counter() - t0, "pid": os.getpid(),
             "peak_rss_bytes": _peak_rss_bytes()}
+
+
+def _score_highspeed(payload: dict, cfg) -> dict:
+    """The high-speed chain on this sample's scene and rig (``camarray run`` into ``run/``: calibrated,
+    captured with calibrated registers, retimed, reconstructed from host data, scored); its scalar scores per
+    method. A sample whose triggers are not staggered has no high-speed video: it says so instead."""
+    from camarray.highspeed_run import run_highspeed  # noqa: PLC0415
+
+    if cfg.timing.trigger != "staggered":
+        return {"scores_note": f"not scored: the high-speed chain needs staggered triggers, not {cfg.timing.trigger}"}
+    s = payload["sensor"]
+    run = os.path.join(payload["dir"], "run")
+    shutil.rmtree(run, ignore_errors=True)  # a killed attempt's leftovers: start the run afresh
+    scores = run_highspeed(cfg.scene, run, cfg, s["preset"], s["seed"], s["stream"], progress=False, gop=s["gop"])
+    table = {name: {k: v for k, v in m.items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
+             for name, m in scores["methods"].items()}
+    return {"run": "run", "scores": table}
 
 
 def _peak_rss_bytes() -> int:

@@ -150,3 +150,41 @@ def test_a_killed_dataset_resumes_to_the_same_bytes_and_the_loader_reads_it(tmp_
     assert truth["depth_m"].shape[1:] == (24, 32) and truth["rgb"].shape[-1] == 3
     assert set(np.unique(truth["ids"])) <= {int(k) for k in truth["object_ids"]}
     assert "balloon" in truth["object_ids"].values()
+
+
+@pytest.mark.slow
+def test_samples_are_reconstructed_and_scored_where_the_config_asks(tmp_path):
+    config = _write(tmp_path, """
+[dataset]
+seed = 3
+duration_s = 0.0667
+cameras_per_task = 4
+[render]
+spp = 1
+[[scene]]
+name = "fan"
+[[rig]]
+preset = "grid"
+grid = [2, 2]
+resolution = [160, 120]
+[[sensor]]
+preset = "ov8610"
+stream = "raw"
+[vary]
+"timing.trigger" = ["staggered", "synchronous"]
+[pipeline]
+highspeed = true
+""")
+    out = tmp_path / "out"
+    proc = _dataset(config, "--out", str(out), "--workers", "2")
+    assert proc.returncode == 0, proc.stderr
+    staggered = json.loads((out / "samples" / "s0000" / "sample.json").read_text())
+    synchronous = json.loads((out / "samples" / "s0001" / "sample.json").read_text())
+    scores = staggered["scores"]
+    assert set(scores) == {"naive", "retimed", "retimed_sliced"}
+    # retiming the triggers from the calibration brings the rows' timing error under the naive interleave's
+    assert scores["retimed"]["timing_error_rows_max"] < scores["naive"]["timing_error_rows_max"]
+    assert scores["retimed_sliced"]["timing_error_rows_max"] < scores["retimed"]["timing_error_rows_max"]
+    assert all(np.isfinite(m["psnr_db"]) for m in scores.values())
+    assert (out / "samples" / "s0000" / "run" / "scores.json").exists()
+    assert "scores" not in synchronous and "staggered" in synchronous["scores_note"]
