@@ -29,7 +29,6 @@ from importlib import metadata
 
 import numpy as np
 
-import scenes
 from simulator.config import CaptureConfig, ConfigError, to_dict
 from simulator.exr import write_exr
 from simulator.optics import apply_optics
@@ -41,6 +40,7 @@ from simulator.timing import (
     frame_timings,
     high_speed_rate_hz,
 )
+from simulator.user_scene import build_scene
 
 __all__ = ["CapturePlan", "plan_capture", "render_capture", "ensure_capture", "load_render", "check_capture_fits", "read_json", "write_json", "CaptureError",
            "MANIFEST_KIND", "available_memory_bytes",
@@ -189,7 +189,7 @@ def render_memory_bytes(cfg: CaptureConfig) -> int:
     (the frame count grows with the duration: counted, not planned, so an absurd ``duration_s`` is refused
     at once)."""
     w, h = cfg.rig.resolution
-    n_cameras = len(build_rig(cfg.rig, np.random.default_rng(0)).cameras)
+    n_cameras = len(cfg.only_cameras) or len(build_rig(cfg.rig, np.random.default_rng(0)).cameras)  # rendered
     open_pixels = w * h * (n_cameras + 2)
     n_frames = (n_cameras * (math.ceil(cfg.duration_s * cfg.timing.fps) + 1)
                 + math.ceil(cfg.duration_s * high_speed_rate_hz(n_cameras, cfg.timing.fps)) + len(cfg.gt_times_s))
@@ -243,8 +243,7 @@ def render_capture(cfg: CaptureConfig, out: str, progress: bool = True, ground_t
     from simulator.render import CaptureRenderer  # noqa: PLC0415
 
     try:
-        scene = scenes.make_scene(cfg.scene, cfg.rig.object_distance_m, **cfg.scene_params)
-        scene_cfg = scenes.scene_config(cfg.scene, cfg.rig.object_distance_m, **cfg.scene_params)
+        scene, scene_cfg = build_scene(cfg)  # a built-in scene, or a Mitsuba file's (simulator.user_scene)
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
     plan = plan_capture(cfg)

@@ -16,7 +16,7 @@ from camarray.cli import main
 from simulator.config import CaptureConfig, RigConfig
 from simulator.parts import PARTS_DIR, part_is_done, plan_parts
 
-RENDER = ["render", "fan", "--cameras", "6", "--resolution", "32x24", "--spp", "1", "--duration", "0.05",
+RENDER = ["render", "fan", "--cameras", "8", "--resolution", "32x24", "--spp", "1", "--duration", "0.05",
           "--part-cameras", "2", "--quiet"]
 
 

@@ -23,6 +23,7 @@ from simulator.config import (
     TimingConfig,
 )
 from simulator.rig_file import is_rig_file, load_rig_file, timing_from_specs
+from simulator.user_scene import USER_SCENE, check_scene, is_scene_file, user_scene_params
 
 __all__ = ["Parser", "resolution", "positive", "add_capture_options", "add_sensor_options", "add_gop_options", "capture_config_from_args",
            "check_writable", "progress_bar"]
@@ -94,7 +95,10 @@ def progress_bar(desc: str, unit: str):
 def add_capture_options(p: argparse.ArgumentParser, defaults: CaptureConfig) -> None:
     rig, timing, render = defaults.rig, defaults.timing, defaults.render
     p.add_argument("scene", nargs="?", default=defaults.scene,
-                   help=f"scene name: {', '.join(scenes.scene_names())} (default %(default)s)")
+                   help=f"scene name: {', '.join(scenes.scene_names())} (default %(default)s), or a Mitsuba "
+                        "scene file (my_scene.xml: README \"Your own scenes\")")
+    p.add_argument("--motion", default=None, metavar="FILE",
+                   help="with a Mitsuba scene file: how its shapes move (TOML: scenes/motion.py)")
     p.add_argument("--rig", default=rig.preset,
                    help=f"rig preset ({', '.join(RIG_PRESET_TABLE)}; default %(default)s) or a rig file "
                         "(.toml/.json: simulator/rig_file.py)")
@@ -157,6 +161,26 @@ def add_gop_options(p: argparse.ArgumentParser) -> None:
                    help="MPEG-2: I-frames only (as --gop 1)")
 
 
+def _scene_from_args(a: argparse.Namespace, params: dict) -> tuple[str, dict]:
+    """The config's scene name and parameters: a built-in scene with its ``--set`` overrides, or a Mitsuba
+    scene file with its ``--motion`` (``scene="user"``; paths and content hashes). A command that hands
+    ``args.scene`` on (``camarray run``) then hands on the config's name."""
+    motion = getattr(a, "motion", None)
+    if a.scene == USER_SCENE and getattr(a, "user_scene_params", None):  # this namespace, read again
+        return USER_SCENE, a.user_scene_params
+    if not is_scene_file(a.scene):
+        if motion is not None:
+            raise ConfigError(f"--motion applies to a Mitsuba scene file (camarray render my_scene.xml --motion "
+                              f"{motion}); the built-in scene {a.scene!r} moves by its own parameters (--set)")
+        return a.scene, params
+    if params:
+        raise ConfigError(f"--set {next(iter(params))}=… applies to the built-in scenes; a Mitsuba scene file "
+                          "takes its values from the file and its motion from --motion")
+    params = user_scene_params(a.scene, motion)
+    a.scene, a.user_scene_params = USER_SCENE, params
+    return USER_SCENE, params
+
+
 def capture_config_from_args(a: argparse.Namespace) -> CaptureConfig:
     """Build and validate a :class:`CaptureConfig` from parsed options."""
     rows, cols = 8, 8
@@ -178,6 +202,7 @@ def capture_config_from_args(a: argparse.Namespace) -> CaptureConfig:
         gt_times = tuple(float(x) for x in a.gt_times.split(",") if x.strip())
     except ValueError:
         raise ConfigError(f"--gt-times {a.gt_times!r} must be comma-separated seconds") from None
+    scene, params = _scene_from_args(a, params)
     fields = {"cameras": a.cameras, "resolution": tuple(a.resolution), "object_distance_m": a.distance,
               "variation": not a.no_variation, "converge_m": a.converge_m}
     if is_rig_file(a.rig):
@@ -186,7 +211,7 @@ def capture_config_from_args(a: argparse.Namespace) -> CaptureConfig:
         rig = RigConfig(preset=a.rig, grid_rows=rows, grid_cols=cols, **fields)
     cfg = CaptureConfig(
         gt_times_s=gt_times,
-        scene=a.scene,
+        scene=scene,
         scene_params=params,
         duration_s=a.duration,
         seed=a.seed,
@@ -202,4 +227,5 @@ def capture_config_from_args(a: argparse.Namespace) -> CaptureConfig:
     if a.grid and cfg.rig.preset != "grid":  # after the config's own checks (an unknown rig is named first)
         raise ConfigError(f"--grid {a.grid} only applies to --rig grid (rig {a.rig!r} has its own layout); "
                           f"add --rig grid")
+    check_scene(cfg)  # an unknown scene or parameter, a scene file Mitsuba refuses: before anything is written
     return cfg
