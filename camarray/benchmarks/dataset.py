@@ -81,6 +81,7 @@ def run_dataset_benchmark(resolution: tuple[int, int], cameras: int | None = Non
                 / max(1, len(reports) - len(parts)),
                 "busy_fraction": busy / (workers * wall),
                 "bytes_written": _du(out), "samples": len(index["samples"]),
+                "peak_rss_bytes_max": max(r.get("peak_rss_bytes", 0) for r in reports),
             }
     t1, t2 = runs[1]["wall_s"], runs[2]["wall_s"]
     return {"resolution": list(resolution), "cameras": cameras or 52, "cameras_per_task": CAMERAS_PER_TASK,
