@@ -188,3 +188,22 @@ highspeed = true
     assert all(np.isfinite(m["psnr_db"]) for m in scores.values())
     assert (out / "samples" / "s0000" / "run" / "scores.json").exists()
     assert "scores" not in synchronous and "staggered" in synchronous["scores_note"]
+
+
+def test_a_rig_file_is_a_rig_of_the_dataset_with_its_cameras_phases(tmp_path):
+    (tmp_path / "pair.toml").write_text("""
+name = "pair"
+[[camera]]
+position_m = [-0.05, 0.0, 0.0]
+[[camera]]
+position_m = [0.05, 0.0, 0.0]
+phase_s = 0.001
+""")
+    text = CONFIG.replace("[[sensor]]", '[[rig]]\nfile = "pair.toml"\nresolution = [32, 24]\n\n[[sensor]]')
+    spec = load_dataset_config(_write(tmp_path, text))
+    pair = [s for s in spec.samples if s.describe["rig"] == "pair.toml"]
+    assert len(pair) == 2 and all(s.config.rig.camera_count == 2 for s in pair)
+    assert pair[0].config.timing.phase_offsets_s[1] == pytest.approx(0.001)
+    missing = text.replace('file = "pair.toml"', 'file = "nowhere.toml"')
+    with pytest.raises(ConfigError, match="nowhere.toml"):
+        load_dataset_config(_write(tmp_path, missing, "missing.toml"))
