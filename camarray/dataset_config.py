@@ -11,7 +11,7 @@ line before anything is rendered.
     [dataset]
     seed = 2026              # root seed
     duration_s = 0.0334      # each capture's length, s
-    cameras_per_task = 4     # a render task's cameras (the unit of work, of resuming and of memory)
+    cameras_per_task = 4     # a render task's cameras (the unit of work, of resuming and of memory; default 26)
     frames_per_task = 0      # and its frames per camera (0: all)
 
     [render]                 # simulator.config.RenderConfig fields for every sample, e.g.
@@ -221,7 +221,7 @@ def load_dataset_config(path: str) -> DatasetSpec:
     vary = raw.get("vary", {})
     _check_vary(path, vary)
     root = top.get("seed", 0)
-    per_task = top.get("cameras_per_task", 8), top.get("frames_per_task", 0)
+    per_task = top.get("cameras_per_task", 26), top.get("frames_per_task", 0)
     if not all(isinstance(x, int) and x >= 0 for x in (root, *per_task)):
         _fail(path, "[dataset] seed, cameras_per_task and frames_per_task must be whole numbers ≥ 0")
 

@@ -18,7 +18,9 @@ from simulator.constants import MOUNT_GRID
 
 __all__ = ["add_parsers"]
 
-DEFAULT_PART_CAMERAS = 8  #: cameras per part of a camarray render (each part is resumable on its own)
+DEFAULT_PART_CAMERAS = 26  #: cameras per part of a camarray render (each part resumable on its own): half the
+#: Stanford array. Smaller parts cost render time: 52 cameras at 320×240, two frame periods, took 35.5 s whole,
+#: 36.8 s in parts of 26 and 53.6 s in parts of 8 (each part steps through every time slice of the take)
 
 
 def add_parsers(sub) -> dict:
