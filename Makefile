@@ -7,6 +7,6 @@ demo: setup
 test: setup
 	.venv/bin/ruff check scenes simulator sensors pipeline evaluation camarray tests
 	.venv/bin/lint-imports
-	.venv/bin/python -m pytest -q
+	.venv/bin/python -m pytest -q -n 2 --dist loadfile  # pytest-xdist: one test file per process, 2 cores
 bench: setup
 	.venv/bin/camarray bench render
