@@ -50,6 +50,7 @@ def _dataset(args) -> int:
                         threads_per_task=args.threads, scheduler_timeout_s=args.scheduler_timeout)
     s = index["_stats"]
     before = f" ({s['samples_done_before']} were already complete)" if s["samples_done_before"] else ""
-    print(f"camarray: dataset {out}: {len(index['samples'])} samples complete{before} in {s['wall_s']:.1f} s; "
+    n = len(index["samples"])
+    print(f"camarray: dataset {out}: {n} sample{'s' * (n != 1)} complete{before} in {s['wall_s']:.1f} s; "
           f"index {out}/dataset.json")
     return 0
