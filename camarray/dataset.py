@@ -37,7 +37,7 @@ import time
 from camarray.dataset_config import DatasetSpec, Sample
 from simulator.capture import read_json, write_json
 from simulator.config import ConfigError, to_dict
-from simulator.parts import PARTS_DIR, Part, part_dir, part_is_done, plan_parts, start
+from simulator.parts import Part, part_dir, part_is_done, plan_parts, start
 
 __all__ = ["run_dataset", "DATASET_KIND", "SAMPLE_KIND", "check_dataset_out", "connect", "sample_is_done",
            "SCHEDULER_TIMEOUT_S"]
@@ -196,11 +196,7 @@ def _submit_and_wait(client, spec: DatasetSpec, out: str, todo: list[Sample], do
     for sample in todo:
         capture = os.path.join(sample_dir(out, sample), "capture")
         parts = plan_parts(sample.config, spec.cameras_per_task, spec.frames_per_task)
-        start(capture, sample.config)
-        keep = {p.key(sample.config) for p in parts}
-        for entry in os.listdir(os.path.join(capture, PARTS_DIR)):  # stale parts, dead processes' partials
-            if entry not in keep:
-                _remove(os.path.join(capture, PARTS_DIR, entry))
+        start(capture, sample.config, parts)
         part_futures = [client.submit(run_task, "part", _part_payload(out, sample, p), threads,
                                       key=f"part-{p.key(sample.config)}", pure=False)
                         for p in parts if not part_is_done(part_dir(capture, sample.config, p))]
@@ -236,8 +232,3 @@ def _after(parts: list, kind: str, payload: dict, threads: int) -> dict:
     failed = [p for p in parts if "error" in p]
     return failed[0] if failed else run_task(kind, payload, threads)
 
-
-def _remove(path: str) -> None:
-    import shutil  # noqa: PLC0415
-
-    shutil.rmtree(path, ignore_errors=True)

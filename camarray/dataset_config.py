@@ -52,6 +52,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import tomllib
 
+import scenes
 from camarray.sensor_pass import check_sensor_options
 from sensors.presets import SensorError
 from sensors.stream import DEFAULT_BITRATE_BPS, DEFAULT_GOP
@@ -248,8 +249,6 @@ def load_dataset_config(path: str) -> DatasetSpec:
             seed = _sample_seed(root, json.loads(json.dumps(describe, default=str)))
             cfg = CaptureConfig(scene=name, scene_params=params, duration_s=float(run["duration_s"]), seed=seed,
                                 rig=rig, timing=timing_cfg, render=RenderConfig(**_tuples(render)))
-            import scenes  # noqa: PLC0415
-
             if name != "user":
                 scenes.scene_config(name, rig.object_distance_m, **params)  # an unknown scene or parameter
         except (ConfigError, ValueError, TypeError) as exc:

@@ -61,7 +61,7 @@ def finish(payload: dict) -> dict:
     shutil.rmtree(os.path.join(capture, PARTS_DIR), ignore_errors=True)
     s = payload["sensor"]
     host = apply_sensors(capture, s["preset"], s["stream"], s["bitrate_bps"], s["seed"], None, gop=s["gop"])
-    sensor_dir = os.path.relpath(host["_dir"], payload["dir"]) if "_dir" in host else None
+    sensor_dir = os.path.relpath(host["_dir"], payload["dir"])
     frames = read_streamed_frames(host["_dir"])
     first = {}
     for entry, rgb in frames:

@@ -186,9 +186,9 @@ def _same_capture(out: str, cfg: CaptureConfig, cameras_per_part: int, frames_pe
             and (m.get("parts") or {}).get("frames_per_part") == frames_per_part)
 
 
-def start(out: str, cfg: CaptureConfig) -> None:
-    """Make ``out`` a capture in progress (refusing a directory that is something else); drop the parts of
-    other configs."""
+def start(out: str, cfg: CaptureConfig, parts: list[Part]) -> None:
+    """Make ``out`` a capture in progress (refusing a directory that is something else); drop what is in its
+    parts directory and is not one of ``parts``: other configs' parts, dead processes' partials."""
     manifest = os.path.join(out, "manifest.json")
     if os.path.exists(out):
         if not os.path.isdir(out):
@@ -201,6 +201,10 @@ def start(out: str, cfg: CaptureConfig) -> None:
     os.makedirs(os.path.join(out, PARTS_DIR), exist_ok=True)
     write_json(manifest, {"kind": MANIFEST_KIND, "version": MANIFEST_VERSION, "complete": False, "seed": cfg.seed,
                           "config": to_dict(cfg), "frames": [], "ground_truth": []})
+    keys = {p.key(cfg) for p in parts}
+    for entry in os.listdir(os.path.join(out, PARTS_DIR)):
+        if entry not in keys:
+            shutil.rmtree(os.path.join(out, PARTS_DIR, entry), ignore_errors=True)
 
 
 def render_in_parts(cfg: CaptureConfig, out: str, cameras_per_part: int, frames_per_part: int = 0,
@@ -214,11 +218,7 @@ def render_in_parts(cfg: CaptureConfig, out: str, cameras_per_part: int, frames_
         shutil.rmtree(os.path.join(out, PARTS_DIR), ignore_errors=True)  # killed after its manifest was written
         manifest["_stats"] = {"samples": 0, "wall_s": 0.0, "parts": len(parts), "parts_done_before": len(parts)}
         return manifest
-    start(out, cfg)
-    keys = {p.key(cfg) for p in parts}
-    for entry in os.listdir(os.path.join(out, PARTS_DIR)):  # other configs' parts, and dead processes' partials
-        if entry not in keys:
-            shutil.rmtree(os.path.join(out, PARTS_DIR, entry), ignore_errors=True)
+    start(out, cfg, parts)
     samples, wall, before = 0, 0.0, 0
     for k, part in enumerate(parts):
         if part_is_done(part_dir(out, cfg, part)):

@@ -6,6 +6,18 @@ import pytest
 from simulator.config import CaptureConfig, RenderConfig, RigConfig, TimingConfig
 
 
+def tree_bytes(root: str) -> dict[str, bytes]:
+    """Every file under ``root`` (relative path → its bytes): to compare two outputs byte for byte."""
+    import os  # noqa: PLC0415
+
+    out = {}
+    for d, _, names in os.walk(root):
+        for n in names:
+            with open(os.path.join(d, n), "rb") as f:
+                out[os.path.relpath(os.path.join(d, n), root)] = f.read()
+    return out
+
+
 def tiny_config(**kw) -> CaptureConfig:
     """A 2×2-camera rig at 48×36 px: enough to exercise every code path quickly."""
     rig = kw.pop("rig", RigConfig(preset="grid", grid_rows=2, grid_cols=2, resolution=(48, 36)))

@@ -12,6 +12,7 @@ import time
 
 import numpy as np
 import pytest
+from conftest import tree_bytes
 
 from camarray.dataset_config import load_dataset_config
 from simulator.config import ConfigError
@@ -50,15 +51,6 @@ def _write(tmp_path, text: str, name: str = "ds.toml") -> str:
 def _dataset(*args: str, **kw) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "camarray.cli", "dataset", *args, "--quiet"], capture_output=True,
                           text=True, timeout=600, **kw)
-
-
-def _files(root: str) -> dict[str, bytes]:
-    out = {}
-    for d, _, names in os.walk(root):
-        for n in names:
-            with open(os.path.join(d, n), "rb") as f:
-                out[os.path.relpath(os.path.join(d, n), root)] = f.read()
-    return out
 
 
 def test_samples_are_every_combination_with_seeds_drawn_from_the_root_and_their_content(tmp_path):
@@ -128,7 +120,7 @@ def test_a_killed_dataset_resumes_to_the_same_bytes_and_the_loader_reads_it(tmp_
 
     again = _dataset(config, "--out", killed, "--workers", "2")
     assert again.returncode == 0, again.stderr
-    a, b = _files(whole), _files(killed)
+    a, b = tree_bytes(whole), tree_bytes(killed)
     assert sorted(a) == sorted(b)
     assert [k for k in a if a[k] != b[k]] == []
     rerun = _dataset(config, "--out", killed)  # complete: nothing to do

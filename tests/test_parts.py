@@ -11,6 +11,7 @@ import sys
 import time
 
 import pytest
+from conftest import tree_bytes
 
 from camarray.cli import main
 from simulator.config import CaptureConfig, RigConfig
@@ -18,16 +19,6 @@ from simulator.parts import PARTS_DIR, part_is_done, plan_parts
 
 RENDER = ["render", "fan", "--cameras", "8", "--resolution", "32x24", "--spp", "1", "--duration", "0.05",
           "--part-cameras", "2", "--quiet"]
-
-
-def _files(root: str) -> dict[str, bytes]:
-    out = {}
-    for d, _, names in os.walk(root):
-        for n in names:
-            p = os.path.join(d, n)
-            with open(p, "rb") as f:
-                out[os.path.relpath(p, root)] = f.read()
-    return out
 
 
 def test_parts_cover_every_frame_once_and_only_the_first_renders_the_truth():
@@ -63,6 +54,6 @@ def test_a_killed_render_resumes_and_matches_an_uninterrupted_one(tmp_path, caps
     assert main([*RENDER, "--out", killed]) == 0
     assert "parts were already rendered" in capsys.readouterr().out
     assert not os.path.exists(parts_dir)
-    a, b = _files(whole), _files(killed)
+    a, b = tree_bytes(whole), tree_bytes(killed)
     assert sorted(a) == sorted(b)
     assert [k for k in a if a[k] != b[k]] == []

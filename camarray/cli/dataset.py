@@ -29,7 +29,7 @@ def add_parsers(sub) -> dict:
 
 
 def _dataset(args) -> int:
-    from camarray.dataset import check_dataset_out, run_dataset  # noqa: PLC0415
+    from camarray.dataset import run_dataset  # noqa: PLC0415
     from camarray.dataset_config import load_dataset_config  # noqa: PLC0415
     from simulator.config import ConfigError  # noqa: PLC0415
 
@@ -44,7 +44,6 @@ def _dataset(args) -> int:
     if args.threads is not None and args.threads < 1:
         raise ConfigError(f"--threads {args.threads} must be at least 1")
     out = args.out or os.path.join("out", "datasets", os.path.splitext(os.path.basename(args.config))[0])
-    check_dataset_out(out, spec)
     check_writable(out)
     index = run_dataset(spec, out, args.workers, args.scheduler, progress=not args.quiet,
                         threads_per_task=args.threads, scheduler_timeout_s=args.scheduler_timeout)
