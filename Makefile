@@ -5,7 +5,7 @@ setup:
 demo: setup
 	.venv/bin/camarray demo
 test: setup
-	.venv/bin/ruff check scenes simulator sensors pipeline evaluation camarray tests
+	.venv/bin/ruff check common scenes simulator sensors pipeline evaluation camarray tests
 	.venv/bin/lint-imports
 	.venv/bin/python -m pytest -q -n 2 --dist loadfile  # pytest-xdist: one test file per process, 2 cores
 bench: setup

@@ -16,7 +16,7 @@ field of view and resolution.
   dynamic range measured: the stops between the 0.1st and 99.9th percentiles of the truth's radiance over the
   pixels the mosaic got right (within :data:`GOOD_STOPS`); and each camera's registration error, the angle
   between its estimated and its true rotation (after the alignment) in mosaic pixels.
-* **Effective resolution** (:func:`score_resolution`): the ISO 12233 slanted-edge SFR (:mod:`pipeline.sfr`) of
+* **Effective resolution** (:func:`score_resolution`): the ISO 12233 slanted-edge SFR (:mod:`pipeline.mosaic.sfr`) of
   the vista's chart — a black square tilted 5° on a grey board — in the truth, in every mosaic and in one
   camera of the rig (the one that sees it nearest its centre): MTF50 and the effective pixels (MTF10 limit;
   SIG05 §4.1: one camera resolves "about 400 pixels horizontally, not 640").
@@ -141,11 +141,11 @@ SINGLE_CAMERA_MARGIN_PX = 20  #: the single camera scored is one that sees the c
 
 def score_resolution(truth_dir: str, capture_dir: str, truth: np.ndarray, aligned: dict[str, np.ndarray],
                      cameras: dict[int, np.ndarray]) -> dict:
-    """Effective resolution by the slanted-edge SFR (:mod:`pipeline.sfr`) of the vista's chart: the truth, each
+    """Effective resolution by the slanted-edge SFR (:mod:`pipeline.mosaic.sfr`) of the vista's chart: the truth, each
     aligned mosaic (in the truth camera's pixels) and one camera of the rig (``cameras``: camera → its (H, W, 3)
     relative irradiance; the one seeing the chart nearest its centre). Per image: MTF50 (cycles/px), the
     effective pixels across its width (MTF10) and the SFR curve."""
-    from pipeline.sfr import SFR_FREQUENCIES, effective_pixels, mtf_frequency, square_sfr  # noqa: PLC0415
+    from pipeline.mosaic.sfr import SFR_FREQUENCIES, effective_pixels, mtf_frequency, square_sfr  # noqa: PLC0415
     from scenes import scene_config  # noqa: PLC0415
     from scenes.vista import chart_square_corners  # noqa: PLC0415
 
@@ -182,7 +182,7 @@ def score_resolution(truth_dir: str, capture_dir: str, truth: np.ndarray, aligne
 
 
 def score_lens_calibration(capture_dir: str, lenses: dict) -> dict:
-    """How well the chart measured each camera's lens (``lenses``: camera → :class:`pipeline.lens.LensMeasurement`)
+    """How well the chart measured each camera's lens (``lenses``: camera → :class:`pipeline.mosaic.lens.LensMeasurement`)
     against the rig's truth: the glare share's and core radius's relative errors (median, max), how the
     measured blur (the whole chain's σ: lens, pixel, demosaic) follows the lens's true σ (correlation), and
     the radial distortion's k1 (true, measured, error)."""

@@ -13,7 +13,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from simulator.capture import CaptureError, load_render, read_json
+from common.errors import CaptureError
+from common.jsonio import read_json
+from simulator.capture import load_render
 from simulator.config import CaptureConfig, capture_config_from_dict
 from simulator.exr import read_exr
 from simulator.rig import Rig

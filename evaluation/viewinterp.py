@@ -151,7 +151,7 @@ def score_views(capture_dir: str, views_host, views: list[tuple], made: list[dic
     (and, for the blend, that of zero flow)."""
     import scenes  # noqa: PLC0415
     from evaluation.truth import load_config, load_rig  # noqa: PLC0415
-    from pipeline.stflow import displacement  # noqa: PLC0415
+    from pipeline.viewinterp.stflow import displacement  # noqa: PLC0415
     from simulator.capture import load_render  # noqa: PLC0415
 
     cfg, rig = load_config(capture_dir), load_rig(capture_dir)

@@ -1,6 +1,6 @@
 """Compiled reconstruction: colour correction, warp, per-pixel exposure times and slicing in one Dr.Jit kernel.
 
-:func:`pipeline.highspeed.align` + :func:`pipeline.highspeed.slice_volume` (the NumPy reference) build an
+:func:`pipeline.highspeed.volume.align` + :func:`pipeline.highspeed.volume.slice_volume` (the NumPy reference) build an
 aligned float volume of every frame — images, sample times, validity — and then resample it along planes of
 constant time. :class:`SliceKernel` computes the same output frames one at a time from the 8-bit frames
 themselves, never materialising that volume. For each output instant t and reference pixel p it
@@ -12,7 +12,7 @@ themselves, never materialising that volume. For each output instant t and refer
    prove from them (t near the ends of the capture, a gap in the samples) is scanned again over every frame;
 2. fetches each of the two samples by bilinear interpolation of the source frame at p's source position —
    every tap through the camera's LUTs and colour matrix first, as the reference colour-corrects before it
-   warps — missing (NaN) when the taps leave the source (:func:`pipeline.highspeed.taps_inside`: the
+   warps — missing (NaN) when the taps leave the source (:func:`pipeline.highspeed.volume.taps_inside`: the
    reference's own rule, not OpenCV's border) or p's source position lies outside the image;
 3. blends them linearly in time (clamped at the ends), falling back to the other sample where one is missing.
 
@@ -31,7 +31,7 @@ import sys
 
 import numpy as np
 
-from pipeline.highspeed import SNAP_PX, nominal_trigger_s, opencv_homography, usable_frames
+from pipeline.highspeed.volume import SNAP_PX, nominal_trigger_s, opencv_homography, usable_frames
 
 __all__ = ["SliceKernel", "RefocusKernel", "WINDOW_FRAMES"]
 
@@ -60,7 +60,7 @@ def _owned(array_type, values):
 
 
 def _snapped(dr, v):
-    """:data:`pipeline.highspeed.SNAP_PX`: a position that close to a pixel centre is that centre."""
+    """:data:`pipeline.highspeed.volume.SNAP_PX`: a position that close to a pixel centre is that centre."""
     r = dr.round(v)
     return dr.select(dr.abs(v - r) <= SNAP_PX, r, v)
 
@@ -68,7 +68,7 @@ def _snapped(dr, v):
 def _taps(dr, jit, m, x, y, w: int, h: int):
     """The bilinear footprint of reference pixel (x, y) (OpenCV integers) in a source image of w × h pixels,
     under the reference → source map ``m`` (9 coefficients, OpenCV convention): the top-left tap's column
-    and row, the float32 weights, and whether the taps lie in the source — :func:`pipeline.highspeed.
+    and row, the float32 weights, and whether the taps lie in the source — :func:`pipeline.highspeed.volume.
     taps_inside`'s rule on the same float64 positions."""
     wq = m[6] * x + m[7] * y + m[8]
     fx = _snapped(dr, (m[0] * x + m[1] * y + m[2]) / wq)
@@ -90,7 +90,7 @@ class SliceKernel:
     """Output frames of the sliced high-speed video, one instant at a time.
 
     ``frames``, ``calibration``, ``fps``, ``n_cameras``, ``row_time_s``, ``exposure_s`` as for
-    :func:`pipeline.highspeed.align`. :meth:`frame` gives the (H, W, 3) float32 DN frame at an instant.
+    :func:`pipeline.highspeed.volume.align`. :meth:`frame` gives the (H, W, 3) float32 DN frame at an instant.
     """
 
     def __init__(self, frames, calibration, fps: float, n_cameras: int, row_time_s: float, exposure_s: float):
@@ -183,7 +183,7 @@ class SliceKernel:
 
     def _sample(self, i, x, y, valid):
         """(r, g, b) float32 of frame i at reference pixel (x, y): bilinear over colour-corrected taps; NaN
-        where the taps leave the source (:func:`pipeline.highspeed.taps_inside`, the same rule) or the sample
+        where the taps leave the source (:func:`pipeline.highspeed.volume.taps_inside`, the same rule) or the sample
         is not valid."""
         dr, jit = self.dr, self.jit
         m = [self._coeff(self.m_cv, i, k, 9) for k in range(9)]
@@ -308,11 +308,11 @@ class SliceKernel:
 
 
 class RefocusKernel:
-    """Warp-and-add for synthetic aperture refocusing, compiled: :func:`pipeline.refocus.warp_views` +
-    :func:`pipeline.refocus.combine` (``mean``) in one pass over the cameras, no stack of warped views.
+    """Warp-and-add for synthetic aperture refocusing, compiled: :func:`pipeline.aperture.refocus.warp_views` +
+    :func:`pipeline.aperture.refocus.combine` (``mean``) in one pass over the cameras, no stack of warped views.
 
     ``images``: camera → colour-corrected (H, W, 3) float32 frame, uploaded once. :meth:`frame` takes one
-    camera → reference homography per camera (a focal plane: :func:`pipeline.refocus.refocus_homographies`)
+    camera → reference homography per camera (a focal plane: :func:`pipeline.aperture.refocus.refocus_homographies`)
     and returns the mean image and the weight (how many cameras see each pixel), the reference's bilinear
     taps and border rule."""
 

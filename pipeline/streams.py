@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sensors.presets import SensorError
+from common.errors import SensorError
 from sensors.stream import board_rgb, decode_mpeg2
 
 __all__ = ["SENSOR_MANIFEST_KIND", "HostCapture", "load_host_capture", "read_streamed_frames"]

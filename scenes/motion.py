@@ -51,7 +51,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-import tomllib
+
+from common.errors import ConfigError
+from common.tables import number, read_toml, reject_unknown
 
 from .geometry import rotation_about_axis
 
@@ -64,7 +66,7 @@ SPIN_KEYS = ("axis", "rev_per_s", "centre_m")  #: a spin table
 VERTEX_FILE_KEYS = ("times_s", "vertices")  #: the arrays of a vertex-animation .npz
 
 
-class MotionError(ValueError):
+class MotionError(ConfigError):
     """A motion file cannot be used; the message names the file, the place and the fix."""
 
 
@@ -231,16 +233,7 @@ Motion = Keyframes | Rates | VertexAnimation
 
 def load_motion(path: str) -> dict[str, Motion]:
     """The motions of a TOML motion file, by shape id (vertex files are read relative to it)."""
-    try:
-        with open(path, "rb") as f:
-            data = tomllib.load(f)
-    except OSError as exc:
-        raise MotionError(f"motion file {path} cannot be read ({exc.strerror or exc}); give an existing "
-                          "TOML file (--motion motion.toml)") from None
-    except tomllib.TOMLDecodeError as exc:  # its message ends "(at line L, column C)"
-        raise MotionError(f"motion file {path} is not valid TOML: {exc}") from None
-    except UnicodeDecodeError:
-        raise MotionError(f"motion file {path} is not valid TOML (not UTF-8 text)") from None
+    data = read_toml(path, "motion file", "docs/examples/user_scene/motion.toml", MotionError)
     return parse_motion(data, os.path.dirname(os.path.abspath(path)), path)
 
 
@@ -253,7 +246,7 @@ def parse_motion(data: dict, base_dir: str = ".", source: str = "motion") -> dic
         if not isinstance(table, dict):
             raise MotionError(f"{source}: {name!r} must be a table of a shape's motion ([{name}] with one of: "
                               f"{', '.join(SHAPE_KEYS)})")
-        _unknown(table, SHAPE_KEYS, where)
+        reject_unknown(table, SHAPE_KEYS, where, MotionError)
         kinds = [k for k, keys in (("keyframe", ("keyframe",)), ("rates", ("velocity_m_per_s", "spin")),
                                    ("vertices", ("vertices",))) if any(key in table for key in keys)]
         if len(kinds) != 1:
@@ -277,22 +270,10 @@ def vertex_files(data: dict, base_dir: str = ".") -> list[str]:
             if isinstance(t, dict) and isinstance(t.get("vertices"), str)]
 
 
-def _unknown(table: dict, allowed: tuple[str, ...], where: str) -> None:
-    extra = sorted(set(table) - set(allowed))
-    if extra:
-        raise MotionError(f"{where}: unknown key {extra[0]!r}; allowed: {', '.join(allowed)}")
-
-
-def _number(value, what: str, where: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise MotionError(f"{where}: {what} must be a number, got {value!r}")
-    return float(value)
-
-
 def _vector(value, what: str, where: str, nonzero: bool = False) -> np.ndarray:
     if not isinstance(value, list) or len(value) != 3:
         raise MotionError(f"{where}: {what} must be a list of 3 numbers, e.g. [0, 0, 1], got {value!r}")
-    v = np.array([_number(x, what, where) for x in value])
+    v = np.array([number(x, what, where, MotionError) for x in value])
     if nonzero and not np.linalg.norm(v) > 0:
         raise MotionError(f"{where}: {what} must not be zero")
     return v
@@ -311,7 +292,7 @@ def _rotation(frame: dict, where: str) -> np.ndarray:
         raise MotionError(f"{where}: axis and angle_deg go together (e.g. axis = [0, 1, 0], angle_deg = 30)")
     if "axis" in frame:
         axis = _vector(frame["axis"], "axis", where, nonzero=True)
-        return _quat_axis_angle(axis, math.radians(_number(frame["angle_deg"], "angle_deg", where)))
+        return _quat_axis_angle(axis, math.radians(number(frame["angle_deg"], "angle_deg", where, MotionError)))
     return np.array([1.0, 0.0, 0.0, 0.0])
 
 
@@ -330,10 +311,10 @@ def _keyframes(table: dict, name: str, where: str) -> Keyframes:
     times, moves, turns = [], [], []
     for k, frame in enumerate(frames, start=1):
         at = f"{where} keyframe {k}"
-        _unknown(frame, KEYFRAME_KEYS, at)
+        reject_unknown(frame, KEYFRAME_KEYS, at, MotionError)
         if "time_s" not in frame:
             raise MotionError(f"{at}: time_s is missing (seconds from the capture's start)")
-        times.append(_number(frame["time_s"], "time_s", at))
+        times.append(number(frame["time_s"], "time_s", at, MotionError))
         moves.append(_vector(frame.get("translate_m", [0, 0, 0]), "translate_m", at))
         q = _rotation(frame, at)
         if turns and q @ turns[-1] < 0:  # the same rotation, on the previous one's hemisphere
@@ -350,13 +331,13 @@ def _rates(table: dict, where: str) -> Rates:
     spin, at = table["spin"], f"{where} spin"
     if not isinstance(spin, dict):
         raise MotionError(f"{at} must be a table, e.g. spin = {{ axis = [0, 1, 0], rev_per_s = 2 }}")
-    _unknown(spin, SPIN_KEYS, at)
+    reject_unknown(spin, SPIN_KEYS, at, MotionError)
     for key in ("axis", "rev_per_s"):
         if key not in spin:
             raise MotionError(f"{at}: {key} is missing (e.g. spin = {{ axis = [0, 1, 0], rev_per_s = 2 }})")
     axis = _vector(spin["axis"], "axis", at, nonzero=True)
     centre = None if "centre_m" not in spin else _vector(spin["centre_m"], "centre_m", at)
-    return Rates(velocity, axis / np.linalg.norm(axis), _number(spin["rev_per_s"], "rev_per_s", at), centre)
+    return Rates(velocity, axis / np.linalg.norm(axis), number(spin["rev_per_s"], "rev_per_s", at, MotionError), centre)
 
 
 def _vertex_animation(value, base_dir: str, where: str) -> VertexAnimation:

@@ -65,5 +65,5 @@ cp out/interpolate-ball/sampling/{sampling-xt.png,sampling-xy.png,sampling.json}
 # results/dataset/: the example dataset (8 samples, ≈ 3.5 min), its index, what the loader reads, its report
 $C dataset docs/examples/dataset.toml --workers 2 --out out/datasets/dataset --quiet
 mkdir -p results/dataset && cp out/datasets/dataset/dataset.json results/dataset/dataset.json
-.venv/bin/python -m camarray.data out/datasets/dataset > results/dataset/loader.txt
+.venv/bin/python -m camarray.dataset.loader out/datasets/dataset > results/dataset/loader.txt
 $C report out/datasets/dataset --screenshot results/dataset/report.png

@@ -13,8 +13,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from common.errors import SensorError
 from sensors.cfa import cfa_channels
-from sensors.presets import SensorConfig, SensorError
+from sensors.presets import SensorConfig
 from sensors.registers import GAIN_CODE_MAX, OFFSET_MAX_DN, Registers
 from sensors.response import ResponseCurve
 from sensors.spectral import camera_qe, rgb_to_electron_rate

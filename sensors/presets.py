@@ -15,11 +15,9 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 
-__all__ = ["SensorConfig", "VariationConfig", "SENSOR_PRESETS", "sensor_preset", "SensorError"]
+from common.errors import SensorError
 
-
-class SensorError(ValueError):
-    """Bad sensor input (preset, register, exposure, capture); the message names the fix."""
+__all__ = ["SensorConfig", "VariationConfig", "SENSOR_PRESETS", "sensor_preset"]
 
 
 @dataclass(frozen=True)

@@ -25,9 +25,10 @@ import os
 
 import numpy as np
 
+from common.errors import SensorError
 from sensors.camera import draw_sensor
 from sensors.model import expose_electrons
-from sensors.presets import SensorConfig, SensorError
+from sensors.presets import SensorConfig
 from sensors.registers import EXPOSURE_MAX_STEPS, EXPOSURE_STEP_S, Registers, analog_gain
 from sensors.spectral import LIGHT_SPEED_M_S, PLANCK_J_S
 

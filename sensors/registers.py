@@ -20,7 +20,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
-from sensors.presets import SensorError
+from common.errors import SensorError
 
 __all__ = ["Registers", "GAIN_CODE_MAX", "OFFSET_MAX_DN", "EXPOSURE_STEP_S", "analog_gain"]
 

@@ -22,6 +22,7 @@ from fractions import Fraction
 
 import numpy as np
 
+from common.errors import SensorError
 from sensors.cfa import demosaic
 
 __all__ = ["encode_mpeg2", "decode_mpeg2", "board_rgb", "stream_info", "StreamInfo", "DEFAULT_BITRATE_BPS",
@@ -45,14 +46,11 @@ def encode_mpeg2(frames: list[np.ndarray], fps: float, bitrate_bps: int, gop: in
 
     h, w = frames[0].shape[:2]
     if not (isinstance(gop, int) and gop >= 1):
-        from sensors.presets import SensorError  # noqa: PLC0415
-
         raise SensorError(f"GOP {gop!r} must be a whole number of frames, at least 1 (1: I-frame only)")
     try:
         packets = _rate_held_packets(frames, fps, bitrate_bps, gop)
         return _mux(packets, w, h, fps, bitrate_bps, gop)
     except av.FFmpegError as exc:  # e.g. a constant rate far above what frames this small can carry
-        from sensors.presets import SensorError  # noqa: PLC0415
 
         raise SensorError(f"MPEG-2 at {bitrate_bps / 1e6:g} Mb/s cannot be encoded for {w}x{h} frames ({exc}); "
                           "use a lower --bitrate, a larger --resolution or --stream raw") from None

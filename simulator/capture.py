@@ -29,7 +29,9 @@ from importlib import metadata
 
 import numpy as np
 
-from simulator.config import CaptureConfig, ConfigError, to_dict
+from common.errors import CaptureError, ConfigError
+from common.jsonio import read_json, write_json
+from simulator.config import CaptureConfig, to_dict
 from simulator.exr import write_exr
 from simulator.optics import apply_optics
 from simulator.rig import Rig, build_rig
@@ -42,7 +44,7 @@ from simulator.timing import (
 )
 from simulator.user_scene import build_scene
 
-__all__ = ["CapturePlan", "plan_capture", "render_capture", "ensure_capture", "load_render", "check_capture_fits", "read_json", "write_json", "CaptureError",
+__all__ = ["CapturePlan", "plan_capture", "render_capture", "ensure_capture", "load_render", "check_capture_fits",
            "MANIFEST_KIND", "available_memory_bytes",
            "CAMERA_TRUTH_CHANNELS"]
 
@@ -50,10 +52,6 @@ MANIFEST_KIND = "camarray-capture"
 MANIFEST_VERSION = 4  #: 2: frames carry commanded_trigger_s; rig.json its config; scene configs take the caller's
 #: distance. 3: board_skews_s (each board's fixed trigger skew); config.timing.board_skew_max_s. 4: static_reuse
 #: (per camera: the fraction of pixels rendered once); config.render.static_reuse, static_tolerance, static_spp
-
-
-class CaptureError(RuntimeError):
-    """A capture cannot be written or read; the message names the fix."""
 
 
 @dataclass
@@ -124,15 +122,6 @@ def _is_capture(path: str) -> bool:
         return False
 
 
-def read_json(path: str, error: type[Exception], message: str):
-    """The JSON at ``path``, or ``error(message)`` when it is missing or unreadable."""
-    try:
-        with open(path) as f:
-            return json.load(f)
-    except (OSError, ValueError):
-        raise error(message) from None
-
-
 def load_render(directory: str) -> tuple[dict, Rig]:
     """The manifest and the true rig of a complete render capture, or a :class:`CaptureError` naming the
     problem. Simulator side: what the virtual cameras see and where they truly are."""
@@ -149,15 +138,6 @@ def load_render(directory: str) -> tuple[dict, Rig]:
     rig = read_json(os.path.join(directory, "rig.json"), CaptureError,
                     f"capture {directory} has no readable rig.json; render it again")
     return manifest, Rig.from_json(rig)
-
-
-def write_json(path: str, data: dict) -> None:
-    """Write JSON atomically (temporary file + rename)."""
-    tmp = path + ".partial"
-    with open(tmp, "w") as f:
-        json.dump(data, f, indent=1, sort_keys=False)
-        f.write("\n")
-    os.replace(tmp, path)
 
 
 SCHEDULE_BYTES_PER_PIXEL = 64  #: time-slicing schedule per pixel of an open exposure: sort key, order, column,

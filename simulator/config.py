@@ -11,6 +11,7 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 
+from common.errors import ConfigError
 from simulator.constants import (
     EXPOSURE_STEP_S,
     FOCAL_LENGTH_M,
@@ -36,7 +37,6 @@ from simulator.constants import (
 from simulator.layouts import FIRING_ORDERS, RIG_PRESETS
 
 __all__ = [
-    "ConfigError",
     "RigConfig",
     "LensConfig",
     "CameraSpec",
@@ -53,10 +53,6 @@ __all__ = [
 MAX_LANES = 2**32  #: Dr.Jit's array size limit: the lanes (pixels × samples) of one render call
 TRIGGERS = ("staggered", "synchronous")  #: evenly staggered over the frame time (high speed), or all at once
 INTEGRATORS = ("direct", "path")  #: simulator.integrator's all-emitter direct lighting; Mitsuba's path tracer
-
-
-class ConfigError(ValueError):
-    """A configuration value is out of range; the message names the fix."""
 
 
 @dataclass(frozen=True)

@@ -15,9 +15,9 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 
+from common.errors import ConfigError
 from scenes.base import AreaLight, Material
 from scenes.geometry import grid_faces
-from simulator.config import ConfigError
 
 __all__ = ["load_scene", "source_order", "shape_mesh", "shape_material", "area_light", "ambient", "BSDF_KINDS",
            "SPHERE_GRID", "DISK_GRID", "MIRROR_KEEPS_NORMAL"]

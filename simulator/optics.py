@@ -19,7 +19,7 @@ The render is an ideal pinhole; :func:`apply_optics` turns each camera frame int
 
 Each camera's lens draws its own values around its model's (:class:`simulator.config.LensConfig`); they are the
 rig's truth (``rig.json``), never read by the pipeline, which measures them on a chart
-(:mod:`pipeline.lens`).
+(:mod:`pipeline.mosaic.lens`).
 """
 
 from __future__ import annotations

@@ -29,16 +29,10 @@ import os
 import shutil
 from dataclasses import dataclass
 
-from simulator.capture import (
-    MANIFEST_KIND,
-    MANIFEST_VERSION,
-    CaptureError,
-    plan_capture,
-    read_json,
-    render_capture,
-    write_json,
-)
-from simulator.config import CaptureConfig, ConfigError, to_dict
+from common.errors import CaptureError, ConfigError
+from common.jsonio import read_json, write_json
+from simulator.capture import MANIFEST_KIND, MANIFEST_VERSION, plan_capture, render_capture
+from simulator.config import CaptureConfig, to_dict
 
 __all__ = ["Part", "plan_parts", "part_dir", "part_is_done", "render_part", "assemble", "render_in_parts",
            "PARTS_DIR"]

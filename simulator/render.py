@@ -18,8 +18,8 @@ from collections import Counter
 
 import numpy as np
 
+from common.errors import ConfigError
 from scenes.base import Scene
-from simulator.config import ConfigError
 from simulator.timeslice import Exposure, TimeLattice, choose_lattice, render_exposures
 
 __all__ = ["CaptureRenderer", "camera_tables", "max_image_speed_px_per_s"]

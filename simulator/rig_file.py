@@ -45,13 +45,14 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 import os
 
 import numpy as np
 import tomllib
 
-from simulator.config import CameraSpec, ConfigError, LensConfig, RigConfig
+from common.errors import ConfigError
+from common.tables import number, reject_unknown
+from simulator.config import CameraSpec, LensConfig, RigConfig
 from simulator.constants import CAMERA_TILE_M
 
 __all__ = ["load_rig_file", "is_rig_file", "timing_from_specs", "RIG_FILE_KEYS", "CAMERA_KEYS", "LENS_KEYS"]
@@ -67,25 +68,13 @@ def is_rig_file(value: str) -> bool:
     return value.endswith((".toml", ".json")) or os.sep in value
 
 
-def _unknown(table: dict, allowed: tuple[str, ...], where: str, path: str) -> None:
-    extra = sorted(set(table) - set(allowed))
-    if extra:
-        raise ConfigError(f"{path}: unknown field {extra[0]!r} in {where}; allowed: {', '.join(allowed)}")
-
-
-def _number(value, what: str, path: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise ConfigError(f"{path}: {what} must be a number, got {value!r}")
-    return float(value)
-
-
 def _lens(table, where: str, path: str) -> LensConfig:
     if not isinstance(table, dict):
         raise ConfigError(f"{path}: {where} must be a table of {', '.join(LENS_KEYS)}")
-    _unknown(table, LENS_KEYS, where, path)
+    reject_unknown(table, LENS_KEYS, f"{path}: {where}")
     if "focal_length_m" not in table:
         raise ConfigError(f"{path}: {where} needs focal_length_m (metres, e.g. 0.0061)")
-    values = {k: (_number(v, f"{where}.{k}", path) if k != "name" else str(v)) for k, v in table.items()}
+    values = {k: (number(v, f"{where}.{k}", path) if k != "name" else str(v)) for k, v in table.items()}
     try:
         return LensConfig(**{"name": "lens", **values})
     except ConfigError as exc:
@@ -96,16 +85,16 @@ def _camera(i: int, table, path: str) -> CameraSpec:
     where = f"camera {i}"
     if not isinstance(table, dict):
         raise ConfigError(f"{path}: {where} must be a table ([[camera]] with position_m = [x, y, z])")
-    _unknown(table, CAMERA_KEYS, where, path)
+    reject_unknown(table, CAMERA_KEYS, f"{path}: {where}")
     pos = table.get("position_m")
     if not (isinstance(pos, list) and len(pos) == 3):
         raise ConfigError(f"{path}: {where} needs position_m = [x, y, z] in metres, got {pos!r}")
-    values = {k: _number(table[k], f"{where}.{k}", path)
+    values = {k: number(table[k], f"{where}.{k}", path)
               for k in ("yaw_deg", "pitch_deg", "roll_deg", "exposure_s", "phase_s") if k in table}
     if "phase_s" in values and not abs(values["phase_s"]) < PHASE_MAX_S:
         raise ConfigError(f"{path}: {where}.phase_s {values['phase_s']:g} s is not within ±1/30 s")
     lens = _lens(table["lens"], f"{where}.lens", path) if "lens" in table else None
-    return CameraSpec(tuple(_number(v, f"{where}.position_m", path) for v in pos), lens=lens, **values)
+    return CameraSpec(tuple(number(v, f"{where}.position_m", path) for v in pos), lens=lens, **values)
 
 
 def _check_spacing(specs: list[CameraSpec], path: str) -> None:
@@ -134,7 +123,7 @@ def load_rig_file(path: str, **fields) -> RigConfig:
                           f"{str(exc).splitlines()[0]}") from None
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: a rig file is a table of {', '.join(RIG_FILE_KEYS)}")
-    _unknown(data, RIG_FILE_KEYS, "the rig file", path)
+    reject_unknown(data, RIG_FILE_KEYS, f"{path}: the rig file")
     cameras = data.get("camera")
     if not isinstance(cameras, list) or not cameras:
         raise ConfigError(f"{path}: a rig file needs at least one [[camera]] table with position_m = [x, y, z]")
@@ -145,9 +134,9 @@ def load_rig_file(path: str, **fields) -> RigConfig:
     if "lens" in data:
         own["lens"] = _lens(data["lens"], "lens", path)
     if "converge_m" in data:
-        own["converge_m"] = _number(data["converge_m"], "converge_m", path)
+        own["converge_m"] = number(data["converge_m"], "converge_m", path)
     if "object_distance_m" in data:
-        own["object_distance_m"] = _number(data["object_distance_m"], "object_distance_m", path)
+        own["object_distance_m"] = number(data["object_distance_m"], "object_distance_m", path)
     if "reference" in data:
         ref = data["reference"]
         if isinstance(ref, bool) or not isinstance(ref, int):

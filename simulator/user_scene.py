@@ -40,9 +40,9 @@ from dataclasses import dataclass
 import tomllib
 
 import scenes
+from common.errors import ConfigError
 from scenes.base import Scene, SceneObject
 from scenes.motion import MotionError, load_motion, parse_motion, vertex_files
-from simulator.config import ConfigError
 from simulator.mitsuba_import import (
     ambient,
     area_light,

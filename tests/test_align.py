@@ -1,4 +1,4 @@
-"""`pipeline.highspeed.align` and `frame_times_s` against hand-built frames with known homographies.
+"""`pipeline.highspeed.volume.align` and `frame_times_s` against hand-built frames with known homographies.
 
 Everything here is analytic: a known camera → reference homography, identity colour correction, and the
 README's conventions (pixel (0, 0) covers [0, 1)², its centre is (0.5, 0.5); row r is exposed over
@@ -11,8 +11,8 @@ trigger + (y_src − 0.5)·row_time + exposure/2.
 import numpy as np
 import pytest
 
-from pipeline.calibration_file import Calibration
-from pipeline.highspeed import AlignedVolume, Coverage, align, frame_times_s
+from pipeline.calibration.file import Calibration
+from pipeline.highspeed.volume import AlignedVolume, Coverage, align, frame_times_s
 
 FPS = 30.0
 W, H = 40, 30

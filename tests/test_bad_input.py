@@ -192,8 +192,8 @@ def test_a_reconstruction_that_would_not_fit_in_memory_stops_before_it_starts(mo
     other methods stream); with less available it stops with
     one line naming the need and the fix, instead of being killed minutes later."""
     from camarray import highspeed_run
+    from common.errors import ConfigError
     from pipeline.streams import HostCapture
-    from simulator.config import ConfigError
 
     def capture(exposure_s):
         frames = [{"row_time_s": 51.25e-6, "exposure_s": exposure_s}] * 104
@@ -213,7 +213,8 @@ def test_a_reconstruction_that_would_not_fit_in_memory_stops_before_it_starts(mo
 
 def test_a_run_whose_reconstruction_would_not_fit_stops_before_rendering(monkeypatch):
     from camarray import highspeed_run
-    from simulator.config import CaptureConfig, ConfigError, RigConfig
+    from common.errors import ConfigError
+    from simulator.config import CaptureConfig, RigConfig
 
     base = CaptureConfig(scene="fan", rig=RigConfig(resolution=(640, 480)), duration_s=2 / 30)
     monkeypatch.setattr(highspeed_run, "available_memory_bytes", lambda: 4 * 2**30)

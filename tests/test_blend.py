@@ -1,9 +1,9 @@
-"""The float, confidence-weighted multi-band blender (pipeline.blend; SIG05 §4.1, Brown & Lowe 2007 §6)."""
+"""The float, confidence-weighted multi-band blender (pipeline.mosaic.blend; SIG05 §4.1, Brown & Lowe 2007 §6)."""
 
 import numpy as np
 import pytest
 
-from pipeline.blend import BANDS, MultiBandBlender, multiband_blend, reach_px
+from pipeline.mosaic.blend import BANDS, MultiBandBlender, multiband_blend, reach_px
 
 EXACT = 1e-4  #: log irradiance: a relative error of 1e-4 (float32 accumulation leaves ~1e-6)
 MARGIN = 128  #: the crops reach this far past the mosaic's top and bottom (≥ every band's support, 94 px)
@@ -22,7 +22,7 @@ def _ones(a):
 
 def test_two_crops_of_one_scene_blend_back_to_it_exactly_and_nan_outside_their_union(rng):
     """Any positive weights: every band of the crops is the scene's band where its support is data, and those
-    are the coefficients the blend uses (pipeline.blend step 4), so the union is the scene; beyond it, NaN."""
+    are the coefficients the blend uses (pipeline.mosaic.blend step 4), so the union is the scene; beyond it, NaN."""
     W, H = 640, 160
     scene = _scene(rng, H + 2 * MARGIN, 560, -MARGIN)
     a, b = scene[:, :400], scene[:, 176:]  # 224 px of overlap
@@ -73,7 +73,7 @@ def test_an_image_with_zero_weight_leaves_the_blend_alone_beyond_the_reach(rng):
 
 def test_where_the_coverage_ends_inside_an_overlap_the_fill_shows_only_near_that_edge(rng):
     """The crops of the first test without their margins: the mosaic's top and bottom cut the overlap, where
-    every coefficient within ~6·2^(BANDS−1) px is partly filled (pipeline.blend step 4). The scene comes back
+    every coefficient within ~6·2^(BANDS−1) px is partly filled (pipeline.mosaic.blend step 4). The scene comes back
     exactly farther in, and the nearest-pixel fill keeps the edge's error small (a fill with 0: 0.5 at
     most, 1 % rms)."""
     W, H = 640, 400

@@ -108,7 +108,7 @@ def test_capture_without_targets(tmp_path):
 
 def test_calibration_is_reusable(calibrated):
     """A later capture with the same rig uses the calibration's registers and colour correction."""
-    from pipeline.calibration_file import load_calibration
+    from pipeline.calibration.file import load_calibration
 
     scene_dir, cal, _ = calibrated
     p = subprocess.run([*CAMARRAY, "capture", str(scene_dir), "--registers", str(scene_dir / "calibration.json"),

@@ -133,7 +133,7 @@ def run_cli(*args):
 
 
 def test_sensor_capture_raw_and_mpeg2(rendered):
-    from camarray.sensor_pass import RAW_KEPT, sensor_dir_name
+    from camarray.cameras.sensor_pass import RAW_KEPT, sensor_dir_name
 
     p = run_cli("capture", str(rendered), "--quiet")
     assert p.returncode == 0, p.stderr
@@ -172,7 +172,7 @@ def test_sensor_capture_raw_and_mpeg2(rendered):
 def test_sensor_capture_intra_only(rendered):
     """--intra-only (SIG05 §3.1: "I-frame only video"): I-frames only, in a directory of its own; the
     default GOP's directory keeps its name."""
-    from camarray.sensor_pass import sensor_dir_name
+    from camarray.cameras.sensor_pass import sensor_dir_name
     from pipeline.streams import read_streamed_frames
 
     assert sensor_dir_name("ov8610", "mpeg2", 500_000, 0) == "sensor-ov8610-mpeg2-500kbps-s0"
@@ -196,7 +196,7 @@ def test_sensor_capture_intra_only(rendered):
 
 
 def test_sensor_capture_deterministic_and_alongside(rendered):
-    from camarray.sensor_pass import sensor_dir_name
+    from camarray.cameras.sensor_pass import sensor_dir_name
 
     d = rendered / sensor_dir_name("ov8610", "raw", 4_000_000, 3)
     assert run_cli("capture", str(rendered), "--seed", "3", "--quiet").returncode == 0

@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 from conftest import tree_bytes
 
-from camarray.dataset_config import load_dataset_config
-from simulator.config import ConfigError
+from camarray.dataset.config import load_dataset_config
+from common.errors import ConfigError
 
 CONFIG = """
 [dataset]
@@ -71,7 +71,7 @@ def test_samples_are_every_combination_with_seeds_drawn_from_the_root_and_their_
 @pytest.mark.parametrize("text, needle", [
     ("[dataset\nseed = 1\n", "is not valid TOML"),
     (CONFIG + "\n[vary]\nspp = [1]\n", "[vary] key 'spp'"),
-    (CONFIG.replace("cameras = 4", "camras = 4"), "unknown key 'camras' in [[rig]]"),
+    (CONFIG.replace("cameras = 4", "camras = 4"), "[[rig]]: unknown key 'camras'"),
     (CONFIG.replace('name = "balloon"', 'name = "baloon"'), "unknown scene 'baloon'"),
     (CONFIG.replace('stream = "raw"', 'stream = "mp4"'), "unknown stream 'mp4'"),
 ])
@@ -126,7 +126,7 @@ def test_a_killed_dataset_resumes_to_the_same_bytes_and_the_loader_reads_it(tmp_
     rerun = _dataset(config, "--out", killed)  # complete: nothing to do
     assert rerun.returncode == 0 and "2 were already complete" in rerun.stdout
 
-    from camarray.data import ArrayDataset
+    from camarray.dataset.loader import ArrayDataset
 
     ds = ArrayDataset(whole)
     assert len(ds) == 2 and ds.incomplete == []

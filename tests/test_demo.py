@@ -19,8 +19,8 @@ from sensors.stream import DEFAULT_BITRATE_BPS
 W, H = 320, 240
 SEED = 1
 N_CAMERAS = 52
-THUMB_W = 200  #: the contact sheets' tile width (camarray.demo._thumbnail)
-PAD = 2  #: camarray.pictures.contact_sheet's padding
+THUMB_W = 200  #: the contact sheets' tile width (camarray.apps.demo._thumbnail)
+PAD = 2  #: camarray.apps.pictures.contact_sheet's padding
 METHODS = ("naive", "retimed", "retimed_sliced")
 
 pytestmark = pytest.mark.slow

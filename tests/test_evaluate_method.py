@@ -117,7 +117,7 @@ def test_worse_frames_score_worse_and_every_format_is_read(run, fresh, tmp_path)
 
 
 def test_score_method_from_python_writes_nothing(run):
-    from camarray.highspeed_run import score_method
+    from camarray.apps.highspeed.run import score_method
 
     naive = run / "frames" / "naive"
     before = {p: p.read_bytes() for p in (run / "scores.json", run / "scores.md", naive / "frames.npy")}
@@ -126,7 +126,7 @@ def test_score_method_from_python_writes_nothing(run):
     _assert_scores_as(scores, "api", "naive")
     assert scores["methods"]["api"]["user_method"]["source"] == "python"
     assert {p: p.read_bytes() for p in before} == before
-    from simulator.config import ConfigError
+    from common.errors import ConfigError
 
     with pytest.raises(ConfigError, match="frames but"):
         score_method(str(run), np.load(naive / "frames.npy")[:-1], times)

@@ -3,7 +3,12 @@
 import numpy as np
 import pytest
 
-from pipeline.highspeed import AlignedVolume, retiming_phases, slice_volume, vertical_shift_rows
+from pipeline.highspeed.volume import (
+    AlignedVolume,
+    retiming_phases,
+    slice_volume,
+    vertical_shift_rows,
+)
 
 
 def test_vertical_shift_and_retiming_sign():
@@ -57,7 +62,7 @@ def test_deconvolution_of_overlapped_box_exposures():
     """Samples that are box averages over 3.84 frame times (12 × 205 µs at 1560 fps), staggered by one:
     deconvolution makes a sharp temporal edge (an object boundary passing a pixel) sharp again (CVPR04
     fig. 11), where the blurred samples spread it over ~4 frames; λ by the L-curve rule."""
-    from pipeline.deconvolve import deconvolve_volume
+    from pipeline.highspeed.deconvolve import deconvolve_volume
 
     hz, k = 1560.0, 60
     exposure = 12 * 205e-6
@@ -76,7 +81,7 @@ def test_deconvolution_uses_each_pixels_own_times_and_skips_missing_samples():
     trigger jitter per sample) and a fifth of the samples are missing (NaN, outside the view): the step
     comes back at the right instant in every pixel. Solving as if the samples sat 1/h apart from the first
     one — the old solver's assumption — puts it up to 2.3 frames off."""
-    from pipeline.deconvolve import deconvolve_volume
+    from pipeline.highspeed.deconvolve import deconvolve_volume
 
     hz, k, size = 1560.0, 60, 6
     exposure = 12 * 205e-6
@@ -106,7 +111,7 @@ def test_deconvolution_uses_each_pixels_own_times_and_skips_missing_samples():
 
 
 def test_l_curve_corner_is_the_knee():
-    from pipeline.deconvolve import l_curve_corner
+    from pipeline.highspeed.deconvolve import l_curve_corner
 
     lambdas = 10.0 ** np.arange(-3, 3.01, 0.25)
     s = np.log(lambdas / 2.0)  # knee at λ = 2: residual flat then rising, penalty falling then flat
@@ -118,7 +123,7 @@ def test_l_curve_corner_is_the_knee():
 def test_colour_error_scroll_sees_sliding_bands_only():
     """Bands of colour error, one per camera, that move down 5 rows per frame (sliced frames) are found to
     scroll at +5; one colour offset per whole frame (interleaved frames) does not scroll."""
-    from evaluation.highspeed import colour_error_scroll
+    from evaluation.highspeed.scores import colour_error_scroll
 
     rng = np.random.default_rng(3)
     frames, h, w = 12, 96, 8
@@ -138,7 +143,7 @@ def test_colour_error_scroll_sees_sliding_bands_only():
 
 
 def test_missing_frames_are_reported():
-    from pipeline.highspeed import missing_frames
+    from pipeline.highspeed.volume import missing_frames
 
     frames = [({"camera": c, "frame": f}, None) for c in range(3) for f in range(2) if (c, f) != (1, 1)]
     assert missing_frames(frames, [0, 1, 2]) == [(1, 1)]

@@ -1,4 +1,4 @@
-"""The virtual host (`camarray.host.ArrayHost`) and the sensor pass (`camarray.sensor_pass.apply_sensors`)
+"""The virtual host (`camarray.cameras.host.ArrayHost`) and the sensor pass (`camarray.cameras.sensor_pass.apply_sensors`)
 on tiny renders: register access, triggering, fresh noise, and the truth firewall between what the host
 commanded and what happened (CVPR04 §3.1: triggers accurate to 200 ns across the array)."""
 
@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 from conftest import tiny_config
 
-from camarray.host import ArrayHost
-from camarray.sensor_pass import apply_sensors
-from sensors.presets import SensorError
+from camarray.cameras.host import ArrayHost
+from camarray.cameras.sensor_pass import apply_sensors
+from common.errors import SensorError
 from sensors.registers import Registers
 from simulator.capture import render_capture
 from simulator.config import RenderConfig, TimingConfig

@@ -9,13 +9,14 @@ import numpy as np
 import pytest
 
 import scenes
-from pipeline.calibration_file import Calibration
-from pipeline.flatfield import expand_flat_field, flat_field
-from pipeline.hybrid import alias_matte, checkerboard_roles, normalise_exposure
+from common.errors import ConfigError
+from pipeline.aperture.hybrid import alias_matte, checkerboard_roles, normalise_exposure
+from pipeline.calibration.file import Calibration
+from pipeline.calibration.flatfield import expand_flat_field, flat_field
 from pipeline.regions import centre_third
 from scenes.room import fan_disc
 from simulator.capture import plan_capture
-from simulator.config import CaptureConfig, ConfigError, RigConfig, TimingConfig
+from simulator.config import CaptureConfig, RigConfig, TimingConfig
 
 CAMARRAY = [sys.executable, "-m", "camarray.cli"]
 

@@ -48,7 +48,7 @@ def test_the_run_writes_its_pictures_videos_and_scores(run):
 
 @pytest.mark.slow
 def test_the_host_interpolates_with_every_truth_file_deleted(run, tmp_path):
-    from camarray.viewinterp_run import load_host_views
+    from camarray.apps.viewinterp.run import load_host_views
 
     out, _ = run
     view = tuple(json.loads((out / "scores.json").read_text())["per_view"][0]["view"])

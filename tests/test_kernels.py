@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from pipeline.calibration_file import Calibration
-from pipeline.highspeed import align, slice_volume
+from pipeline.calibration.file import Calibration
+from pipeline.highspeed.volume import align, slice_volume
 
 FPS, ROW_TIME, EXPOSURE = 30.0, 51.25e-6, 3 * 205e-6
 MAX_ABS_DIFF_DN = 1e-3  #: the issue's bound on kernel vs reference
@@ -67,9 +67,9 @@ def test_kernel_refuses_a_homography_through_the_line_at_infinity(kernel_module)
 
 
 def test_refocus_kernel_equals_the_numpy_warp_and_mean(kernel_module):
-    """The compiled warp-and-add against pipeline.refocus (OpenCV warps, then the mean over the views that
+    """The compiled warp-and-add against pipeline.aperture.refocus (OpenCV warps, then the mean over the views that
     see each pixel): the same weights everywhere and ≤ 1e-3 DN."""
-    from pipeline.refocus import combine, warp_views
+    from pipeline.aperture.refocus import combine, warp_views
 
     rng = np.random.default_rng(4)
     entries, cal = _capture(rng, cameras=8)

@@ -1,11 +1,12 @@
 """Lens realism: the simulator's blur and veiling glare (simulator.optics) and the pipeline's measurement of
-them on the lens chart (pipeline.lens), which must recover what the simulator drew without reading it."""
+them on the lens chart (pipeline.mosaic.lens), which must recover what the simulator drew without reading it."""
 
 import numpy as np
 import pytest
 
-from pipeline.lens import measure_lens, remove_glare
-from simulator.config import ConfigError, LensConfig, RigConfig
+from common.errors import ConfigError
+from pipeline.mosaic.lens import measure_lens, remove_glare
+from simulator.config import LensConfig, RigConfig
 from simulator.optics import LensOptics, apply_optics
 from simulator.rig import Rig, build_rig
 
@@ -88,7 +89,7 @@ def test_a_chart_without_whole_squares_is_refused():
 def test_distortion_is_measured_on_the_chart_and_undone():
     """A pincushion (Brown's k1 = 2 at f = 4000 px: 1 px at a 320×240 view's corners) bends the chart's
     lattice; the chart's corners give k1 back, and undistorting the frame restores the pinhole's image."""
-    from pipeline.lens import ChartLayout, undistort
+    from pipeline.mosaic.lens import ChartLayout, undistort
     from simulator.optics import distort
 
     K = np.array([[4000.0, 0, 160], [0, 4000.0, 120], [0, 0, 1]])

@@ -8,8 +8,8 @@ import sys
 import numpy as np
 import pytest
 
-from camarray.calibration_run import calibration_resolution, target_rig
-from camarray.host import ArrayHost
+from camarray.apps.calibration.run import calibration_resolution, target_rig
+from camarray.cameras.host import ArrayHost
 from evaluation.metrics import homography_error_px
 from evaluation.truth import load_rig
 from pipeline.geometric import apply_homography, scale_homography

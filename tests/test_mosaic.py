@@ -46,7 +46,7 @@ def test_inverse_response_undoes_a_kneed_response_and_confidence_fades_at_the_en
     at 1–8 steps gives the curve; inverting it recovers each exposure's light to 1 % between the knees and to
     1.5 % on the upper shoulder (PCHIP between sweep points), where the straight line of the linear part is off
     by more than 2 %."""
-    from pipeline.hdr import confidence, inverse_response
+    from pipeline.mosaic.hdr import confidence, inverse_response
     from sensors.response import ResponseCurve, apply_response
 
     curve = ResponseCurve("ov8610-knee", 20.0, 200.0, 0.05, 255.0)

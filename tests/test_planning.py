@@ -6,7 +6,7 @@ import sys
 
 import pytest
 
-from pipeline.planning import alignment_depth_of_field, data_budget
+from pipeline.highspeed.planning import alignment_depth_of_field, data_budget
 
 CAMARRAY = [sys.executable, "-m", "camarray.cli"]
 

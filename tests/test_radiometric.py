@@ -9,13 +9,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pipeline.colorchecker import (
+from pipeline.calibration.colorchecker import (
     GREY_PATCHES,
     find_colorchecker,
     measure_patches,
     measure_patches_raw,
 )
-from pipeline.colorcorrect import (
+from pipeline.calibration.colorcorrect import (
     apply_ccm,
     apply_lut,
     calibrate_colour,
@@ -24,13 +24,13 @@ from pipeline.colorcorrect import (
     fit_luts,
     flag_outliers,
 )
-from pipeline.radiometric import (
+from pipeline.calibration.radiometric import (
     configure_sensors,
     grey_fit_residual,
     grey_line_error,
     solve_registers,
 )
-from pipeline.whitecard import match_response, white_card_response
+from pipeline.calibration.whitecard import match_response, white_card_response
 from scenes.targets import (
     BOARD_REFLECTANCE,
     TARGET_WHITE_LEVEL,

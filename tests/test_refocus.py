@@ -4,10 +4,10 @@ combiners, and bad input."""
 import numpy as np
 import pytest
 
-from pipeline.calibration_file import Calibration
+from common.errors import SensorError
+from pipeline.aperture.refocus import FocalPlane, combine, refocus_homographies
+from pipeline.calibration.file import Calibration
 from pipeline.geometric import apply_homography, board_grid, fit_homography
-from pipeline.refocus import FocalPlane, combine, refocus_homographies
-from sensors.presets import SensorError
 from simulator.config import RigConfig
 from simulator.rig import build_rig
 
@@ -165,7 +165,7 @@ def test_the_live_view_in_headless_chromium_refocuses_when_the_slider_moves(cali
 
     import cv2
 
-    from camarray.view import RefocusService, chromium, find_chromium, start
+    from camarray.apps.aperture.live_view import RefocusService, chromium, find_chromium, start
     from simulator.mitsuba_env import prepare_llvm
 
     if find_chromium() is None:
@@ -208,7 +208,7 @@ def test_temporal_mattes_find_a_moving_textured_patch_and_not_the_noise():
     """30 frames: a still background with brightness-dependent noise, and a striped patch sliding across
     it. The matte covers the patch's path and almost nothing else (the noise curve is measured from the
     frames themselves)."""
-    from pipeline.matting import temporal_mattes
+    from pipeline.aperture.matting import temporal_mattes
 
     rng = np.random.default_rng(0)
     h, w, t = 60, 80, 30
@@ -229,8 +229,8 @@ def test_temporal_mattes_find_a_moving_textured_patch_and_not_the_noise():
 
 
 def test_matted_refocus_with_every_matte_one_is_the_plain_mean():
-    from pipeline.matting import matted_refocus
-    from pipeline.refocus import refocus
+    from pipeline.aperture.matting import matted_refocus
+    from pipeline.aperture.refocus import refocus
 
     rig = build_rig(RigConfig(preset="grid", grid_rows=2, grid_cols=2, resolution=(64, 48)), np.random.default_rng(1))
     cal = _calibration(rig)

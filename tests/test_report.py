@@ -103,7 +103,7 @@ def _write_json(path, data):
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory):
     """A ``camarray run`` directory as the run leaves it, in miniature."""
-    from camarray.pictures import write_mp4
+    from camarray.apps.pictures import write_mp4
 
     d = tmp_path_factory.mktemp("report") / "run dir"  # a space: links must be quoted
     _write_json(d / "run.json", {"kind": "camarray-run", "scene": HOSTILE, "sensor": "ov8610", "sensor_seed": 3,
@@ -136,7 +136,7 @@ def run_dir(tmp_path_factory):
 
 
 def _report(d, out=None) -> tuple[str, Page]:
-    from camarray.report import write_report
+    from camarray.report.page import write_report
 
     path = write_report(str(d), None if out is None else str(out))
     with open(path, encoding="utf-8") as f:
@@ -233,7 +233,7 @@ def test_a_dataset_reports_its_samples_their_state_previews_and_scores(tmp_path)
 
 
 def test_the_committed_demo_results_and_a_directory_of_results_are_reported(tmp_path):
-    from camarray.report import build_report, detect
+    from camarray.report.page import build_report, detect
 
     demo = os.path.join(os.path.dirname(__file__), "..", "results", "demo")
     page = Page(build_report(demo, str(tmp_path / "demo.html")))
@@ -257,7 +257,7 @@ def test_the_committed_demo_results_and_a_directory_of_results_are_reported(tmp_
     ("hdr_flip", "lower"), ("unmeasured_fraction", "lower"), ("log2_error_rms_stops", "lower"),
     ("frames", None), ("measured_gain", None)])
 def test_metric_directions_come_from_their_names(name, expected):
-    from camarray.report_html import direction
+    from camarray.report.html import direction
 
     assert direction(name) == expected
 
@@ -293,8 +293,8 @@ def test_the_page_in_headless_chromium_shows_its_pictures(run_dir, tmp_path):
     sheet is in it: the browser found the pictures by their relative links from file://."""
     import cv2
 
-    from camarray.report import screenshot, write_report
-    from camarray.view import find_chromium
+    from camarray.apps.aperture.live_view import find_chromium
+    from camarray.report.page import screenshot, write_report
 
     if find_chromium() is None:
         pytest.skip("no chromium: scripts/setup.sh installs Debian's (needs root and apt); the page itself is "

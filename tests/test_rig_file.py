@@ -105,9 +105,9 @@ def test_a_rig_file_sets_poses_lenses_exposures_and_phases(tmp_path):
 
 
 @pytest.mark.parametrize("text,needle", [
-    ("[[camera]]\nposition_m = [0, 0, 0]\nyaw = 3\n", "unknown field 'yaw' in camera 0"),
+    ("[[camera]]\nposition_m = [0, 0, 0]\nyaw = 3\n", "camera 0: unknown key 'yaw'"),
     ("[[camera]]\nposition_m = [0, 0, 0]\n[[camera]]\nposition_m = [0.01, 0, 0]\n", "cameras 0 and 1 are 10.0 mm"),
-    ("colour = 1\n[[camera]]\nposition_m = [0, 0, 0]\n", "unknown field 'colour' in the rig file"),
+    ("colour = 1\n[[camera]]\nposition_m = [0, 0, 0]\n", "the rig file: unknown key 'colour'"),
     ("[[camera]]\nposition_m = [0, 0]\n", "needs position_m = [x, y, z]"),
     ("reference = 3\n[[camera]]\nposition_m = [0, 0, 0]\n", "reference camera 3 is not one of the rig's 1"),
     ("[lens]\nf_number = 2\n[[camera]]\nposition_m = [0, 0, 0]\n", "lens needs focal_length_m"),

@@ -3,13 +3,8 @@
 import numpy as np
 import pytest
 
-from simulator.config import (
-    EXPOSURE_STEP_S,
-    NATIVE_ROW_TIME_S,
-    ConfigError,
-    RigConfig,
-    TimingConfig,
-)
+from common.errors import ConfigError
+from simulator.config import EXPOSURE_STEP_S, NATIVE_ROW_TIME_S, RigConfig, TimingConfig
 from simulator.rig import build_rig
 from simulator.timing import (
     FIRING_ORDERS,
@@ -283,7 +278,7 @@ def test_default_variation_gives_the_papers_residual_retiming_error():
     """CVPR04 §4: after retiming, "the maximum error is typically under two row times" in the centre third.
     The default per-camera variation (an assumption, not from the papers) must reproduce that: the pure
     geometry of the rig at 640×480 (one image row = one row time), over ten rig seeds."""
-    from pipeline.highspeed import vertical_shift_rows
+    from pipeline.highspeed.volume import vertical_shift_rows
     from pipeline.regions import central_grid
     from simulator.capture import plan_capture
     from simulator.config import CaptureConfig

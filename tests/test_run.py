@@ -96,8 +96,8 @@ def test_the_streamed_kernel_reconstruction_equals_the_numpy_reference(run, tmp_
     kernel) against the NumPy reference (whole aligned volumes in memory), on the run's host-side data."""
     import numpy as np
 
-    from camarray.highspeed_run import _load_run
-    from pipeline.reconstruct import reconstruct_run
+    from camarray.apps.highspeed.run import _load_run
+    from pipeline.highspeed.reconstruct import reconstruct_run
     from simulator.mitsuba_env import prepare_llvm
 
     out, _ = run

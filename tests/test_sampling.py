@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import pytest
 
-from pipeline.sampling import (
+from pipeline.viewinterp.sampling import (
     default_q,
     nearest_sample_distance,
     normalised_samples,

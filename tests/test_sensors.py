@@ -3,11 +3,12 @@
 import numpy as np
 import pytest
 
+from common.errors import SensorError
 from evaluation.metrics import psnr_db
 from sensors.camera import draw_sensor, relative_illumination
 from sensors.cfa import DEMOSAIC_METHODS, cfa_channels, demosaic, mosaic
 from sensors.model import electrons, expose, invert, mean_electrons
-from sensors.presets import SensorError, sensor_preset
+from sensors.presets import sensor_preset
 from sensors.registers import Registers
 from sensors.response import ResponseCurve, apply_response, invert_response
 from sensors.stream import decode_mpeg2, encode_mpeg2, stream_info

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from scipy.special import ndtr
 
-from pipeline.sfr import edge_sfr, effective_pixels, gaussian_sigma_px, mtf_frequency
+from pipeline.mosaic.sfr import edge_sfr, effective_pixels, gaussian_sigma_px, mtf_frequency
 
 SUPERSAMPLE = 16  #: sub-samples per pixel side in the rendering
 SIZE_PX = 64  #: the ROI's side

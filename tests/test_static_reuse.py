@@ -7,10 +7,11 @@ import pytest
 from conftest import tiny_config
 
 import scenes
+from common.errors import ConfigError
 from scenes.base import AreaLight, Material, Scene, SceneObject
 from scenes.geometry import uv_sphere
 from simulator.capture import plan_capture
-from simulator.config import ConfigError, RenderConfig, RigConfig
+from simulator.config import RenderConfig, RigConfig
 from simulator.ground_truth import pixel_centre_rays
 from simulator.render import CaptureRenderer
 from simulator.static_mask import reuse_blocker, swept_spheres

@@ -9,7 +9,7 @@ q = p + d·o_k + (u, v)·τ_k(p), with τ_k(p) = τ_k + ρ_k·row(p) for rolling
 import numpy as np
 import pytest
 
-from pipeline.stflow import (
+from pipeline.viewinterp.stflow import (
     Flow,
     FlowParams,
     displacement,

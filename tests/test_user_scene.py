@@ -16,9 +16,10 @@ import numpy as np
 import pytest
 
 from camarray.cli import main
+from common.errors import ConfigError
 from scenes.motion import MotionError, Rates, load_motion, parse_motion
 from simulator.capture import render_capture
-from simulator.config import CaptureConfig, ConfigError, RenderConfig, RigConfig
+from simulator.config import CaptureConfig, RenderConfig, RigConfig
 from simulator.exr import read_exr
 from simulator.ground_truth import pixel_centre_rays
 from simulator.mitsuba_env import load_mitsuba, to_jit

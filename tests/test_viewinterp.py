@@ -3,8 +3,13 @@
 import numpy as np
 import pytest
 
-from pipeline.sampling import normalised_samples, staggered_phases, synchronous_phases, time_step_s
-from pipeline.viewinterp import ViewSampler
+from pipeline.viewinterp.interpolate import ViewSampler
+from pipeline.viewinterp.sampling import (
+    normalised_samples,
+    staggered_phases,
+    synchronous_phases,
+    time_step_s,
+)
 
 
 def _samples(phases):
@@ -40,8 +45,8 @@ def test_a_captured_view_is_its_own_source_and_a_view_outside_the_hull_is_refuse
 
 # --- the host's ArrayViews: synthetic captures with known parallax and motion --------------------------------------
 
-from pipeline.calibration_file import Calibration  # noqa: E402
-from pipeline.viewinterp import ArrayViews, SourceFrame  # noqa: E402
+from pipeline.calibration.file import Calibration  # noqa: E402
+from pipeline.viewinterp.interpolate import ArrayViews, SourceFrame  # noqa: E402
 
 SPACING, PERIOD, STEP = 0.0762, 1 / 30, 1 / 270  # m, s, s (the tile's 9 staggers: one time step apart)
 D_PX, MOTION = 2.0, np.array([1.0, -0.4])  # parallax px per spacing; motion px per time step
@@ -86,7 +91,7 @@ def _capture(rng, phases):
 
 
 def test_the_hosts_samples_are_the_cameras_positions_in_spacings_and_their_frames_middle_rows_instants():
-    from pipeline.sampling import tiled_phases
+    from pipeline.viewinterp.sampling import tiled_phases
 
     views, images, _ = _capture(np.random.default_rng(0), tiled_phases(np.array([(r, c) for r in range(3) for c in range(3)])))
     assert views.px_per_m == pytest.approx(200.0)  # 0.5 plane units per px, 1 unit = 1 cm
@@ -100,7 +105,7 @@ def test_the_hosts_samples_are_the_cameras_positions_in_spacings_and_their_frame
 
 
 def test_flow_recovers_the_view_that_blending_ghosts_and_the_dissolve_mixes_one_cameras_frames():
-    from pipeline.sampling import tiled_phases
+    from pipeline.viewinterp.sampling import tiled_phases
 
     rng = np.random.default_rng(3)
     views, images, texture = _capture(rng, tiled_phases(np.array([(r, c) for r in range(3) for c in range(3)])))

@@ -55,8 +55,8 @@ def _du(root: str) -> int:
 
 
 def run_dataset_benchmark(resolution: tuple[int, int], cameras: int | None = None) -> dict:
-    from camarray.dataset import run_dataset  # noqa: PLC0415
-    from camarray.dataset_config import load_dataset_config  # noqa: PLC0415
+    from camarray.dataset.build import run_dataset  # noqa: PLC0415
+    from camarray.dataset.config import load_dataset_config  # noqa: PLC0415
 
     runs = {}
     with tempfile.TemporaryDirectory() as tmp:

@@ -4,7 +4,7 @@
 A small ``camarray interpolate ball`` run (the 96-camera ``sig05-wide`` rig calibrated, a 3×3 block of it
 captured with synchronous and tiled triggers) is made from nothing in a temporary directory; then every
 scored view is interpolated again, each method timed on its own, and one flow call is profiled (the five
-functions of :mod:`pipeline.stflow` it spends most time in, with their share).
+functions of :mod:`pipeline.viewinterp.stflow` it spends most time in, with their share).
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ VIEWS = 4
 
 
 def run_interpolate_benchmark(resolution: tuple[int, int]) -> dict:
-    from camarray.viewinterp_run import load_host_views, run_interpolation  # noqa: PLC0415
+    from camarray.apps.viewinterp.run import load_host_views, run_interpolation  # noqa: PLC0415
     from simulator.config import CaptureConfig, RigConfig, TimingConfig  # noqa: PLC0415
 
     base = CaptureConfig(scene="ball", duration_s=0.1, rig=RigConfig(preset="sig05-wide", resolution=resolution),

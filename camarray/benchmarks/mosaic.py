@@ -12,14 +12,15 @@ from __future__ import annotations
 import os
 import tempfile
 
-from simulator.capture import read_json
-from simulator.config import CaptureConfig, ConfigError, RenderConfig, RigConfig
+from common.errors import ConfigError
+from common.jsonio import read_json
+from simulator.config import CaptureConfig, RenderConfig, RigConfig
 
 __all__ = ["run_mosaic_benchmark"]
 
 
 def run_mosaic_benchmark(resolution=(640, 480), cameras: int | None = None) -> dict:
-    from camarray.mosaic_run import run_mosaic  # noqa: PLC0415
+    from camarray.apps.mosaic.run import run_mosaic  # noqa: PLC0415
 
     cfg = CaptureConfig(scene="vista", rig=RigConfig(preset="sig05-mosaic", object_distance_m=120.0,
                                                      resolution=tuple(resolution), cameras=cameras),

@@ -7,7 +7,7 @@ ways in the same run:
 * the compiled kernel, :class:`pipeline.kernels.SliceKernel` (colour correction, warp, per-pixel exposure
   times and slicing fused; one output frame at a time, no volume) — measured first, so that the peak
   resident memory it reports is its own (target < 1 GB);
-* the NumPy reference, :func:`pipeline.highspeed.align` then :func:`slice_volume`, and the largest difference
+* the NumPy reference, :func:`pipeline.highspeed.volume.align` then :func:`slice_volume`, and the largest difference
   between the two (≤ 1e-3 DN);
 * plain ``cv2.warpPerspective`` of the same 8-bit frames.
 
@@ -20,8 +20,8 @@ import time
 
 import numpy as np
 
-from pipeline.calibration_file import Calibration
-from pipeline.highspeed import align, slice_volume
+from pipeline.calibration.file import Calibration
+from pipeline.highspeed.volume import align, slice_volume
 from simulator.constants import FRAME_RATE_HZ, HIGH_SPEED_EXPOSURE_S, NATIVE_ROW_TIME_S
 
 __all__ = ["run_reconstruct_benchmark"]

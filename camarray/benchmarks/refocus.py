@@ -6,7 +6,7 @@ random-texture colour-corrected frames; a sweep of focal depths from 2 to 6 m, e
 
 * by the compiled kernel (:class:`pipeline.kernels.RefocusKernel`, warp and mean in one pass) — target
   ≥ 10 refocused frames/s on 2 cores (the issue's live-view rate);
-* by the NumPy reference (:func:`pipeline.refocus.warp_views` + :func:`combine`), and the largest difference
+* by the NumPy reference (:func:`pipeline.aperture.refocus.warp_views` + :func:`combine`), and the largest difference
   between the two.
 """
 
@@ -16,8 +16,8 @@ import time
 
 import numpy as np
 
-from pipeline.calibration_file import Calibration
-from pipeline.refocus import FocalPlane, combine, refocus_homographies, warp_views
+from pipeline.aperture.refocus import FocalPlane, combine, refocus_homographies, warp_views
+from pipeline.calibration.file import Calibration
 
 __all__ = ["run_refocus_benchmark"]
 

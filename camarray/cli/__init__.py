@@ -4,7 +4,7 @@
 * :mod:`camarray.cli.chain` — ``calibrate``, ``run``, ``reconstruct``, ``evaluate``, ``demo``;
 * :mod:`camarray.cli.aperture` — ``refocus``, ``view``, ``sap``, ``hybrid``;
 * :mod:`camarray.cli.mosaic` — ``mosaic``;
-* :mod:`camarray.cli.views` — ``interpolate``;
+* :mod:`camarray.cli.interpolate` — ``interpolate``;
 * :mod:`camarray.cli.dataset` — ``dataset``;
 * :mod:`camarray.cli.tools` — ``dof``, ``budget``, ``sampling``, ``bench``;
 * :mod:`camarray.cli.report` — ``report``.
@@ -19,9 +19,9 @@ from __future__ import annotations
 import os
 import sys
 
-from camarray.cli import aperture, chain, dataset, mosaic, report, tools, views, world
+from camarray.cli import aperture, chain, dataset, interpolate, mosaic, report, tools, world
 from camarray.cli.options import Parser, capture_config_from_args
-from simulator.config import ConfigError
+from common.errors import CamarrayError
 
 __all__ = ["main", "build_parser", "capture_config_from_args", "EXIT_USAGE"]
 
@@ -34,20 +34,17 @@ def build_parser() -> tuple[Parser, dict]:
                     "(Wilburn et al. 2004/2005), rendered row by row with Mitsuba 3.")
     sub = parser.add_subparsers(dest="command", parser_class=Parser, required=True)
     handlers = {}
-    for group in (world, chain, aperture, mosaic, views, dataset, tools, report):
+    for group in (world, chain, aperture, mosaic, interpolate, dataset, tools, report):
         handlers.update(group.add_parsers(sub))
     return parser, handlers
 
 
 def main(argv: list[str] | None = None) -> int:
-    from sensors.presets import SensorError  # noqa: PLC0415
-    from simulator.capture import CaptureError  # noqa: PLC0415
-
     try:
         parser, handlers = build_parser()
         args = parser.parse_args(argv)
         return handlers[args.command](args)
-    except (ConfigError, CaptureError, SensorError) as exc:
+    except CamarrayError as exc:  # config, input, sensor and capture errors: one line each
         print(f"camarray: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     except MemoryError:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import os
 
 from camarray.cli.options import check_writable
-from simulator.config import ConfigError
+from common.errors import ConfigError
 
 __all__ = ["add_parsers"]
 
@@ -65,8 +65,8 @@ def add_parsers(sub) -> dict:
 
 
 def _hybrid(args) -> int:
+    from camarray.apps.aperture.hybrid import LONG_EXPOSURE_S, SHORT_EXPOSURE_S, run_hybrid  # noqa: PLC0415
     from camarray.cli.options import capture_config_from_args  # noqa: PLC0415
-    from camarray.hybrid_run import LONG_EXPOSURE_S, SHORT_EXPOSURE_S, run_hybrid  # noqa: PLC0415
 
     if args.scene != "room":
         raise ConfigError(f"camarray hybrid {args.scene}: the hybrid aperture is scored on the room scene (its "
@@ -88,8 +88,8 @@ def _hybrid(args) -> int:
 
 
 def _sap(args) -> int:
+    from camarray.apps.aperture.foliage import run_foliage  # noqa: PLC0415
     from camarray.cli.options import capture_config_from_args  # noqa: PLC0415
-    from camarray.sap_run import run_foliage  # noqa: PLC0415
 
     if args.scene != "foliage":
         raise ConfigError(f"camarray sap {args.scene}: only the foliage scene has its occluder-free truth; use "
@@ -103,7 +103,7 @@ def _sap(args) -> int:
 
 
 def _view(args) -> int:
-    from camarray.view import RefocusService, screenshot, serve  # noqa: PLC0415
+    from camarray.apps.aperture.live_view import RefocusService, screenshot, serve  # noqa: PLC0415
     from simulator.mitsuba_env import prepare_llvm  # noqa: PLC0415
 
     if not os.path.isdir(args.dir):
@@ -133,8 +133,8 @@ def _numbers(text: str, option: str, count: int) -> list[float]:
 
 
 def _refocus(args) -> int:
-    from camarray.refocus_run import refocus_to_files, stack_depths  # noqa: PLC0415
-    from pipeline.refocus import COMBINERS, FocalPlane  # noqa: PLC0415
+    from camarray.apps.aperture.refocus import refocus_to_files, stack_depths  # noqa: PLC0415
+    from pipeline.aperture.refocus import COMBINERS, FocalPlane  # noqa: PLC0415
 
     given = [x for x in (args.depth, args.plane, args.stack) if x is not None]
     if len(given) != 1:

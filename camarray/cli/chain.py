@@ -72,8 +72,8 @@ def _print_scores(directory: str) -> None:
 
 
 def _calibrate(args) -> int:
-    from camarray.calibration_run import calibrate  # noqa: PLC0415
-    from camarray.sensor_pass import check_sensor_options  # noqa: PLC0415
+    from camarray.apps.calibration.run import calibrate  # noqa: PLC0415
+    from camarray.cameras.sensor_pass import check_sensor_options  # noqa: PLC0415
 
     check_sensor_options(args.sensor, seed=args.sensor_seed)
     check_writable(args.dir, "DIR")
@@ -83,8 +83,8 @@ def _calibrate(args) -> int:
 
 
 def _run(args) -> int:
-    from camarray.highspeed_run import check_overlap, run_highspeed  # noqa: PLC0415
-    from camarray.sensor_pass import check_sensor_options  # noqa: PLC0415
+    from camarray.apps.highspeed.run import check_overlap, run_highspeed  # noqa: PLC0415
+    from camarray.cameras.sensor_pass import check_sensor_options  # noqa: PLC0415
     from simulator.capture import check_capture_fits  # noqa: PLC0415
 
     cfg = capture_config_from_args(args)
@@ -99,7 +99,7 @@ def _run(args) -> int:
 
 
 def _reconstruct(args) -> int:
-    from camarray.highspeed_run import read_run_record, reconstruct  # noqa: PLC0415
+    from camarray.apps.highspeed.run import read_run_record, reconstruct  # noqa: PLC0415
 
     read_run_record(args.run_dir)  # not a run: refused before --out is made
     check_writable(args.out)
@@ -110,8 +110,8 @@ def _reconstruct(args) -> int:
 
 
 def _evaluate(args) -> int:
-    from camarray.highspeed_run import evaluate_run, read_run_record  # noqa: PLC0415
-    from evaluation.methods import check_method_name  # noqa: PLC0415
+    from camarray.apps.highspeed.run import evaluate_run, read_run_record  # noqa: PLC0415
+    from evaluation.highspeed.methods import check_method_name  # noqa: PLC0415
 
     methods: dict[str, str] = {}
     for name, directory in args.method:  # every name refused before the run is read
@@ -124,7 +124,7 @@ def _evaluate(args) -> int:
 
 
 def _demo(args) -> int:
-    from camarray.demo import run_demo  # noqa: PLC0415
+    from camarray.apps.demo import run_demo  # noqa: PLC0415
 
     for path in (args.out, args.run_dir):
         check_writable(path)

@@ -1,10 +1,11 @@
-"""``camarray dataset``: many samples, rendered and captured on Dask, resumable (:mod:`camarray.dataset`)."""
+"""``camarray dataset``: many samples, rendered and captured on Dask, resumable (:mod:`camarray.dataset.build`)."""
 
 from __future__ import annotations
 
 import os
 
 from camarray.cli.options import check_writable
+from common.errors import ConfigError
 
 __all__ = ["add_parsers"]
 
@@ -29,13 +30,12 @@ def add_parsers(sub) -> dict:
 
 
 def _dataset(args) -> int:
-    from camarray.dataset import run_dataset  # noqa: PLC0415
-    from camarray.dataset_config import load_dataset_config  # noqa: PLC0415
-    from simulator.config import ConfigError  # noqa: PLC0415
+    from camarray.dataset.build import run_dataset  # noqa: PLC0415
+    from camarray.dataset.config import load_dataset_config  # noqa: PLC0415
 
     spec = load_dataset_config(args.config)
     if args.print_job_script:
-        from camarray.slurm import job_script  # noqa: PLC0415
+        from camarray.dataset.slurm import job_script  # noqa: PLC0415
 
         print(job_script(spec.cluster))
         return 0

@@ -5,7 +5,8 @@ from __future__ import annotations
 import os
 
 from camarray.cli.options import add_capture_options, check_writable
-from simulator.config import CaptureConfig, ConfigError, RenderConfig, RigConfig
+from common.errors import ConfigError
+from simulator.config import CaptureConfig, RenderConfig, RigConfig
 
 __all__ = ["add_parsers"]
 
@@ -25,8 +26,8 @@ def add_parsers(sub) -> dict:
 
 
 def _mosaic(args) -> int:
+    from camarray.apps.mosaic.run import plan_mosaic, run_mosaic  # noqa: PLC0415
     from camarray.cli.options import capture_config_from_args  # noqa: PLC0415
-    from camarray.mosaic_run import plan_mosaic, run_mosaic  # noqa: PLC0415
 
     cfg = capture_config_from_args(args)
     if args.plan:

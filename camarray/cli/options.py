@@ -14,14 +14,8 @@ import sys
 import tempfile
 
 import scenes
-from simulator.config import (
-    RIG_PRESET_TABLE,
-    CaptureConfig,
-    ConfigError,
-    RenderConfig,
-    RigConfig,
-    TimingConfig,
-)
+from common.errors import ConfigError
+from simulator.config import RIG_PRESET_TABLE, CaptureConfig, RenderConfig, RigConfig, TimingConfig
 from simulator.rig_file import is_rig_file, load_rig_file, timing_from_specs
 from simulator.user_scene import USER_SCENE, check_scene, is_scene_file, user_scene_params
 

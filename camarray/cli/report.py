@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 
 from camarray.cli.options import check_writable, resolution
+from common.errors import ConfigError
 
 __all__ = ["add_parsers"]
 
@@ -24,8 +25,7 @@ def add_parsers(sub) -> dict:
 
 
 def _report(args) -> int:
-    from camarray.report import check_dir, report_path, screenshot, write_report  # noqa: PLC0415
-    from simulator.config import ConfigError  # noqa: PLC0415
+    from camarray.report.page import check_dir, report_path, screenshot, write_report  # noqa: PLC0415
 
     check_dir(args.dir)
     path = report_path(args.dir, args.out)
@@ -33,7 +33,7 @@ def _report(args) -> int:
     if args.screenshot:
         if not args.screenshot.lower().endswith(".png"):
             raise ConfigError(f"--screenshot {args.screenshot} must name a .png file, e.g. results/report/demo.png")
-        from camarray.view import find_chromium  # noqa: PLC0415
+        from camarray.apps.aperture.live_view import find_chromium  # noqa: PLC0415
 
         if find_chromium() is None:
             raise ConfigError("--screenshot needs chromium, and none was found; install Debian's chromium "

@@ -6,7 +6,7 @@ from __future__ import annotations
 import json
 
 from camarray.cli.options import positive, resolution
-from simulator.config import ConfigError
+from common.errors import ConfigError
 from simulator.constants import FOCAL_LENGTH_M, FRAME_RATE_HZ, OBJECT_DISTANCE_M, PIXEL_PITCH_M
 
 __all__ = ["add_parsers"]
@@ -15,7 +15,7 @@ STANFORD_52_BASELINE_M = 0.251  #: widest separation of the 52-camera layout (CV
 
 
 def add_parsers(sub) -> dict:
-    number = positive(float)  # these go straight to pipeline.planning: argparse names the option
+    number = positive(float)  # these go straight to pipeline.highspeed.planning: argparse names the option
     p = sub.add_parser("dof", help="depth of field of homography alignment (CVPR04 §3.3)")
     p.add_argument("--distance-m", type=number, default=OBJECT_DISTANCE_M)
     p.add_argument("--baseline-m", type=number, default=STANFORD_52_BASELINE_M)
@@ -57,7 +57,7 @@ def add_parsers(sub) -> dict:
 
 
 def _sampling(args) -> int:
-    from camarray.sampling_run import run_sampling  # noqa: PLC0415
+    from camarray.apps.viewinterp.sampling import run_sampling  # noqa: PLC0415
 
     result = run_sampling(args.rig, args.near_m, args.plane_m, args.speed_m_s, args.fps, args.q, args.plot)
     print(json.dumps(result, indent=1) if args.json else _format(_flatten(result)))
@@ -65,7 +65,7 @@ def _sampling(args) -> int:
 
 
 def _planning(args) -> int:
-    from pipeline.planning import alignment_depth_of_field, data_budget  # noqa: PLC0415
+    from pipeline.highspeed.planning import alignment_depth_of_field, data_budget  # noqa: PLC0415
 
     try:
         if args.command == "dof":

@@ -13,7 +13,8 @@ from camarray.cli.options import (
     progress_bar,
     resolution,
 )
-from simulator.config import CaptureConfig, ConfigError
+from common.errors import ConfigError
+from simulator.config import CaptureConfig
 from simulator.constants import MOUNT_GRID
 
 __all__ = ["add_parsers"]
@@ -72,7 +73,7 @@ def _read_registers(registers_file: str) -> dict:
         raise ConfigError(f"--registers {registers_file} must hold a JSON object "
                           '{"CAMERA": {"gain": [R, G, B], ...}} or be a calibration.json')
     if registers.get("kind") == "camarray-calibration":  # a calibration: its chosen registers
-        from pipeline.calibration_file import load_calibration  # noqa: PLC0415
+        from pipeline.calibration.file import load_calibration  # noqa: PLC0415
 
         registers = load_calibration(registers_file).register_overrides()
     return registers
@@ -105,7 +106,7 @@ def _timing_from_registers(cfg, registers: dict):
 
 
 def _run_capture(directory: str, args, seed: int, registers_file: str | None, quiet: bool) -> None:
-    from camarray.sensor_pass import apply_sensors  # noqa: PLC0415
+    from camarray.cameras.sensor_pass import apply_sensors  # noqa: PLC0415
 
     registers = _read_registers(registers_file) if registers_file else None
     m = apply_sensors(directory, args.sensor, args.stream, args.bitrate, seed, registers,
@@ -125,7 +126,7 @@ def _run_capture(directory: str, args, seed: int, registers_file: str | None, qu
 
 
 def _render(args) -> int:
-    from camarray.sensor_pass import check_sensor_options  # noqa: PLC0415 — keeps --help fast
+    from camarray.cameras.sensor_pass import check_sensor_options  # noqa: PLC0415 — keeps --help fast
     from simulator.capture import check_capture_fits, render_capture  # noqa: PLC0415
     from simulator.parts import render_in_parts  # noqa: PLC0415
 
@@ -154,7 +155,7 @@ def _render(args) -> int:
 
 
 def _capture(args) -> int:
-    from camarray.sensor_pass import check_sensor_options  # noqa: PLC0415
+    from camarray.cameras.sensor_pass import check_sensor_options  # noqa: PLC0415
 
     if os.path.exists(args.dir) and not os.path.isdir(args.dir):
         raise ConfigError(f"{args.dir} is a file, not a capture directory; give the --out of a camarray render")

@@ -1,0 +1,169 @@
+"""``camarray sap foliage --out DIR``: seeing through foliage, end to end (SIG05 §6.1, fig. 11).
+
+1. Render, through the rig (default ``sig05-foliage-90``, synchronous triggers), ``--duration`` (1 s: 30
+   frames) of the foliage scene (``DIR/capture``, no ground truth); and one frame each of the same scene
+   with ground truth (``DIR/leaves``: the reference camera's true occluder matte, from its ids) and without
+   its leaves (``DIR/truth``: the occluder-free view).
+2. Calibrate the rig (``DIR/capture/targets``: homographies, plane + parallax, colour) and pass the capture
+   through the sensors with the calibrated registers.
+3. The pipeline, host-side data only: every camera's frames colour-corrected; per-camera mattes from the
+   temporal variance (:mod:`pipeline.aperture.matting`); at frame ``--frame``: the reference camera alone, plain
+   synthetic aperture (mean over every camera, :mod:`pipeline.aperture.refocus`) and matted synthetic aperture
+   (Σ matted / Σ mattes), focused at ``--depth`` (default: the object plane, where the people stand).
+4. Scores against the truth (:mod:`evaluation.aperture`) on the subject's pixels: PSNR, SSIM, visible
+   fraction; the reference camera's matte against its true matte; ``DIR/foliage.png`` (single view | plain
+   SAP | matted SAP | ground truth, and the mattes), ``DIR/scores.md``, ``DIR/scores.json``, and a focal-stack
+   video of the matted aperture ``DIR/focal_stack.mp4``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import sys
+
+import numpy as np
+
+from camarray.apps.aperture.refocus import load_frames, stack_depths
+from camarray.apps.highspeed.report import u8
+from camarray.apps.pictures import write_mp4, write_png, write_scores
+from camarray.cameras.sensor_pass import apply_sensors
+from common.errors import ConfigError
+from common.jsonio import read_json
+from evaluation.aperture import contrast_gain, score_apertures
+from evaluation.truth import load_ground_truth
+from pipeline.aperture.matting import matted_refocus, temporal_mattes
+from pipeline.aperture.refocus import FocalPlane, refocus
+from pipeline.calibration.file import load_calibration
+from scenes.foliage import SUBJECT_IDS
+from simulator.capture import ensure_capture
+from simulator.config import CaptureConfig
+
+__all__ = ["run_foliage"]
+
+def _log(msg: str) -> None:
+    print(f"camarray sap: {msg}", file=sys.stderr)
+
+
+def run_foliage(out: str, base: CaptureConfig, depth_m: float | None = None, frame: int = 0,
+                preset: str = "ov8610", sensor_seed: int = 0, progress: bool = True) -> dict:
+    from camarray.apps.calibration.run import calibrate  # noqa: PLC0415
+    from camarray.apps.highspeed.run import ideal_colour_map  # noqa: PLC0415
+
+    cfg = dataclasses.replace(base, scene="foliage")
+    one = dataclasses.replace(cfg, duration_s=1.0 / cfg.timing.fps)
+    paths = {name: os.path.join(out, name) for name in ("capture", "leaves", "truth")}
+    _log(f"rendering {cfg.duration_s:g} s of the foliage scene through {cfg.rig.camera_count} cameras")
+    ensure_capture(cfg, paths["capture"], progress, ground_truth=False)
+    _log("rendering one frame with ground truth, with and without the leaves")
+    ensure_capture(one, paths["leaves"], progress, ground_truth=True)
+    ensure_capture(dataclasses.replace(one, scene_params={**one.scene_params, "leaves": False}), paths["truth"], progress,
+            ground_truth=True)
+    cal_path = os.path.join(paths["capture"], "calibration.json")
+    if not os.path.exists(cal_path):
+        _log("calibrating the rig")
+        calibrate(paths["capture"], preset, sensor_seed, progress=progress)
+    calibration = read_json(cal_path, ConfigError, f"{cal_path} is unreadable")
+    cal = load_calibration(cal_path)
+    sensor_dir = apply_sensors(paths["capture"], preset, "raw", seed=sensor_seed,
+                               registers=cal.register_overrides())["_dir"]
+    capture = os.path.relpath(sensor_dir, paths["capture"])
+    # the pipeline: host-side frames only
+    by_frame, _, host = load_frames(paths["capture"], None, capture)
+    n_frames = len(by_frame)
+    if not 0 <= frame < n_frames:
+        raise ConfigError(f"--frame {frame}: the capture has frames 0..{n_frames - 1}")
+    stacks = [by_frame[f] for f in range(n_frames)]
+    cameras = sorted(stacks[0])
+    frames = {k: np.stack([s[k] for s in stacks]) for k in cameras}
+    mattes = temporal_mattes(frames)
+    depth = depth_m or float(cal.object_distance_m)
+    plane = FocalPlane(depth)
+    views = stacks[frame]
+    ref = cal.reference
+    plain, plain_w = refocus(views, cal, plane, "mean")
+    matted, matted_w = matted_refocus(views, mattes, cal, plane)
+    # scores
+    colour_map = ideal_colour_map(paths["capture"], cal, calibration)
+    entry = next(e for e in host.manifest["frames"] if e["camera"] == ref and e["frame"] == frame)
+    h = views[ref].shape[0]
+    instant = entry["trigger_s"] + entry["row_time_s"] * h / 2 + entry["exposure_s"] / 2
+    leaves_gt = load_ground_truth(paths["leaves"])
+    j = int(np.argmin(np.abs(leaves_gt.times_s - instant)))
+    true_matte = np.isin(leaves_gt.ids[j], SUBJECT_IDS)  # where the reference camera sees a subject
+    pictures = {"single_camera": (views[ref], true_matte), "plain_sap": (plain, plain_w > 0),
+                "matted_sap": (matted, matted_w > 0)}
+    scores, ideal, subject = score_apertures(paths["truth"], instant, colour_map, SUBJECT_IDS, pictures)
+    est = mattes[ref] > 0
+    scores.update({"depth_m": depth, "frame": frame, "frames": n_frames, "cameras": len(cameras),
+                   "matte_vs_true_reference": {"precision": float((est & true_matte).sum() / max(est.sum(), 1)),
+                                               "recall": float((est & true_matte).sum() / max(true_matte.sum(), 1))},
+                   "matted_fraction_mean": float(np.mean([m.mean() for m in mattes.values()])),
+                   "seed": cfg.seed, "sensor_seed": sensor_seed})
+    scores["snr"] = _noise_gains(paths["capture"], cal, preset, sensor_seed, frame, plane, mattes, subject)
+    seen = subject & (matted_w > 0)
+    scores["signal"] = {"pixels": int(seen.sum()),  # §6.1: plain keeps K/N of the subject's contrast, matted all
+                        "plain": {"measured_gain": contrast_gain(plain, ideal, seen),
+                                  "predicted_k_over_n": float(np.mean(matted_w[seen] / plain_w[seen]))},
+                        "matted": {"measured_gain": contrast_gain(matted, ideal, seen), "predicted": 1.0}}
+    _write(out, scores, pictures, ideal, mattes[ref], true_matte)
+    stack = [u8(matted_refocus(views, mattes, cal, FocalPlane(float(z)))[0])
+             for z in stack_depths(0.6 * depth, 1.6 * depth, 9)]
+    write_mp4(os.path.join(out, "focal_stack.mp4"), stack, fps=3.0)
+    return scores
+
+
+def _noise_gains(capture_dir: str, cal, preset: str, sensor_seed: int, frame: int, plane: FocalPlane,
+                 mattes: dict, subject: np.ndarray) -> dict:
+    """SIG05 §6.1's noise claims, measured: the same rendered frame exposed twice by the same cameras (fresh
+    temporal noise, as pressing the trigger again), each time made into the three pictures; a picture's noise
+    is the spread of the difference of its two versions / √2 over the subject. Averaging N views lowers the
+    noise by √N (plain) and K matted views by √K (matted), N and K the pictures' weights at each pixel; the
+    measured ratios to the single camera's noise sit beside those predictions (mean over the subject)."""
+    from camarray.cameras.host import ArrayHost  # noqa: PLC0415
+
+    host = ArrayHost(capture_dir, preset, sensor_seed)
+    for k, r in cal.registers.items():
+        host.set_registers(k, host.registers(k).with_(gain=tuple(r["gain"]), offset=tuple(r["offset"])))
+    takes = []
+    for _ in range(2):
+        views = {k: cal.correct_colour(k, v).astype(np.float32) for k, v in host.capture_rgb(frame=frame).items()
+                 if k in cal.homographies}
+        plain, n = refocus(views, cal, plane, "mean")
+        matted, kk = matted_refocus(views, mattes, cal, plane)
+        takes.append({"single_camera": views[cal.reference], "plain_sap": plain, "matted_sap": matted})
+    ok = subject & (kk > 0) & np.isfinite(takes[0]["matted_sap"]).all(-1)
+    sigma = {name: float(np.std((takes[0][name] - takes[1][name])[ok]) / np.sqrt(2)) for name in takes[0]}
+    return {"noise_dn": sigma, "pixels": int(ok.sum()),
+            "plain": {"measured_gain": sigma["single_camera"] / sigma["plain_sap"],
+                      "predicted_gain_sqrt_n": float(np.mean(np.sqrt(n[ok])))},
+            "matted": {"measured_gain": sigma["single_camera"] / sigma["matted_sap"],
+                       "predicted_gain_sqrt_k": float(np.mean(np.sqrt(kk[ok]))),
+                       "k_mean": float(np.mean(kk[ok])), "n": int(n.max())}}
+
+
+def _write(out: str, scores: dict, pictures: dict, ideal: np.ndarray, matte: np.ndarray, true_matte: np.ndarray):
+    row = np.concatenate([u8(p[0]) for p in pictures.values()] + [u8(ideal)], 1)
+    grey = [np.repeat((m * 255).astype(np.uint8)[..., None], 3, -1) for m in (matte, true_matte)]
+    h, w = matte.shape
+    masks = np.concatenate([*grey, np.zeros((h, 2 * w, 3), np.uint8)], 1)
+    write_png(os.path.join(out, "foliage.png"), np.concatenate([row, masks], 0))
+    lines = ["| method | PSNR subject dB | SSIM subject | visible fraction |", "|---|---|---|---|"]
+    for name, s in scores["methods"].items():
+        lines.append(f"| {name} | {s['psnr_subject_db']:.2f} | {s['ssim_subject']:.3f} | {s['visible_fraction']:.3f} |")
+    m = scores["matte_vs_true_reference"]
+    lines += ["", f"Focused at {scores['depth_m']:g} m, frame {scores['frame']} of {scores['frames']}, "
+              f"{scores['cameras']} cameras. Reference camera's matte against its true matte: precision "
+              f"{m['precision']:.3f}, recall {m['recall']:.3f}; mean matted fraction {scores['matted_fraction_mean']:.3f}.",
+              "", f"Noise (SIG05 §6.1), measured by exposing frame {scores['frame']} twice: single camera "
+              f"{scores['snr']['noise_dn']['single_camera']:.2f} DN; plain SAP {scores['snr']['noise_dn']['plain_sap']:.2f} DN "
+              f"(gain {scores['snr']['plain']['measured_gain']:.1f}, √N predicts {scores['snr']['plain']['predicted_gain_sqrt_n']:.1f}); "
+              f"matted {scores['snr']['noise_dn']['matted_sap']:.2f} DN (gain {scores['snr']['matted']['measured_gain']:.1f}, "
+              f"√K predicts {scores['snr']['matted']['predicted_gain_sqrt_k']:.1f}, mean K {scores['snr']['matted']['k_mean']:.1f} "
+              f"of N = {scores['snr']['matted']['n']}).",
+              "", f"Signal (SIG05 §6.1): the share of the truth's contrast on the subject each aperture keeps — plain "
+              f"{scores['signal']['plain']['measured_gain']:.2f} (K/N predicts {scores['signal']['plain']['predicted_k_over_n']:.2f}), "
+              f"matted {scores['signal']['matted']['measured_gain']:.2f} (predicted 1).",
+              "", "foliage.png: single camera | plain SAP | matted SAP | ground truth (no leaves); below, the "
+              "reference camera's matte from temporal variance | its true matte (subject ids)."]
+    write_scores(out, lines, scores)

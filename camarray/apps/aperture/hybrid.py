@@ -1,0 +1,144 @@
+"""``camarray hybrid --out DIR``: hybrid synchronous/asynchronous aperture photography, end to end (SIG05 §6.2,
+fig. 12).
+
+1. Calibrate the rig (default ``sig05-tight``, synchronous triggers) at the short exposure
+   (``DIR/calibration``: homographies, plane + parallax positions, colour).
+2. Split the cameras by their calibrated positions (:func:`pipeline.aperture.hybrid.checkerboard_roles`): the reference
+   alone (``s``), and a checkerboard of short (``t``) and long (``w``) exposures. Each camera's exposure and
+   trigger phase registers are set so that every short exposure sits in the middle of the long ones.
+3. Render one synchronous frame of the ``room`` scene through the rig with those registers (``DIR/capture``),
+   and a second take of the reference camera alone with the short exposure (``DIR/take``: the narrow
+   aperture in space and time of fig. 12f, and — the light it gathered, before any sensor — the truth).
+4. Both through the sensors with the calibrated gains and offsets; the pipeline (host data only) makes
+   I_s, I_t, I_w, the alias matte, I_s + I_t − I_w and its matted version (:mod:`pipeline.aperture.hybrid`).
+5. Scores against the truth (:func:`evaluation.aperture.score_hybrid`) on the fan and on the background, all
+   at the long exposure's brightness; ``DIR/hybrid.png``, ``DIR/scores.md``, ``DIR/scores.json``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import sys
+
+import numpy as np
+
+from camarray.apps.aperture.refocus import load_frames
+from camarray.apps.highspeed.report import u8
+from camarray.apps.pictures import contact_sheet, write_png, write_scores
+from camarray.cameras.sensor_pass import apply_sensors
+from common.errors import ConfigError
+from common.jsonio import read_json
+from evaluation.aperture import score_hybrid
+from pipeline.aperture.hybrid import checkerboard_roles, hybrid_aperture, normalise_exposure
+from pipeline.aperture.refocus import FocalPlane
+from pipeline.calibration.file import load_calibration
+from simulator.capture import ensure_capture
+from simulator.config import CaptureConfig
+from simulator.constants import EXPOSURE_STEP_S, HIGH_SPEED_EXPOSURE_S
+
+__all__ = ["run_hybrid", "SHORT_EXPOSURE_S", "LONG_EXPOSURE_S"]
+
+#: the apertures' exposures (ours: SIG05 §6.2 gives none). Short: the high-speed exposure, 3 × 205 µs, where
+#: the fan's blade tips move 1.7 px at 320×240; long: 48 times that (29.5 ms of the 33.3 ms frame: 0.6 of a
+#: turn at 20 rev/s, the blades a disc), so that one short exposure gathers 1/48 of the light a long one does
+SHORT_EXPOSURE_S = HIGH_SPEED_EXPOSURE_S
+LONG_EXPOSURE_S = 48 * SHORT_EXPOSURE_S
+TAKE_SPP_FACTOR = 4  #: the take is the truth too: rendered with this many times the capture's samples
+LABELS = {"single": "Is: one camera, long", "short_sap": "It: SAP, short", "long_sap": "Iw: SAP, long",
+          "hybrid": "Is + It - Iw", "hybrid_matted": "matted hybrid", "single_short": "one camera, short"}
+
+
+def _log(msg: str) -> None:
+    print(f"camarray hybrid: {msg}", file=sys.stderr)
+
+
+def _timing(base: CaptureConfig, roles: dict[int, str], short_s: float, long_s: float):
+    """Per camera index: exposure and trigger phase; the short exposures centred in the long ones (a camera
+    the calibration excluded has no role and is exposed long, unused)."""
+    n = base.rig.camera_count
+    lead = (long_s - short_s) / 2
+    return dataclasses.replace(base.timing, exposures_s=tuple(short_s if roles.get(k) == "t" else long_s for k in range(n)),
+                               phase_offsets_s=tuple(lead if roles.get(k) == "t" else 0.0 for k in range(n)))
+
+
+def run_hybrid(out: str, base: CaptureConfig, depth_m: float | None = None, preset: str = "ov8610",
+               sensor_seed: int = 0, short_s: float = SHORT_EXPOSURE_S, long_s: float = LONG_EXPOSURE_S,
+               progress: bool = True) -> dict:
+    from camarray.apps.calibration.run import calibrate  # noqa: PLC0415
+    from camarray.apps.highspeed.run import ideal_colour_map  # noqa: PLC0415
+
+    if not short_s < long_s:
+        raise ConfigError(f"the short exposure {short_s:g} s must be shorter than the long one {long_s:g} s")
+    cfg = dataclasses.replace(base, duration_s=1.0 / base.timing.fps,
+                              timing=dataclasses.replace(base.timing, exposure_s=short_s, exposures_s=(),
+                                                         phase_offsets_s=()))
+    paths = {name: os.path.join(out, name) for name in ("calibration", "capture", "take")}
+    cal_path = os.path.join(paths["calibration"], "calibration.json")
+    if not os.path.exists(cal_path):
+        _log(f"calibrating the {cfg.rig.camera_count} cameras at the short exposure")
+        calibrate(paths["calibration"], preset, sensor_seed, progress=progress, base=cfg)
+    calibration = read_json(cal_path, ConfigError, f"{cal_path} is unreadable")
+    cal = load_calibration(cal_path)
+    spacing = float(calibration["summary"]["plane_parallax"]["spacing_m"])
+    roles = checkerboard_roles(cal.positions_m, cal.reference, spacing)
+    ref = cal.reference
+    capture_cfg = dataclasses.replace(cfg, timing=_timing(cfg, roles, short_s, long_s))
+    lead = (long_s - short_s) / 2
+    n = cfg.rig.camera_count
+    take_cfg = dataclasses.replace(cfg, only_cameras=(ref,), timing=dataclasses.replace(
+        cfg.timing, phase_offsets_s=(lead,) * n), render=dataclasses.replace(
+        cfg.render, spp=TAKE_SPP_FACTOR * cfg.render.spp))
+    _log(f"rendering one frame: camera {ref} alone long, {sum(r == 't' for r in roles.values())} short, "
+         f"{sum(r == 'w' for r in roles.values())} long ({short_s * 1e3:.3g} / {long_s * 1e3:.3g} ms)")
+    ensure_capture(capture_cfg, paths["capture"], progress, ground_truth=False)
+    _log(f"rendering camera {ref} again, alone, with the short exposure (the take; its light is the truth)")
+    ensure_capture(take_cfg, paths["take"], progress, ground_truth=False)
+    registers = cal.register_overrides()
+    pictures, exposures = {}, {}
+    for name in ("capture", "take"):
+        sensor_dir = apply_sensors(paths[name], preset, "raw", seed=sensor_seed, registers=registers)["_dir"]
+        by_frame, _, host = load_frames(paths[name], {0}, os.path.relpath(sensor_dir, paths[name]), cal_path)
+        pictures[name] = by_frame[0]
+        exposures[name] = {e["camera"]: float(e["exposure_s"]) for e in host.manifest["frames"]}
+    # the pipeline: host-side frames, registers and calibration only
+    depth = depth_m or float(cal.object_distance_m)
+    result = hybrid_aperture(pictures["capture"], exposures["capture"], roles, cal, FocalPlane(depth))
+    result["single_short"] = normalise_exposure(cal, ref, pictures["take"][ref],
+                                                exposures["capture"][ref] / exposures["take"][ref])
+    # scores: at the long exposure's brightness
+    calibrated_s = int(cal.registers[ref]["exposure"]) * EXPOSURE_STEP_S
+    colour_map = ideal_colour_map(paths["calibration"], cal, calibration)
+    shown = {k: result[k] for k in LABELS}
+    scores, ideal, fan = score_hybrid(paths["take"], ref, colour_map, exposures["capture"][ref] / calibrated_s, shown)
+    scores.update({"depth_m": depth, "reference": ref, "short_exposure_s": short_s, "long_exposure_s": long_s,
+                   "cameras": {role: sorted(k for k, r in roles.items() if r == role) for role in "stw"},
+                   "matte_in_focus_fraction": float(result["matte"].mean()),
+                   "matte_in_focus_fraction_on_fan": float(result["matte"][fan].mean()),
+                   "seed": cfg.seed, "sensor_seed": sensor_seed})
+    _write(out, scores, shown, ideal, result["matte"])
+    return scores
+
+
+def _write(out: str, scores: dict, pictures: dict, ideal: np.ndarray, matte: np.ndarray) -> None:
+    grey = np.repeat((matte * 255).astype(np.uint8)[..., None], 3, -1)
+    tiles = [u8(pictures[k]) for k in ("single", "short_sap", "long_sap")] + [grey]
+    tiles += [u8(pictures[k]) for k in ("hybrid", "hybrid_matted", "single_short")] + [u8(ideal)]
+    labels = [LABELS[k] for k in ("single", "short_sap", "long_sap")] + ["alias matte (white: in focus)"]
+    labels += [LABELS[k] for k in ("hybrid", "hybrid_matted", "single_short")] + ["truth"]
+    write_png(os.path.join(out, "hybrid.png"), contact_sheet(tiles, labels, cols=4))
+    lines = ["| method | PSNR fan dB | PSNR background dB | SSIM fan | SSIM background |", "|---|---|---|---|---|"]
+    for name, s in scores["methods"].items():
+        lines.append(f"| {LABELS[name]} | {s['psnr_fan_db']:.2f} | {s['psnr_background_db']:.2f} | "
+                     f"{s['ssim_fan']:.3f} | {s['ssim_background']:.3f} |")
+    c = scores["cameras"]
+    lines += ["", f"Focused at {scores['depth_m']:g} m on the fan; camera {scores['reference']} alone (I_s) and "
+              f"{len(c['w'])} cameras (I_w) exposed {scores['long_exposure_s'] * 1e3:.3g} ms, {len(c['t'])} cameras "
+              f"(I_t) {scores['short_exposure_s'] * 1e3:.3g} ms in the middle of it; every picture at the long "
+              "exposure's brightness. Truth: the light the reference camera gathered in the short exposure, "
+              "through the ideal camera.",
+              "", f"Alias matte: {scores['matte_in_focus_fraction']:.3f} of the picture in focus, "
+              f"{scores['matte_in_focus_fraction_on_fan']:.3f} of the fan's disc.",
+              "", "hybrid.png: I_s | I_t | I_w | the alias matte; I_s + I_t − I_w | matted | one camera with the "
+              "short exposure | truth."]
+    write_scores(out, lines, scores)

@@ -1,0 +1,132 @@
+"""``camarray refocus DIR``: synthetic aperture pictures from a capture's host-side frames (SIG05 §6).
+
+DIR is a run (``camarray run``: its calibration and its ``naive`` capture) or a capture directory with a
+``calibration.json`` (``camarray calibrate DIR``) and a host-side capture (``camarray capture DIR
+--registers DIR/calibration.json``). One frame of every calibrated camera, colour-corrected, is warped onto
+the focal plane (:mod:`pipeline.aperture.refocus`) and combined. Writes the picture (8-bit PNG), and beside it
+``<name>.json`` (the plane, the cameras, the weights) and ``<name>.npy`` (float32 DN, NaN where no camera
+sees); with ``--stack``, one picture per depth, ``focal_stack.mp4`` and a contact sheet ``focal_stack.png``.
+"""
+
+from __future__ import annotations
+
+import glob
+import json
+import os
+
+import numpy as np
+
+from camarray.apps.highspeed.report import u8
+from camarray.apps.pictures import write_mp4, write_png
+from common.errors import SensorError
+from common.jsonio import write_json
+from pipeline.aperture.refocus import FocalPlane, refocus
+from pipeline.calibration.file import Calibration, load_calibration
+from pipeline.streams import HostCapture, load_host_capture, read_streamed_frames
+
+__all__ = ["load_views", "load_frames", "refocus_to_files", "stack_depths"]
+
+
+def _capture_dir(directory: str, capture: str | None) -> str:
+    run = os.path.join(directory, "run.json")
+    if capture is None and os.path.exists(run):
+        with open(run) as f:
+            return os.path.join(directory, json.load(f)["captures"]["naive"])
+    pattern = os.path.join(directory, capture or "", "**", "manifest.json")
+    found = sorted(os.path.dirname(p) for p in glob.glob(pattern, recursive=True)
+                   if _kind(p) == "camarray-sensor-capture")
+    if not found:
+        raise SensorError(f"no host-side capture in {directory}; make one with camarray capture {directory} "
+                          f"--registers {directory}/calibration.json")
+    if len(found) > 1:
+        names = ", ".join(os.path.relpath(p, directory) for p in found)
+        raise SensorError(f"{directory} holds several host-side captures ({names}); choose one with --capture")
+    return found[0]
+
+
+def _kind(path: str) -> str | None:
+    try:
+        with open(path) as f:
+            return json.load(f).get("kind")
+    except (OSError, ValueError, AttributeError):
+        return None
+
+
+def load_frames(directory: str, frames=None, capture: str | None = None,
+                cal_path: str | None = None) -> tuple[dict, Calibration, HostCapture]:
+    """Every calibrated camera's frames (those in ``frames``, default all), colour-corrected (float DN), as
+    {frame: {camera: image}}, decoded once; the calibration (``cal_path``, default DIR/calibration.json) and
+    the capture."""
+    cal_path = cal_path or os.path.join(directory, "calibration.json")
+    if not os.path.exists(cal_path):
+        raise SensorError(f"{directory} has no calibration.json; run camarray calibrate {directory}")
+    cal = load_calibration(cal_path)
+    host = load_host_capture(_capture_dir(directory, capture))
+    out: dict[int, dict] = {}
+    for e, rgb in read_streamed_frames(host):
+        if (frames is None or e["frame"] in frames) and e["camera"] in cal.homographies:
+            out.setdefault(e["frame"], {})[e["camera"]] = cal.correct_colour(e["camera"], rgb).astype(np.float32)
+    return out, cal, host
+
+
+def load_views(directory: str, frame: int = 0, capture: str | None = None) -> tuple[dict, Calibration, HostCapture]:
+    """Every calibrated camera's frame ``frame``, colour-corrected (float DN), the calibration and the capture."""
+    frames, cal, host = load_frames(directory, {frame}, capture)
+    if frame not in frames:
+        raise SensorError(f"the capture has no frame {frame}; use --frame 0 … (its frames per camera - 1)")
+    return frames[frame], cal, host
+
+
+def stack_depths(near_m: float, far_m: float, count: int) -> np.ndarray:
+    """``count`` depths from ``near_m`` to ``far_m`` evenly spaced in 1/Z (even steps of parallax)."""
+    if count < 2 or not 0 < near_m < far_m:
+        raise SensorError(f"--stack {near_m:g},{far_m:g},{count}: give NEAR,FAR,COUNT with 0 < NEAR < FAR and "
+                          "COUNT ≥ 2, e.g. --stack 2,6,9")
+    return 1.0 / np.linspace(1.0 / near_m, 1.0 / far_m, count)
+
+
+def _write(out_png: str, image: np.ndarray, weight: np.ndarray, plane: FocalPlane, how: str, frame: int) -> dict:
+    base, _ = os.path.splitext(out_png)
+    os.makedirs(os.path.dirname(os.path.abspath(out_png)), exist_ok=True)
+    write_png(out_png, u8(image))
+    np.save(base + ".npy", image)
+    record = {"kind": "camarray-refocus", "depth_m": plane.depth_m, "tilt_x_deg": plane.tilt_x_deg,
+              "tilt_y_deg": plane.tilt_y_deg, "combine": how, "frame": frame,
+              "weight_min": float(weight.min()), "weight_max": float(weight.max()),
+              "picture": os.path.basename(out_png), "float_dn": os.path.basename(base + ".npy")}
+    write_json(base + ".json", record)
+    return record
+
+
+def refocus_to_files(directory: str, out: str, plane: FocalPlane | None = None, stack: np.ndarray | None = None,
+                     how: str = "mean", frame: int = 0, capture: str | None = None) -> list[dict]:
+    """One picture focused on ``plane`` at ``out`` (a .png), or a focal stack at ``stack``'s depths into the
+    directory ``out``."""
+    views, cal, _ = load_views(directory, frame, capture)
+    if stack is None:
+        image, weight = refocus(views, cal, plane, how)
+        return [_write(out, image, weight, plane, how, frame)]
+    records, pictures = [], []
+    for i, z in enumerate(stack):
+        p = FocalPlane(float(z))
+        image, weight = refocus(views, cal, p, how)
+        records.append(_write(os.path.join(out, f"focus_{i:02d}_{z:.3f}m.png"), image, weight, p, how, frame))
+        pictures.append(u8(image))
+    write_mp4(os.path.join(out, "focal_stack.mp4"), pictures, fps=4.0)
+    write_png(os.path.join(out, "focal_stack.png"), _contact_sheet(pictures, [f"{z:.2f} m" for z in stack]))
+    return records
+
+
+def _contact_sheet(pictures: list[np.ndarray], labels: list[str], columns: int = 4) -> np.ndarray:
+    """The pictures in rows of ``columns``, each labelled in its corner."""
+    import cv2  # noqa: PLC0415
+
+    h, w = pictures[0].shape[:2]
+    rows = -(-len(pictures) // columns)
+    sheet = np.zeros((rows * h, columns * w, 3), np.uint8)
+    for i, (p, label) in enumerate(zip(pictures, labels, strict=True)):
+        tile = np.ascontiguousarray(p)
+        cv2.putText(tile, label, (6, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 0), 2)
+        r, c = divmod(i, columns)
+        sheet[r * h:(r + 1) * h, c * w:(c + 1) * w] = tile
+    return sheet

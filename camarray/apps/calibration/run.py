@@ -1,0 +1,196 @@
+"""``camarray calibrate DIR``: the array's calibration, closed loop, as on the hardware (CVPR04 §3.3, §3.4).
+
+1. Targets: a checkerboard, a ColorChecker 24, a white card and a light box (the flat field) at the object
+   plane, and the checkerboard nearer (plane + parallax), are rendered through the rig of DIR (or a new default rig) into ``DIR/targets/<name>/`` — unless they are there already.
+   A rig binned below 320 px wide is calibrated at the sensor's native width (640×480 for 4:3): the same
+   physical cameras unbinned, where the targets are big enough to find (:func:`calibration_resolution`);
+   its homographies are then scaled to the run's pixels.
+2. Calibration through the virtual host (:mod:`pipeline.calibration.calibrate`): checkerboard homographies and plane +
+   parallax positions, gain/offset registers, LUTs and CCMs, white-card fits, flat fields
+   (:mod:`pipeline.calibration.flatfield`).
+3. Scoring (:mod:`evaluation.calibration`): each homography against the true one, positions against the rig.
+
+Writes ``DIR/calibration.json`` (estimates only: what later captures reuse), ``DIR/calibration_eval.json``
+(against the truth), ``DIR/calibration_colour.png`` (every camera's ColorChecker before and after colour
+matching) and ``DIR/calibration_errors.png`` (per-camera errors).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import sys
+
+import numpy as np
+
+from camarray.cameras.host import ArrayHost
+from common.errors import SensorError
+from common.jsonio import write_json
+from evaluation.calibration import evaluate_calibration
+from pipeline.calibration.calibrate import colour_calibration, geometric_calibration
+from pipeline.calibration.file import CALIBRATION_KIND
+from pipeline.calibration.flatfield import measure_flat_fields
+from pipeline.geometric import scale_homography
+from simulator.capture import MANIFEST_KIND, render_capture
+from simulator.config import CaptureConfig, RenderConfig, RigConfig, capture_config_from_dict
+from simulator.constants import NATIVE_RESOLUTION
+
+__all__ = ["calibrate", "ensure_targets", "calibration_resolution", "target_rig", "TARGETS",
+           "MIN_CALIBRATION_WIDTH"]
+
+TARGETS = ("checkerboard", "colorchecker", "white", "checkerboard-near", "flat")
+#: the second checkerboard of plane + parallax, nearer than the object plane by this factor of its distance
+#: (1.8 m for the 3 m plane: 7 px of parallax per 33 mm of camera offset at 640×480; its corners stay in every view)
+NEAR_TARGET_FRACTION = 0.6
+TARGET_SPP = 16  #: static targets: enough samples that render noise stays below sensor noise
+
+
+#: narrowest run calibrated at its own resolution: at 320×240 both targets are found (tests/test_calibration.py,
+#: the demo); at 192×144 the ColorChecker is not. Runs at 320 px and wider keep calibrating as they always did.
+MIN_CALIBRATION_WIDTH = 320
+
+
+def calibration_resolution(resolution) -> tuple[int, int]:
+    """Where a rig rendered at ``resolution`` is calibrated: its own resolution from
+    :data:`MIN_CALIBRATION_WIDTH` up, else the sensor's native width with the same binning on both axes
+    (640×480 for 4:3) — when that is a whole number of rows; otherwise its own resolution."""
+    w, h = (int(v) for v in resolution)
+    native = NATIVE_RESOLUTION[0]
+    if w >= MIN_CALIBRATION_WIDTH or (native * h) % w:
+        return w, h
+    return native, native * h // w
+
+
+def target_rig(rig: RigConfig) -> RigConfig:
+    """The rig the targets are rendered through: ``rig`` itself, or the same physical cameras at
+    :func:`calibration_resolution`. The rig draws principal-point offsets in rendered pixels
+    (``principal_point_sigma_px``), so that σ is scaled with the pixels: the same draws give every camera the
+    same K up to the binning, ``K_run = diag(s, s, 1)·K`` (``tests/test_lowres.py``)."""
+    res = calibration_resolution(rig.resolution)
+    if res == tuple(rig.resolution):
+        return rig
+    scale = res[0] / rig.resolution[0]
+    return dataclasses.replace(rig, resolution=res, principal_point_sigma_px=rig.principal_point_sigma_px * scale)
+
+
+def _base_config(directory: str) -> CaptureConfig | None:
+    """The rig/timing/seed of the capture in ``directory``, if it is one."""
+    try:
+        with open(os.path.join(directory, "manifest.json")) as f:
+            m = json.load(f)
+    except (OSError, ValueError):
+        return None
+    if not isinstance(m, dict) or m.get("kind") != MANIFEST_KIND:
+        return None
+    return capture_config_from_dict(m["config"])
+
+
+def ensure_targets(directory: str, base: CaptureConfig | None, use_existing: bool,
+                   progress: bool = True) -> dict[str, str]:
+    """Paths of the three target captures, rendering the missing ones (one frame per camera, no GT)."""
+    if os.path.exists(directory) and not os.path.isdir(directory):
+        raise SensorError(f"{directory} is a file; give a capture directory or a new one")
+    found = _base_config(directory)
+    if found is None and os.path.isdir(directory) and os.listdir(directory) \
+            and not os.path.isdir(os.path.join(directory, "targets")):
+        raise SensorError(f"{directory} is neither a camarray capture nor empty; give a capture or a new directory")
+    base = found or base or CaptureConfig()
+    rig = target_rig(base.rig)
+    paths = {}
+    for name in TARGETS:
+        path = os.path.join(directory, "targets", name)
+        if not _complete(path):
+            if use_existing:
+                raise SensorError(f"no complete {name} target capture in {path}; "
+                                  "run camarray calibrate without --use-existing to render it")
+            print(f"camarray calibrate: rendering the {name} target through the rig", file=sys.stderr)
+            scene, params = name, {}
+            if name == "checkerboard-near":  # the same board, nearer: plane + parallax
+                scene, params = "checkerboard", {"distance_m": rig.object_distance_m * NEAR_TARGET_FRACTION}
+            cfg = CaptureConfig(scene=scene, scene_params=params, seed=base.seed, rig=rig, timing=base.timing,
+                                duration_s=1.0 / base.timing.fps, render=RenderConfig(spp=TARGET_SPP))
+            render_capture(cfg, path, progress=progress, ground_truth=False)
+        paths[name] = path
+    return paths
+
+
+def _complete(path: str) -> bool:
+    try:
+        with open(os.path.join(path, "manifest.json")) as f:
+            return bool(json.load(f).get("complete"))
+    except (OSError, ValueError):
+        return False
+
+
+def calibrate(directory: str, preset: str = "ov8610", sensor_seed: int = 0, use_existing: bool = False,
+              progress: bool = True, base: CaptureConfig | None = None) -> dict:
+    """Run the whole calibration for the rig of ``directory`` (or of ``base``); write calibration.json
+    and pictures."""
+    paths = ensure_targets(directory, base, use_existing, progress)
+    run_res = tuple((_base_config(directory) or base or CaptureConfig()).rig.resolution)
+
+    def host(name: str) -> ArrayHost:  # the run's cameras, wherever the targets were rendered
+        return ArrayHost(paths[name], preset, sensor_seed, cameras_at=run_res)
+
+    board = host("checkerboard")
+    resolution, distance = board.resolution, board.object_distance_m
+    geometry, parallax = geometric_calibration(board, host("checkerboard-near"))
+    excluded = {k for k, g in geometry.items() if g["status"] != "ok"}
+    homographies = {k: np.array(g["homography"]) for k, g in geometry.items() if g["status"] == "ok"}
+    colour = colour_calibration(host("colorchecker"), host("white"), excluded, homographies)
+    box = host("flat")  # the light box, with each camera's calibrated gains and offsets
+    flats = measure_flat_fields(box, {k: box.registers(k).with_(gain=tuple(c["registers"]["gain"]),
+                                                                 offset=tuple(c["registers"]["offset"]))
+                                      for k, c in colour["cameras"].items()})
+    scale = run_res[0] / resolution[0]  # 1 unless calibrated at the native resolution for a binned run
+    cameras = {}
+    for k in range(board.n_cameras):
+        g, c = geometry[k], colour["cameras"][k]
+        status = g["status"] if g["status"] != "ok" else c["status"]
+        cameras[str(k)] = {**{key: v for key, v in g.items() if key != "status"},
+                           **{key: v for key, v in c.items() if key != "status"},
+                           "flat_field": flats[k].round(4).tolist(), "status": status}
+        if "homography" in g and scale != 1:  # the run's pixels; what was measured is kept beside it
+            cameras[str(k)]["homography_at_calibration"] = g["homography"]
+            cameras[str(k)]["homography"] = scale_homography(np.array(g["homography"]), scale).tolist()
+    if scale != 1:  # the plane's coordinates from the run's reference pixels
+        parallax["plane_from_reference_px"] = (np.array(parallax["plane_from_reference_px"])
+                                               @ np.diag([1 / scale, 1 / scale, 1.0])).tolist()
+    ref_status = cameras[str(board.reference)]["status"]
+    if ref_status != "ok":  # everything is matched to the reference: without it nothing is calibrated
+        n_out = sum(v["status"] != "ok" for v in cameras.values())
+        raise SensorError(f"calibration failed: the reference camera {board.reference} is {ref_status} "
+                          f"({n_out} of {board.n_cameras} cameras excluded); at {resolution[0]}x{resolution[1]} "
+                          "the ColorChecker may be too small to find — use a higher --resolution (320x240 works)")
+    result = {
+        "kind": CALIBRATION_KIND, "sensor": preset, "sensor_seed": sensor_seed, "reference": board.reference,
+        "resolution": list(run_res), "calibrated_at": list(resolution), "object_distance_m": distance,
+        "targets": paths,
+        "summary": {
+            "cameras": board.n_cameras,
+            "excluded": {k: v["status"] for k, v in cameras.items() if v["status"] != "ok"},
+            "reprojection_rms_px_median": float(np.median([g["reprojection_rms_px"] for g in geometry.values()
+                                                           if g["status"] == "ok"])),
+            "register_iterations_max": int(max(c["iterations"] for c in colour["cameras"].values())),
+            "plane_parallax": parallax,
+            "delta_e00": colour["delta_e00"],
+        },
+        "white_card": colour["white_card"],
+        "cameras": cameras,
+    }
+    write_json(os.path.join(directory, "calibration.json"), result)
+    scores = evaluate_calibration(result, paths["checkerboard"])
+    write_json(os.path.join(directory, "calibration_eval.json"), scores)
+    from camarray.apps.calibration.report import write_report  # noqa: PLC0415
+
+    write_report(directory, result, scores, host("colorchecker"), colour["_cal"], colour["_config"])
+    s, t = result["summary"], scores["summary"]
+    de = s["delta_e00"]
+    result["summary_line"] = (
+        f"camarray: calibrated {board.n_cameras} cameras ({len(s['excluded'])} excluded) → "
+        f"{directory}/calibration.json; homography error vs truth {t['true_homography_error_rms_px_median']:.3f} px "
+        f"median, {t['true_homography_error_rms_px_max']:.3f} max; ΔE00 mean/max before "
+        f"{de['before']['mean']:.2f}/{de['before']['max']:.2f}, after step 1 {de['after_step1']['mean']:.2f}/"
+        f"{de['after_step1']['max']:.2f}, after step 2 {de['after_step2']['mean']:.2f}/{de['after_step2']['max']:.2f}")
+    return result

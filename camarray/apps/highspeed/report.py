@@ -1,0 +1,140 @@
+"""What a run shows: the score table, the comparison pictures and video, the per-frame plot, and the
+reconstructed frames themselves (``frames/<method>/frame_NNNN.png``, written by ``camarray reconstruct`` too).
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from camarray.apps.pictures import contact_sheet, write_mp4, write_png
+
+__all__ = ["write_table", "write_pictures", "plot_per_frame", "overlap_table_lines", "write_frame", "u8",
+           "USER_MARK"]
+
+USER_MARK = "†"  #: after a user's method's name in ``scores.md``
+
+
+def u8(x: np.ndarray) -> np.ndarray:
+    """Float DN → 8-bit (NaN, where no camera saw, as 0)."""
+    return np.clip(np.nan_to_num(x), 0, 255).astype(np.uint8)
+
+
+def write_frame(out: str, method: str, i: int, frame: np.ndarray) -> None:
+    """One reconstructed frame as an 8-bit PNG: ``out/frames/<method>/frame_NNNN.png``."""
+    d = os.path.join(out, "frames", method)
+    os.makedirs(d, exist_ok=True)
+    write_png(os.path.join(d, f"frame_{i:04d}.png"), u8(frame))
+
+
+def _num(value, fmt: str) -> str:
+    return "—" if value is None else format(value, fmt)
+
+
+def write_table(out: str, scores: dict, extra_lines: list[str] = ()) -> None:
+    """``scores.md``: one row per method (a user's marked :data:`USER_MARK`, with where it came from); the
+    rupture table for the balloon; then ``extra_lines``. Written to a temporary name and renamed."""
+    user = {name: s["user_method"] for name, s in scores["methods"].items() if "user_method" in s}
+    lines = ["| method | frames | PSNR dB | PSNR centre dB | PSNR in DoF dB | PSNR off plane dB | PSNR subject dB | SSIM | "
+             "SSIM centre | SSIM in DoF | moving IoU centre | timing error, row times (median / max) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for name, s in scores["methods"].items():
+        label = f"{name} {USER_MARK}" if name in user else name
+        lines.append(f"| {label} | {s['frames']} | {s['psnr_db']:.2f} | {s['psnr_center_db']:.2f} | "
+                     f"{s['psnr_dof_db']:.2f} | {s['psnr_off_plane_db']:.2f} | {s['psnr_moving_db']:.2f} | "
+                     f"{s['ssim']:.3f} | {s['ssim_center']:.3f} | {s['ssim_dof']:.3f} | {s['moving_iou_center']:.3f} | "
+                     f"{_num(s['timing_error_rows_median'], '.2f')} / {_num(s['timing_error_rows_max'], '.2f')} |")
+    if user:
+        lines += [""] + [f"{USER_MARK} {name}: your method, from {u.get('source', 'python')} ({u['frames_given']} "
+                         "frames given; scored on the ground-truth frames naive is scored on; timing error not known)"
+                         for name, u in user.items()]
+    if "rupture" in scores:
+        r = scores["rupture"]
+        lines += ["", f"Rupture: the tack struck at row {r['tack_row_col_px'][0]:.0f}, column {r['tack_row_col_px'][1]:.0f}.",
+                  "", "| sequence | burst first seen at (row, col) | distance to the tack px | rows below the tack |",
+                  "|---|---|---|---|"]
+        for name, v in r.items():
+            if name == "tack_row_col_px":
+                continue
+            if "status" in v:
+                lines.append(f"| {name} | {v['status']} | | |")
+            else:
+                y, x = v["first_cleared_row_col_px"]
+                lines.append(f"| {name} | ({y:.0f}, {x:.0f}) | {v['distance_to_tack_px']:.1f} | {v['rows_below_tack']:.1f} |")
+    lines += ["", "Background colour errors, frame to frame (CVPR04 §5, the sliding pattern after slicing): the scroll "
+              "that best matches one frame's change to the next, and that correlation (unshifted in brackets):", ""]
+    for name, s in scores["methods"].items():
+        c = s["colour_error_scroll"]
+        slide = "no scroll" if np.isnan(c["rows_per_frame"]) else f"{c['rows_per_frame']:+.0f} rows/frame"
+        lines.append(f"- {name}: {slide}, correlation {c['correlation']:.2f} ({c['correlation_unshifted']:.2f})")
+    dof = scores["depth_of_field_m"]
+    lines += ["", f"Depth of field of the alignment (±1 px over the {dof['baseline_m'] * 1e3:.0f} mm baseline): "
+              f"{dof['near_m']:.3f}–{dof['far_m']:.3f} m."]
+    lines += list(extra_lines)
+    path = os.path.join(out, "scores.md")
+    with open(path + ".partial", "w") as f:
+        f.write("\n".join(lines) + "\n")
+    os.replace(path + ".partial", path)
+
+
+def write_pictures(out: str, sequences: dict, ideal: np.ndarray) -> None:
+    """``comparison.png`` and ``comparison.mp4``: ground truth | naive | retimed | retimed + sliced."""
+    sliced, idx = sequences["retimed_sliced"]
+    rows, frames = [], []
+    for i, j in enumerate(idx):
+        tiles = [u8(ideal[j])]
+        for name in ("naive", "retimed"):
+            seq, sidx = sequences[name]
+            near = int(np.argmin(np.abs(np.array(sidx) - j)))
+            tiles.append(u8(seq[near]))
+        tiles.append(u8(sliced[i]))
+        frames.append(np.concatenate(tiles, axis=1))
+        if i % max(1, len(idx) // 4) == 0 and len(rows) < 16:
+            rows += tiles
+    labels = ["ground truth (ideal camera)", "naive interleave", "retimed", "retimed + sliced"] * (len(rows) // 4)
+    write_png(os.path.join(out, "comparison.png"), contact_sheet(rows, labels, cols=4))
+    write_mp4(os.path.join(out, "comparison.mp4"), frames, fps=15)
+
+
+def plot_per_frame(out: str, scores: dict) -> None:
+    """``scores_per_frame.png``: PSNR and moving-object IoU in the centre third, frame by frame."""
+    import matplotlib  # noqa: PLC0415
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt  # noqa: PLC0415
+
+    per_frame = {name: (s["ground_truth_time_s_per_frame"], s["psnr_center_db_per_frame"],
+                        s["moving_iou_center_per_frame"]) for name, s in scores["methods"].items()}
+    fig, (a, b) = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
+    for name, (t, psnr, iou_) in per_frame.items():
+        user = "user_method" in scores["methods"][name]  # a user's method: dashed, marked
+        style, label = ("x--", f"{name} (yours)") if user else (".-", name)
+        a.plot(np.asarray(t) * 1e3, psnr, style, lw=0.8, ms=3, label=label)
+        b.plot(np.asarray(t) * 1e3, iou_, style, lw=0.8, ms=3, label=label)
+    a.set_ylabel("PSNR centre third, dB")
+    b.set_ylabel("moving-object IoU, centre third")
+    b.set_xlabel("ground-truth instant, ms")
+    a.legend(fontsize=8)
+    a.set_title("each reconstruction against the ground truth through the ideal camera")
+    fig.tight_layout()
+    fig.savefig(os.path.join(out, "scores_per_frame.png"), dpi=100)
+    plt.close(fig)
+
+
+def overlap_table_lines(r: dict, deconvolution: dict) -> list[str]:
+    """The overlapped-exposure table, the lines :func:`write_table` appends to ``scores.md``."""
+    lines = ["", f"Overlapped exposures under {r['light_factor']:.3g} of the light (retimed + sliced):", "",
+             "| capture | exposure µs | frames | PSNR centre dB | PSNR subject dB | edge contrast vs ideal, centre | "
+             "edge contrast vs ideal, subject |", "|---|---|---|---|---|---|---|"]
+    for name, v in r.items():
+        if not isinstance(v, dict):
+            continue
+        lines.append(f"| {name} | {v['exposure_s'] * 1e6:.0f} | {v['frames']} | {v['psnr_center_db']:.2f} | "
+                     f"{v['psnr_subject_db']:.2f} | {v['edge_contrast_center']:.3f} | {v['edge_contrast_subject']:.3f} |")
+    for name, d in deconvolution.items():
+        lines += ["", f"{name}: Huber space-time regulariser, L-curve corners (R, G, B): "
+                      f"λ_t = {', '.join(f'{v:.3g}' for v in d['lambda_t'])}; "
+                      f"λ_s = {', '.join(f'{v:.3g}' for v in d['lambda_s'])}; "
+                      f"noise σ = {', '.join(f'{v:.2f}' for v in d['noise_sigma_dn'])} DN."]
+    return lines

@@ -1,0 +1,390 @@
+"""``camarray run SCENE``, ``reconstruct`` and ``evaluate``: the high-speed chain end to end (CVPR04 §3–4).
+
+1. calibrate the rig (targets → homographies, registers, colour corrections) — reused when present;
+2. capture the scene with evenly staggered triggers (``naive/``), cameras configured by the calibration;
+3. retime: each camera's trigger phase register cancels its vertical alignment shift; capture again
+   (``retimed/``); with ``--overlap K`` also two low-light captures (exposures of 1 and K frame times);
+4. reconstruct (:func:`pipeline.highspeed.reconstruct.reconstruct_run`, host-side data only — also ``camarray
+   reconstruct RUN --out DIR``): naive interleave, retimed interleave, retimed + sliced, and the low-light
+   sequences; each method to ``frames/<method>/``: every frame as 8-bit PNG (``frame_NNNN.png``), all of
+   them as float32 DN (``frames.npy``) and their instants (``times.json``) — the form a user's own method is
+   read in (:mod:`evaluation.highspeed.methods`);
+5. evaluate against the ground truth of step 2 (:mod:`evaluation.highspeed.scores`; also ``camarray evaluate RUN``,
+   which scores a user's methods beside the built-in ones with ``--method NAME=DIR``, and
+   :func:`score_method`, the same from Python): ``scores.json``, ``scores.md``, ``comparison.png`` and
+   ``comparison.mp4`` (ground truth | naive | retimed | sliced), ``scores_per_frame.png``.
+
+``run.json`` is the host's record of the run (sensor preset and seed, stream, retiming phases, where each
+host-side capture is), so that steps 4–5 can be redone from the files alone — and step 4 with every truth
+file deleted.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import sys
+import tempfile
+
+import numpy as np
+
+from camarray.apps.highspeed.report import (
+    overlap_table_lines,
+    plot_per_frame,
+    write_frame,
+    write_pictures,
+    write_table,
+)
+from camarray.cameras.host import ArrayHost
+from camarray.cameras.sensor_pass import apply_sensors
+from common.errors import ConfigError
+from common.jsonio import read_json, write_json
+from evaluation.highspeed.methods import (
+    capture_span_s,
+    check_method,
+    check_method_name,
+    check_near_truth,
+    read_method_dir,
+)
+from evaluation.highspeed.overlap import LOW_LIGHT_PRESET, score_overlap
+from evaluation.highspeed.scores import ideal_camera, score_methods
+from evaluation.truth import camera_radiance, load_config, load_ground_truth, load_rig
+from pipeline.calibration.file import Calibration, load_calibration
+from pipeline.highspeed.deconvolve import working_memory_bytes
+from pipeline.highspeed.reconstruct import FrameStore, Reconstruction, Sequence, reconstruct_run
+from pipeline.highspeed.volume import AlignedVolume, retiming_phases
+from pipeline.regions import centre_third
+from pipeline.streams import load_host_capture
+from sensors.registers import EXPOSURE_STEP_S
+from sensors.stream import DEFAULT_GOP
+from simulator.capture import available_memory_bytes, render_capture
+from simulator.config import CaptureConfig
+from simulator.mitsuba_env import MIN_LLVM_MAJOR, prepare_llvm
+from simulator.timing import rendered_row_time_s
+
+__all__ = ["run_highspeed", "ideal_colour_map", "check_overlap", "read_run_record", "reconstruct", "evaluate_run",
+           "score_method", "RUN_KIND", "RECONSTRUCTION_KIND"]
+
+RUN_KIND = "camarray-run"
+RECONSTRUCTION_KIND = "camarray-reconstruction"
+
+
+def _log(msg: str) -> None:
+    print(f"camarray run: {msg}", file=sys.stderr)
+
+
+def _capture(cfg: CaptureConfig, out: str, cal: Calibration, preset: str, seed: int, stream: str, phases=None,
+             ground_truth: bool = True, progress: bool = True, gop: int = DEFAULT_GOP) -> str:
+    """Render and pass through the sensors; return the host-side sensor directory."""
+    render_capture(cfg, out, progress=progress, ground_truth=ground_truth)
+    return apply_sensors(out, preset, stream, seed=seed, registers=cal.register_overrides(phases), gop=gop)["_dir"]
+
+
+def _low_light_exposures(hz: float, k: int) -> dict:
+    """Exposures of 1 and ``k`` high-speed frame times, in 205 µs steps."""
+    return {f"k{frames}": max(1, round(frames / hz / EXPOSURE_STEP_S)) * EXPOSURE_STEP_S for frames in (1, k)}
+
+
+def check_overlap(base: CaptureConfig, overlap: int) -> None:
+    """Refuse, before any work starts, an ``--overlap K`` whose low-light exposures cannot be set: K is 0
+    (off) or at least 2, and K high-speed frame times (in 205 µs steps) must fit in one frame period; and the
+    triggers must be staggered (the chain interleaves them)."""
+    if base.timing.trigger != "staggered":
+        raise ConfigError(f"--trigger {base.timing.trigger}: the high-speed chain interleaves evenly staggered "
+                          "triggers; use --trigger staggered (the default)")
+    if overlap == 0:
+        return
+    if overlap < 2:
+        raise ConfigError(f"--overlap {overlap} must be 0 (off) or at least 2 (exposures of 1 and K frame times)")
+    n, period = base.rig.camera_count, 1.0 / base.timing.fps
+
+    def fits(k: int) -> bool:
+        return _low_light_exposures(n * base.timing.fps, k)[f"k{k}"] <= period + 1e-12
+
+    if not fits(overlap):
+        best = next((k for k in range(min(overlap, n + 1), 1, -1) if fits(k)), None)
+        fix = f"use --overlap {best} or less" if best else "use more cameras"
+        raise ConfigError(f"--overlap {overlap}: an exposure of {overlap} high-speed frame times is longer than "
+                          f"the {period * 1e3:.1f} ms frame period with {n} cameras; {fix}")
+    # and the reconstruction must fit in memory: known now, before any rendering (at most this many frames)
+    frames = n * math.ceil(base.duration_s * base.timing.fps - 1e-9)
+    hz = n * base.timing.fps
+    _check_memory(frames, base.rig.resolution, hz, _low_light_exposures(hz, overlap)[f"k{overlap}"],
+                  rendered_row_time_s(base.timing, base.rig.resolution[1]), "nothing has been rendered yet")
+
+
+def run_highspeed(scene: str, out: str, base: CaptureConfig, preset: str = "ov8610", sensor_seed: int = 0,
+                  stream: str = "mpeg2", progress: bool = True, overlap: int = 0, gop: int = DEFAULT_GOP) -> dict:
+    """Run the chain for ``scene`` into ``out``; return the scores. MPEG-2 streams have an I-frame every
+    ``gop`` frames (1: I-frame only)."""
+    from camarray.apps.calibration.run import calibrate  # noqa: PLC0415
+
+    check_overlap(base, overlap)
+    os.makedirs(out, exist_ok=True)
+    if not os.path.exists(os.path.join(out, "calibration.json")):
+        _log("calibrating the rig")
+        calibrate(out, preset, sensor_seed, progress=progress, base=base)
+    cal = load_calibration(os.path.join(out, "calibration.json"))
+    cfg = dataclasses.replace(base, scene=scene)
+    w, h = cfg.rig.resolution
+    n = len(cal.registers)
+    _log(f"capturing {scene} with evenly staggered triggers")
+    captures = {"naive": _capture(cfg, os.path.join(out, "naive"), cal, preset, sensor_seed, stream,
+                                  progress=progress, gop=gop)}
+    shifts = retiming_phases(cal.homographies, (w, h), rendered_row_time_s(cfg.timing, h))
+    lead = max(0.0, -min(shifts.values()))  # phases ≥ 0: every camera is retimed relative to the latest
+    phases = {k: round(shifts.get(k, 0.0) + lead, 9) for k in range(n)}
+    _log("capturing again with retimed triggers")
+    retimed = dataclasses.replace(cfg.timing, phase_offsets_s=tuple(phases[k] for k in range(n)))
+    captures["retimed"] = _capture(dataclasses.replace(cfg, timing=retimed), os.path.join(out, "retimed"), cal,
+                                   preset, sensor_seed, stream, phases, ground_truth=False, progress=progress,
+                                   gop=gop)
+    if overlap > 1:  # CVPR04 §6: under low light, exposures of 1 and of k high-speed frame times, retimed
+        for name, exposure in _low_light_exposures(n * cfg.timing.fps, overlap).items():
+            _log(f"low light, exposure {exposure * 1e6:.0f} µs ({exposure * n * cfg.timing.fps:.2f} frame times)")
+            timing = dataclasses.replace(retimed, exposure_s=exposure)
+            captures[f"lowlight-{name}"] = _capture(dataclasses.replace(cfg, timing=timing),
+                                                    os.path.join(out, f"lowlight-{name}"), cal, LOW_LIGHT_PRESET,
+                                                    sensor_seed, stream, phases, ground_truth=False,
+                                                    progress=progress, gop=gop)
+    write_json(os.path.join(out, "run.json"), {
+        "kind": RUN_KIND, "scene": scene, "sensor": preset, "sensor_seed": sensor_seed, "stream": stream,
+        **({"gop": gop} if stream == "mpeg2" else {}), "overlap": overlap,
+        "retiming_phases_s": {str(k): v for k, v in phases.items()},
+        "captures": {name: os.path.relpath(d, out) for name, d in captures.items()}})
+    return evaluate_run(out)
+
+
+def read_run_record(run_dir: str) -> dict:
+    """``run_dir``'s ``run.json``, or a :class:`ConfigError` when ``run_dir`` is not a camarray run."""
+    path = os.path.join(run_dir, "run.json")
+    run = read_json(path, ConfigError, f"{run_dir} is not a camarray run (no readable run.json); make one with "
+                    f"camarray run SCENE --out {run_dir}")
+    if not isinstance(run, dict) or run.get("kind") != RUN_KIND:
+        raise ConfigError(f"{path} is not a camarray run file")
+    return run
+
+
+def _load_run(run_dir: str) -> tuple[dict, Calibration, dict]:
+    """The host's record of a run, its calibration and its host-side captures (nothing else is read)."""
+    run = read_run_record(run_dir)
+    if not os.path.exists(os.path.join(run_dir, "calibration.json")):
+        raise ConfigError(f"{run_dir} has no calibration.json: the run cannot be aligned; run camarray run again")
+    captures = {}
+    for name, d in run["captures"].items():
+        if not os.path.exists(os.path.join(run_dir, d, "manifest.json")):
+            raise ConfigError(f"{run_dir}: the {name} capture ({d}) is missing; run camarray run again")
+        captures[name] = load_host_capture(os.path.join(run_dir, d))
+    return run, load_calibration(os.path.join(run_dir, "calibration.json")), captures
+
+
+def check_reconstruction_fits(captures: dict) -> None:
+    """Stop with one line, before minutes of work, when the deconvolution of the longest low-light capture
+    (its aligned volume and working memory: every other method streams) would not fit in the memory
+    available now."""
+    lowlight = [c for name, c in captures.items() if name.startswith("lowlight-k")]
+    if len(lowlight) < 2:
+        return
+    longest = max(lowlight, key=lambda c: c.exposure_s)
+    _check_memory(len(longest.manifest["frames"]),
+                  longest.resolution, longest.n_cameras * longest.fps, longest.exposure_s, longest.row_time_s,
+                  "the captures are kept, so camarray evaluate on this run can finish it where there is more memory")
+
+
+def _check_memory(long_frames: int, resolution: tuple[int, int], hz: float,
+                  long_exposure_s: float, row_time_s: float, note: str) -> None:
+    w, h = resolution
+    need = (long_frames * w * h * (AlignedVolume.BYTES_PER_SAMPLE_PIXEL + 3)  # + its decoded 8-bit frames
+            + working_memory_bytes(long_frames, (w, h), hz, long_exposure_s, row_time_s))
+    have = available_memory_bytes()
+    if have is not None and need > have:
+        raise ConfigError(f"reconstructing this run needs about {need / 1e9:.1f} GB of memory (the deconvolution of "
+                          f"the overlapped exposures at {w}x{h}) and {have / 1e9:.1f} GB is available; free memory "
+                          f"or run at a lower resolution (--resolution 320x240); {note}")
+
+
+def _tidy_frames(out: str, recon: Reconstruction) -> None:
+    """Remove what an earlier reconstruction into ``out`` left that this one did not write: PNGs past each
+    method's last frame, and the float frames of the former layout (``frames/<method>.npy``), so that
+    ``frames/<method>/`` holds one method, self-contained."""
+    for name, seq in recon.sequences.items():
+        old = os.path.join(out, "frames", f"{name}.npy")
+        if os.path.exists(old):
+            os.remove(old)
+        i = len(seq.times_s)
+        while os.path.exists(path := os.path.join(out, "frames", name, f"frame_{i:04d}.png")):
+            os.remove(path)
+            i += 1
+
+
+def _reconstruct(run_dir: str, out: str, loaded: tuple[dict, Calibration, dict] | None = None,
+                 pictures: bool = True) -> tuple[dict, Calibration, Reconstruction]:
+    run, cal, captures = loaded or _load_run(run_dir)
+    check_reconstruction_fits(captures)
+    kernel = prepare_llvm() is not None  # the compiled kernel runs on Dr.Jit's LLVM backend
+    if not kernel:
+        _log(f"no libLLVM >= {MIN_LLVM_MAJOR} (apt-get install libllvm19): slicing with the slower NumPy reference "
+             "(the same frames to within 1e-3 DN)")
+    on_frame = (lambda name, i, frame: write_frame(out, name, i, frame)) if pictures else None
+    store = FrameStore(os.path.join(out, "frames"), on_frame=on_frame)
+    recon = reconstruct_run(captures, cal, log=_log, store=store, kernel=kernel)
+    _tidy_frames(out, recon)
+    for name, gaps in recon.missing_frames.items():
+        if gaps:
+            _log(f"{name}: {len(gaps)} frames missing (camera, frame): {gaps[:8]}")
+    write_json(os.path.join(out, "reconstruction.json"), {
+        "kind": RECONSTRUCTION_KIND, "run": os.path.abspath(run_dir), "sensor_seed": run["sensor_seed"],
+        "methods": {name: {"frames": len(seq.times_s), "times_s": seq.times_s.tolist(),
+                           "dir": f"frames/{name}", "files": f"frames/{name}/frame_NNNN.png",
+                           "float_frames": os.path.relpath(store.path(name), out),
+                           "times_file": os.path.relpath(store.times_path(name), out)}
+                    for name, seq in recon.sequences.items()},
+        "missing_frames": recon.missing_frames, "deconvolution": recon.deconvolution, "excluded_cameras": {str(k): v for k, v in cal.excluded.items()}})
+    return run, cal, recon
+
+
+def reconstruct(run_dir: str, out: str) -> Reconstruction:
+    """``camarray reconstruct RUN --out DIR``: the pipeline alone, on the run's host-side data."""
+    return _reconstruct(run_dir, out)[2]
+
+
+def _delivered_chart(run_dir: str, cal: Calibration, calibration: dict) -> np.ndarray:
+    """What the calibrated reference camera delivers of the ColorChecker target: four triggers, averaged
+    (less sensor noise in the ideal camera's fit)."""
+    host = ArrayHost(os.path.join(run_dir, "targets", "colorchecker"), calibration["sensor"], calibration["sensor_seed"],
+                     cameras_at=tuple(calibration["resolution"]))
+    ref = cal.reference
+    r = cal.registers[ref]
+    host.set_registers(ref, host.registers(ref).with_(gain=tuple(r["gain"]), offset=tuple(r["offset"])))
+    return np.mean([cal.correct_colour(ref, host.capture_rgb(cameras=[ref])[ref]) for _ in range(4)], axis=0)
+
+
+def ideal_colour_map(run_dir: str, cal: Calibration, calibration: dict) -> np.ndarray:
+    """The ideal camera (3×4 colour map, :func:`evaluation.highspeed.scores.ideal_camera`): the ColorChecker's
+    radiance at the reference camera against what the calibrated reference camera delivers of it."""
+    light = camera_radiance(os.path.join(run_dir, "targets", "colorchecker"), cal.reference)  # at calibrated_at
+    return ideal_camera(light, _delivered_chart(run_dir, cal, calibration), centre_third(light.shape[1::-1]))
+
+
+def _score(run_dir: str, run: dict, cal: Calibration, recon: Reconstruction,
+           user: dict[str, Sequence]) -> tuple[dict, dict, np.ndarray]:
+    """The scores of every method (and of ``user``'s), the scored sequences and the ideal camera's truth."""
+    _log("scoring against the ground truth")
+    truth_dir = os.path.join(run_dir, "naive")
+    cfg, rig, gt = load_config(truth_dir), load_rig(truth_dir), load_ground_truth(truth_dir)
+    calibration = read_json(os.path.join(run_dir, "calibration.json"), ConfigError,
+                            f"{run_dir}/calibration.json is unreadable")
+    colour_map = ideal_colour_map(run_dir, cal, calibration)
+    scores, sequences, ideal = score_methods(recon, gt, colour_map, cal.homographies, rig, cfg, user)
+    scores["retiming_phases_s"] = run["retiming_phases_s"]
+    scores["missing_frames"] = {name: recon.missing_frames[name] for name in ("naive", "retimed")}
+    scores["excluded_cameras"] = {str(k): v for k, v in cal.excluded.items()}
+    if run["overlap"] > 1:
+        scores["overlapped"] = score_overlap(recon, gt, colour_map, cal.registers[cal.reference]["exposure"])
+        scores["deconvolution"] = recon.deconvolution
+    scores["seed"] = cfg.seed
+    scores["sensor_seed"] = run["sensor_seed"]
+    return scores, sequences, ideal
+
+
+def _check_names(names) -> None:
+    taken: set[str] = set()
+    for name in names:
+        check_method_name(name, taken)
+        taken.add(name)
+
+
+def _user_methods(methods: dict[str, str], captures: dict, run_dir: str) -> tuple[dict, dict]:
+    """Each user's method read from its directory and checked against the run (before any work): its
+    :class:`Sequence` and where it came from. Frames mapped from a file under ``run_dir/frames`` (which the
+    reconstruction rewrites) are read into memory first."""
+    resolution, span = captures["naive"].resolution, capture_span_s(captures)
+    truth_dir, frames_dir = os.path.join(run_dir, "naive"), os.path.join(run_dir, "frames")
+    user, sources = {}, {}
+    for name, directory in methods.items():
+        label = f"--method {name}={directory}"
+        frames, times, source = read_method_dir(directory, label)
+        frames, times = check_method(frames, times, resolution, span, label, os.path.basename(source))
+        check_near_truth(times, truth_dir, label)
+        if isinstance(frames, np.memmap) and os.path.realpath(source).startswith(os.path.realpath(frames_dir) + os.sep):
+            frames = np.array(frames)
+        user[name] = Sequence(frames, times)
+        sources[name] = {"dir": os.path.abspath(directory), "source": os.path.abspath(source)}
+    return user, sources
+
+
+def evaluate_run(out: str, methods: dict[str, str] | None = None) -> dict:
+    """``camarray evaluate RUN [--method NAME=DIR ...]``: rebuild every reconstruction from the run's
+    host-side files, score it — and each of a user's ``methods`` ({name: directory in the
+    :mod:`evaluation.highspeed.methods` format}) beside them — against the ground truth; write ``scores.json``,
+    ``scores.md`` (both replaced only once everything is scored) and pictures. A user's method that cannot be
+    scored is refused (:class:`ConfigError`) before anything is written — or, when none of its frames is near
+    a ground-truth frame that is scored (known once the built-in methods are reconstructed), before the
+    scores are."""
+    methods = methods or {}
+    _check_names(methods)
+    loaded = _load_run(out)
+    user, sources = _user_methods(methods, loaded[2], out)
+    run, cal, recon = _reconstruct(out, out, loaded)
+    scores, sequences, ideal = _score(out, run, cal, recon, user)
+    for name, where in sources.items():
+        scores["methods"][name]["user_method"].update(where)
+    write_pictures(out, sequences, ideal)
+    plot_per_frame(out, scores)
+    extra = overlap_table_lines(scores["overlapped"], recon.deconvolution) if "overlapped" in scores else []
+    write_table(out, scores, extra)
+    write_json(os.path.join(out, "scores.json"), scores)
+    return scores
+
+
+def score_method(run_dir: str, frames, times_s, name: str = "mine") -> dict:
+    """Score your own reconstruction of a run's high-speed video with the metrics of ``camarray evaluate``,
+    beside the built-in methods; nothing is written into ``run_dir`` (the built-in methods are
+    reconstructed, again, into a temporary directory, from the run's host-side files).
+
+    Parameters
+    ----------
+    run_dir : str
+        A directory written by ``camarray run``.
+    frames : array_like, (T, H, W, 3) floating point
+        Your frames in the reference camera's view at the run's resolution, DN on the calibrated cameras'
+        scale (the built-in methods': 0–255; ``frames/<method>/frames.npy``); NaN where you have no estimate.
+        Scored as float32.
+    times_s : array_like, (T,)
+        The instant each frame stands for, seconds on the capture's clock (from its start), increasing.
+    name : str
+        Your method's name: a plain identifier, not a built-in method's.
+
+    Returns
+    -------
+    dict
+        The ``scores.json`` content: ``scores["methods"][name]`` has every metric the built-in methods have
+        (``scores["methods"]["naive"]`` …), scored on the ground-truth frames the naive interleave is scored
+        against (:func:`evaluation.highspeed.methods.match_method`), with ``user_method`` (frames given) and timing
+        errors ``None`` (not known for frames from outside).
+
+    Raises :class:`simulator.config.ConfigError`, naming the problem, for a bad name, frames of the wrong shape
+    or type, a count that does not match the instants, instants outside the capture.
+
+    Example::
+
+        import json, numpy as np
+        from camarray.apps.highspeed.run import score_method
+
+        frames = np.load("out/run-fan/frames/naive/frames.npy")  # or your own (T, H, W, 3) float DN
+        with open("out/run-fan/frames/naive/times.json") as f:
+            times_s = json.load(f)["times_s"]
+        scores = score_method("out/run-fan", frames, times_s, name="mine")
+        print(scores["methods"]["mine"]["psnr_center_db"], scores["methods"]["naive"]["psnr_center_db"])  # equal
+    """
+    _check_names([name])
+    loaded = _load_run(run_dir)
+    label = f"score_method(name={name!r})"
+    frames, times = check_method(frames, times_s, loaded[2]["naive"].resolution, capture_span_s(loaded[2]), label)
+    check_near_truth(times, os.path.join(run_dir, "naive"), label)
+    with tempfile.TemporaryDirectory(prefix="camarray-score-") as tmp:
+        run, cal, recon = _reconstruct(run_dir, tmp, loaded, pictures=False)
+        scores = _score(run_dir, run, cal, recon, {name: Sequence(frames, times)})[0]
+    scores["methods"][name]["user_method"]["source"] = "python"
+    return scores

@@ -1,0 +1,280 @@
+"""``camarray mosaic --out DIR``: a high-resolution, high-dynamic-range mosaic of the vista, end to end (SIG05
+§4.1, figs. 6–7).
+
+1. Render the static ``vista`` through the splayed telephoto rig (default ``sig05-mosaic``): one frame per
+   camera (``DIR/capture``); the light box (``DIR/lightbox``) and the lens chart (``DIR/chart``) through the
+   same cameras. Every camera's lens blurs, veils and distorts its light (:mod:`simulator.optics`).
+2. Calibration through the host: on the light box an exposure sweep → each camera's inverted response
+   (:mod:`pipeline.mosaic.hdr`) and its flat field (:mod:`pipeline.calibration.flatfield`); on the chart its lens — sharpness,
+   veiling glare, radial distortion (:mod:`pipeline.mosaic.lens`).
+3. For each metering (uniform, metered, four-exposure; :func:`pipeline.mosaic.stitch.meter`): set the exposure
+   registers, capture, convert to relative irradiance and undistort; register the cameras once, on the
+   metered capture (the rig does not move between exposures); composite: the average, each camera's glare
+   taken out, the multi-band blend (:mod:`pipeline.mosaic.stitch`); two ablations of the four-exposure mosaic
+   (:data:`ABLATIONS`).
+4. The truth: the vista through a virtual wide camera with the mosaic's field of view and pixels, an ideal
+   lens (``DIR/truth``); scores (:mod:`evaluation.mosaic`), the slanted-edge resolution and the lens
+   calibration's accuracy included; ``DIR/mosaic.png`` (uniform | metered | four-exposure | truth, one tone
+   map for all), ``DIR/errors.png``, ``DIR/<method>.exr``, ``DIR/scores.md``, ``DIR/scores.json``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import sys
+import time
+
+import numpy as np
+
+from camarray.apps.pictures import contact_sheet, to_srgb8, write_png, write_scores
+from camarray.cameras.host import ArrayHost
+from common.jsonio import write_json
+from evaluation.mosaic import LUMA, score_lens_calibration, score_mosaics, score_resolution
+from pipeline.calibration.calibrate import exposure_sweep
+from pipeline.calibration.flatfield import measure_flat_fields
+from pipeline.mosaic.hdr import inverse_response
+from pipeline.mosaic.lens import ChartLayout, measure_lenses
+from pipeline.mosaic.stitch import (
+    METHODS,
+    Registration,
+    blend,
+    camera_irradiance,
+    check_overlap,
+    composite,
+    meter,
+    mosaic_camera,
+    register,
+    remove_veils,
+)
+from scenes import scene_config
+from sensors.registers import EXPOSURE_STEP_S
+from simulator.capture import ensure_capture
+from simulator.config import CameraSpec, CaptureConfig, LensConfig, RigConfig
+from simulator.exr import write_exr
+
+__all__ = ["run_mosaic", "SWEEP_STEPS", "LIGHTBOX_DISTANCE_M"]
+
+SWEEP_STEPS = (1, 2, 3, 4, 5, 6, 7, 8)  #: the light-box sweep's exposures, 205 µs steps: 40 DN to saturation
+LIGHTBOX_DISTANCE_M = 3.0  #: the light box stands close, filling every splayed view (SIG05 §4.1: "close enough
+#: to the array to fill the field of view of all cameras")
+FLAT_STEPS = 3  #: the flat field's exposure, steps (≈ 130 DN)
+TRUTH_SPP_FACTOR = 4  #: the truth's samples per pixel, × the capture's
+
+
+def _log(msg: str) -> None:
+    print(f"camarray mosaic: {msg}", file=sys.stderr)
+
+
+def _lightbox_config(cfg: CaptureConfig, scene: str = "flat") -> CaptureConfig:
+    """The light box (``flat``) or the lens chart in front of it, close to the rig."""
+    return dataclasses.replace(cfg, scene=scene, scene_params={"distance_m": LIGHTBOX_DISTANCE_M})
+
+
+def design_size(host: ArrayHost) -> tuple[int, int]:
+    """The mosaic's size, px, as the mount was designed (its cameras' designed rotations, the nominal lens)."""
+    f = host.nominal_focal_length_px
+    w, h = host.resolution
+    K = np.array([[f, 0.0, w / 2], [0.0, f, h / 2], [0.0, 0.0, 1.0]])
+    design = Registration(dict(enumerate(host.nominal_rotations)), {k: K for k in range(host.n_cameras)}, 0, 0, [])
+    return mosaic_camera(design, host.resolution)[1]
+
+
+def plan_mosaic(out: str, base: CaptureConfig, preset: str = "ov8610", sensor_seed: int = 0,
+                progress: bool = True) -> dict:
+    """``camarray mosaic --plan``: the designed mosaic's size and field of view, rendering only the light box."""
+    cfg = dataclasses.replace(base, duration_s=1.0 / base.timing.fps)
+    path = os.path.join(out, "lightbox")
+    ensure_capture(_lightbox_config(cfg), path, progress, ground_truth=False)
+    box = ArrayHost(path, preset, sensor_seed)
+    check_overlap(dict(enumerate(box.nominal_rotations)), box.nominal_focal_length_px, box.resolution)
+    size = design_size(box)
+    f = box.nominal_focal_length_px
+    fov = [float(2 * np.degrees(np.arctan(n / 2 / f))) for n in size]
+    plan = {"rig": cfg.rig.preset, "cameras": box.n_cameras, "design_size": list(size), "field_of_view_deg": fov}
+    write_json(os.path.join(out, "plan.json"), plan)
+    return plan
+
+
+#: the pipeline's variants scored beside the three meterings (all: glare removed, multi-band blended)
+ABLATIONS = {"four-exposure, single-band": {"multiband": False}, "four-exposure, glare kept": {"deglare": False}}
+
+
+def run_mosaic(out: str, base: CaptureConfig, preset: str = "ov8610", sensor_seed: int = 0,
+               progress: bool = True) -> dict:
+    t0 = time.perf_counter()
+    cfg = dataclasses.replace(base, duration_s=1.0 / base.timing.fps)
+    paths = {name: os.path.join(out, name) for name in ("capture", "lightbox", "chart", "truth")}
+    _log(f"rendering the light box, the lens chart and the {cfg.scene} through {cfg.rig.camera_count} cameras")
+    ensure_capture(_lightbox_config(cfg), paths["lightbox"], progress, ground_truth=False)
+    box = ArrayHost(paths["lightbox"], preset, sensor_seed)
+    check_overlap(dict(enumerate(box.nominal_rotations)), box.nominal_focal_length_px, box.resolution)  # before the long render
+    ensure_capture(_lightbox_config(cfg, "lens-chart"), paths["chart"], progress, ground_truth=False)
+    ensure_capture(cfg, paths["capture"], progress, ground_truth=False)
+    clock = {"render_s": time.perf_counter() - t0}
+    t = time.perf_counter()
+    # radiometric and lens calibration on the light box and the chart, through the host
+    registers = {k: box.registers(k) for k in range(box.n_cameras)}
+    sweep = exposure_sweep(box, registers, SWEEP_STEPS)
+    exposures = np.array(SWEEP_STEPS) * EXPOSURE_STEP_S
+    responses = {k: inverse_response(exposures, sweep[k]) for k in range(box.n_cameras)}
+    flats = measure_flat_fields(box, {k: r.with_(exposure=FLAT_STEPS) for k, r in registers.items()})
+    layout = _chart_layout()
+    lenses = measure_lenses(ArrayHost(paths["chart"], preset, sensor_seed), registers, responses, flats, layout,
+                            box.nominal_focal_length_px)
+    mtf50 = np.median([m.mtf50 for m in lenses.values()])
+    sharpness = {k: m.mtf50 / mtf50 for k, m in lenses.items()}
+    clock["calibration_s"], t = time.perf_counter() - t, time.perf_counter()
+    # the capture, metered three ways
+    host = ArrayHost(paths["capture"], preset, sensor_seed)
+    holes = _holes(host)
+    frames, steps = {}, {}
+    for method in METHODS:
+        steps[method] = meter(host, method, holes)
+        frames[method] = host.capture_rgb()
+        _log(f"{method}: exposures {min(steps[method].values())}–{max(steps[method].values())} steps")
+    clock["metering_s"], t = time.perf_counter() - t, time.perf_counter()
+    # registration on the metered frames, as log-irradiance greys (the same scale for every camera)
+    seconds = {m: {k: s * EXPOSURE_STEP_S for k, s in st.items()} for m, st in steps.items()}
+    focal = host.nominal_focal_length_px
+    irradiance = {m: camera_irradiance(frames[m], seconds[m], responses, flats, lenses, focal) for m in METHODS}
+    greys = {k: _log_grey(E) for k, E in irradiance["metered"][0].items()}
+    _log("registering the cameras (SIFT, matching, bundle adjustment)")
+    reg = register(greys, dict(enumerate(host.nominal_rotations)), host.nominal_focal_length_px, host.resolution)
+    K, size = mosaic_camera(reg, host.resolution)
+    clock["registration_s"], t = time.perf_counter() - t, time.perf_counter()
+    _log(f"compositing {size[0]}x{size[1]}: glare removed, multi-band blended")
+    variants = {m: (m, {}) for m in METHODS} | {name: ("four-exposure", o) for name, o in ABLATIONS.items()}
+    mosaics = {name: _mosaic(*irradiance[m], lenses, sharpness, reg, K, size, **o) for name, (m, o) in variants.items()}
+    clock["compositing_s"], t = time.perf_counter() - t, time.perf_counter()
+    _log(f"mosaic {size[0]}x{size[1]}; rendering the truth through a virtual wide camera")
+    ensure_capture(_truth_config(cfg, K, size), paths["truth"], progress, ground_truth=False)
+    clock["truth_render_s"], t = time.perf_counter() - t, time.perf_counter()
+    scores, truth, aligned = score_mosaics(paths["truth"], paths["capture"], reg.rotations, reg.intrinsics, K,
+                                           {m: (v.irradiance, v.weight, v.coverage) for m, v in mosaics.items()},
+                                           reg.adjusted)
+    scores["resolution"] = score_resolution(paths["truth"], paths["capture"], truth, aligned,
+                                            irradiance["metered"][0])
+    scores["lens_calibration"] = score_lens_calibration(paths["capture"], lenses)
+    scores.update({"mosaic_size": list(size), "design_size": list(design_size(host)),
+                   "registered_cameras": len(reg.adjusted), "matched_pairs": reg.pairs,
+                   "matches": reg.matches, "exposure_steps": {m: {str(k): s for k, s in st.items()}
+                                                              for m, st in steps.items()},
+                   "lenses": {str(k): m.to_json() for k, m in lenses.items()},
+                   "seconds": {**clock, "total_s": time.perf_counter() - t0},
+                   "seed": cfg.seed, "sensor_seed": sensor_seed})
+    _write(out, scores, truth, aligned)
+    return scores
+
+
+def _mosaic(E: dict, w: dict, lenses: dict, priority: dict, reg: Registration, K: np.ndarray,
+            size: tuple[int, int], deglare: bool = True, multiband: bool = True):
+    """One mosaic: the average as the scene estimate, each camera's veil taken out, then blended (each camera's
+    ``priority`` its lens's sharpness)."""
+    if deglare:
+        E = remove_veils(E, w, lenses, reg, composite(E, w, reg, K, size))
+    return blend(E, w, reg, K, size, priority) if multiband else composite(E, w, reg, K, size)
+
+
+def _chart_layout() -> ChartLayout:
+    """The lens chart's layout as the lab printed it (scene ``lens-chart``'s design: no camera's truth)."""
+    chart = scene_config("lens-chart", LIGHTBOX_DISTANCE_M, distance_m=LIGHTBOX_DISTANCE_M)
+    return ChartLayout(chart.square_m / chart.pitch_m, chart.tilt_deg)
+
+
+def _holes(host: ArrayHost) -> dict[int, tuple[int, int]]:
+    """Each camera's (row, column) on the mount, from its designed view direction (rows share a pitch)."""
+    axes = {k: R[2] for k, R in enumerate(host.nominal_rotations)}
+    pitch = np.round([np.arcsin(a[1]) for a in axes.values()], 6)
+    yaw = np.round([np.arctan2(a[0], a[2]) for a in axes.values()], 3)
+    rows, cols = np.unique(pitch), np.unique(np.round(yaw, 3))
+    return {k: (int(np.searchsorted(rows, p)), int(np.argmin(np.abs(cols - y))))
+            for k, p, y in zip(axes, pitch, yaw, strict=True)}
+
+
+GREY_STOPS = 6.0  #: the features' grey scale: this many stops of log₂ irradiance around each camera's median
+
+
+def _log_grey(E: np.ndarray) -> np.ndarray:
+    """8-bit grey for feature detection: log₂ relative irradiance over :data:`GREY_STOPS` around the frame's
+    median — the same contrast in every camera whatever its exposure (SIFT is indifferent to the offset), so
+    that a view of featureless sky stays flat instead of having its noise stretched into keypoints."""
+    y = np.log2(np.maximum(E @ LUMA, 2.0**-16))
+    grey = (y - np.median(y)) / GREY_STOPS + 0.5
+    return np.clip(grey * 255, 0, 255).astype(np.uint8)
+
+
+def _resolution_lines(scores: dict) -> list[str]:
+    """The slanted-edge table (the vista's chart) and the lens calibration's accuracy."""
+    res, cal = scores["resolution"], scores["lens_calibration"]
+    lines = ["", "Effective resolution, slanted-edge SFR of the vista's chart (horizontal; MTF10 limit):", "",
+             "| image | MTF50 (cycles/px) | effective pixels across its width |", "|---|---|---|"]
+    rows = [("truth (virtual wide camera)", res["truth"]), *res["methods"].items()]
+    if "single_camera" in res:
+        rows.insert(1, (f"one camera ({res['single_camera']['camera']})", res["single_camera"]))
+    for name, r in rows:
+        lines.append(f"| {name} | {r['mtf50_cy_per_px']:.3f} | {r['effective_px']:.0f} of {r['width_px']} |"
+                     if r and "mtf50_cy_per_px" in r else f"| {name} | — | no usable edge |")
+    g, sc, b, k1 = (cal[k] for k in ("glare_fraction_rel_error", "glare_scale_rel_error", "blur_sigma_px", "radial_k1"))
+    lines += ["", f"Lens chart, {cal['cameras']} cameras (measured against the rig's truth): glare share off by "
+              f"{100 * g['median_abs']:.1f} % median ({100 * g['max_abs']:.1f} % max), its radius by "
+              f"{100 * sc['median_abs']:.1f} % median; blur σ of the whole chain {b['measured_chain_median']:.2f} px "
+              f"median (the lenses' own {b['true_lens_median']:.2f} px; correlation {b['correlation']:.2f}); radial "
+              f"distortion k1 {k1['measured_median']:.2f} median (true {k1['true_median']:.2f}; off by "
+              f"{k1['abs_error_median']:.2f} median); one "
+              f"camera resolves {cal['effective_px_median']:.0f} of {cal['width_px']} pixels (median; SIG05 §4.1: about 400 "
+              "of 640)."]
+    return lines
+
+
+def _truth_config(cfg: CaptureConfig, K: np.ndarray, size: tuple[int, int]) -> CaptureConfig:
+    """One ideal pinhole camera at the rig's centre, looking forward, with the mosaic's K and size."""
+    pitch = cfg.rig.pixel_pitch_m * 640 / size[0]  # the rig's pixel pitch at this width (RigConfig's binning)
+    lens = LensConfig("virtual wide camera", float(K[0, 0]) * pitch)
+    rig = RigConfig(preset="file", specs=(CameraSpec((0.0, 0.0, 0.0)),), lens=lens, resolution=size,
+                    object_distance_m=cfg.rig.object_distance_m, variation=False)
+    return dataclasses.replace(cfg, rig=rig, render=dataclasses.replace(
+        cfg.render, spp=TRUTH_SPP_FACTOR * cfg.render.spp, static_reuse=False))
+
+
+def _write(out: str, scores: dict, truth: np.ndarray, aligned: dict) -> None:
+    scale = 0.18 / float(np.median(truth @ LUMA))  # one exposure for every picture: the truth's median grey
+    tiles = [to_srgb8(np.nan_to_num(aligned[m]), scale) for m in METHODS] + [to_srgb8(truth, scale)]
+    small = [t[::4, ::4] for t in tiles]
+    write_png(os.path.join(out, "mosaic.png"), contact_sheet(small, [*METHODS, "truth"], cols=2))
+    y_truth = np.maximum(truth @ LUMA, 1e-12)
+    errs = []
+    for m in METHODS:
+        e = np.abs(np.log2(np.maximum(np.nan_to_num(aligned[m]) @ LUMA, 1e-12) / y_truth))
+        rgb = np.stack([np.clip(e / 2, 0, 1)] * 3, -1)  # 0 (black) … 2 stops or more (white)
+        rgb[np.isnan(aligned[m][..., 0])] = (0.6, 0.0, 0.6)  # unmeasured: magenta
+        errs.append((rgb[::4, ::4] * 255).astype(np.uint8))
+    write_png(os.path.join(out, "errors.png"), contact_sheet(errs, [f"{m}: |log2 error|" for m in METHODS], cols=3))
+    for m in METHODS:
+        write_exr(os.path.join(out, f"{m}.exr"), np.nan_to_num(aligned[m]))
+    lines = ["| metering | RMS log₂ error (stops) | median abs error | HDR-FLIP | unmeasured | dynamic range measured "
+             "(stops) |", "|---|---|---|---|---|---|"]
+    for m, s in scores["methods"].items():
+        lines.append(f"| {m} | {s['log2_error_rms_stops']:.3f} | {s['log2_error_median_abs_stops']:.3f} | "
+                     f"{s['hdr_flip']:.4f} | {s['unmeasured_fraction']:.4f} | {s['dynamic_range_stops']:.1f} |")
+    w, h = scores["mosaic_size"]
+    c = scores["seconds"]
+    r = scores["registration_error_px"]["registered"]
+    d = scores["registration_error_px"].get("design_only")
+    lines += ["", f"Mosaic {w}×{h} px (designed: {scores['design_size'][0]}×{scores['design_size'][1]}); "
+              f"{scores['registered_cameras']} of {len(scores['exposure_steps']['metered'])} cameras registered by "
+              f"features ({scores['matched_pairs']} matched pairs, {scores['matches']} inlier matches; the rest, seeing "
+              f"only sky, keep their designed aim); registration error on the object plane: registered cameras median "
+              f"{r['median']:.2f} px, max {r['max']:.1f} px"
+              + (f"; design-only median {d['median']:.1f} px" if d else "") + ". The truth spans "
+              f"{scores['truth_dynamic_range_stops']:.1f} stops; the mosaic's world orientation was off the true "
+              f"one by {scores['alignment_deg']:.3f}° (aligned before scoring).",
+              f"Time (s): renders {c['render_s']:.0f} (reused when present), light-box calibration "
+              f"{c['calibration_s']:.0f}, metering {c['metering_s']:.0f}, registration {c['registration_s']:.0f}, "
+              f"compositing {c['compositing_s']:.0f}, truth render {c['truth_render_s']:.0f}; total {c['total_s']:.0f}.",
+              f"HDR-FLIP over one exposure range for all, FLIP's own for the truth: {scores['flip_exposures']}.",
+              *_resolution_lines(scores),
+              "", "mosaic.png: uniform | metered | four-exposure | truth (one tone map, ¼ size); errors.png: "
+              "|log₂ error| per metering (white ≥ 2 stops, magenta unmeasured)."]
+    write_scores(out, lines, scores)
+

@@ -1,0 +1,92 @@
+"""Pictures of a capture: tone mapping, contact sheets and MP4 videos; and the score files beside them.
+
+Linear radiance is shown through a fixed exposure scale and the sRGB transfer
+curve (IEC 61966-2-1), so brightness is comparable between images.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from common.jsonio import write_json
+
+__all__ = ["to_srgb8", "contact_sheet", "write_png", "write_mp4", "write_scores"]
+
+
+def to_srgb8(linear: np.ndarray, scale: float = 1.0) -> np.ndarray:
+    """Linear RGB → 8-bit sRGB (clipped)."""
+    x = np.clip(np.asarray(linear, np.float64) * scale, 0.0, 1.0)
+    srgb = np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
+    return np.round(srgb * 255).astype(np.uint8)
+
+
+def contact_sheet(images: list[np.ndarray], labels: list[str] | None = None, cols: int = 8,
+                  pad: int = 2) -> np.ndarray:
+    """Tile equally sized 8-bit RGB images into one, with optional text labels."""
+    import cv2  # noqa: PLC0415
+
+    h, w = images[0].shape[:2]
+    rows = int(np.ceil(len(images) / cols))
+    sheet = np.full((rows * (h + pad) + pad, cols * (w + pad) + pad, 3), 32, np.uint8)
+    for k, img in enumerate(images):
+        r, c = divmod(k, cols)
+        y, x = pad + r * (h + pad), pad + c * (w + pad)
+        tile = np.ascontiguousarray(img)
+        if labels:
+            scale = max(0.3, w / 400)
+            cv2.putText(tile, labels[k], (3, int(14 * scale) + 2), cv2.FONT_HERSHEY_SIMPLEX, scale,
+                        (255, 255, 0), 1, cv2.LINE_AA)
+        sheet[y : y + h, x : x + w] = tile
+    return sheet
+
+
+def write_scores(out: str, lines: list[str], scores: dict) -> None:
+    """``out/scores.md`` (the lines, for people) and ``out/scores.json`` (the scores, for programs)."""
+
+    with open(os.path.join(out, "scores.md"), "w") as f:
+        f.write("\n".join(lines) + "\n")
+    write_json(os.path.join(out, "scores.json"), scores)
+
+
+def write_png(path: str, image8: np.ndarray) -> None:
+    """Write an 8-bit RGB (H, W, 3) or single-channel (H, W) image — e.g. a raw Bayer mosaic — as PNG."""
+    import cv2  # noqa: PLC0415
+
+    pixels = image8 if image8.ndim == 2 else image8[..., ::-1]  # OpenCV writes BGR
+    if not cv2.imwrite(path, np.ascontiguousarray(pixels)):
+        raise OSError(f"could not write {path}")
+
+
+def write_mp4(path: str, frames: list[np.ndarray], fps: float = 30.0) -> None:
+    """Encode 8-bit RGB frames as H.264 (yuv420p) with PyAV; sizes are padded to even.
+
+    The encoder runs in a fresh process: in a process where Dr.Jit has run kernels, the same frames came
+    out as different bytes from one call to the next (x264's floating-point decisions depend on the thread's
+    floating-point state, which the JIT's threads leave changed), so the video was not reproducible."""
+    import multiprocessing  # noqa: PLC0415
+    from concurrent.futures import ProcessPoolExecutor  # noqa: PLC0415
+
+    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
+        pool.submit(_encode_mp4, path, frames, fps).result()
+
+
+def _encode_mp4(path: str, frames: list[np.ndarray], fps: float) -> None:
+    import av  # noqa: PLC0415
+
+    h, w = frames[0].shape[:2]
+    h2, w2 = h + h % 2, w + w % 2
+    tmp = path + ".partial.mp4"
+    with av.open(tmp, mode="w") as container:
+        stream = container.add_stream("libx264", rate=int(round(fps)))
+        stream.width, stream.height, stream.pix_fmt = w2, h2, "yuv420p"
+        stream.options = {"crf": "23", "threads": "1"}  # x264's frame threads made the bytes vary run to run
+        for f in frames:
+            img = np.zeros((h2, w2, 3), np.uint8)
+            img[:h, :w] = f
+            for packet in stream.encode(av.VideoFrame.from_ndarray(img, format="rgb24")):
+                container.mux(packet)
+        for packet in stream.encode():
+            container.mux(packet)
+    os.replace(tmp, path)

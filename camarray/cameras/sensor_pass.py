@@ -1,0 +1,241 @@
+"""``camarray capture``: pass a rendered capture through every camera's sensor model.
+
+Reads a complete render in ``DIR`` (:func:`simulator.capture.load_render`) and writes, beside it, two things
+kept apart by the truth firewall:
+
+* ``DIR/sensor-<preset>-<stream>[-<rate>kbps[-intra|-gop<N>]]-s<seed>/`` — the **host side**: what the boards stream and
+  what the host knows it commanded (layout in :mod:`pipeline.streams`; commanded triggers, registers, the
+  lens's nominal datasheet values);
+* ``DIR/truth/sensor-<…>/sensors.json`` — the **truth**: every camera's drawn sensor parameters and the
+  preset's configuration (evaluation side only).
+
+Each camera's sensor is drawn from ``SeedSequence(seed)`` spawned per camera, and each frame's noise from
+its own generator: the same seed gives identical files; another preset or seed writes another directory,
+never over this one.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import shutil
+
+import numpy as np
+
+from camarray.apps.pictures import write_png
+from common.errors import SensorError
+from common.jsonio import write_json
+from evaluation.metrics import psnr_db
+from pipeline.streams import SENSOR_MANIFEST_KIND
+from sensors.camera import check_sensor_size, draw_sensor
+from sensors.model import expose
+from sensors.presets import sensor_preset
+from sensors.registers import Registers
+from sensors.stream import (
+    DEFAULT_BITRATE_BPS,
+    DEFAULT_GOP,
+    board_rgb,
+    decode_mpeg2,
+    encode_mpeg2,
+    stream_info,
+)
+from simulator.capture import load_render
+from simulator.config import rig_config_from_dict, to_dict
+from simulator.exr import read_exr
+
+__all__ = ["apply_sensors", "check_sensor_options", "draw_array_sensors", "rendered_phases_s", "RAW_KEPT",
+           "sensor_dir_name", "sensor_truth_dir"]
+
+RAW_KEPT = 20  #: raw frames kept per camera beside the MPEG-2 stream (SIG05 §3: "about 20")
+
+
+def draw_array_sensors(rig, resolution: tuple[int, int], cfg, seed: int) -> list:
+    """Every camera's sensor for a rig: drawn from ``SeedSequence(seed)`` spawned per camera, so the same
+    seed is the same physical array in every capture of the same rig (vignetting follows each camera's true
+    intrinsics)."""
+    seqs = np.random.SeedSequence(seed).spawn(len(rig.cameras))
+    return [draw_sensor(cfg, c.K, resolution, np.random.default_rng(s))
+            for c, s in zip(rig.cameras, seqs, strict=True)]
+
+
+def sensor_dir_name(preset: str, stream: str, bitrate_bps: int, seed: int, gop: int = DEFAULT_GOP) -> str:
+    """Where one sensor pass goes: every setting that changes the files is in the name (the default GOP
+    adds nothing, I-frame only adds ``-intra``, another GOP ``-gop<N>``)."""
+    rate = ""
+    if stream == "mpeg2":
+        rate = f"-{bitrate_bps // 1000}kbps" + ("" if gop == DEFAULT_GOP else "-intra" if gop == 1 else f"-gop{gop}")
+    return f"sensor-{preset}-{stream}{rate}-s{seed}"
+
+
+def sensor_truth_dir(directory: str, name: str) -> str:
+    """Where a sensor pass's truth goes: ``DIR/truth/<sensor dir name>/``."""
+    return os.path.join(directory, "truth", name)
+
+
+def rendered_phases_s(manifest: dict) -> dict[int, float]:
+    """Each camera's trigger phase as rendered: its phase offset, shifted like the render shifted it so that
+    no trigger precedes t = 0 (:func:`simulator.timing.frame_timings`)."""
+    n = len(manifest["firing_order"])
+    phases = list(manifest["config"]["timing"]["phase_offsets_s"]) or [0.0] * n
+    lead = max(0.0, -min(phases))
+    return {k: float(p) + lead for k, p in enumerate(phases)}
+
+
+def _registers_for(cams, manifest, overrides: dict | None) -> dict[int, Registers]:
+    """Each camera's registers: factory values, then ``overrides``; exposure and trigger phase are what the
+    scene was rendered with (the light a camera gathered cannot change afterwards) — an override that
+    disagrees is refused."""
+    out = {}
+    for k, cam in enumerate(cams):
+        reg = cam.factory_registers
+        if overrides and str(k) in overrides:
+            given = overrides[str(k)]
+            try:
+                o = dict(given)
+                if "exposure_s" in o:  # seconds: must be a positive multiple of 205 µs
+                    o["exposure"] = Registers.exposure_steps(float(o.pop("exposure_s")))
+                reg = Registers(tuple(o.get("gain", reg.gain)), tuple(o.get("offset", reg.offset)),
+                                o.get("exposure", reg.exposure), float(o.get("phase_s", reg.phase_s)))
+            except SensorError:
+                raise
+            except (TypeError, ValueError):
+                raise SensorError(f"camera {k}: registers {given!r} are malformed; give an object like "
+                                  '{"gain": [8, 8, 8], "offset": [16, 16, 16], "exposure": 3, "phase_s": 0.0}'
+                                  ) from None
+        out[k] = reg
+    exposures = {f["camera"]: f["exposure_s"] for f in manifest["frames"]}
+    phases = rendered_phases_s(manifest)
+    for k, exposure_s in exposures.items():
+        steps = Registers.exposure_steps(exposure_s)
+        given = overrides.get(str(k), {}) if overrides else {}
+        if "exposure" in given and out[k].exposure != steps:
+            raise SensorError(f"camera {k}: exposure register {out[k].exposure} steps does not match the "
+                              f"rendered exposure {exposure_s:g} s; re-render with --exposure")
+        if "phase_s" in given and abs(out[k].phase_s - phases[k]) > 1e-12:
+            raise SensorError(f"camera {k}: phase register {out[k].phase_s:g} s does not match the rendered "
+                              f"trigger phase {phases[k]:g} s; re-render with those phase offsets")
+        out[k] = out[k].with_(exposure=steps, phase_s=phases[k])
+    return out
+
+
+def _host_manifest(manifest: dict, cfg, preset: str, stream: str, bitrate_bps: int, seed: int, regs,
+                   gop: int = DEFAULT_GOP) -> dict:
+    """The host's record of a capture: what it configured and commanded, nothing it could not know."""
+    rig_cfg, timing = manifest["config"]["rig"], manifest["config"]["timing"]
+    w = rig_cfg["resolution"][0]
+    return {"kind": SENSOR_MANIFEST_KIND, "complete": False, "seed": seed, "preset": preset, "stream": stream,
+            "bitrate_bps": bitrate_bps, **({"gop": gop} if stream == "mpeg2" else {}), "cfa": cfg.cfa, "bits": cfg.bits,
+            "render": os.path.basename(os.path.abspath(manifest["_dir"])),
+            "fps": timing["fps"], "cameras": len(manifest["firing_order"]), "firing_order": manifest["firing_order"],
+            "resolution": rig_cfg["resolution"],
+            "lens": _host_lens(rig_cfg, w),
+            "registers": {str(k): r.to_json() for k, r in regs.items()}, "frames": []}
+
+
+def _host_lens(rig_dict: dict, width: int) -> dict:
+    """The lens the host knows it mounted: the datasheet's values (focal length, F-number, rated field of
+    view) and the sensor's pixel pitch at this resolution — nominal, not any camera's own; per camera where a
+    rig file gives a camera another lens."""
+    rig_cfg = rig_config_from_dict(rig_dict)
+    lens = {**to_dict(rig_cfg.default_lens), "pixel_pitch_m": rig_cfg.pixel_pitch_m * 640 / width}
+    own = {str(k): to_dict(spec.lens) for k, spec in enumerate(rig_cfg.specs)
+           if spec.lens is not None and rig_cfg.cameras is None}  # (a subset renumbers the cameras)
+    return {**lens, **({"per_camera": own} if own else {})}
+
+
+def check_sensor_options(preset: str, stream: str = "raw", bitrate_bps: int = DEFAULT_BITRATE_BPS, seed: int = 0,
+                         resolution: tuple[int, int] | None = None, gop: int = DEFAULT_GOP):
+    """Refuse, before any work starts, a sensor pass that cannot run (unknown preset or stream, a bit rate,
+    GOP or seed out of range, an image too small for the CFA); return the preset's :class:`SensorConfig`."""
+    if stream not in ("raw", "mpeg2"):
+        raise SensorError(f"unknown stream {stream!r}; choose raw or mpeg2")
+    if not isinstance(gop, int) or gop < 1:
+        raise SensorError(f"--gop {gop} must be a whole number of frames, at least 1 (1: I-frame only)")
+    if gop != DEFAULT_GOP and stream != "mpeg2":
+        raise SensorError(f"--gop {gop} / --intra-only only apply to MPEG-2 streams; add --stream mpeg2")
+    if bitrate_bps <= 0:
+        raise SensorError(f"--bitrate {bitrate_bps} must be positive (bits per second)")
+    if seed < 0:
+        raise SensorError(f"sensor seed {seed} must be non-negative")
+    if resolution is not None:
+        check_sensor_size(resolution)
+    return sensor_preset(preset)
+
+
+def apply_sensors(directory: str, preset: str = "ov8610", stream: str = "raw",
+                  bitrate_bps: int = DEFAULT_BITRATE_BPS, seed: int = 0,
+                  registers: dict | None = None, progress=lambda it: it, gop: int = DEFAULT_GOP) -> dict:
+    """Run the sensor model over a render capture; return the host-side manifest (``_dir``: where it is).
+    MPEG-2 streams have an I-frame every ``gop`` frames (1: I-frame only)."""
+    cfg = check_sensor_options(preset, stream, bitrate_bps, seed, gop=gop)
+    manifest, rig = load_render(directory)
+    manifest["_dir"] = directory
+    cams = draw_array_sensors(rig, tuple(manifest["config"]["rig"]["resolution"]), cfg, seed)
+    regs = _registers_for(cams, manifest, registers)
+
+    name = sensor_dir_name(preset, stream, bitrate_bps, seed, gop)
+    out, truth = os.path.join(directory, name), sensor_truth_dir(directory, name)
+    for d in (out, truth):
+        shutil.rmtree(d, ignore_errors=True)
+        os.makedirs(d)
+    host = _host_manifest(manifest, cfg, preset, stream, bitrate_bps, seed, regs, gop)
+    write_json(os.path.join(out, "manifest.json"), host)
+    write_json(os.path.join(truth, "sensors.json"), {
+        "preset": preset, "seed": seed, "sensor_config": dataclasses.asdict(cfg),
+        "cameras": {str(k): c.summary() for k, c in enumerate(cams)}})
+
+    by_camera: dict[int, list[dict]] = {}
+    for f in sorted(manifest["frames"], key=lambda f: (f["camera"], f["frame"])):
+        by_camera.setdefault(f["camera"], []).append(f)
+    frames, sizes = [], {"raw_bytes": 0, "es_bytes": 0, "file_bytes": 0, "psnr": [], "streams": {}}
+    for k, cam_frames in progress(sorted(by_camera.items())):
+        board = []
+        for i, f in enumerate(cam_frames):
+            radiance = read_exr(os.path.join(directory, f["path"]))[0]
+            rng = np.random.default_rng(np.random.SeedSequence([seed, 1 + k, f["frame"]]))
+            raw = expose(cams[k], radiance, regs[k], rng).raw
+            entry = {"camera": k, "frame": f["frame"], "slot": f["slot"], "trigger_s": f["commanded_trigger_s"],
+                     "row_time_s": f["row_time_s"], "exposure_s": regs[k].exposure_s, "registers": regs[k].to_json()}
+            if stream == "raw" or i < RAW_KEPT:
+                entry["raw"] = f"raw/cam_{k:02d}/frame_{f['frame']:04d}.png"
+                os.makedirs(os.path.join(out, os.path.dirname(entry["raw"])), exist_ok=True)
+                write_png(os.path.join(out, entry["raw"]), raw)
+            board.append(board_rgb(raw, cfg.cfa))
+            sizes["raw_bytes"] += raw.size
+            frames.append(entry)
+        if stream == "mpeg2":
+            rel = f"mpeg2/cam_{k:02d}.mpg"
+            data = encode_mpeg2(board, host["fps"], bitrate_bps, gop)
+            os.makedirs(os.path.join(out, "mpeg2"), exist_ok=True)
+            with open(os.path.join(out, rel), "wb") as fh:
+                fh.write(data)
+            info = stream_info(data)
+            sizes["es_bytes"] += info.es_bytes
+            sizes["file_bytes"] += info.file_bytes
+            decoded = decode_mpeg2(data)
+            psnr = [psnr_db(a, b) for a, b in zip(board, decoded, strict=True)]
+            sizes["psnr"] += psnr
+            raw_bytes = sum(board_frame.shape[0] * board_frame.shape[1] for board_frame in board)
+            sizes["streams"][str(k)] = {
+                "path": rel, "frames": info.frames, "picture_types": info.picture_types,
+                "es_bytes": info.es_bytes, "stuffing_bytes": info.stuffing_bytes, "file_bytes": info.file_bytes,
+                "es_bitrate_bps": info.bitrate_bps(host["fps"], "es"),
+                "file_bitrate_bps": info.bitrate_bps(host["fps"], "file"),
+                "compression_ratio_es": raw_bytes / info.es_bytes, "compression_ratio_file": raw_bytes / info.file_bytes,
+                "psnr_db_mean": float(np.mean(psnr)), "psnr_db_min": float(np.min(psnr))}
+            for entry in frames[-len(cam_frames):]:
+                entry["stream"] = rel
+    host["frames"] = sorted(frames, key=lambda e: (e["trigger_s"], e["camera"]))
+    if stream == "mpeg2":  # against 8-bit raw Bayer: the elementary streams, and the whole .mpg files
+        n_frames = len(frames)
+        host["compression_ratio"] = host["compression_ratio_file"] = sizes["raw_bytes"] / sizes["file_bytes"]
+        host["compression_ratio_es"] = sizes["raw_bytes"] / sizes["es_bytes"]
+        host["mpeg2_es_bitrate_bps"] = 8.0 * sizes["es_bytes"] * host["fps"] / n_frames  # per camera, delivered
+        host["mpeg2_file_bitrate_bps"] = 8.0 * sizes["file_bytes"] * host["fps"] / n_frames
+        host["mpeg2_streams"] = sizes["streams"]
+        host["mpeg2_psnr_db_mean"] = float(np.mean(sizes["psnr"]))
+        host["mpeg2_psnr_db_min"] = float(np.min(sizes["psnr"]))
+    host["complete"] = True
+    write_json(os.path.join(out, "manifest.json"), host)
+    host["_dir"] = out
+    return host
