@@ -26,11 +26,36 @@ from dataclasses import dataclass
 import numpy as np
 
 from common.errors import SensorError
+from common.timing import CameraTiming
+from sensors.registers import Registers
 from sensors.stream import board_rgb, decode_mpeg2
 
-__all__ = ["SENSOR_MANIFEST_KIND", "HostCapture", "load_host_capture", "read_streamed_frames"]
+__all__ = ["SENSOR_MANIFEST_KIND", "HostCapture", "HostFrame", "load_host_capture", "read_streamed_frames"]
 
 SENSOR_MANIFEST_KIND = "camarray-sensor-capture"
+
+
+@dataclass(frozen=True)
+class HostFrame:
+    """One streamed frame as the host knows it: camera ``camera``'s frame ``frame``, fired in slot ``slot`` at
+    the commanded ``trigger_s`` (s from the capture's start), its rows ``row_time_s`` apart, each exposed for
+    ``exposure_s`` (the camera's exposure register)."""
+
+    camera: int
+    frame: int
+    slot: int
+    trigger_s: float
+    row_time_s: float
+    exposure_s: float
+
+    def mid_exposure_s(self, row: float) -> float:
+        """The middle of row ``row``'s exposure (rows from 0 at the top; ``h/2``: the frame's centre), s."""
+        return self.trigger_s + self.row_time_s * row + self.exposure_s / 2
+
+    @classmethod
+    def from_entry(cls, e: dict) -> HostFrame:
+        return cls(int(e["camera"]), int(e["frame"]), int(e["slot"]), float(e["trigger_s"]),
+                   float(e["row_time_s"]), float(e["exposure_s"]))
 
 
 @dataclass(frozen=True)
@@ -60,9 +85,38 @@ class HostCapture:
         return float(self.manifest["frames"][0]["row_time_s"])
 
     @property
+    def frames(self) -> tuple[HostFrame, ...]:
+        """Every streamed frame's host record, in the manifest's order (commanded trigger order)."""
+        return tuple(HostFrame.from_entry(e) for e in self.manifest["frames"])
+
+    def frame(self, camera: int, frame: int) -> HostFrame:
+        """Camera ``camera``'s frame ``frame``, or a :class:`SensorError` when the capture has none."""
+        for e in self.manifest["frames"]:
+            if e["camera"] == camera and e["frame"] == frame:
+                return HostFrame.from_entry(e)
+        raise SensorError(f"{self.directory} has no frame {frame} of camera {camera}")
+
+    @property
+    def frame_count(self) -> int:
+        """Frames per camera (the most any camera streamed)."""
+        return 1 + max(int(e["frame"]) for e in self.manifest["frames"])
+
+    @property
+    def camera_timing(self) -> dict[int, CameraTiming]:
+        """Each camera's exposure and trigger phase as the host commanded them (its registers), by index."""
+        return {int(k): CameraTiming(Registers(**{**r, "gain": tuple(r["gain"]), "offset": tuple(r["offset"])})
+                                     .exposure_s, float(r["phase_s"]))
+                for k, r in self.manifest["registers"].items()}
+
+    @property
     def exposure_s(self) -> float:
-        """The exposure register of the capture, s (one for all cameras)."""
-        return float(self.manifest["frames"][0]["exposure_s"])
+        """The one exposure every camera of the capture used, s; a :class:`SensorError` when they differ (read
+        :attr:`camera_timing` then)."""
+        exposures = {t.exposure_s for t in self.camera_timing.values()}
+        if len(exposures) != 1:
+            raise SensorError(f"{self.directory}: the cameras have {len(exposures)} different exposures; read "
+                              "each camera's from camera_timing")
+        return exposures.pop()
 
     @property
     def focal_length_px(self) -> float:

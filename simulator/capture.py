@@ -49,9 +49,10 @@ __all__ = ["CapturePlan", "plan_capture", "render_capture", "ensure_capture", "l
            "CAMERA_TRUTH_CHANNELS"]
 
 MANIFEST_KIND = "camarray-capture"
-MANIFEST_VERSION = 4  #: 2: frames carry commanded_trigger_s; rig.json its config; scene configs take the caller's
+MANIFEST_VERSION = 5  #: 2: frames carry commanded_trigger_s; rig.json its config; scene configs take the caller's
 #: distance. 3: board_skews_s (each board's fixed trigger skew); config.timing.board_skew_max_s. 4: static_reuse
-#: (per camera: the fraction of pixels rendered once); config.render.static_reuse, static_tolerance, static_spp
+#: (per camera: the fraction of pixels rendered once); config.render.static_reuse, static_tolerance, static_spp.
+#: 5: camera_timing (each camera's rendered exposure and trigger phase, by index: common.timing.CameraTiming)
 
 
 @dataclass
@@ -238,6 +239,7 @@ def render_capture(cfg: CaptureConfig, out: str, progress: bool = True, ground_t
         "versions": _versions(),
         "high_speed_hz": plan.high_speed_hz,
         "firing_order": plan.order,
+        "camera_timing": [t.to_json() for t in cfg.timing.camera_timing(len(plan.order))],
         "board_skews_s": plan.board_skews_s,
         "reference_camera": plan.rig.reference,
         "frames": [],

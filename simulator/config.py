@@ -12,6 +12,7 @@ import math
 from dataclasses import dataclass, field
 
 from common.errors import ConfigError
+from common.timing import CameraTiming
 from simulator.constants import (
     EXPOSURE_STEP_S,
     FOCAL_LENGTH_M,
@@ -335,6 +336,24 @@ class TimingConfig:
     def camera_exposure_s(self, camera: int) -> float:
         """Camera ``camera``'s exposure, s."""
         return self.exposures_s[camera] if self.exposures_s else self.exposure_s
+
+    def camera_timing(self, n: int) -> tuple[CameraTiming, ...]:
+        """Every camera's exposure and trigger phase as rendered, by camera index: the one place they are
+        resolved (per-camera ``exposures_s`` over ``exposure_s``; ``phase_offsets_s`` shifted together so that
+        the earliest is 0 and no trigger precedes t = 0). The render records them in its manifest."""
+        if self.exposures_s and len(self.exposures_s) != n:
+            raise ConfigError(f"exposures_s has {len(self.exposures_s)} entries for {n} cameras")
+        if self.phase_offsets_s and len(self.phase_offsets_s) != n:
+            raise ConfigError(f"phase_offsets_s has {len(self.phase_offsets_s)} entries for {n} cameras")
+        phases = self.phase_offsets_s or (0.0,) * n
+        lead = max(0.0, -min(phases))
+        return tuple(CameraTiming(self.camera_exposure_s(k), float(p) + lead) for k, p in enumerate(phases))
+
+    def with_exposure(self, exposure_s: float) -> TimingConfig:
+        """This timing with every camera at ``exposure_s`` (per-camera exposures dropped): what a capture at
+        one commanded exposure (``camarray run --overlap K``'s low-light captures, say) must use, so that a rig
+        file's own exposures cannot silently survive it."""
+        return dataclasses.replace(self, exposure_s=exposure_s, exposures_s=())
 
     @property
     def shortest_exposure_s(self) -> float:

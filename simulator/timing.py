@@ -103,12 +103,7 @@ def frame_timings(
     if len(skews_s) != n:
         raise ValueError(f"{len(skews_s)} board skews for {n} cameras")
     h = high_speed_rate_hz(n, cfg.fps)
-    phases = np.zeros(n)
-    if cfg.phase_offsets_s:
-        if len(cfg.phase_offsets_s) != n:
-            raise ValueError(f"phase_offsets_s has {len(cfg.phase_offsets_s)} entries for {n} cameras")
-        phases = np.asarray(cfg.phase_offsets_s, float)
-    lead = max(0.0, -float(phases.min()))  # shift so the earliest trigger is not before 0
+    timing = cfg.camera_timing(n)  # each camera's exposure and phase, the earliest phase at 0
     rt = rendered_row_time_s(cfg, height)
     n_frames = int(np.ceil(duration_s * cfg.fps)) + 1
     out = []
@@ -117,10 +112,10 @@ def frame_timings(
         for f in range(n_frames):
             stagger = slot / h if cfg.trigger == "staggered" else 0.0
             scheduled = f / cfg.fps + stagger  # which frames exist does not depend on the phase registers
-            nominal = lead + scheduled + phases[cam]
+            nominal = scheduled + timing[cam].phase_s
             jitter = rng.uniform(-cfg.trigger_jitter_s, cfg.trigger_jitter_s) if cfg.trigger_jitter_s else 0.0
             trigger = max(0.0, nominal + skew + jitter)
             if scheduled < duration_s:
-                out.append(FrameTiming(cam, f, slot, trigger, rt, cfg.camera_exposure_s(cam), nominal, skew))
+                out.append(FrameTiming(cam, f, slot, trigger, rt, timing[cam].exposure_s, nominal, skew))
     out.sort(key=lambda t: (t.trigger_s, t.camera))
     return out

@@ -165,7 +165,8 @@ def test_the_live_view_in_headless_chromium_refocuses_when_the_slider_moves(cali
 
     import cv2
 
-    from camarray.apps.aperture.live_view import RefocusService, chromium, find_chromium, start
+    from camarray.apps.aperture.live_view import RefocusService, start
+    from camarray.report.browser import chromium, find_chromium
     from simulator.mitsuba_env import prepare_llvm
 
     if find_chromium() is None:

@@ -293,7 +293,7 @@ def test_the_page_in_headless_chromium_shows_its_pictures(run_dir, tmp_path):
     sheet is in it: the browser found the pictures by their relative links from file://."""
     import cv2
 
-    from camarray.apps.aperture.live_view import find_chromium
+    from camarray.report.browser import find_chromium
     from camarray.report.page import screenshot, write_report
 
     if find_chromium() is None:

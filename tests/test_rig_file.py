@@ -154,3 +154,30 @@ def test_render_takes_exposure_and_phase_registers_per_camera(tmp_path):
     p = subprocess.run([*CAMARRAY, "render", "white", "--rig", "grid", "--grid", "1x2", "--registers", str(regs),
                         "--out", str(tmp_path / "bad")], capture_output=True, text=True)
     assert p.returncode == 2 and "not a camera of this 2-camera rig" in p.stderr and "Traceback" not in p.stderr
+
+
+def test_overlap_sets_every_cameras_exposure_even_from_a_rig_file(tmp_path):
+    """``camarray run --overlap 4``'s low-light captures render every camera at the overlapped exposure, not
+    at the rig file's own per-camera exposures (issue 24: the rig file's exposures used to survive)."""
+    from camarray.apps.highspeed.run import check_overlap, low_light_configs  # noqa: PLC0415
+    from simulator.capture import render_capture  # noqa: PLC0415
+    from simulator.config import EXPOSURE_STEP_S, CaptureConfig, RenderConfig  # noqa: PLC0415
+
+    own = (0.00041, 0.00082, 0.00123, 0.00041, 0.00205)  # five cameras, each with its own exposure
+    path = tmp_path / "five.toml"
+    path.write_text("".join(f"[[camera]]\nposition_m = [{0.03 * k}, 0, 0]\nexposure_s = {e}\n"
+                            for k, e in enumerate(own)))
+    rig = load_rig_file(str(path), resolution=(32, 24), variation=False)
+    timing = TimingConfig(**timing_from_specs(rig, 615e-6))
+    assert [timing.camera_exposure_s(k) for k in range(5)] == list(own)
+    base = CaptureConfig(scene="fan", rig=rig, timing=timing, render=RenderConfig(spp=1, gt_spp=1), duration_s=1 / 30)
+    check_overlap(base, 4)  # five cameras at 150 Hz: four frame times (26.7 ms) fit in a frame
+    low = low_light_configs(base, 4)
+    assert sorted(low) == ["lowlight-k1", "lowlight-k4"]
+    hz = 5 * timing.fps
+    for name, k in (("lowlight-k1", 1), ("lowlight-k4", 4)):
+        want = round(k / hz / EXPOSURE_STEP_S) * EXPOSURE_STEP_S
+        manifest = render_capture(low[name], str(tmp_path / name), progress=False, ground_truth=False)
+        assert [t["exposure_s"] for t in manifest["camera_timing"]] == [pytest.approx(want)] * 5, name
+        assert {f["camera"]: f["exposure_s"] for f in manifest["frames"]} == {k: pytest.approx(want)
+                                                                               for k in range(5)}, name

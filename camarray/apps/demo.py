@@ -18,10 +18,12 @@ naive / retimed / retimed + sliced 1560 fps video and scores it against ground t
 from __future__ import annotations
 
 import os
+import shutil
 import sys
 
 import numpy as np
 
+from camarray.apps.highspeed.run import run_highspeed
 from camarray.apps.pictures import contact_sheet, to_srgb8, write_mp4, write_png
 from camarray.cameras.sensor_pass import sensor_dir_name
 from common.jsonio import write_json
@@ -52,10 +54,6 @@ def _thumbnail(rgb8: np.ndarray, width: int = 200) -> np.ndarray:
 
 def run_demo(out: str, run_dir: str, resolution: tuple[int, int], spp: int, seed: int) -> dict:
     """Run the demo chain and write its pictures; return the summary."""
-    import shutil  # noqa: PLC0415
-
-    from camarray.apps.highspeed.run import run_highspeed  # noqa: PLC0415
-
     cfg = CaptureConfig(scene="fan", seed=seed, rig=RigConfig(resolution=resolution), duration_s=2 / 30,
                         render=RenderConfig(spp=spp))
     print(f"camarray demo: camarray run fan through {cfg.rig.preset} at {resolution[0]}x{resolution[1]}, "

@@ -12,7 +12,12 @@ import numpy as np
 
 from common.jsonio import write_json
 
-__all__ = ["to_srgb8", "contact_sheet", "write_png", "write_mp4", "write_scores"]
+__all__ = ["u8", "to_srgb8", "contact_sheet", "write_png", "write_mp4", "write_scores"]
+
+
+def u8(x: np.ndarray) -> np.ndarray:
+    """Float DN → 8-bit (NaN, where no camera saw, as 0)."""
+    return np.clip(np.nan_to_num(x), 0, 255).astype(np.uint8)
 
 
 def to_srgb8(linear: np.ndarray, scale: float = 1.0) -> np.ndarray:

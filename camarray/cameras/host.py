@@ -22,7 +22,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from camarray.cameras.sensor_pass import draw_array_sensors, rendered_phases_s
+from camarray.cameras.sensor_pass import draw_array_sensors, rendered_timing
 from common.errors import SensorError
 from pipeline.geometric import adjacent_spacing
 from sensors.model import expose
@@ -68,9 +68,9 @@ class ArrayHost:
         self.nominal_rotations: tuple[np.ndarray, ...] = tuple(design_rotations(rig_cfg))
         self._light: dict[tuple[int, int], np.ndarray] = {}
         self._triggers = 0
-        steps = {f["camera"]: Registers.exposure_steps(f["exposure_s"]) for f in self._manifest["frames"]}
-        phases = rendered_phases_s(self._manifest)
-        self._registers = {k: s.factory_registers.with_(exposure=steps.get(k, 3), phase_s=phases[k])
+        timing = rendered_timing(self._manifest)
+        self._registers = {k: s.factory_registers.with_(exposure=Registers.exposure_steps(timing[k].exposure_s),
+                                                        phase_s=timing[k].phase_s)
                            for k, s in enumerate(self._sensors)}
 
     def registers(self, camera: int) -> Registers:

@@ -23,8 +23,9 @@ import shutil
 import numpy as np
 
 from camarray.apps.pictures import write_png
-from common.errors import SensorError
+from common.errors import CaptureError, SensorError
 from common.jsonio import write_json
+from common.timing import CameraTiming
 from evaluation.metrics import psnr_db
 from pipeline.streams import SENSOR_MANIFEST_KIND
 from sensors.camera import check_sensor_size, draw_sensor
@@ -43,7 +44,7 @@ from simulator.capture import load_render
 from simulator.config import rig_config_from_dict, to_dict
 from simulator.exr import read_exr
 
-__all__ = ["apply_sensors", "check_sensor_options", "draw_array_sensors", "rendered_phases_s", "RAW_KEPT",
+__all__ = ["apply_sensors", "check_sensor_options", "draw_array_sensors", "rendered_timing", "RAW_KEPT",
            "sensor_dir_name", "sensor_truth_dir"]
 
 RAW_KEPT = 20  #: raw frames kept per camera beside the MPEG-2 stream (SIG05 §3: "about 20")
@@ -72,13 +73,13 @@ def sensor_truth_dir(directory: str, name: str) -> str:
     return os.path.join(directory, "truth", name)
 
 
-def rendered_phases_s(manifest: dict) -> dict[int, float]:
-    """Each camera's trigger phase as rendered: its phase offset, shifted like the render shifted it so that
-    no trigger precedes t = 0 (:func:`simulator.timing.frame_timings`)."""
-    n = len(manifest["firing_order"])
-    phases = list(manifest["config"]["timing"]["phase_offsets_s"]) or [0.0] * n
-    lead = max(0.0, -min(phases))
-    return {k: float(p) + lead for k, p in enumerate(phases)}
+def rendered_timing(manifest: dict) -> tuple[CameraTiming, ...]:
+    """Each camera's exposure and trigger phase as rendered, by camera index: what the render recorded
+    (:meth:`simulator.config.TimingConfig.camera_timing`), never derived again."""
+    if "camera_timing" not in manifest:
+        raise CaptureError("the capture was rendered by an older camarray (its manifest has no camera_timing); "
+                           "render it again")
+    return tuple(CameraTiming.from_json(t) for t in manifest["camera_timing"])
 
 
 def _registers_for(cams, manifest, overrides: dict | None) -> dict[int, Registers]:
@@ -103,18 +104,18 @@ def _registers_for(cams, manifest, overrides: dict | None) -> dict[int, Register
                                   '{"gain": [8, 8, 8], "offset": [16, 16, 16], "exposure": 3, "phase_s": 0.0}'
                                   ) from None
         out[k] = reg
-    exposures = {f["camera"]: f["exposure_s"] for f in manifest["frames"]}
-    phases = rendered_phases_s(manifest)
-    for k, exposure_s in exposures.items():
+    timing = rendered_timing(manifest)
+    for k in sorted({f["camera"] for f in manifest["frames"]}):
+        exposure_s, phase_s = timing[k].exposure_s, timing[k].phase_s
         steps = Registers.exposure_steps(exposure_s)
         given = overrides.get(str(k), {}) if overrides else {}
         if "exposure" in given and out[k].exposure != steps:
             raise SensorError(f"camera {k}: exposure register {out[k].exposure} steps does not match the "
                               f"rendered exposure {exposure_s:g} s; re-render with --exposure")
-        if "phase_s" in given and abs(out[k].phase_s - phases[k]) > 1e-12:
+        if "phase_s" in given and abs(out[k].phase_s - phase_s) > 1e-12:
             raise SensorError(f"camera {k}: phase register {out[k].phase_s:g} s does not match the rendered "
-                              f"trigger phase {phases[k]:g} s; re-render with those phase offsets")
-        out[k] = out[k].with_(exposure=steps, phase_s=phases[k])
+                              f"trigger phase {phase_s:g} s; re-render with those phase offsets")
+        out[k] = out[k].with_(exposure=steps, phase_s=phase_s)
     return out
 
 

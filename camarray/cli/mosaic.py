@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+# Each command imports its application when it runs, not when the parser is built: `camarray --help` and
+# every bad-option error stay fast. import-linter still sees these edges.
 import os
 
 from camarray.cli.options import add_capture_options, check_writable

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+# Each command imports its application when it runs, not when the parser is built: `camarray --help` and
+# every bad-option error stay fast. import-linter still sees these edges.
 import os
 
 from camarray.cli.options import check_writable, resolution
@@ -33,7 +35,7 @@ def _report(args) -> int:
     if args.screenshot:
         if not args.screenshot.lower().endswith(".png"):
             raise ConfigError(f"--screenshot {args.screenshot} must name a .png file, e.g. results/report/demo.png")
-        from camarray.apps.aperture.live_view import find_chromium  # noqa: PLC0415
+        from camarray.report.browser import find_chromium  # noqa: PLC0415
 
         if find_chromium() is None:
             raise ConfigError("--screenshot needs chromium, and none was found; install Debian's chromium "

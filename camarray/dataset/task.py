@@ -46,6 +46,8 @@ def part(payload: dict) -> dict:
 
 
 def finish(payload: dict) -> dict:
+    # (imports here, as in every task: a worker process loads only what its task runs; Mitsuba's environment
+    # is set before Dr.Jit loads)
     from camarray.apps.pictures import contact_sheet, write_png  # noqa: PLC0415
     from camarray.cameras.sensor_pass import apply_sensors  # noqa: PLC0415
     from camarray.dataset.build import SAMPLE_KIND  # noqa: PLC0415

@@ -20,6 +20,7 @@ from __future__ import annotations
 import os
 import pathlib
 
+from camarray.report.browser import chromium, find_chromium
 from camarray.report.dataset import dataset_blocks
 from camarray.report.files import files_block, media, picture_blocks, video_block
 from camarray.report.html import (
@@ -370,9 +371,7 @@ def write_report(d: str, out: str | None = None, exclude: set[str] = frozenset()
 
 
 def screenshot(html_path: str, png_path: str, size: tuple[int, int] = (1280, 2000)) -> str:
-    """Photograph the page with headless Chromium (``camarray.apps.aperture.live_view.chromium``) into ``png_path``."""
-    from camarray.apps.aperture.live_view import chromium, find_chromium  # noqa: PLC0415
-
+    """Photograph the page with headless Chromium (:func:`camarray.report.browser.chromium`) into ``png_path``."""
     if find_chromium() is None:
         raise ConfigError("--screenshot needs chromium, and none was found; install Debian's chromium "
                           "(scripts/setup.sh does) or leave out --screenshot")

@@ -190,9 +190,9 @@ def capture_span_s(captures: dict[str, HostCapture]) -> tuple[float, float]:
     start, end = 0.0, 0.0
     for capture in captures.values():
         rows = capture.resolution[1]
-        for f in capture.manifest["frames"]:
-            start = min(start, float(f["trigger_s"]))
-            end = max(end, float(f["trigger_s"]) + rows * float(f["row_time_s"]) + float(f["exposure_s"]))
+        for f in capture.frames:
+            start = min(start, f.trigger_s)
+            end = max(end, f.trigger_s + rows * f.row_time_s + f.exposure_s)
     return start, end
 
 

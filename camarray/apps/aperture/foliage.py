@@ -20,36 +20,35 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import sys
 
 import numpy as np
 
-from camarray.apps.aperture.refocus import load_frames, stack_depths
-from camarray.apps.highspeed.report import u8
-from camarray.apps.pictures import write_mp4, write_png, write_scores
-from camarray.cameras.sensor_pass import apply_sensors
+from camarray.apps.aperture.refocus import stack_depths
+from camarray.apps.common import (
+    ensure_calibration,
+    ideal_colour_map,
+    load_frames,
+    logger,
+    markdown_table,
+    sense,
+)
+from camarray.apps.pictures import u8, write_mp4, write_png, write_scores
 from common.errors import ConfigError
-from common.jsonio import read_json
 from evaluation.aperture import contrast_gain, score_apertures
 from evaluation.truth import load_ground_truth
 from pipeline.aperture.matting import matted_refocus, temporal_mattes
 from pipeline.aperture.refocus import FocalPlane, refocus
-from pipeline.calibration.file import load_calibration
 from scenes.foliage import SUBJECT_IDS
 from simulator.capture import ensure_capture
 from simulator.config import CaptureConfig
 
 __all__ = ["run_foliage"]
 
-def _log(msg: str) -> None:
-    print(f"camarray sap: {msg}", file=sys.stderr)
+_log = logger("sap")
 
 
 def run_foliage(out: str, base: CaptureConfig, depth_m: float | None = None, frame: int = 0,
                 preset: str = "ov8610", sensor_seed: int = 0, progress: bool = True) -> dict:
-    from camarray.apps.calibration.run import calibrate  # noqa: PLC0415
-    from camarray.apps.highspeed.run import ideal_colour_map  # noqa: PLC0415
-
     cfg = dataclasses.replace(base, scene="foliage")
     one = dataclasses.replace(cfg, duration_s=1.0 / cfg.timing.fps)
     paths = {name: os.path.join(out, name) for name in ("capture", "leaves", "truth")}
@@ -59,15 +58,8 @@ def run_foliage(out: str, base: CaptureConfig, depth_m: float | None = None, fra
     ensure_capture(one, paths["leaves"], progress, ground_truth=True)
     ensure_capture(dataclasses.replace(one, scene_params={**one.scene_params, "leaves": False}), paths["truth"], progress,
             ground_truth=True)
-    cal_path = os.path.join(paths["capture"], "calibration.json")
-    if not os.path.exists(cal_path):
-        _log("calibrating the rig")
-        calibrate(paths["capture"], preset, sensor_seed, progress=progress)
-    calibration = read_json(cal_path, ConfigError, f"{cal_path} is unreadable")
-    cal = load_calibration(cal_path)
-    sensor_dir = apply_sensors(paths["capture"], preset, "raw", seed=sensor_seed,
-                               registers=cal.register_overrides())["_dir"]
-    capture = os.path.relpath(sensor_dir, paths["capture"])
+    cal, calibration = ensure_calibration(paths["capture"], preset, sensor_seed, progress, log=_log)
+    capture = os.path.relpath(sense(paths["capture"], cal, preset, sensor_seed), paths["capture"])
     # the pipeline: host-side frames only
     by_frame, _, host = load_frames(paths["capture"], None, capture)
     n_frames = len(by_frame)
@@ -85,9 +77,7 @@ def run_foliage(out: str, base: CaptureConfig, depth_m: float | None = None, fra
     matted, matted_w = matted_refocus(views, mattes, cal, plane)
     # scores
     colour_map = ideal_colour_map(paths["capture"], cal, calibration)
-    entry = next(e for e in host.manifest["frames"] if e["camera"] == ref and e["frame"] == frame)
-    h = views[ref].shape[0]
-    instant = entry["trigger_s"] + entry["row_time_s"] * h / 2 + entry["exposure_s"] / 2
+    instant = host.frame(ref, frame).mid_exposure_s(views[ref].shape[0] / 2)
     leaves_gt = load_ground_truth(paths["leaves"])
     j = int(np.argmin(np.abs(leaves_gt.times_s - instant)))
     true_matte = np.isin(leaves_gt.ids[j], SUBJECT_IDS)  # where the reference camera sees a subject
@@ -148,9 +138,9 @@ def _write(out: str, scores: dict, pictures: dict, ideal: np.ndarray, matte: np.
     h, w = matte.shape
     masks = np.concatenate([*grey, np.zeros((h, 2 * w, 3), np.uint8)], 1)
     write_png(os.path.join(out, "foliage.png"), np.concatenate([row, masks], 0))
-    lines = ["| method | PSNR subject dB | SSIM subject | visible fraction |", "|---|---|---|---|"]
-    for name, s in scores["methods"].items():
-        lines.append(f"| {name} | {s['psnr_subject_db']:.2f} | {s['ssim_subject']:.3f} | {s['visible_fraction']:.3f} |")
+    lines = markdown_table(["method", "PSNR subject dB", "SSIM subject", "visible fraction"],
+                           [[name, f"{s['psnr_subject_db']:.2f}", f"{s['ssim_subject']:.3f}", f"{s['visible_fraction']:.3f}"]
+                            for name, s in scores["methods"].items()])
     m = scores["matte_vs_true_reference"]
     lines += ["", f"Focused at {scores['depth_m']:g} m, frame {scores['frame']} of {scores['frames']}, "
               f"{scores['cameras']} cameras. Reference camera's matte against its true matte: precision "

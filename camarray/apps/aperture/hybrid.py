@@ -19,20 +19,22 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import sys
 
 import numpy as np
 
-from camarray.apps.aperture.refocus import load_frames
-from camarray.apps.highspeed.report import u8
-from camarray.apps.pictures import contact_sheet, write_png, write_scores
-from camarray.cameras.sensor_pass import apply_sensors
+from camarray.apps.common import (
+    ensure_calibration,
+    ideal_colour_map,
+    load_frames,
+    logger,
+    markdown_table,
+    sense,
+)
+from camarray.apps.pictures import contact_sheet, u8, write_png, write_scores
 from common.errors import ConfigError
-from common.jsonio import read_json
 from evaluation.aperture import score_hybrid
 from pipeline.aperture.hybrid import checkerboard_roles, hybrid_aperture, normalise_exposure
 from pipeline.aperture.refocus import FocalPlane
-from pipeline.calibration.file import load_calibration
 from simulator.capture import ensure_capture
 from simulator.config import CaptureConfig
 from simulator.constants import EXPOSURE_STEP_S, HIGH_SPEED_EXPOSURE_S
@@ -49,8 +51,7 @@ LABELS = {"single": "Is: one camera, long", "short_sap": "It: SAP, short", "long
           "hybrid": "Is + It - Iw", "hybrid_matted": "matted hybrid", "single_short": "one camera, short"}
 
 
-def _log(msg: str) -> None:
-    print(f"camarray hybrid: {msg}", file=sys.stderr)
+_log = logger("hybrid")
 
 
 def _timing(base: CaptureConfig, roles: dict[int, str], short_s: float, long_s: float):
@@ -65,21 +66,14 @@ def _timing(base: CaptureConfig, roles: dict[int, str], short_s: float, long_s: 
 def run_hybrid(out: str, base: CaptureConfig, depth_m: float | None = None, preset: str = "ov8610",
                sensor_seed: int = 0, short_s: float = SHORT_EXPOSURE_S, long_s: float = LONG_EXPOSURE_S,
                progress: bool = True) -> dict:
-    from camarray.apps.calibration.run import calibrate  # noqa: PLC0415
-    from camarray.apps.highspeed.run import ideal_colour_map  # noqa: PLC0415
-
     if not short_s < long_s:
         raise ConfigError(f"the short exposure {short_s:g} s must be shorter than the long one {long_s:g} s")
     cfg = dataclasses.replace(base, duration_s=1.0 / base.timing.fps,
-                              timing=dataclasses.replace(base.timing, exposure_s=short_s, exposures_s=(),
-                                                         phase_offsets_s=()))
+                              timing=dataclasses.replace(base.timing.with_exposure(short_s), phase_offsets_s=()))
     paths = {name: os.path.join(out, name) for name in ("calibration", "capture", "take")}
     cal_path = os.path.join(paths["calibration"], "calibration.json")
-    if not os.path.exists(cal_path):
-        _log(f"calibrating the {cfg.rig.camera_count} cameras at the short exposure")
-        calibrate(paths["calibration"], preset, sensor_seed, progress=progress, base=cfg)
-    calibration = read_json(cal_path, ConfigError, f"{cal_path} is unreadable")
-    cal = load_calibration(cal_path)
+    cal, calibration = ensure_calibration(paths["calibration"], preset, sensor_seed, progress, cfg, _log,
+                                          f"the {cfg.rig.camera_count} cameras at the short exposure")
     spacing = float(calibration["summary"]["plane_parallax"]["spacing_m"])
     roles = checkerboard_roles(cal.positions_m, cal.reference, spacing)
     ref = cal.reference
@@ -94,13 +88,12 @@ def run_hybrid(out: str, base: CaptureConfig, depth_m: float | None = None, pres
     ensure_capture(capture_cfg, paths["capture"], progress, ground_truth=False)
     _log(f"rendering camera {ref} again, alone, with the short exposure (the take; its light is the truth)")
     ensure_capture(take_cfg, paths["take"], progress, ground_truth=False)
-    registers = cal.register_overrides()
     pictures, exposures = {}, {}
     for name in ("capture", "take"):
-        sensor_dir = apply_sensors(paths[name], preset, "raw", seed=sensor_seed, registers=registers)["_dir"]
+        sensor_dir = sense(paths[name], cal, preset, sensor_seed)
         by_frame, _, host = load_frames(paths[name], {0}, os.path.relpath(sensor_dir, paths[name]), cal_path)
         pictures[name] = by_frame[0]
-        exposures[name] = {e["camera"]: float(e["exposure_s"]) for e in host.manifest["frames"]}
+        exposures[name] = {k: t.exposure_s for k, t in host.camera_timing.items()}
     # the pipeline: host-side frames, registers and calibration only
     depth = depth_m or float(cal.object_distance_m)
     result = hybrid_aperture(pictures["capture"], exposures["capture"], roles, cal, FocalPlane(depth))
@@ -127,10 +120,9 @@ def _write(out: str, scores: dict, pictures: dict, ideal: np.ndarray, matte: np.
     labels = [LABELS[k] for k in ("single", "short_sap", "long_sap")] + ["alias matte (white: in focus)"]
     labels += [LABELS[k] for k in ("hybrid", "hybrid_matted", "single_short")] + ["truth"]
     write_png(os.path.join(out, "hybrid.png"), contact_sheet(tiles, labels, cols=4))
-    lines = ["| method | PSNR fan dB | PSNR background dB | SSIM fan | SSIM background |", "|---|---|---|---|---|"]
-    for name, s in scores["methods"].items():
-        lines.append(f"| {LABELS[name]} | {s['psnr_fan_db']:.2f} | {s['psnr_background_db']:.2f} | "
-                     f"{s['ssim_fan']:.3f} | {s['ssim_background']:.3f} |")
+    lines = markdown_table(["method", "PSNR fan dB", "PSNR background dB", "SSIM fan", "SSIM background"],
+                           [[LABELS[name], f"{s['psnr_fan_db']:.2f}", f"{s['psnr_background_db']:.2f}",
+                             f"{s['ssim_fan']:.3f}", f"{s['ssim_background']:.3f}"] for name, s in scores["methods"].items()])
     c = scores["cameras"]
     lines += ["", f"Focused at {scores['depth_m']:g} m on the fan; camera {scores['reference']} alone (I_s) and "
               f"{len(c['w'])} cameras (I_w) exposed {scores['long_exposure_s'] * 1e3:.3g} ms, {len(c['t'])} cameras "

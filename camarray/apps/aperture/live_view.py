@@ -19,8 +19,6 @@ from __future__ import annotations
 import http.server
 import json
 import os
-import shutil
-import subprocess
 import sys
 import threading
 from collections import OrderedDict
@@ -28,12 +26,13 @@ from urllib.parse import parse_qs, urlparse
 
 import numpy as np
 
-from camarray.apps.aperture.refocus import load_views
-from camarray.apps.highspeed.report import u8
+from camarray.apps.common import load_views
+from camarray.apps.pictures import u8
+from camarray.report.browser import chromium
 from common.errors import SensorError
 from pipeline.aperture.refocus import FocalPlane, refocus_homographies
 
-__all__ = ["RefocusService", "serve", "screenshot", "find_chromium", "PAGE"]
+__all__ = ["RefocusService", "serve", "screenshot", "PAGE"]
 
 KEEP_FRAMES = 4  #: kernels (uploaded views) kept for this many frames
 
@@ -82,7 +81,7 @@ class RefocusService:
                  far_m: float | None = None):
         views, self.cal, host = load_views(directory, 0, capture)
         self.directory, self.capture = directory, capture
-        self.frames = 1 + max(int(e["frame"]) for e in host.manifest["frames"])
+        self.frames = host.frame_count
         self.size = next(iter(views.values())).shape[1::-1]
         z0 = float(self.cal.object_distance_m)
         self.near_m, self.far_m = near_m or 0.5 * z0, far_m or 2.0 * z0
@@ -174,19 +173,6 @@ def serve(service: RefocusService, port: int) -> None:
     except KeyboardInterrupt:
         server.shutdown()
         server.server_close()
-
-
-def find_chromium() -> str | None:
-    return next((p for p in (shutil.which(n) for n in ("chromium", "chromium-browser", "google-chrome")) if p), None)
-
-
-def chromium(args: list[str], timeout_s: float = 60.0) -> subprocess.CompletedProcess:
-    """Headless Chromium with ``args`` (Debian's ``chromium``; no sandbox as root, no GPU)."""
-    exe = find_chromium()
-    if exe is None:
-        raise SensorError("no chromium found; install Debian's chromium (scripts/setup.sh does)")
-    flags = ["--headless", "--no-sandbox", "--disable-gpu", "--hide-scrollbars", "--virtual-time-budget=20000"]
-    return subprocess.run([exe, *flags, *args], capture_output=True, text=True, timeout=timeout_s)
 
 
 def screenshot(service: RefocusService, path: str, query: str = "") -> str:

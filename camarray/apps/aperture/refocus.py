@@ -10,71 +10,17 @@ sees); with ``--stack``, one picture per depth, ``focal_stack.mp4`` and a contac
 
 from __future__ import annotations
 
-import glob
-import json
 import os
 
 import numpy as np
 
-from camarray.apps.highspeed.report import u8
-from camarray.apps.pictures import write_mp4, write_png
+from camarray.apps.common import load_views
+from camarray.apps.pictures import u8, write_mp4, write_png
 from common.errors import SensorError
 from common.jsonio import write_json
 from pipeline.aperture.refocus import FocalPlane, refocus
-from pipeline.calibration.file import Calibration, load_calibration
-from pipeline.streams import HostCapture, load_host_capture, read_streamed_frames
 
-__all__ = ["load_views", "load_frames", "refocus_to_files", "stack_depths"]
-
-
-def _capture_dir(directory: str, capture: str | None) -> str:
-    run = os.path.join(directory, "run.json")
-    if capture is None and os.path.exists(run):
-        with open(run) as f:
-            return os.path.join(directory, json.load(f)["captures"]["naive"])
-    pattern = os.path.join(directory, capture or "", "**", "manifest.json")
-    found = sorted(os.path.dirname(p) for p in glob.glob(pattern, recursive=True)
-                   if _kind(p) == "camarray-sensor-capture")
-    if not found:
-        raise SensorError(f"no host-side capture in {directory}; make one with camarray capture {directory} "
-                          f"--registers {directory}/calibration.json")
-    if len(found) > 1:
-        names = ", ".join(os.path.relpath(p, directory) for p in found)
-        raise SensorError(f"{directory} holds several host-side captures ({names}); choose one with --capture")
-    return found[0]
-
-
-def _kind(path: str) -> str | None:
-    try:
-        with open(path) as f:
-            return json.load(f).get("kind")
-    except (OSError, ValueError, AttributeError):
-        return None
-
-
-def load_frames(directory: str, frames=None, capture: str | None = None,
-                cal_path: str | None = None) -> tuple[dict, Calibration, HostCapture]:
-    """Every calibrated camera's frames (those in ``frames``, default all), colour-corrected (float DN), as
-    {frame: {camera: image}}, decoded once; the calibration (``cal_path``, default DIR/calibration.json) and
-    the capture."""
-    cal_path = cal_path or os.path.join(directory, "calibration.json")
-    if not os.path.exists(cal_path):
-        raise SensorError(f"{directory} has no calibration.json; run camarray calibrate {directory}")
-    cal = load_calibration(cal_path)
-    host = load_host_capture(_capture_dir(directory, capture))
-    out: dict[int, dict] = {}
-    for e, rgb in read_streamed_frames(host):
-        if (frames is None or e["frame"] in frames) and e["camera"] in cal.homographies:
-            out.setdefault(e["frame"], {})[e["camera"]] = cal.correct_colour(e["camera"], rgb).astype(np.float32)
-    return out, cal, host
-
-
-def load_views(directory: str, frame: int = 0, capture: str | None = None) -> tuple[dict, Calibration, HostCapture]:
-    """Every calibrated camera's frame ``frame``, colour-corrected (float DN), the calibration and the capture."""
-    frames, cal, host = load_frames(directory, {frame}, capture)
-    if frame not in frames:
-        raise SensorError(f"the capture has no frame {frame}; use --frame 0 … (its frames per camera - 1)")
-    return frames[frame], cal, host
+__all__ = ["refocus_to_files", "stack_depths"]
 
 
 def stack_depths(near_m: float, far_m: float, count: int) -> np.ndarray:

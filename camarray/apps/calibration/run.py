@@ -24,6 +24,7 @@ import sys
 
 import numpy as np
 
+from camarray.apps.calibration.report import write_report
 from camarray.cameras.host import ArrayHost
 from common.errors import SensorError
 from common.jsonio import write_json
@@ -182,8 +183,6 @@ def calibrate(directory: str, preset: str = "ov8610", sensor_seed: int = 0, use_
     write_json(os.path.join(directory, "calibration.json"), result)
     scores = evaluate_calibration(result, paths["checkerboard"])
     write_json(os.path.join(directory, "calibration_eval.json"), scores)
-    from camarray.apps.calibration.report import write_report  # noqa: PLC0415
-
     write_report(directory, result, scores, host("colorchecker"), colour["_cal"], colour["_config"])
     s, t = result["summary"], scores["summary"]
     de = s["delta_e00"]

@@ -8,17 +8,13 @@ import os
 
 import numpy as np
 
-from camarray.apps.pictures import contact_sheet, write_mp4, write_png
+from camarray.apps.common import markdown_table
+from camarray.apps.pictures import contact_sheet, u8, write_mp4, write_png
 
-__all__ = ["write_table", "write_pictures", "plot_per_frame", "overlap_table_lines", "write_frame", "u8",
+__all__ = ["write_table", "write_pictures", "plot_per_frame", "overlap_table_lines", "write_frame",
            "USER_MARK"]
 
 USER_MARK = "†"  #: after a user's method's name in ``scores.md``
-
-
-def u8(x: np.ndarray) -> np.ndarray:
-    """Float DN → 8-bit (NaN, where no camera saw, as 0)."""
-    return np.clip(np.nan_to_num(x), 0, 255).astype(np.uint8)
 
 
 def write_frame(out: str, method: str, i: int, frame: np.ndarray) -> None:
@@ -36,15 +32,15 @@ def write_table(out: str, scores: dict, extra_lines: list[str] = ()) -> None:
     """``scores.md``: one row per method (a user's marked :data:`USER_MARK`, with where it came from); the
     rupture table for the balloon; then ``extra_lines``. Written to a temporary name and renamed."""
     user = {name: s["user_method"] for name, s in scores["methods"].items() if "user_method" in s}
-    lines = ["| method | frames | PSNR dB | PSNR centre dB | PSNR in DoF dB | PSNR off plane dB | PSNR subject dB | SSIM | "
-             "SSIM centre | SSIM in DoF | moving IoU centre | timing error, row times (median / max) |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
-    for name, s in scores["methods"].items():
-        label = f"{name} {USER_MARK}" if name in user else name
-        lines.append(f"| {label} | {s['frames']} | {s['psnr_db']:.2f} | {s['psnr_center_db']:.2f} | "
-                     f"{s['psnr_dof_db']:.2f} | {s['psnr_off_plane_db']:.2f} | {s['psnr_moving_db']:.2f} | "
-                     f"{s['ssim']:.3f} | {s['ssim_center']:.3f} | {s['ssim_dof']:.3f} | {s['moving_iou_center']:.3f} | "
-                     f"{_num(s['timing_error_rows_median'], '.2f')} / {_num(s['timing_error_rows_max'], '.2f')} |")
+    lines = markdown_table(
+        ["method", "frames", "PSNR dB", "PSNR centre dB", "PSNR in DoF dB", "PSNR off plane dB", "PSNR subject dB",
+         "SSIM", "SSIM centre", "SSIM in DoF", "moving IoU centre", "timing error, row times (median / max)"],
+        [[f"{name} {USER_MARK}" if name in user else name, str(s["frames"]), f"{s['psnr_db']:.2f}",
+          f"{s['psnr_center_db']:.2f}", f"{s['psnr_dof_db']:.2f}", f"{s['psnr_off_plane_db']:.2f}",
+          f"{s['psnr_moving_db']:.2f}", f"{s['ssim']:.3f}", f"{s['ssim_center']:.3f}", f"{s['ssim_dof']:.3f}",
+          f"{s['moving_iou_center']:.3f}",
+          f"{_num(s['timing_error_rows_median'], '.2f')} / {_num(s['timing_error_rows_max'], '.2f')}"]
+         for name, s in scores["methods"].items()])
     if user:
         lines += [""] + [f"{USER_MARK} {name}: your method, from {u.get('source', 'python')} ({u['frames_given']} "
                          "frames given; scored on the ground-truth frames naive is scored on; timing error not known)"
@@ -52,16 +48,12 @@ def write_table(out: str, scores: dict, extra_lines: list[str] = ()) -> None:
     if "rupture" in scores:
         r = scores["rupture"]
         lines += ["", f"Rupture: the tack struck at row {r['tack_row_col_px'][0]:.0f}, column {r['tack_row_col_px'][1]:.0f}.",
-                  "", "| sequence | burst first seen at (row, col) | distance to the tack px | rows below the tack |",
-                  "|---|---|---|---|"]
-        for name, v in r.items():
-            if name == "tack_row_col_px":
-                continue
-            if "status" in v:
-                lines.append(f"| {name} | {v['status']} | | |")
-            else:
-                y, x = v["first_cleared_row_col_px"]
-                lines.append(f"| {name} | ({y:.0f}, {x:.0f}) | {v['distance_to_tack_px']:.1f} | {v['rows_below_tack']:.1f} |")
+                  ""]
+        lines += markdown_table(
+            ["sequence", "burst first seen at (row, col)", "distance to the tack px", "rows below the tack"],
+            [[name, v["status"], "", ""] if "status" in v else
+             [name, "({:.0f}, {:.0f})".format(*v["first_cleared_row_col_px"]), f"{v['distance_to_tack_px']:.1f}",
+              f"{v['rows_below_tack']:.1f}"] for name, v in r.items() if name != "tack_row_col_px"])
     lines += ["", "Background colour errors, frame to frame (CVPR04 §5, the sliding pattern after slicing): the scroll "
               "that best matches one frame's change to the next, and that correlation (unshifted in brackets):", ""]
     for name, s in scores["methods"].items():
@@ -125,13 +117,13 @@ def plot_per_frame(out: str, scores: dict) -> None:
 def overlap_table_lines(r: dict, deconvolution: dict) -> list[str]:
     """The overlapped-exposure table, the lines :func:`write_table` appends to ``scores.md``."""
     lines = ["", f"Overlapped exposures under {r['light_factor']:.3g} of the light (retimed + sliced):", "",
-             "| capture | exposure µs | frames | PSNR centre dB | PSNR subject dB | edge contrast vs ideal, centre | "
-             "edge contrast vs ideal, subject |", "|---|---|---|---|---|---|---|"]
-    for name, v in r.items():
-        if not isinstance(v, dict):
-            continue
-        lines.append(f"| {name} | {v['exposure_s'] * 1e6:.0f} | {v['frames']} | {v['psnr_center_db']:.2f} | "
-                     f"{v['psnr_subject_db']:.2f} | {v['edge_contrast_center']:.3f} | {v['edge_contrast_subject']:.3f} |")
+             ]
+    lines += markdown_table(
+        ["capture", "exposure µs", "frames", "PSNR centre dB", "PSNR subject dB", "edge contrast vs ideal, centre",
+         "edge contrast vs ideal, subject"],
+        [[name, f"{v['exposure_s'] * 1e6:.0f}", str(v["frames"]), f"{v['psnr_center_db']:.2f}",
+          f"{v['psnr_subject_db']:.2f}", f"{v['edge_contrast_center']:.3f}", f"{v['edge_contrast_subject']:.3f}"]
+         for name, v in r.items() if isinstance(v, dict)])
     for name, d in deconvolution.items():
         lines += ["", f"{name}: Huber space-time regulariser, L-curve corners (R, G, B): "
                       f"λ_t = {', '.join(f'{v:.3g}' for v in d['lambda_t'])}; "

@@ -24,11 +24,11 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
-import sys
 import tempfile
 
 import numpy as np
 
+from camarray.apps.common import ensure_calibration, ideal_colour_map, logger, sense
 from camarray.apps.highspeed.report import (
     overlap_table_lines,
     plot_per_frame,
@@ -36,8 +36,6 @@ from camarray.apps.highspeed.report import (
     write_pictures,
     write_table,
 )
-from camarray.cameras.host import ArrayHost
-from camarray.cameras.sensor_pass import apply_sensors
 from common.errors import ConfigError
 from common.jsonio import read_json, write_json
 from evaluation.highspeed.methods import (
@@ -48,13 +46,12 @@ from evaluation.highspeed.methods import (
     read_method_dir,
 )
 from evaluation.highspeed.overlap import LOW_LIGHT_PRESET, score_overlap
-from evaluation.highspeed.scores import ideal_camera, score_methods
-from evaluation.truth import camera_radiance, load_config, load_ground_truth, load_rig
+from evaluation.highspeed.scores import score_methods
+from evaluation.truth import load_config, load_ground_truth, load_rig
 from pipeline.calibration.file import Calibration, load_calibration
 from pipeline.highspeed.deconvolve import working_memory_bytes
 from pipeline.highspeed.reconstruct import FrameStore, Reconstruction, Sequence, reconstruct_run
 from pipeline.highspeed.volume import AlignedVolume, retiming_phases
-from pipeline.regions import centre_third
 from pipeline.streams import load_host_capture
 from sensors.registers import EXPOSURE_STEP_S
 from sensors.stream import DEFAULT_GOP
@@ -63,27 +60,37 @@ from simulator.config import CaptureConfig
 from simulator.mitsuba_env import MIN_LLVM_MAJOR, prepare_llvm
 from simulator.timing import rendered_row_time_s
 
-__all__ = ["run_highspeed", "ideal_colour_map", "check_overlap", "read_run_record", "reconstruct", "evaluate_run",
+__all__ = ["run_highspeed", "check_overlap", "low_light_configs", "read_run_record", "reconstruct", "evaluate_run",
            "score_method", "RUN_KIND", "RECONSTRUCTION_KIND"]
 
 RUN_KIND = "camarray-run"
 RECONSTRUCTION_KIND = "camarray-reconstruction"
 
 
-def _log(msg: str) -> None:
-    print(f"camarray run: {msg}", file=sys.stderr)
+_log = logger("run")
 
 
 def _capture(cfg: CaptureConfig, out: str, cal: Calibration, preset: str, seed: int, stream: str, phases=None,
              ground_truth: bool = True, progress: bool = True, gop: int = DEFAULT_GOP) -> str:
     """Render and pass through the sensors; return the host-side sensor directory."""
     render_capture(cfg, out, progress=progress, ground_truth=ground_truth)
-    return apply_sensors(out, preset, stream, seed=seed, registers=cal.register_overrides(phases), gop=gop)["_dir"]
+    return sense(out, cal, preset, seed, stream, phases, gop)
 
 
 def _low_light_exposures(hz: float, k: int) -> dict:
     """Exposures of 1 and ``k`` high-speed frame times, in 205 µs steps."""
     return {f"k{frames}": max(1, round(frames / hz / EXPOSURE_STEP_S)) * EXPOSURE_STEP_S for frames in (1, k)}
+
+
+def low_light_configs(retimed: CaptureConfig, overlap: int) -> dict[str, CaptureConfig]:
+    """CVPR04 §6: under low light, captures with exposures of 1 and of ``overlap`` high-speed frame times,
+    retimed — every camera at that exposure, whatever exposures a rig file gave them (by capture name,
+    ``lowlight-k1`` and ``lowlight-kK``; none when ``overlap`` < 2)."""
+    if overlap < 2:
+        return {}
+    hz = retimed.rig.camera_count * retimed.timing.fps
+    return {f"lowlight-{name}": dataclasses.replace(retimed, timing=retimed.timing.with_exposure(exposure))
+            for name, exposure in _low_light_exposures(hz, overlap).items()}
 
 
 def check_overlap(base: CaptureConfig, overlap: int) -> None:
@@ -118,14 +125,9 @@ def run_highspeed(scene: str, out: str, base: CaptureConfig, preset: str = "ov86
                   stream: str = "mpeg2", progress: bool = True, overlap: int = 0, gop: int = DEFAULT_GOP) -> dict:
     """Run the chain for ``scene`` into ``out``; return the scores. MPEG-2 streams have an I-frame every
     ``gop`` frames (1: I-frame only)."""
-    from camarray.apps.calibration.run import calibrate  # noqa: PLC0415
-
     check_overlap(base, overlap)
     os.makedirs(out, exist_ok=True)
-    if not os.path.exists(os.path.join(out, "calibration.json")):
-        _log("calibrating the rig")
-        calibrate(out, preset, sensor_seed, progress=progress, base=base)
-    cal = load_calibration(os.path.join(out, "calibration.json"))
+    cal, _ = ensure_calibration(out, preset, sensor_seed, progress, base, _log)
     cfg = dataclasses.replace(base, scene=scene)
     w, h = cfg.rig.resolution
     n = len(cal.registers)
@@ -140,14 +142,11 @@ def run_highspeed(scene: str, out: str, base: CaptureConfig, preset: str = "ov86
     captures["retimed"] = _capture(dataclasses.replace(cfg, timing=retimed), os.path.join(out, "retimed"), cal,
                                    preset, sensor_seed, stream, phases, ground_truth=False, progress=progress,
                                    gop=gop)
-    if overlap > 1:  # CVPR04 §6: under low light, exposures of 1 and of k high-speed frame times, retimed
-        for name, exposure in _low_light_exposures(n * cfg.timing.fps, overlap).items():
-            _log(f"low light, exposure {exposure * 1e6:.0f} µs ({exposure * n * cfg.timing.fps:.2f} frame times)")
-            timing = dataclasses.replace(retimed, exposure_s=exposure)
-            captures[f"lowlight-{name}"] = _capture(dataclasses.replace(cfg, timing=timing),
-                                                    os.path.join(out, f"lowlight-{name}"), cal, LOW_LIGHT_PRESET,
-                                                    sensor_seed, stream, phases, ground_truth=False,
-                                                    progress=progress, gop=gop)
+    for name, low in low_light_configs(dataclasses.replace(cfg, timing=retimed), overlap).items():
+        exposure = low.timing.exposure_s
+        _log(f"low light, exposure {exposure * 1e6:.0f} µs ({exposure * n * cfg.timing.fps:.2f} frame times)")
+        captures[name] = _capture(low, os.path.join(out, name), cal, LOW_LIGHT_PRESET, sensor_seed, stream, phases,
+                                  ground_truth=False, progress=progress, gop=gop)
     write_json(os.path.join(out, "run.json"), {
         "kind": RUN_KIND, "scene": scene, "sensor": preset, "sensor_seed": sensor_seed, "stream": stream,
         **({"gop": gop} if stream == "mpeg2" else {}), "overlap": overlap,
@@ -187,7 +186,7 @@ def check_reconstruction_fits(captures: dict) -> None:
     if len(lowlight) < 2:
         return
     longest = max(lowlight, key=lambda c: c.exposure_s)
-    _check_memory(len(longest.manifest["frames"]),
+    _check_memory(len(longest.frames),
                   longest.resolution, longest.n_cameras * longest.fps, longest.exposure_s, longest.row_time_s,
                   "the captures are kept, so camarray evaluate on this run can finish it where there is more memory")
 
@@ -247,24 +246,6 @@ def _reconstruct(run_dir: str, out: str, loaded: tuple[dict, Calibration, dict] 
 def reconstruct(run_dir: str, out: str) -> Reconstruction:
     """``camarray reconstruct RUN --out DIR``: the pipeline alone, on the run's host-side data."""
     return _reconstruct(run_dir, out)[2]
-
-
-def _delivered_chart(run_dir: str, cal: Calibration, calibration: dict) -> np.ndarray:
-    """What the calibrated reference camera delivers of the ColorChecker target: four triggers, averaged
-    (less sensor noise in the ideal camera's fit)."""
-    host = ArrayHost(os.path.join(run_dir, "targets", "colorchecker"), calibration["sensor"], calibration["sensor_seed"],
-                     cameras_at=tuple(calibration["resolution"]))
-    ref = cal.reference
-    r = cal.registers[ref]
-    host.set_registers(ref, host.registers(ref).with_(gain=tuple(r["gain"]), offset=tuple(r["offset"])))
-    return np.mean([cal.correct_colour(ref, host.capture_rgb(cameras=[ref])[ref]) for _ in range(4)], axis=0)
-
-
-def ideal_colour_map(run_dir: str, cal: Calibration, calibration: dict) -> np.ndarray:
-    """The ideal camera (3×4 colour map, :func:`evaluation.highspeed.scores.ideal_camera`): the ColorChecker's
-    radiance at the reference camera against what the calibrated reference camera delivers of it."""
-    light = camera_radiance(os.path.join(run_dir, "targets", "colorchecker"), cal.reference)  # at calibrated_at
-    return ideal_camera(light, _delivered_chart(run_dir, cal, calibration), centre_third(light.shape[1::-1]))
 
 
 def _score(run_dir: str, run: dict, cal: Calibration, recon: Reconstruction,

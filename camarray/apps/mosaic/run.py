@@ -22,11 +22,11 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import sys
 import time
 
 import numpy as np
 
+from camarray.apps.common import logger, markdown_table
 from camarray.apps.pictures import contact_sheet, to_srgb8, write_png, write_scores
 from camarray.cameras.host import ArrayHost
 from common.jsonio import write_json
@@ -62,8 +62,7 @@ FLAT_STEPS = 3  #: the flat field's exposure, steps (≈ 130 DN)
 TRUTH_SPP_FACTOR = 4  #: the truth's samples per pixel, × the capture's
 
 
-def _log(msg: str) -> None:
-    print(f"camarray mosaic: {msg}", file=sys.stderr)
+_log = logger("mosaic")
 
 
 def _lightbox_config(cfg: CaptureConfig, scene: str = "flat") -> CaptureConfig:
@@ -208,13 +207,13 @@ def _resolution_lines(scores: dict) -> list[str]:
     """The slanted-edge table (the vista's chart) and the lens calibration's accuracy."""
     res, cal = scores["resolution"], scores["lens_calibration"]
     lines = ["", "Effective resolution, slanted-edge SFR of the vista's chart (horizontal; MTF10 limit):", "",
-             "| image | MTF50 (cycles/px) | effective pixels across its width |", "|---|---|---|"]
+             ]
     rows = [("truth (virtual wide camera)", res["truth"]), *res["methods"].items()]
     if "single_camera" in res:
         rows.insert(1, (f"one camera ({res['single_camera']['camera']})", res["single_camera"]))
-    for name, r in rows:
-        lines.append(f"| {name} | {r['mtf50_cy_per_px']:.3f} | {r['effective_px']:.0f} of {r['width_px']} |"
-                     if r and "mtf50_cy_per_px" in r else f"| {name} | — | no usable edge |")
+    lines += markdown_table(["image", "MTF50 (cycles/px)", "effective pixels across its width"],
+                            [[name, f"{r['mtf50_cy_per_px']:.3f}", f"{r['effective_px']:.0f} of {r['width_px']}"]
+                             if r and "mtf50_cy_per_px" in r else [name, "—", "no usable edge"] for name, r in rows])
     g, sc, b, k1 = (cal[k] for k in ("glare_fraction_rel_error", "glare_scale_rel_error", "blur_sigma_px", "radial_k1"))
     lines += ["", f"Lens chart, {cal['cameras']} cameras (measured against the rig's truth): glare share off by "
               f"{100 * g['median_abs']:.1f} % median ({100 * g['max_abs']:.1f} % max), its radius by "
@@ -252,11 +251,11 @@ def _write(out: str, scores: dict, truth: np.ndarray, aligned: dict) -> None:
     write_png(os.path.join(out, "errors.png"), contact_sheet(errs, [f"{m}: |log2 error|" for m in METHODS], cols=3))
     for m in METHODS:
         write_exr(os.path.join(out, f"{m}.exr"), np.nan_to_num(aligned[m]))
-    lines = ["| metering | RMS log₂ error (stops) | median abs error | HDR-FLIP | unmeasured | dynamic range measured "
-             "(stops) |", "|---|---|---|---|---|---|"]
-    for m, s in scores["methods"].items():
-        lines.append(f"| {m} | {s['log2_error_rms_stops']:.3f} | {s['log2_error_median_abs_stops']:.3f} | "
-                     f"{s['hdr_flip']:.4f} | {s['unmeasured_fraction']:.4f} | {s['dynamic_range_stops']:.1f} |")
+    lines = markdown_table(["metering", "RMS log₂ error (stops)", "median abs error", "HDR-FLIP", "unmeasured",
+                            "dynamic range measured (stops)"],
+                           [[m, f"{s['log2_error_rms_stops']:.3f}", f"{s['log2_error_median_abs_stops']:.3f}",
+                             f"{s['hdr_flip']:.4f}", f"{s['unmeasured_fraction']:.4f}", f"{s['dynamic_range_stops']:.1f}"]
+                            for m, s in scores["methods"].items()])
     w, h = scores["mosaic_size"]
     c = scores["seconds"]
     r = scores["registration_error_px"]["registered"]

@@ -23,19 +23,23 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import sys
 import time
 
 import numpy as np
 
-from camarray.apps.aperture.refocus import load_frames
-from camarray.apps.highspeed.report import u8
-from camarray.apps.pictures import contact_sheet, write_mp4, write_png, write_scores
-from camarray.cameras.sensor_pass import apply_sensors
+from camarray.apps.common import (
+    ensure_calibration,
+    ideal_colour_map,
+    load_frames,
+    logger,
+    markdown_table,
+    sense,
+)
+from camarray.apps.pictures import contact_sheet, u8, write_mp4, write_png, write_scores
+from camarray.apps.viewinterp.sampling import run_sampling
 from common.errors import ConfigError
 from common.jsonio import read_json, write_json
 from pipeline.aperture.hybrid import normalise_exposure
-from pipeline.calibration.file import load_calibration
 from pipeline.viewinterp.interpolate import METHODS, ArrayViews, SourceFrame
 from pipeline.viewinterp.sampling import synchronous_phases, tiled_phases, time_step_s
 from simulator.capture import ensure_capture
@@ -59,8 +63,7 @@ SPEED_M_S = 2.0  #: eq. 1's top speed, m/s: the ball's flight (the top's rim spi
 SEED = 0  #: the views scored
 
 
-def _log(msg: str) -> None:
-    print(f"camarray interpolate: {msg}", file=sys.stderr)
+_log = logger("interpolate")
 
 
 def centre_block(rows_cols: tuple[int, int], block: tuple[int, int] | None) -> tuple[int, ...]:
@@ -83,8 +86,7 @@ def _capture(cfg: CaptureConfig, out: str, cal, preset: str, sensor_seed: int, p
              progress: bool) -> str:
     """Render (unless already there) and pass through the sensors with the phases in the registers."""
     ensure_capture(cfg, out, progress, ground_truth=False)
-    regs = cal.register_overrides({k: phases[k] for k in cal.registers})
-    return os.path.relpath(apply_sensors(out, preset, "raw", seed=sensor_seed, registers=regs)["_dir"], out)
+    return os.path.relpath(sense(out, cal, preset, sensor_seed, phases={k: phases[k] for k in cal.registers}), out)
 
 
 def load_host_views(run_dir: str, trigger: str) -> tuple[dict, ArrayViews]:
@@ -101,8 +103,8 @@ def load_host_views(run_dir: str, trigger: str) -> tuple[dict, ArrayViews]:
 def _host_views(capture_dir: str, capture: str, cal_path: str, spacing_m: float, dt_s: float):
     by_frame, cal, host = load_frames(capture_dir, None, capture, cal_path)
     images = {(k, f): normalise_exposure(cal, k, im, 1.0) for f, views in by_frame.items() for k, im in views.items()}
-    frames = [SourceFrame(e["camera"], e["frame"], e["trigger_s"], e["row_time_s"], e["exposure_s"])
-              for e in host.manifest["frames"] if (e["camera"], e["frame"]) in images]
+    frames = [SourceFrame(f.camera, f.frame, f.trigger_s, f.row_time_s, f.exposure_s)
+              for f in host.frames if (f.camera, f.frame) in images]
     return images, ArrayViews(cal, frames, host.resolution, spacing_m, dt_s)
 
 
@@ -127,61 +129,48 @@ def _pick_views(tiled: ArrayViews, sync: ArrayViews, n: int, rng: np.random.Gene
                       "larger --block")
 
 
+class _Stopwatch:
+    """Wall time per named step, s (``timings_s`` in the scores)."""
+
+    def __init__(self) -> None:
+        self.timings: dict[str, float] = {}
+        self._clock = time.perf_counter()
+
+    def lap(self, name: str) -> None:
+        now = time.perf_counter()
+        self.timings[name] = self.timings.get(name, 0.0) + now - self._clock
+        self._clock = now
+
+    def add(self, name: str, seconds: float) -> None:
+        self.timings[name] = self.timings.get(name, 0.0) + seconds
+
+
 def run_interpolation(scene: str, out: str, base: CaptureConfig, block: tuple[int, int] | None = DEFAULT_BLOCK,
                       n_views: int = DEFAULT_VIEWS, video_frames: int = DEFAULT_VIDEO_FRAMES,
                       preset: str = "ov8610", sensor_seed: int = 0, progress: bool = True,
                       at: list[tuple[float, float, float]] | None = None) -> dict:
     """The whole run into ``out``; ``at``: the views to score (x, y in camera spacings from the reference
     camera, t in s) instead of ``n_views`` random ones. Returns the scores."""
-    from camarray.apps.calibration.run import calibrate  # noqa: PLC0415
-    from camarray.apps.highspeed.run import ideal_colour_map  # noqa: PLC0415
-    from camarray.apps.viewinterp.sampling import run_sampling  # noqa: PLC0415
-
     base, rows_cols, cameras = check_interpolation(scene, base, block)
     spacing = RIG_PRESET_TABLE[base.rig.preset].spacing_m
     fps, plane = base.timing.fps, base.rig.object_distance_m
     dt = time_step_s(spacing, Z_NEAR_M, plane, SPEED_M_S)
-    rig_preset = RIG_PRESET_TABLE[base.rig.preset]
-    timings: dict[str, float] = {}
-    clock = time.perf_counter()
-
-    def lap(name: str) -> None:
-        nonlocal clock
-        now = time.perf_counter()
-        timings[name] = timings.get(name, 0.0) + now - clock
-        clock = now
-
+    watch = _Stopwatch()
     os.makedirs(out, exist_ok=True)
     cal_dir = os.path.join(out, "calibration")
-    cal_path = os.path.join(cal_dir, "calibration.json")
-    if not os.path.exists(cal_path):
-        _log(f"calibrating the {len(grid_holes(*rows_cols))}-camera rig")
-        calibrate(cal_dir, preset, sensor_seed, progress=progress, base=base)
-    cal = load_calibration(cal_path)
-    calibration = read_json(cal_path, ConfigError, f"{cal_path} is unreadable")
-    lap("calibration")
-    hosts, captures = {}, {}
-    for name in TRIGGERS:
-        timing = dataclasses.replace(base.timing, trigger="synchronous", phase_offsets_s=_phases(name, rows_cols, fps))
-        render = dataclasses.replace(base.render, camera_truth=name == "tiled")
-        cfg = dataclasses.replace(base, scene=scene, timing=timing, render=render, only_cameras=cameras)
-        _log(f"capturing {scene} through {len(cameras)} cameras with {name} triggers")
-        capture_dir = os.path.join(out, name)
-        captures[name] = _capture(cfg, capture_dir, cal, preset, sensor_seed, timing.phase_offsets_s, progress)
-        lap(f"capture ({name})")
-    write_json(os.path.join(out, "run.json"), {"kind": RUN_KIND, "scene": scene, "spacing_m": spacing, "time_step_s": dt,
-                                               "sensor": preset, "sensor_seed": sensor_seed, "captures": captures})
-    for name in TRIGGERS:
-        hosts[name] = load_host_views(out, name)
-        lap("host: decode and samples")
-    (tiled_images, tiled), (sync_images, sync) = hosts["tiled"], hosts["synchronous"]
+    cal, calibration = ensure_calibration(cal_dir, preset, sensor_seed, progress, base, _log,
+                                          f"the {len(grid_holes(*rows_cols))}-camera rig")
+    watch.lap("calibration")
+    _capture_both(scene, out, base, cameras, rows_cols, cal, preset, sensor_seed, progress, spacing, dt, watch)
+    (tiled_images, tiled), (sync_images, sync) = load_host_views(out, "tiled"), load_host_views(out, "synchronous")
+    watch.lap("host: decode and samples")
     views = _check_views(tiled, sync, at) if at else _pick_views(tiled, sync, n_views, np.random.default_rng(SEED))
     paths = _video_paths(tiled, sync, video_frames, 1.0 / fps)
 
     def make(view) -> dict:
         t0 = time.perf_counter()
         made = {"flow": tiled.interpolate(tiled_images, view, "flow")}
-        timings["flow per view"] = timings.get("flow per view", 0.0) + time.perf_counter() - t0
+        watch.add("flow per view", time.perf_counter() - t0)
         made["blend"] = tiled.interpolate(tiled_images, view, "blend")
         made["cross-dissolve"] = sync.interpolate(sync_images, view, "cross-dissolve")
         return made
@@ -189,30 +178,53 @@ def run_interpolation(scene: str, out: str, base: CaptureConfig, block: tuple[in
     _log(f"interpolating {len(views)} views and {sum(len(p) for p in paths.values())} video frames")
     made = [make(v) for v in views]
     videos = {name: [make(v) for v in path] for name, path in paths.items()}
-    lap("interpolation")
-    timings["flow per view"] /= len(views) + sum(len(p) for p in paths.values())
+    watch.lap("interpolation")
+    watch.timings["flow per view"] /= len(views) + sum(len(p) for p in paths.values())
     colour_map = ideal_colour_map(cal_dir, cal, calibration)
     _log("rendering the truth at every virtual view")
     truth = _truths(os.path.join(out, "tiled"), tiled, views + [v for p in paths.values() for v in p], colour_map)
-    lap("truth renders")
+    watch.lap("truth renders")
     scores = _score(os.path.join(out, "tiled"), tiled, views, made, truth[:len(views)])
-    lap("scoring")
+    watch.lap("scoring")
+    _pictures_and_videos(out, base, views, made, truth, videos, paths)
+    watch.lap("pictures and videos")
+    scores.update({"scene": scene, "cameras": len(cameras), "block": list(block or rows_cols), "time_step_s": dt,
+                   "z_near_m": Z_NEAR_M, "speed_m_s": SPEED_M_S, "plane_m": plane, "seed": base.seed,
+                   "sensor_seed": sensor_seed, "videos": {k: {"frames": len(v), "views": [list(x) for x in paths[k]]}
+                                                          for k, v in videos.items()},
+                   "timings_s": {k: round(v, 3) for k, v in watch.timings.items()}})
+    _write(out, scores)
+    return scores
+
+
+def _capture_both(scene: str, out: str, base: CaptureConfig, cameras, rows_cols, cal, preset: str,
+                  sensor_seed: int, progress: bool, spacing: float, dt: float, watch: _Stopwatch) -> None:
+    """Render and sense the scene with each trigger pattern (tiled, synchronous); write ``run.json``."""
+    captures = {}
+    for name in TRIGGERS:
+        timing = dataclasses.replace(base.timing, trigger="synchronous",
+                                     phase_offsets_s=_phases(name, rows_cols, base.timing.fps))
+        render = dataclasses.replace(base.render, camera_truth=name == "tiled")
+        cfg = dataclasses.replace(base, scene=scene, timing=timing, render=render, only_cameras=cameras)
+        _log(f"capturing {scene} through {len(cameras)} cameras with {name} triggers")
+        captures[name] = _capture(cfg, os.path.join(out, name), cal, preset, sensor_seed, timing.phase_offsets_s,
+                                  progress)
+        watch.lap(f"capture ({name})")
+    write_json(os.path.join(out, "run.json"), {"kind": RUN_KIND, "scene": scene, "spacing_m": spacing, "time_step_s": dt,
+                                               "sensor": preset, "sensor_seed": sensor_seed, "captures": captures})
+
+
+def _pictures_and_videos(out: str, base: CaptureConfig, views, made, truth, videos, paths) -> None:
+    """The comparison pictures of the scored views, a video per path, and the preset's sampling plots."""
     _pictures(out, views, made, truth[:len(views)])
     rest = truth[len(views):]
     for name, frames in videos.items():
         tv, rest = rest[:len(frames)], rest[len(frames):]
         rows = [_row(m, t, v) for m, t, v in zip(frames, tv, paths[name], strict=True)]
         write_mp4(os.path.join(out, f"{name}.mp4"), rows, VIDEO_FPS)
-    if rig_preset.grid is not None:  # the preset's own layout (a --rig grid is drawn in the capture only)
-        run_sampling(base.rig.preset, Z_NEAR_M, plane, SPEED_M_S, fps, plot_dir=os.path.join(out, "sampling"))
-    lap("pictures and videos")
-    scores.update({"scene": scene, "cameras": len(cameras), "block": list(block or rows_cols), "time_step_s": dt,
-                   "z_near_m": Z_NEAR_M, "speed_m_s": SPEED_M_S, "plane_m": plane, "seed": base.seed,
-                   "sensor_seed": sensor_seed, "videos": {k: {"frames": len(v), "views": [list(x) for x in paths[k]]}
-                                                          for k, v in videos.items()},
-                   "timings_s": {k: round(v, 3) for k, v in timings.items()}})
-    _write(out, scores)
-    return scores
+    if RIG_PRESET_TABLE[base.rig.preset].grid is not None:  # the preset's own layout (a --rig grid: the capture only)
+        run_sampling(base.rig.preset, Z_NEAR_M, base.rig.object_distance_m, SPEED_M_S, base.timing.fps,
+                     plot_dir=os.path.join(out, "sampling"))
 
 
 def _check_views(tiled: ArrayViews, sync: ArrayViews, at: list[tuple]) -> list[tuple]:
@@ -286,13 +298,14 @@ def _pictures(out: str, views, made, truths) -> None:
 
 
 def _write(out: str, scores: dict) -> None:
-    lines = ["| method | IE (DN) | NIE | FLIP | IE subject (DN) | flow endpoint error subject (px) | all (px) |",
-             "|---|---|---|---|---|---|---|"]
-    for name, s in scores["methods"].items():
-        epe = s.get("endpoint_error_subject_px")
-        epe_all = s.get("endpoint_error_px")
-        lines.append(f"| {name} | {s['ie_dn']:.2f} | {s['nie']:.3f} | {s['flip']:.4f} | {s['ie_subject_dn']:.2f} | "
-                     f"{'—' if epe is None else f'{epe:.2f}'} | {'—' if epe_all is None else f'{epe_all:.2f}'} |")
+    def px(v) -> str:
+        return "—" if v is None else f"{v:.2f}"
+
+    lines = markdown_table(["method", "IE (DN)", "NIE", "FLIP", "IE subject (DN)", "flow endpoint error subject (px)",
+                            "all (px)"],
+                           [[name, f"{s['ie_dn']:.2f}", f"{s['nie']:.3f}", f"{s['flip']:.4f}", f"{s['ie_subject_dn']:.2f}",
+                             px(s.get("endpoint_error_subject_px")), px(s.get("endpoint_error_px"))]
+                            for name, s in scores["methods"].items()])
     o = scores["ordering"]
     lines += ["", f"Means over {scores['views']} virtual views (x, y in camera spacings from the reference camera, t "
               f"in s) of the {scores['scene']} scene, {scores['cameras']} cameras; Δt = "

@@ -1,0 +1,144 @@
+"""What every application shares, once: its log line, the session preamble (calibrate if missing, load the
+calibration, pass a render through the calibrated sensors), the host-side frames of a capture, the ideal
+camera that scores are taken in, and the markdown score table.
+
+Each application (``camarray/apps/<name>/``) imports these; none imports another application for them.
+"""
+
+from __future__ import annotations
+
+import glob
+import json
+import os
+import sys
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from camarray.apps.calibration.run import calibrate
+from camarray.cameras.host import ArrayHost
+from camarray.cameras.sensor_pass import apply_sensors
+from common.errors import ConfigError, SensorError
+from common.jsonio import read_json
+from evaluation.highspeed.scores import ideal_camera
+from evaluation.truth import camera_radiance
+from pipeline.calibration.file import Calibration, load_calibration
+from pipeline.regions import centre_third
+from pipeline.streams import (
+    SENSOR_MANIFEST_KIND,
+    HostCapture,
+    load_host_capture,
+    read_streamed_frames,
+)
+from sensors.stream import DEFAULT_GOP
+from simulator.config import CaptureConfig
+
+__all__ = ["logger", "ensure_calibration", "sense", "ideal_colour_map", "load_frames", "load_views",
+           "markdown_table"]
+
+
+def logger(command: str) -> Callable[[str], None]:
+    """A progress line writer for ``camarray <command>``: ``camarray <command>: …`` on stderr."""
+    def log(msg: str) -> None:
+        print(f"camarray {command}: {msg}", file=sys.stderr)
+
+    return log
+
+
+def ensure_calibration(cal_dir: str, preset: str, sensor_seed: int, progress: bool = True,
+                       base: CaptureConfig | None = None, log: Callable[[str], None] | None = None,
+                       what: str = "the rig") -> tuple[Calibration, dict]:
+    """The calibration in ``cal_dir``, made first when it is missing (``camarray calibrate``'s closed loop,
+    through the rig of ``base``): the loaded :class:`Calibration` and its JSON (sensor, seed, resolution,
+    summary)."""
+    path = os.path.join(cal_dir, "calibration.json")
+    if not os.path.exists(path):
+        if log:
+            log(f"calibrating {what}")
+        calibrate(cal_dir, preset, sensor_seed, progress=progress, base=base)
+    return load_calibration(path), read_json(path, ConfigError, f"{path} is unreadable; delete it and run again")
+
+
+def sense(render_dir: str, cal: Calibration, preset: str, seed: int, stream: str = "raw",
+          phases: dict | None = None, gop: int = DEFAULT_GOP) -> str:
+    """Pass a render through the array's sensors configured by the calibration (its gain and offset
+    registers; ``phases``: trigger phases too); return the host-side capture's directory."""
+    return apply_sensors(render_dir, preset, stream, seed=seed, registers=cal.register_overrides(phases),
+                         gop=gop)["_dir"]
+
+
+def _delivered_chart(cal_dir: str, cal: Calibration, calibration: dict) -> np.ndarray:
+    """What the calibrated reference camera delivers of the ColorChecker target: four triggers, averaged
+    (less sensor noise in the ideal camera's fit)."""
+    host = ArrayHost(os.path.join(cal_dir, "targets", "colorchecker"), calibration["sensor"],
+                     calibration["sensor_seed"], cameras_at=tuple(calibration["resolution"]))
+    ref = cal.reference
+    r = cal.registers[ref]
+    host.set_registers(ref, host.registers(ref).with_(gain=tuple(r["gain"]), offset=tuple(r["offset"])))
+    return np.mean([cal.correct_colour(ref, host.capture_rgb(cameras=[ref])[ref]) for _ in range(4)], axis=0)
+
+
+def ideal_colour_map(cal_dir: str, cal: Calibration, calibration: dict) -> np.ndarray:
+    """The ideal camera (3×4 colour map, :func:`evaluation.highspeed.scores.ideal_camera`): the ColorChecker's
+    radiance at the reference camera against what the calibrated reference camera delivers of it. Evaluation
+    side: it reads the target's rendered radiance."""
+    light = camera_radiance(os.path.join(cal_dir, "targets", "colorchecker"), cal.reference)  # at calibrated_at
+    return ideal_camera(light, _delivered_chart(cal_dir, cal, calibration), centre_third(light.shape[1::-1]))
+
+
+def _kind(path: str) -> str | None:
+    try:
+        with open(path) as f:
+            return json.load(f).get("kind")
+    except (OSError, ValueError, AttributeError):
+        return None
+
+
+def _capture_dir(directory: str, capture: str | None) -> str:
+    """The host-side capture of ``directory``: a run's ``naive`` capture, ``capture`` (a sub-directory), or
+    the one sensor capture found below it."""
+    run = os.path.join(directory, "run.json")
+    if capture is None and os.path.exists(run):
+        with open(run) as f:
+            return os.path.join(directory, json.load(f)["captures"]["naive"])
+    pattern = os.path.join(directory, capture or "", "**", "manifest.json")
+    found = sorted(os.path.dirname(p) for p in glob.glob(pattern, recursive=True)
+                   if _kind(p) == SENSOR_MANIFEST_KIND)
+    if not found:
+        raise SensorError(f"no host-side capture in {directory}; make one with camarray capture {directory} "
+                          f"--registers {directory}/calibration.json")
+    if len(found) > 1:
+        names = ", ".join(os.path.relpath(p, directory) for p in found)
+        raise SensorError(f"{directory} holds several host-side captures ({names}); choose one with --capture")
+    return found[0]
+
+
+def load_frames(directory: str, frames=None, capture: str | None = None,
+                cal_path: str | None = None) -> tuple[dict, Calibration, HostCapture]:
+    """Every calibrated camera's frames (those in ``frames``, default all), colour-corrected (float DN), as
+    {frame: {camera: image}}, decoded once; the calibration (``cal_path``, default DIR/calibration.json) and
+    the capture. Host side: streamed frames and the host's calibration only."""
+    cal_path = cal_path or os.path.join(directory, "calibration.json")
+    if not os.path.exists(cal_path):
+        raise SensorError(f"{directory} has no calibration.json; run camarray calibrate {directory}")
+    cal = load_calibration(cal_path)
+    host = load_host_capture(_capture_dir(directory, capture))
+    out: dict[int, dict] = {}
+    for e, rgb in read_streamed_frames(host):
+        if (frames is None or e["frame"] in frames) and e["camera"] in cal.homographies:
+            out.setdefault(e["frame"], {})[e["camera"]] = cal.correct_colour(e["camera"], rgb).astype(np.float32)
+    return out, cal, host
+
+
+def load_views(directory: str, frame: int = 0, capture: str | None = None) -> tuple[dict, Calibration, HostCapture]:
+    """Every calibrated camera's frame ``frame``, colour-corrected (float DN), the calibration and the capture."""
+    frames, cal, host = load_frames(directory, {frame}, capture)
+    if frame not in frames:
+        raise SensorError(f"the capture has no frame {frame}; use --frame 0 … (its frames per camera - 1)")
+    return frames[frame], cal, host
+
+
+def markdown_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
+    """A markdown score table's lines: ``header``, its rule and one line per row of formatted cells (each
+    table formats its own numbers: their precision is the claim's)."""
+    return ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)] + ["| " + " | ".join(r) + " |" for r in rows]
