@@ -97,6 +97,11 @@ class HostCapture:
         raise SensorError(f"{self.directory} has no frame {frame} of camera {camera}")
 
     @property
+    def n_frames(self) -> int:
+        """Frames streamed, all cameras together."""
+        return len(self.manifest["frames"])
+
+    @property
     def frame_count(self) -> int:
         """Frames per camera (the most any camera streamed)."""
         return 1 + max(int(e["frame"]) for e in self.manifest["frames"])
@@ -104,9 +109,8 @@ class HostCapture:
     @property
     def camera_timing(self) -> dict[int, CameraTiming]:
         """Each camera's exposure and trigger phase as the host commanded them (its registers), by index."""
-        return {int(k): CameraTiming(Registers(**{**r, "gain": tuple(r["gain"]), "offset": tuple(r["offset"])})
-                                     .exposure_s, float(r["phase_s"]))
-                for k, r in self.manifest["registers"].items()}
+        written = {int(k): Registers().updated(r) for k, r in self.manifest["registers"].items()}
+        return {k: CameraTiming(r.exposure_s, r.phase_s) for k, r in written.items()}
 
     @property
     def exposure_s(self) -> float:

@@ -17,7 +17,10 @@ from dataclasses import dataclass, field
 
 from common.errors import SensorError
 
-__all__ = ["SensorConfig", "VariationConfig", "SENSOR_PRESETS", "sensor_preset"]
+__all__ = ["SensorConfig", "VariationConfig", "SENSOR_PRESETS", "DEFAULT_SENSOR", "sensor_preset"]
+
+
+DEFAULT_SENSOR = "ov8610"  #: the array's sensor: OmniVision OV8610 CMOS, 640×480 Bayer (CVPR04 §3.1; SIG05 §3)
 
 
 @dataclass(frozen=True)
@@ -40,7 +43,7 @@ class VariationConfig:
 class SensorConfig:
     """One sensor model. Units in the names; see the module docstring for sources."""
 
-    name: str = "ov8610"
+    name: str = DEFAULT_SENSOR
     cfa: str = "BGGR"  #: top-left-first CFA pattern (OV8610 raw Bayer RGB; order assumed)
     bits: int = 8  #: ADC resolution (OV8610 datasheet: 8-bit output)
     pixel_pitch_m: float = 6.2e-6  #: OV8610 datasheet
@@ -66,8 +69,9 @@ class SensorConfig:
         return dataclasses.replace(self, **kw)
 
 
+
 SENSOR_PRESETS: dict[str, SensorConfig] = {
-    "ov8610": SensorConfig(),
+    DEFAULT_SENSOR: SensorConfig(),
     "ov8610-linear": SensorConfig(name="ov8610-linear", response="linear"),
     # the same cameras under an eighth of the light (overlapped-exposure experiments, CVPR04 §6)
     "ov8610-low-light": SensorConfig(radiance_scale_w_per_sr_m2_nm=0.02 / 8),

@@ -81,3 +81,20 @@ class Registers:
         d = asdict(self)
         d["gain"], d["offset"] = list(self.gain), list(self.offset)
         return d
+
+    def updated(self, given: dict) -> Registers:
+        """These registers with those in ``given`` written over them — the one reader of a registers JSON
+        object (``--registers``, a calibration's overrides, a host manifest): ``gain`` and ``offset`` [R, G, B],
+        ``exposure`` (205 µs steps) or ``exposure_s`` (s, a multiple of 205 µs), ``phase_s`` (s). Anything
+        malformed is a :class:`SensorError` showing the expected form."""
+        try:
+            o = dict(given)
+            if "exposure_s" in o:
+                o["exposure"] = Registers.exposure_steps(float(o.pop("exposure_s")))
+            return Registers(tuple(o.get("gain", self.gain)), tuple(o.get("offset", self.offset)),
+                             o.get("exposure", self.exposure), float(o.get("phase_s", self.phase_s)))
+        except SensorError:
+            raise
+        except (TypeError, ValueError):
+            raise SensorError(f"registers {given!r} are malformed; give an object like "
+                              '{"gain": [8, 8, 8], "offset": [16, 16, 16], "exposure": 3, "phase_s": 0.0}') from None

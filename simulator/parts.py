@@ -34,10 +34,15 @@ from common.jsonio import read_json, write_json
 from simulator.capture import MANIFEST_KIND, MANIFEST_VERSION, plan_capture, render_capture
 from simulator.config import CaptureConfig, to_dict
 
-__all__ = ["Part", "plan_parts", "part_dir", "part_is_done", "render_part", "assemble", "render_in_parts",
+__all__ = ["DEFAULT_PART_CAMERAS", "Part", "plan_parts", "part_dir", "part_is_done", "render_part", "assemble", "render_in_parts",
            "PARTS_DIR"]
 
 PARTS_DIR = ".parts"
+
+
+DEFAULT_PART_CAMERAS = 26  #: cameras per part of a camarray render (each part resumable on its own): half the
+#: Stanford array. Smaller parts cost render time: 52 cameras at 320×240, two frame periods, took 35.5 s whole,
+#: 36.8 s in parts of 26 and 53.6 s in parts of 8 (each part steps through every time slice of the take)
 
 
 @dataclass(frozen=True)

@@ -52,10 +52,10 @@ import tomllib
 
 from common.errors import ConfigError
 from common.tables import number, reject_unknown
-from simulator.config import CameraSpec, LensConfig, RigConfig
+from simulator.config import CameraSpec, LensConfig, RigConfig, TimingConfig
 from simulator.constants import CAMERA_TILE_M
 
-__all__ = ["load_rig_file", "is_rig_file", "timing_from_specs", "RIG_FILE_KEYS", "CAMERA_KEYS", "LENS_KEYS"]
+__all__ = ["load_rig_file", "is_rig_file", "timing_from_specs", "rig_timing", "RIG_FILE_KEYS", "CAMERA_KEYS", "LENS_KEYS"]
 
 RIG_FILE_KEYS = ("name", "converge_m", "reference", "object_distance_m", "lens", "camera")
 CAMERA_KEYS = ("position_m", "yaw_deg", "pitch_deg", "roll_deg", "lens", "exposure_s", "phase_s")
@@ -162,3 +162,11 @@ def timing_from_specs(rig: RigConfig, exposure_s: float) -> dict:
     if any(s.phase_s is not None for s in specs):
         out["phase_offsets_s"] = tuple(s.phase_s or 0.0 for s in specs)
     return out
+
+
+def rig_timing(rig: RigConfig, **fields) -> TimingConfig:
+    """The capture's :class:`TimingConfig` from ``fields``, with a rig file's own per-camera exposures and
+    trigger phases (cameras that set none take ``fields``' ``exposure_s``): the one place a command line or a
+    dataset config turns a rig and its timing options into a timing."""
+    exposure_s = fields.get("exposure_s", TimingConfig().exposure_s)
+    return TimingConfig(**fields, **(timing_from_specs(rig, exposure_s) if rig.preset == "file" else {}))

@@ -11,6 +11,7 @@ import subprocess
 import sys
 
 import pytest
+from conftest import run_main
 
 CAMARRAY = [sys.executable, "-m", "camarray.cli"]
 OUT = "{tmp}/out"  # where an output would go: it must not end up looking like a capture
@@ -133,6 +134,12 @@ CASES = {
 }
 
 
+#: run as real processes (``python -m camarray.cli``): an option error, an unwritable output, a command that
+#: reads a capture, an unknown preset and a sensor check; every other case runs in-process through
+#: :func:`camarray.cli.main`, the function ``python -m camarray.cli`` calls
+SUBPROCESS_CASES = ("no-command", "render-out-in-proc", "capture-unknown-sensor", "unknown-rig", "ptc-size-3x3")
+
+
 @pytest.fixture(scope="module")
 def tiny_capture(tmp_path_factory):
     """A complete, trivial render: one camera, 8×6 px, one frame."""
@@ -150,7 +157,7 @@ def _manifests(*roots) -> set[str]:
 
 
 @pytest.mark.parametrize("case", list(CASES))
-def test_bad_input_is_one_line_exit_2(case, tmp_path, request):
+def test_bad_input_is_one_line_exit_2(case, tmp_path, request, capfd):
     args, fragment = CASES[case]
     places = {"tmp": str(tmp_path), "file": str(tmp_path / "notes.txt"), "run": str(tmp_path / "run")}
     (tmp_path / "notes.txt").write_text("not a capture\n")
@@ -165,8 +172,11 @@ def test_bad_input_is_one_line_exit_2(case, tmp_path, request):
         roots.append(places["capture"])
     before = _manifests(*roots)
 
-    p = subprocess.run([*CAMARRAY, *(a.format(**places) for a in args)], capture_output=True, text=True,
-                       timeout=60)
+    argv = [a.format(**places) for a in args]
+    if case in SUBPROCESS_CASES:  # a few as a user runs them: a real process, its exit status and its stderr
+        p = subprocess.run([*CAMARRAY, *argv], capture_output=True, text=True, timeout=60)
+    else:  # the rest in-process, through the same entry point (no interpreter start-up per case)
+        p = run_main(argv, capfd)
     assert p.returncode == 2, (p.returncode, p.stderr[-3000:])
     assert "Traceback" not in p.stderr, p.stderr[-3000:]
     lines = p.stderr.splitlines()
@@ -191,13 +201,16 @@ def test_a_reconstruction_that_would_not_fit_in_memory_stops_before_it_starts(mo
     """A 640×480 run with overlapped exposures needs ≈ 9 GB to reconstruct (the deconvolution: the
     other methods stream); with less available it stops with
     one line naming the need and the fix, instead of being killed minutes later."""
-    from camarray import highspeed_run
+    from camarray.apps.highspeed import run as highspeed_run
     from common.errors import ConfigError
     from pipeline.streams import HostCapture
 
-    def capture(exposure_s):
+    def capture(exposure_s):  # a host manifest's timing: the frames and the exposure registers it wrote
         frames = [{"row_time_s": 51.25e-6, "exposure_s": exposure_s}] * 104
-        return HostCapture("x", {"fps": 30.0, "cameras": 52, "resolution": [640, 480], "frames": frames})
+        registers = {str(k): {"gain": [8, 8, 8], "offset": [16, 16, 16], "exposure": round(exposure_s / 205e-6),
+                              "phase_s": 0.0} for k in range(52)}
+        return HostCapture("x", {"fps": 30.0, "cameras": 52, "resolution": [640, 480], "frames": frames,
+                                 "registers": registers})
 
     captures = {"naive": capture(205e-6), "retimed": capture(205e-6), "lowlight-k1": capture(615e-6),
                 "lowlight-k4": capture(2665e-6)}
@@ -212,7 +225,7 @@ def test_a_reconstruction_that_would_not_fit_in_memory_stops_before_it_starts(mo
 
 
 def test_a_run_whose_reconstruction_would_not_fit_stops_before_rendering(monkeypatch):
-    from camarray import highspeed_run
+    from camarray.apps.highspeed import run as highspeed_run
     from common.errors import ConfigError
     from simulator.config import CaptureConfig, RigConfig
 

@@ -3,6 +3,7 @@ combiners, and bad input."""
 
 import numpy as np
 import pytest
+from conftest import require_chromium
 
 from common.errors import SensorError
 from pipeline.aperture.refocus import FocalPlane, combine, refocus_homographies
@@ -166,11 +167,10 @@ def test_the_live_view_in_headless_chromium_refocuses_when_the_slider_moves(cali
     import cv2
 
     from camarray.apps.aperture.live_view import RefocusService, start
-    from camarray.report.browser import chromium, find_chromium
+    from camarray.report.browser import chromium
     from simulator.mitsuba_env import prepare_llvm
 
-    if find_chromium() is None:
-        pytest.skip("no chromium: scripts/setup.sh installs Debian's (needs root and apt)")
+    require_chromium()
     assert prepare_llvm() is not None
     server = start(RefocusService(str(calibrated_capture)))
     base = f"http://127.0.0.1:{server.server_address[1]}"

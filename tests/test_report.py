@@ -18,6 +18,7 @@ from urllib.parse import unquote
 
 import numpy as np
 import pytest
+from conftest import require_chromium
 
 CAMARRAY = [sys.executable, "-m", "camarray.cli"]
 HOSTILE = "<script>alert('x')</script>"
@@ -293,12 +294,9 @@ def test_the_page_in_headless_chromium_shows_its_pictures(run_dir, tmp_path):
     sheet is in it: the browser found the pictures by their relative links from file://."""
     import cv2
 
-    from camarray.report.browser import find_chromium
     from camarray.report.page import screenshot, write_report
 
-    if find_chromium() is None:
-        pytest.skip("no chromium: scripts/setup.sh installs Debian's (needs root and apt); the page itself is "
-                    "checked by the other tests")
+    require_chromium()  # the page itself is checked by the other tests
     html = write_report(str(run_dir), str(tmp_path / "page.html"))
     png = screenshot(html, str(tmp_path / "shot.png"), (1280, 2000))
     img = cv2.imread(png)

@@ -17,6 +17,7 @@ naive / retimed / retimed + sliced 1560 fps video and scores it against ground t
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import shutil
 import sys
@@ -25,12 +26,13 @@ import numpy as np
 
 from camarray.apps.highspeed.run import run_highspeed
 from camarray.apps.pictures import contact_sheet, to_srgb8, write_mp4, write_png
+from camarray.apps.presets import app_preset
 from camarray.cameras.sensor_pass import sensor_dir_name
 from common.jsonio import write_json
 from evaluation.truth import camera_radiance, load_ground_truth
 from pipeline.streams import load_host_capture, read_streamed_frames
+from sensors.presets import DEFAULT_SENSOR
 from sensors.stream import DEFAULT_BITRATE_BPS
-from simulator.config import CaptureConfig, RenderConfig, RigConfig
 
 __all__ = ["run_demo"]
 
@@ -54,16 +56,17 @@ def _thumbnail(rgb8: np.ndarray, width: int = 200) -> np.ndarray:
 
 def run_demo(out: str, run_dir: str, resolution: tuple[int, int], spp: int, seed: int) -> dict:
     """Run the demo chain and write its pictures; return the summary."""
-    cfg = CaptureConfig(scene="fan", seed=seed, rig=RigConfig(resolution=resolution), duration_s=2 / 30,
-                        render=RenderConfig(spp=spp))
+    demo = app_preset("demo").capture
+    cfg = dataclasses.replace(demo, seed=seed, rig=dataclasses.replace(demo.rig, resolution=tuple(resolution)),
+                              render=dataclasses.replace(demo.render, spp=spp))
     print(f"camarray demo: camarray run fan through {cfg.rig.preset} at {resolution[0]}x{resolution[1]}, "
           f"{spp} spp, two frame periods", file=sys.stderr)
-    scores = run_highspeed("fan", run_dir, cfg, "ov8610", seed)
+    scores = run_highspeed(cfg.scene, run_dir, cfg, DEFAULT_SENSOR, seed)
     os.makedirs(out, exist_ok=True)
     for name in ("scores.md", "scores.json", "comparison.png", "comparison.mp4", "scores_per_frame.png"):
         shutil.copy(os.path.join(run_dir, name), os.path.join(out, name))
     capture_dir = os.path.join(run_dir, "naive")
-    sensor_dir = os.path.join(capture_dir, sensor_dir_name("ov8610", "mpeg2", DEFAULT_BITRATE_BPS, seed))
+    sensor_dir = os.path.join(capture_dir, sensor_dir_name(DEFAULT_SENSOR, "mpeg2", DEFAULT_BITRATE_BPS, seed))
     host_capture = load_host_capture(sensor_dir)
     sensed = host_capture.manifest
     streamed = [(e, rgb) for e, rgb in read_streamed_frames(host_capture) if e["frame"] == 0]
@@ -93,7 +96,7 @@ def run_demo(out: str, run_dir: str, resolution: tuple[int, int], spp: int, seed
         "resolution": list(resolution), "spp": spp, "seed": seed,
         "high_speed_hz": gt.manifest["high_speed_hz"], "camera_frames": len(first),
         "ground_truth_frames": len(gt_rgb), "time_lattice_s": gt.manifest["time_lattice_s"],
-        "sensor": "ov8610", "stream": "mpeg2 4 Mb/s",
+        "sensor": DEFAULT_SENSOR, "stream": "mpeg2 4 Mb/s",
         "compression_ratio": round(sensed["compression_ratio"], 2),
         "mpeg2_psnr_db_mean": round(sensed["mpeg2_psnr_db_mean"], 2),
         "scores": {m: {k: round(v, 3) for k, v in d.items() if isinstance(v, float)}

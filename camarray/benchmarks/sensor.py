@@ -16,7 +16,7 @@ import numpy as np
 import scenes
 from sensors.camera import draw_sensor
 from sensors.model import expose
-from sensors.presets import sensor_preset
+from sensors.presets import DEFAULT_SENSOR, sensor_preset
 from simulator.capture import check_capture_fits, plan_capture
 from simulator.config import CaptureConfig, RenderConfig, RigConfig
 
@@ -43,7 +43,7 @@ def run_sensor_benchmark(resolution=(640, 480)) -> dict:
     stats = renderer.run(0, lambda e, img: images.__setitem__(e.camera, img), progress=False)
     render_s = stats["wall_s"] / len(images)
 
-    preset = sensor_preset("ov8610")
+    preset = sensor_preset(DEFAULT_SENSOR)
     seqs = np.random.SeedSequence(0).spawn(len(plan.rig.cameras))
     cams = {k: draw_sensor(preset, plan.rig.cameras[k].K, tuple(resolution), np.random.default_rng(seqs[k]))
             for k in images}

@@ -26,7 +26,7 @@ from camarray.cameras.sensor_pass import draw_array_sensors, rendered_timing
 from common.errors import SensorError
 from pipeline.geometric import adjacent_spacing
 from sensors.model import expose
-from sensors.presets import sensor_preset
+from sensors.presets import DEFAULT_SENSOR, sensor_preset
 from sensors.registers import Registers
 from sensors.stream import board_rgb
 from simulator.capture import load_render
@@ -39,7 +39,7 @@ __all__ = ["ArrayHost"]
 class ArrayHost:
     """Register access and triggering for the cameras of one rendered capture."""
 
-    def __init__(self, capture_dir: str, preset: str = "ov8610", seed: int = 0,
+    def __init__(self, capture_dir: str, preset: str = DEFAULT_SENSOR, seed: int = 0,
                  cameras_at: tuple[int, int] | None = None):
         """``cameras_at``: the resolution of the run these cameras belong to, when the capture was rendered at
         another one (calibration targets at the native 640×480 for a binned run): the sensors are then the

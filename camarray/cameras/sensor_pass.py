@@ -30,7 +30,7 @@ from evaluation.metrics import psnr_db
 from pipeline.streams import SENSOR_MANIFEST_KIND
 from sensors.camera import check_sensor_size, draw_sensor
 from sensors.model import expose
-from sensors.presets import sensor_preset
+from sensors.presets import DEFAULT_SENSOR, sensor_preset
 from sensors.registers import Registers
 from sensors.stream import (
     DEFAULT_BITRATE_BPS,
@@ -90,19 +90,10 @@ def _registers_for(cams, manifest, overrides: dict | None) -> dict[int, Register
     for k, cam in enumerate(cams):
         reg = cam.factory_registers
         if overrides and str(k) in overrides:
-            given = overrides[str(k)]
             try:
-                o = dict(given)
-                if "exposure_s" in o:  # seconds: must be a positive multiple of 205 µs
-                    o["exposure"] = Registers.exposure_steps(float(o.pop("exposure_s")))
-                reg = Registers(tuple(o.get("gain", reg.gain)), tuple(o.get("offset", reg.offset)),
-                                o.get("exposure", reg.exposure), float(o.get("phase_s", reg.phase_s)))
-            except SensorError:
-                raise
-            except (TypeError, ValueError):
-                raise SensorError(f"camera {k}: registers {given!r} are malformed; give an object like "
-                                  '{"gain": [8, 8, 8], "offset": [16, 16, 16], "exposure": 3, "phase_s": 0.0}'
-                                  ) from None
+                reg = reg.updated(overrides[str(k)])
+            except SensorError as exc:
+                raise SensorError(f"camera {k}: {exc}") from None
         out[k] = reg
     timing = rendered_timing(manifest)
     for k in sorted({f["camera"] for f in manifest["frames"]}):
@@ -163,7 +154,7 @@ def check_sensor_options(preset: str, stream: str = "raw", bitrate_bps: int = DE
     return sensor_preset(preset)
 
 
-def apply_sensors(directory: str, preset: str = "ov8610", stream: str = "raw",
+def apply_sensors(directory: str, preset: str = DEFAULT_SENSOR, stream: str = "raw",
                   bitrate_bps: int = DEFAULT_BITRATE_BPS, seed: int = 0,
                   registers: dict | None = None, progress=lambda it: it, gop: int = DEFAULT_GOP) -> dict:
     """Run the sensor model over a render capture; return the host-side manifest (``_dir``: where it is).

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
-# Each command imports its application when it runs, not when the parser is built: `camarray --help` and
-# every bad-option error stay fast. import-linter still sees these edges.
 import os
 
+from camarray.apps.presets import APP_PRESETS
 from camarray.cli.options import check_writable
 from common.errors import ConfigError
+
+# Each command imports its application when it runs, not when the parser is built: `camarray --help` and
+# every bad-option error stay fast. import-linter still sees these edges.
+from sensors.presets import DEFAULT_SENSOR
 
 __all__ = ["add_parsers"]
 
@@ -38,29 +41,25 @@ def add_parsers(sub) -> dict:
                    help="photograph the page with headless Chromium and stop (no server left running)")
 
     from camarray.cli.options import add_capture_options  # noqa: PLC0415
-    from simulator.config import CaptureConfig, RigConfig, TimingConfig  # noqa: PLC0415
 
     p = sub.add_parser("sap", help="seeing through foliage: single camera, plain and matted synthetic aperture, "
                                    "scored against the leaf-free truth (SIG05 §6.1)")
-    add_capture_options(p, CaptureConfig(scene="foliage", duration_s=1.0,
-                                         rig=RigConfig(preset="sig05-foliage-90", resolution=(320, 240)),
-                                         timing=TimingConfig(trigger="synchronous")))
+    add_capture_options(p, APP_PRESETS["sap"].capture)
     p.add_argument("--out", required=True, help="run directory (renders and calibration are reused)")
     p.add_argument("--depth", type=float, default=None, help="focus, m (default: the object plane)")
     p.add_argument("--frame", type=int, default=0, help="the frame the pictures are made from (default 0)")
-    p.add_argument("--sensor", default="ov8610", help="sensor preset (default %(default)s)")
+    p.add_argument("--sensor", default=DEFAULT_SENSOR, help="sensor preset (default %(default)s)")
     p.add_argument("--sensor-seed", type=int, default=0)
     p.add_argument("--quiet", action="store_true")
 
     p = sub.add_parser("hybrid", help="hybrid aperture: a fast fan in a deep, dim room, sharp and deep in focus "
                                       "from one long, many short and many long exposures (SIG05 §6.2)")
-    add_capture_options(p, CaptureConfig(scene="room", rig=RigConfig(preset="sig05-tight", resolution=(320, 240)),
-                                         timing=TimingConfig(trigger="synchronous")))
+    add_capture_options(p, APP_PRESETS["hybrid"].capture)
     p.add_argument("--out", required=True, help="run directory (renders and calibration are reused)")
     p.add_argument("--depth", type=float, default=None, help="focus, m (default: the object plane, the fan's)")
     p.add_argument("--short", type=float, default=None, help="the short exposure, s (default 615e-6)")
     p.add_argument("--long", type=float, default=None, help="the long exposure, s (default 48 × the short)")
-    p.add_argument("--sensor", default="ov8610", help="sensor preset (default %(default)s)")
+    p.add_argument("--sensor", default=DEFAULT_SENSOR, help="sensor preset (default %(default)s)")
     p.add_argument("--sensor-seed", type=int, default=0)
     p.add_argument("--quiet", action="store_true")
     return {"refocus": _refocus, "view": _view, "sap": _sap, "hybrid": _hybrid}

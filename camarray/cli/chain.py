@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-# Each command imports its application when it runs, not when the parser is built: `camarray --help` and
-# every bad-option error stay fast. import-linter still sees these edges.
 import argparse
 import os
 
+from camarray.apps.presets import APP_PRESETS
 from camarray.cli.options import (
     add_capture_options,
     add_gop_options,
@@ -14,7 +13,10 @@ from camarray.cli.options import (
     check_writable,
     resolution,
 )
-from simulator.config import CaptureConfig
+
+# Each command imports its application when it runs, not when the parser is built: `camarray --help` and
+# every bad-option error stay fast. import-linter still sees these edges.
+from sensors.presets import DEFAULT_SENSOR
 
 __all__ = ["add_parsers"]
 
@@ -22,15 +24,15 @@ __all__ = ["add_parsers"]
 def add_parsers(sub) -> dict:
     p = sub.add_parser("calibrate", help="geometric and colour calibration of the array, closed loop")
     p.add_argument("dir", help="a capture directory (its rig is calibrated) or a new directory (default rig)")
-    p.add_argument("--sensor", default="ov8610", help="sensor preset (default %(default)s)")
+    p.add_argument("--sensor", default=DEFAULT_SENSOR, help="sensor preset (default %(default)s)")
     p.add_argument("--sensor-seed", type=int, default=0, help="which physical cameras (as camarray capture --seed)")
     p.add_argument("--use-existing", action="store_true", help="only use target captures already in DIR/targets")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
 
     p = sub.add_parser("run", help="the high-speed chain end to end: calibrate, capture, retime, slice, score")
-    add_capture_options(p, CaptureConfig(duration_s=2 / 30))
+    add_capture_options(p, APP_PRESETS["run"].capture)
     p.add_argument("--out", required=True, help="run directory (calibration and captures are reused)")
-    p.add_argument("--sensor", default="ov8610", help="sensor preset (default %(default)s)")
+    p.add_argument("--sensor", default=DEFAULT_SENSOR, help="sensor preset (default %(default)s)")
     p.add_argument("--sensor-seed", type=int, default=0)
     p.add_argument("--stream", default="mpeg2", help="mpeg2 (default) or raw")
     add_gop_options(p)
@@ -53,9 +55,11 @@ def add_parsers(sub) -> dict:
     p = sub.add_parser("demo", help="the main job: render the fan and write pictures to results/demo/")
     p.add_argument("--out", default="results/demo", help="where the pictures go (default %(default)s)")
     p.add_argument("--run-dir", default="out/demo-run", help="run directory, reused (default %(default)s)")
-    p.add_argument("--resolution", type=resolution, default=(320, 240), help="WxH (default 320x240)")
-    p.add_argument("--spp", type=int, default=4)
-    p.add_argument("--seed", type=int, default=0)
+    demo = APP_PRESETS["demo"].capture
+    p.add_argument("--resolution", type=resolution, default=demo.rig.resolution,
+                   help="WxH (default {}x{})".format(*demo.rig.resolution))
+    p.add_argument("--spp", type=int, default=demo.render.spp, help="samples per pixel (default %(default)s)")
+    p.add_argument("--seed", type=int, default=demo.seed, help="root seed (default %(default)s)")
     return {"calibrate": _calibrate, "run": _run, "reconstruct": _reconstruct, "evaluate": _evaluate,
             "demo": _demo}
 

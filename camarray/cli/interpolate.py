@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
-# Each command imports its application when it runs, not when the parser is built: `camarray --help` and
-# every bad-option error stay fast. import-linter still sees these edges.
 import os
 
+from camarray.apps.presets import APP_PRESETS
 from camarray.cli.options import add_capture_options, check_writable, positive
 from common.errors import ConfigError
-from simulator.config import CaptureConfig, RigConfig, TimingConfig
+
+# Each command imports its application when it runs, not when the parser is built: `camarray --help` and
+# every bad-option error stay fast. import-linter still sees these edges.
+from sensors.presets import DEFAULT_SENSOR
 
 __all__ = ["add_parsers"]
 
@@ -36,9 +38,7 @@ def add_parsers(sub) -> dict:
 
     p = sub.add_parser("interpolate", help="view interpolation in space and time: spatiotemporal flow against "
                                            "blending and cross-dissolves, scored against the truth (SIG05 §5)")
-    add_capture_options(p, CaptureConfig(scene="ball", duration_s=0.1,
-                                         rig=RigConfig(preset="sig05-wide", resolution=(320, 240)),
-                                         timing=TimingConfig(trigger="synchronous")))
+    add_capture_options(p, APP_PRESETS["interpolate"].capture)
     p.add_argument("--out", required=True, help="run directory (renders and calibration are reused)")
     p.add_argument("--block", default=DEFAULT_BLOCK,
                    help="render only ROWSxCOLS cameras around the reference, e.g. 4x6 (default: the whole rig)")
@@ -48,7 +48,7 @@ def add_parsers(sub) -> dict:
                         "image's axes), T in s; repeatable (default: --views random ones)")
     p.add_argument("--video-frames", type=int, default=DEFAULT_VIDEO_FRAMES,
                    help="frames of each video (default %(default)s; 0: no videos)")
-    p.add_argument("--sensor", default="ov8610", help="sensor preset (default %(default)s)")
+    p.add_argument("--sensor", default=DEFAULT_SENSOR, help="sensor preset (default %(default)s)")
     p.add_argument("--sensor-seed", type=int, default=0)
     p.add_argument("--quiet", action="store_true")
     return {"interpolate": _interpolate}

@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
-# Each command imports its application when it runs, not when the parser is built: `camarray --help` and
-# every bad-option error stay fast. import-linter still sees these edges.
 import os
 
+from camarray.apps.presets import APP_PRESETS
 from camarray.cli.options import add_capture_options, check_writable
 from common.errors import ConfigError
-from simulator.config import CaptureConfig, RenderConfig, RigConfig
+
+# Each command imports its application when it runs, not when the parser is built: `camarray --help` and
+# every bad-option error stay fast. import-linter still sees these edges.
+from sensors.presets import DEFAULT_SENSOR
 
 __all__ = ["add_parsers"]
 
@@ -16,10 +18,9 @@ __all__ = ["add_parsers"]
 def add_parsers(sub) -> dict:
     p = sub.add_parser("mosaic", help="an HDR mosaic of the vista from splayed telephoto cameras, metered three "
                                       "ways, scored against a wide truth render (SIG05 §4.1)")
-    add_capture_options(p, CaptureConfig(scene="vista", rig=RigConfig(preset="sig05-mosaic", object_distance_m=120.0),
-                                         render=RenderConfig(spp=4)))
+    add_capture_options(p, APP_PRESETS["mosaic"].capture)
     p.add_argument("--out", required=True, help="run directory (renders are reused)")
-    p.add_argument("--sensor", default="ov8610", help="sensor preset (default %(default)s)")
+    p.add_argument("--sensor", default=DEFAULT_SENSOR, help="sensor preset (default %(default)s)")
     p.add_argument("--sensor-seed", type=int, default=0)
     p.add_argument("--plan", action="store_true",
                    help="only the designed mosaic's size and field of view (renders the light box alone)")

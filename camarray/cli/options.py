@@ -15,8 +15,9 @@ import tempfile
 
 import scenes
 from common.errors import ConfigError
-from simulator.config import RIG_PRESET_TABLE, CaptureConfig, RenderConfig, RigConfig, TimingConfig
-from simulator.rig_file import is_rig_file, load_rig_file, timing_from_specs
+from sensors.presets import DEFAULT_SENSOR
+from simulator.config import RIG_PRESET_TABLE, CaptureConfig, RenderConfig, RigConfig
+from simulator.rig_file import is_rig_file, load_rig_file, rig_timing
 from simulator.user_scene import USER_SCENE, check_scene, is_scene_file, user_scene_params
 
 __all__ = ["Parser", "resolution", "positive", "add_capture_options", "add_sensor_options", "add_gop_options", "capture_config_from_args",
@@ -138,7 +139,7 @@ def add_sensor_options(p: argparse.ArgumentParser) -> None:
     from sensors.presets import SENSOR_PRESETS  # noqa: PLC0415
     from sensors.stream import DEFAULT_BITRATE_BPS  # noqa: PLC0415
 
-    p.add_argument("--sensor", default="ov8610", help=f"sensor preset: {', '.join(SENSOR_PRESETS)}")
+    p.add_argument("--sensor", default=DEFAULT_SENSOR, help=f"sensor preset: {', '.join(SENSOR_PRESETS)}")
     p.add_argument("--stream", default="raw", help="raw (all raw frames) or mpeg2 (streams + 20 raw frames)")
     p.add_argument("--bitrate", type=int, default=DEFAULT_BITRATE_BPS, help="MPEG-2 bits/s (default 4 Mb/s)")
     add_gop_options(p)
@@ -210,8 +211,7 @@ def capture_config_from_args(a: argparse.Namespace) -> CaptureConfig:
         duration_s=a.duration,
         seed=a.seed,
         rig=rig,
-        timing=TimingConfig(order=a.order, exposure_s=a.exposure, shutter=a.shutter, trigger=a.trigger,
-                            **(timing_from_specs(rig, a.exposure) if rig.preset == "file" else {})),
+        timing=rig_timing(rig, order=a.order, exposure_s=a.exposure, shutter=a.shutter, trigger=a.trigger),
         render=RenderConfig(spp=a.spp, gt_spp=a.gt_spp, integrator=a.integrator, static_reuse=not a.no_static_reuse,
                             static_tolerance=a.static_tolerance, camera_truth=a.camera_truth,
                             motion_to_s=a.motion_to),

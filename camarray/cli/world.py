@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-# Each command imports its application when it runs, not when the parser is built: `camarray --help` and
-# every bad-option error stay fast. import-linter still sees these edges.
 import json
 import os
 
+from camarray.apps.presets import APP_PRESETS
 from camarray.cli.options import (
     add_capture_options,
     add_sensor_options,
@@ -16,19 +15,18 @@ from camarray.cli.options import (
     resolution,
 )
 from common.errors import ConfigError
-from simulator.config import CaptureConfig
+
+# Each command imports its application when it runs, not when the parser is built: `camarray --help` and
+# every bad-option error stay fast. import-linter still sees these edges.
+from sensors.presets import DEFAULT_SENSOR
 from simulator.constants import MOUNT_GRID
+from simulator.parts import DEFAULT_PART_CAMERAS
 
 __all__ = ["add_parsers"]
 
-DEFAULT_PART_CAMERAS = 26  #: cameras per part of a camarray render (each part resumable on its own): half the
-#: Stanford array. Smaller parts cost render time: 52 cameras at 320×240, two frame periods, took 35.5 s whole,
-#: 36.8 s in parts of 26 and 53.6 s in parts of 8 (each part steps through every time slice of the take)
-
-
 def add_parsers(sub) -> dict:
     p = sub.add_parser("render", help="render a scene through the array into a capture directory")
-    add_capture_options(p, CaptureConfig())
+    add_capture_options(p, APP_PRESETS["render"].capture)
     p.add_argument("--out", required=True, help="capture directory (new, or an earlier capture)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--part-cameras", type=int, default=DEFAULT_PART_CAMERAS, metavar="K",
@@ -53,7 +51,7 @@ def add_parsers(sub) -> dict:
     p = sub.add_parser("sensor", help="sensor measurements: camarray sensor ptc (EMVA 1288)")
     p.add_argument("what", choices=["ptc"])
     p.add_argument("--out", required=True, help="directory for the EMVA 1288 dataset")
-    p.add_argument("--sensor", default="ov8610", help="sensor preset (default %(default)s)")
+    p.add_argument("--sensor", default=DEFAULT_SENSOR, help="sensor preset (default %(default)s)")
     p.add_argument("--camera", type=int, default=0, help="which camera of the array (default 0)")
     p.add_argument("--linear", action="store_true", help="turn the response nonlinearity off")
     p.add_argument("--seed", type=int, default=0, help="sensor seed, as for camarray capture")
@@ -88,7 +86,7 @@ def _timing_from_registers(cfg, registers: dict):
     from sensors.registers import Registers  # noqa: PLC0415
 
     n = cfg.rig.camera_count
-    exposures = list(cfg.timing.exposures_s or [cfg.timing.exposure_s] * n)
+    exposures = [cfg.timing.camera_exposure_s(k) for k in range(n)]
     phases = list(cfg.timing.phase_offsets_s or [0.0] * n)
     for key, r in registers.items():
         if not (str(key).isdigit() and int(key) < n) or not isinstance(r, dict):
@@ -96,13 +94,13 @@ def _timing_from_registers(cfg, registers: dict):
                               'object of registers, e.g. {"0": {"exposure": 3, "phase_s": 0.001}}')
         k = int(key)
         try:
-            if "exposure" in r or "exposure_s" in r:
-                steps = r["exposure"] if "exposure" in r else Registers.exposure_steps(float(r["exposure_s"]))
-                exposures[k] = Registers(exposure=steps).exposure_s
-            if "phase_s" in r:
-                phases[k] = Registers(phase_s=float(r["phase_s"])).phase_s
-        except (TypeError, ValueError) as exc:
+            written = Registers().updated(r)
+        except ValueError as exc:
             raise ConfigError(f"--registers: camera {k}: {exc}") from None
+        if "exposure" in r or "exposure_s" in r:
+            exposures[k] = written.exposure_s
+        if "phase_s" in r:
+            phases[k] = written.phase_s
     timing = dataclasses.replace(cfg.timing, exposures_s=tuple(exposures), phase_offsets_s=tuple(phases))
     return dataclasses.replace(cfg, timing=timing)
 

@@ -55,9 +55,11 @@ import scenes
 from camarray.cameras.sensor_pass import check_sensor_options
 from common.errors import ConfigError, SensorError
 from common.tables import read_toml, reject_unknown
+from sensors.presets import DEFAULT_SENSOR
 from sensors.stream import DEFAULT_BITRATE_BPS, DEFAULT_GOP
 from simulator.config import CaptureConfig, RenderConfig, RigConfig, TimingConfig
-from simulator.rig_file import is_rig_file, load_rig_file, timing_from_specs
+from simulator.parts import DEFAULT_PART_CAMERAS
+from simulator.rig_file import is_rig_file, load_rig_file, rig_timing
 
 __all__ = ["DatasetSpec", "Sample", "load_dataset_config", "DATASET_SECTIONS"]
 
@@ -188,7 +190,7 @@ def load_dataset_config(path: str) -> DatasetSpec:
     reject_unknown(pipeline, PIPELINE_KEYS, f"{path}: [pipeline]")
     if not all(isinstance(v, bool) for v in pipeline.values()):
         _fail(path, "[pipeline] values are true or false, e.g. highspeed = true")
-    scenes_, rigs, sensors = raw.get("scene", []), raw.get("rig", []), raw.get("sensor", [{"preset": "ov8610"}])
+    scenes_, rigs, sensors = raw.get("scene", []), raw.get("rig", []), raw.get("sensor", [{"preset": DEFAULT_SENSOR}])
     for what, items in (("scene", scenes_), ("rig", rigs), ("sensor", sensors)):
         if not isinstance(items, list) or not items:
             _fail(path, f"give at least one [[{what}]] table")
@@ -197,7 +199,7 @@ def load_dataset_config(path: str) -> DatasetSpec:
     vary = raw.get("vary", {})
     _check_vary(path, vary)
     root = top.get("seed", 0)
-    per_task = top.get("cameras_per_task", 26), top.get("frames_per_task", 0)
+    per_task = top.get("cameras_per_task", DEFAULT_PART_CAMERAS), top.get("frames_per_task", 0)
     if not all(isinstance(x, int) and x >= 0 for x in (root, *per_task)):
         _fail(path, "[dataset] seed, cameras_per_task and frames_per_task must be whole numbers ≥ 0")
 
@@ -216,8 +218,7 @@ def load_dataset_config(path: str) -> DatasetSpec:
         try:
             name, params, scene_label = _scene(path, scene_t, base)
             rig, rig_label = _rig(path, rig_t, base)
-            timing_cfg = TimingConfig(**_tuples(timing), **(timing_from_specs(rig, timing.get(
-                "exposure_s", TimingConfig().exposure_s)) if rig.preset == "file" else {}))
+            timing_cfg = rig_timing(rig, **_tuples(timing))
             describe = {"scene": scene_label, "scene_params": params if name != "user" else {},
                         "rig": rig_label, "rig_config": dataclasses.asdict(rig), "sensor": sensor_t,
                         "variation": variation}
@@ -229,7 +230,7 @@ def load_dataset_config(path: str) -> DatasetSpec:
         except (ConfigError, ValueError, TypeError) as exc:
             raise ConfigError(f"{path}: sample {sid} ({scene_t.get('name') or scene_t.get('xml')} × "
                               f"{rig_t.get('preset') or rig_t.get('file')}): {exc}") from None
-        sensor = {"preset": sensor_t.get("preset", "ov8610"), "stream": sensor_t.get("stream", "raw"),
+        sensor = {"preset": sensor_t.get("preset", DEFAULT_SENSOR), "stream": sensor_t.get("stream", "raw"),
                   "bitrate_bps": sensor_t.get("bitrate_bps", DEFAULT_BITRATE_BPS),
                   "gop": sensor_t.get("gop", DEFAULT_GOP), "seed": sensor_t.get("seed", seed % 1000)}
         try:

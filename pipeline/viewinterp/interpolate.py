@@ -170,7 +170,7 @@ class ArrayViews:
         colour-corrected float DN}: ``"flow"`` (multibaseline spatiotemporal flow, then the barycentric blend of
         the four warped sources), ``"blend"`` (the barycentric blend alone) or ``"cross-dissolve"`` (the
         camera nearest (x, y): its frames before and after t, dissolved)."""
-        from pipeline import stflow  # noqa: PLC0415
+        from pipeline.viewinterp import stflow  # noqa: PLC0415
 
         if method not in METHODS:
             raise ValueError(f"view interpolation method {method!r} is not one of {', '.join(METHODS)}")

@@ -39,6 +39,7 @@ from evaluation.truth import load_ground_truth
 from pipeline.aperture.matting import matted_refocus, temporal_mattes
 from pipeline.aperture.refocus import FocalPlane, refocus
 from scenes.foliage import SUBJECT_IDS
+from sensors.presets import DEFAULT_SENSOR
 from simulator.capture import ensure_capture
 from simulator.config import CaptureConfig
 
@@ -48,7 +49,7 @@ _log = logger("sap")
 
 
 def run_foliage(out: str, base: CaptureConfig, depth_m: float | None = None, frame: int = 0,
-                preset: str = "ov8610", sensor_seed: int = 0, progress: bool = True) -> dict:
+                preset: str = DEFAULT_SENSOR, sensor_seed: int = 0, progress: bool = True) -> dict:
     cfg = dataclasses.replace(base, scene="foliage")
     one = dataclasses.replace(cfg, duration_s=1.0 / cfg.timing.fps)
     paths = {name: os.path.join(out, name) for name in ("capture", "leaves", "truth")}

@@ -35,6 +35,7 @@ from common.errors import ConfigError
 from evaluation.aperture import score_hybrid
 from pipeline.aperture.hybrid import checkerboard_roles, hybrid_aperture, normalise_exposure
 from pipeline.aperture.refocus import FocalPlane
+from sensors.presets import DEFAULT_SENSOR
 from simulator.capture import ensure_capture
 from simulator.config import CaptureConfig
 from simulator.constants import EXPOSURE_STEP_S, HIGH_SPEED_EXPOSURE_S
@@ -63,7 +64,7 @@ def _timing(base: CaptureConfig, roles: dict[int, str], short_s: float, long_s: 
                                phase_offsets_s=tuple(lead if roles.get(k) == "t" else 0.0 for k in range(n)))
 
 
-def run_hybrid(out: str, base: CaptureConfig, depth_m: float | None = None, preset: str = "ov8610",
+def run_hybrid(out: str, base: CaptureConfig, depth_m: float | None = None, preset: str = DEFAULT_SENSOR,
                sensor_seed: int = 0, short_s: float = SHORT_EXPOSURE_S, long_s: float = LONG_EXPOSURE_S,
                progress: bool = True) -> dict:
     if not short_s < long_s:

@@ -33,6 +33,7 @@ from pipeline.calibration.calibrate import colour_calibration, geometric_calibra
 from pipeline.calibration.file import CALIBRATION_KIND
 from pipeline.calibration.flatfield import measure_flat_fields
 from pipeline.geometric import scale_homography
+from sensors.presets import DEFAULT_SENSOR
 from simulator.capture import MANIFEST_KIND, render_capture
 from simulator.config import CaptureConfig, RenderConfig, RigConfig, capture_config_from_dict
 from simulator.constants import NATIVE_RESOLUTION
@@ -124,7 +125,7 @@ def _complete(path: str) -> bool:
         return False
 
 
-def calibrate(directory: str, preset: str = "ov8610", sensor_seed: int = 0, use_existing: bool = False,
+def calibrate(directory: str, preset: str = DEFAULT_SENSOR, sensor_seed: int = 0, use_existing: bool = False,
               progress: bool = True, base: CaptureConfig | None = None) -> dict:
     """Run the whole calibration for the rig of ``directory`` (or of ``base``); write calibration.json
     and pictures."""

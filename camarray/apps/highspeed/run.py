@@ -53,6 +53,7 @@ from pipeline.highspeed.deconvolve import working_memory_bytes
 from pipeline.highspeed.reconstruct import FrameStore, Reconstruction, Sequence, reconstruct_run
 from pipeline.highspeed.volume import AlignedVolume, retiming_phases
 from pipeline.streams import load_host_capture
+from sensors.presets import DEFAULT_SENSOR
 from sensors.registers import EXPOSURE_STEP_S
 from sensors.stream import DEFAULT_GOP
 from simulator.capture import available_memory_bytes, render_capture
@@ -121,7 +122,7 @@ def check_overlap(base: CaptureConfig, overlap: int) -> None:
                   rendered_row_time_s(base.timing, base.rig.resolution[1]), "nothing has been rendered yet")
 
 
-def run_highspeed(scene: str, out: str, base: CaptureConfig, preset: str = "ov8610", sensor_seed: int = 0,
+def run_highspeed(scene: str, out: str, base: CaptureConfig, preset: str = DEFAULT_SENSOR, sensor_seed: int = 0,
                   stream: str = "mpeg2", progress: bool = True, overlap: int = 0, gop: int = DEFAULT_GOP) -> dict:
     """Run the chain for ``scene`` into ``out``; return the scores. MPEG-2 streams have an I-frame every
     ``gop`` frames (1: I-frame only)."""
@@ -186,7 +187,7 @@ def check_reconstruction_fits(captures: dict) -> None:
     if len(lowlight) < 2:
         return
     longest = max(lowlight, key=lambda c: c.exposure_s)
-    _check_memory(len(longest.frames),
+    _check_memory(longest.n_frames,
                   longest.resolution, longest.n_cameras * longest.fps, longest.exposure_s, longest.row_time_s,
                   "the captures are kept, so camarray evaluate on this run can finish it where there is more memory")
 

@@ -48,6 +48,7 @@ from pipeline.mosaic.stitch import (
     remove_veils,
 )
 from scenes import scene_config
+from sensors.presets import DEFAULT_SENSOR
 from sensors.registers import EXPOSURE_STEP_S
 from simulator.capture import ensure_capture
 from simulator.config import CameraSpec, CaptureConfig, LensConfig, RigConfig
@@ -79,7 +80,7 @@ def design_size(host: ArrayHost) -> tuple[int, int]:
     return mosaic_camera(design, host.resolution)[1]
 
 
-def plan_mosaic(out: str, base: CaptureConfig, preset: str = "ov8610", sensor_seed: int = 0,
+def plan_mosaic(out: str, base: CaptureConfig, preset: str = DEFAULT_SENSOR, sensor_seed: int = 0,
                 progress: bool = True) -> dict:
     """``camarray mosaic --plan``: the designed mosaic's size and field of view, rendering only the light box."""
     cfg = dataclasses.replace(base, duration_s=1.0 / base.timing.fps)
@@ -99,7 +100,7 @@ def plan_mosaic(out: str, base: CaptureConfig, preset: str = "ov8610", sensor_se
 ABLATIONS = {"four-exposure, single-band": {"multiband": False}, "four-exposure, glare kept": {"deglare": False}}
 
 
-def run_mosaic(out: str, base: CaptureConfig, preset: str = "ov8610", sensor_seed: int = 0,
+def run_mosaic(out: str, base: CaptureConfig, preset: str = DEFAULT_SENSOR, sensor_seed: int = 0,
                progress: bool = True) -> dict:
     t0 = time.perf_counter()
     cfg = dataclasses.replace(base, duration_s=1.0 / base.timing.fps)

@@ -42,6 +42,7 @@ from common.jsonio import read_json, write_json
 from pipeline.aperture.hybrid import normalise_exposure
 from pipeline.viewinterp.interpolate import METHODS, ArrayViews, SourceFrame
 from pipeline.viewinterp.sampling import synchronous_phases, tiled_phases, time_step_s
+from sensors.presets import DEFAULT_SENSOR
 from simulator.capture import ensure_capture
 from simulator.config import RIG_PRESET_TABLE, CaptureConfig
 from simulator.layouts import grid_holes
@@ -147,7 +148,7 @@ class _Stopwatch:
 
 def run_interpolation(scene: str, out: str, base: CaptureConfig, block: tuple[int, int] | None = DEFAULT_BLOCK,
                       n_views: int = DEFAULT_VIEWS, video_frames: int = DEFAULT_VIDEO_FRAMES,
-                      preset: str = "ov8610", sensor_seed: int = 0, progress: bool = True,
+                      preset: str = DEFAULT_SENSOR, sensor_seed: int = 0, progress: bool = True,
                       at: list[tuple[float, float, float]] | None = None) -> dict:
     """The whole run into ``out``; ``at``: the views to score (x, y in camera spacings from the reference
     camera, t in s) instead of ``n_views`` random ones. Returns the scores."""
