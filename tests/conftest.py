@@ -1,8 +1,12 @@
 """Shared fixtures: tiny rigs and captures so that the suite stays fast on 2 cores."""
 
+import fcntl
 import os
+import pathlib
+import shutil
 import signal
 import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -71,3 +75,70 @@ def tiny_config(**kw) -> CaptureConfig:
 @pytest.fixture
 def rng():
     return np.random.default_rng(1234)
+
+
+# --- built once per test run, shared by every test file and xdist worker ---------------------------------
+
+CAMARRAY_CLI = [sys.executable, "-m", "camarray.cli"]
+SMALL_RIG = ["--rig", "grid", "--grid", "2x3", "--resolution", "320x240"]  #: the calibrated small rig: six
+#: cameras at 320×240 (calibrated at its own resolution: camarray.apps.calibration.run.MIN_CALIBRATION_WIDTH)
+
+
+def _shared_root(tmp_path_factory, worker_id: str) -> pathlib.Path:
+    """A directory every xdist worker of this test run sees (the base temp's parent under xdist)."""
+    base = tmp_path_factory.getbasetemp()
+    return base if worker_id == "master" else base.parent
+
+
+def build_once(root: pathlib.Path, name: str, build) -> pathlib.Path:
+    """``root/name``, made by ``build(path)`` by the first worker that asks (the others wait on a file lock);
+    a build that fails leaves nothing that looks finished, and the next worker to ask tries again."""
+    target, done = root / name, root / f"{name}.built"
+    with open(root / f"{name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not done.exists():
+            shutil.rmtree(target, ignore_errors=True)
+            build(target)
+            done.touch()
+    return target
+
+
+def _cli(*args: str) -> subprocess.CompletedProcess:
+    p = subprocess.run([*CAMARRAY_CLI, *args], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr[-3000:]
+    return p
+
+
+@pytest.fixture(scope="session")
+def calibrated_rig(tmp_path_factory, worker_id) -> tuple[pathlib.Path, str]:
+    """The small rig (2×3 at 320×240), rendered once (the white card, one instant) and calibrated with
+    ``camarray calibrate`` — targets, registers, colour and plane + parallax: every test that needs a
+    calibration of this rig shares it. Read-only: copy it to change it. (directory, calibrate's stdout)"""
+    def build(d: pathlib.Path) -> None:
+        _cli("render", "white", *SMALL_RIG, "--spp", "1", "--gt-spp", "1", "--duration", "0.001", "--quiet",
+             "--out", str(d))
+        (d / "calibrate.stdout").write_text(_cli("calibrate", str(d), "--quiet").stdout)
+
+    d = build_once(_shared_root(tmp_path_factory, worker_id), "calibrated-rig", build)
+    return d, (d / "calibrate.stdout").read_text()
+
+
+def copy_calibration(calibrated: pathlib.Path, into: pathlib.Path) -> None:
+    """The shared calibration (``calibration.json`` and its ``targets/``, which scoring reads) into ``into``:
+    a run or capture of the same rig there reuses it instead of calibrating again."""
+    into.mkdir(parents=True, exist_ok=True)
+    shutil.copy(calibrated / "calibration.json", into / "calibration.json")
+    shutil.copytree(calibrated / "targets", into / "targets")
+
+
+@pytest.fixture(scope="session")
+def small_run(tmp_path_factory, worker_id, calibrated_rig) -> tuple[pathlib.Path, str]:
+    """``camarray run fan`` on the calibrated small rig (row-major firing, 2 spp, two frame periods), once per
+    test run. Read-only: copy it to evaluate into it. (run directory, the run's stdout)"""
+    def build(d: pathlib.Path) -> None:
+        copy_calibration(calibrated_rig[0], d)
+        p = _cli("run", "fan", *SMALL_RIG, "--order", "row-major", "--spp", "2", "--out", str(d), "--quiet")
+        (d / "run.stdout").write_text(p.stdout)
+
+    d = build_once(_shared_root(tmp_path_factory, worker_id), "small-run", build)
+    return d, (d / "run.stdout").read_text()

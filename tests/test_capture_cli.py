@@ -82,9 +82,13 @@ def test_interrupted_render_is_marked_incomplete(tmp_path, monkeypatch):
 
 
 def test_rerender_into_earlier_capture(tmp_path):
+    """Rendering again into a finished capture of the same config is allowed and gives the same files."""
     out = tmp_path / "cap"
     assert main(["render", "--out", str(out), *TINY]) == 0
+    first = digest(out)
     assert main(["render", "--out", str(out), *TINY]) == 0
+    assert digest(out) == first
+    assert json.loads((out / "manifest.json").read_text())["complete"] is True
 
 
 @pytest.mark.parametrize("args,message", [
@@ -212,7 +216,14 @@ def test_render_with_capture(tmp_path):
     out = tmp_path / "cap"
     p = run_cli("render", "--out", str(out), *TINY, "--capture", "--sensor", "ideal")
     assert p.returncode == 0, p.stderr
-    assert (out / "sensor-ideal-raw-s0" / "manifest.json").exists()
+    host = json.loads((out / "sensor-ideal-raw-s0" / "manifest.json").read_text())
+    render = json.loads((out / "manifest.json").read_text())
+    assert host["complete"] is True and host["preset"] == "ideal" and len(host["frames"]) == len(render["frames"])
+    import cv2
+
+    for e in host["frames"]:  # every camera frame is there as a Bayer mosaic of the scene, not a blank
+        raw = cv2.imread(str(out / "sensor-ideal-raw-s0" / e["raw"]), cv2.IMREAD_UNCHANGED)
+        assert raw.shape == (24, 32) and raw.std() > 1.0, e["raw"]
 
 
 @pytest.mark.parametrize("case,message", [

@@ -115,6 +115,18 @@ def test_a_killed_dataset_resumes_to_the_same_bytes_and_the_loader_reads_it(tmp_
     assert proc.poll() is None, "the dataset finished before it could be killed: give it more work"
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
+    finished = {}  # the files of every part finished before the kill: their inodes, to see them kept
+    for p in parts:
+        for key in (os.listdir(p) if os.path.isdir(p) else []):
+            part = os.path.join(p, key)
+            if ".partial" in key or not os.path.exists(os.path.join(part, "manifest.json")):
+                continue
+            for d, _, names in os.walk(part):
+                for n in names:
+                    if n.endswith(".exr"):
+                        rel = os.path.relpath(os.path.join(d, n), part)
+                        finished[os.path.join(os.path.dirname(p), rel)] = os.stat(os.path.join(d, n)).st_ino
+    assert finished, "no part had finished when the dataset was killed"
     with open(os.path.join(killed, "dataset.json")) as f:
         assert json.load(f)["complete"] is False  # nothing half-written claims to be complete
 
@@ -123,6 +135,9 @@ def test_a_killed_dataset_resumes_to_the_same_bytes_and_the_loader_reads_it(tmp_
     a, b = tree_bytes(whole), tree_bytes(killed)
     assert sorted(a) == sorted(b)
     assert [k for k in a if a[k] != b[k]] == []
+    # the resume skipped the finished parts: their files are the very ones written before the kill (same
+    # inodes, linked into the capture), not a re-render that happens to match
+    assert {path: os.stat(path).st_ino for path in finished} == finished
     rerun = _dataset(config, "--out", killed)  # complete: nothing to do
     assert rerun.returncode == 0 and "2 were already complete" in rerun.stdout
 
@@ -158,7 +173,7 @@ name = "fan"
 [[rig]]
 preset = "grid"
 grid = [2, 2]
-resolution = [160, 120]
+resolution = [320, 240]
 [[sensor]]
 preset = "ov8610"
 stream = "raw"

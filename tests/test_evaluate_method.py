@@ -1,5 +1,5 @@
-"""Your own method, scored: `camarray evaluate RUN --method NAME=DIR` and `score_method` on the smallest run
-that scores (fan, 2×2 cameras, 160×120, 1 spp, two frame periods: 3 ground-truth frames scored). The naive
+"""Your own method, scored: `camarray evaluate RUN --method NAME=DIR` and `score_method` on the suite's shared
+small run (tests/conftest.py: fan, 2×3 cameras at 320×240, two frame periods). The naive
 frames, copied, score exactly as naive; a worse copy scores worse; every bad input is one line, exit 2, and the
 previous scores untouched."""
 
@@ -18,13 +18,9 @@ pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")
-def run(tmp_path_factory):
-    out = tmp_path_factory.mktemp("run") / "run"
-    p = subprocess.run([*CAMARRAY, "run", "fan", "--rig", "grid", "--grid", "2x2", "--resolution", "160x120",
-                        "--spp", "1", "--gt-spp", "1", "--duration", "0.0666", "--out", str(out), "--quiet"],
-                       capture_output=True, text=True)
-    assert p.returncode == 0, p.stderr[-3000:]
-    return out
+def run(small_run):
+    """The shared small run (tests/conftest.py): read-only; each test evaluates into a copy (``fresh``)."""
+    return small_run[0]
 
 
 @pytest.fixture
@@ -78,7 +74,8 @@ def test_a_copy_of_the_naive_frames_scores_exactly_as_naive(run, fresh, tmp_path
     before = json.loads((run / "scores.json").read_text())
     assert _same(before["methods"], {k: v for k, v in scores["methods"].items() if k != "mine"})
     table = (fresh / "scores.md").read_text()
-    assert "| mine † | 3 |" in table and "† mine: your method" in table and "mine †" in p.stdout
+    n = before["methods"]["naive"]["frames"]  # the ground-truth frames naive is scored on
+    assert f"| mine † | {n} |" in table and "† mine: your method" in table and "mine †" in p.stdout
     assert (fresh / "scores_per_frame.png").exists()
 
 
@@ -102,14 +99,15 @@ def test_worse_frames_score_worse_and_every_format_is_read(run, fresh, tmp_path)
     assert p.returncode == 0, p.stderr[-3000:]
     m = json.loads((fresh / "scores.json").read_text())["methods"]
     for name in ("noisy", "shifted"):
-        assert m[name]["frames"] == m["naive"]["frames"] == 3
+        assert m[name]["frames"] == m["naive"]["frames"] == len(json.loads((run / "scores.json").read_text())[
+            "methods"]["naive"]["psnr_center_db_per_frame"])
         for key, by in (("psnr_db", 0.5), ("psnr_center_db", 0.5), ("psnr_dof_db", 0.5), ("ssim", 0.01),
                         ("ssim_center", 0.01)):
             assert m[name][key] < m["naive"][key] - by, (name, key)
     assert m["shifted"]["timing_error_rows_max"] is None
     _assert_scores_as({"methods": m}, "exr", "naive")  # float EXR frames: exactly the same
     # 8-bit PNGs: rounded, and NaN (no camera saw) became 0, so the common field grows: close, not equal
-    assert m["png"]["frames"] == 3 and abs(m["png"]["psnr_center_db"] - m["naive"]["psnr_center_db"]) < 0.2
+    assert m["png"]["frames"] == m["naive"]["frames"] and abs(m["png"]["psnr_center_db"] - m["naive"]["psnr_center_db"]) < 0.2
     assert m["png"]["user_method"]["source"].endswith("frame_NNNN.png")
     # the sliced frames, on the ground-truth frames naive is scored on (retimed_sliced is scored at all its
     # instants inside the common span)
@@ -156,10 +154,10 @@ def _bad(d, frames, times, naive):
 # id: (frames, times, a fragment the one error line must contain); frames/times: f the naive frames, t their
 # instants (callables of them), or what to write instead
 BAD_DIRS = {
-    "wrong-size": (lambda f: f[:, :60], lambda t: t, "this run's frames are (T, 120, 160, 3)"),
+    "wrong-size": (lambda f: f[:, :60], lambda t: t, "this run's frames are (T, 240, 320, 3)"),
     "wrong-shape": (lambda f: f[..., 0], lambda t: t, "has shape"),
     "wrong-dtype": (lambda f: np.nan_to_num(f).astype(np.uint8), lambda t: t, "floating point"),
-    "count-not-instants": (lambda f: f[:-1], lambda t: t, "7 frames but 8 instants"),
+    "count-not-instants": (lambda f: f[:-1], lambda t: t, "{n_less} frames but {n} instants"),
     "instants-in-ms": (lambda f: f, lambda t: [x * 1e3 for x in t], "outside the capture"),
     "instants-negative": (lambda f: f, lambda t: [x - 0.1 for x in t], "outside the capture"),
     "instants-not-increasing": (lambda f: f, lambda t: t[::-1], "strictly increasing"),
@@ -206,6 +204,7 @@ def test_bad_method_directories_are_refused(case, run, fresh, tmp_path):
     f, t = np.load(naive / "frames.npy"), json.loads((naive / "times.json").read_text())["times_s"]
     d = _bad(tmp_path / case, frames(f), times(t), naive)
     before = {f: (fresh / f).read_bytes() for f in ("scores.json", "scores.md")}
+    fragment = fragment.format(n=len(t), n_less=len(t) - 1)  # the naive frames' count, where the message has it
     _assert_refused(_evaluate(fresh, ("mine", d)), fragment, fresh, before, after_work=case == "not-in-the-scored-span")
 
 

@@ -73,7 +73,11 @@ def test_deconvolution_of_overlapped_box_exposures():
     assert _rise_frames(samples[:, 0, 0]) >= 3
     assert all(_rise_frames(out.volume.images[:, r, c, 0]) <= 1 for r in range(6) for c in range(6))
     np.testing.assert_allclose(out.volume.times_s[1] - out.volume.times_s[0], 1 / hz)
-    assert all(0.01 < v < 100 for v in out.lambda_t)
+    # the L-curve found a corner inside its search grid, not at either end (a clipped search)
+    from pipeline.highspeed.deconvolve import DeconvolutionSettings
+
+    grid = DeconvolutionSettings().lambda_t_grid
+    assert all(min(grid) < v < max(grid) for v in out.lambda_t), (out.lambda_t, grid)
 
 
 def test_deconvolution_uses_each_pixels_own_times_and_skips_missing_samples():

@@ -3,7 +3,7 @@ combiners, and bad input."""
 
 import numpy as np
 import pytest
-from conftest import require_chromium
+from conftest import SMALL_RIG, copy_calibration, require_chromium
 
 from common.errors import SensorError
 from pipeline.aperture.refocus import FocalPlane, combine, refocus_homographies
@@ -89,18 +89,18 @@ CAMARRAY = [__import__("sys").executable, "-m", "camarray.cli"]
 
 
 @pytest.fixture(scope="module")
-def calibrated_capture(tmp_path_factory):
+def calibrated_capture(tmp_path_factory, calibrated_rig):
     """The checkerboard at 3 m through a 2×3 grid, calibrated (plane + parallax) and captured through the
     sensors with the calibrated registers."""
     import subprocess
 
     d = tmp_path_factory.mktemp("sap") / "board"
-    for cmd in (["render", "checkerboard", "--rig", "grid", "--grid", "2x3", "--resolution", "320x240",
-                 "--duration", "0.0333", "--spp", "4", "--quiet", "--out", str(d)],
-                ["calibrate", str(d), "--quiet"],
-                ["capture", str(d), "--registers", str(d / "calibration.json"), "--stream", "raw", "--quiet"]):
+    for cmd in (["render", "checkerboard", *SMALL_RIG, "--duration", "0.0333", "--spp", "4", "--quiet", "--out", str(d)],
+                ["capture", str(d), "--registers", str(calibrated_rig[0] / "calibration.json"), "--stream", "raw",
+                 "--quiet"]):
         p = subprocess.run([*CAMARRAY, *cmd], capture_output=True, text=True)
         assert p.returncode == 0, p.stderr[-2000:]
+    copy_calibration(calibrated_rig[0], d)  # the suite's calibration of this rig (tests/conftest.py)
     return d
 
 
@@ -129,6 +129,30 @@ def test_refocus_command_is_sharpest_at_the_targets_depth(calibrated_capture, tm
                         "--out", str(tmp_path / "stack")], capture_output=True, text=True)
     assert p.returncode == 0 and (tmp_path / "stack" / "focal_stack.mp4").exists(), p.stderr[-2000:]
     assert len(list((tmp_path / "stack").glob("focus_*.png"))) == 3
+
+
+def test_refocus_runs_with_every_truth_file_deleted(calibrated_capture, tmp_path):
+    """The truth firewall for synthetic apertures: a copy holding only what the host has — its calibration
+    and the streamed frames (``sensor-*/``), no render, no rig, no ground truth, no targets — refocuses to the
+    same picture, bit for bit."""
+    import shutil
+    import subprocess
+
+    bare = tmp_path / "bare"
+    bare.mkdir()
+    shutil.copy(calibrated_capture / "calibration.json", bare)
+    for d in calibrated_capture.glob("sensor-*"):
+        shutil.copytree(d, bare / d.name)
+    assert not {p.name for p in bare.rglob("*")} & {"rig.json", "ground_truth", "cameras", "truth", "targets",
+                                                    "sensors.json"}
+    pictures = []
+    for source in (calibrated_capture, bare):
+        out = tmp_path / f"{source.name}.png"
+        p = subprocess.run([*CAMARRAY, "refocus", str(source), "--depth", "3.0", "--out", str(out)],
+                           capture_output=True, text=True)
+        assert p.returncode == 0, p.stderr[-2000:]
+        pictures.append(np.load(out.with_suffix(".npy")))
+    np.testing.assert_array_equal(pictures[0], pictures[1])
 
 
 @pytest.mark.parametrize("args,needle", [
@@ -261,7 +285,11 @@ def test_camarray_sap_foliage_end_to_end_on_a_small_rig(tmp_path):
     m = scores["methods"]
     assert set(m) == {"single_camera", "plain_sap", "matted_sap"} and scores["frames"] == 6
     assert m["single_camera"]["visible_fraction"] < m["matted_sap"]["visible_fraction"]
-    assert 0 < scores["matte_vs_true_reference"]["recall"] <= 1
+    # SIG05 fig. 11's ordering on the hidden subject: one camera < the plain aperture < the matted one
+    psnr = [m[k]["psnr_subject_db"] for k in ("single_camera", "plain_sap", "matted_sap")]
+    assert psnr[0] < psnr[1] < psnr[2], psnr
+    # the reference camera's matte finds most of the subject it sees (results/foliage: recall 0.98)
+    assert scores["matte_vs_true_reference"]["recall"] > 0.8, scores["matte_vs_true_reference"]
     snr = scores["snr"]  # averaging lowers the sensor's noise by about √N (plain) and √K (matted), §6.1
     for name, key in (("plain", "predicted_gain_sqrt_n"), ("matted", "predicted_gain_sqrt_k")):
         assert snr[name]["measured_gain"] > 1 and 0.5 < snr[name]["measured_gain"] / snr[name][key] < 2, snr

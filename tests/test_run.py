@@ -2,6 +2,7 @@
 reconstruct` on the same run with every truth file deleted (the truth firewall)."""
 
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -12,13 +13,9 @@ CAMARRAY = [sys.executable, "-m", "camarray.cli"]
 
 
 @pytest.fixture(scope="module")
-def run(tmp_path_factory):
-    out = tmp_path_factory.mktemp("run") / "run"
-    p = subprocess.run([*CAMARRAY, "run", "fan", "--rig", "grid", "--grid", "2x3", "--order", "row-major",
-                        "--resolution", "320x240", "--spp", "2", "--out", str(out), "--quiet"],
-                       capture_output=True, text=True)
-    assert p.returncode == 0, p.stderr[-3000:]
-    return out, p.stdout
+def run(small_run):
+    """The shared small run (tests/conftest.py: ``camarray run fan`` on the calibrated 2×3 rig at 320×240)."""
+    return small_run
 
 
 def test_methods_are_ordered_as_in_the_paper(run):
@@ -112,3 +109,26 @@ def test_the_streamed_kernel_reconstruction_equals_the_numpy_reference(run, tmp_
         np.testing.assert_array_equal(np.isnan(streamed), np.isnan(seq.frames))
         assert np.nanmax(np.abs(streamed - seq.frames)) <= 1e-3, name
         np.testing.assert_allclose(recorded[name]["times_s"], seq.times_s, rtol=0, atol=1e-12)
+
+
+GOLDEN = os.path.join(os.path.dirname(__file__), "golden", "small_run_scores.json")
+
+
+def test_scores_agree_with_the_committed_ones_to_the_tables_precision(run):
+    """Reproducibility across machines (README "Reproducibility"): the small run's scores, recomputed here,
+    agree with those committed from another machine to the precision the score tables print — ±0.01 dB
+    PSNR, ±0.001 SSIM. (Same machine, same seed: identical bytes; across CPUs Dr.Jit's LLVM back end
+    compiles for the host, so the last bits of a render may differ.)"""
+    out, _ = run
+    m = json.loads((out / "scores.json").read_text())["methods"]
+    if os.environ.get("CAMARRAY_UPDATE_GOLDEN") == "1":  # the one way the committed values are made
+        golden = json.loads(open(GOLDEN).read())
+        golden["methods"] = {k: {f: round(v[f], 4) for f in golden["methods"][k]} for k, v in m.items()}
+        with open(GOLDEN, "w") as f:
+            json.dump(golden, f, indent=1)
+    golden = json.loads(open(GOLDEN).read())
+    assert set(m) == set(golden["methods"])
+    for name, values in golden["methods"].items():
+        for key, want in values.items():
+            tol = golden["tolerance"]["ssim" if key.startswith("ssim") else "db"]
+            assert abs(m[name][key] - want) <= tol + 1e-9, (name, key, m[name][key], want)

@@ -1,0 +1,94 @@
+"""The two high-speed scores no end-to-end test reaches cheaply, on synthetic data with known answers:
+where the balloon's burst first shows (CVPR04 figs. 9–10, :mod:`evaluation.highspeed.rupture`) and how
+overlapped low-light exposures are scored (CVPR04 §6, :mod:`evaluation.highspeed.overlap`)."""
+
+import numpy as np
+import pytest
+from scipy.ndimage import uniform_filter1d
+
+from evaluation.highspeed.overlap import edge_contrast, score_overlap
+from evaluation.highspeed.rupture import MOVING_ID, _first_cleared
+from evaluation.truth import GroundTruth
+from pipeline.highspeed.reconstruct import Reconstruction, Sequence
+
+H, W = 48, 64
+
+
+def _bursting_disc(origin_yx, frames: int = 24, start: int = 6, speed_px: float = 3.0) -> np.ndarray:
+    """A bright disc on a dark background that vanishes from ``origin_yx`` outwards (a rubber skin torn from
+    the tack), ``speed_px`` a frame from frame ``start``; (T, H, W, 3) DN."""
+    yy, xx = np.mgrid[:H, :W]
+    disc = (yy - 24) ** 2 + (xx - 32) ** 2 < 15**2
+    dist = np.hypot(yy - origin_yx[0], xx - origin_yx[1])
+    seq = np.full((frames, H, W, 3), 40.0)
+    for t in range(frames):
+        left = disc & (dist > (t - start) * speed_px) if t >= start else disc
+        seq[t][left] = 200.0
+    return seq
+
+
+@pytest.mark.parametrize("origin", [(14, 32), (33, 30), (24, 22)])  # inside the disc, clear of its rim
+def test_the_burst_is_found_where_the_skin_tore_first(origin):
+    seq = _bursting_disc(origin)
+    roi = seq[0, ..., 0] > 100
+    yx = _first_cleared(seq, roi)
+    assert yx is not None and np.linalg.norm(yx - origin) < 5.0, (yx, origin)
+
+
+def test_a_burst_seen_from_the_bottom_is_found_lower():
+    """What unsliced rolling-shutter frames show (CVPR04 fig. 10): the same tear, seen first at the bottom."""
+    roi = _bursting_disc((12, 32))[0, ..., 0] > 100
+    top, bottom = _first_cleared(_bursting_disc((12, 32)), roi), _first_cleared(_bursting_disc((36, 32)), roi)
+    assert bottom[0] - top[0] > 15
+
+
+def test_no_balloon_no_burst():
+    assert _first_cleared(np.full((12, H, W, 3), 40.0), np.ones((H, W), bool)) is None
+
+
+def _moving_square(frames: int = 8) -> np.ndarray:
+    yy, xx = np.mgrid[:H, :W]
+    return np.stack([np.where(((yy // 8) % 2 == 0)[..., None] | ((xx > 10 + 3 * t) & (xx < 30 + 3 * t))[..., None],
+                              [0.8, 0.6, 0.4], [0.1, 0.1, 0.1]) for t in range(frames)])
+
+
+def test_edge_contrast_is_one_when_as_sharp_and_falls_with_blur():
+    ideal = _moving_square() * 200
+    region = (slice(0, H), slice(0, W))
+    assert edge_contrast(ideal, ideal, region) == pytest.approx(1.0)
+    assert edge_contrast(0.5 * ideal + 30, ideal, region) == pytest.approx(0.5)  # half the contrast, any offset
+    blurred = uniform_filter1d(uniform_filter1d(ideal, 7, axis=1), 7, axis=2)
+    assert edge_contrast(blurred, ideal, region) < 0.8
+    noisy = ideal + np.random.default_rng(0).normal(0, 10, ideal.shape)  # noise is not sharpness
+    assert edge_contrast(noisy, ideal, region) == pytest.approx(1.0, abs=0.05)
+
+
+def test_score_overlap_ranks_the_exact_reconstruction_above_a_blurred_one():
+    """Two low-light sequences of the same truth: one as the ideal camera would deliver it at its exposure,
+    one blurred in time (an overlapped exposure not deconvolved). The exact one scores infinite PSNR and full
+    edge contrast; the blurred one less of both, in the units of the shortest exposure."""
+    rgb = _moving_square()
+    times = np.arange(len(rgb)) / 240.0
+    ids = np.zeros(rgb.shape[:3], np.uint32)
+    yy, xx = np.mgrid[:H, :W]
+    for t in range(len(rgb)):
+        ids[t][(xx > 10 + 3 * t) & (xx < 30 + 3 * t)] = MOVING_ID
+    gt = GroundTruth(rgb, np.ones(rgb.shape[:3]), ids, times, {})
+    colour_map = np.c_[np.eye(3) * 400.0, [16.0, 16.0, 16.0]]  # DN per unit radiance, + black level
+    steps = 3  # the calibration's exposure, 615 µs
+
+    def delivered(exposure_s):  # what the ideal camera delivers under 1/8 of the light at this exposure
+        M = colour_map.copy()
+        M[:, :3] *= (1 / 8) * exposure_s / (steps * 205e-6)
+        return np.clip(rgb @ M[:, :3].T + M[:, 3], 0, 255)
+
+    short_s, long_s = 205e-6 * 3, 205e-6 * 12
+    exact = delivered(short_s).astype(np.float32)
+    smeared = uniform_filter1d(delivered(long_s), 4, axis=0).astype(np.float32)  # four frame times, overlapped
+    recon = Reconstruction({"lowlight-k1": Sequence(exact, times), "lowlight-k4": Sequence(smeared, times)}, {},
+                           exposures_s={"lowlight-k1": short_s, "lowlight-k4": long_s})
+    scores = score_overlap(recon, gt, colour_map, steps)
+    k1, k4 = scores["k1"], scores["k4"]
+    assert k1["frames"] == k4["frames"] == len(rgb)
+    assert k1["psnr_center_db"] == float("inf") and k1["edge_contrast_subject"] == pytest.approx(1.0)
+    assert k4["psnr_subject_db"] < 40 and k4["edge_contrast_subject"] < 0.9
