@@ -7,6 +7,6 @@ demo: setup
 test: setup
 	.venv/bin/ruff check common scenes simulator sensors pipeline evaluation camarray tests
 	.venv/bin/lint-imports
-	.venv/bin/python -m pytest -q -n 2 --dist loadfile  # pytest-xdist: one test file per process, 2 cores
+	.venv/bin/python -m pytest -q -n 2 --dist loadfile --durations=15  # pytest-xdist: one test file per process, 2 cores; the 15 slowest tests listed
 bench: setup
 	.venv/bin/camarray bench render

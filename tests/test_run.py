@@ -23,8 +23,10 @@ def test_methods_are_ordered_as_in_the_paper(run):
     scores = json.loads((out / "scores.json").read_text())
     m = scores["methods"]
     assert set(m) == {"naive", "retimed", "retimed_sliced"}
+    # seeds 0, 1, 2 of this run: PSNR 20.77–21.27 dB, SSIM 0.472–0.496, 7 frames (8 sliced); the bands are
+    # the three seeds' mean ± three times their spread
     for s in m.values():
-        assert s["frames"] > 0 and 5 < s["psnr_db"] < 60 and 0 < s["ssim"] <= 1
+        assert s["frames"] >= 7 and 19.5 < s["psnr_db"] < 22.5 and 0.42 < s["ssim"] < 0.55, s
     # CVPR04 §4: retiming cancels the vertical shifts at the centre, slicing per pixel — in the timing error
     # and in what it buys in the picture: PSNR over the centre third and over the aligned depth of field
     order = ("naive", "retimed", "retimed_sliced")
