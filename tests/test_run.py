@@ -123,12 +123,12 @@ def test_scores_agree_with_the_committed_ones_to_the_tables_precision(run):
     compiles for the host, so the last bits of a render may differ.)"""
     out, _ = run
     m = json.loads((out / "scores.json").read_text())["methods"]
+    with open(GOLDEN) as f:
+        golden = json.load(f)
     if os.environ.get("CAMARRAY_UPDATE_GOLDEN") == "1":  # the one way the committed values are made
-        golden = json.loads(open(GOLDEN).read())
         golden["methods"] = {k: {f: round(v[f], 4) for f in golden["methods"][k]} for k, v in m.items()}
         with open(GOLDEN, "w") as f:
             json.dump(golden, f, indent=1)
-    golden = json.loads(open(GOLDEN).read())
     assert set(m) == set(golden["methods"])
     for name, values in golden["methods"].items():
         for key, want in values.items():

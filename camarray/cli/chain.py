@@ -13,12 +13,12 @@ from camarray.cli.options import (
     check_writable,
     resolution,
 )
-
-# Each command imports its application when it runs, not when the parser is built: `camarray --help` and
-# every bad-option error stay fast. import-linter still sees these edges.
 from sensors.presets import DEFAULT_SENSOR
 
 __all__ = ["add_parsers"]
+
+# Each command imports its application when it runs, not when the parser is built: `camarray --help` and
+# every bad-option error stay fast. import-linter still sees these edges.
 
 
 def add_parsers(sub) -> dict:

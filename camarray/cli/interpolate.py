@@ -7,12 +7,12 @@ import os
 from camarray.apps.presets import APP_PRESETS
 from camarray.cli.options import add_capture_options, check_writable, positive
 from common.errors import ConfigError
-
-# Each command imports its application when it runs, not when the parser is built: `camarray --help` and
-# every bad-option error stay fast. import-linter still sees these edges.
 from sensors.presets import DEFAULT_SENSOR
 
 __all__ = ["add_parsers"]
+
+# Each command imports its application when it runs, not when the parser is built: `camarray --help` and
+# every bad-option error stay fast. import-linter still sees these edges.
 
 
 def _block(text: str | None) -> tuple[int, int] | None:

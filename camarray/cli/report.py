@@ -2,14 +2,15 @@
 
 from __future__ import annotations
 
-# Each command imports its application when it runs, not when the parser is built: `camarray --help` and
-# every bad-option error stay fast. import-linter still sees these edges.
 import os
 
 from camarray.cli.options import check_writable, resolution
 from common.errors import ConfigError
 
 __all__ = ["add_parsers"]
+
+# Each command imports its application when it runs, not when the parser is built: `camarray --help` and
+# every bad-option error stay fast. import-linter still sees these edges.
 
 
 def add_parsers(sub) -> dict:

@@ -3,8 +3,6 @@ benchmarks."""
 
 from __future__ import annotations
 
-# Each command imports its application when it runs, not when the parser is built: `camarray --help` and
-# every bad-option error stay fast. import-linter still sees these edges.
 import json
 
 from camarray.cli.options import positive, resolution
@@ -12,6 +10,10 @@ from common.errors import ConfigError
 from simulator.constants import FOCAL_LENGTH_M, FRAME_RATE_HZ, OBJECT_DISTANCE_M, PIXEL_PITCH_M
 
 __all__ = ["add_parsers"]
+
+# Each command imports its application when it runs, not when the parser is built: `camarray --help` and
+# every bad-option error stay fast. import-linter still sees these edges.
+
 
 STANFORD_52_BASELINE_M = 0.251  #: widest separation of the 52-camera layout (CVPR04 §3.3: "251mm")
 

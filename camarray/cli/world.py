@@ -15,14 +15,15 @@ from camarray.cli.options import (
     resolution,
 )
 from common.errors import ConfigError
-
-# Each command imports its application when it runs, not when the parser is built: `camarray --help` and
-# every bad-option error stay fast. import-linter still sees these edges.
 from sensors.presets import DEFAULT_SENSOR
 from simulator.constants import MOUNT_GRID
 from simulator.parts import DEFAULT_PART_CAMERAS
 
 __all__ = ["add_parsers"]
+
+# Each command imports its application when it runs, not when the parser is built: `camarray --help` and
+# every bad-option error stay fast. import-linter still sees these edges.
+
 
 def add_parsers(sub) -> dict:
     p = sub.add_parser("render", help="render a scene through the array into a capture directory")

@@ -247,6 +247,45 @@ def _keep_best(cam: CameraConfig, note: str, shape: np.ndarray | None, target_da
     cam.registers, cam.greys, cam.note = cam.history[i][0], cam.grey_history[i], note
 
 
+def _measure(cam: CameraConfig, raw: np.ndarray, cfa: str) -> bool:
+    """One capture of a camera: find its chart on its first capture, measure its six greys. False when the
+    camera is excluded (chart not found, greys out of view)."""
+    cam.iterations += 1
+    if cam.location is None:
+        cam.location = find_colorchecker(demosaic(raw, cfa, "bilinear"))
+        if cam.location is None:
+            cam.status = "excluded: chart not found"
+        elif not cam.location.visible[GREY_PATCHES].all():
+            cam.status = "excluded: grey patches out of view"
+        if cam.status != "ok":
+            return False
+    cam.greys = measure_patches_raw(raw, cam.location, cfa)[GREY_PATCHES]
+    cam.grey_history.append(cam.greys)
+    return True
+
+
+def _step(cam: CameraConfig, shape, target_dark: float, target_bright: float, tolerance_dn: float) -> str:
+    """One step of a camera's loop on its latest greys: "converged", "excluded", "stopped" (at the register
+    quantisation limit, keeping its best capture) or "continue" (with new registers to capture)."""
+    cam.history.append((cam.registers, grey_line_error(cam.greys, shape, target_dark, target_bright)))
+    if np.all(np.abs(cam.history[-1][1]) <= tolerance_dn) and cam.greys.max() < SATURATION_DN:
+        cam.converged = True
+        return "converged"
+    if np.any(cam.greys[0] <= cam.greys[-1]):
+        cam.status = "excluded: white grey not brighter than black"
+        return "excluded"
+    new, predicted = solve_registers(cam.greys, cam.registers, target_dark, target_bright, shape)
+    settled = (new.gain == cam.registers.gain
+               and np.abs(np.subtract(new.offset, cam.registers.offset)).max() <= 1
+               and np.abs(cam.history[-1][1]).max() <= predicted.max() + SETTLE_MARGIN_DN)
+    tried = any(new == r for r, _ in cam.history)  # a cycle between neighbouring codes
+    if tried or settled:  # quantisation / clamping limit
+        _keep_best(cam, "stopped at the register quantisation limit", shape, target_dark, target_bright)
+        return "stopped"
+    cam.registers = new
+    return "continue"
+
+
 def configure_sensors(capture: Capture, n_cameras: int, initial_registers: dict[int, Registers],
                       target_dark: float = GREY_TARGET_DARK_DN, target_bright: float = GREY_TARGET_BRIGHT_DN, max_iterations: int = 8,
                       tolerance_dn: float = 2.0, cfa: str = "BGGR",
@@ -302,43 +341,12 @@ def configure_sensors(capture: Capture, n_cameras: int, initial_registers: dict[
         if not active:
             break
         raws = capture({k: cams[k].registers for k in sorted(active)})
-        for k in sorted(active):  # measure every camera first: the shape uses them all
-            cam = cams[k]
-            cam.iterations += 1
-            if cam.location is None:
-                cam.location = find_colorchecker(demosaic(np.asarray(raws[k]), cfa, "bilinear"))
-                if cam.location is None:
-                    cam.status = "excluded: chart not found"
-                elif not cam.location.visible[GREY_PATCHES].all():
-                    cam.status = "excluded: grey patches out of view"
-                if cam.status != "ok":
-                    active.discard(k)
-                    continue
-            cam.greys = measure_patches_raw(np.asarray(raws[k]), cam.location, cfa)[GREY_PATCHES]
-            cam.grey_history.append(cam.greys)
+        active -= {k for k in sorted(active) if not _measure(cams[k], np.asarray(raws[k]), cfa)}
         unsaturated = [c.greys for c in cams.values() if c.status == "ok" and c.greys is not None
-                       and c.greys.max() < SATURATION_DN]
+                       and c.greys.max() < SATURATION_DN]  # every camera measured first: the shape uses them all
         shape = grey_shape(np.stack(unsaturated)) if unsaturated else None
-        for k in sorted(active):
-            cam = cams[k]
-            cam.history.append((cam.registers, grey_line_error(cam.greys, shape, target_dark, target_bright)))
-            if np.all(np.abs(cam.history[-1][1]) <= tolerance_dn) and cam.greys.max() < SATURATION_DN:
-                cam.converged = True
-                active.discard(k)
-            elif np.any(cam.greys[0] <= cam.greys[-1]):
-                cam.status = "excluded: white grey not brighter than black"
-                active.discard(k)
-            else:
-                new, predicted = solve_registers(cam.greys, cam.registers, target_dark, target_bright, shape)
-                settled = (new.gain == cam.registers.gain
-                           and np.abs(np.subtract(new.offset, cam.registers.offset)).max() <= 1
-                           and np.abs(cam.history[-1][1]).max() <= predicted.max() + SETTLE_MARGIN_DN)
-                tried = any(new == r for r, _ in cam.history)  # a cycle between neighbouring codes
-                if tried or settled:  # quantisation / clamping limit
-                    _keep_best(cam, "stopped at the register quantisation limit", shape, target_dark, target_bright)
-                    active.discard(k)
-                else:
-                    cam.registers = new
+        active -= {k for k in sorted(active)
+                   if _step(cams[k], shape, target_dark, target_bright, tolerance_dn) != "continue"}
     for k in active:  # out of captures: never leave registers that were not measured
         _keep_best(cams[k], f"not converged in {max_iterations} captures", shape, target_dark, target_bright)
     measured = [k for k, c in cams.items() if c.status == "ok" and c.greys is not None]

@@ -103,7 +103,19 @@ def edge_sfr(roi: np.ndarray, oversample: int = OVERSAMPLE) -> tuple[np.ndarray,
     ValueError
         Too few rows, too little contrast (or too much noise), or the fitted edge leaves the ROI.
     """
-    roi = np.asarray(roi, dtype=float)
+    roi = _rising_edge(np.asarray(roi, dtype=float), oversample)
+    rows, cols = roi.shape
+    a, b = _fit_edge(roi)
+    x_top, x_bottom = a, a + b * rows
+    if min(x_top, x_bottom) < EDGE_MARGIN_PX or max(x_top, x_bottom) > cols - EDGE_MARGIN_PX:
+        raise ValueError(f"no usable edge: the fitted edge runs from x = {x_top:.1f} to {x_bottom:.1f} px, "
+                         f"outside the ROI's {cols} columns (less {EDGE_MARGIN_PX} px margins)")
+    return _sfr(_super_resolved_esf(roi, a, b, oversample), b, oversample)
+
+
+def _rising_edge(roi: np.ndarray, oversample: int) -> np.ndarray:
+    """``roi`` checked (2-D, big enough, an edge with contrast above the noise) and flipped if need be so that
+    its step rises left to right."""
     if roi.ndim != 2:
         raise ValueError(f"roi must be 2-D, got shape {roi.shape}")
     if oversample < 1:
@@ -122,14 +134,13 @@ def edge_sfr(roi: np.ndarray, oversample: int = OVERSAMPLE) -> tuple[np.ndarray,
     if abs(step) <= MIN_MODULATION * scale or abs(step) <= MIN_STEP_SNR * noise:
         raise ValueError(f"no usable edge: the sides differ by {abs(step):.3g} (mean levels "
                          f"{lo.mean():.3g}, {hi.mean():.3g}; noise σ {noise:.3g}): contrast too low")
-    if step < 0:  # bright on the left: flip the intensity so every step below rises left to right
-        roi = -roi
+    return -roi if step < 0 else roi  # bright on the left: flipped, so every step below rises left to right
 
-    a, b = _fit_edge(roi)
-    x_top, x_bottom = a, a + b * rows
-    if min(x_top, x_bottom) < EDGE_MARGIN_PX or max(x_top, x_bottom) > cols - EDGE_MARGIN_PX:
-        raise ValueError(f"no usable edge: the fitted edge runs from x = {x_top:.1f} to {x_bottom:.1f} px, "
-                         f"outside the ROI's {cols} columns (less {EDGE_MARGIN_PX} px margins)")
+
+def _super_resolved_esf(roi: np.ndarray, a: float, b: float, oversample: int) -> np.ndarray:
+    """The edge spread function in bins of 1/``oversample`` px across the edge x = a + b·y (the edge in the
+    middle), from the rows spanning a whole number of pixel phases."""
+    rows, cols = roi.shape
     # Keep the rows spanning a whole number of pixel phases (sfrmat3), so every phase is sampled equally.
     phases = int(np.floor(rows * abs(b)))
     used = int(round(phases / abs(b))) if phases >= 1 else rows
@@ -148,8 +159,14 @@ def edge_sfr(roi: np.ndarray, oversample: int = OVERSAMPLE) -> tuple[np.ndarray,
     sums = np.bincount(k[ok], weights=part.ravel()[ok], minlength=n)
     filled = counts > 0
     bins = np.arange(n)
-    esf = np.interp(bins, bins[filled], sums[filled] / counts[filled])
+    return np.interp(bins, bins[filled], sums[filled] / counts[filled])
 
+
+def _sfr(esf: np.ndarray, b: float, oversample: int) -> tuple[np.ndarray, np.ndarray]:
+    """(cycles/px across the edge, SFR) of a super-resolved ESF: the windowed derivative's spectrum, corrected
+    for the finite-difference derivative, up to :data:`MAX_FREQUENCY_CY_PER_PX`."""
+    n = esf.size
+    bins = np.arange(n)
     lsf = np.zeros(n)
     lsf[1:-1] = 0.5 * (esf[2:] - esf[:-2])
     lsf[0], lsf[-1] = lsf[1], lsf[-2]
