@@ -75,7 +75,7 @@ def test_reconstruction_gets_closer_to_the_truth(demo):
     for k in METHODS:
         assert m[k]["frames"] > 40
         assert len(m[k]["psnr_center_db_per_frame"]) == m[k]["frames"]
-        assert 10 < m[k]["psnr_center_db"] < 50
+        assert 17 < m[k]["psnr_center_db"] < 23  # measured 19.1 / 19.3 / 20.6 dB (seed 1, 1 spp)
     assert m["naive"]["frames"] == m["retimed"]["frames"]  # scored on the same slots
     # centre third: slicing beats the plain interleave
     assert m["retimed_sliced"]["psnr_center_db"] > m["naive"]["psnr_center_db"] + 0.5
@@ -121,8 +121,8 @@ def test_compression_ratio_is_the_streams_own_and_fits_the_bit_rate(demo):
     per_camera_bits = 8 * stream_bytes / N_CAMERAS
     assert DEFAULT_BITRATE_BPS * seconds * 0.95 < per_camera_bits
     assert per_camera_bits < DEFAULT_BITRATE_BPS * seconds + DEFAULT_BITRATE_BPS / 8 * 1.05
-    assert 1.5 < s["compression_ratio"] < W * H * 8 * host["fps"] / DEFAULT_BITRATE_BPS
-    assert 25 < s["mpeg2_psnr_db_mean"] < 45
+    assert 3.5 < s["compression_ratio"] < W * H * 8 * host["fps"] / DEFAULT_BITRATE_BPS  # measured 4.41
+    assert 26 < s["mpeg2_psnr_db_mean"] < 31.5  # measured 28.7 dB at 4 Mb/s, 320×240
 
 
 def test_contact_sheets_are_52_cameras_then_truth_depth_and_ids(demo):
@@ -176,3 +176,6 @@ def test_videos_hold_one_high_speed_frame_per_video_frame(demo):
             frames = [f.to_ndarray(format="rgb24") for f in c.decode(video=0)]
         assert len(frames) == n, name
         assert frames[0].shape == (H, width, 3), name
+        # pictures, and moving ones: not black, and the fan turns from one high-speed frame to the next
+        assert all(f.std() > 5 for f in frames), name
+        assert np.mean([np.abs(a.astype(float) - b).mean() for a, b in zip(frames, frames[1:], strict=False)]) > 0.5, name

@@ -30,8 +30,17 @@ def run(tmp_path_factory):
 @pytest.mark.slow
 def test_the_run_writes_its_pictures_videos_and_scores(run):
     out, stdout = run
-    for name in ("comparison.png", "time_dilation.mp4", "bullet_time.mp4", "scores.md", "scores.json", "run.json"):
+    import av
+    import cv2
+
+    for name in ("scores.md", "scores.json", "run.json"):
         assert (out / name).stat().st_size > 0, name
+    comparison = cv2.imread(str(out / "comparison.png"))
+    assert comparison is not None and comparison.std() > 10  # a picture of the views, not a blank
+    for name in ("time_dilation.mp4", "bullet_time.mp4"):  # two frames each (--video-frames 2), each a picture
+        with av.open(str(out / name)) as c:
+            frames = [f.to_ndarray(format="rgb24") for f in c.decode(video=0)]
+        assert len(frames) == 2 and all(f.std() > 5 for f in frames), name
     assert "| flow |" in stdout  # the table is printed
     scores = json.loads((out / "scores.json").read_text())
     m = scores["methods"]
@@ -41,6 +50,9 @@ def test_the_run_writes_its_pictures_videos_and_scores(run):
     # the flow finds the subject's correspondences: its error is well below that of not warping at all
     assert m["flow"]["endpoint_error_subject_px"] < 0.5 * m["blend"]["endpoint_error_subject_px"]
     assert m["flow"]["ie_subject_dn"] < m["blend"]["ie_subject_dn"]
+    # and below the cross-dissolve of one camera's frames (SIG05 fig. 10; measured IE 9.1 against 13.4 DN,
+    # 6.9 against 23.3 DN on the ball)
+    assert m["flow"]["ie_dn"] < m["cross-dissolve"]["ie_dn"] and m["flow"]["ie_subject_dn"] < m["cross-dissolve"]["ie_subject_dn"]
     # every camera frame of the tiled capture carries its truth: depth, ids and motion vectors
     manifest = json.loads((out / "tiled" / "manifest.json").read_text())
     assert all(os.path.exists(out / "tiled" / f["truth_path"]) for f in manifest["frames"])

@@ -86,13 +86,17 @@ def test_camarray_mosaic_end_to_end_on_16_cameras(tmp_path):
     assert set(m) == {"uniform", "metered", "four-exposure", "four-exposure, single-band", "four-exposure, glare kept"}
     assert scores["matched_pairs"] >= 15 and scores["alignment_deg"] < 0.3
     assert m["metered"]["log2_error_median_abs_stops"] < 0.1 and m["metered"]["unmeasured_fraction"] < 0.01
-    assert all(0 < s["hdr_flip"] < 1 for s in m.values()) and scores["flip_exposures"]["numExposures"] >= 2
+    # HDR-FLIP as measured on this 16-camera run (uniform 0.257, metered 0.256, the four-exposure mosaics 0.45–0.46,
+    # issue 26's open claim), each with a quarter of its value as margin
+    assert m["metered"]["hdr_flip"] < 0.32 and m["uniform"]["hdr_flip"] < 0.32, m
+    assert all(s["hdr_flip"] < 0.58 for s in m.values()) and scores["flip_exposures"]["numExposures"] >= 2
     assert set(scores["exposure_steps"]["four-exposure"].values()) == {1, 3, 7, 15}
     res, cal = scores["resolution"], scores["lens_calibration"]
     one, metered = res["single_camera"], res["methods"]["metered"]
     assert res["truth"]["mtf50_cy_per_px"] > max(one["mtf50_cy_per_px"], metered["mtf50_cy_per_px"])
-    assert 0.6 < metered["mtf50_cy_per_px"] / one["mtf50_cy_per_px"] < 1.6  # "not much worse" (SIG05 §4.1)
-    assert one["mtf50_cy_per_px"] < 0.7 * res["truth"]["mtf50_cy_per_px"]  # the lens and the demosaic blur
+    # "not much worse" (SIG05 §4.1): the mosaic keeps 0.80 of one camera's MTF50 here (0.194 against 0.243)
+    assert 0.65 < metered["mtf50_cy_per_px"] / one["mtf50_cy_per_px"] < 0.95
+    assert one["mtf50_cy_per_px"] < 0.5 * res["truth"]["mtf50_cy_per_px"]  # the lens and the demosaic blur: 0.39×
     assert cal["glare_fraction_rel_error"]["median_abs"] < 0.15 and cal["blur_sigma_px"]["correlation"] > 0.5
     for name in ("mosaic.png", "errors.png", "metered.exr", "scores.md"):
         assert (out / name).stat().st_size > 500
