@@ -300,5 +300,22 @@ def test_camarray_sap_foliage_end_to_end_on_a_small_rig(tmp_path):
     for name, key in (("plain", "predicted_gain_sqrt_n"), ("matted", "predicted_gain_sqrt_k")):
         assert snr[name]["measured_gain"] > 1 and 0.5 < snr[name]["measured_gain"] / snr[name][key] < 2, snr
     assert (out / "foliage.png").stat().st_size > 10_000 and (out / "focal_stack.mp4").exists()
+    # the truth firewall: the pipeline's part, from a copy holding only the host's data (its calibration and
+    # the streamed frames), gives the same mattes and pictures as from the full run directory
+    import shutil
+
+    from camarray.apps.aperture.foliage import host_pictures
+
+    capture = out / "capture"
+    sensor = next(capture.glob("sensor-*"))
+    bare = tmp_path / "bare"
+    bare.mkdir()
+    shutil.copy(capture / "calibration.json", bare)
+    shutil.copytree(sensor, bare / sensor.name)
+    full, host_only = host_pictures(str(capture), sensor.name), host_pictures(str(bare), sensor.name)
+    for k in full["mattes"]:
+        np.testing.assert_array_equal(full["mattes"][k], host_only["mattes"][k])
+    for name in ("plain_sap", "matted_sap"):
+        np.testing.assert_array_equal(full[name][0], host_only[name][0])
     bad = subprocess.run([*CAMARRAY, "sap", "fan", "--out", str(tmp_path / "x")], capture_output=True, text=True)
     assert bad.returncode == 2 and "only the foliage scene" in bad.stderr and "Traceback" not in bad.stderr

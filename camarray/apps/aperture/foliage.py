@@ -43,7 +43,7 @@ from sensors.presets import DEFAULT_SENSOR
 from simulator.capture import ensure_capture
 from simulator.config import CaptureConfig
 
-__all__ = ["run_foliage"]
+__all__ = ["run_foliage", "host_pictures"]
 
 _log = logger("sap")
 
@@ -61,21 +61,11 @@ def run_foliage(out: str, base: CaptureConfig, depth_m: float | None = None, fra
             ground_truth=True)
     cal, calibration = ensure_calibration(paths["capture"], preset, sensor_seed, progress, log=_log)
     capture = os.path.relpath(sense(paths["capture"], cal, preset, sensor_seed), paths["capture"])
-    # the pipeline: host-side frames only
-    by_frame, _, host = load_frames(paths["capture"], None, capture)
-    n_frames = len(by_frame)
-    if not 0 <= frame < n_frames:
-        raise ConfigError(f"--frame {frame}: the capture has frames 0..{n_frames - 1}")
-    stacks = [by_frame[f] for f in range(n_frames)]
-    cameras = sorted(stacks[0])
-    frames = {k: np.stack([s[k] for s in stacks]) for k in cameras}
-    mattes = temporal_mattes(frames)
-    depth = depth_m or float(cal.object_distance_m)
+    host_side = host_pictures(paths["capture"], capture, frame, depth_m)  # the pipeline: host-side data only
+    host, views, mattes, n_frames = host_side["host"], host_side["views"], host_side["mattes"], host_side["frames"]
+    cameras, depth, ref = sorted(views), host_side["depth_m"], cal.reference
     plane = FocalPlane(depth)
-    views = stacks[frame]
-    ref = cal.reference
-    plain, plain_w = refocus(views, cal, plane, "mean")
-    matted, matted_w = matted_refocus(views, mattes, cal, plane)
+    (plain, plain_w), (matted, matted_w) = host_side["plain_sap"], host_side["matted_sap"]
     # scores
     colour_map = ideal_colour_map(paths["capture"], cal, calibration)
     instant = host.frame(ref, frame).mid_exposure_s(views[ref].shape[0] / 2)
@@ -102,6 +92,24 @@ def run_foliage(out: str, base: CaptureConfig, depth_m: float | None = None, fra
              for z in stack_depths(0.6 * depth, 1.6 * depth, 9)]
     write_mp4(os.path.join(out, "focal_stack.mp4"), stack, fps=3.0)
     return scores
+
+
+def host_pictures(capture_dir: str, capture: str, frame: int = 0, depth_m: float | None = None) -> dict:
+    """The pipeline's part of ``camarray sap``, from what the host has alone — ``capture_dir``'s
+    ``calibration.json`` and its host-side capture ``capture`` (streamed frames): every camera's temporal
+    matte over the capture, and frame ``frame``'s plain and matted synthetic apertures focused at ``depth_m``
+    (default: the calibration's object plane), each (picture, weight). Runs with every truth file deleted."""
+    by_frame, cal, host = load_frames(capture_dir, None, capture)
+    n_frames = len(by_frame)
+    if not 0 <= frame < n_frames:
+        raise ConfigError(f"--frame {frame}: the capture has frames 0..{n_frames - 1}")
+    stacks = [by_frame[f] for f in range(n_frames)]
+    mattes = temporal_mattes({k: np.stack([s[k] for s in stacks]) for k in sorted(stacks[0])})
+    depth = depth_m or float(cal.object_distance_m)
+    views = stacks[frame]
+    return {"host": host, "views": views, "mattes": mattes, "frames": n_frames, "depth_m": depth,
+            "plain_sap": refocus(views, cal, FocalPlane(depth), "mean"),
+            "matted_sap": matted_refocus(views, mattes, cal, FocalPlane(depth))}
 
 
 def _noise_gains(capture_dir: str, cal, preset: str, sensor_seed: int, frame: int, plane: FocalPlane,
