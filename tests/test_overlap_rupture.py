@@ -85,10 +85,14 @@ def test_score_overlap_ranks_the_exact_reconstruction_above_a_blurred_one():
     short_s, long_s = 205e-6 * 3, 205e-6 * 12
     exact = delivered(short_s).astype(np.float32)
     smeared = uniform_filter1d(delivered(long_s), 4, axis=0).astype(np.float32)  # four frame times, overlapped
-    recon = Reconstruction({"lowlight-k1": Sequence(exact, times), "lowlight-k4": Sequence(smeared, times)}, {},
-                           exposures_s={"lowlight-k1": short_s, "lowlight-k4": long_s})
+    offset = (delivered(long_s) + 4.0).astype(np.float32)  # 4 DN too bright at the long exposure: 1 DN at the short
+    recon = Reconstruction({"lowlight-k1": Sequence(exact, times), "lowlight-k4": Sequence(smeared, times),
+                            "lowlight-k4b": Sequence(offset, times)}, {},
+                           exposures_s={"lowlight-k1": short_s, "lowlight-k4": long_s, "lowlight-k4b": long_s})
     scores = score_overlap(recon, gt, colour_map, steps)
     k1, k4 = scores["k1"], scores["k4"]
     assert k1["frames"] == k4["frames"] == len(rgb)
     assert k1["psnr_center_db"] == float("inf") and k1["edge_contrast_subject"] == pytest.approx(1.0)
     assert k4["psnr_subject_db"] < 40 and k4["edge_contrast_subject"] < 0.9
+    # errors are compared in the shortest exposure's DN: 4 DN at 4× the exposure is 1 DN, PSNR 20·log10(255)
+    assert scores["k4b"]["psnr_center_db"] == pytest.approx(20 * np.log10(255.0), abs=0.01)
