@@ -32,15 +32,17 @@ from camarray.apps.common import (
 )
 from camarray.apps.pictures import contact_sheet, u8, write_png, write_scores
 from common.errors import ConfigError
+from common.jsonio import read_json
 from evaluation.aperture import score_hybrid
 from pipeline.aperture.hybrid import checkerboard_roles, hybrid_aperture, normalise_exposure
 from pipeline.aperture.refocus import FocalPlane
+from pipeline.calibration.file import load_calibration
 from sensors.presets import DEFAULT_SENSOR
 from simulator.capture import ensure_capture
 from simulator.config import CaptureConfig
 from simulator.constants import EXPOSURE_STEP_S, HIGH_SPEED_EXPOSURE_S
 
-__all__ = ["run_hybrid", "SHORT_EXPOSURE_S", "LONG_EXPOSURE_S"]
+__all__ = ["run_hybrid", "host_pictures", "SHORT_EXPOSURE_S", "LONG_EXPOSURE_S"]
 
 #: the apertures' exposures (ours: SIG05 §6.2 gives none). Short: the high-speed exposure, 3 × 205 µs, where
 #: the fan's blade tips move 1.7 px at 320×240; long: 48 times that (29.5 ms of the 33.3 ms frame: 0.6 of a
@@ -89,17 +91,11 @@ def run_hybrid(out: str, base: CaptureConfig, depth_m: float | None = None, pres
     ensure_capture(capture_cfg, paths["capture"], progress, ground_truth=False)
     _log(f"rendering camera {ref} again, alone, with the short exposure (the take; its light is the truth)")
     ensure_capture(take_cfg, paths["take"], progress, ground_truth=False)
-    pictures, exposures = {}, {}
-    for name in ("capture", "take"):
-        sensor_dir = sense(paths[name], cal, preset, sensor_seed)
-        by_frame, _, host = load_frames(paths[name], {0}, os.path.relpath(sensor_dir, paths[name]), cal_path)
-        pictures[name] = by_frame[0]
-        exposures[name] = {k: t.exposure_s for k, t in host.camera_timing.items()}
-    # the pipeline: host-side frames, registers and calibration only
-    depth = depth_m or float(cal.object_distance_m)
-    result = hybrid_aperture(pictures["capture"], exposures["capture"], roles, cal, FocalPlane(depth))
-    result["single_short"] = normalise_exposure(cal, ref, pictures["take"][ref],
-                                                exposures["capture"][ref] / exposures["take"][ref])
+    sensed = {name: os.path.relpath(sense(paths[name], cal, preset, sensor_seed), paths[name])
+              for name in ("capture", "take")}
+    host_side = host_pictures((paths["capture"], sensed["capture"]), (paths["take"], sensed["take"]), cal_path,
+                              depth_m)  # the pipeline: host-side frames, registers and calibration only
+    result, exposures, depth = host_side["pictures"], host_side["exposures_s"], host_side["depth_m"]
     # scores: at the long exposure's brightness
     calibrated_s = int(cal.registers[ref]["exposure"]) * EXPOSURE_STEP_S
     colour_map = ideal_colour_map(paths["calibration"], cal, calibration)
@@ -112,6 +108,31 @@ def run_hybrid(out: str, base: CaptureConfig, depth_m: float | None = None, pres
                    "seed": cfg.seed, "sensor_seed": sensor_seed})
     _write(out, scores, shown, ideal, result["matte"])
     return scores
+
+
+def host_pictures(capture: tuple[str, str], take: tuple[str, str], cal_path: str,
+                  depth_m: float | None = None) -> dict:
+    """The pipeline's part of ``camarray hybrid``, from what the host has alone: its calibration
+    (``cal_path``: homographies, positions, colour) and two host-side captures, each (directory, its sensor
+    capture) — the one-frame capture of the three roles and the reference camera's short take. The cameras'
+    roles (checkerboard of short and long around the reference), their exposures as commanded, and the
+    pictures of :func:`pipeline.aperture.hybrid.hybrid_aperture` focused at ``depth_m`` (default: the
+    calibration's object plane) plus the single short take. Runs with every truth file deleted."""
+    calibration = read_json(cal_path, ConfigError, f"{cal_path} is unreadable")
+    cal = load_calibration(cal_path)
+    roles = checkerboard_roles(cal.positions_m, cal.reference,
+                               float(calibration["summary"]["plane_parallax"]["spacing_m"]))
+    frames, exposures = {}, {}
+    for name, (directory, sensor) in (("capture", capture), ("take", take)):
+        by_frame, _, host = load_frames(directory, {0}, sensor, cal_path)
+        frames[name] = by_frame[0]
+        exposures[name] = {k: t.exposure_s for k, t in host.camera_timing.items()}
+    depth = depth_m or float(cal.object_distance_m)
+    pictures = hybrid_aperture(frames["capture"], exposures["capture"], roles, cal, FocalPlane(depth))
+    ref = cal.reference
+    pictures["single_short"] = normalise_exposure(cal, ref, frames["take"][ref],
+                                                  exposures["capture"][ref] / exposures["take"][ref])
+    return {"pictures": pictures, "exposures_s": exposures, "roles": roles, "depth_m": depth}
 
 
 def _write(out: str, scores: dict, pictures: dict, ideal: np.ndarray, matte: np.ndarray) -> None:
