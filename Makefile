@@ -1,5 +1,5 @@
 # The two commands of the README: `make demo` (set up + main job) and `make test` (set up + tests).
-.PHONY: setup demo test lint bench results
+.PHONY: setup demo test test-fast lint bench results
 setup:
 	@bash scripts/setup.sh
 demo: setup
@@ -8,5 +8,7 @@ test: setup
 	.venv/bin/ruff check common scenes simulator sensors pipeline evaluation camarray tests
 	.venv/bin/lint-imports
 	.venv/bin/python -m pytest -q -n 2 --dist loadfile --durations=15  # pytest-xdist: one test file per process, 2 cores; the 15 slowest tests listed
+test-fast: setup  # the suite without the tests marked slow (the end-to-end runs): for a quick check while working
+	.venv/bin/python -m pytest -q -n 2 --dist loadfile -m "not slow" --durations=15
 bench: setup
 	.venv/bin/camarray bench render

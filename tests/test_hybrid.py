@@ -105,6 +105,7 @@ def test_room_scene_has_its_subjects_at_their_depths():
         scenes.make_scene("room", 3.0, statue_distance_m=4.0)
 
 
+@pytest.mark.slow
 def test_camarray_hybrid_end_to_end_on_a_small_rig(tmp_path):
     """16 cameras: the hybrid keeps the single camera's background and the short aperture's sharp fan, so it
     beats the long single camera on the fan (motion blur), the short synthetic aperture on the background

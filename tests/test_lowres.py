@@ -68,6 +68,7 @@ def small(tmp_path_factory):
     return d, json.loads((d / "calibration.json").read_text()), json.loads((d / "calibration_eval.json").read_text())
 
 
+@pytest.mark.slow
 def test_small_rig_calibrates_at_native_resolution(small):
     d, cal, scores = small
     assert cal["resolution"] == [160, 120] and cal["calibrated_at"] == [640, 480]

@@ -68,6 +68,7 @@ def test_inverse_response_undoes_a_kneed_response_and_confidence_fades_at_the_en
     assert w[0, 60] < 0.1 and 0.4 < w[5, 60] < 0.6  # fading to the image's edge (10 px here)
 
 
+@pytest.mark.slow
 def test_camarray_mosaic_end_to_end_on_16_cameras(tmp_path):
     """16 of the mosaic rig's cameras at 320×240: lenses measured on the chart, registered by features,
     composited three ways (and two ablations) and scored, resolution included; a rig whose views share nothing

@@ -65,6 +65,7 @@ def test_pixels_that_hit_nothing_have_no_motion():
     assert np.isnan(flow).all()
 
 
+@pytest.mark.slow
 def test_every_camera_frame_gets_its_truth_each_row_at_its_own_instant(tmp_path):
     """``render.camera_truth``: beside each camera frame its depth, ids and motion, row by row at the row's own
     mid-exposure: the rolling shutter skews the flying ball in the truth as in the frame, and each row's motion

@@ -271,6 +271,7 @@ def test_matted_refocus_with_every_matte_one_is_the_plain_mean():
     assert np.isnan(matted_refocus(images, none, cal, FocalPlane(2.5))[0]).all()  # no ray passes: black
 
 
+@pytest.mark.slow
 def test_camarray_sap_foliage_end_to_end_on_a_small_rig(tmp_path):
     """The whole matted-aperture chain on 6 cameras and 6 frames: renders, calibration, sensors, mattes,
     pictures and scores; more of the hidden subject is reached by the matted aperture than one camera sees."""
