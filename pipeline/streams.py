@@ -22,6 +22,7 @@ from __future__ import annotations
 import json
 import os
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -84,16 +85,16 @@ class HostCapture:
         """The sensor's row time at this resolution (rows binned below 480), s."""
         return float(self.manifest["frames"][0]["row_time_s"])
 
-    @property
+    @cached_property
     def frames(self) -> tuple[HostFrame, ...]:
         """Every streamed frame's host record, in the manifest's order (commanded trigger order)."""
         return tuple(HostFrame.from_entry(e) for e in self.manifest["frames"])
 
     def frame(self, camera: int, frame: int) -> HostFrame:
         """Camera ``camera``'s frame ``frame``, or a :class:`SensorError` when the capture has none."""
-        for e in self.manifest["frames"]:
-            if e["camera"] == camera and e["frame"] == frame:
-                return HostFrame.from_entry(e)
+        for f in self.frames:
+            if f.camera == camera and f.frame == frame:
+                return f
         raise SensorError(f"{self.directory} has no frame {frame} of camera {camera}")
 
     @property
@@ -102,11 +103,11 @@ class HostCapture:
         return len(self.manifest["frames"])
 
     @property
-    def frame_count(self) -> int:
+    def frames_per_camera(self) -> int:
         """Frames per camera (the most any camera streamed)."""
         return 1 + max(int(e["frame"]) for e in self.manifest["frames"])
 
-    @property
+    @cached_property
     def camera_timing(self) -> dict[int, CameraTiming]:
         """Each camera's exposure and trigger phase as the host commanded them (its registers), by index."""
         written = {int(k): Registers().updated(r) for k, r in self.manifest["registers"].items()}

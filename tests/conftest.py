@@ -63,6 +63,24 @@ def require_chromium() -> str:
     return exe
 
 
+TRUTH_NAMES = {"rig.json", "sensors.json", "ground_truth", "cameras", "truth", "targets", "scores.json"}
+
+
+def host_side_only(root: pathlib.Path, into: pathlib.Path) -> pathlib.Path:
+    """A copy of ``root`` (a run, a capture, an application's run directory) with everything but the host's
+    data deleted: only ``run.json``, every ``calibration.json`` and every capture's streamed frames
+    (``sensor-*/``), at their relative paths — no render manifest, no rig, no rendered radiance, no ground
+    truth, no sensor truth, no targets, no scores. For the truth firewall's tests."""
+    keep = [p for p in (*root.rglob("run.json"), *root.rglob("calibration.json"), *root.rglob("sensor-*"))
+            if not {"truth", "targets"} & set(p.relative_to(root).parts[:-1])]
+    for path in keep:
+        dest = into / path.relative_to(root)
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        (shutil.copytree if path.is_dir() else shutil.copy)(path, dest)
+    assert not {p.name for p in into.rglob("*")} & TRUTH_NAMES
+    return into
+
+
 def tiny_config(**kw) -> CaptureConfig:
     """A 2×2-camera rig at 48×36 px: enough to exercise every code path quickly."""
     rig = kw.pop("rig", RigConfig(preset="grid", grid_rows=2, grid_cols=2, resolution=(48, 36)))

@@ -126,22 +126,15 @@ def test_camarray_hybrid_end_to_end_on_a_small_rig(tmp_path):
     assert (out / "hybrid.png").stat().st_size > 50_000
     # the truth firewall: the pipeline's part, from a copy holding only the host's data (the calibration and
     # both captures' streamed frames), makes the same pictures as from the full run directory
-    import shutil
+    from conftest import host_side_only
 
     from camarray.apps.aperture.hybrid import host_pictures
 
-    bare = tmp_path / "bare"
-    (bare / "calibration").mkdir(parents=True)
-    shutil.copy(out / "calibration" / "calibration.json", bare / "calibration")
-    sensed = {}
-    for name in ("capture", "take"):
-        sensor = next((out / name).glob("sensor-*"))
-        shutil.copytree(sensor, bare / name / sensor.name)
-        sensed[name] = sensor.name
+    bare = host_side_only(out, tmp_path / "bare")
+    sensed = {name: next((out / name).glob("sensor-*")).name for name in ("capture", "take")}
     full, host_only = ({"capture": (str(d / "capture"), sensed["capture"]), "take": (str(d / "take"), sensed["take"]),
                         "cal_path": str(d / "calibration" / "calibration.json")} for d in (out, bare))
     a, b = host_pictures(**full), host_pictures(**host_only)
-    assert not {p.name for p in bare.rglob("*")} & {"rig.json", "cameras", "ground_truth", "truth", "targets"}
     for name, picture in a["pictures"].items():
         np.testing.assert_array_equal(picture, b["pictures"][name], err_msg=name)
     for args, message in ((["fan"], "scored on the room scene"), (["--trigger", "staggered"], "synchronous"),

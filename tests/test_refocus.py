@@ -3,7 +3,7 @@ combiners, and bad input."""
 
 import numpy as np
 import pytest
-from conftest import SMALL_RIG, copy_calibration, require_chromium
+from conftest import SMALL_RIG, copy_calibration, host_side_only, require_chromium
 
 from common.errors import SensorError
 from pipeline.aperture.refocus import FocalPlane, combine, refocus_homographies
@@ -135,16 +135,9 @@ def test_refocus_runs_with_every_truth_file_deleted(calibrated_capture, tmp_path
     """The truth firewall for synthetic apertures: a copy holding only what the host has — its calibration
     and the streamed frames (``sensor-*/``), no render, no rig, no ground truth, no targets — refocuses to the
     same picture, bit for bit."""
-    import shutil
     import subprocess
 
-    bare = tmp_path / "bare"
-    bare.mkdir()
-    shutil.copy(calibrated_capture / "calibration.json", bare)
-    for d in calibrated_capture.glob("sensor-*"):
-        shutil.copytree(d, bare / d.name)
-    assert not {p.name for p in bare.rglob("*")} & {"rig.json", "ground_truth", "cameras", "truth", "targets",
-                                                    "sensors.json"}
+    bare = host_side_only(calibrated_capture, tmp_path / "bare")
     pictures = []
     for source in (calibrated_capture, bare):
         out = tmp_path / f"{source.name}.png"
@@ -303,16 +296,11 @@ def test_camarray_sap_foliage_end_to_end_on_a_small_rig(tmp_path):
     assert (out / "foliage.png").stat().st_size > 10_000 and (out / "focal_stack.mp4").exists()
     # the truth firewall: the pipeline's part, from a copy holding only the host's data (its calibration and
     # the streamed frames), gives the same mattes and pictures as from the full run directory
-    import shutil
-
     from camarray.apps.aperture.foliage import host_pictures
 
     capture = out / "capture"
     sensor = next(capture.glob("sensor-*"))
-    bare = tmp_path / "bare"
-    bare.mkdir()
-    shutil.copy(capture / "calibration.json", bare)
-    shutil.copytree(sensor, bare / sensor.name)
+    bare = host_side_only(capture, tmp_path / "bare")
     full, host_only = host_pictures(str(capture), sensor.name), host_pictures(str(bare), sensor.name)
     for k in full["mattes"]:
         np.testing.assert_array_equal(full["mattes"][k], host_only["mattes"][k])

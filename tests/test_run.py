@@ -8,6 +8,7 @@ import subprocess
 import sys
 
 import pytest
+from conftest import host_side_only
 
 CAMARRAY = [sys.executable, "-m", "camarray.cli"]
 
@@ -60,20 +61,6 @@ def test_evaluate_reproduces_the_scores(run, tmp_path):
     (copy / "calibration.json").rename(copy / "calibration.moved")
     p = subprocess.run([*CAMARRAY, "evaluate", str(copy)], capture_output=True, text=True)
     assert p.returncode == 2 and "calibration.json" in p.stderr and "Traceback" not in p.stderr
-
-
-def host_side_only(run_dir, into):
-    """A copy of a run with everything but the host's data deleted: no rig.json, no render manifest, no
-    rendered radiance, no ground truth, no sensor truth, no targets, no scores — only run.json,
-    calibration.json and each capture's streamed frames (``sensor-*/``)."""
-    keep = [run_dir / "run.json", run_dir / "calibration.json", *run_dir.glob("*/sensor-*")]
-    for path in keep:
-        dest = into / path.relative_to(run_dir)
-        dest.parent.mkdir(parents=True, exist_ok=True)
-        (shutil.copytree if path.is_dir() else shutil.copy)(path, dest)
-    names = {p.name for p in into.rglob("*")}
-    assert not names & {"rig.json", "sensors.json", "ground_truth", "cameras", "truth", "targets", "scores.json"}
-    return into
 
 
 def test_reconstruct_runs_with_the_truth_deleted(run, tmp_path):

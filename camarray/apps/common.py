@@ -19,7 +19,7 @@ from camarray.apps.calibration.run import calibrate
 from camarray.cameras.host import ArrayHost
 from camarray.cameras.sensor_pass import apply_sensors
 from common.errors import ConfigError, SensorError
-from common.jsonio import read_json
+from common.jsonio import read_json, read_json_object
 from evaluation.highspeed.scores import ideal_camera
 from evaluation.truth import camera_radiance
 from pipeline.calibration.file import Calibration, load_calibration
@@ -86,14 +86,6 @@ def ideal_colour_map(cal_dir: str, cal: Calibration, calibration: dict) -> np.nd
     return ideal_camera(light, _delivered_chart(cal_dir, cal, calibration), centre_third(light.shape[1::-1]))
 
 
-def _kind(path: str) -> str | None:
-    try:
-        with open(path) as f:
-            return json.load(f).get("kind")
-    except (OSError, ValueError, AttributeError):
-        return None
-
-
 def _capture_dir(directory: str, capture: str | None) -> str:
     """The host-side capture of ``directory``: a run's ``naive`` capture, ``capture`` (a sub-directory), or
     the one sensor capture found below it."""
@@ -103,7 +95,7 @@ def _capture_dir(directory: str, capture: str | None) -> str:
             return os.path.join(directory, json.load(f)["captures"]["naive"])
     pattern = os.path.join(directory, capture or "", "**", "manifest.json")
     found = sorted(os.path.dirname(p) for p in glob.glob(pattern, recursive=True)
-                   if _kind(p) == SENSOR_MANIFEST_KIND)
+                   if (read_json_object(p) or {}).get("kind") == SENSOR_MANIFEST_KIND)
     if not found:
         raise SensorError(f"no host-side capture in {directory}; make one with camarray capture {directory} "
                           f"--registers {directory}/calibration.json")

@@ -70,7 +70,7 @@ class Reconstruction:
     sequences: dict[str, Sequence]
     coverage: dict[str, Coverage]
     missing_frames: dict[str, list[tuple[int, int]]] = field(default_factory=dict)
-    exposures_s: dict[str, float] = field(default_factory=dict)
+    exposures_s: dict[str, float] = field(default_factory=dict)  #: the low-light captures' one exposure each, s
     deconvolution: dict[str, dict] = field(default_factory=dict)  #: per deconvolved method, the λ chosen and σ
 
 
@@ -202,8 +202,7 @@ def reconstruct_run(captures: dict[str, HostCapture], calibration: Calibration,
     how = "compiled kernel" if kernel else "NumPy reference"
     for name in ("naive", "retimed"):
         capture = _Capture(captures[name], calibration)
-        out.missing_frames[name] = capture.missing
-        out.exposures_s[name] = captures[name].exposure_s
+        out.missing_frames[name] = capture.missing  # (their cameras may each have their own exposure: a rig file's)
         log(f"{name}: aligning {capture.count} frames")
         out.sequences[name], out.coverage[name] = capture.interleave(store, name)
         if name == "retimed":

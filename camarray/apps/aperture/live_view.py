@@ -81,7 +81,7 @@ class RefocusService:
                  far_m: float | None = None):
         views, self.cal, host = load_views(directory, 0, capture)
         self.directory, self.capture = directory, capture
-        self.frames = host.frame_count
+        self.frames = host.frames_per_camera
         self.size = next(iter(views.values())).shape[1::-1]
         z0 = float(self.cal.object_distance_m)
         self.near_m, self.far_m = near_m or 0.5 * z0, far_m or 2.0 * z0
