@@ -1,6 +1,7 @@
 """Rigs beyond the mount's holes: the SIG05 presets, rig files (poses, lenses, per-camera exposure and phase),
 and their bad input."""
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -8,6 +9,7 @@ import sys
 import numpy as np
 import pytest
 
+from common.errors import ConfigError
 from simulator.config import RigConfig, TimingConfig, capture_config_from_dict, to_dict
 from simulator.constants import SIG05_WIDE_SPACING_M
 from simulator.rig import build_rig
@@ -171,7 +173,10 @@ def test_overlap_sets_every_cameras_exposure_even_from_a_rig_file(tmp_path):
     timing = TimingConfig(**timing_from_specs(rig, 615e-6))
     assert [timing.camera_exposure_s(k) for k in range(5)] == list(own)
     base = CaptureConfig(scene="fan", rig=rig, timing=timing, render=RenderConfig(spp=1, gt_spp=1), duration_s=1 / 30)
-    check_overlap(base, 4)  # five cameras at 150 Hz: four frame times (26.7 ms) fit in a frame
+    # the high-speed chain itself aligns one exposure for all cameras: such a rig is refused before any work
+    with pytest.raises(ConfigError, match="5 different exposures|4 different exposures"):
+        check_overlap(base, 4)
+    check_overlap(dataclasses.replace(base, timing=timing.with_exposure(615e-6)), 4)  # four frame times fit
     low = low_light_configs(base, 4)
     assert sorted(low) == ["lowlight-k1", "lowlight-k4"]
     hz = 5 * timing.fps

@@ -96,11 +96,16 @@ def low_light_configs(retimed: CaptureConfig, overlap: int) -> dict[str, Capture
 
 def check_overlap(base: CaptureConfig, overlap: int) -> None:
     """Refuse, before any work starts, an ``--overlap K`` whose low-light exposures cannot be set: K is 0
-    (off) or at least 2, and K high-speed frame times (in 205 µs steps) must fit in one frame period; and the
-    triggers must be staggered (the chain interleaves them)."""
+    (off) or at least 2, and K high-speed frame times (in 205 µs steps) must fit in one frame period; the
+    triggers must be staggered (the chain interleaves them) and every camera exposed alike."""
     if base.timing.trigger != "staggered":
         raise ConfigError(f"--trigger {base.timing.trigger}: the high-speed chain interleaves evenly staggered "
                           "triggers; use --trigger staggered (the default)")
+    exposures = {base.timing.camera_exposure_s(k) for k in range(base.rig.camera_count)}
+    if len(exposures) > 1:  # the alignment times every row at trigger + row·rt + exposure/2, one exposure
+        raise ConfigError(f"the rig's cameras have {len(exposures)} different exposures; the high-speed chain "
+                          "aligns one exposure for all cameras: drop exposure_s from the rig file's cameras "
+                          "and give --exposure")
     if overlap == 0:
         return
     if overlap < 2:
