@@ -49,7 +49,8 @@ def load_ground_truth(capture_dir: str) -> GroundTruth:
     """Every ground-truth frame of a render capture, in time order."""
     manifest, _ = load_render(capture_dir)
     if not manifest["ground_truth"]:
-        raise CaptureError(f"capture {capture_dir} has no ground truth; render it without --no-ground-truth")
+        raise CaptureError(f"capture {capture_dir} has no ground truth (a calibration target or a "
+                           "retimed capture is rendered without it); score a capture made by camarray render")
     frames = [read_exr(os.path.join(capture_dir, g["path"])) for g in manifest["ground_truth"]]
     times = np.array([g["time_s"] + g["exposure_s"] / 2 for g in manifest["ground_truth"]])
     return GroundTruth(np.stack([f[0] for f in frames]), np.stack([f[1]["Z"] for f in frames]),

@@ -26,11 +26,22 @@ from common.errors import SensorError
 from sensors.cfa import demosaic
 
 __all__ = ["encode_mpeg2", "decode_mpeg2", "board_rgb", "stream_info", "StreamInfo", "DEFAULT_BITRATE_BPS",
-           "DEFAULT_GOP"]
+           "DEFAULT_GOP", "default_bitrate_bps", "BITRATE_DEFAULT_HELP"]
 
-DEFAULT_BITRATE_BPS = 4_000_000  #: SIG05 §3: 4 Mb/s MPEG-2 streams
+DEFAULT_BITRATE_BPS = 4_000_000  #: SIG05 §3: 4 Mb/s MPEG-2 streams, for 640×480 at 30 fps
+PAPER_PIXEL_RATE_PX_S = 640 * 480 * 30  #: SIG05 §3: the pixel rate those 4 Mb/s carry (VGA at 30 fps), pixel/s
+#: what ``--help`` says of the default rate (the one wording of :func:`default_bitrate_bps`)
+BITRATE_DEFAULT_HELP = "4 Mb/s at 640x480 and 30 fps (SIG05 §3), scaled with the pixel rate"
 DEFAULT_GOP = 12  #: frames per group of pictures (an I-frame, then P-frames); 1: I-frame only (SIG05 §3.1)
 SEQUENCE_END_CODE = b"\x00\x00\x01\xb7"
+
+
+def default_bitrate_bps(resolution: tuple[int, int], fps: float) -> int:
+    """The boards' default MPEG-2 rate for frames of ``resolution`` at ``fps``: the paper's 4 Mb/s for VGA at
+    30 fps, scaled with the pixel rate — the same bits per pixel (≈ 0.43, the paper's ≈ 17.5:1 on 8-bit
+    Bayer), whatever the frame size. 320×240 at 30 fps: 1 Mb/s; 160×120: 250 kb/s."""
+    w, h = (int(v) for v in resolution)
+    return int(round(DEFAULT_BITRATE_BPS * w * h * float(fps) / PAPER_PIXEL_RATE_PX_S))
 
 
 def board_rgb(raw: np.ndarray, cfa: str) -> np.ndarray:

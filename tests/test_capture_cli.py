@@ -151,8 +151,13 @@ def test_sensor_capture_raw_and_mpeg2(rendered):
         raw = cv2.imread(str(raw_dir / f["raw"]), cv2.IMREAD_UNCHANGED)
         assert raw.shape == (24, 32) and raw.dtype == np.uint8
         assert f["registers"]["exposure"] == 3  # 615 µs = 3 × 205 µs, read from the rendered frame
-    # 4 Mb/s constant rate is more than 32×24 frames can carry: a one-line error naming the fix
+    # the default rate scales with the pixels: 4 Mb/s × (32·24)/(640·480) = 10 kb/s, and it is recorded
     p = run_cli("capture", str(rendered), "--stream", "mpeg2", "--quiet")
+    assert p.returncode == 0 and "MPEG-2 at 0.01 Mb/s" in p.stdout, p.stderr
+    scaled = json.loads((rendered / sensor_dir_name("ov8610", "mpeg2", 10_000, 0) / "manifest.json").read_text())
+    assert scaled["complete"] and scaled["bitrate_bps"] == 10_000
+    # the paper's 4 Mb/s constant rate is more than 32×24 frames can carry: a one-line error naming the fix
+    p = run_cli("capture", str(rendered), "--stream", "mpeg2", "--bitrate", "4000000", "--quiet")
     assert p.returncode == 2 and "--bitrate" in p.stderr and "Traceback" not in p.stderr, p.stderr
     failed = json.loads((rendered / sensor_dir_name("ov8610", "mpeg2", 4_000_000, 0) / "manifest.json").read_text())
     assert not failed["complete"]  # never a half-written output that looks complete

@@ -60,10 +60,11 @@ def ensure_calibration(cal_dir: str, preset: str, sensor_seed: int, progress: bo
 
 
 def sense(render_dir: str, cal: Calibration, preset: str, seed: int, stream: str = "raw",
-          phases: dict | None = None, gop: int = DEFAULT_GOP) -> str:
+          phases: dict | None = None, gop: int = DEFAULT_GOP, bitrate_bps: int | None = None) -> str:
     """Pass a render through the array's sensors configured by the calibration (its gain and offset
-    registers; ``phases``: trigger phases too); return the host-side capture's directory."""
-    return apply_sensors(render_dir, preset, stream, seed=seed, registers=cal.register_overrides(phases),
+    registers; ``phases``: trigger phases too); return the host-side capture's directory. MPEG-2 at
+    ``bitrate_bps`` (None: the default for the frame size)."""
+    return apply_sensors(render_dir, preset, stream, bitrate_bps, seed, cal.register_overrides(phases),
                          gop=gop)["_dir"]
 
 

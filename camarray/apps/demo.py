@@ -8,7 +8,7 @@ naive / retimed / retimed + sliced 1560 fps video and scores it against ground t
 * ``contact_sheet.png`` — every camera's frame in firing order (the naive
   1560 fps interleave), then ground truth, its depth and its object ids;
 * ``sensors_sheet.png`` — the same frames as the uncalibrated OV8610-class
-  cameras stream them (sensor model, MPEG-2 at 4 Mb/s, decoded by the host):
+  cameras stream them (sensor model, MPEG-2 at the paper's 4 Mb/s scaled to the frame size, decoded by the host):
   each camera its own colour, brightness, noise and vignetting;
 * ``demo.mp4`` — ground truth | naive interleave of the renders | naive
   interleave of the camera streams, one high-speed frame per video frame;
@@ -24,15 +24,13 @@ import sys
 
 import numpy as np
 
-from camarray.apps.highspeed.run import run_highspeed
+from camarray.apps.highspeed.run import read_run_record, run_highspeed
 from camarray.apps.pictures import contact_sheet, to_srgb8, write_mp4, write_png
 from camarray.apps.presets import app_preset
-from camarray.cameras.sensor_pass import sensor_dir_name
 from common.jsonio import write_json
 from evaluation.truth import camera_radiance, load_ground_truth
 from pipeline.streams import load_host_capture, read_streamed_frames
 from sensors.presets import DEFAULT_SENSOR
-from sensors.stream import DEFAULT_BITRATE_BPS
 
 __all__ = ["run_demo"]
 
@@ -66,7 +64,7 @@ def run_demo(out: str, run_dir: str, resolution: tuple[int, int], spp: int, seed
     for name in ("scores.md", "scores.json", "comparison.png", "comparison.mp4", "scores_per_frame.png"):
         shutil.copy(os.path.join(run_dir, name), os.path.join(out, name))
     capture_dir = os.path.join(run_dir, "naive")
-    sensor_dir = os.path.join(capture_dir, sensor_dir_name(DEFAULT_SENSOR, "mpeg2", DEFAULT_BITRATE_BPS, seed))
+    sensor_dir = os.path.join(run_dir, read_run_record(run_dir)["captures"]["naive"])
     host_capture = load_host_capture(sensor_dir)
     sensed = host_capture.manifest
     streamed = [(e, rgb) for e, rgb in read_streamed_frames(host_capture) if e["frame"] == 0]
@@ -96,7 +94,7 @@ def run_demo(out: str, run_dir: str, resolution: tuple[int, int], spp: int, seed
         "resolution": list(resolution), "spp": spp, "seed": seed,
         "high_speed_hz": gt.manifest["high_speed_hz"], "camera_frames": len(first),
         "ground_truth_frames": len(gt_rgb), "time_lattice_s": gt.manifest["time_lattice_s"],
-        "sensor": DEFAULT_SENSOR, "stream": "mpeg2 4 Mb/s",
+        "sensor": DEFAULT_SENSOR, "stream": "mpeg2", "bitrate_bps": sensed["bitrate_bps"],
         "compression_ratio": round(sensed["compression_ratio"], 2),
         "mpeg2_psnr_db_mean": round(sensed["mpeg2_psnr_db_mean"], 2),
         "scores": {m: {k: round(v, 3) for k, v in d.items() if isinstance(v, float)}

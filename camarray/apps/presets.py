@@ -23,16 +23,19 @@ from dataclasses import dataclass
 
 from sensors.presets import DEFAULT_SENSOR
 from simulator.config import CaptureConfig, RenderConfig, RigConfig, TimingConfig
+from simulator.constants import HIGH_SPEED_EXPOSURE_S
 
 __all__ = ["AppPreset", "APP_PRESETS", "app_preset", "DEFAULT_SENSOR"]
 
 
 @dataclass(frozen=True)
 class AppPreset:
-    """One application's defaults: its capture and the sensor preset its cameras use."""
+    """One application's defaults: its capture, the sensor preset its cameras use, and the exposures it sets
+    on its own cameras (hybrid: the short and the long), s."""
 
     capture: CaptureConfig
     sensor: str = DEFAULT_SENSOR
+    exposures_s: tuple[float, ...] = ()
 
 
 _SYNCHRONOUS = TimingConfig(trigger="synchronous")  #: synthetic apertures and view interpolation: all at once
@@ -44,8 +47,12 @@ APP_PRESETS: dict[str, AppPreset] = {
                                     render=RenderConfig(spp=4))),
     "sap": AppPreset(CaptureConfig(scene="foliage", duration_s=1.0, timing=_SYNCHRONOUS,
                                    rig=RigConfig(preset="sig05-foliage-90", resolution=(320, 240)))),
+    # the apertures' exposures (ours: SIG05 §6.2 gives none). Short: the high-speed exposure, 3 × 205 µs, where
+    # the fan's blade tips move 1.7 px at 320×240; long: 48 times that (29.5 ms of the 33.3 ms frame: 0.6 of a
+    # turn at 20 rev/s, the blades a disc), so that one short exposure gathers 1/48 of the light a long one does
     "hybrid": AppPreset(CaptureConfig(scene="room", timing=_SYNCHRONOUS,
-                                      rig=RigConfig(preset="sig05-tight", resolution=(320, 240)))),
+                                      rig=RigConfig(preset="sig05-tight", resolution=(320, 240))),
+                        exposures_s=(HIGH_SPEED_EXPOSURE_S, 48 * HIGH_SPEED_EXPOSURE_S)),
     "mosaic": AppPreset(CaptureConfig(scene="vista", rig=RigConfig(preset="sig05-mosaic", object_distance_m=120.0),
                                       render=RenderConfig(spp=4))),
     "interpolate": AppPreset(CaptureConfig(scene="ball", duration_s=0.1, timing=_SYNCHRONOUS,

@@ -33,10 +33,10 @@ from sensors.model import expose
 from sensors.presets import DEFAULT_SENSOR, sensor_preset
 from sensors.registers import Registers
 from sensors.stream import (
-    DEFAULT_BITRATE_BPS,
     DEFAULT_GOP,
     board_rgb,
     decode_mpeg2,
+    default_bitrate_bps,
     encode_mpeg2,
     stream_info,
 )
@@ -135,7 +135,7 @@ def _host_lens(rig_dict: dict, width: int) -> dict:
     return {**lens, **({"per_camera": own} if own else {})}
 
 
-def check_sensor_options(preset: str, stream: str = "raw", bitrate_bps: int = DEFAULT_BITRATE_BPS, seed: int = 0,
+def check_sensor_options(preset: str, stream: str = "raw", bitrate_bps: int | None = None, seed: int = 0,
                          resolution: tuple[int, int] | None = None, gop: int = DEFAULT_GOP):
     """Refuse, before any work starts, a sensor pass that cannot run (unknown preset or stream, a bit rate,
     GOP or seed out of range, an image too small for the CFA); return the preset's :class:`SensorConfig`."""
@@ -145,7 +145,7 @@ def check_sensor_options(preset: str, stream: str = "raw", bitrate_bps: int = DE
         raise SensorError(f"--gop {gop} must be a whole number of frames, at least 1 (1: I-frame only)")
     if gop != DEFAULT_GOP and stream != "mpeg2":
         raise SensorError(f"--gop {gop} / --intra-only only apply to MPEG-2 streams; add --stream mpeg2")
-    if bitrate_bps <= 0:
+    if bitrate_bps is not None and bitrate_bps <= 0:
         raise SensorError(f"--bitrate {bitrate_bps} must be positive (bits per second)")
     if seed < 0:
         raise SensorError(f"sensor seed {seed} must be non-negative")
@@ -155,13 +155,17 @@ def check_sensor_options(preset: str, stream: str = "raw", bitrate_bps: int = DE
 
 
 def apply_sensors(directory: str, preset: str = DEFAULT_SENSOR, stream: str = "raw",
-                  bitrate_bps: int = DEFAULT_BITRATE_BPS, seed: int = 0,
+                  bitrate_bps: int | None = None, seed: int = 0,
                   registers: dict | None = None, progress=lambda it: it, gop: int = DEFAULT_GOP) -> dict:
     """Run the sensor model over a render capture; return the host-side manifest (``_dir``: where it is).
-    MPEG-2 streams have an I-frame every ``gop`` frames (1: I-frame only)."""
+    MPEG-2 streams have an I-frame every ``gop`` frames (1: I-frame only), at ``bitrate_bps`` per camera
+    (None: :func:`sensors.stream.default_bitrate_bps` for the capture's frame size and rate; the manifest
+    records the rate used)."""
     cfg = check_sensor_options(preset, stream, bitrate_bps, seed, gop=gop)
     manifest, rig = load_render(directory)
     manifest["_dir"] = directory
+    if bitrate_bps is None:
+        bitrate_bps = default_bitrate_bps(manifest["config"]["rig"]["resolution"], manifest["config"]["timing"]["fps"])
     cams = draw_array_sensors(rig, tuple(manifest["config"]["rig"]["resolution"]), cfg, seed)
     regs = _registers_for(cams, manifest, registers)
 

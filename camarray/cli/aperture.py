@@ -26,8 +26,8 @@ def add_parsers(sub) -> dict:
                         "axes (positive: the bottom / the right farther)")
     p.add_argument("--stack", default=None, metavar="NEAR,FAR,N",
                    help="a focal stack: N depths from NEAR to FAR m, even in 1/Z (--out is then a directory)")
-    p.add_argument("--combine", default="mean", help="mean (default) or median")
-    p.add_argument("--frame", type=int, default=0, help="which frame of every camera (default 0)")
+    p.add_argument("--combine", default="mean", help="mean or median (default %(default)s)")
+    p.add_argument("--frame", type=int, default=0, help="which frame of every camera (default %(default)s)")
     p.add_argument("--capture", default=None, help="the host-side capture to use, when DIR holds several")
     p.add_argument("--out", required=True, help="a .png (one picture) or, with --stack, a directory")
 
@@ -47,7 +47,7 @@ def add_parsers(sub) -> dict:
     add_capture_options(p, APP_PRESETS["sap"].capture)
     p.add_argument("--out", required=True, help="run directory (renders and calibration are reused)")
     p.add_argument("--depth", type=float, default=None, help="focus, m (default: the object plane)")
-    p.add_argument("--frame", type=int, default=0, help="the frame the pictures are made from (default 0)")
+    p.add_argument("--frame", type=int, default=0, help="the frame the pictures are made from (default %(default)s)")
     p.add_argument("--sensor", default=DEFAULT_SENSOR, help="sensor preset (default %(default)s)")
     p.add_argument("--sensor-seed", type=int, default=0)
     p.add_argument("--quiet", action="store_true")
@@ -57,8 +57,10 @@ def add_parsers(sub) -> dict:
     add_capture_options(p, APP_PRESETS["hybrid"].capture)
     p.add_argument("--out", required=True, help="run directory (renders and calibration are reused)")
     p.add_argument("--depth", type=float, default=None, help="focus, m (default: the object plane, the fan's)")
-    p.add_argument("--short", type=float, default=None, help="the short exposure, s (default 615e-6)")
-    p.add_argument("--long", type=float, default=None, help="the long exposure, s (default 48 × the short)")
+    short_s, long_s = APP_PRESETS["hybrid"].exposures_s
+    p.add_argument("--short", type=float, default=short_s, help="the short exposure, s (default %(default)s)")
+    p.add_argument("--long", type=float, default=None,
+                   help=f"the long exposure, s (default: --short × {long_s / short_s:g}, the preset's ratio)")
     p.add_argument("--sensor", default=DEFAULT_SENSOR, help="sensor preset (default %(default)s)")
     p.add_argument("--sensor-seed", type=int, default=0)
     p.add_argument("--quiet", action="store_true")
@@ -66,7 +68,7 @@ def add_parsers(sub) -> dict:
 
 
 def _hybrid(args) -> int:
-    from camarray.apps.aperture.hybrid import LONG_EXPOSURE_S, SHORT_EXPOSURE_S, run_hybrid  # noqa: PLC0415
+    from camarray.apps.aperture.hybrid import LONG_EXPOSURE_S, SHORT_EXPOSURE_S, run_hybrid  # noqa: PLC0415, F401
     from camarray.cli.options import capture_config_from_args  # noqa: PLC0415
 
     if args.scene != "room":
@@ -74,8 +76,8 @@ def _hybrid(args) -> int:
                           "fan's disc); use camarray hybrid room")
     if args.trigger != "synchronous":
         raise ConfigError("camarray hybrid needs --trigger synchronous: the three apertures expose at once")
-    short = args.short or SHORT_EXPOSURE_S
-    long = args.long or (LONG_EXPOSURE_S / SHORT_EXPOSURE_S * short if args.short else LONG_EXPOSURE_S)
+    short = args.short
+    long = args.long or LONG_EXPOSURE_S / SHORT_EXPOSURE_S * short
     cfg = capture_config_from_args(args)
     from simulator.config import check_exposure  # noqa: PLC0415
 

@@ -8,7 +8,7 @@ import os
 from camarray.apps.presets import APP_PRESETS
 from camarray.cli.options import (
     add_capture_options,
-    add_gop_options,
+    add_stream_options,
     capture_config_from_args,
     check_writable,
     resolution,
@@ -34,8 +34,7 @@ def add_parsers(sub) -> dict:
     p.add_argument("--out", required=True, help="run directory (calibration and captures are reused)")
     p.add_argument("--sensor", default=DEFAULT_SENSOR, help="sensor preset (default %(default)s)")
     p.add_argument("--sensor-seed", type=int, default=0)
-    p.add_argument("--stream", default="mpeg2", help="mpeg2 (default) or raw")
-    add_gop_options(p)
+    add_stream_options(p, "mpeg2")
     p.add_argument("--overlap", type=int, default=0,
                    help="also capture under low light with exposures of 1 and K frame times and deconvolve")
     p.add_argument("--quiet", action="store_true")
@@ -57,7 +56,7 @@ def add_parsers(sub) -> dict:
     p.add_argument("--run-dir", default="out/demo-run", help="run directory, reused (default %(default)s)")
     demo = APP_PRESETS["demo"].capture
     p.add_argument("--resolution", type=resolution, default=demo.rig.resolution,
-                   help="WxH (default {}x{})".format(*demo.rig.resolution))
+                   help="WxH (default %(default)s)")
     p.add_argument("--spp", type=int, default=demo.render.spp, help="samples per pixel (default %(default)s)")
     p.add_argument("--seed", type=int, default=demo.seed, help="root seed (default %(default)s)")
     return {"calibrate": _calibrate, "run": _run, "reconstruct": _reconstruct, "evaluate": _evaluate,
@@ -94,12 +93,12 @@ def _run(args) -> int:
     from simulator.capture import check_capture_fits  # noqa: PLC0415
 
     cfg = capture_config_from_args(args)
-    check_sensor_options(args.sensor, args.stream, seed=args.sensor_seed, resolution=cfg.rig.resolution, gop=args.gop)
+    check_sensor_options(args.sensor, args.stream, args.bitrate, args.sensor_seed, cfg.rig.resolution, args.gop)
     check_overlap(cfg, args.overlap)
     check_capture_fits(cfg)  # before the output directory is made
     check_writable(args.out)
     run_highspeed(args.scene, args.out, cfg, args.sensor, args.sensor_seed, args.stream,
-                  progress=not args.quiet, overlap=args.overlap, gop=args.gop)
+                  progress=not args.quiet, overlap=args.overlap, gop=args.gop, bitrate_bps=args.bitrate)
     _print_scores(args.out)
     return 0
 

@@ -7,6 +7,7 @@ Every user error ends in :class:`UsageError` (or a :class:`~simulator.config.Con
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import math
 import os
@@ -20,11 +21,30 @@ from simulator.config import RIG_PRESET_TABLE, CaptureConfig, RenderConfig, RigC
 from simulator.rig_file import is_rig_file, load_rig_file, rig_timing
 from simulator.user_scene import USER_SCENE, check_scene, is_scene_file, user_scene_params
 
-__all__ = ["Parser", "resolution", "positive", "add_capture_options", "add_sensor_options", "add_gop_options", "capture_config_from_args",
+__all__ = ["Parser", "resolution", "positive", "add_capture_options", "add_sensor_options", "add_stream_options", "add_gop_options", "capture_config_from_args",
            "check_writable", "progress_bar"]
 
 
+class DefaultsFormatter(argparse.HelpFormatter):
+    """``%(default)s`` in a help string shows the parser's own default — the value the command uses, derived
+    from the presets table, never restated by hand: a frame size as ``WxH``, a number in ``%g`` form."""
+
+    def _expand_help(self, action: argparse.Action) -> str:
+        default = action.default
+        if isinstance(default, tuple) and len(default) == 2 and all(isinstance(v, int) for v in default):
+            action = copy.copy(action)
+            action.default = "{}x{}".format(*default)
+        elif isinstance(default, float):
+            action = copy.copy(action)
+            action.default = f"{default:.6g}"
+        return super()._expand_help(action)
+
+
 class Parser(argparse.ArgumentParser):
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", DefaultsFormatter)
+        super().__init__(*args, **kwargs)
+
     def error(self, message: str):  # one line, exit 2 (argparse prints usage too)
         raise ConfigError(f"{message} (see {self.prog} --help)")
 
@@ -101,17 +121,17 @@ def add_capture_options(p: argparse.ArgumentParser, defaults: CaptureConfig) -> 
                    help="aim every camera at this distance on the rig's axis, m (default: the preset's: the "
                         "SIG05 rigs at --distance, the others straight forward; inf: straight forward)")
     p.add_argument("--grid", default=None, help="ROWSxCOLS holes for --rig grid, e.g. 4x4")
-    p.add_argument("--cameras", type=int, default=rig.cameras, help="keep the N cameras nearest the centre")
-    p.add_argument("--order", default=timing.order, help="firing order: adjacent, row-major, distant")
+    p.add_argument("--cameras", type=int, default=rig.cameras, help="keep the N cameras nearest the centre (default: the whole rig)")
+    p.add_argument("--order", default=timing.order, help="firing order: adjacent, row-major, distant (default %(default)s)")
     p.add_argument("--shutter", default=timing.shutter, help="rolling or global (default %(default)s)")
     p.add_argument("--trigger", default=timing.trigger,
                    help="staggered (camera k at k/h: high-speed video) or synchronous (all at once: synthetic "
                         "apertures); default %(default)s")
-    p.add_argument("--duration", type=float, default=defaults.duration_s, help="seconds (default one frame)")
-    p.add_argument("--resolution", type=resolution, default=rig.resolution, help="WxH (default 640x480)")
+    p.add_argument("--duration", type=float, default=defaults.duration_s, help="seconds (default %(default)s)")
+    p.add_argument("--resolution", type=resolution, default=rig.resolution, help="WxH (default %(default)s)")
     p.add_argument("--exposure", type=float, default=timing.exposure_s,
                    help="seconds, a multiple of 205e-6 (default %(default)s)")
-    p.add_argument("--distance", type=float, default=rig.object_distance_m, help="object plane, m")
+    p.add_argument("--distance", type=float, default=rig.object_distance_m, help="object plane, m (default %(default)s)")
     p.add_argument("--spp", type=int, default=render.spp, help="samples per pixel (default %(default)s)")
     p.add_argument("--gt-spp", type=int, default=None, help="ground-truth samples per pixel (default 4×spp)")
     p.add_argument("--integrator", default=render.integrator,
@@ -137,11 +157,19 @@ def add_capture_options(p: argparse.ArgumentParser, defaults: CaptureConfig) -> 
 
 def add_sensor_options(p: argparse.ArgumentParser) -> None:
     from sensors.presets import SENSOR_PRESETS  # noqa: PLC0415
-    from sensors.stream import DEFAULT_BITRATE_BPS  # noqa: PLC0415
 
     p.add_argument("--sensor", default=DEFAULT_SENSOR, help=f"sensor preset: {', '.join(SENSOR_PRESETS)}")
-    p.add_argument("--stream", default="raw", help="raw (all raw frames) or mpeg2 (streams + 20 raw frames)")
-    p.add_argument("--bitrate", type=int, default=DEFAULT_BITRATE_BPS, help="MPEG-2 bits/s (default 4 Mb/s)")
+    add_stream_options(p, "raw")
+
+
+def add_stream_options(p: argparse.ArgumentParser, default_stream: str) -> None:
+    """``--stream``, ``--bitrate`` and the GOP options: what the boards send the host (SIG05 §3)."""
+    from sensors.stream import BITRATE_DEFAULT_HELP  # noqa: PLC0415
+
+    p.add_argument("--stream", default=default_stream,
+                   help="raw (every raw frame) or mpeg2 (streams + the first 20 raw frames); default %(default)s")
+    p.add_argument("--bitrate", type=positive(int), default=None, metavar="BITS_PER_S",
+                   help=f"MPEG-2 bits/s per camera (default: {BITRATE_DEFAULT_HELP})")
     add_gop_options(p)
 
 

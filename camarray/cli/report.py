@@ -23,7 +23,7 @@ def add_parsers(sub) -> dict:
     p.add_argument("--screenshot", default=None, metavar="PNG",
                    help="also photograph the page with headless Chromium into PNG")
     p.add_argument("--window", type=resolution, default=(1280, 2000), metavar="WxH",
-                   help="the screenshot's window size (default 1280x2000)")
+                   help="the screenshot's window size (default %(default)s)")
     return {"report": _report}
 
 

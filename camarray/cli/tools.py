@@ -18,6 +18,10 @@ __all__ = ["add_parsers"]
 STANFORD_52_BASELINE_M = 0.251  #: widest separation of the 52-camera layout (CVPR04 §3.3: "251mm")
 
 
+#: each benchmark's frame size, unless --resolution is given
+BENCH_RESOLUTIONS = {"refocus": (320, 240), "interpolate": (320, 240), "dataset": (160, 120), "others": (640, 480)}
+
+
 def add_parsers(sub) -> dict:
     number = positive(float)  # these go straight to pipeline.highspeed.planning: argparse names the option
     p = sub.add_parser("dof", help="depth of field of homography alignment (CVPR04 §3.3)")
@@ -53,7 +57,8 @@ def add_parsers(sub) -> dict:
                                     "dataset"])
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--resolution", type=resolution, default=None,
-                   help="WxH (default 640x480; refocus, interpolate: 320x240; dataset: 160x120)")
+                   help="WxH (default: " + "; ".join(f"{w}: {r[0]}x{r[1]}" for w, r in BENCH_RESOLUTIONS.items())
+                        + ")")
     p.add_argument("--cameras", type=int, default=None, help="fewer cameras for a quick run")
     p.add_argument("--frames", type=positive(int), default=6,
                    help="render: frames per camera for the effective ratio (default %(default)s)")
@@ -87,8 +92,7 @@ def _planning(args) -> int:
 
 def _bench(args) -> int:
     if args.resolution is None:
-        args.resolution = {"refocus": (320, 240), "interpolate": (320, 240), "dataset": (160, 120)}.get(
-            args.what, (640, 480))
+        args.resolution = BENCH_RESOLUTIONS.get(args.what, BENCH_RESOLUTIONS["others"])
     if args.what == "dataset":
         from camarray.benchmarks.dataset import run_dataset_benchmark  # noqa: PLC0415
 

@@ -34,7 +34,7 @@ def add_parsers(sub) -> dict:
                    help="render in parts of K cameras (default %(default)s; 0: the whole rig in one pass): a killed "
                         "render run again with the same options resumes from its finished parts")
     p.add_argument("--part-frames", type=int, default=0, metavar="F",
-                   help="and of F frames per camera (default 0: all of a camera's frames in one part)")
+                   help="and of F frames per camera (default %(default)s: all of a camera's frames in one part)")
     p.add_argument("--capture", action="store_true", help="then apply the sensor model (as camarray capture)")
     p.add_argument("--registers", default=None,
                    help="JSON {camera: {exposure|exposure_s, phase_s, gain, offset}}: each camera's exposure and "
@@ -53,10 +53,10 @@ def add_parsers(sub) -> dict:
     p.add_argument("what", choices=["ptc"])
     p.add_argument("--out", required=True, help="directory for the EMVA 1288 dataset")
     p.add_argument("--sensor", default=DEFAULT_SENSOR, help="sensor preset (default %(default)s)")
-    p.add_argument("--camera", type=int, default=0, help="which camera of the array (default 0)")
+    p.add_argument("--camera", type=int, default=0, help="which camera of the array (default %(default)s)")
     p.add_argument("--linear", action="store_true", help="turn the response nonlinearity off")
     p.add_argument("--seed", type=int, default=0, help="sensor seed, as for camarray capture")
-    p.add_argument("--size", type=resolution, default=(128, 128), help="sensor region WxH (default 128x128)")
+    p.add_argument("--size", type=resolution, default=(128, 128), help="sensor region WxH (default %(default)s)")
     return {"render": _render, "capture": _capture, "sensor": _sensor}
 
 
@@ -115,12 +115,12 @@ def _run_capture(directory: str, args, seed: int, registers_file: str | None, qu
     line = f"camarray: sensor {args.sensor}: {len(m['frames'])} frames to {m['_dir']}"
     if "compression_ratio" in m:
         gop = "I-frame only" if m["gop"] == 1 else f"GOP {m['gop']}"
-        line += (f"; MPEG-2 at {args.bitrate / 1e6:g} Mb/s ({gop}): delivered "
+        line += (f"; MPEG-2 at {m['bitrate_bps'] / 1e6:g} Mb/s ({gop}): delivered "
                  f"{m['mpeg2_es_bitrate_bps'] / 1e6:.2f} Mb/s elementary stream "
                  f"({m['mpeg2_file_bitrate_bps'] / 1e6:.2f} Mb/s with the program stream), compression "
                  f"{m['compression_ratio_es']:.1f}:1 (file {m['compression_ratio_file']:.1f}:1), "
                  f"round-trip PSNR {m['mpeg2_psnr_db_mean']:.1f} dB (min {m['mpeg2_psnr_db_min']:.1f})")
-        if m["mpeg2_es_bitrate_bps"] > 1.05 * args.bitrate:
+        if m["mpeg2_es_bitrate_bps"] > 1.05 * m["bitrate_bps"]:
             line += ("; above the set rate even at the coarsest quantiser: raise --bitrate"
                      + (" or drop --intra-only" if m["gop"] == 1 else ""))
     print(line)

@@ -56,7 +56,7 @@ from camarray.cameras.sensor_pass import check_sensor_options
 from common.errors import ConfigError, SensorError
 from common.tables import read_toml, reject_unknown
 from sensors.presets import DEFAULT_SENSOR
-from sensors.stream import DEFAULT_BITRATE_BPS, DEFAULT_GOP
+from sensors.stream import DEFAULT_GOP
 from simulator.config import CaptureConfig, RenderConfig, RigConfig, TimingConfig
 from simulator.parts import DEFAULT_PART_CAMERAS
 from simulator.rig_file import is_rig_file, load_rig_file, rig_timing
@@ -231,7 +231,7 @@ def load_dataset_config(path: str) -> DatasetSpec:
             raise ConfigError(f"{path}: sample {sid} ({scene_t.get('name') or scene_t.get('xml')} × "
                               f"{rig_t.get('preset') or rig_t.get('file')}): {exc}") from None
         sensor = {"preset": sensor_t.get("preset", DEFAULT_SENSOR), "stream": sensor_t.get("stream", "raw"),
-                  "bitrate_bps": sensor_t.get("bitrate_bps", DEFAULT_BITRATE_BPS),
+                  "bitrate_bps": sensor_t.get("bitrate_bps"),  # None: the default for the frame size
                   "gop": sensor_t.get("gop", DEFAULT_GOP), "seed": sensor_t.get("seed", seed % 1000)}
         try:
             check_sensor_options(sensor["preset"], sensor["stream"], sensor["bitrate_bps"], sensor["seed"],

@@ -31,6 +31,7 @@ from camarray.apps.common import (
     sense,
 )
 from camarray.apps.pictures import contact_sheet, u8, write_png, write_scores
+from camarray.apps.presets import APP_PRESETS
 from common.errors import ConfigError
 from common.jsonio import read_json
 from evaluation.aperture import score_hybrid
@@ -40,15 +41,12 @@ from pipeline.calibration.file import load_calibration
 from sensors.presets import DEFAULT_SENSOR
 from simulator.capture import ensure_capture
 from simulator.config import CaptureConfig
-from simulator.constants import EXPOSURE_STEP_S, HIGH_SPEED_EXPOSURE_S
+from simulator.constants import EXPOSURE_STEP_S
 
 __all__ = ["run_hybrid", "host_pictures", "SHORT_EXPOSURE_S", "LONG_EXPOSURE_S"]
 
-#: the apertures' exposures (ours: SIG05 §6.2 gives none). Short: the high-speed exposure, 3 × 205 µs, where
-#: the fan's blade tips move 1.7 px at 320×240; long: 48 times that (29.5 ms of the 33.3 ms frame: 0.6 of a
-#: turn at 20 rev/s, the blades a disc), so that one short exposure gathers 1/48 of the light a long one does
-SHORT_EXPOSURE_S = HIGH_SPEED_EXPOSURE_S
-LONG_EXPOSURE_S = 48 * SHORT_EXPOSURE_S
+#: the apertures' exposures, short and long, s: the preset table's (camarray.apps.presets, where they are argued)
+SHORT_EXPOSURE_S, LONG_EXPOSURE_S = APP_PRESETS["hybrid"].exposures_s
 TAKE_SPP_FACTOR = 4  #: the take is the truth too: rendered with this many times the capture's samples
 LABELS = {"single": "Is: one camera, long", "short_sap": "It: SAP, short", "long_sap": "Iw: SAP, long",
           "hybrid": "Is + It - Iw", "hybrid_matted": "matted hybrid", "single_short": "one camera, short"}

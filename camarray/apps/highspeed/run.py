@@ -72,10 +72,11 @@ _log = logger("run")
 
 
 def _capture(cfg: CaptureConfig, out: str, cal: Calibration, preset: str, seed: int, stream: str, phases=None,
-             ground_truth: bool = True, progress: bool = True, gop: int = DEFAULT_GOP) -> str:
+             ground_truth: bool = True, progress: bool = True, gop: int = DEFAULT_GOP,
+             bitrate_bps: int | None = None) -> str:
     """Render and pass through the sensors; return the host-side sensor directory."""
     render_capture(cfg, out, progress=progress, ground_truth=ground_truth)
-    return sense(out, cal, preset, seed, stream, phases, gop)
+    return sense(out, cal, preset, seed, stream, phases, gop, bitrate_bps)
 
 
 def _low_light_exposures(hz: float, k: int) -> dict:
@@ -128,9 +129,10 @@ def check_overlap(base: CaptureConfig, overlap: int) -> None:
 
 
 def run_highspeed(scene: str, out: str, base: CaptureConfig, preset: str = DEFAULT_SENSOR, sensor_seed: int = 0,
-                  stream: str = "mpeg2", progress: bool = True, overlap: int = 0, gop: int = DEFAULT_GOP) -> dict:
+                  stream: str = "mpeg2", progress: bool = True, overlap: int = 0, gop: int = DEFAULT_GOP,
+                  bitrate_bps: int | None = None) -> dict:
     """Run the chain for ``scene`` into ``out``; return the scores. MPEG-2 streams have an I-frame every
-    ``gop`` frames (1: I-frame only)."""
+    ``gop`` frames (1: I-frame only), at ``bitrate_bps`` per camera (None: the default for the frame size)."""
     check_overlap(base, overlap)
     os.makedirs(out, exist_ok=True)
     cal, _ = ensure_calibration(out, preset, sensor_seed, progress, base, _log)
@@ -139,7 +141,7 @@ def run_highspeed(scene: str, out: str, base: CaptureConfig, preset: str = DEFAU
     n = len(cal.registers)
     _log(f"capturing {scene} with evenly staggered triggers")
     captures = {"naive": _capture(cfg, os.path.join(out, "naive"), cal, preset, sensor_seed, stream,
-                                  progress=progress, gop=gop)}
+                                  progress=progress, gop=gop, bitrate_bps=bitrate_bps)}
     shifts = retiming_phases(cal.homographies, (w, h), rendered_row_time_s(cfg.timing, h))
     lead = max(0.0, -min(shifts.values()))  # phases ≥ 0: every camera is retimed relative to the latest
     phases = {k: round(shifts.get(k, 0.0) + lead, 9) for k in range(n)}
@@ -147,12 +149,12 @@ def run_highspeed(scene: str, out: str, base: CaptureConfig, preset: str = DEFAU
     retimed = dataclasses.replace(cfg.timing, phase_offsets_s=tuple(phases[k] for k in range(n)))
     captures["retimed"] = _capture(dataclasses.replace(cfg, timing=retimed), os.path.join(out, "retimed"), cal,
                                    preset, sensor_seed, stream, phases, ground_truth=False, progress=progress,
-                                   gop=gop)
+                                   gop=gop, bitrate_bps=bitrate_bps)
     for name, low in low_light_configs(dataclasses.replace(cfg, timing=retimed), overlap).items():
         exposure = low.timing.exposure_s
         _log(f"low light, exposure {exposure * 1e6:.0f} µs ({exposure * n * cfg.timing.fps:.2f} frame times)")
         captures[name] = _capture(low, os.path.join(out, name), cal, LOW_LIGHT_PRESET, sensor_seed, stream, phases,
-                                  ground_truth=False, progress=progress, gop=gop)
+                                  ground_truth=False, progress=progress, gop=gop, bitrate_bps=bitrate_bps)
     write_json(os.path.join(out, "run.json"), {
         "kind": RUN_KIND, "scene": scene, "sensor": preset, "sensor_seed": sensor_seed, "stream": stream,
         **({"gop": gop} if stream == "mpeg2" else {}), "overlap": overlap,
