@@ -3,12 +3,13 @@ that a reader never sees half a file), read with one clear error when missing or
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 
 from common.errors import InputError
 
-__all__ = ["read_json", "read_json_object", "write_json"]
+__all__ = ["read_json", "read_json_object", "write_json", "write_atomic"]
 
 
 def read_json(path: str, error: type[Exception] = InputError, message: str | None = None):
@@ -41,8 +42,18 @@ def read_json_object(path: str, required: bool = False) -> dict | None:
 
 def write_json(path: str, data) -> None:
     """Write JSON atomically (temporary file + rename)."""
+    write_atomic(path, (json.dumps(data, indent=1, sort_keys=False) + "\n").encode())
+
+
+def write_atomic(path: str, data: bytes) -> None:
+    """Write ``data`` to ``path`` through a temporary file renamed into place: a reader sees the old file or
+    the whole new one. On a failed write (a full disk) the temporary file is removed and the OSError raised."""
     tmp = path + ".partial"
-    with open(tmp, "w") as f:
-        json.dump(data, f, indent=1, sort_keys=False)
-        f.write("\n")
+    try:
+        with open(tmp, "wb") as f:
+            f.write(data)
+    except OSError:
+        with contextlib.suppress(OSError):
+            os.remove(tmp)
+        raise
     os.replace(tmp, path)

@@ -31,6 +31,7 @@ import numpy as np
 
 from common.errors import CaptureError, ConfigError
 from common.jsonio import read_json, write_json
+from common.outputs import free_bytes
 from simulator.config import CaptureConfig, to_dict
 from simulator.exr import write_exr
 from simulator.optics import apply_optics
@@ -44,7 +45,7 @@ from simulator.timing import (
 )
 from simulator.user_scene import build_scene
 
-__all__ = ["CapturePlan", "plan_capture", "render_capture", "ensure_capture", "load_render", "check_capture_fits",
+__all__ = ["render_disk_bytes", "check_disk_space", "CapturePlan", "plan_capture", "render_capture", "ensure_capture", "load_render", "check_capture_fits",
            "MANIFEST_KIND", "available_memory_bytes",
            "CAMERA_TRUTH_CHANNELS"]
 
@@ -188,6 +189,33 @@ def check_capture_fits(cfg: CaptureConfig) -> None:
         raise ConfigError(f"rendering {w}x{h} at {cfg.render.spp} spp for {cfg.duration_s:g} s needs ≈ {size} GiB, "
                           f"more than the {have / 2**30:.1f} GiB available; use a smaller --resolution, fewer "
                           "--cameras, a lower --spp or a shorter --duration")
+
+
+#: bytes per pixel on disk: a camera frame's float32 RGB (ZIP does not shrink render noise: 1.00 of it
+#: measured on the fan at 160×120), a ground-truth frame's RGB + depth + ids (0.66 of it measured: ids and
+#: depth compress), a camera-truth frame's depth, ids and motion
+CAMERA_FRAME_BYTES_PER_PIXEL, TRUTH_FRAME_BYTES_PER_PIXEL, CAMERA_TRUTH_BYTES_PER_PIXEL = 12, 20, 16
+#: refuse before rendering when the free space is below this fraction of the estimate ("clearly short")
+DISK_REFUSE_FRACTION = 0.5
+
+
+def render_disk_bytes(cfg: CaptureConfig, ground_truth: bool = True) -> int:
+    """An estimate of the bytes a render writes: every camera frame, and its ground truth (uncompressed
+    sizes: what ZIP saves on the truth's ids and depth is the margin)."""
+    w, h = cfg.rig.resolution
+    n_cameras = len(cfg.only_cameras) or len(build_rig(cfg.rig, np.random.default_rng(0)).cameras)
+    n_frames = n_cameras * (math.ceil(cfg.duration_s * cfg.timing.fps) + 1)
+    n_truth = math.ceil(cfg.duration_s * high_speed_rate_hz(n_cameras, cfg.timing.fps)) + len(cfg.gt_times_s)
+    per_frame = CAMERA_FRAME_BYTES_PER_PIXEL + (CAMERA_TRUTH_BYTES_PER_PIXEL if cfg.render.camera_truth else 0)
+    return w * h * (n_frames * per_frame + (n_truth * TRUTH_FRAME_BYTES_PER_PIXEL if ground_truth else 0))
+
+
+def check_disk_space(need_bytes: int, out: str, option: str = "--out") -> None:
+    """Refuse, before any work starts, an output whose file system is clearly too full for ``need_bytes``."""
+    free = free_bytes(out)
+    if free < DISK_REFUSE_FRACTION * need_bytes:
+        raise ConfigError(f"{option} {out}: the job writes about {need_bytes / 1e6:.0f} MB and only "
+                          f"{free / 1e6:.1f} MB are free there; free space or choose another {option}")
 
 
 CAMERA_TRUTH_CHANNELS = ("Z", "id", "motion.x", "motion.y")  #: of ``ground_truth/cameras/…`` files

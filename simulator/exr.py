@@ -9,6 +9,8 @@ is lossless and deterministic.
 
 from __future__ import annotations
 
+import contextlib
+import errno
 import os
 
 import numpy as np
@@ -36,8 +38,14 @@ def write_exr(
         # a 1-element float64 array is stored as a double attribute (a bare float would be float32)
         header[key] = np.array([value], np.float64) if isinstance(value, float) else value
     tmp = path + ".partial"
-    with OpenEXR.File(header, channels) as f:
-        f.write(tmp)
+    try:
+        with OpenEXR.File(header, channels) as f:
+            f.write(tmp)
+    except RuntimeError as exc:  # OpenEXR reports a failed write as text: an OSError with its errno instead
+        with contextlib.suppress(OSError):
+            os.remove(tmp)  # the space it took is given back
+        code = errno.ENOSPC if "No space left" in str(exc) else errno.EDQUOT if "quota" in str(exc) else errno.EIO
+        raise OSError(code, os.strerror(code), path) from None
     os.replace(tmp, path)
 
 

@@ -99,11 +99,32 @@ def part_dir(out: str, cfg: CaptureConfig, part: Part) -> str:
     return os.path.join(out, PARTS_DIR, part.key(cfg))
 
 
+def _files(manifest: dict) -> list[str]:
+    """Every file a capture's manifest lists: camera frames, their truth, ground-truth frames."""
+    return ([f["path"] for f in manifest["frames"]] + [f["truth_path"] for f in manifest["frames"] if "truth_path" in f]
+            + [g["path"] for g in manifest["ground_truth"]] + ["rig.json"])
+
+
+def _sha256(path: str) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
 def part_is_done(path: str) -> bool:
+    """Whether the part in ``path`` is whole: complete, and every file it lists there with the size and
+    SHA-256 its manifest recorded (a file truncated or changed after the rename — a power cut, a bad disk —
+    makes the part not done: it is rendered again, never assembled)."""
     try:
         with open(os.path.join(path, "manifest.json")) as f:
-            return bool(json.load(f).get("complete"))
-    except (OSError, ValueError, AttributeError):
+            m = json.load(f)
+        if not m.get("complete") or not isinstance(m.get("checksums"), dict):
+            return False
+        return all(os.path.getsize(os.path.join(path, rel)) == size and _sha256(os.path.join(path, rel)) == digest
+                   for rel, (size, digest) in m["checksums"].items())
+    except (OSError, ValueError, AttributeError, TypeError):
         return False
 
 
@@ -116,6 +137,12 @@ def render_part(cfg: CaptureConfig, out: str, part: Part, progress: bool = False
     tmp = f"{final}.partial-{os.getpid()}"
     shutil.rmtree(tmp, ignore_errors=True)
     manifest = render_capture(part.config(cfg), tmp, progress=progress, ground_truth=part.ground_truth)
+    record = {k: v for k, v in manifest.items() if not k.startswith("_")}
+    record["checksums"] = {rel: [os.path.getsize(os.path.join(tmp, rel)), _sha256(os.path.join(tmp, rel))]
+                           for rel in _files(record)}  # what part_is_done checks on every resume
+    write_json(os.path.join(tmp, "manifest.json"), record)
+    if os.path.exists(final):  # a part that is there but not whole (truncated, corrupted): replaced
+        shutil.rmtree(final, ignore_errors=True)
     try:
         os.rename(tmp, final)  # atomic: the part exists whole or not at all
     except OSError:  # another process finished the same part first (same inputs, same bytes): keep its
@@ -157,11 +184,10 @@ def assemble(cfg: CaptureConfig, out: str, parts: list[Part], cameras_per_part: 
     for sub in ("cameras", "ground_truth"):
         shutil.rmtree(os.path.join(out, sub), ignore_errors=True)
     for path, m in zip(paths, manifests, strict=True):
-        for rel in [f["path"] for f in m["frames"]] + [f["truth_path"] for f in m["frames"] if "truth_path" in f] \
-                + [g["path"] for g in m["ground_truth"]]:
+        for rel in _files(m)[:-1]:  # (rig.json: once, below)
             _link(os.path.join(path, rel), os.path.join(out, rel))
     shutil.copyfile(os.path.join(paths[0], "rig.json"), os.path.join(out, "rig.json"))
-    manifest = dict(manifests[0])
+    manifest = {k: v for k, v in manifests[0].items() if k != "checksums"}
     manifest["config"] = to_dict(cfg)
     manifest["frames"] = sorted((f for m in manifests for f in m["frames"]), key=lambda f: (f["trigger_s"], f["camera"]))
     manifest["static_reuse"] = _merge_static_reuse(manifests)

@@ -6,11 +6,12 @@ curve (IEC 61966-2-1), so brightness is comparable between images.
 
 from __future__ import annotations
 
+import errno
 import os
 
 import numpy as np
 
-from common.jsonio import write_json
+from common.jsonio import write_atomic, write_json
 
 __all__ = ["u8", "to_srgb8", "contact_sheet", "write_png", "write_mp4", "write_scores"]
 
@@ -60,8 +61,10 @@ def write_png(path: str, image8: np.ndarray) -> None:
     import cv2  # noqa: PLC0415
 
     pixels = image8 if image8.ndim == 2 else image8[..., ::-1]  # OpenCV writes BGR
-    if not cv2.imwrite(path, np.ascontiguousarray(pixels)):
-        raise OSError(f"could not write {path}")
+    ok, encoded = cv2.imencode(".png", np.ascontiguousarray(pixels))
+    if not ok:
+        raise OSError(errno.EIO, "PNG encoding failed", path)
+    write_atomic(path, encoded.tobytes())  # Python's own write: a full disk is an OSError with its errno
 
 
 def write_mp4(path: str, frames: list[np.ndarray], fps: float = 30.0) -> None:

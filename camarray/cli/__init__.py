@@ -17,15 +17,19 @@ interrupted render leaves its manifest with ``"complete": false``.
 from __future__ import annotations
 
 import os
+import signal
 import sys
+import threading
 
 from camarray.cli import aperture, chain, dataset, interpolate, mosaic, report, tools, world
-from camarray.cli.options import Parser, capture_config_from_args
+from camarray.cli.options import HELD_OUTPUTS, Parser, capture_config_from_args
 from common.errors import CamarrayError
+from common.outputs import WRITE_ERRNOS, write_error
 
 __all__ = ["main", "build_parser", "capture_config_from_args", "EXIT_USAGE"]
 
 EXIT_USAGE = 2
+EXIT_INTERRUPTED, EXIT_TERMINATED = 130, 143  #: as a shell reports a job stopped by SIGINT / SIGTERM
 
 
 def build_parser() -> tuple[Parser, dict]:
@@ -39,7 +43,27 @@ def build_parser() -> tuple[Parser, dict]:
     return parser, handlers
 
 
+class Terminated(BaseException):  # noqa: N818 — a signal, not an error: like KeyboardInterrupt
+    """SIGTERM arrived (a scheduler or ``kill`` stopping the job)."""
+
+
+def _terminate(signum, frame):
+    raise Terminated
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Run one command; every failure a user can act on ends in one line and a non-zero exit status."""
+    on_main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _terminate) if on_main_thread else None  # stop as Ctrl-C does
+    try:
+        return _run(argv)
+    finally:
+        HELD_OUTPUTS.close()  # the output locks this command took
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _run(argv: list[str] | None) -> int:
     try:
         parser, handlers = build_parser()
         args = parser.parse_args(argv)
@@ -51,12 +75,19 @@ def main(argv: list[str] | None = None) -> int:
         print("camarray: error: out of memory; use a smaller --resolution, fewer --cameras or a shorter --duration",
               file=sys.stderr)
         return EXIT_USAGE
-    except KeyboardInterrupt:
-        print("camarray: interrupted; the capture is marked incomplete", file=sys.stderr)
-        return 130
     except BrokenPipeError:  # the reader went away (``camarray budget | head``): stop quietly, as cat does
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no second error when stdout is flushed
         return 1
+    except OSError as exc:  # a failed write: the disk, a quota, the device, a read-only mount
+        if exc.errno not in WRITE_ERRNOS:
+            raise
+        print(f"camarray: error: {write_error(exc)}", file=sys.stderr)
+        return EXIT_USAGE
+    except (KeyboardInterrupt, Terminated) as exc:  # Ctrl-C, or a scheduler's SIGTERM
+        sigterm = isinstance(exc, Terminated)
+        print(f"camarray: {'terminated (SIGTERM)' if sigterm else 'interrupted'}; finished work is kept and nothing "
+              "unfinished is marked complete: run the same command again to resume", file=sys.stderr)
+        return EXIT_TERMINATED if sigterm else EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

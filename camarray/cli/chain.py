@@ -90,13 +90,15 @@ def _calibrate(args) -> int:
 def _run(args) -> int:
     from camarray.apps.highspeed.run import check_overlap, run_highspeed  # noqa: PLC0415
     from camarray.cameras.sensor_pass import check_sensor_options  # noqa: PLC0415
-    from simulator.capture import check_capture_fits  # noqa: PLC0415
+    from simulator.capture import check_capture_fits, check_disk_space, render_disk_bytes  # noqa: PLC0415
 
     cfg = capture_config_from_args(args)
     check_sensor_options(args.sensor, args.stream, args.bitrate, args.sensor_seed, cfg.rig.resolution, args.gop)
     check_overlap(cfg, args.overlap)
     check_capture_fits(cfg)  # before the output directory is made
     check_writable(args.out)
+    retakes = 1 + (2 if args.overlap else 0)  # retimed, and the two low-light captures: without truth
+    check_disk_space(render_disk_bytes(cfg) + retakes * render_disk_bytes(cfg, ground_truth=False), args.out)
     run_highspeed(args.scene, args.out, cfg, args.sensor, args.sensor_seed, args.stream,
                   progress=not args.quiet, overlap=args.overlap, gop=args.gop, bitrate_bps=args.bitrate)
     _print_scores(args.out)

@@ -7,6 +7,7 @@ Every user error ends in :class:`UsageError` (or a :class:`~simulator.config.Con
 from __future__ import annotations
 
 import argparse
+import contextlib
 import copy
 import json
 import math
@@ -16,6 +17,7 @@ import tempfile
 
 import scenes
 from common.errors import ConfigError
+from common.outputs import output_lock
 from sensors.presets import DEFAULT_SENSOR
 from simulator.config import RIG_PRESET_TABLE, CaptureConfig, RenderConfig, RigConfig
 from simulator.rig_file import is_rig_file, load_rig_file, rig_timing
@@ -75,8 +77,14 @@ def positive(kind: type):
     return parse
 
 
+#: the output locks the running command holds (:func:`check_writable` takes them; :func:`camarray.cli.main`
+#: releases them when the command ends, however it ends)
+HELD_OUTPUTS = contextlib.ExitStack()
+
+
 def check_writable(path: str, option: str = "--out") -> None:
-    """Refuse, before any work starts, an output directory that cannot be created or written. Nothing is
+    """Refuse, before any work starts, an output directory that cannot be created or written, or that
+    another process is writing (:func:`common.outputs.output_lock`: held until the command ends). Nothing is
     left behind: a later refusal (a bad scene parameter, say) must not leave an empty output directory."""
     target = probe = os.path.abspath(path)
     while not os.path.exists(probe):  # the nearest existing ancestor decides
@@ -95,6 +103,7 @@ def check_writable(path: str, option: str = "--out") -> None:
     except OSError as exc:
         raise ConfigError(f"{option} {path} cannot be written ({exc.strerror or exc}); choose a writable "
                           "directory") from None
+    HELD_OUTPUTS.enter_context(output_lock(path, option))
 
 
 def progress_bar(desc: str, unit: str):

@@ -128,7 +128,12 @@ def _run_capture(directory: str, args, seed: int, registers_file: str | None, qu
 
 def _render(args) -> int:
     from camarray.cameras.sensor_pass import check_sensor_options  # noqa: PLC0415 — keeps --help fast
-    from simulator.capture import check_capture_fits, render_capture  # noqa: PLC0415
+    from simulator.capture import (  # noqa: PLC0415
+        check_capture_fits,
+        check_disk_space,
+        render_capture,
+        render_disk_bytes,
+    )
     from simulator.parts import render_in_parts  # noqa: PLC0415
 
     cfg = capture_config_from_args(args)
@@ -138,6 +143,7 @@ def _render(args) -> int:
         check_sensor_options(args.sensor, args.stream, args.bitrate, args.seed, cfg.rig.resolution, args.gop)
     check_capture_fits(cfg)  # before the output directory is made
     check_writable(args.out)
+    check_disk_space(render_disk_bytes(cfg), args.out)
     if args.part_cameras == 0 and args.part_frames == 0:
         manifest = render_capture(cfg, args.out, progress=not args.quiet)
         resumed = ""
