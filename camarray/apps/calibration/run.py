@@ -38,7 +38,7 @@ from simulator.capture import MANIFEST_KIND, render_capture
 from simulator.config import CaptureConfig, RenderConfig, RigConfig, capture_config_from_dict
 from simulator.constants import NATIVE_RESOLUTION
 
-__all__ = ["calibrate", "ensure_targets", "calibration_resolution", "target_rig", "TARGETS",
+__all__ = ["calibrate", "ensure_targets", "target_captures", "calibration_resolution", "target_rig", "TARGETS",
            "MIN_CALIBRATION_WIDTH"]
 
 TARGETS = ("checkerboard", "colorchecker", "white", "checkerboard-near", "flat")
@@ -98,8 +98,7 @@ def ensure_targets(directory: str, base: CaptureConfig | None, use_existing: boo
             and not os.path.isdir(os.path.join(directory, "targets")):
         raise SensorError(f"{directory} is neither a camarray capture nor empty; give a capture or a new directory")
     base = found or base or CaptureConfig()
-    rig = target_rig(base.rig)
-    paths = {}
+    paths, configs = {}, None
     for name in TARGETS:
         path = os.path.join(directory, "targets", name)
         if not _complete(path):
@@ -107,14 +106,24 @@ def ensure_targets(directory: str, base: CaptureConfig | None, use_existing: boo
                 raise SensorError(f"no complete {name} target capture in {path}; "
                                   "run camarray calibrate without --use-existing to render it")
             print(f"camarray calibrate: rendering the {name} target through the rig", file=sys.stderr)
-            scene, params = name, {}
-            if name == "checkerboard-near":  # the same board, nearer: plane + parallax
-                scene, params = "checkerboard", {"distance_m": rig.object_distance_m * NEAR_TARGET_FRACTION}
-            cfg = CaptureConfig(scene=scene, scene_params=params, seed=base.seed, rig=rig, timing=base.timing,
-                                duration_s=1.0 / base.timing.fps, render=RenderConfig(spp=TARGET_SPP))
-            render_capture(cfg, path, progress=progress, ground_truth=False)
+            configs = configs or target_captures(base)
+            render_capture(configs[name], path, progress=progress, ground_truth=False)
         paths[name] = path
     return paths
+
+
+def target_captures(base: CaptureConfig) -> dict[str, CaptureConfig]:
+    """The capture of each of :data:`TARGETS` for the rig of ``base`` (one frame per camera, through
+    :func:`target_rig`): where each target stands is decided here, before anything is rendered."""
+    rig = target_rig(base.rig)
+    configs = {}
+    for name in TARGETS:
+        scene, params = name, {}
+        if name == "checkerboard-near":  # the same board, nearer: plane + parallax
+            scene, params = "checkerboard", {"distance_m": rig.object_distance_m * NEAR_TARGET_FRACTION}
+        configs[name] = CaptureConfig(scene=scene, scene_params=params, seed=base.seed, rig=rig, timing=base.timing,
+                                      duration_s=1.0 / base.timing.fps, render=RenderConfig(spp=TARGET_SPP))
+    return configs
 
 
 def _complete(path: str) -> bool:
