@@ -38,24 +38,30 @@ __all__ = ["geometric_calibration", "locate_chart", "colour_calibration", "white
            "CHECKERBOARD_SQUARE_M"]
 
 CHECKERBOARD_CORNERS = (11, 8)  #: inner corners of the 12×9-square board (scenes.targets default)
-CHECKERBOARD_SQUARE_M = 0.07  #: its squares' side, m: the host's own target (scenes.targets default)
+#: its squares' side at the 3 m plane, m (scenes.targets default): the board of a capture that records no other
+#: (the targets are made to the scale of the object distance: camarray.apps.calibration.placement)
+CHECKERBOARD_SQUARE_M = 0.07
 
 
 def _corners(host) -> dict:
     return {k: detect_corners(img, CHECKERBOARD_CORNERS) for k, img in host.capture_rgb().items()}
 
 
-def geometric_calibration(host, near=None) -> tuple[dict, dict | None]:
+def geometric_calibration(host, near=None, square_m: float = CHECKERBOARD_SQUARE_M) -> tuple[dict, dict | None]:
     """Homographies to the reference from one checkerboard capture (reads only the cameras' frames), and each
     camera's position relative to the reference: by plane + parallax from a second capture ``near`` of the
     board nearer than the plane (:func:`pipeline.geometric.parallax_positions`, scaled by the mount's
     nominal spacing) — the fit's quality is returned beside — and, for comparison, from each homography's
-    translation with the lens's nominal focal length (:func:`pipeline.geometric.relative_positions`)."""
+    translation with the lens's nominal focal length (:func:`pipeline.geometric.relative_positions`).
+    ``square_m``: the board's squares, m, as the operator made it — the unit of the reference plane's
+    coordinates (``square_m`` in the returned plane + parallax)."""
     corners = _corners(host)
     ref = host.reference
+    w, h = host.resolution
     if corners[ref] is None:
-        raise SensorError(f"the reference camera {ref} does not see the whole checkerboard; "
-                          "move the target or choose another reference")
+        raise SensorError(f"the reference camera {ref} does not find the whole checkerboard at the object plane "
+                          f"at {w}x{h}; use a higher --resolution, or a rig file whose reference (reference = N) "
+                          "is a camera nearer the rig's centre")
     out = {}
     for k, c in corners.items():
         if c is None:
@@ -65,7 +71,6 @@ def geometric_calibration(host, near=None) -> tuple[dict, dict | None]:
         out[k] = {"status": "ok", "homography": H.tolist(), "corners": int(len(c)),
                   "inliers": int(inliers.sum()), "reprojection_rms_px": reprojection_rms(H, c, corners[ref])}
     ok = {k: np.array(g["homography"]) for k, g in out.items() if g["status"] == "ok"}
-    w, h = host.resolution
     positions = relative_positions(ok, (w / 2, h / 2), host.nominal_focal_length_px, host.object_distance_m)
     for k, p in positions.items():
         out[k]["position_from_homography_m"] = p.tolist()
@@ -73,15 +78,16 @@ def geometric_calibration(host, near=None) -> tuple[dict, dict | None]:
         return out, None
     near_corners = _corners(near)
     if near_corners[ref] is None:
-        raise SensorError(f"the reference camera {ref} does not see the whole near checkerboard "
-                          "(plane + parallax); move the target")
+        raise SensorError(f"the reference camera {ref} does not find the whole near checkerboard (plane + "
+                          f"parallax) at {w}x{h}; use a higher --resolution, or a rig file whose reference "
+                          "(reference = N) is a camera nearer the rig's centre")
     to_plane, _ = fit_homography(corners[ref], board_grid(CHECKERBOARD_CORNERS))  # the plane's own coordinates
     parallax, quality = parallax_positions(ok, near_corners, ref, host.nominal_spacing_m, to_plane)
     for k, p in parallax.items():
         out[k]["position_m"] = p.tolist()
     return out, {**quality, "spacing_m": host.nominal_spacing_m,
                  "missing": sorted(k for k in ok if k not in parallax),
-                 "plane_from_reference_px": to_plane.tolist(), "square_m": CHECKERBOARD_SQUARE_M}
+                 "plane_from_reference_px": to_plane.tolist(), "square_m": square_m}
 
 
 def locate_chart(raws: dict, homographies: dict[int, np.ndarray], reference: int, cfa: str) -> dict:

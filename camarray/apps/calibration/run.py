@@ -1,7 +1,10 @@
 """``camarray calibrate DIR``: the array's calibration, closed loop, as on the hardware (CVPR04 §3.3, §3.4).
 
 1. Targets: a checkerboard, a ColorChecker 24, a white card and a light box (the flat field) at the object
-   plane, and the checkerboard nearer (plane + parallax), are rendered through the rig of DIR (or a new default rig) into ``DIR/targets/<name>/`` — unless they are there already.
+   plane, and the checkerboard nearer (plane + parallax), are rendered through the rig of DIR (or a new default
+   rig) into ``DIR/targets/<name>/`` — unless they are there already. Each is sized and placed for the rig and
+   its object distance (:mod:`camarray.apps.calibration.placement`: the targets scale with the distance, the
+   near board stands where every camera sees it); the board's square size is read back from its capture.
    A rig binned below 320 px wide is calibrated at the sensor's native width (640×480 for 4:3): the same
    physical cameras unbinned, where the targets are big enough to find (:func:`calibration_resolution`);
    its homographies are then scaled to the run's pixels.
@@ -24,12 +27,17 @@ import sys
 
 import numpy as np
 
+from camarray.apps.calibration.placement import target_scenes
 from camarray.apps.calibration.report import write_report
 from camarray.cameras.host import ArrayHost
 from common.errors import SensorError
 from common.jsonio import write_json
 from evaluation.calibration import evaluate_calibration
-from pipeline.calibration.calibrate import colour_calibration, geometric_calibration
+from pipeline.calibration.calibrate import (
+    CHECKERBOARD_SQUARE_M,
+    colour_calibration,
+    geometric_calibration,
+)
 from pipeline.calibration.file import CALIBRATION_KIND
 from pipeline.calibration.flatfield import measure_flat_fields
 from pipeline.geometric import scale_homography
@@ -41,10 +49,7 @@ from simulator.constants import NATIVE_RESOLUTION
 __all__ = ["calibrate", "ensure_targets", "target_captures", "calibration_resolution", "target_rig", "TARGETS",
            "MIN_CALIBRATION_WIDTH"]
 
-TARGETS = ("checkerboard", "colorchecker", "white", "checkerboard-near", "flat")
-#: the second checkerboard of plane + parallax, nearer than the object plane by this factor of its distance
-#: (1.8 m for the 3 m plane: 7 px of parallax per 33 mm of camera offset at 640×480; its corners stay in every view)
-NEAR_TARGET_FRACTION = 0.6
+TARGETS = ("checkerboard", "colorchecker", "white", "checkerboard-near", "flat")  #: placed by target_scenes
 TARGET_SPP = 16  #: static targets: enough samples that render noise stays below sensor noise
 
 
@@ -114,16 +119,22 @@ def ensure_targets(directory: str, base: CaptureConfig | None, use_existing: boo
 
 def target_captures(base: CaptureConfig) -> dict[str, CaptureConfig]:
     """The capture of each of :data:`TARGETS` for the rig of ``base`` (one frame per camera, through
-    :func:`target_rig`): where each target stands is decided here, before anything is rendered."""
+    :func:`target_rig`), each sized and placed for the rig and its object distance
+    (:func:`camarray.apps.calibration.placement.target_scenes`) before anything is rendered; its sizes are
+    recorded in its capture's scene parameters: the targets the operator set up."""
     rig = target_rig(base.rig)
     configs = {}
-    for name in TARGETS:
-        scene, params = name, {}
-        if name == "checkerboard-near":  # the same board, nearer: plane + parallax
-            scene, params = "checkerboard", {"distance_m": rig.object_distance_m * NEAR_TARGET_FRACTION}
+    for name, (scene, params) in target_scenes(rig).items():
         configs[name] = CaptureConfig(scene=scene, scene_params=params, seed=base.seed, rig=rig, timing=base.timing,
                                       duration_s=1.0 / base.timing.fps, render=RenderConfig(spp=TARGET_SPP))
     return configs
+
+
+def _square_m(path: str) -> float:
+    """The squares of the board in the target capture ``path``, m: as the operator made it (its scene
+    parameters), or the default board's where it records none (captures from before targets were scaled)."""
+    cfg = _base_config(path)
+    return float((cfg.scene_params if cfg else {}).get("square_m", CHECKERBOARD_SQUARE_M))
 
 
 def _complete(path: str) -> bool:
@@ -146,7 +157,7 @@ def calibrate(directory: str, preset: str = DEFAULT_SENSOR, sensor_seed: int = 0
 
     board = host("checkerboard")
     resolution, distance = board.resolution, board.object_distance_m
-    geometry, parallax = geometric_calibration(board, host("checkerboard-near"))
+    geometry, parallax = geometric_calibration(board, host("checkerboard-near"), _square_m(paths["checkerboard"]))
     excluded = {k for k, g in geometry.items() if g["status"] != "ok"}
     homographies = {k: np.array(g["homography"]) for k, g in geometry.items() if g["status"] == "ok"}
     colour = colour_calibration(host("colorchecker"), host("white"), excluded, homographies)
