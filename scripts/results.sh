@@ -5,7 +5,7 @@ cd "$(dirname "$0")/.."
 C=.venv/bin/camarray
 $C demo                                                   # results/demo/: run fan, 320x240, 52 cameras
 $C report results/demo --out results/report/demo.html --screenshot results/report/demo_report.png  # its page
-$C calibrate out/calibration --quiet                      # results/calibration/: 52 cameras at 640x480
+$C calibrate out/calibration --new --quiet                     # results/calibration/: 52 cameras at 640x480
 mkdir -p results/calibration
 cp out/calibration/calibration_colour.png out/calibration/calibration_errors.png results/calibration/
 .venv/bin/python -c "import json; c, e = (json.load(open(f'out/calibration/{n}.json')) for n in ('calibration', 'calibration_eval')); json.dump({'command': 'camarray calibrate out/calibration', **c['summary'], 'against_truth': e['summary']}, open('results/calibration/summary.json', 'w'), indent=1)"

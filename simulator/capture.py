@@ -45,7 +45,7 @@ from simulator.timing import (
 )
 from simulator.user_scene import build_scene
 
-__all__ = ["render_disk_bytes", "check_disk_space", "CapturePlan", "plan_capture", "render_capture", "ensure_capture", "load_render", "check_capture_fits",
+__all__ = ["render_disk_bytes", "check_disk_space", "fired_cameras", "CapturePlan", "plan_capture", "render_capture", "ensure_capture", "load_render", "check_capture_fits",
            "MANIFEST_KIND", "available_memory_bytes",
            "CAMERA_TRUTH_CHANNELS"]
 
@@ -147,6 +147,14 @@ SCHEDULE_BYTES_PER_PIXEL = 64  #: time-slicing schedule per pixel of an open exp
 STATIC_BYTES_PER_PIXEL = 12  #: each camera's static render, float32 RGB, held for the whole capture
 FRAME_RECORD_BYTES = 1024  #: per camera or ground-truth frame of the whole capture: its planned timing and its
 #: manifest entry, held until the end (measured: ≈ 250 B planned + ≈ 360 B manifest entry, plus its JSON text)
+
+
+def fired_cameras(cfg: CaptureConfig) -> tuple[int, int]:
+    """How many of the rig's (kept) cameras a capture fires at least once, and how many there are: a
+    ``duration_s`` shorter than the stagger leaves the last cameras of the firing order unfired."""
+    plan = plan_capture(cfg)
+    cameras = set(cfg.only_cameras) if cfg.only_cameras else set(range(len(plan.rig.cameras)))
+    return len({f.camera for f in plan.frames} & cameras), len(cameras)
 
 
 def available_memory_bytes() -> int | None:

@@ -27,6 +27,8 @@ def add_parsers(sub) -> dict:
     p.add_argument("--sensor", default=DEFAULT_SENSOR, help="sensor preset (default %(default)s)")
     p.add_argument("--sensor-seed", type=int, default=0, help="which physical cameras (as camarray capture --seed)")
     p.add_argument("--use-existing", action="store_true", help="only use target captures already in DIR/targets")
+    p.add_argument("--new", action="store_true",
+                   help="DIR is new (absent or empty): calibrate the default rig into it")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
 
     p = sub.add_parser("run", help="the high-speed chain end to end: calibrate, capture, retime, slice, score")
@@ -77,10 +79,11 @@ def _print_scores(directory: str) -> None:
 
 
 def _calibrate(args) -> int:
-    from camarray.apps.calibration.run import calibrate  # noqa: PLC0415
+    from camarray.apps.calibration.run import calibrate, check_calibration_dir  # noqa: PLC0415
     from camarray.cameras.sensor_pass import check_sensor_options  # noqa: PLC0415
 
     check_sensor_options(args.sensor, seed=args.sensor_seed)
+    check_calibration_dir(args.dir, args.new)
     check_writable(args.dir, "DIR")
     result = calibrate(args.dir, args.sensor, args.sensor_seed, args.use_existing, progress=not args.quiet)
     print(result["summary_line"])

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 
 from camarray.apps.presets import APP_PRESETS
 from camarray.cli.options import (
@@ -131,6 +132,7 @@ def _render(args) -> int:
     from simulator.capture import (  # noqa: PLC0415
         check_capture_fits,
         check_disk_space,
+        fired_cameras,
         render_capture,
         render_disk_bytes,
     )
@@ -144,6 +146,11 @@ def _render(args) -> int:
     check_capture_fits(cfg)  # before the output directory is made
     check_writable(args.out)
     check_disk_space(render_disk_bytes(cfg), args.out)
+    fired, cameras = fired_cameras(cfg)
+    if fired < cameras:
+        print(f"camarray render: warning: --duration {cfg.duration_s:g} s fires {fired} of the {cameras} cameras "
+              f"(staggered triggers spread the first frames over one frame period); use --duration "
+              f"{1 / cfg.timing.fps:.4f} or longer for every camera", file=sys.stderr)
     if args.part_cameras == 0 and args.part_frames == 0:
         manifest = render_capture(cfg, args.out, progress=not args.quiet)
         resumed = ""

@@ -46,7 +46,7 @@ from simulator.capture import MANIFEST_KIND, render_capture
 from simulator.config import CaptureConfig, RenderConfig, RigConfig, capture_config_from_dict
 from simulator.constants import NATIVE_RESOLUTION
 
-__all__ = ["calibrate", "ensure_targets", "target_captures", "calibration_resolution", "target_rig", "TARGETS",
+__all__ = ["calibrate", "check_calibration_dir", "ensure_targets", "target_captures", "calibration_resolution", "target_rig", "TARGETS",
            "MIN_CALIBRATION_WIDTH"]
 
 TARGETS = ("checkerboard", "colorchecker", "white", "checkerboard-near", "flat")  #: placed by target_scenes
@@ -93,6 +93,24 @@ def _base_config(directory: str) -> CaptureConfig | None:
     return capture_config_from_dict(m["config"])
 
 
+def check_calibration_dir(directory: str, new: bool) -> None:
+    """Refuse, before any work, a ``camarray calibrate DIR`` that would calibrate nothing the user asked for:
+    DIR must be a capture, or hold target captures already, or be a new (absent or empty) directory given
+    with ``--new`` (the default rig); a typo'd path never starts minutes of rendering."""
+    if os.path.exists(directory) and not os.path.isdir(directory):
+        raise SensorError(f"{directory} is a file, not a directory; give a capture directory (camarray render --out)")
+    if _base_config(directory) is not None or os.path.isdir(os.path.join(directory, "targets")):
+        return
+    if os.path.isdir(directory) and os.listdir(directory):
+        raise SensorError(f"{directory} is neither a camarray capture nor empty; give a capture or a new directory")
+    if not new:
+        rig = CaptureConfig().rig
+        state = "is empty" if os.path.isdir(directory) else "does not exist"
+        raise SensorError(f"{directory} {state}: it is not a capture to calibrate; give the --out of a camarray "
+                          f"render, or add --new to calibrate the default rig ({rig.preset}, "
+                          f"{rig.resolution[0]}x{rig.resolution[1]}) into it")
+
+
 def ensure_targets(directory: str, base: CaptureConfig | None, use_existing: bool,
                    progress: bool = True) -> dict[str, str]:
     """Paths of the three target captures, rendering the missing ones (one frame per camera, no GT)."""
@@ -104,9 +122,16 @@ def ensure_targets(directory: str, base: CaptureConfig | None, use_existing: boo
         raise SensorError(f"{directory} is neither a camarray capture nor empty; give a capture or a new directory")
     base = found or base or CaptureConfig()
     paths, configs = {}, None
+    at, own = target_rig(base.rig).resolution, base.rig.resolution
+    if tuple(at) != tuple(own):
+        print(f"camarray calibrate: the targets are rendered and calibrated at {at[0]}x{at[1]} (the sensor's "
+              f"native size: at {own[0]}x{own[1]} the ColorChecker is too small to find), and the result scaled "
+              f"to {own[0]}x{own[1]}", file=sys.stderr)
     for name in TARGETS:
         path = os.path.join(directory, "targets", name)
-        if not _complete(path):
+        if _complete(path):
+            print(f"camarray calibrate: reusing the {name} target capture in {path}", file=sys.stderr)
+        else:
             if use_existing:
                 raise SensorError(f"no complete {name} target capture in {path}; "
                                   "run camarray calibrate without --use-existing to render it")
@@ -114,6 +139,8 @@ def ensure_targets(directory: str, base: CaptureConfig | None, use_existing: boo
             configs = configs or target_captures(base)
             render_capture(configs[name], path, progress=progress, ground_truth=False)
         paths[name] = path
+    print("camarray calibrate: fitting homographies, plane + parallax, colour registers and flat fields",
+          file=sys.stderr)
     return paths
 
 
