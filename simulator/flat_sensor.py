@@ -1,9 +1,21 @@
 """A Mitsuba sensor that renders an arbitrary list of (camera, row, column) pixels.
 
-The film is P×1; lane ``i`` of a render (P·spp lanes, pixel-major, as Mitsuba's
+Lane ``i`` of a render (P·spp lanes, pixel-major, as Mitsuba's
 ``SamplingIntegrator`` lays them out) belongs to list entry ``i // spp``, whose
 camera index and pixel coordinates are gathered from Dr.Jit arrays. Changing
 the pixel list does not recompile as long as P is fixed (pad to P).
+
+**Bit-reproducibility.** The film does not sum an entry's samples: it is
+(P·spp)×1, one film pixel per lane, rendered at Mitsuba spp = 1, and the mean over
+each entry's spp lanes is taken in NumPy (a fixed order). A P×1 film at spp
+samples would scatter-add them atomically, and Dr.Jit's LLVM back end cuts a
+launch into blocks at multiples of its SIMD width (8 lanes with AVX2, 16 with
+AVX-512) that run on different threads: an entry whose spp lanes straddle a block
+boundary (spp = 12, 6, …; 16 with AVX2 when a block is an odd number of packets)
+was summed in the order the threads happened to run, and its value varied by an
+ulp from run to run (issue 25). Each lane's sample is the same either way (same
+seed, same lane index, same wavefront size), so the estimator is unchanged; the
+film holds spp× the pixels (16 bytes a sample: RGB and weight).
 
 Rays follow the project's pinhole model: pixel (u, v) with u, v continuous
 pixel coordinates (pixel (0, 0) covers [0, 1)², centre (0.5, 0.5)) looks along
@@ -110,16 +122,20 @@ mi.register_sensor("camarray_pixel_list", lambda props: PixelListSensor(props))
 FREEZE = __import__("os").environ.get("CAMARRAY_FREEZE", "1") == "1"
 
 
-def make_pixel_list_sensor(size: int) -> PixelListSensor:
-    """A sensor with a box-filtered HDR film of ``size`` pixels (``size``×1; 64 wide in scalar mode)."""
-    width = int(size) if JIT else SCALAR_FILM_WIDTH
+def make_pixel_list_sensor(size: int, lanes_per_entry: int = 1) -> PixelListSensor:
+    """A sensor over ``size`` list entries with a box-filtered HDR film of ``size × lanes_per_entry`` pixels
+    (one row; 64 wide in scalar mode, where ``lanes_per_entry`` must be 1)."""
+    if not JIT and lanes_per_entry != 1:
+        raise ValueError("the scalar fallback's film has one pixel per entry (lanes_per_entry = 1)")
+    pixels = int(size) * int(lanes_per_entry)
+    width = pixels if JIT else SCALAR_FILM_WIDTH
     sensor = mi.load_dict(
         {
             "type": "camarray_pixel_list",
             "film": {
                 "type": "hdrfilm",
                 "width": width,
-                "height": -(-int(size) // width),
+                "height": -(-pixels // width),
                 "pixel_format": "rgb",
                 "rfilter": {"type": "box"},
             },
@@ -145,13 +161,15 @@ def _no_cyclic_gc():
 
 
 class PixelListRenderer:
-    """Renders pixel lists of any length through one fixed-size :class:`PixelListSensor`.
+    """Renders pixel lists of any length through fixed-size pixel-list sensors (:class:`PixelListSensor`).
 
     The camera table gets one extra *null camera* whose rays leave the array
     backwards (direction −z from the origin) and hit nothing: padding entries
-    cost almost nothing. In JIT variants the render call is frozen
-    (``dr.freeze``): replaying recorded kernels skips re-tracing the integrator
-    on every call; results are identical to an unfrozen call.
+    cost almost nothing. In JIT variants each spp has its own sensor, whose film
+    holds one pixel per sample (see the module notes: bit-reproducible sums), and
+    its render call is frozen (``dr.freeze``): replaying recorded kernels skips
+    re-tracing the integrator on every call; results are identical to an
+    unfrozen call.
     """
 
     def __init__(self, mi_scene, centers_m: np.ndarray, q: np.ndarray, size: int, freeze: bool = FREEZE):
@@ -159,21 +177,34 @@ class PixelListRenderer:
         self.null_camera = len(centers_m)
         null_q = np.zeros((1, 3, 3))
         null_q[0, 2, 2] = -1.0
-        self.sensor = make_pixel_list_sensor(size)
-        self.sensor.set_cameras(np.vstack([centers_m, np.zeros((1, 3))]), np.concatenate([q, null_q]))
+        self.centers = np.vstack([centers_m, np.zeros((1, 3))])
+        self.q = np.concatenate([q, null_q])
         self.size = int(size)
-        sensor = self.sensor
+        self.freeze = freeze and JIT
+        self._calls: dict[int, object] = {}  # per spp (JIT), or one for every spp (scalar: key 0)
 
-        def call(scene, cam, col, row, seed, spp):
-            sensor.cam, sensor.col, sensor.row = cam, col, row
-            return mi.render(scene, sensor=sensor, spp=spp, seed=seed)
+    def _call_for(self, spp: int):
+        """The render call of ``spp`` samples per entry, ``call(scene, cam, col, row, seed, spp)`` → film image;
+        made (and in JIT variants frozen) at first use."""
+        key = spp if JIT else 0
+        if key not in self._calls:
+            sensor = make_pixel_list_sensor(self.size, spp if JIT else 1)
+            sensor.set_cameras(self.centers, self.q)
 
-        self._call = dr.freeze(call, warn_after=10**6) if (freeze and JIT) else call
+            def call(scene, cam, col, row, seed, spp):
+                sensor.cam, sensor.col, sensor.row = cam, col, row
+                # JIT: one film pixel per lane (no sums in the film); scalar: the film sums samples one by one
+                return mi.render(scene, sensor=sensor, spp=1 if JIT else spp, seed=seed)
+
+            self._calls[key] = dr.freeze(call, warn_after=10**6) if self.freeze else call
+        return self._calls[key]
 
     def render(self, cam: np.ndarray, col: np.ndarray, row: np.ndarray, spp: int,
                seeds: list[int]) -> np.ndarray:
         """Mean radiance (n, 3) of each listed pixel; ``seeds`` gives one seed per chunk of P."""
         n = len(cam)
+        spp = int(spp)
+        call = self._call_for(spp)
         out = np.empty((n, 3), np.float32)
         for c, lo in enumerate(range(0, n, self.size)):
             hi = min(n, lo + self.size)
@@ -185,8 +216,12 @@ class PixelListRenderer:
                 cam_j, col_j, row_j = (to_jit(mi.UInt32, cam_c.astype(np.uint32)), to_jit(mi.Float, col_c),
                                        to_jit(mi.Float, row_c))
                 with _no_cyclic_gc():
-                    img = self._call(self.scene, cam_j, col_j, row_j, mi.UInt32(seeds[c]), int(spp))
+                    img = call(self.scene, cam_j, col_j, row_j, mi.UInt32(seeds[c]), spp)
+                lanes = np.asarray(img).reshape(self.size, spp, 3)[: hi - lo]
+                # the mean of each entry's samples, in NumPy's fixed order (Mitsuba's film divides the sum by
+                # the summed box weights, spp: the same)
+                out[lo:hi] = lanes[:, 0] if spp == 1 else lanes.sum(axis=1, dtype=np.float32) / np.float32(spp)
             else:
-                img = self._call(self.scene, cam_c, col_c, row_c, int(seeds[c]), int(spp))
-            out[lo:hi] = np.asarray(img).reshape(-1, 3)[: hi - lo]
+                img = call(self.scene, cam_c, col_c, row_c, int(seeds[c]), spp)
+                out[lo:hi] = np.asarray(img).reshape(-1, 3)[: hi - lo]
         return out
