@@ -78,13 +78,12 @@ def test_the_demo_help_shows_the_demo_presets_size():
 def _advised(message: str, command: str) -> list[tuple[str, str]]:
     """``(command, --option)`` for every option the message names: the failing command's, unless the option
     follows a ``camarray OTHER`` in the same message."""
-    out, owner, pos = [], command, 0
+    out, owner = [], command
     for m in sorted([*OPTION.finditer(message), *COMMAND.finditer(message)], key=lambda m: m.start()):
         if m.group(0).startswith("camarray "):
             owner = m.group(1)
         else:
             out.append((owner, m.group(0)))
-        pos = m.end()
     return out
 
 

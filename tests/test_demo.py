@@ -22,7 +22,7 @@ N_CAMERAS = 52
 THUMB_W = 200  #: the contact sheets' tile width (camarray.apps.demo._thumbnail)
 PAD = 2  #: camarray.apps.pictures.contact_sheet's padding
 METHODS = ("naive", "retimed", "retimed_sliced")
-MEASURED_RATIO, MEASURED_PSNR_DB = 0.0, 0.0  #: the demo's streams at 1 Mb/s, 320×240 (measured: see the test)
+MEASURED_RATIO, MEASURED_PSNR_DB = 15.0, 26.4  #: the demo's streams at 1 Mb/s, 320×240 (seed 1, 1 spp; was 4.41:1, 28.7 dB at 4 Mb/s)
 
 pytestmark = pytest.mark.slow
 

@@ -25,7 +25,7 @@ import pytest
 from conftest import run_main, tree_bytes
 
 from common.outputs import lock_path
-from simulator.parts import PARTS_DIR, part_dir, plan_parts, render_part, start
+from simulator.parts import PARTS_DIR, plan_parts, render_part, start
 
 #: a small render: 8 cameras at 32×24, two parts of 4 cameras (so that it can also be resumed part by part)
 RENDER = ["render", "fan", "--cameras", "8", "--resolution", "32x24", "--spp", "1", "--duration", "0.05", "--quiet"]
@@ -149,7 +149,7 @@ def test_sigterm_stops_within_seconds_in_one_line_and_a_rerun_matches(tmp_path, 
     out = tmp_path / "cap"
     proc = subprocess.Popen([*CAMARRAY, *RENDER, "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
-    _wait_for(lambda: (out / "cameras").exists(), proc)  # rendering
+    _wait_for(lambda: (out / "manifest.json").exists(), proc)  # rendering (its parts)
     t0 = time.monotonic()
     proc.send_signal(signal.SIGTERM)
     _, stderr = proc.communicate(timeout=30)
@@ -163,7 +163,7 @@ def test_sigterm_stops_within_seconds_in_one_line_and_a_rerun_matches(tmp_path, 
     _same_bytes(out, undisturbed)
 
 
-def test_a_truncated_part_is_rendered_again_never_assembled(tmp_path, undisturbed, capfd):
+def test_a_truncated_part_is_rendered_again_never_assembled(tmp_path, capfd):
     from camarray.cli import build_parser
     from camarray.cli.options import capture_config_from_args
 
@@ -180,8 +180,5 @@ def test_a_truncated_part_is_rendered_again_never_assembled(tmp_path, undisturbe
     p = run_main([*RENDER, "--part-cameras", "4", "--out", str(out)], capfd)
     assert p.returncode == 0 and "parts were already rendered" not in p.stdout, p.stdout + p.stderr
     assert not os.path.exists(os.path.join(out, PARTS_DIR))
-    got = tree_bytes(str(out))
-    want = {k: v for k, v in undisturbed.items()}
-    assert {k for k in got if k.startswith("cameras/")} == {k for k in want if k.startswith("cameras/")}
-    assert [k for k in got if k.startswith(("cameras/", "ground_truth/")) and got[k] != want[k]] == []
-    assert part_dir(str(out), cfg, parts[0])  # (the key is the config's: the same part was rendered again)
+    assert run_main([*RENDER, "--part-cameras", "4", "--out", str(tmp_path / "ref")], capfd).returncode == 0
+    _same_bytes(out, tree_bytes(str(tmp_path / "ref")))  # as the same parts rendered undisturbed
