@@ -96,12 +96,62 @@ def test_a_scheduler_that_does_not_answer_is_refused_in_one_line(tmp_path):
     assert not out.exists()
 
 
-@pytest.mark.slow
-def test_a_killed_dataset_resumes_to_the_same_bytes_and_the_loader_reads_it(tmp_path):
-    config = _write(tmp_path, CONFIG)
-    whole, killed = str(tmp_path / "whole"), str(tmp_path / "killed")
-    done = _dataset(config, "--out", whole, "--workers", "2")
+@pytest.fixture(scope="module")
+def whole(tmp_path_factory):
+    """The dataset of CONFIG, generated undisturbed."""
+    tmp = tmp_path_factory.mktemp("whole")
+    out = str(tmp / "whole")
+    done = _dataset(_write(tmp, CONFIG), "--out", out, "--workers", "2")
     assert done.returncode == 0, done.stderr
+    return out
+
+
+def _processes() -> dict[int, tuple[int, str]]:
+    """Every process: pid → (parent pid, command line)."""
+    out = {}
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                with open(f"/proc/{entry}/cmdline", "rb") as f:
+                    cmd = f.read().replace(b"\0", b" ").decode(errors="replace")
+                with open(f"/proc/{entry}/stat") as f:
+                    ppid = int(f.read().rsplit(")", 1)[1].split()[1])
+            except (OSError, ValueError, IndexError):
+                continue
+            out[int(entry)] = (ppid, cmd)
+    return out
+
+
+@pytest.mark.slow
+def test_a_killed_dask_worker_is_replaced_and_the_dataset_matches(tmp_path, whole):
+    """SIGKILL one Dask worker while it runs a task: the task runs again on another worker (Dask's
+    allowed-failures), its orphaned render dies with it (PR_SET_PDEATHSIG), and the dataset completes with the
+    undisturbed run's bytes."""
+    config, out = _write(tmp_path, CONFIG), str(tmp_path / "out")
+    proc = subprocess.Popen([sys.executable, "-m", "camarray.cli", "dataset", config, "--out", out, "--workers", "2",
+                             "--quiet"], start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    deadline, task = time.monotonic() + 300, None
+    while time.monotonic() < deadline and proc.poll() is None and task is None:
+        task = next((pid for pid, (_, cmd) in _processes().items() if "camarray.dataset.task part" in cmd), None)
+        time.sleep(0.05)
+    assert task is not None, "no task was seen running"
+    worker = _processes()[task][0]
+    os.kill(worker, signal.SIGKILL)  # the worker, mid-task
+    gone = time.monotonic() + 2
+    while time.monotonic() < gone and task in _processes():
+        time.sleep(0.02)
+    assert task not in _processes(), "the killed worker's task process went on rendering"
+    _, stderr = proc.communicate(timeout=600)
+    assert proc.returncode == 0, stderr
+    a, b = tree_bytes(whole), tree_bytes(out)
+    assert sorted(a) == sorted(b) and [k for k in a if a[k] != b[k]] == []
+
+
+@pytest.mark.slow
+def test_a_killed_dataset_resumes_to_the_same_bytes_and_the_loader_reads_it(tmp_path, whole):
+    config = _write(tmp_path, CONFIG)
+    killed = str(tmp_path / "killed")
 
     proc = subprocess.Popen([sys.executable, "-m", "camarray.cli", "dataset", config, "--out", killed,
                              "--workers", "2", "--quiet"], start_new_session=True,

@@ -47,6 +47,11 @@ DATASET_KIND = "camarray-dataset"
 SAMPLE_KIND = "camarray-sample"
 DATASET_VERSION = 1
 SCHEDULER_TIMEOUT_S = 10.0  #: how long an existing scheduler has to answer, s
+#: tries of a task beyond its first: a task whose process fails is run again this many times (Dask's
+#: ``retries``), and one whose worker dies under it is given to another worker as often (Dask's
+#: ``distributed.scheduler.allowed-failures``); then its sample is reported as failed and the rest go on
+TASK_RETRIES = 2
+PR_SET_PDEATHSIG = 1  #: prctl(2): the signal a process receives when its parent dies (Linux)
 
 
 class TaskFailed(ConfigError):
@@ -111,7 +116,10 @@ def connect(workers: int, scheduler: str | None, cluster: dict | None = None,
             timeout_s: float = SCHEDULER_TIMEOUT_S):
     """A Dask client: to ``scheduler`` (an address) if given, else a SLURM cluster if the config's
     ``[cluster]`` asks for one, else an embedded LocalCluster of ``workers`` single-threaded processes."""
-    from dask.distributed import Client, LocalCluster  # noqa: PLC0415 — Dask is slow to import
+    import dask  # noqa: PLC0415 — Dask is slow to import
+    from dask.distributed import Client, LocalCluster  # noqa: PLC0415
+
+    dask.config.set({"distributed.scheduler.allowed-failures": TASK_RETRIES})  # a dead worker's task: retried
 
     if scheduler:
         try:
@@ -138,13 +146,22 @@ def run_task(kind: str, payload: dict, threads: int) -> dict:
            **{v: str(threads) for v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}}
     t0 = time.perf_counter()
     proc = subprocess.run([sys.executable, "-m", "camarray.dataset.task", kind], input=json.dumps(payload),
-                          capture_output=True, text=True, env=env)
-    if proc.returncode != 0:  # reported, not raised: the worker stays quiet and the parent says it in one line
+                          capture_output=True, text=True, env=env, preexec_fn=_die_with_parent)
+    if proc.returncode != 0:  # raised: Dask runs it again (retries), then the parent says it in one line
         lines = [ln for ln in (proc.stderr or proc.stdout).splitlines() if ln.strip()]
-        return {"kind": kind, "error": f"{kind} task of {payload.get('sample', '?')} failed (exit "
-                                       f"{proc.returncode}): {lines[-1] if lines else 'no output'}"}
+        raise TaskFailed(f"{kind} task of {payload.get('sample', '?')} failed (exit {proc.returncode}): "
+                         f"{lines[-1] if lines else 'no output'}")
     report = json.loads(proc.stdout.strip().splitlines()[-1]) if proc.stdout.strip() else {}
     return {**report, "kind": kind, "wall_s": time.perf_counter() - t0}
+
+
+def _die_with_parent() -> None:
+    """In the task's process, before it runs: be killed with the worker that started it (a worker killed
+    mid-task leaves no render running on behind it; its task is run again on another worker)."""
+    import ctypes  # noqa: PLC0415
+    import signal  # noqa: PLC0415
+
+    ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
 
 
 def _part_payload(out: str, sample: Sample, part: Part) -> dict:
@@ -193,29 +210,35 @@ def _submit_and_wait(client, spec: DatasetSpec, out: str, todo: list[Sample], do
                      progress: bool) -> list[dict]:
     from dask.distributed import as_completed  # noqa: PLC0415
 
-    futures, finishing = [], {}
+    futures, finishing, owners = [], {}, {}
     for sample in todo:
         capture = os.path.join(sample_dir(out, sample), "capture")
         parts = plan_parts(sample.config, spec.cameras_per_task, spec.frames_per_task)
         start(capture, sample.config, parts)
         part_futures = [client.submit(run_task, "part", _part_payload(out, sample, p), threads,
-                                      key=f"part-{p.key(sample.config)}", pure=False)
+                                      key=f"part-{p.key(sample.config)}", pure=False, retries=TASK_RETRIES)
                         for p in parts if not part_is_done(part_dir(capture, sample.config, p))]
         finish = client.submit(_after, part_futures, "finish", _finish_payload(out, spec, sample), threads,
-                               key=f"finish-{sample.id}-{parts[0].key(sample.config)}", pure=False)
+                               key=f"finish-{sample.id}-{parts[0].key(sample.config)}", pure=False,
+                               retries=TASK_RETRIES)
         futures += part_futures + [finish]
         finishing[finish.key] = sample
+        owners.update({f.key: sample for f in [*part_futures, finish]})
     bar = None
     if progress:
         from tqdm import tqdm  # noqa: PLC0415
 
         bar = tqdm(total=len(futures), desc="camarray dataset", unit="task", dynamic_ncols=True)
-    reports = []
+    reports, failed = [], {}
     try:
         for fut in as_completed(futures):
+            if fut.status != "finished":  # failed after its retries (or its parts did): the others go on
+                sample = owners[fut.key]
+                failed.setdefault(sample.id, _failure(fut))
+                if bar is not None:
+                    bar.update(1)
+                continue
             report = fut.result()
-            if "error" in report:
-                raise TaskFailed(report["error"])
             reports.append(report)
             if fut.key in finishing:
                 done.add(finishing[fut.key].id)
@@ -225,11 +248,26 @@ def _submit_and_wait(client, spec: DatasetSpec, out: str, todo: list[Sample], do
     finally:
         if bar is not None:
             bar.close()
+    if failed:
+        first = next(iter(failed.items()))
+        raise TaskFailed(f"{len(failed)} of {len(todo)} samples failed after {1 + TASK_RETRIES} tries each "
+                         f"({', '.join(failed)}; {first[0]}: {first[1]}); the other samples are complete: fix it and "
+                         "run the same command again to finish")
     return reports
 
 
+def _failure(fut) -> str:
+    """One line on why a task failed: its own error, or its worker's death (Dask's KilledWorker)."""
+    try:
+        exc = fut.exception()
+    except Exception as exc_of_exception:  # noqa: BLE001 — the scheduler's own failure, said as it is
+        exc = exc_of_exception
+    text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+    return text if isinstance(exc, TaskFailed) else f"{type(exc).__name__}: {text}"
+
+
 def _after(parts: list, kind: str, payload: dict, threads: int) -> dict:
-    """Run a task once the tasks it was given (Dask resolves them first) have finished well."""
-    failed = [p for p in parts if "error" in p]
-    return failed[0] if failed else run_task(kind, payload, threads)
+    """Run a task once the tasks it was given (Dask resolves them first; a failed one fails this) have
+    finished."""
+    return run_task(kind, payload, threads)
 
