@@ -11,7 +11,9 @@ cp out/calibration/calibration_colour.png out/calibration/calibration_errors.png
 .venv/bin/python -c "import json; c, e = (json.load(open(f'out/calibration/{n}.json')) for n in ('calibration', 'calibration_eval')); json.dump({'command': 'camarray calibrate out/calibration', **c['summary'], 'against_truth': e['summary']}, open('results/calibration/summary.json', 'w'), indent=1)"
 for scene in fan balloon; do                              # results/<scene>/: the paper's setting at 320x240
   overlap=$([ "$scene" = fan ] && echo 4 || echo 0)         # the fan also under low light, k = 1 and 4
-  $C run "$scene" --resolution 320x240 --out "out/run-$scene" --overlap "$overlap" --quiet
+  # --bitrate 4000000: these results were made at the paper's 4 Mb/s, before the default rate scaled with the
+  # pixels (1 Mb/s at 320x240, issue 25); leave it out to regenerate them at the new default
+  $C run "$scene" --resolution 320x240 --out "out/run-$scene" --overlap "$overlap" --bitrate 4000000 --quiet
   mkdir -p "results/$scene"
   cp "out/run-$scene"/{scores.md,scores.json,comparison.png,comparison.mp4,scores_per_frame.png} "results/$scene/"
 done
