@@ -88,7 +88,9 @@ def test_worse_frames_score_worse_and_every_format_is_read(run, fresh, tmp_path)
         d.mkdir()
         shutil.copy(naive / "times.json", d)
     np.save(noisy / "frames.npy", (frames + rng.normal(0, 20, frames.shape)).astype(np.float64))  # float64 too
-    np.save(shifted / "frames.npy", np.roll(frames, 4, axis=2))  # 4 px to the right
+    # 8 px to the right (at the default 1 Mb/s of 320×240 the streams are soft enough that 4 px cost the centre
+    # only 0.49 dB)
+    np.save(shifted / "frames.npy", np.roll(frames, 8, axis=2))
     from simulator.exr import write_exr
 
     for i, frame in enumerate(frames):

@@ -19,22 +19,30 @@ MOTION_THRESHOLD_DN = 30.0  #: differs from the static background by more than t
 MOVING_ID = 1  #: the fan, the balloon: the scene's subject
 
 
-def _first_cleared(seq: np.ndarray, roi: np.ndarray) -> np.ndarray | None:
+BEFORE_FRAMES, AFTER_FRAMES, MIN_PIXELS = 4, 8, 20  #: the balloon whole in the first 4, gone in the last 8
+
+
+def _first_cleared(seq: np.ndarray, roi: np.ndarray) -> tuple[np.ndarray | None, str]:
     """(y, x) centroid of the balloon pixels (inside ``roi``) that disappear first: by the frame when the
-    first tenth of them has gone (and stays gone for three frames)."""
+    first tenth of them has gone (and stays gone for three frames); or None and why it cannot be seen."""
+    if len(seq) < BEFORE_FRAMES + AFTER_FRAMES:
+        return None, (f"burst not seen: {len(seq)} frames, fewer than the {BEFORE_FRAMES} before and "
+                      f"{AFTER_FRAMES} after it that it needs (more cameras or a longer --duration)")
     smooth = gaussian_filter(np.nan_to_num(seq), (0, 1.5, 1.5, 0))  # against noise flicker
-    background = np.median(smooth[-8:], axis=0)  # after the burst the background shows
+    background = np.median(smooth[-AFTER_FRAMES:], axis=0)  # after the burst the background shows
     present = (np.linalg.norm(smooth - background, axis=-1) > MOTION_THRESHOLD_DN) & roi
-    initial = binary_erosion(present[:4].all(axis=0), iterations=2)  # not the anti-aliased rim
-    if initial.sum() < 20:
-        return None
+    initial = binary_erosion(present[:BEFORE_FRAMES].all(axis=0), iterations=2)  # not the anti-aliased rim
+    if initial.sum() < MIN_PIXELS:
+        return None, (f"burst not seen: {int(initial.sum())} balloon pixels stand out in all of the first "
+                      f"{BEFORE_FRAMES} frames (at least {MIN_PIXELS} are needed): the burst began before the "
+                      "sequence, or it ends before the balloon is gone")
     absent = ~present
     stays = absent[:-2] & absent[1:-1] & absent[2:]  # gone for good, not a flicker (highlights, noise)
     gone = np.where(stays.any(axis=0), np.argmax(stays, axis=0), len(seq))
     # the frame by which the first tenth of the balloon has gone: robust to single early pixels
     first = np.sort(gone[initial])[max(0, int(0.1 * initial.sum()) - 1)]
     ys, xs = np.nonzero(initial & (gone <= first))
-    return np.array([ys.mean(), xs.mean()])
+    return np.array([ys.mean(), xs.mean()]), ""
 
 
 def rupture_origins(sequences: dict, ideal: np.ndarray, ids: np.ndarray, scene_config: dict, rig: Rig) -> dict:
@@ -49,9 +57,9 @@ def rupture_origins(sequences: dict, ideal: np.ndarray, ids: np.ndarray, scene_c
     found = {"ground_truth": _first_cleared(ideal, roi)}
     found.update({name: _first_cleared(seq, roi) for name, (seq, _) in sequences.items()})
     result = {"tack_row_col_px": tack.tolist()}
-    for name, yx in found.items():
+    for name, (yx, why) in found.items():
         if yx is None:
-            result[name] = {"status": "burst not seen"}
+            result[name] = {"status": why}
             continue
         result[name] = {"first_cleared_row_col_px": yx.tolist(), "distance_to_tack_px": float(np.linalg.norm(yx - tack)),
                         "rows_below_tack": float(yx[0] - tack[0])}

@@ -160,7 +160,7 @@ def run_highspeed(scene: str, out: str, base: CaptureConfig, preset: str = DEFAU
         **({"gop": gop} if stream == "mpeg2" else {}), "overlap": overlap,
         "retiming_phases_s": {str(k): v for k, v in phases.items()},
         "captures": {name: os.path.relpath(d, out) for name, d in captures.items()}})
-    return evaluate_run(out)
+    return evaluate_run(out, log=_log)
 
 
 def read_run_record(run_dir: str) -> dict:
@@ -226,20 +226,20 @@ def _tidy_frames(out: str, recon: Reconstruction) -> None:
 
 
 def _reconstruct(run_dir: str, out: str, loaded: tuple[dict, Calibration, dict] | None = None,
-                 pictures: bool = True) -> tuple[dict, Calibration, Reconstruction]:
+                 pictures: bool = True, log=_log) -> tuple[dict, Calibration, Reconstruction]:
     run, cal, captures = loaded or _load_run(run_dir)
     check_reconstruction_fits(captures)
     kernel = prepare_llvm() is not None  # the compiled kernel runs on Dr.Jit's LLVM backend
     if not kernel:
-        _log(f"no libLLVM >= {MIN_LLVM_MAJOR} (apt-get install libllvm19): slicing with the slower NumPy reference "
+        log(f"no libLLVM >= {MIN_LLVM_MAJOR} (apt-get install libllvm19): slicing with the slower NumPy reference "
              "(the same frames to within 1e-3 DN)")
     on_frame = (lambda name, i, frame: write_frame(out, name, i, frame)) if pictures else None
     store = FrameStore(os.path.join(out, "frames"), on_frame=on_frame)
-    recon = reconstruct_run(captures, cal, log=_log, store=store, kernel=kernel)
+    recon = reconstruct_run(captures, cal, log=log, store=store, kernel=kernel)
     _tidy_frames(out, recon)
     for name, gaps in recon.missing_frames.items():
         if gaps:
-            _log(f"{name}: {len(gaps)} frames missing (camera, frame): {gaps[:8]}")
+            log(f"{name}: {len(gaps)} frames missing (camera, frame): {gaps[:8]}")
     write_json(os.path.join(out, "reconstruction.json"), {
         "kind": RECONSTRUCTION_KIND, "run": os.path.abspath(run_dir), "sensor_seed": run["sensor_seed"],
         "methods": {name: {"frames": len(seq.times_s), "times_s": seq.times_s.tolist(),
@@ -253,13 +253,13 @@ def _reconstruct(run_dir: str, out: str, loaded: tuple[dict, Calibration, dict] 
 
 def reconstruct(run_dir: str, out: str) -> Reconstruction:
     """``camarray reconstruct RUN --out DIR``: the pipeline alone, on the run's host-side data."""
-    return _reconstruct(run_dir, out)[2]
+    return _reconstruct(run_dir, out, log=logger("reconstruct"))[2]
 
 
 def _score(run_dir: str, run: dict, cal: Calibration, recon: Reconstruction,
-           user: dict[str, Sequence]) -> tuple[dict, dict, np.ndarray]:
+           user: dict[str, Sequence], log=_log) -> tuple[dict, dict, np.ndarray]:
     """The scores of every method (and of ``user``'s), the scored sequences and the ideal camera's truth."""
-    _log("scoring against the ground truth")
+    log("scoring against the ground truth")
     truth_dir = os.path.join(run_dir, "naive")
     cfg, rig, gt = load_config(truth_dir), load_rig(truth_dir), load_ground_truth(truth_dir)
     calibration = read_json(os.path.join(run_dir, "calibration.json"), ConfigError,
@@ -303,7 +303,7 @@ def _user_methods(methods: dict[str, str], captures: dict, run_dir: str) -> tupl
     return user, sources
 
 
-def evaluate_run(out: str, methods: dict[str, str] | None = None) -> dict:
+def evaluate_run(out: str, methods: dict[str, str] | None = None, log=None) -> dict:
     """``camarray evaluate RUN [--method NAME=DIR ...]``: rebuild every reconstruction from the run's
     host-side files, score it — and each of a user's ``methods`` ({name: directory in the
     :mod:`evaluation.highspeed.methods` format}) beside them — against the ground truth; write ``scores.json``,
@@ -311,12 +311,12 @@ def evaluate_run(out: str, methods: dict[str, str] | None = None) -> dict:
     scored is refused (:class:`ConfigError`) before anything is written — or, when none of its frames is near
     a ground-truth frame that is scored (known once the built-in methods are reconstructed), before the
     scores are."""
-    methods = methods or {}
+    methods, log = methods or {}, log or logger("evaluate")
     _check_names(methods)
     loaded = _load_run(out)
     user, sources = _user_methods(methods, loaded[2], out)
-    run, cal, recon = _reconstruct(out, out, loaded)
-    scores, sequences, ideal = _score(out, run, cal, recon, user)
+    run, cal, recon = _reconstruct(out, out, loaded, log=log)
+    scores, sequences, ideal = _score(out, run, cal, recon, user, log)
     for name, where in sources.items():
         scores["methods"][name]["user_method"].update(where)
     write_pictures(out, sequences, ideal)
