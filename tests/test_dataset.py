@@ -149,6 +149,37 @@ def test_a_killed_dask_worker_is_replaced_and_the_dataset_matches(tmp_path, whol
 
 
 @pytest.mark.slow
+def test_a_task_that_always_fails_is_named_after_its_retries_and_the_other_samples_complete(tmp_path, whole):
+    """A part that can never be written (a file where its directory must go): its task fails, runs twice more
+    (Dask's retries), and the dataset ends in one line naming the sample; the other sample is complete, with
+    the undisturbed run's bytes."""
+    from camarray.dataset.build import TASK_RETRIES, _index, sample_dir
+    from common.jsonio import write_json
+    from simulator.parts import part_dir, plan_parts, start
+
+    config, out = _write(tmp_path, CONFIG), str(tmp_path / "out")
+    spec = load_dataset_config(config)
+    os.makedirs(out)
+    write_json(os.path.join(out, "dataset.json"), _index(spec, set()))  # a dataset begun: nothing done yet
+    bad = spec.samples[1]
+    capture = os.path.join(sample_dir(out, bad), "capture")
+    parts = plan_parts(bad.config, spec.cameras_per_task, spec.frames_per_task)
+    start(capture, bad.config, parts)
+    with open(part_dir(capture, bad.config, parts[0]), "w") as f:  # where the part's directory must go
+        f.write("not a directory\n")
+    proc = _dataset(config, "--out", out, "--workers", "2")
+    lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
+    assert proc.returncode == 2 and len(lines) == 1, proc.stderr
+    assert f"1 of 2 samples failed after {1 + TASK_RETRIES} tries" in lines[0] and bad.id in lines[0], lines[0]
+    good = os.path.relpath(sample_dir(out, spec.samples[0]), out)
+    a, b = tree_bytes(os.path.join(whole, good)), tree_bytes(os.path.join(out, good))
+    assert sorted(a) == sorted(b) and [k for k in a if a[k] != b[k]] == []
+    with open(os.path.join(out, "dataset.json")) as f:
+        index = json.load(f)
+    assert index["complete"] is False and [s["complete"] for s in index["samples"]] == [True, False]
+
+
+@pytest.mark.slow
 def test_a_killed_dataset_resumes_to_the_same_bytes_and_the_loader_reads_it(tmp_path, whole):
     config = _write(tmp_path, CONFIG)
     killed = str(tmp_path / "killed")

@@ -136,7 +136,7 @@ def connect(workers: int, scheduler: str | None, cluster: dict | None = None,
     if workers < 1:
         raise ConfigError(f"--workers {workers} must be at least 1")
     local = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                         silence_logs=logging.ERROR)
+                         silence_logs=logging.CRITICAL)  # a failed task is reported by us, in one line
     return Client(local)
 
 
