@@ -29,6 +29,9 @@ __all__ = ["WriteError", "WRITE_ERRNOS", "write_error", "output_lock", "OutputBu
 WRITE_ERRNOS = (errno.ENOSPC, errno.EDQUOT, errno.EIO, errno.EROFS)
 
 
+_HELD: set[str] = set()  #: the lock files this process holds
+
+
 class WriteError(CamarrayError, OSError):
     """A file could not be written (disk full, quota, I/O error, read-only file system)."""
 
@@ -81,8 +84,13 @@ def _pid_alive(pid: int) -> bool:
 @contextlib.contextmanager
 def output_lock(directory: str, option: str = "--out", log=None):
     """Hold the advisory lock of ``directory`` while the body writes into it; :class:`OutputBusy` at once if
-    another live process holds it. ``log`` (a callable) hears when a dead process's lock is taken over."""
+    another live process holds it. ``log`` (a callable) hears when a dead process's lock is taken over.
+    Re-entrant: a process that holds the lock already (two outputs of one command in one directory) holds it
+    once."""
     path = lock_path(directory)
+    if path in _HELD:
+        yield
+        return
     os.makedirs(os.path.dirname(path), exist_ok=True)
     while True:
         fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
@@ -107,9 +115,11 @@ def output_lock(directory: str, option: str = "--out", log=None):
             f"camarray: taking over {directory} from process {previous['pid']}, which is gone")
     os.ftruncate(fd, 0)
     os.pwrite(fd, json.dumps({"pid": os.getpid(), "since": time.time()}).encode(), 0)
+    _HELD.add(path)
     try:
         yield
     finally:
+        _HELD.discard(path)
         with contextlib.suppress(OSError):
             os.unlink(path)
         os.close(fd)

@@ -182,3 +182,17 @@ def test_a_truncated_part_is_rendered_again_never_assembled(tmp_path, capfd):
     assert not os.path.exists(os.path.join(out, PARTS_DIR))
     assert run_main([*RENDER, "--part-cameras", "4", "--out", str(tmp_path / "ref")], capfd).returncode == 0
     _same_bytes(out, tree_bytes(str(tmp_path / "ref")))  # as the same parts rendered undisturbed
+
+
+def test_one_command_writing_two_outputs_into_one_directory_locks_it_once(tmp_path):
+    """``camarray report DIR --out X/page.html --screenshot X/shot.png`` checks X twice: the lock is re-entrant
+    within a process (it refused itself once), and still excludes another process."""
+    from common.outputs import OutputBusy, output_lock
+
+    out = str(tmp_path / "pages")
+    with output_lock(out), output_lock(out):
+        probe = subprocess.run([sys.executable, "-c", "import sys; from common.outputs import output_lock\n"
+                                f"with output_lock({out!r}): pass"], capture_output=True, text=True,
+                               cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+        assert probe.returncode != 0 and OutputBusy.__name__ in probe.stderr, probe.stderr
+    assert not os.path.exists(lock_path(out))
