@@ -149,3 +149,113 @@ def test_chart_too_small_to_find_is_a_clear_error(tmp_path):
     assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr
     assert "ColorChecker" in p.stderr and "--resolution" in p.stderr
     assert not (d / "calibration.json").exists()
+
+
+GRID_3X4 = {"preset": "grid", "grid_rows": 3, "grid_cols": 4, "resolution": (320, 240)}  #: twelve cameras
+
+
+@pytest.fixture(scope="module")
+def block_calibration(tmp_path_factory):
+    """A quick look's calibration (``camarray interpolate --block 2x3``): the 2×3 block at the centre of a 3×4
+    grid rig at 320×240, calibrated through the intact rig. (directory, calibration.json, the block)"""
+    from camarray.apps.calibration.run import calibrate
+    from camarray.apps.viewinterp.run import centre_block
+    from simulator.config import CaptureConfig, RigConfig
+
+    block = centre_block((3, 4), (2, 3))
+    d = tmp_path_factory.mktemp("block") / "calibration"
+    calibrate(str(d), base=CaptureConfig(rig=RigConfig(**GRID_3X4), only_cameras=block), progress=False)
+    return d, json.loads((d / "calibration.json").read_text()), block
+
+
+@pytest.mark.slow
+def test_a_block_calibrates_only_its_cameras(block_calibration, tmp_path):
+    """Only the block's target frames are rendered; its cameras calibrate exactly as in a calibration of the
+    whole rig (the same frames: each camera keeps its own drawn variation); the others are listed as outside the
+    block and nothing else, and every reader of calibration.json leaves them out, as it does excluded cameras."""
+    from camarray.apps.calibration.run import target_captures
+    from camarray.cameras.host import ArrayHost
+    from pipeline.calibration.calibrate import geometric_calibration
+    from pipeline.calibration.file import NOT_CALIBRATED, load_calibration
+    from simulator.capture import render_capture
+    from simulator.config import CaptureConfig, RigConfig
+
+    d, cal, block = block_calibration
+    assert len(block) == 6 and cal["only_cameras"] == list(block)
+    for name in cal["targets"]:  # rendered through the rig of 12: the block's frames only
+        m = json.loads((d / "targets" / name / "manifest.json").read_text())
+        assert sorted(f["camera"] for f in m["frames"]) == list(block), name
+        assert len(list((d / "targets" / name).rglob("*.exr"))) == len(block), name
+    assert sorted(cal["cameras"], key=int) == [str(k) for k in range(12)]  # every camera keeps its entry
+    for k, c in cal["cameras"].items():
+        assert c["status"] == ("ok" if int(k) in block else NOT_CALIBRATED), (k, c["status"])
+        if int(k) not in block:
+            assert c == {"status": NOT_CALIBRATED}
+    assert cal["summary"]["excluded"] == {} and cal["summary"]["cameras"] == 12
+    assert len(cal["white_card"]["slopes_dn_per_s"]) == len(block)
+    # the whole rig's checkerboard, rendered and fitted: the block's homographies are the whole rig's, to the bit
+    board = tmp_path / "whole-board"
+    render_capture(target_captures(CaptureConfig(rig=RigConfig(**GRID_3X4)))["checkerboard"], str(board),
+                   progress=False, ground_truth=False)
+    whole, _ = geometric_calibration(ArrayHost(str(board)))
+    assert len(whole) == 12 and all(g["status"] == "ok" for g in whole.values())
+    for k in block:
+        np.testing.assert_array_equal(cal["cameras"][str(k)]["homography"], whole[k]["homography"])
+    # and within the whole-rig tests' bounds above: < 0.1 px each; plane + parallax ≤ 1 mm median, ≤ 3 mm max
+    scores = json.loads((d / "calibration_eval.json").read_text())["cameras"]
+    assert sorted(scores, key=int) == [str(k) for k in block]
+    assert max(scores[str(k)]["true_homography_error_rms_px"] for k in block) < 0.1
+    positions = [scores[str(k)]["position_error_m"] for k in block]
+    assert np.median(positions) <= 1e-3 and max(positions) <= 3e-3, positions
+    de = cal["summary"]["delta_e00"]
+    assert de["after_step2"]["mean"] <= 1.0 and de["after_step2"]["mean"] < de["before"]["mean"]
+    c = load_calibration(str(d / "calibration.json"))
+    assert set(c.homographies) == set(c.positions_m) == set(c.luts) == set(c.flat_fields) == set(block)
+    assert set(c.register_overrides()) == {str(k) for k in block}
+    assert c.excluded == {k: NOT_CALIBRATED for k in range(12) if k not in block}
+
+
+@pytest.mark.slow
+def test_a_block_calibration_is_not_reused_for_more_cameras(block_calibration, tmp_path, monkeypatch):
+    """A block's calibration serves a run of its block (or a smaller one); a run needing other cameras calibrates
+    again, its target captures rendered again, and never silently uses the block's."""
+    import camarray.apps.common as common
+    from camarray.apps.calibration.run import calibrate, missing_cameras
+    from common.errors import SensorError
+    from sensors.presets import DEFAULT_SENSOR
+    from simulator.config import CaptureConfig, RigConfig
+
+    d, cal, block = block_calibration
+    rig = RigConfig(**GRID_3X4)
+    whole, same, smaller = (CaptureConfig(rig=rig, only_cameras=o) for o in ((), block, block[:4]))
+    assert missing_cameras(str(d), same, cal) == missing_cameras(str(d), smaller, cal) == []
+    assert missing_cameras(str(d), whole, cal) == [k for k in range(12) if k not in block]
+    calls = []
+    monkeypatch.setattr(common, "calibrate", lambda *a, **kw: calls.append(kw["base"]))
+    common.ensure_calibration(str(d), DEFAULT_SENSOR, 0, False, same)
+    assert calls == []  # reused
+    common.ensure_calibration(str(d), DEFAULT_SENSOR, 0, False, whole)
+    assert calls == [whole]  # made again, for every camera
+    copy = tmp_path / "calibration"
+    shutil.copytree(d, copy)
+    with pytest.raises(SensorError, match="lacks 6 of the 12 cameras"):  # the block's targets are not reused
+        calibrate(str(copy), base=whole, use_existing=True, progress=False)
+
+
+def test_a_block_without_the_reference_is_refused_in_one_line(tmp_path):
+    """The reference camera, to which every camera is calibrated, must be in the block: refused before anything
+    is rendered, in one line naming --block."""
+    from camarray.apps.calibration.placement import reference_camera
+    from camarray.apps.calibration.run import calibrate
+    from common.errors import ConfigError
+    from simulator.config import CaptureConfig, RigConfig
+
+    rig = RigConfig(**GRID_3X4)
+    ref = reference_camera(rig)
+    d = tmp_path / "calibration"
+    with pytest.raises(ConfigError) as refused:
+        calibrate(str(d), base=CaptureConfig(rig=rig, only_cameras=tuple(k for k in range(12) if k != ref)),
+                  progress=False)
+    message = str(refused.value)
+    assert "\n" not in message and "--block" in message and f"reference camera {ref}" in message, message
+    assert not (d / "targets").exists()

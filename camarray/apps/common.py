@@ -15,7 +15,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from camarray.apps.calibration.run import calibrate
+from camarray.apps.calibration.run import calibrate, missing_cameras
 from camarray.cameras.host import ArrayHost
 from camarray.cameras.sensor_pass import apply_sensors
 from common.errors import ConfigError, SensorError
@@ -49,14 +49,18 @@ def ensure_calibration(cal_dir: str, preset: str, sensor_seed: int, progress: bo
                        base: CaptureConfig | None = None, log: Callable[[str], None] | None = None,
                        what: str = "the rig") -> tuple[Calibration, dict]:
     """The calibration in ``cal_dir``, made first when it is missing (``camarray calibrate``'s closed loop,
-    through the rig of ``base``): the loaded :class:`Calibration` and its JSON (sensor, seed, resolution,
-    summary)."""
+    through the rig of ``base``; only its ``only_cameras`` when it names a block of the rig) — or made again
+    when it is of a block that lacks a camera ``base`` needs: the loaded :class:`Calibration` and its JSON
+    (sensor, seed, resolution, summary)."""
     path = os.path.join(cal_dir, "calibration.json")
-    if not os.path.exists(path):
+    unreadable = f"{path} is unreadable; delete it and run again"
+    lacking = missing_cameras(cal_dir, base, read_json(path, ConfigError, unreadable)) if os.path.exists(path) else None
+    if lacking is None or lacking:
         if log:
-            log(f"calibrating {what}")
+            log(f"calibrating {what}" if lacking is None else f"calibrating {what} again: the calibration in "
+                f"{cal_dir} is of a block that lacks {len(lacking)} of its cameras (e.g. camera {lacking[0]})")
         calibrate(cal_dir, preset, sensor_seed, progress=progress, base=base)
-    return load_calibration(path), read_json(path, ConfigError, f"{path} is unreadable; delete it and run again")
+    return load_calibration(path), read_json(path, ConfigError, unreadable)
 
 
 def sense(render_dir: str, cal: Calibration, preset: str, seed: int, stream: str = "raw",

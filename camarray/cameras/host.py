@@ -10,8 +10,9 @@ Registers that change *when* light is gathered (exposure, trigger phase)
 need a new render and are checked against the rendered timing.
 
 The render's manifest, the true rig and the drawn sensors stay private: what the host exposes is what a
-real host has — the number of cameras, the reference camera it chose, the CFA layout, the lens's nominal
-datasheet values, where it placed the target, and the registers it wrote.
+real host has — the number of cameras, which of them streamed frames (every camera, or the block a quick
+look uses), the reference camera it chose, the CFA layout, the lens's nominal datasheet values, where it
+placed the target, and the registers it wrote.
 """
 
 from __future__ import annotations
@@ -40,11 +41,12 @@ class ArrayHost:
     """Register access and triggering for the cameras of one rendered capture."""
 
     def __init__(self, capture_dir: str, preset: str = DEFAULT_SENSOR, seed: int = 0,
-                 cameras_at: tuple[int, int] | None = None):
+                 cameras_at: tuple[int, int] | None = None, cameras=None):
         """``cameras_at``: the resolution of the run these cameras belong to, when the capture was rendered at
         another one (calibration targets at the native 640×480 for a binned run): the sensors are then the
         run's physical cameras — every per-camera value drawn as for the run, only the per-pixel patterns
-        drawn at the capture's resolution."""
+        drawn at the capture's resolution. ``cameras``: the indices of the cameras to drive (default: every
+        camera that streamed frames); each must have streamed."""
         self._dir = capture_dir
         self._manifest, rig = load_render(capture_dir)
         self._cfg = sensor_preset(preset)
@@ -54,7 +56,13 @@ class ArrayHost:
         self._sensors = draw_array_sensors(rig, self.resolution, self._cfg, seed)
         if cameras_at is not None and tuple(cameras_at) != self.resolution:
             self._sensors = _as_cameras_of(self._sensors, rig, tuple(cameras_at), self._cfg, seed)
-        self.n_cameras = len(self._sensors)
+        self.n_cameras = len(self._sensors)  #: the rig's cameras, numbered 0 … n_cameras − 1
+        streamed = sorted({int(f["camera"]) for f in self._manifest["frames"]})
+        if cameras is not None and set(cameras) - set(streamed):
+            raise SensorError(f"camera {min(set(cameras) - set(streamed))} streamed no frame in {capture_dir}")
+        #: the cameras driven, by index: those that streamed frames (a capture of a block of the rig streams
+        #: only the block's), or the ``cameras`` asked for; what :meth:`capture` triggers by default
+        self.cameras: tuple[int, ...] = tuple(streamed if cameras is None else sorted(set(cameras)))
         self.reference = int(self._manifest["reference_camera"])
         self.cfa = self._cfg.cfa
         self.object_distance_m = float(rig_cfg.object_distance_m)  #: where the host placed the target
@@ -104,10 +112,11 @@ class ArrayHost:
         return self._light[key]
 
     def capture(self, frame: int = 0, cameras=None) -> dict[int, np.ndarray]:
-        """Trigger once: every camera's raw 8-bit Bayer frame with its current registers."""
+        """Trigger once: the raw 8-bit Bayer frame of each of ``cameras`` (default :attr:`cameras`) with its
+        current registers."""
         self._triggers += 1
         out = {}
-        for k in range(self.n_cameras) if cameras is None else cameras:
+        for k in self.cameras if cameras is None else cameras:
             rng = np.random.default_rng(np.random.SeedSequence([self._seed, 7, self._triggers, k, frame]))
             out[k] = expose(self._sensors[k], self._radiance(k, frame), self._registers[k], rng).raw
         return out

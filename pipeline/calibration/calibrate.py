@@ -1,10 +1,12 @@
 """The array's calibration procedure, closed loop through a host (CVPR04 §3.3, §3.4; SIG05 §4.1).
 
-Every function here drives the cameras through a *host*: any object with ``n_cameras``, ``reference``,
-``cfa``, ``resolution``, ``nominal_focal_length_px``, ``object_distance_m``, ``registers(k)``,
-``set_registers(k, r)``, ``capture(frame=0, cameras=None)`` (raw Bayer) and ``capture_rgb(…)`` (the boards'
+Every function here drives the cameras through a *host*: any object with ``n_cameras``, ``cameras`` (the
+indices of the cameras it drives: every camera of the rig, or a block of them), ``reference``, ``cfa``,
+``resolution``, ``nominal_focal_length_px``, ``object_distance_m``, ``registers(k)``, ``set_registers(k, r)``,
+``capture(frame=0, cameras=None)`` (raw Bayer; default: its ``cameras``) and ``capture_rgb(…)`` (the boards'
 demosaiced frames) — :class:`camarray.cameras.host.ArrayHost` on the virtual array, a real array's host otherwise.
-Nothing here reads a file.
+Only the host's ``cameras`` are calibrated; per-camera arrays stay indexed by camera (0 … ``n_cameras`` − 1),
+a camera not driven being one not measured (NaN). Nothing here reads a file.
 
 1. :func:`geometric_calibration`: checkerboard corners → homography to the reference (:mod:`pipeline.geometric`)
    and, from a second board nearer than the plane, plane + parallax positions;
@@ -55,9 +57,12 @@ def geometric_calibration(host, near=None, square_m: float = CHECKERBOARD_SQUARE
     translation with the lens's nominal focal length (:func:`pipeline.geometric.relative_positions`).
     ``square_m``: the board's squares, m, as the operator made it — the unit of the reference plane's
     coordinates (``square_m`` in the returned plane + parallax)."""
-    corners = _corners(host)
     ref = host.reference
     w, h = host.resolution
+    if ref not in host.cameras:
+        raise SensorError(f"the reference camera {ref} is not among the {len(host.cameras)} cameras calibrated; "
+                          "every camera is calibrated to it: include it")
+    corners = _corners(host)
     if corners[ref] is None:
         raise SensorError(f"the reference camera {ref} does not find the whole checkerboard at the object plane "
                           f"at {w}x{h}; use a higher --resolution, or a rig file whose reference (reference = N) "
@@ -107,8 +112,8 @@ def locate_chart(raws: dict, homographies: dict[int, np.ndarray], reference: int
 def colour_calibration(host, white, excluded: set[int],
                        homographies: dict[int, np.ndarray]) -> dict:
     """The paper's two steps on ColorChecker captures, then the SIG05 §4.1 white-card fits."""
-    n = host.n_cameras
-    factory = {k: host.registers(k) for k in range(n)}
+    n, cams = host.n_cameras, host.cameras
+    factory = {k: host.registers(k) for k in cams}
 
     def capture(registers):
         for k, r in registers.items():
@@ -116,17 +121,17 @@ def colour_calibration(host, white, excluded: set[int],
         return host.capture(cameras=sorted(registers))
 
     first = host.capture()  # with the factory registers: "before"
-    config = configure_sensors(capture, n, factory, cfa=host.cfa,
+    config = configure_sensors(capture, cams, factory, cfa=host.cfa,
                                locations=locate_chart(first, homographies, host.reference, host.cfa))
     locations = {k: c.location for k, c in config.cameras.items()}
-    ok = np.array([config.cameras[k].status == "ok" and k not in excluded for k in range(n)])
+    ok = np.array([k in config.cameras and config.cameras[k].status == "ok" and k not in excluded for k in range(n)])
     if not ok.any():
-        raise SensorError(f"calibration failed: the ColorChecker was found in none of the {n} cameras; it may be "
+        raise SensorError(f"calibration failed: the ColorChecker was found in none of the {len(cams)} cameras; it may be "
                           "too small to find at this resolution — use a higher --resolution (320x240 works)")
 
     def patches(raws):
-        return np.stack([measure_patches_raw(raws[k], locations[k], host.cfa) if locations[k] is not None
-                         else np.full((24, 3), np.nan) for k in range(n)])
+        return np.stack([measure_patches_raw(raws[k], locations[k], host.cfa) if locations.get(k) is not None
+                         else np.full((24, 3), np.nan) for k in range(n)])  # not driven: not measured
 
     before = patches(first)
     for k, r in config.registers.items():
@@ -139,7 +144,7 @@ def colour_calibration(host, white, excluded: set[int],
     tables = {"before": delta_e_table(before, mask), "after_step1": delta_e_table(step1, mask),
               "after_step2": delta_e_table(step2, mask)}
     cameras = {}
-    for k in range(n):
+    for k in cams:
         c = config.cameras[k]
         status = c.status if k not in excluded else "excluded: no checkerboard"
         if k in cal.flagged:
@@ -156,24 +161,26 @@ def colour_calibration(host, white, excluded: set[int],
 
 def exposure_sweep(target, registers: dict, steps) -> np.ndarray:
     """(n_cam, n_steps, 3): each camera's mean raw DN per channel over its centre third, photographing a
-    static target at each exposure of ``steps`` (205 µs units) with ``registers`` otherwise."""
-    n = target.n_cameras
-    h, w = target.capture(cameras=[0])[0].shape
+    static target at each exposure of ``steps`` (205 µs units) with ``registers`` otherwise; one row per
+    camera of ``registers`` (camera → Registers), in its order."""
+    cams = list(registers)
+    h, w = target.capture(cameras=cams[:1])[cams[0]].shape
     centre = centre_third((w, h))
     ch = cfa_channels(target.cfa, h, w)[centre]
-    values = np.zeros((n, len(steps), 3))
+    values = np.zeros((len(cams), len(steps), 3))
     for i, s in enumerate(steps):
-        for k in range(n):
+        for k in cams:
             target.set_registers(k, registers[k].with_(exposure=s))
-        raws = target.capture()
-        for k in range(n):
+        raws = target.capture(cameras=cams)
+        for row, k in enumerate(cams):
             crop = raws[k][centre].astype(float)
-            values[k, i] = [crop[ch == c].mean() for c in range(3)]
+            values[row, i] = [crop[ch == c].mean() for c in range(3)]
     return values
 
 
 def white_card_fits(white, registers: dict, steps=(1, 2, 3, 4, 6, 8)) -> dict:
-    """SIG05 §4.1: several exposures of a white card → per camera, per channel slope and offset."""
+    """SIG05 §4.1: several exposures of a white card → per camera of ``registers`` (in its order), per
+    channel slope and offset."""
     values = exposure_sweep(white, registers, steps)
     exposure = np.array(steps) * EXPOSURE_STEP_S
     slopes, offsets = white_card_response(exposure, values)

@@ -2,7 +2,9 @@
 
 What a later reconstruction needs per camera: the registers to capture with, the homography to the
 reference view, and the colour correction (LUT per channel, then a 3×3 matrix). Cameras whose status is
-not ``ok`` are listed in :attr:`Calibration.excluded` and must not be used.
+not ``ok`` are listed in :attr:`Calibration.excluded` and must not be used: those the calibration excluded
+(``excluded: …``) and, in the calibration of a block of the rig (a quick look: ``only_cameras`` in the file),
+those outside it (:data:`NOT_CALIBRATED`, with no registers, homography or colour).
 """
 
 from __future__ import annotations
@@ -14,9 +16,10 @@ import numpy as np
 
 from common.errors import SensorError
 
-__all__ = ["Calibration", "load_calibration", "CALIBRATION_KIND"]
+__all__ = ["Calibration", "load_calibration", "CALIBRATION_KIND", "NOT_CALIBRATED"]
 
 CALIBRATION_KIND = "camarray-calibration"
+NOT_CALIBRATED = "not calibrated: outside the block"  #: the status of a camera a block's calibration left out
 
 
 @dataclass(frozen=True)

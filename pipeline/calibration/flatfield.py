@@ -21,11 +21,12 @@ FLAT_FRAMES = 4  #: light-box frames averaged per camera
 
 
 def measure_flat_fields(box, registers: dict) -> dict[int, np.ndarray]:
-    """Every camera's flat field through the host ``box`` photographing the light box: :data:`FLAT_FRAMES`
-    captures with ``registers`` (camera → :class:`sensors.registers.Registers`), black from their offsets."""
+    """The flat field of every camera of ``registers`` (camera → :class:`sensors.registers.Registers`: those
+    calibrated) through the host ``box`` photographing the light box: :data:`FLAT_FRAMES` captures of those
+    cameras with those registers, black from their offsets."""
     for k, r in registers.items():
         box.set_registers(k, r)
-    takes = [box.capture_rgb() for _ in range(FLAT_FRAMES)]
+    takes = [box.capture_rgb(cameras=list(registers)) for _ in range(FLAT_FRAMES)]
     return {k: flat_field([t[k] for t in takes], np.asarray(r.offset, float)) for k, r in registers.items()}
 
 

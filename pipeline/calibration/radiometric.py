@@ -32,7 +32,7 @@ the others.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -286,7 +286,7 @@ def _step(cam: CameraConfig, shape, target_dark: float, target_bright: float, to
     return "continue"
 
 
-def configure_sensors(capture: Capture, n_cameras: int, initial_registers: dict[int, Registers],
+def configure_sensors(capture: Capture, cameras: int | Iterable[int], initial_registers: dict[int, Registers],
                       target_dark: float = GREY_TARGET_DARK_DN, target_bright: float = GREY_TARGET_BRIGHT_DN, max_iterations: int = 8,
                       tolerance_dn: float = 2.0, cfa: str = "BGGR",
                       locations: dict | None = None) -> ConfigureResult:
@@ -302,8 +302,9 @@ def configure_sensors(capture: Capture, n_cameras: int, initial_registers: dict[
     capture : callable
         ``capture({camera: Registers}) -> {camera: (H, W) uint8 Bayer mosaic}`` of the
         ColorChecker scene; called once per iteration with the cameras still being adjusted.
-    n_cameras : int
-        Cameras are numbered 0 … n_cameras − 1.
+    cameras : int or iterable of int
+        The cameras to configure, by index (those a block of the rig streams), or their number n: cameras
+        0 … n − 1.
     initial_registers : dict
         Starting registers per camera (exposure and phase are never changed).
     target_dark, target_bright : float
@@ -332,7 +333,7 @@ def configure_sensors(capture: Capture, n_cameras: int, initial_registers: dict[
         keeps the registers of its best capture (smallest six-grey RMS misfit,
         :func:`grey_fit_residual`) and stays 'ok' with ``converged`` False and a ``note``.
     """
-    cams = {k: CameraConfig(initial_registers[k]) for k in range(n_cameras)}
+    cams = {k: CameraConfig(initial_registers[k]) for k in (range(cameras) if isinstance(cameras, int) else cameras)}
     for k, loc in (locations or {}).items():
         cams[k].location = loc
     active = set(cams)

@@ -36,7 +36,8 @@ from simulator.config import RigConfig
 from simulator.constants import OBJECT_DISTANCE_M
 from simulator.rig import Camera, build_rig
 
-__all__ = ["target_scale", "target_scenes", "near_fraction", "corner_margins_squares", "TARGET_DESIGN_DISTANCE_M",
+__all__ = ["target_scale", "target_scenes", "near_fraction", "corner_margins_squares", "reference_camera",
+           "TARGET_DESIGN_DISTANCE_M",
            "NEAR_TARGET_FRACTIONS", "BOARD_MARGIN_SQUARES", "SIZE_DECIMALS"]
 
 #: the object distance the built-in targets are sized for, m (CVPR04 §3.3's 3 m plane: the checkerboard
@@ -89,6 +90,12 @@ def _designed(rig: RigConfig) -> tuple[tuple[Camera, ...], int]:
     """The rig's cameras as designed (no manufacturing variation: nothing is drawn) and its reference."""
     nominal = build_rig(dataclasses.replace(rig, variation=False), np.random.default_rng(0))
     return nominal.cameras, nominal.reference
+
+
+def reference_camera(rig: RigConfig) -> int:
+    """The rig's reference camera (the one every camera is calibrated to), by the mount's design: known before
+    anything is rendered."""
+    return _designed(rig)[1]
 
 
 def _board_margins(cameras, resolution: tuple[int, int], distance_m: float, square_m: float) -> np.ndarray:

@@ -7,6 +7,7 @@ import os
 import numpy as np
 
 from camarray.apps.pictures import contact_sheet, write_png
+from pipeline.calibration.file import NOT_CALIBRATED
 
 __all__ = ["write_report"]
 
@@ -20,9 +21,9 @@ def _thumb(rgb8: np.ndarray, width: int = 160) -> np.ndarray:
 
 def write_report(directory: str, result: dict, scores: dict, host, cal, config) -> None:
     """``calibration_colour.png`` (rows of cameras: factory registers | after step 1 | after step 2)
-    and ``calibration_errors.png`` (per camera: homography error vs truth, ΔE00 before/after)."""
-    n = host.n_cameras
-    factory = {k: host.registers(k) for k in range(n)}
+    and ``calibration_errors.png`` (per camera: homography error vs truth, ΔE00 before/after): the cameras
+    calibrated (``host``'s)."""
+    factory = {k: host.registers(k) for k in host.cameras}
     before = host.capture_rgb()
     for k, r in config.registers.items():
         host.set_registers(k, r)
@@ -30,7 +31,7 @@ def write_report(directory: str, result: dict, scores: dict, host, cal, config) 
     for k, r in factory.items():
         host.set_registers(k, r)
     tiles, labels = [], []
-    for k in range(n):
+    for k in host.cameras:
         img = step1[k].reshape(-1, 3).astype(float)
         corrected = cal.apply(k, img).reshape(step1[k].shape)
         step2 = np.clip(np.round(corrected), 0, 255).astype(np.uint8)
@@ -47,8 +48,8 @@ def _plot(directory: str, result: dict, scores: dict) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt  # noqa: PLC0415
 
-    cams = sorted(result["cameras"], key=int)
     c = result["cameras"]
+    cams = sorted((k for k in c if c[k]["status"] != NOT_CALIBRATED), key=int)
     x = np.arange(len(cams))
     fig, (a, b) = plt.subplots(2, 1, figsize=(12, 6), sharex=True)
     truth = scores["cameras"]

@@ -13,6 +13,13 @@
    (:mod:`pipeline.calibration.flatfield`).
 3. Scoring (:mod:`evaluation.calibration`): each homography against the true one, positions against the rig.
 
+A quick look at a block of the rig (``only_cameras`` of the capture or of ``base``: ``camarray interpolate
+--block``) calibrates only that block: the targets are rendered through the intact rig for the block's cameras
+only (each keeps its own drawn variation), and the other cameras are listed in ``calibration.json`` with the
+status :data:`~pipeline.calibration.file.NOT_CALIBRATED` and nothing else; the block is recorded
+(``only_cameras``), so that a run needing other cameras calibrates again (:func:`missing_cameras`). The
+reference camera must be in the block.
+
 Writes ``DIR/calibration.json`` (estimates only: what later captures reuse), ``DIR/calibration_eval.json``
 (against the truth), ``DIR/calibration_colour.png`` (every camera's ColorChecker before and after colour
 matching) and ``DIR/calibration_errors.png`` (per-camera errors).
@@ -27,10 +34,10 @@ import sys
 
 import numpy as np
 
-from camarray.apps.calibration.placement import target_scenes
+from camarray.apps.calibration.placement import reference_camera, target_scenes
 from camarray.apps.calibration.report import write_report
 from camarray.cameras.host import ArrayHost
-from common.errors import SensorError
+from common.errors import ConfigError, SensorError
 from common.jsonio import write_json
 from evaluation.calibration import evaluate_calibration
 from pipeline.calibration.calibrate import (
@@ -38,7 +45,7 @@ from pipeline.calibration.calibrate import (
     colour_calibration,
     geometric_calibration,
 )
-from pipeline.calibration.file import CALIBRATION_KIND
+from pipeline.calibration.file import CALIBRATION_KIND, NOT_CALIBRATED
 from pipeline.calibration.flatfield import measure_flat_fields
 from pipeline.geometric import scale_homography
 from sensors.presets import DEFAULT_SENSOR
@@ -46,8 +53,8 @@ from simulator.capture import MANIFEST_KIND, render_capture
 from simulator.config import CaptureConfig, RenderConfig, RigConfig, capture_config_from_dict
 from simulator.constants import NATIVE_RESOLUTION
 
-__all__ = ["calibrate", "check_calibration_dir", "ensure_targets", "target_captures", "calibration_resolution", "target_rig", "TARGETS",
-           "MIN_CALIBRATION_WIDTH"]
+__all__ = ["calibrate", "check_calibration_dir", "ensure_targets", "target_captures", "calibration_resolution", "target_rig",
+           "calibration_cameras", "check_calibration_cameras", "missing_cameras", "TARGETS", "MIN_CALIBRATION_WIDTH"]
 
 TARGETS = ("checkerboard", "colorchecker", "white", "checkerboard-near", "flat")  #: placed by target_scenes
 TARGET_SPP = 16  #: static targets: enough samples that render noise stays below sensor noise
@@ -79,6 +86,41 @@ def target_rig(rig: RigConfig) -> RigConfig:
         return rig
     scale = res[0] / rig.resolution[0]
     return dataclasses.replace(rig, resolution=res, principal_point_sigma_px=rig.principal_point_sigma_px * scale)
+
+
+def calibration_cameras(base: CaptureConfig) -> tuple[int, ...]:
+    """The cameras a calibration through the rig of ``base`` calibrates: its ``only_cameras`` (a block of the
+    rig), sorted — or () for every camera, also when the block is all of them."""
+    only = tuple(sorted(set(base.only_cameras)))
+    return () if len(only) == base.rig.camera_count else only
+
+
+def check_calibration_cameras(base: CaptureConfig) -> None:
+    """Refuse, before anything is rendered, a block of cameras to calibrate that leaves out the reference
+    camera: every camera is calibrated to it."""
+    only = calibration_cameras(base)
+    if only and (ref := reference_camera(base.rig)) not in only:
+        raise ConfigError(f"--block: its {len(only)} cameras leave out the rig's reference camera {ref}, to which "
+                          "every camera is calibrated; choose a block that contains it")
+
+
+def missing_cameras(directory: str, base: CaptureConfig | None, calibration: dict) -> list[int]:
+    """The cameras a calibration of the rig of ``directory`` (a capture) or of ``base`` must cover that
+    ``calibration`` (a ``calibration.json``) did not calibrate: none when it is of the whole rig."""
+    done = calibration.get("only_cameras")
+    if done is None:
+        return []
+    cfg = _base_config(directory) or base or CaptureConfig()
+    return sorted(set(calibration_cameras(cfg) or range(cfg.rig.camera_count)) - set(done))
+
+
+def _target_lacks(path: str, need: set[int]) -> set[int] | None:
+    """The cameras of ``need`` that the complete target capture in ``path`` did not render (a block's
+    targets); None where there is no complete capture."""
+    if not _complete(path):
+        return None
+    cfg = _base_config(path)
+    return need - set(cfg.only_cameras) if cfg is not None and cfg.only_cameras else set()
 
 
 def _base_config(directory: str) -> CaptureConfig | None:
@@ -113,7 +155,8 @@ def check_calibration_dir(directory: str, new: bool) -> None:
 
 def ensure_targets(directory: str, base: CaptureConfig | None, use_existing: bool,
                    progress: bool = True) -> dict[str, str]:
-    """Paths of the three target captures, rendering the missing ones (one frame per camera, no GT)."""
+    """Paths of the target captures, rendering the missing ones — and those lacking a camera to calibrate —
+    (one frame per camera, no GT)."""
     if os.path.exists(directory) and not os.path.isdir(directory):
         raise SensorError(f"{directory} is a file; give a capture directory or a new one")
     found = _base_config(directory)
@@ -121,6 +164,9 @@ def ensure_targets(directory: str, base: CaptureConfig | None, use_existing: boo
             and not os.path.isdir(os.path.join(directory, "targets")):
         raise SensorError(f"{directory} is neither a camarray capture nor empty; give a capture or a new directory")
     base = found or base or CaptureConfig()
+    check_calibration_cameras(base)
+    only = calibration_cameras(base)
+    need = set(only or range(base.rig.camera_count))
     paths, configs = {}, None
     at, own = target_rig(base.rig).resolution, base.rig.resolution
     if tuple(at) != tuple(own):
@@ -129,13 +175,16 @@ def ensure_targets(directory: str, base: CaptureConfig | None, use_existing: boo
               f"to {own[0]}x{own[1]}", file=sys.stderr)
     for name in TARGETS:
         path = os.path.join(directory, "targets", name)
-        if _complete(path):
+        lacks = _target_lacks(path, need)
+        if lacks is not None and not lacks:
             print(f"camarray calibrate: reusing the {name} target capture in {path}", file=sys.stderr)
         else:
+            lacking = "" if lacks is None else f" (the one there lacks {len(lacks)} of the {len(need)} cameras to calibrate)"
             if use_existing:
-                raise SensorError(f"no complete {name} target capture in {path}; "
+                raise SensorError(f"no complete {name} target capture in {path}{lacking}; "
                                   "run camarray calibrate without --use-existing to render it")
-            print(f"camarray calibrate: rendering the {name} target through the rig", file=sys.stderr)
+            print(f"camarray calibrate: rendering the {name} target through the rig"
+                  + (f" for {len(only)} of its cameras" if only else "") + lacking, file=sys.stderr)
             configs = configs or target_captures(base)
             render_capture(configs[name], path, progress=progress, ground_truth=False)
         paths[name] = path
@@ -146,14 +195,16 @@ def ensure_targets(directory: str, base: CaptureConfig | None, use_existing: boo
 
 def target_captures(base: CaptureConfig) -> dict[str, CaptureConfig]:
     """The capture of each of :data:`TARGETS` for the rig of ``base`` (one frame per camera, through
-    :func:`target_rig`), each sized and placed for the rig and its object distance
+    :func:`target_rig`; only the cameras of :func:`calibration_cameras` when ``base`` is a block of the rig,
+    the rig still whole), each sized and placed for the rig and its object distance
     (:func:`camarray.apps.calibration.placement.target_scenes`) before anything is rendered; its sizes are
     recorded in its capture's scene parameters: the targets the operator set up."""
     rig = target_rig(base.rig)
     configs = {}
     for name, (scene, params) in target_scenes(rig).items():
         configs[name] = CaptureConfig(scene=scene, scene_params=params, seed=base.seed, rig=rig, timing=base.timing,
-                                      duration_s=1.0 / base.timing.fps, render=RenderConfig(spp=TARGET_SPP))
+                                      duration_s=1.0 / base.timing.fps, render=RenderConfig(spp=TARGET_SPP),
+                                      only_cameras=calibration_cameras(base))
     return configs
 
 
@@ -175,12 +226,13 @@ def _complete(path: str) -> bool:
 def calibrate(directory: str, preset: str = DEFAULT_SENSOR, sensor_seed: int = 0, use_existing: bool = False,
               progress: bool = True, base: CaptureConfig | None = None) -> dict:
     """Run the whole calibration for the rig of ``directory`` (or of ``base``); write calibration.json
-    and pictures."""
+    and pictures. Only the cameras of :func:`calibration_cameras` (a block, or all) are calibrated."""
     paths = ensure_targets(directory, base, use_existing, progress)
-    run_res = tuple((_base_config(directory) or base or CaptureConfig()).rig.resolution)
+    cfg = _base_config(directory) or base or CaptureConfig()
+    run_res, only = tuple(cfg.rig.resolution), calibration_cameras(cfg)
 
-    def host(name: str) -> ArrayHost:  # the run's cameras, wherever the targets were rendered
-        return ArrayHost(paths[name], preset, sensor_seed, cameras_at=run_res)
+    def host(name: str) -> ArrayHost:  # the run's cameras (those calibrated), wherever the targets were rendered
+        return ArrayHost(paths[name], preset, sensor_seed, cameras_at=run_res, cameras=only or None)
 
     board = host("checkerboard")
     resolution, distance = board.resolution, board.object_distance_m
@@ -195,6 +247,9 @@ def calibrate(directory: str, preset: str = DEFAULT_SENSOR, sensor_seed: int = 0
     scale = run_res[0] / resolution[0]  # 1 unless calibrated at the native resolution for a binned run
     cameras = {}
     for k in range(board.n_cameras):
+        if k not in board.cameras:  # outside the block: never captured, so nothing is known of it
+            cameras[str(k)] = {"status": NOT_CALIBRATED}
+            continue
         g, c = geometry[k], colour["cameras"][k]
         status = g["status"] if g["status"] != "ok" else c["status"]
         cameras[str(k)] = {**{key: v for key, v in g.items() if key != "status"},
@@ -206,19 +261,21 @@ def calibrate(directory: str, preset: str = DEFAULT_SENSOR, sensor_seed: int = 0
     if scale != 1:  # the plane's coordinates from the run's reference pixels
         parallax["plane_from_reference_px"] = (np.array(parallax["plane_from_reference_px"])
                                                @ np.diag([1 / scale, 1 / scale, 1.0])).tolist()
+    calibrated = {k: v for k, v in cameras.items() if v["status"] != NOT_CALIBRATED}
     ref_status = cameras[str(board.reference)]["status"]
     if ref_status != "ok":  # everything is matched to the reference: without it nothing is calibrated
-        n_out = sum(v["status"] != "ok" for v in cameras.values())
+        n_out = sum(v["status"] != "ok" for v in calibrated.values())
         raise SensorError(f"calibration failed: the reference camera {board.reference} is {ref_status} "
-                          f"({n_out} of {board.n_cameras} cameras excluded); at {resolution[0]}x{resolution[1]} "
+                          f"({n_out} of {len(calibrated)} cameras excluded); at {resolution[0]}x{resolution[1]} "
                           "the ColorChecker may be too small to find — use a higher --resolution (320x240 works)")
     result = {
         "kind": CALIBRATION_KIND, "sensor": preset, "sensor_seed": sensor_seed, "reference": board.reference,
         "resolution": list(run_res), "calibrated_at": list(resolution), "object_distance_m": distance,
+        **({"only_cameras": list(only)} if only else {}),  # a block: the cameras calibrated (absent: every one)
         "targets": paths,
         "summary": {
             "cameras": board.n_cameras,
-            "excluded": {k: v["status"] for k, v in cameras.items() if v["status"] != "ok"},
+            "excluded": {k: v["status"] for k, v in calibrated.items() if v["status"] != "ok"},
             "reprojection_rms_px_median": float(np.median([g["reprojection_rms_px"] for g in geometry.values()
                                                            if g["status"] == "ok"])),
             "register_iterations_max": int(max(c["iterations"] for c in colour["cameras"].values())),
@@ -235,7 +292,8 @@ def calibrate(directory: str, preset: str = DEFAULT_SENSOR, sensor_seed: int = 0
     s, t = result["summary"], scores["summary"]
     de = s["delta_e00"]
     result["summary_line"] = (
-        f"camarray: calibrated {board.n_cameras} cameras ({len(s['excluded'])} excluded) → "
+        f"camarray: calibrated {f'{len(only)} of the ' if only else ''}{board.n_cameras} cameras "
+        f"({len(s['excluded'])} excluded{'; the others outside the block' if only else ''}) → "
         f"{directory}/calibration.json; homography error vs truth {t['true_homography_error_rms_px_median']:.3f} px "
         f"median, {t['true_homography_error_rms_px_max']:.3f} max; ΔE00 mean/max before "
         f"{de['before']['mean']:.2f}/{de['before']['max']:.2f}, after step 1 {de['after_step1']['mean']:.2f}/"

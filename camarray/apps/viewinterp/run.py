@@ -1,6 +1,7 @@
 """``camarray interpolate SCENE --out DIR``: spatiotemporal view interpolation end to end (SIG05 §5, fig. 10).
 
-1. Calibrate the rig (``DIR/calibration``: homographies, plane + parallax positions, colour).
+1. Calibrate the rig, or only the ``--block`` of it (``DIR/calibration``: homographies, plane + parallax
+   positions, colour).
 2. Capture ``--duration`` (three frame periods) of the scene through the rig (or a ``--block`` of it) twice:
    with synchronous triggers (``DIR/synchronous``) and with the replicated 3×3 tile of nine staggers, 1/270 s
    apart (``DIR/tiled``: fig. 10's triggers, set through each camera's phase register); the tiled capture
@@ -53,7 +54,7 @@ RUN_KIND = "camarray-interpolation"
 SCENES = ("ball", "top")  #: the subjects with rigid motion (the truth's correspondences are exact)
 TRIGGERS = ("synchronous", "tiled")
 DEFAULT_BLOCK = None  #: rows × columns of cameras rendered around the reference; None: all of the rig (a block
-#: renders fewer cameras quickly: the rig is still all there, planned and calibrated)
+#: renders and calibrates fewer cameras quickly: the rig is still all there, planned whole)
 DEFAULT_VIEWS = 8  #: virtual views scored
 PICTURED_VIEWS = 3  #: of them, in comparison.png
 DEFAULT_VIDEO_FRAMES = 24
@@ -159,8 +160,10 @@ def run_interpolation(scene: str, out: str, base: CaptureConfig, block: tuple[in
     watch = _Stopwatch()
     os.makedirs(out, exist_ok=True)
     cal_dir = os.path.join(out, "calibration")
-    cal, calibration = ensure_calibration(cal_dir, preset, sensor_seed, progress, base, _log,
-                                          f"the {len(grid_holes(*rows_cols))}-camera rig")
+    n = len(grid_holes(*rows_cols))
+    cal, calibration = ensure_calibration(  # a block: only its cameras (the reference among them)
+        cal_dir, preset, sensor_seed, progress, dataclasses.replace(base, only_cameras=cameras if block else ()),
+        _log, f"the {len(cameras)} cameras of the --block of the {n}-camera rig" if block else f"the {n}-camera rig")
     watch.lap("calibration")
     _capture_both(scene, out, base, cameras, rows_cols, cal, preset, sensor_seed, progress, spacing, dt, watch)
     (tiled_images, tiled), (sync_images, sync) = load_host_views(out, "tiled"), load_host_views(out, "synchronous")
