@@ -67,6 +67,7 @@ def test_a_copy_of_the_naive_frames_scores_exactly_as_naive(run, fresh, tmp_path
     assert times["times_s"] == recon["naive"]["times_s"] and times["frames"] == recon["naive"]["frames"]
     p = _evaluate(fresh, ("mine", mine))
     assert p.returncode == 0, p.stderr[-3000:]
+    assert "reusing the run's reconstruction" in p.stderr  # one row added: the built-in methods not rebuilt
     scores = json.loads((fresh / "scores.json").read_text())
     _assert_scores_as(scores, "mine", "naive")
     assert scores["methods"]["mine"]["user_method"]["dir"] == str(mine)
@@ -77,6 +78,23 @@ def test_a_copy_of_the_naive_frames_scores_exactly_as_naive(run, fresh, tmp_path
     n = before["methods"]["naive"]["frames"]  # the ground-truth frames naive is scored on
     assert f"| mine † | {n} |" in table and "† mine: your method" in table and "mine †" in p.stdout
     assert (fresh / "scores_per_frame.png").exists()
+
+
+def test_a_stored_reconstruction_is_reused_only_for_the_inputs_it_was_made_from(fresh):
+    """``evaluate --method`` reuses the run's reconstruction only while the run record, the calibration and the
+    captures' manifests are the ones it was made from, and its files are all there."""
+    from camarray.apps.highspeed.run import _stored_reconstruction, read_run_record
+
+    record = read_run_record(str(fresh))
+    stored = _stored_reconstruction(str(fresh), record)
+    assert stored is not None and set(stored.sequences) >= {"naive", "retimed", "retimed_sliced"}
+    assert set(stored.coverage) >= {"naive", "retimed"}
+    cal = fresh / "calibration.json"
+    cal.write_text(cal.read_text() + " ")  # a calibration changed since
+    assert _stored_reconstruction(str(fresh), record) is None
+    cal.write_text(cal.read_text()[:-1])
+    (fresh / "frames" / "naive" / "coverage.npz").unlink()  # a file gone
+    assert _stored_reconstruction(str(fresh), record) is None
 
 
 def test_worse_frames_score_worse_and_every_format_is_read(run, fresh, tmp_path):
@@ -191,7 +209,7 @@ def _assert_refused(p, fragment, run_dir, before, after_work=False):
     no traceback, the files ``before`` as they were."""
     lines = p.stderr.strip().splitlines()
     if after_work:
-        assert all(line.startswith("camarray run: ") for line in lines[:-1]), p.stderr[-2000:]
+        assert all(line.startswith("camarray evaluate: ") for line in lines[:-1]), p.stderr[-2000:]
         lines = lines[-1:]
     assert p.returncode == 2 and len(lines) == 1 and lines[0].startswith("camarray: error:"), p.stderr[-2000:]
     assert fragment in lines[0], lines[0]

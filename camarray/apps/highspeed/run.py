@@ -22,6 +22,7 @@ file deleted.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import math
 import os
 import tempfile
@@ -37,7 +38,7 @@ from camarray.apps.highspeed.report import (
     write_table,
 )
 from common.errors import ConfigError
-from common.jsonio import read_json, write_json
+from common.jsonio import read_json, read_json_object, write_json
 from evaluation.highspeed.methods import (
     capture_span_s,
     check_method,
@@ -51,7 +52,7 @@ from evaluation.truth import load_config, load_ground_truth, load_rig
 from pipeline.calibration.file import Calibration, load_calibration
 from pipeline.highspeed.deconvolve import working_memory_bytes
 from pipeline.highspeed.reconstruct import FrameStore, Reconstruction, Sequence, reconstruct_run
-from pipeline.highspeed.volume import AlignedVolume, retiming_phases
+from pipeline.highspeed.volume import AlignedVolume, Coverage, retiming_phases
 from pipeline.streams import load_host_capture
 from sensors.presets import DEFAULT_SENSOR
 from sensors.registers import EXPOSURE_STEP_S
@@ -68,6 +69,7 @@ RUN_KIND = "camarray-run"
 RECONSTRUCTION_KIND = "camarray-reconstruction"
 
 
+COVERAGE_FILE = "coverage.npz"  #: beside each method's frames: its :class:`Coverage`, for a reused reconstruction
 _log = logger("run")
 
 
@@ -240,8 +242,12 @@ def _reconstruct(run_dir: str, out: str, loaded: tuple[dict, Calibration, dict] 
     for name, gaps in recon.missing_frames.items():
         if gaps:
             log(f"{name}: {len(gaps)} frames missing (camera, frame): {gaps[:8]}")
+    for name, cov in recon.coverage.items():  # what scoring needs besides the frames: a reusable reconstruction
+        np.savez(os.path.join(out, "frames", name, COVERAGE_FILE), **dataclasses.asdict(cov))
     write_json(os.path.join(out, "reconstruction.json"), {
         "kind": RECONSTRUCTION_KIND, "run": os.path.abspath(run_dir), "sensor_seed": run["sensor_seed"],
+        "inputs_sha256": _inputs_digest(run_dir, run), "exposures_s": recon.exposures_s,
+        "coverage": {name: f"frames/{name}/{COVERAGE_FILE}" for name in recon.coverage},
         "methods": {name: {"frames": len(seq.times_s), "times_s": seq.times_s.tolist(),
                            "dir": f"frames/{name}", "files": f"frames/{name}/frame_NNNN.png",
                            "float_frames": os.path.relpath(store.path(name), out),
@@ -249,6 +255,35 @@ def _reconstruct(run_dir: str, out: str, loaded: tuple[dict, Calibration, dict] 
                     for name, seq in recon.sequences.items()},
         "missing_frames": recon.missing_frames, "deconvolution": recon.deconvolution, "excluded_cameras": {str(k): v for k, v in cal.excluded.items()}})
     return run, cal, recon
+
+
+def _inputs_digest(run_dir: str, run: dict) -> str:
+    """SHA-256 of what a reconstruction is made from: the run record, the calibration and every host-side
+    capture's manifest (its frames, registers and streams' sizes)."""
+    digest = hashlib.sha256()
+    for rel in ["run.json", "calibration.json", *(os.path.join(d, "manifest.json") for d in run["captures"].values())]:
+        with open(os.path.join(run_dir, rel), "rb") as f:
+            digest.update(rel.encode() + b"\0" + f.read())
+    return digest.hexdigest()
+
+
+def _stored_reconstruction(run_dir: str, run: dict) -> Reconstruction | None:
+    """The reconstruction ``run_dir`` holds already (``reconstruction.json``, every method's frames, times and
+    coverage), if it was made from the very inputs the run has now; else None."""
+    record = read_json_object(os.path.join(run_dir, "reconstruction.json"))
+    if not record or record.get("inputs_sha256") != _inputs_digest(run_dir, run) or "coverage" not in record:
+        return None
+    sequences, coverage = {}, {}
+    try:
+        for name, m in record["methods"].items():
+            frames, times = (os.path.join(run_dir, m[key]) for key in ("float_frames", "times_file"))
+            sequences[name] = Sequence(np.load(frames, mmap_mode="r"), np.array(read_json(times)["times_s"]))
+        for name, rel in record["coverage"].items():
+            with np.load(os.path.join(run_dir, rel)) as c:
+                coverage[name] = Coverage(**{k: c[k] for k in c.files})
+    except (OSError, ValueError, KeyError, TypeError):  # a file gone or unreadable: reconstruct again
+        return None
+    return Reconstruction(sequences, coverage, record["missing_frames"], record["exposures_s"], record["deconvolution"])
 
 
 def reconstruct(run_dir: str, out: str) -> Reconstruction:
@@ -305,7 +340,8 @@ def _user_methods(methods: dict[str, str], captures: dict, run_dir: str) -> tupl
 
 def evaluate_run(out: str, methods: dict[str, str] | None = None, log=None) -> dict:
     """``camarray evaluate RUN [--method NAME=DIR ...]``: rebuild every reconstruction from the run's
-    host-side files, score it — and each of a user's ``methods`` ({name: directory in the
+    host-side files (with ``methods``: reuse the one the run holds when it was made from the same captures and
+    calibration, :func:`_stored_reconstruction`), score it — and each of a user's ``methods`` ({name: directory in the
     :mod:`evaluation.highspeed.methods` format}) beside them — against the ground truth; write ``scores.json``,
     ``scores.md`` (both replaced only once everything is scored) and pictures. A user's method that cannot be
     scored is refused (:class:`ConfigError`) before anything is written — or, when none of its frames is near
@@ -315,7 +351,12 @@ def evaluate_run(out: str, methods: dict[str, str] | None = None, log=None) -> d
     _check_names(methods)
     loaded = _load_run(out)
     user, sources = _user_methods(methods, loaded[2], out)
-    run, cal, recon = _reconstruct(out, out, loaded, log=log)
+    stored = _stored_reconstruction(out, loaded[0]) if methods else None
+    if stored is not None:  # adding a user's method: the built-in ones are what the run's files already hold
+        log("reusing the run's reconstruction (made from the same captures and calibration)")
+        run, cal, recon = loaded[0], loaded[1], stored
+    else:
+        run, cal, recon = _reconstruct(out, out, loaded, log=log)
     scores, sequences, ideal = _score(out, run, cal, recon, user, log)
     for name, where in sources.items():
         scores["methods"][name]["user_method"].update(where)
