@@ -48,6 +48,7 @@ from pipeline.highspeed.planning import alignment_depth_of_field
 from pipeline.highspeed.reconstruct import Reconstruction, Sequence
 from pipeline.highspeed.volume import vertical_shift_rows
 from pipeline.regions import central_grid, centre_third
+from pipeline.robust import nanmedian0
 from simulator.config import CaptureConfig
 from simulator.rig import Rig
 from simulator.timing import rendered_row_time_s
@@ -103,9 +104,7 @@ def _mean(values) -> float:
 
 
 def _moving(seq: np.ndarray) -> np.ndarray:
-    with warnings.catch_warnings():  # pixels no camera saw have no background: NaN, then not moving
-        warnings.simplefilter("ignore", RuntimeWarning)
-        background = np.nanmedian(seq, axis=0)
+    background = nanmedian0(seq)  # pixels no camera saw have no background: NaN, then not moving
     return np.linalg.norm(np.nan_to_num(seq - background), axis=-1) > MOTION_THRESHOLD_DN
 
 

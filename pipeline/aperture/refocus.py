@@ -30,6 +30,7 @@ import numpy as np
 from common.errors import SensorError
 from pipeline.calibration.file import Calibration
 from pipeline.geometric import apply_homography
+from pipeline.robust import nanmedian0
 
 __all__ = ["FocalPlane", "refocus_homographies", "warp_views", "combine", "refocus", "COMBINERS",
            "MAX_TILT_DEG"]
@@ -128,12 +129,8 @@ def combine(views: np.ndarray, valid: np.ndarray, how: str = "mean") -> tuple[np
     with np.errstate(invalid="ignore", divide="ignore"):
         if how == "mean":
             image = np.where(valid[..., None], views, 0).sum(0) / weight[..., None]
-        else:
-            import warnings  # noqa: PLC0415
-
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN pixels: NaN, weight 0
-                image = np.nanmedian(views, axis=0)
+        else:  # all-NaN pixels: NaN, weight 0
+            image = nanmedian0(views)
     return image.astype(np.float32), weight
 
 
