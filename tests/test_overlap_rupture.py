@@ -31,19 +31,22 @@ def _bursting_disc(origin_yx, frames: int = 24, start: int = 6, speed_px: float 
 def test_the_burst_is_found_where_the_skin_tore_first(origin):
     seq = _bursting_disc(origin)
     roi = seq[0, ..., 0] > 100
-    yx = _first_cleared(seq, roi)
-    assert yx is not None and np.linalg.norm(yx - origin) < 5.0, (yx, origin)
+    yx, why = _first_cleared(seq, roi)
+    assert yx is not None and why == "" and np.linalg.norm(yx - origin) < 5.0, (yx, origin)
 
 
 def test_a_burst_seen_from_the_bottom_is_found_lower():
     """What unsliced rolling-shutter frames show (CVPR04 fig. 10): the same tear, seen first at the bottom."""
     roi = _bursting_disc((12, 32))[0, ..., 0] > 100
-    top, bottom = _first_cleared(_bursting_disc((12, 32)), roi), _first_cleared(_bursting_disc((36, 32)), roi)
+    (top, _), (bottom, _) = (_first_cleared(_bursting_disc(o), roi) for o in ((12, 32), (36, 32)))
     assert bottom[0] - top[0] > 15
 
 
-def test_no_balloon_no_burst():
-    assert _first_cleared(np.full((12, H, W, 3), 40.0), np.ones((H, W), bool)) is None
+def test_no_balloon_no_burst_and_it_says_why():
+    yx, why = _first_cleared(np.full((12, H, W, 3), 40.0), np.ones((H, W), bool))
+    assert yx is None and "0 balloon pixels stand out" in why
+    yx, why = _first_cleared(np.full((6, H, W, 3), 40.0), np.ones((H, W), bool))  # too short a sequence
+    assert yx is None and "6 frames, fewer than the 4 before and 8 after" in why
 
 
 def _moving_square(frames: int = 8) -> np.ndarray:

@@ -62,7 +62,7 @@ class ArrayHost:
             raise SensorError(f"camera {min(set(cameras) - set(streamed))} streamed no frame in {capture_dir}")
         #: the cameras driven, by index: those that streamed frames (a capture of a block of the rig streams
         #: only the block's), or the ``cameras`` asked for; what :meth:`capture` triggers by default
-        self.cameras: tuple[int, ...] = tuple(streamed if cameras is None else sorted(set(cameras)))
+        self.captured: tuple[int, ...] = tuple(streamed if cameras is None else sorted(set(cameras)))
         self.reference = int(self._manifest["reference_camera"])
         self.cfa = self._cfg.cfa
         self.object_distance_m = float(rig_cfg.object_distance_m)  #: where the host placed the target
@@ -116,7 +116,7 @@ class ArrayHost:
         current registers."""
         self._triggers += 1
         out = {}
-        for k in self.cameras if cameras is None else cameras:
+        for k in self.captured if cameras is None else cameras:
             rng = np.random.default_rng(np.random.SeedSequence([self._seed, 7, self._triggers, k, frame]))
             out[k] = expose(self._sensors[k], self._radiance(k, frame), self._registers[k], rng).raw
         return out

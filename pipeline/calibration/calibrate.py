@@ -59,8 +59,8 @@ def geometric_calibration(host, near=None, square_m: float = CHECKERBOARD_SQUARE
     coordinates (``square_m`` in the returned plane + parallax)."""
     ref = host.reference
     w, h = host.resolution
-    if ref not in host.cameras:
-        raise SensorError(f"the reference camera {ref} is not among the {len(host.cameras)} cameras calibrated; "
+    if ref not in host.captured:
+        raise SensorError(f"the reference camera {ref} is not among the {len(host.captured)} cameras calibrated; "
                           "every camera is calibrated to it: include it")
     corners = _corners(host)
     if corners[ref] is None:
@@ -112,7 +112,7 @@ def locate_chart(raws: dict, homographies: dict[int, np.ndarray], reference: int
 def colour_calibration(host, white, excluded: set[int],
                        homographies: dict[int, np.ndarray]) -> dict:
     """The paper's two steps on ColorChecker captures, then the SIG05 §4.1 white-card fits."""
-    n, cams = host.n_cameras, host.cameras
+    n, cams = host.n_cameras, host.captured
     factory = {k: host.registers(k) for k in cams}
 
     def capture(registers):

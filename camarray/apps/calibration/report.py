@@ -23,7 +23,7 @@ def write_report(directory: str, result: dict, scores: dict, host, cal, config) 
     """``calibration_colour.png`` (rows of cameras: factory registers | after step 1 | after step 2)
     and ``calibration_errors.png`` (per camera: homography error vs truth, ΔE00 before/after): the cameras
     calibrated (``host``'s)."""
-    factory = {k: host.registers(k) for k in host.cameras}
+    factory = {k: host.registers(k) for k in host.captured}
     before = host.capture_rgb()
     for k, r in config.registers.items():
         host.set_registers(k, r)
@@ -31,7 +31,7 @@ def write_report(directory: str, result: dict, scores: dict, host, cal, config) 
     for k, r in factory.items():
         host.set_registers(k, r)
     tiles, labels = [], []
-    for k in host.cameras:
+    for k in host.captured:
         img = step1[k].reshape(-1, 3).astype(float)
         corrected = cal.apply(k, img).reshape(step1[k].shape)
         step2 = np.clip(np.round(corrected), 0, 255).astype(np.uint8)

@@ -247,7 +247,7 @@ def calibrate(directory: str, preset: str = DEFAULT_SENSOR, sensor_seed: int = 0
     scale = run_res[0] / resolution[0]  # 1 unless calibrated at the native resolution for a binned run
     cameras = {}
     for k in range(board.n_cameras):
-        if k not in board.cameras:  # outside the block: never captured, so nothing is known of it
+        if k not in board.captured:  # outside the block: never captured, so nothing is known of it
             cameras[str(k)] = {"status": NOT_CALIBRATED}
             continue
         g, c = geometry[k], colour["cameras"][k]
