@@ -15,6 +15,7 @@ from __future__ import annotations
 import contextlib
 import errno
 import fcntl
+import hashlib
 import json
 import os
 import shutil
@@ -23,7 +24,7 @@ import time
 
 from common.errors import CamarrayError
 
-__all__ = ["WriteError", "WRITE_ERRNOS", "write_error", "output_lock", "OutputBusy", "free_bytes", "lock_path"]
+__all__ = ["file_sha256", "WriteError", "WRITE_ERRNOS", "write_error", "output_lock", "OutputBusy", "free_bytes", "lock_path"]
 
 #: the errors of a write that the user can act on: space, quota, the device, a read-only mount
 WRITE_ERRNOS = (errno.ENOSPC, errno.EDQUOT, errno.EIO, errno.EROFS)
@@ -38,6 +39,15 @@ class WriteError(CamarrayError, OSError):
 
 class OutputBusy(CamarrayError):
     """Another process is writing the same output directory."""
+
+
+def file_sha256(path: str) -> str:
+    """The SHA-256 of a file's bytes, hex (read in 1 MiB blocks)."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
 
 
 def free_bytes(path: str) -> int:

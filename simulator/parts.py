@@ -31,6 +31,7 @@ from dataclasses import dataclass
 
 from common.errors import CaptureError, ConfigError
 from common.jsonio import read_json, write_json
+from common.outputs import file_sha256
 from simulator.capture import MANIFEST_KIND, MANIFEST_VERSION, plan_capture, render_capture
 from simulator.config import CaptureConfig, to_dict
 
@@ -105,14 +106,6 @@ def _files(manifest: dict) -> list[str]:
             + [g["path"] for g in manifest["ground_truth"]] + ["rig.json"])
 
 
-def _sha256(path: str) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
-
-
 def part_is_done(path: str) -> bool:
     """Whether the part in ``path`` is whole: complete, and every file it lists there with the size and
     SHA-256 its manifest recorded (a file truncated or changed after the rename — a power cut, a bad disk —
@@ -122,7 +115,7 @@ def part_is_done(path: str) -> bool:
             m = json.load(f)
         if not m.get("complete") or not isinstance(m.get("checksums"), dict):
             return False
-        return all(os.path.getsize(os.path.join(path, rel)) == size and _sha256(os.path.join(path, rel)) == digest
+        return all(os.path.getsize(os.path.join(path, rel)) == size and file_sha256(os.path.join(path, rel)) == digest
                    for rel, (size, digest) in m["checksums"].items())
     except (OSError, ValueError, AttributeError, TypeError):
         return False
@@ -138,7 +131,7 @@ def render_part(cfg: CaptureConfig, out: str, part: Part, progress: bool = False
     shutil.rmtree(tmp, ignore_errors=True)
     manifest = render_capture(part.config(cfg), tmp, progress=progress, ground_truth=part.ground_truth)
     record = {k: v for k, v in manifest.items() if not k.startswith("_")}
-    record["checksums"] = {rel: [os.path.getsize(os.path.join(tmp, rel)), _sha256(os.path.join(tmp, rel))]
+    record["checksums"] = {rel: [os.path.getsize(os.path.join(tmp, rel)), file_sha256(os.path.join(tmp, rel))]
                            for rel in _files(record)}  # what part_is_done checks on every resume
     write_json(os.path.join(tmp, "manifest.json"), record)
     if os.path.exists(final):  # a part that is there but not whole (truncated, corrupted): replaced

@@ -31,7 +31,6 @@ made of it) changes when a file does; :func:`build_scene` refuses files that cha
 
 from __future__ import annotations
 
-import hashlib
 import os
 import re
 import xml.etree.ElementTree as ET
@@ -41,6 +40,7 @@ import tomllib
 
 import scenes
 from common.errors import ConfigError
+from common.outputs import file_sha256
 from scenes.base import Scene, SceneObject
 from scenes.motion import MotionError, load_motion, parse_motion, vertex_files
 from simulator.mitsuba_import import (
@@ -140,14 +140,6 @@ def _check_known(name: str) -> None:
                           "scene file (my_scene.xml)")
 
 
-def _sha256(path: str) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
 def _file_hashes(xml: str, motion: str | None) -> dict[str, str]:
     """sha256 of the scene file, the files it names (``filename`` strings, includes: those that exist), the
     motion file and its vertex files; by absolute path."""
@@ -159,7 +151,7 @@ def _file_hashes(xml: str, motion: str | None) -> dict[str, str]:
         except MotionError:
             data = {}
         paths += vertex_files(data, os.path.dirname(motion))
-    return {p: _sha256(p) for p in dict.fromkeys(os.path.abspath(p) for p in paths) if os.path.isfile(p)}
+    return {p: file_sha256(p) for p in dict.fromkeys(os.path.abspath(p) for p in paths) if os.path.isfile(p)}
 
 
 def _read_toml(path: str) -> dict:
