@@ -24,7 +24,7 @@ import time
 
 from common.errors import CamarrayError
 
-__all__ = ["file_sha256", "WriteError", "WRITE_ERRNOS", "write_error", "output_lock", "OutputBusy", "free_bytes", "lock_path"]
+__all__ = ["nearest_existing", "file_sha256", "WriteError", "WRITE_ERRNOS", "write_error", "output_lock", "OutputBusy", "free_bytes", "lock_path"]
 
 #: the errors of a write that the user can act on: space, quota, the device, a read-only mount
 WRITE_ERRNOS = (errno.ENOSPC, errno.EDQUOT, errno.EIO, errno.EROFS)
@@ -50,12 +50,17 @@ def file_sha256(path: str) -> str:
     return digest.hexdigest()
 
 
-def free_bytes(path: str) -> int:
-    """Free space for an unprivileged writer on the file system that holds ``path`` (or would hold it)."""
+def nearest_existing(path: str) -> str:
+    """``path`` (absolute) if it exists, else its nearest existing ancestor: where it would be made."""
     probe = os.path.abspath(path)
     while not os.path.exists(probe) and os.path.dirname(probe) != probe:
         probe = os.path.dirname(probe)
-    return shutil.disk_usage(probe).free
+    return probe
+
+
+def free_bytes(path: str) -> int:
+    """Free space for an unprivileged writer on the file system that holds ``path`` (or would hold it)."""
+    return shutil.disk_usage(nearest_existing(path)).free
 
 
 def write_error(exc: OSError, need_bytes: int | None = None) -> WriteError:

@@ -172,6 +172,15 @@ def available_memory_bytes() -> int | None:
         return None
 
 
+def frame_counts(cfg: CaptureConfig) -> tuple[int, int, int]:
+    """(cameras rendered, camera frames, ground-truth frames) of a render, counted from its config (not
+    planned: an absurd ``duration_s`` is counted at once), at most: every camera may fire once more."""
+    n_cameras = len(cfg.only_cameras) or len(build_rig(cfg.rig, np.random.default_rng(0)).cameras)
+    n_frames = n_cameras * (math.ceil(cfg.duration_s * cfg.timing.fps) + 1)
+    n_truth = math.ceil(cfg.duration_s * high_speed_rate_hz(n_cameras, cfg.timing.fps)) + len(cfg.gt_times_s)
+    return n_cameras, n_frames, n_truth
+
+
 def render_memory_bytes(cfg: CaptureConfig) -> int:
     """A conservative estimate of a render's peak memory: every camera's exposure active at once (staggered
     triggers and a 24.6 ms readout keep most of them open together), each holding its time-slicing
@@ -179,12 +188,11 @@ def render_memory_bytes(cfg: CaptureConfig) -> int:
     (the frame count grows with the duration: counted, not planned, so an absurd ``duration_s`` is refused
     at once)."""
     w, h = cfg.rig.resolution
-    n_cameras = len(cfg.only_cameras) or len(build_rig(cfg.rig, np.random.default_rng(0)).cameras)  # rendered
+    n_cameras, n_frames, n_truth = frame_counts(cfg)
     open_pixels = w * h * (n_cameras + 2)
-    n_frames = (n_cameras * (math.ceil(cfg.duration_s * cfg.timing.fps) + 1)
-                + math.ceil(cfg.duration_s * high_speed_rate_hz(n_cameras, cfg.timing.fps)) + len(cfg.gt_times_s))
     static = w * h * (n_cameras + 1) * STATIC_BYTES_PER_PIXEL
-    return open_pixels * SCHEDULE_BYTES_PER_PIXEL + static + n_cameras * w * h * 3 * 8 + n_frames * FRAME_RECORD_BYTES
+    return (open_pixels * SCHEDULE_BYTES_PER_PIXEL + static + n_cameras * w * h * 3 * 8
+            + (n_frames + n_truth) * FRAME_RECORD_BYTES)
 
 
 def check_capture_fits(cfg: CaptureConfig) -> None:
@@ -211,9 +219,7 @@ def render_disk_bytes(cfg: CaptureConfig, ground_truth: bool = True) -> int:
     """An estimate of the bytes a render writes: every camera frame, and its ground truth (uncompressed
     sizes: what ZIP saves on the truth's ids and depth is the margin)."""
     w, h = cfg.rig.resolution
-    n_cameras = len(cfg.only_cameras) or len(build_rig(cfg.rig, np.random.default_rng(0)).cameras)
-    n_frames = n_cameras * (math.ceil(cfg.duration_s * cfg.timing.fps) + 1)
-    n_truth = math.ceil(cfg.duration_s * high_speed_rate_hz(n_cameras, cfg.timing.fps)) + len(cfg.gt_times_s)
+    _, n_frames, n_truth = frame_counts(cfg)
     per_frame = CAMERA_FRAME_BYTES_PER_PIXEL + (CAMERA_TRUTH_BYTES_PER_PIXEL if cfg.render.camera_truth else 0)
     return w * h * (n_frames * per_frame + (n_truth * TRUTH_FRAME_BYTES_PER_PIXEL if ground_truth else 0))
 

@@ -54,13 +54,15 @@ def ensure_calibration(cal_dir: str, preset: str, sensor_seed: int, progress: bo
     (sensor, seed, resolution, summary)."""
     path = os.path.join(cal_dir, "calibration.json")
     unreadable = f"{path} is unreadable; delete it and run again"
-    lacking = missing_cameras(cal_dir, base, read_json(path, ConfigError, unreadable)) if os.path.exists(path) else None
+    record = read_json(path, ConfigError, unreadable) if os.path.exists(path) else None
+    lacking = missing_cameras(cal_dir, base, record) if record is not None else None
     if lacking is None or lacking:
         if log:
             log(f"calibrating {what}" if lacking is None else f"calibrating {what} again: the calibration in "
                 f"{cal_dir} is of a block that lacks {len(lacking)} of its cameras (e.g. camera {lacking[0]})")
         calibrate(cal_dir, preset, sensor_seed, progress=progress, base=base)
-    return load_calibration(path), read_json(path, ConfigError, unreadable)
+        record = read_json(path, ConfigError, unreadable)
+    return load_calibration(path), record
 
 
 def sense(render_dir: str, cal: Calibration, preset: str, seed: int, stream: str = "raw",

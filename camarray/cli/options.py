@@ -17,7 +17,7 @@ import tempfile
 
 import scenes
 from common.errors import ConfigError
-from common.outputs import output_lock
+from common.outputs import nearest_existing, output_lock
 from sensors.presets import DEFAULT_SENSOR
 from simulator.config import RIG_PRESET_TABLE, CaptureConfig, RenderConfig, RigConfig
 from simulator.rig_file import is_rig_file, load_rig_file, rig_timing
@@ -86,12 +86,7 @@ def check_writable(path: str, option: str = "--out") -> None:
     """Refuse, before any work starts, an output directory that cannot be created or written, or that
     another process is writing (:func:`common.outputs.output_lock`: held until the command ends). Nothing is
     left behind: a later refusal (a bad scene parameter, say) must not leave an empty output directory."""
-    target = probe = os.path.abspath(path)
-    while not os.path.exists(probe):  # the nearest existing ancestor decides
-        parent = os.path.dirname(probe)
-        if parent == probe:
-            break
-        probe = parent
+    target, probe = os.path.abspath(path), nearest_existing(path)  # the nearest existing ancestor decides
     if os.path.exists(probe) and not os.path.isdir(probe):
         raise ConfigError(f"{option} {path}: {probe} is a file, not a directory; choose another {option}")
     try:

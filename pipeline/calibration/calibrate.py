@@ -1,11 +1,11 @@
 """The array's calibration procedure, closed loop through a host (CVPR04 §3.3, §3.4; SIG05 §4.1).
 
-Every function here drives the cameras through a *host*: any object with ``n_cameras``, ``cameras`` (the
+Every function here drives the cameras through a *host*: any object with ``n_cameras``, ``captured`` (the
 indices of the cameras it drives: every camera of the rig, or a block of them), ``reference``, ``cfa``,
 ``resolution``, ``nominal_focal_length_px``, ``object_distance_m``, ``registers(k)``, ``set_registers(k, r)``,
-``capture(frame=0, cameras=None)`` (raw Bayer; default: its ``cameras``) and ``capture_rgb(…)`` (the boards'
+``capture(frame=0, cameras=None)`` (raw Bayer; default: its ``captured``) and ``capture_rgb(…)`` (the boards'
 demosaiced frames) — :class:`camarray.cameras.host.ArrayHost` on the virtual array, a real array's host otherwise.
-Only the host's ``cameras`` are calibrated; per-camera arrays stay indexed by camera (0 … ``n_cameras`` − 1),
+Only the host's ``captured`` cameras are calibrated; per-camera arrays stay indexed by camera (0 … ``n_cameras`` − 1),
 a camera not driven being one not measured (NaN). Nothing here reads a file.
 
 1. :func:`geometric_calibration`: checkerboard corners → homography to the reference (:mod:`pipeline.geometric`)
