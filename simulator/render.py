@@ -12,13 +12,13 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-import sys
 import time
 from collections import Counter
 
 import numpy as np
 
 from common.errors import ConfigError
+from common.progress import progress_bar
 from scenes.base import Scene
 from simulator.timeslice import Exposure, TimeLattice, choose_lattice, render_exposures
 
@@ -105,7 +105,7 @@ class CaptureRenderer:
 
     def run(self, seed: int, on_done, progress: bool = True) -> dict:
         """Render everything; return statistics (samples, wall time, lattice, per-camera static fractions)."""
-        bar = _progress_bar if progress else (lambda it: it)
+        bar = (lambda it: progress_bar("camarray render", "bin", it)) if progress else (lambda it: it)
         batch = self.plan.cfg.render.batch_pixels
         t0 = time.perf_counter()
         if self.reuse_note is not None:
@@ -208,7 +208,4 @@ def _reuse_note(scene: Scene, render) -> str | None:
 
 
 def _progress_bar(it):
-    from tqdm import tqdm  # noqa: PLC0415
-
-    return tqdm(it, desc="camarray render", unit="bin", file=sys.stderr, leave=False,
-                mininterval=0.5, disable=None)
+    return progress_bar("camarray render", "bin", it)

@@ -68,6 +68,7 @@ def test_a_copy_of_the_naive_frames_scores_exactly_as_naive(run, fresh, tmp_path
     p = _evaluate(fresh, ("mine", mine))
     assert p.returncode == 0, p.stderr[-3000:]
     assert "reusing the run's reconstruction" in p.stderr  # one row added: the built-in methods not rebuilt
+    assert "reusing the built-in methods' scores (naive, retimed, retimed_sliced" in p.stderr  # nor scored again
     scores = json.loads((fresh / "scores.json").read_text())
     _assert_scores_as(scores, "mine", "naive")
     assert scores["methods"]["mine"]["user_method"]["dir"] == str(mine)

@@ -12,12 +12,12 @@ import copy
 import json
 import math
 import os
-import sys
 import tempfile
 
 import scenes
 from common.errors import ConfigError
 from common.outputs import nearest_existing, output_lock
+from common.progress import progress_bar as bar
 from sensors.presets import DEFAULT_SENSOR
 from simulator.config import RIG_PRESET_TABLE, CaptureConfig, RenderConfig, RigConfig
 from simulator.rig_file import is_rig_file, load_rig_file, rig_timing
@@ -102,13 +102,8 @@ def check_writable(path: str, option: str = "--out") -> None:
 
 
 def progress_bar(desc: str, unit: str):
-    """A tqdm wrapper for an iterable (to stderr, hidden when it is not a terminal)."""
-    def bar(it):
-        from tqdm import tqdm  # noqa: PLC0415
-
-        return tqdm(list(it), desc=desc, unit=unit, file=sys.stderr, leave=False, disable=None)
-
-    return bar
+    """A progress bar over an iterable (:func:`common.progress.progress_bar`), as a function of it."""
+    return lambda it: bar(desc, unit, list(it))
 
 
 def add_capture_options(p: argparse.ArgumentParser, defaults: CaptureConfig) -> None:

@@ -37,6 +37,7 @@ import time
 from camarray.dataset.config import DatasetSpec, Sample
 from common.errors import ConfigError
 from common.jsonio import read_json, write_json
+from common.progress import progress_bar
 from simulator.config import to_dict
 from simulator.parts import Part, part_dir, part_is_done, plan_parts, start
 
@@ -224,11 +225,7 @@ def _submit_and_wait(client, spec: DatasetSpec, out: str, todo: list[Sample], do
         futures += part_futures + [finish]
         finishing[finish.key] = sample
         owners.update({f.key: sample for f in [*part_futures, finish]})
-    bar = None
-    if progress:
-        from tqdm import tqdm  # noqa: PLC0415
-
-        bar = tqdm(total=len(futures), desc="camarray dataset", unit="task", dynamic_ncols=True)
+    bar = progress_bar("camarray dataset", "task", total=len(futures)) if progress else None
     reports, failed = [], {}
     try:
         for fut in as_completed(futures):

@@ -36,6 +36,7 @@ is a stack of bands from different cameras, and the bands move down by (1/h) / r
 from __future__ import annotations
 
 import warnings
+from collections.abc import Callable, Iterable
 
 import numpy as np
 
@@ -176,9 +177,13 @@ def matched(recon: Reconstruction, gt_times: np.ndarray, hz: float) -> dict:
 
 
 def score_methods(recon: Reconstruction, gt: GroundTruth, colour_map: np.ndarray, homographies: dict,
-                  rig: Rig, cfg: CaptureConfig, user: dict[str, Sequence] | None = None) -> tuple[dict, dict, np.ndarray]:
+                  rig: Rig, cfg: CaptureConfig, user: dict[str, Sequence] | None = None, known: dict | None = None,
+                  each: Callable[[Iterable], Iterable] = lambda methods: methods) -> tuple[dict, dict, np.ndarray]:
     """``scores.json`` content, the scored sequences ({method: (frames, ground-truth indices)}) and the
     ground truth through the ideal camera.
+
+    ``known``: methods already scored on these very inputs ({name: its ``scores.json`` entry}), taken as they
+    are instead of being scored again. ``each`` wraps the loop over the methods scored (a progress bar).
 
     ``user``: a user's methods ({name: frames (T, H, W, 3) float32 DN and their instants, checked by
     :func:`evaluation.highspeed.methods.check_method`}), scored with the same metrics beside the built-in ones, on the
@@ -211,7 +216,9 @@ def score_methods(recon: Reconstruction, gt: GroundTruth, colour_map: np.ndarray
                                "fit": "3×4 affine colour map: ColorChecker radiance → calibrated reference camera, "
                                       "centre third"},
               "depth_of_field_m": dof, "methods": {}}
-    for name, (seq, idx) in sequences.items():
+    known = known or {}
+    scores["methods"].update({name: known[name] for name in sequences if name in known})
+    for name, (seq, idx) in each([item for item in sequences.items() if item[0] not in known]):
         mask_full = common & np.isfinite(seq).all(-1).all(0)
         static = np.all(gt.ids[idx] == gt.ids[idx][:1], axis=0) & np.all(gt.ids[idx] != MOVING_ID, axis=0)
         est_moving = _moving(seq)
@@ -243,6 +250,7 @@ def score_methods(recon: Reconstruction, gt: GroundTruth, colour_map: np.ndarray
         }
         if name in (user or {}):
             scores["methods"][name]["user_method"] = {"frames_given": len(user[name].times_s)}
+    scores["methods"] = {name: scores["methods"][name] for name in sequences}  # in the methods' order
     if cfg.scene == "balloon":
         scores["rupture"] = rupture_origins(sequences, ideal, gt.ids, gt.manifest["scene_config"], rig)
     return scores, sequences, ideal

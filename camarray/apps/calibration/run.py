@@ -39,6 +39,7 @@ from camarray.apps.calibration.report import write_report
 from camarray.cameras.host import ArrayHost
 from common.errors import ConfigError, SensorError
 from common.jsonio import write_json
+from common.progress import Stages
 from evaluation.calibration import evaluate_calibration
 from pipeline.calibration.calibrate import (
     CHECKERBOARD_SQUARE_M,
@@ -57,6 +58,7 @@ __all__ = ["calibrate", "check_calibration_dir", "ensure_targets", "target_captu
            "calibration_cameras", "check_calibration_cameras", "missing_cameras", "TARGETS", "MIN_CALIBRATION_WIDTH"]
 
 TARGETS = ("checkerboard", "colorchecker", "white", "checkerboard-near", "flat")  #: placed by target_scenes
+FITTING_STAGES = ("homographies", "colour registers", "flat fields", "scores and report")  #: the bar's stages
 TARGET_SPP = 16  #: static targets: enough samples that render noise stays below sensor noise
 
 
@@ -234,61 +236,66 @@ def calibrate(directory: str, preset: str = DEFAULT_SENSOR, sensor_seed: int = 0
     def host(name: str) -> ArrayHost:  # the run's cameras (those calibrated), wherever the targets were rendered
         return ArrayHost(paths[name], preset, sensor_seed, cameras_at=run_res, cameras=only or None)
 
-    board = host("checkerboard")
-    resolution, distance = board.resolution, board.object_distance_m
-    geometry, parallax = geometric_calibration(board, host("checkerboard-near"), _square_m(paths["checkerboard"]))
-    excluded = {k for k, g in geometry.items() if g["status"] != "ok"}
-    homographies = {k: np.array(g["homography"]) for k, g in geometry.items() if g["status"] == "ok"}
-    colour = colour_calibration(host("colorchecker"), host("white"), excluded, homographies)
-    box = host("flat")  # the light box, with each camera's calibrated gains and offsets
-    flats = measure_flat_fields(box, {k: box.registers(k).with_(gain=tuple(c["registers"]["gain"]),
-                                                                 offset=tuple(c["registers"]["offset"]))
-                                      for k, c in colour["cameras"].items()})
-    scale = run_res[0] / resolution[0]  # 1 unless calibrated at the native resolution for a binned run
-    cameras = {}
-    for k in range(board.n_cameras):
-        if k not in board.captured:  # outside the block: never captured, so nothing is known of it
-            cameras[str(k)] = {"status": NOT_CALIBRATED}
-            continue
-        g, c = geometry[k], colour["cameras"][k]
-        status = g["status"] if g["status"] != "ok" else c["status"]
-        cameras[str(k)] = {**{key: v for key, v in g.items() if key != "status"},
-                           **{key: v for key, v in c.items() if key != "status"},
-                           "flat_field": flats[k].round(4).tolist(), "status": status}
-        if "homography" in g and scale != 1:  # the run's pixels; what was measured is kept beside it
-            cameras[str(k)]["homography_at_calibration"] = g["homography"]
-            cameras[str(k)]["homography"] = scale_homography(np.array(g["homography"]), scale).tolist()
-    if scale != 1:  # the plane's coordinates from the run's reference pixels
-        parallax["plane_from_reference_px"] = (np.array(parallax["plane_from_reference_px"])
-                                               @ np.diag([1 / scale, 1 / scale, 1.0])).tolist()
-    calibrated = {k: v for k, v in cameras.items() if v["status"] != NOT_CALIBRATED}
-    ref_status = cameras[str(board.reference)]["status"]
-    if ref_status != "ok":  # everything is matched to the reference: without it nothing is calibrated
-        n_out = sum(v["status"] != "ok" for v in calibrated.values())
-        raise SensorError(f"calibration failed: the reference camera {board.reference} is {ref_status} "
-                          f"({n_out} of {len(calibrated)} cameras excluded); at {resolution[0]}x{resolution[1]} "
-                          "the ColorChecker may be too small to find — use a higher --resolution (320x240 works)")
-    result = {
-        "kind": CALIBRATION_KIND, "sensor": preset, "sensor_seed": sensor_seed, "reference": board.reference,
-        "resolution": list(run_res), "calibrated_at": list(resolution), "object_distance_m": distance,
-        **({"only_cameras": list(only)} if only else {}),  # a block: the cameras calibrated (absent: every one)
-        "targets": paths,
-        "summary": {
-            "cameras": board.n_cameras,
-            "excluded": {k: v["status"] for k, v in calibrated.items() if v["status"] != "ok"},
-            "reprojection_rms_px_median": float(np.median([g["reprojection_rms_px"] for g in geometry.values()
-                                                           if g["status"] == "ok"])),
-            "register_iterations_max": int(max(c["iterations"] for c in colour["cameras"].values())),
-            "plane_parallax": parallax,
-            "delta_e00": colour["delta_e00"],
-        },
-        "white_card": colour["white_card"],
-        "cameras": cameras,
-    }
-    write_json(os.path.join(directory, "calibration.json"), result)
-    scores = evaluate_calibration(result, paths["checkerboard"])
-    write_json(os.path.join(directory, "calibration_eval.json"), scores)
-    write_report(directory, result, scores, host("colorchecker"), colour["_cal"], colour["_config"])
+    with Stages("camarray calibrate", FITTING_STAGES, enabled=progress) as stages:
+        stages.start("homographies")
+        board = host("checkerboard")
+        resolution, distance = board.resolution, board.object_distance_m
+        geometry, parallax = geometric_calibration(board, host("checkerboard-near"), _square_m(paths["checkerboard"]))
+        excluded = {k for k, g in geometry.items() if g["status"] != "ok"}
+        homographies = {k: np.array(g["homography"]) for k, g in geometry.items() if g["status"] == "ok"}
+        stages.start("colour registers")
+        colour = colour_calibration(host("colorchecker"), host("white"), excluded, homographies)
+        stages.start("flat fields")
+        box = host("flat")  # the light box, with each camera's calibrated gains and offsets
+        flats = measure_flat_fields(box, {k: box.registers(k).with_(gain=tuple(c["registers"]["gain"]),
+                                                                     offset=tuple(c["registers"]["offset"]))
+                                          for k, c in colour["cameras"].items()})
+        scale = run_res[0] / resolution[0]  # 1 unless calibrated at the native resolution for a binned run
+        cameras = {}
+        for k in range(board.n_cameras):
+            if k not in board.captured:  # outside the block: never captured, so nothing is known of it
+                cameras[str(k)] = {"status": NOT_CALIBRATED}
+                continue
+            g, c = geometry[k], colour["cameras"][k]
+            status = g["status"] if g["status"] != "ok" else c["status"]
+            cameras[str(k)] = {**{key: v for key, v in g.items() if key != "status"},
+                               **{key: v for key, v in c.items() if key != "status"},
+                               "flat_field": flats[k].round(4).tolist(), "status": status}
+            if "homography" in g and scale != 1:  # the run's pixels; what was measured is kept beside it
+                cameras[str(k)]["homography_at_calibration"] = g["homography"]
+                cameras[str(k)]["homography"] = scale_homography(np.array(g["homography"]), scale).tolist()
+        if scale != 1:  # the plane's coordinates from the run's reference pixels
+            parallax["plane_from_reference_px"] = (np.array(parallax["plane_from_reference_px"])
+                                                   @ np.diag([1 / scale, 1 / scale, 1.0])).tolist()
+        calibrated = {k: v for k, v in cameras.items() if v["status"] != NOT_CALIBRATED}
+        ref_status = cameras[str(board.reference)]["status"]
+        if ref_status != "ok":  # everything is matched to the reference: without it nothing is calibrated
+            n_out = sum(v["status"] != "ok" for v in calibrated.values())
+            raise SensorError(f"calibration failed: the reference camera {board.reference} is {ref_status} "
+                              f"({n_out} of {len(calibrated)} cameras excluded); at {resolution[0]}x{resolution[1]} "
+                              "the ColorChecker may be too small to find — use a higher --resolution (320x240 works)")
+        result = {
+            "kind": CALIBRATION_KIND, "sensor": preset, "sensor_seed": sensor_seed, "reference": board.reference,
+            "resolution": list(run_res), "calibrated_at": list(resolution), "object_distance_m": distance,
+            **({"only_cameras": list(only)} if only else {}),  # a block: the cameras calibrated (absent: every one)
+            "targets": paths,
+            "summary": {
+                "cameras": board.n_cameras,
+                "excluded": {k: v["status"] for k, v in calibrated.items() if v["status"] != "ok"},
+                "reprojection_rms_px_median": float(np.median([g["reprojection_rms_px"] for g in geometry.values()
+                                                               if g["status"] == "ok"])),
+                "register_iterations_max": int(max(c["iterations"] for c in colour["cameras"].values())),
+                "plane_parallax": parallax,
+                "delta_e00": colour["delta_e00"],
+            },
+            "white_card": colour["white_card"],
+            "cameras": cameras,
+        }
+        write_json(os.path.join(directory, "calibration.json"), result)
+        stages.start("scores and report")
+        scores = evaluate_calibration(result, paths["checkerboard"])
+        write_json(os.path.join(directory, "calibration_eval.json"), scores)
+        write_report(directory, result, scores, host("colorchecker"), colour["_cal"], colour["_config"])
     s, t = result["summary"], scores["summary"]
     de = s["delta_e00"]
     result["summary_line"] = (

@@ -39,6 +39,7 @@ from camarray.apps.highspeed.report import (
 )
 from common.errors import ConfigError
 from common.jsonio import read_json, read_json_object, write_json
+from common.progress import progress_bar
 from evaluation.highspeed.methods import (
     capture_span_s,
     check_method,
@@ -162,7 +163,7 @@ def run_highspeed(scene: str, out: str, base: CaptureConfig, preset: str = DEFAU
         **({"gop": gop} if stream == "mpeg2" else {}), "overlap": overlap,
         "retiming_phases_s": {str(k): v for k, v in phases.items()},
         "captures": {name: os.path.relpath(d, out) for name, d in captures.items()}})
-    return evaluate_run(out, log=_log)
+    return evaluate_run(out, log=_log, progress=progress)
 
 
 def read_run_record(run_dir: str) -> dict:
@@ -292,15 +293,20 @@ def reconstruct(run_dir: str, out: str) -> Reconstruction:
 
 
 def _score(run_dir: str, run: dict, cal: Calibration, recon: Reconstruction,
-           user: dict[str, Sequence], log=_log) -> tuple[dict, dict, np.ndarray]:
-    """The scores of every method (and of ``user``'s), the scored sequences and the ideal camera's truth."""
+           user: dict[str, Sequence], log=_log, known: dict | None = None,
+           progress: bool = False) -> tuple[dict, dict, np.ndarray]:
+    """The scores of every method (and of ``user``'s; ``known``: methods scored already on these inputs, taken
+    as they are), the scored sequences and the ideal camera's truth."""
     log("scoring against the ground truth")
     truth_dir = os.path.join(run_dir, "naive")
     cfg, rig, gt = load_config(truth_dir), load_rig(truth_dir), load_ground_truth(truth_dir)
     calibration = read_json(os.path.join(run_dir, "calibration.json"), ConfigError,
                             f"{run_dir}/calibration.json is unreadable")
     colour_map = ideal_colour_map(run_dir, cal, calibration)
-    scores, sequences, ideal = score_methods(recon, gt, colour_map, cal.homographies, rig, cfg, user)
+    scores, sequences, ideal = score_methods(
+        recon, gt, colour_map, cal.homographies, rig, cfg, user, known,
+        each=lambda methods: progress_bar("camarray scoring", "method", methods, enabled=progress))
+    scores["inputs_sha256"] = _inputs_digest(run_dir, run)  # what was scored: builtin_scores reuses them
     scores["retiming_phases_s"] = run["retiming_phases_s"]
     scores["missing_frames"] = {name: recon.missing_frames[name] for name in ("naive", "retimed")}
     scores["excluded_cameras"] = {str(k): v for k, v in cal.excluded.items()}
@@ -310,6 +316,17 @@ def _score(run_dir: str, run: dict, cal: Calibration, recon: Reconstruction,
     scores["seed"] = cfg.seed
     scores["sensor_seed"] = run["sensor_seed"]
     return scores, sequences, ideal
+
+
+def _builtin_scores(run_dir: str, run: dict, recon: Reconstruction) -> dict | None:
+    """The built-in methods' entries of the run's ``scores.json`` when they were scored on the very inputs the
+    run has now (its :func:`_inputs_digest`) and every one of ``recon``'s methods is there; else None."""
+    previous = read_json_object(os.path.join(run_dir, "scores.json")) or {}
+    methods = previous.get("methods")
+    if previous.get("inputs_sha256") != _inputs_digest(run_dir, run) or not isinstance(methods, dict) \
+            or not set(recon.sequences) <= set(methods):
+        return None
+    return {name: methods[name] for name in recon.sequences}
 
 
 def _check_names(names) -> None:
@@ -338,10 +355,11 @@ def _user_methods(methods: dict[str, str], captures: dict, run_dir: str) -> tupl
     return user, sources
 
 
-def evaluate_run(out: str, methods: dict[str, str] | None = None, log=None) -> dict:
+def evaluate_run(out: str, methods: dict[str, str] | None = None, log=None, progress: bool = True) -> dict:
     """``camarray evaluate RUN [--method NAME=DIR ...]``: rebuild every reconstruction from the run's
     host-side files (with ``methods``: reuse the one the run holds when it was made from the same captures and
-    calibration, :func:`_stored_reconstruction`), score it — and each of a user's ``methods`` ({name: directory in the
+    calibration, :func:`_stored_reconstruction`, and the built-in methods' scores when they were scored on those
+    inputs, :func:`_builtin_scores`), score it — and each of a user's ``methods`` ({name: directory in the
     :mod:`evaluation.highspeed.methods` format}) beside them — against the ground truth; write ``scores.json``,
     ``scores.md`` (both replaced only once everything is scored) and pictures. A user's method that cannot be
     scored is refused (:class:`ConfigError`) before anything is written — or, when none of its frames is near
@@ -352,12 +370,16 @@ def evaluate_run(out: str, methods: dict[str, str] | None = None, log=None) -> d
     loaded = _load_run(out)
     user, sources = _user_methods(methods, loaded[2], out)
     stored = _stored_reconstruction(out, loaded[0]) if methods else None
+    known = None
     if stored is not None:  # adding a user's method: the built-in ones are what the run's files already hold
         log("reusing the run's reconstruction (made from the same captures and calibration)")
         run, cal, recon = loaded[0], loaded[1], stored
+        known = _builtin_scores(out, run, recon)
+        if known is not None:
+            log(f"reusing the built-in methods' scores ({', '.join(known)}: scored on the same inputs)")
     else:
         run, cal, recon = _reconstruct(out, out, loaded, log=log)
-    scores, sequences, ideal = _score(out, run, cal, recon, user, log)
+    scores, sequences, ideal = _score(out, run, cal, recon, user, log, known, progress)
     for name, where in sources.items():
         scores["methods"][name]["user_method"].update(where)
     write_pictures(out, sequences, ideal)
