@@ -80,17 +80,22 @@ def test_every_figure_the_readme_states_is_its_files(words, fmt, fields):
     assert text in README, f"README.md should say {text!r} ({', '.join(f'{p}: {k}' for p, k in fields)})"
 
 
-def _quick_start_commands() -> list[str]:
-    """The Quick start's ``.venv/bin/camarray …`` lines (continuations joined, comments and ``&&`` split)."""
+def _quick_start_lines() -> list[tuple[list[str], bool]]:
+    """The Quick start's lines after set-up (continuations joined): each line's shell commands (``&&`` split)
+    and whether its comment marks it *long*."""
     block = README.split("## Quick start", 1)[1].split("```bash", 2)[2].split("```", 1)[0]
-    joined = re.sub(r"\\\n\s*", " ", block)
-    commands = []
-    for line in joined.splitlines():
-        for part in line.split("#", 1)[0].split("&&"):
-            part = part.strip()
-            if part.startswith(".venv/bin/camarray "):
-                commands.append(part[len(".venv/bin/camarray "):])
-    return commands
+    lines = []
+    for line in re.sub(r"\\\n\s*", " ", block).splitlines():
+        code, _, comment = line.partition("#")
+        if code.strip():
+            lines.append(([part.strip() for part in code.split("&&")], comment.strip().startswith("long")))
+    return lines
+
+
+def _quick_start_commands() -> list[str]:
+    """The Quick start's ``.venv/bin/camarray …`` commands, arguments only."""
+    return [part[len(".venv/bin/camarray "):] for parts, _ in _quick_start_lines() for part in parts
+            if part.startswith(".venv/bin/camarray ")]
 
 
 def test_the_quick_start_has_its_commands():
@@ -120,3 +125,30 @@ def test_every_quick_start_input_is_made_by_an_earlier_step():
         for m in re.finditer(r"--method \w+=(\S+)", code):
             assert m.group(1) in made, f"{m.group(1)} is read before any step makes it: {line.strip()}"
         made |= set(re.findall(r"--out (\S+)", code)) | set(re.findall(r"cp -r \S+ (\S+)", code))
+
+
+@pytest.mark.slow
+def test_the_quick_start_runs_as_written_in_order(tmp_path, monkeypatch, capfd):
+    """Every Quick-start line not marked *long* runs as written, in order (in this process, through
+    :func:`camarray.cli.main`), from a scratch directory with a link to the repository's ``docs/``: it exits 0
+    and each ``--out`` it names holds a finished output."""
+    import shlex
+
+    from conftest import run_main
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "docs").symlink_to(ROOT / "docs")
+    ran = []
+    for parts, long in _quick_start_lines():
+        if long:
+            continue
+        for part in parts:
+            assert part.startswith(".venv/bin/camarray "), f"only camarray commands run here: {part}"
+            argv = shlex.split(part)[1:]
+            p = run_main(argv, capfd, timeout_s=300)
+            assert p.returncode == 0, f"{part}: {p.stderr[-2000:]}"
+            out = pathlib.Path(argv[argv.index("--out") + 1] if "--out" in argv else argv[argv.index("--plot") + 1])
+            manifest = out / "manifest.json"
+            assert (json.loads(manifest.read_text())["complete"] if manifest.exists() else any(out.iterdir())), part
+            ran.append(argv[0])
+    assert len(ran) >= 4, ran  # the quick renders (scene, rig, user scene) and the sampling plots
