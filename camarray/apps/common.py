@@ -20,6 +20,7 @@ from camarray.cameras.host import ArrayHost
 from camarray.cameras.sensor_pass import apply_sensors
 from common.errors import ConfigError, SensorError
 from common.jsonio import read_json, read_json_object
+from common.progress import progress_bar
 from evaluation.highspeed.scores import ideal_camera
 from evaluation.truth import camera_radiance
 from pipeline.calibration.file import Calibration, load_calibration
@@ -66,12 +67,14 @@ def ensure_calibration(cal_dir: str, preset: str, sensor_seed: int, progress: bo
 
 
 def sense(render_dir: str, cal: Calibration, preset: str, seed: int, stream: str = "raw",
-          phases: dict | None = None, gop: int = DEFAULT_GOP, bitrate_bps: int | None = None) -> str:
+          phases: dict | None = None, gop: int = DEFAULT_GOP, bitrate_bps: int | None = None,
+          progress: bool = False) -> str:
     """Pass a render through the array's sensors configured by the calibration (its gain and offset
     registers; ``phases``: trigger phases too); return the host-side capture's directory. MPEG-2 at
-    ``bitrate_bps`` (None: the default for the frame size)."""
-    return apply_sensors(render_dir, preset, stream, bitrate_bps, seed, cal.register_overrides(phases),
-                         gop=gop)["_dir"]
+    ``bitrate_bps`` (None: the default for the frame size); ``progress``: a bar over the cameras."""
+    return apply_sensors(render_dir, preset, stream, bitrate_bps, seed, cal.register_overrides(phases), gop=gop,
+                         progress=lambda cameras: progress_bar("camarray sensors", "camera", cameras,
+                                                               enabled=progress))["_dir"]
 
 
 def _delivered_chart(cal_dir: str, cal: Calibration, calibration: dict) -> np.ndarray:

@@ -60,7 +60,7 @@ def run_foliage(out: str, base: CaptureConfig, depth_m: float | None = None, fra
     ensure_capture(dataclasses.replace(one, scene_params={**one.scene_params, "leaves": False}), paths["truth"], progress,
             ground_truth=True)
     cal, calibration = ensure_calibration(paths["capture"], preset, sensor_seed, progress, log=_log)
-    capture = os.path.relpath(sense(paths["capture"], cal, preset, sensor_seed), paths["capture"])
+    capture = os.path.relpath(sense(paths["capture"], cal, preset, sensor_seed, progress=progress), paths["capture"])
     host_side = host_pictures(paths["capture"], capture, frame, depth_m)  # the pipeline: host-side data only
     host, views, mattes, n_frames = host_side["host"], host_side["views"], host_side["mattes"], host_side["frames"]
     cameras, depth, ref = sorted(views), host_side["depth_m"], cal.reference

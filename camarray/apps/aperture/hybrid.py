@@ -89,7 +89,7 @@ def run_hybrid(out: str, base: CaptureConfig, depth_m: float | None = None, pres
     ensure_capture(capture_cfg, paths["capture"], progress, ground_truth=False)
     _log(f"rendering camera {ref} again, alone, with the short exposure (the take; its light is the truth)")
     ensure_capture(take_cfg, paths["take"], progress, ground_truth=False)
-    sensed = {name: os.path.relpath(sense(paths[name], cal, preset, sensor_seed), paths[name])
+    sensed = {name: os.path.relpath(sense(paths[name], cal, preset, sensor_seed, progress=progress), paths[name])
               for name in ("capture", "take")}
     host_side = host_pictures((paths["capture"], sensed["capture"]), (paths["take"], sensed["take"]), cal_path,
                               depth_m)  # the pipeline: host-side frames, registers and calibration only

@@ -79,7 +79,7 @@ def _capture(cfg: CaptureConfig, out: str, cal: Calibration, preset: str, seed: 
              bitrate_bps: int | None = None) -> str:
     """Render and pass through the sensors; return the host-side sensor directory."""
     render_capture(cfg, out, progress=progress, ground_truth=ground_truth)
-    return sense(out, cal, preset, seed, stream, phases, gop, bitrate_bps)
+    return sense(out, cal, preset, seed, stream, phases, gop, bitrate_bps, progress)
 
 
 def _low_light_exposures(hz: float, k: int) -> dict:

@@ -88,7 +88,8 @@ def _capture(cfg: CaptureConfig, out: str, cal, preset: str, sensor_seed: int, p
              progress: bool) -> str:
     """Render (unless already there) and pass through the sensors with the phases in the registers."""
     ensure_capture(cfg, out, progress, ground_truth=False)
-    return os.path.relpath(sense(out, cal, preset, sensor_seed, phases={k: phases[k] for k in cal.registers}), out)
+    return os.path.relpath(sense(out, cal, preset, sensor_seed, phases={k: phases[k] for k in cal.registers},
+                                 progress=progress), out)
 
 
 def load_host_views(run_dir: str, trigger: str) -> tuple[dict, ArrayViews]:
