@@ -34,7 +34,7 @@ from pipeline.streams import (
 from sensors.stream import DEFAULT_GOP
 from simulator.config import CaptureConfig
 
-__all__ = ["logger", "ensure_calibration", "sense", "ideal_colour_map", "load_frames", "load_views",
+__all__ = ["logger", "ensure_calibration", "sense", "ideal_colour_map", "host_capture_dir", "load_frames", "load_views",
            "markdown_table"]
 
 
@@ -96,7 +96,7 @@ def ideal_colour_map(cal_dir: str, cal: Calibration, calibration: dict) -> np.nd
     return ideal_camera(light, _delivered_chart(cal_dir, cal, calibration), centre_third(light.shape[1::-1]))
 
 
-def _capture_dir(directory: str, capture: str | None) -> str:
+def host_capture_dir(directory: str, capture: str | None) -> str:
     """The host-side capture of ``directory``: a run's ``naive`` capture, ``capture`` (a sub-directory), or
     the one sensor capture found below it."""
     run = os.path.join(directory, "run.json")
@@ -124,7 +124,7 @@ def load_frames(directory: str, frames=None, capture: str | None = None,
     if not os.path.exists(cal_path):
         raise SensorError(f"{directory} has no calibration.json; run camarray calibrate {directory}")
     cal = load_calibration(cal_path)
-    host = load_host_capture(_capture_dir(directory, capture))
+    host = load_host_capture(host_capture_dir(directory, capture))
     out: dict[int, dict] = {}
     for e, rgb in read_streamed_frames(host):
         if (frames is None or e["frame"] in frames) and e["camera"] in cal.homographies:

@@ -21,7 +21,7 @@ import signal
 import sys
 import threading
 
-from camarray.cli import aperture, chain, dataset, interpolate, mosaic, report, tools, world
+from camarray.cli import aperture, chain, dataset, export, interpolate, mosaic, report, tools, world
 from camarray.cli.options import HELD_OUTPUTS, Parser, capture_config_from_args
 from common.errors import CamarrayError
 from common.outputs import WRITE_ERRNOS, write_error
@@ -38,7 +38,7 @@ def build_parser() -> tuple[Parser, dict]:
                     "(Wilburn et al. 2004/2005), rendered row by row with Mitsuba 3.")
     sub = parser.add_subparsers(dest="command", parser_class=Parser, required=True)
     handlers = {}
-    for group in (world, chain, aperture, mosaic, interpolate, dataset, tools, report):
+    for group in (world, chain, aperture, mosaic, interpolate, dataset, export, tools, report):
         handlers.update(group.add_parsers(sub))
     return parser, handlers
 
