@@ -6,6 +6,7 @@
 * :mod:`camarray.cli.mosaic` — ``mosaic``;
 * :mod:`camarray.cli.interpolate` — ``interpolate``;
 * :mod:`camarray.cli.dataset` — ``dataset``;
+* :mod:`camarray.cli.export` — ``export``;
 * :mod:`camarray.cli.tools` — ``dof``, ``budget``, ``sampling``, ``bench``;
 * :mod:`camarray.cli.report` — ``report``.
 
