@@ -31,7 +31,8 @@ from common.timing import CameraTiming
 from sensors.registers import Registers
 from sensors.stream import board_rgb, decode_mpeg2
 
-__all__ = ["SENSOR_MANIFEST_KIND", "HostCapture", "HostFrame", "load_host_capture", "read_streamed_frames"]
+__all__ = ["SENSOR_MANIFEST_KIND", "HostCapture", "HostFrame", "load_host_capture", "read_streamed_frames",
+           "read_streamed_frame"]
 
 SENSOR_MANIFEST_KIND = "camarray-sensor-capture"
 
@@ -146,27 +147,36 @@ def read_streamed_frames(capture: HostCapture | str) -> list[tuple[dict, np.ndar
     """What the host receives: (frame entry, 8-bit RGB) for every frame, in commanded-trigger order —
     decoded from the MPEG-2 streams, or the board's demosaiced raw frames for ``--stream raw``. ``capture``
     is a loaded :class:`HostCapture` or its directory."""
-    import cv2  # noqa: PLC0415
-
     if isinstance(capture, str):
         capture = load_host_capture(capture)
-    sensor_dir, m = capture.directory, capture.manifest
     decoded: dict[str, list[np.ndarray]] = {}
-    out = []
-    by_camera = sorted(m["frames"], key=lambda e: (e["camera"], e["frame"]))
-    position = {}  # each frame's index in its camera's stream
-    for e in by_camera:
-        position[(e["camera"], e["frame"])] = sum(1 for (c, _) in position if c == e["camera"])
-    for e in by_camera:
-        if m["stream"] == "mpeg2":
-            if e["stream"] not in decoded:
-                with open(os.path.join(sensor_dir, e["stream"]), "rb") as fh:
-                    decoded[e["stream"]] = decode_mpeg2(fh.read())
-            rgb = decoded[e["stream"]][position[(e["camera"], e["frame"])]]
-        else:
-            raw = cv2.imread(os.path.join(sensor_dir, e["raw"]), cv2.IMREAD_UNCHANGED)
-            if raw is None:
-                raise SensorError(f"{sensor_dir}: cannot read {e['raw']}; run camarray capture again")
-            rgb = board_rgb(raw, m["cfa"])
-        out.append((e, rgb))
+    out = [(e, _frame_rgb(capture, e, decoded)) for e in capture.manifest["frames"]]
     return sorted(out, key=lambda x: (x[0]["trigger_s"], x[0]["camera"]))
+
+
+def read_streamed_frame(capture: HostCapture | str, camera: int, frame: int) -> tuple[dict, np.ndarray]:
+    """One frame as the host receives it, (entry, 8-bit RGB), reading only what it needs: its raw file, or
+    its own camera's MPEG-2 stream; a :class:`SensorError` when the capture has no such frame."""
+    if isinstance(capture, str):
+        capture = load_host_capture(capture)
+    entry = next((e for e in capture.manifest["frames"] if e["camera"] == camera and e["frame"] == frame), None)
+    if entry is None:
+        raise SensorError(f"{capture.directory} has no frame {frame} of camera {camera}")
+    return entry, _frame_rgb(capture, entry, {})
+
+
+def _frame_rgb(capture: HostCapture, e: dict, decoded: dict[str, list[np.ndarray]]) -> np.ndarray:
+    """Frame entry ``e``'s 8-bit RGB; ``decoded`` caches each MPEG-2 stream decoded so far."""
+    import cv2  # noqa: PLC0415
+
+    sensor_dir, m = capture.directory, capture.manifest
+    if m["stream"] == "mpeg2":
+        if e["stream"] not in decoded:
+            with open(os.path.join(sensor_dir, e["stream"]), "rb") as fh:
+                decoded[e["stream"]] = decode_mpeg2(fh.read())
+        earlier = sum(1 for f in m["frames"] if f["camera"] == e["camera"] and f["frame"] < e["frame"])
+        return decoded[e["stream"]][earlier]  # its place in its camera's stream
+    raw = cv2.imread(os.path.join(sensor_dir, e["raw"]), cv2.IMREAD_UNCHANGED)
+    if raw is None:
+        raise SensorError(f"{sensor_dir}: cannot read {e['raw']}; run camarray capture again")
+    return board_rgb(raw, m["cfa"])

@@ -4,7 +4,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 mkdir -p results/benchmarks
-for what in render reconstruct sensor refocus mosaic interpolate video dataset; do
+for what in render reconstruct sensor refocus mosaic interpolate video dataset loader; do
   .venv/bin/camarray bench "$what" --json > "results/benchmarks/$what.json.partial"
   mv "results/benchmarks/$what.json.partial" "results/benchmarks/$what.json"
 done

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import pathlib
 import signal
 import subprocess
 import sys
@@ -15,7 +16,7 @@ import pytest
 from conftest import tree_bytes
 
 from camarray.dataset.config import load_dataset_config
-from common.errors import ConfigError
+from common.errors import ConfigError, SensorError
 
 CONFIG = """
 [dataset]
@@ -295,3 +296,45 @@ phase_s = 0.001
     missing = text.replace('file = "pair.toml"', 'file = "nowhere.toml"')
     with pytest.raises(ConfigError, match="nowhere.toml"):
         load_dataset_config(_write(tmp_path, missing, "missing.toml"))
+
+
+def test_frames_are_read_one_at_a_time_and_batch_as_a_dataloader_would(whole, tmp_path):
+    """ArrayFrames: every camera frame of the dataset, each equal to what the whole-sample loader gives, read
+    alone (the other cameras' files deleted, it still reads); crops; the README's example runs as written."""
+    import pickle
+    import re
+    import shutil
+
+    from camarray.dataset.loader import ArrayDataset, ArrayFrames, batches
+
+    ds, frames = ArrayDataset(whole, truth=False), ArrayFrames(whole)
+    assert len(frames) == sum(len(f) for i in range(len(ds)) for f in ds[i]["frames"].values())
+    for j in (0, len(frames) - 1):
+        item = frames[j]
+        sample = ds[item["sample"]]
+        assert np.array_equal(item["image"], sample["frames"][item["camera"]][item["frame"]])
+        assert np.allclose(item["row_start_s"], sample["timing"][item["camera"]]["row_start_s"][item["frame"]])
+        assert item["K"].shape == (3, 3) and np.allclose(item["K"], sample["calibration"]["K"][item["camera"]])
+    crop = (slice(4, 12), slice(8, 20))
+    cropped = ArrayFrames(whole, crop=crop)[0]
+    assert np.array_equal(cropped["image"], frames[0]["image"][crop]) and np.allclose(
+        cropped["row_start_s"], frames[0]["row_start_s"][4:12])
+    pickle.loads(pickle.dumps(frames))  # DataLoader workers take it
+    lonely = tmp_path / "lonely"
+    shutil.copytree(whole, lonely)
+    first = ArrayFrames(str(lonely))
+    capture = first.dataset.host_capture(0)
+    for e in capture.manifest["frames"]:  # only camera 0's frame 0 is left
+        if (e["camera"], e["frame"]) != (0, 0):
+            os.remove(os.path.join(capture.directory, e["raw"]))
+    assert np.array_equal(first[0]["image"], frames[0]["image"])
+    with pytest.raises(SensorError, match="cannot read"):
+        ArrayDataset(str(lonely))[0]  # the whole-sample read needs the files just deleted
+    readme = (pathlib.Path(__file__).resolve().parents[1] / "README.md").read_text()
+    example = re.search(r"```python\n(from camarray.dataset.loader import ArrayFrames.*?)```", readme, re.S).group(1)
+    scope = {}
+    exec(example.replace("out/datasets/dataset", whole), scope)
+    n = len(frames) % 8 or 8  # the last batch
+    assert scope["images"].shape == (n, 24, 32, 3) and scope["row_start_s"].shape == (n, 24)
+    assert scope["R"].shape == (n, 3, 3)
+    assert sum(len(b["camera"]) for b in batches(frames, 8)) == len(frames)

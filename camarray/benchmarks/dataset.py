@@ -15,7 +15,7 @@ import os
 import tempfile
 import time
 
-__all__ = ["run_dataset_benchmark", "bench_config"]
+__all__ = ["run_dataset_benchmark", "bench_config", "du_bytes"]
 
 CAMERAS_PER_TASK = 13
 
@@ -50,7 +50,7 @@ stream = "raw"
 """
 
 
-def _du(root: str) -> int:
+def du_bytes(root: str) -> int:
     return sum(os.path.getsize(os.path.join(d, n)) for d, _, names in os.walk(root) for n in names)
 
 
@@ -80,7 +80,7 @@ def run_dataset_benchmark(resolution: tuple[int, int], cameras: int | None = Non
                 "finish_s_mean": sum(r["wall_s"] for r in reports if r["kind"] == "finish")
                 / max(1, len(reports) - len(parts)),
                 "busy_fraction": busy / (workers * wall),
-                "bytes_written": _du(out), "samples": len(index["samples"]),
+                "bytes_written": du_bytes(out), "samples": len(index["samples"]),
                 "peak_rss_bytes_max": max(r.get("peak_rss_bytes", 0) for r in reports),
             }
     t1, t2 = runs[1]["wall_s"], runs[2]["wall_s"]

@@ -52,9 +52,9 @@ def add_parsers(sub) -> dict:
     p.add_argument("--json", action="store_true")
 
     p = sub.add_parser("bench", help="benchmarks (speed targets): camarray bench "
-                                     "render|video|sensor|reconstruct|refocus|mosaic|interpolate|dataset")
+                                     "render|video|sensor|reconstruct|refocus|mosaic|interpolate|dataset|loader")
     p.add_argument("what", choices=["render", "video", "sensor", "reconstruct", "refocus", "mosaic", "interpolate",
-                                    "dataset"])
+                                    "dataset", "loader"])
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--resolution", type=resolution, default=None,
                    help="WxH (default: " + "; ".join(f"{w}: {r[0]}x{r[1]}" for w, r in BENCH_RESOLUTIONS.items())
@@ -97,6 +97,10 @@ def _bench(args) -> int:
         from camarray.benchmarks.dataset import run_dataset_benchmark  # noqa: PLC0415
 
         result = run_dataset_benchmark(tuple(args.resolution), args.cameras)
+    elif args.what == "loader":
+        from camarray.benchmarks.loader import run_loader_benchmark  # noqa: PLC0415
+
+        result = run_loader_benchmark(tuple(args.resolution))
     elif args.what == "interpolate":
         from camarray.benchmarks.interpolate import run_interpolate_benchmark  # noqa: PLC0415
 

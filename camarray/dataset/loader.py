@@ -30,7 +30,7 @@ import numpy as np
 from camarray.dataset.build import DATASET_KIND
 from common.errors import ConfigError
 
-__all__ = ["ArrayDataset"]
+__all__ = ["ArrayDataset", "ArrayFrames", "batches"]
 
 
 class ArrayDataset:
@@ -87,6 +87,79 @@ class ArrayDataset:
 
     def __iter__(self):
         return (self[i] for i in range(len(self)))
+
+    # --- lazily: one frame, one camera, one crop, without reading the rest ------------------------------
+
+    def _record(self, i: int) -> tuple[str, dict]:
+        directory = os.path.join(self.root, self.samples[i]["path"])
+        with open(os.path.join(directory, "sample.json")) as f:
+            return directory, json.load(f)
+
+    def host_capture(self, i: int):
+        """Sample ``i``'s host-side capture (:class:`pipeline.streams.HostCapture`: its manifest only)."""
+        from pipeline.streams import load_host_capture  # noqa: PLC0415
+
+        directory, record = self._record(i)
+        return load_host_capture(os.path.join(directory, record["sensor_capture"]))
+
+    def frame(self, i: int, camera: int, frame: int, crop: tuple[slice, slice] | None = None) -> np.ndarray:
+        """Camera ``camera``'s frame ``frame`` of sample ``i`` as the host received it, (H, W, 3) uint8 —
+        ``crop`` (rows, columns) of it — reading only that frame's file (raw) or its camera's stream
+        (MPEG-2)."""
+        from pipeline.streams import read_streamed_frame  # noqa: PLC0415
+
+        rgb = read_streamed_frame(self.host_capture(i), camera, frame)[1]
+        return np.ascontiguousarray(rgb[crop] if crop is not None else rgb)
+
+    def geometry(self, i: int) -> dict:
+        """Sample ``i``'s true camera geometry: K (N, 3, 3), R (N, 3, 3), center_m (N, 3), reference."""
+        directory, record = self._record(i)
+        return _true_geometry(os.path.join(directory, record["capture"]))
+
+
+class ArrayFrames:
+    """Every camera frame of a dataset's complete samples, one item each — map-style, as PyTorch's
+    ``DataLoader`` takes a dataset (``len`` and ``getitem`` returning NumPy; no torch imported here): item j is
+    a dict of ``image`` (H, W, 3) uint8 (or its ``crop``), ``row_start_s`` (H,) when each row began its
+    exposure, ``exposure_s``, ``trigger_s``, the camera's true ``K``, ``R``, ``center_m``, and ``sample``,
+    ``camera``, ``frame``. Reading an item reads that frame only (:meth:`ArrayDataset.frame`)."""
+
+    def __init__(self, root: str, crop: tuple[slice, slice] | None = None):
+        self.dataset, self.crop = ArrayDataset(root, truth=False), crop
+        self.items = [(i, int(e["camera"]), int(e["frame"])) for i in range(len(self.dataset))
+                      for e in sorted(self.dataset.host_capture(i).manifest["frames"],
+                                      key=lambda e: (e["camera"], e["frame"]))]
+        self._geometry: dict[int, dict] = {}
+        self._hosts: dict[int, object] = {}
+
+    def __len__(self) -> int:
+        return len(self.items)
+
+    def __getitem__(self, j: int) -> dict:
+        if not -len(self) <= j < len(self):
+            raise IndexError(f"frame {j} of {len(self)}")
+        i, camera, frame = self.items[j]
+        from pipeline.streams import read_streamed_frame  # noqa: PLC0415
+
+        if i not in self._geometry:  # (small: each sample's manifest and rig once)
+            self._geometry[i], self._hosts[i] = self.dataset.geometry(i), self.dataset.host_capture(i)
+        g, host = self._geometry[i], self._hosts[i]
+        f = host.frame(camera, frame)
+        rgb = read_streamed_frame(host, camera, frame)[1]
+        image = np.ascontiguousarray(rgb[self.crop] if self.crop is not None else rgb)
+        rows = np.arange(self.crop[0].start or 0, (self.crop[0].start or 0) + image.shape[0]) if self.crop else \
+            np.arange(image.shape[0])
+        return {"image": image, "row_start_s": f.trigger_s + f.row_time_s * rows, "exposure_s": f.exposure_s,
+                "trigger_s": f.trigger_s, "K": g["K"][camera], "R": g["R"][camera], "center_m": g["center_m"][camera],
+                "sample": i, "camera": camera, "frame": frame}
+
+
+def batches(dataset, batch_size: int):
+    """Batches of a map-style dataset without a framework: each a dict of its items' values stacked (NumPy
+    arrays and numbers; what PyTorch's default collate makes of them, as arrays)."""
+    for start in range(0, len(dataset), batch_size):
+        items = [dataset[j] for j in range(start, min(start + batch_size, len(dataset)))]
+        yield {key: np.stack([np.asarray(item[key]) for item in items]) for key in items[0]}
 
 
 def _host_frames(sensor_dir: str) -> tuple[dict[int, np.ndarray], dict[int, dict]]:
