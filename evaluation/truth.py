@@ -20,7 +20,8 @@ from simulator.config import CaptureConfig, capture_config_from_dict
 from simulator.exr import read_exr
 from simulator.rig import Rig
 
-__all__ = ["GroundTruth", "load_rig", "load_config", "load_ground_truth", "camera_radiance", "load_sensor_truth"]
+__all__ = ["GroundTruth", "load_rig", "load_config", "load_ground_truth", "reference_depth", "camera_radiance",
+           "load_sensor_truth"]
 
 
 @dataclass(frozen=True)
@@ -55,6 +56,17 @@ def load_ground_truth(capture_dir: str) -> GroundTruth:
     times = np.array([g["time_s"] + g["exposure_s"] / 2 for g in manifest["ground_truth"]])
     return GroundTruth(np.stack([f[0] for f in frames]), np.stack([f[1]["Z"] for f in frames]),
                        np.stack([f[1]["id"] for f in frames]), times, manifest)
+
+
+def reference_depth(capture_dir: str, time_s: float) -> tuple[np.ndarray, float] | None:
+    """The reference view's ground-truth z-depth (H, W), m, at the ground-truth instant nearest ``time_s``,
+    and that instant, s; None when the capture was rendered without ground truth."""
+    try:
+        gt = load_ground_truth(capture_dir)
+    except CaptureError:
+        return None
+    i = int(np.argmin(np.abs(gt.times_s - time_s)))
+    return gt.depth_m[i], float(gt.times_s[i])
 
 
 def camera_radiance(capture_dir: str, camera: int, frame: int = 0) -> np.ndarray:

@@ -5,6 +5,7 @@
 * :mod:`camarray.cli.aperture` — ``refocus``, ``view``, ``sap``, ``hybrid``;
 * :mod:`camarray.cli.mosaic` — ``mosaic``;
 * :mod:`camarray.cli.interpolate` — ``interpolate``;
+* :mod:`camarray.cli.depth` — ``depth``;
 * :mod:`camarray.cli.dataset` — ``dataset``;
 * :mod:`camarray.cli.export` — ``export``;
 * :mod:`camarray.cli.tools` — ``dof``, ``budget``, ``sampling``, ``bench``;
@@ -22,7 +23,18 @@ import signal
 import sys
 import threading
 
-from camarray.cli import aperture, chain, dataset, export, interpolate, mosaic, report, tools, world
+from camarray.cli import (
+    aperture,
+    chain,
+    dataset,
+    depth,
+    export,
+    interpolate,
+    mosaic,
+    report,
+    tools,
+    world,
+)
 from camarray.cli.options import HELD_OUTPUTS, Parser, capture_config_from_args
 from common.errors import CamarrayError
 from common.outputs import WRITE_ERRNOS, write_error
@@ -39,7 +51,7 @@ def build_parser() -> tuple[Parser, dict]:
                     "(Wilburn et al. 2004/2005), rendered row by row with Mitsuba 3.")
     sub = parser.add_subparsers(dest="command", parser_class=Parser, required=True)
     handlers = {}
-    for group in (world, chain, aperture, mosaic, interpolate, dataset, export, tools, report):
+    for group in (world, chain, aperture, mosaic, interpolate, depth, dataset, export, tools, report):
         handlers.update(group.add_parsers(sub))
     return parser, handlers
 

@@ -6,6 +6,7 @@ import argparse
 import os
 
 from camarray.apps.presets import APP_PRESETS
+from camarray.cli.depth import depth_method
 from camarray.cli.options import (
     add_capture_options,
     add_stream_options,
@@ -13,6 +14,7 @@ from camarray.cli.options import (
     check_writable,
     resolution,
 )
+from common.errors import ConfigError
 from sensors.presets import DEFAULT_SENSOR
 
 __all__ = ["add_parsers"]
@@ -52,6 +54,10 @@ def add_parsers(sub) -> dict:
                    help="also score your own method NAME from DIR (DIR/times.json: the instant of each frame, s on "
                         "the capture's clock; DIR/frames.npy: (T, H, W, 3) float DN, or frame_NNNN.exr/.png), "
                         "beside the built-in ones; repeatable. A copy of OUT/frames/naive scores as naive")
+    p.add_argument("--depth", action="append", default=[], type=depth_method, metavar="NAME=DIR",
+                   help="score your depth map for the reference view instead (DIR/depth_m.npy or disparity.pfm), "
+                        "beside the plane-sweep baseline, into RUN/depth/ (camarray depth RUN --out RUN/depth); "
+                        "repeatable")
 
     p = sub.add_parser("demo", help="the main job: render the fan and write pictures to results/demo/")
     p.add_argument("--out", default="results/demo", help="where the pictures go (default %(default)s)")
@@ -119,10 +125,27 @@ def _reconstruct(args) -> int:
     return 0
 
 
+def _evaluate_depth(args) -> int:
+    from camarray.apps.depth.run import run_depth  # noqa: PLC0415
+    from camarray.apps.highspeed.run import read_run_record  # noqa: PLC0415
+
+    if args.method:
+        raise ConfigError("--depth scores depth maps and --method high-speed frames; give one of them per call")
+    read_run_record(args.run_dir)
+    out = os.path.join(args.run_dir, "depth")
+    check_writable(out)
+    run_depth(args.run_dir, out, dict(args.depth))
+    with open(os.path.join(out, "scores.md")) as f:
+        print(f.read(), end="")
+    return 0
+
+
 def _evaluate(args) -> int:
     from camarray.apps.highspeed.run import evaluate_run, read_run_record  # noqa: PLC0415
     from evaluation.highspeed.methods import check_method_name  # noqa: PLC0415
 
+    if args.depth:
+        return _evaluate_depth(args)
     methods: dict[str, str] = {}
     for name, directory in args.method:  # every name refused before the run is read
         check_method_name(name, methods)

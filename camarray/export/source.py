@@ -19,8 +19,8 @@ import numpy as np
 
 from camarray.apps.common import host_capture_dir, load_views
 from camarray.apps.pictures import to_srgb8
-from common.errors import CaptureError, ConfigError, SensorError
-from evaluation.truth import camera_radiance, load_config, load_ground_truth, load_rig
+from common.errors import ConfigError, SensorError
+from evaluation.truth import camera_radiance, load_config, load_rig, reference_depth
 from pipeline.calibration.poses import PinholeCamera, host_cameras
 from pipeline.streams import HostCapture, HostFrame, load_host_capture
 from simulator.config import to_dict
@@ -53,13 +53,7 @@ class ExportSource:
     def reference_depth_m(self) -> tuple[np.ndarray, float] | None:
         """The reference view's ground-truth z-depth (H, W), m, nearest the reference camera's frame (mid
         exposure of its centre row), and that instant, s; None when the capture has no ground truth."""
-        try:
-            gt = load_ground_truth(self.render_dir)
-        except CaptureError:
-            return None
-        f = self.timing[self.reference]
-        i = int(np.argmin(np.abs(gt.times_s - f.mid_exposure_s(self.resolution[1] / 2))))
-        return gt.depth_m[i], float(gt.times_s[i])
+        return reference_depth(self.render_dir, self.timing[self.reference].mid_exposure_s(self.resolution[1] / 2))
 
 
 def _host_capture(directory: str) -> tuple[str, HostCapture]:

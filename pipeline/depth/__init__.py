@@ -1,0 +1,1 @@
+"""Depth from the array (beyond the papers: the array is a light field): the plane-sweep baseline."""
