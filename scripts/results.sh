@@ -69,3 +69,15 @@ $C dataset docs/examples/dataset.toml --workers 2 --out out/datasets/dataset --q
 mkdir -p results/dataset && cp out/datasets/dataset/dataset.json results/dataset/dataset.json
 .venv/bin/python -m camarray.dataset.loader out/datasets/dataset > results/dataset/loader.txt
 $C report out/datasets/dataset --screenshot results/dataset/report.png
+# results/depth/: the reference view's depth through a 5x5 grid, the plane-sweep baseline scored with the HCI
+# benchmark's metrics, for the fan and the foliage (beyond the papers; about 3 minutes each)
+for scene in fan foliage; do
+  rm -rf "out/depth-$scene"
+  $C render "$scene" --rig grid --grid 5x5 --trigger synchronous --resolution 320x240 --duration 0.0333 --quiet \
+    --out "out/depth-$scene"
+  $C calibrate "out/depth-$scene" --quiet
+  $C capture "out/depth-$scene" --registers "out/depth-$scene/calibration.json" --stream raw --quiet
+  $C depth "out/depth-$scene" --out "out/depth-$scene/depth" --quiet
+  mkdir -p "results/depth/$scene"
+  cp "out/depth-$scene/depth"/{scores.md,scores.json,depth.png} "results/depth/$scene/"
+done
