@@ -338,3 +338,30 @@ def test_frames_are_read_one_at_a_time_and_batch_as_a_dataloader_would(whole, tm
     assert scope["images"].shape == (n, 24, 32, 3) and scope["row_start_s"].shape == (n, 24)
     assert scope["R"].shape == (n, 3, 3)
     assert sum(len(b["camera"]) for b in batches(frames, 8)) == len(frames)
+
+
+def test_a_dataset_of_another_config_is_refused_or_with_overwrite_deleted(whole, tmp_path, capfd):
+    """--out holding a dataset of another config: one line naming --overwrite; with it, that dataset (and only a
+    camarray dataset) is deleted before anything is generated."""
+    import shutil
+
+    from conftest import run_main
+
+    from camarray.dataset.build import check_dataset_out
+
+    other = tmp_path / "other"
+    shutil.copytree(whole, other)
+    changed = _write(tmp_path, CONFIG.replace("seed = 7", "seed = 8"), "changed.toml")
+    p = run_main(["dataset", changed, "--out", str(other), "--quiet"], capfd)
+    lines = p.stderr.strip().splitlines()
+    assert p.returncode == 2 and len(lines) == 1 and "another config" in lines[0] and "--overwrite" in lines[0]
+    assert tree_bytes(other) == tree_bytes(whole)  # refused: nothing touched
+    spec = load_dataset_config(changed)
+    check_dataset_out(str(other), spec, overwrite=True)
+    assert list(other.iterdir()) == []
+    stranger = tmp_path / "stranger"
+    stranger.mkdir()
+    (stranger / "notes.txt").write_text("mine")
+    with pytest.raises(ConfigError, match="is not a camarray dataset"):
+        check_dataset_out(str(stranger), spec, overwrite=True)
+    assert (stranger / "notes.txt").read_text() == "mine"

@@ -28,6 +28,8 @@ def add_parsers(sub) -> dict:
                    help="Dr.Jit threads per task (default: the cores / --workers)")
     p.add_argument("--print-job-script", action="store_true",
                    help="with [cluster] kind = \"slurm\": print the SLURM job script and stop")
+    p.add_argument("--overwrite", action="store_true",
+                   help="when --out holds a dataset of another config, delete it and start again")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     return {"dataset": _dataset}
 
@@ -49,7 +51,8 @@ def _dataset(args) -> int:
     out = args.out or os.path.join("out", "datasets", os.path.splitext(os.path.basename(args.config))[0])
     check_writable(out)
     index = run_dataset(spec, out, args.workers, args.scheduler, progress=not args.quiet,
-                        threads_per_task=args.threads, scheduler_timeout_s=args.scheduler_timeout)
+                        threads_per_task=args.threads, scheduler_timeout_s=args.scheduler_timeout,
+                        overwrite=args.overwrite)
     s = index["_stats"]
     before = f" ({s['samples_done_before']} were already complete)" if s["samples_done_before"] else ""
     n = len(index["samples"])

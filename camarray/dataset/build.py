@@ -30,6 +30,7 @@ from __future__ import annotations
 import json
 import logging
 import os
+import shutil
 import subprocess
 import sys
 import time
@@ -67,8 +68,9 @@ def _index(spec: DatasetSpec, done: set[str]) -> dict:
                          "complete": s.id in done} for s in spec.samples]}
 
 
-def check_dataset_out(out: str, spec: DatasetSpec) -> None:
-    """Refuse an ``out`` that is a file, holds something else, or holds a dataset of another config."""
+def check_dataset_out(out: str, spec: DatasetSpec, overwrite: bool = False) -> None:
+    """Refuse an ``out`` that is a file, holds something else, or holds a dataset of another config — unless
+    ``overwrite``: a dataset of another config (and only a camarray dataset) is then deleted, and said so."""
     if os.path.exists(out) and not os.path.isdir(out):
         raise ConfigError(f"--out {out} is a file; choose a directory for the dataset")
     if not os.path.isdir(out) or not os.listdir(out):
@@ -78,8 +80,13 @@ def check_dataset_out(out: str, spec: DatasetSpec) -> None:
     if not isinstance(found, dict) or found.get("kind") != DATASET_KIND:
         raise ConfigError(f"--out {out} exists and is not a camarray dataset; choose a new directory")
     if found.get("config") != json.loads(json.dumps(spec.raw)) or found.get("seed") != spec.seed:
-        raise ConfigError(f"--out {out} holds a dataset of another config; choose a new directory (or delete it "
-                          "to start again)")
+        if not overwrite:
+            raise ConfigError(f"--out {out} holds a dataset of another config; choose a new directory, or give "
+                              "--overwrite to delete it and start again")
+        print(f"camarray dataset: --overwrite: deleting {out}, a dataset of another config", file=sys.stderr)
+        for name in os.listdir(out):
+            path = os.path.join(out, name)
+            (shutil.rmtree if os.path.isdir(path) and not os.path.islink(path) else os.remove)(path)
 
 
 def check_tasks_fit(spec: DatasetSpec, workers: int) -> None:
@@ -180,9 +187,10 @@ def _finish_payload(out: str, spec: DatasetSpec, sample: Sample) -> dict:
 
 def run_dataset(spec: DatasetSpec, out: str, workers: int = 1, scheduler: str | None = None,
                 progress: bool = True, threads_per_task: int | None = None,
-                scheduler_timeout_s: float = SCHEDULER_TIMEOUT_S) -> dict:
-    """Generate (or finish) the dataset ``spec`` in ``out``; return its index with ``_stats`` (task reports)."""
-    check_dataset_out(out, spec)
+                scheduler_timeout_s: float = SCHEDULER_TIMEOUT_S, overwrite: bool = False) -> dict:
+    """Generate (or finish) the dataset ``spec`` in ``out``; return its index with ``_stats`` (task reports).
+    ``overwrite``: a dataset of another config in ``out`` is deleted first (:func:`check_dataset_out`)."""
+    check_dataset_out(out, spec, overwrite)
     if scheduler is None and not spec.cluster:
         check_tasks_fit(spec, workers)
     done = {s.id for s in spec.samples if sample_is_done(out, s)}

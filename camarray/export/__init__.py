@@ -13,6 +13,7 @@ from and its SHA-256. An export without it is unfinished.
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 
 import numpy as np
 
@@ -35,7 +36,8 @@ def _write_png(path: str, image: np.ndarray) -> None:
         raise OSError(f"cannot write {path}")
 
 
-def _images(src: ExportSource, out: str) -> tuple[list[str], callable]:
+def _images(src: ExportSource, out: str) -> tuple[list[str], Callable[[int], str]]:
+    """Every camera's frame as ``images/camNNN.png``: the files, and the name of camera k's."""
     os.makedirs(os.path.join(out, "images"), exist_ok=True)
 
     def name(k: int) -> str:

@@ -72,10 +72,10 @@ def write_hci(src: ExportSource, out: str, depth: tuple[np.ndarray, float] | Non
     rows, cols, index, baseline = grid_layout({k: c.center_m for k, c in src.cameras.items()}, src.reference)
     w, h = src.resolution
     views, valid = warp_views({k: src.images[k].astype(np.float32) for k in src.cameras}, src.homographies, (w, h))
+    import cv2  # noqa: PLC0415
+
     files = []
     for i, k in enumerate(sorted(src.cameras)):
-        import cv2  # noqa: PLC0415
-
         name = f"input_Cam{index[k]:03d}.png"
         rgb = np.clip(np.round(np.nan_to_num(views[i])), 0, 255).astype(np.uint8)
         if not cv2.imwrite(os.path.join(out, name), rgb[..., ::-1]):
