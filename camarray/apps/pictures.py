@@ -13,7 +13,7 @@ import numpy as np
 
 from common.jsonio import write_atomic, write_json
 
-__all__ = ["u8", "to_srgb8", "contact_sheet", "write_png", "write_mp4", "write_scores"]
+__all__ = ["u8", "to_srgb8", "draw_label", "contact_sheet", "write_png", "write_mp4", "write_scores"]
 
 
 def u8(x: np.ndarray) -> np.ndarray:
@@ -28,22 +28,46 @@ def to_srgb8(linear: np.ndarray, scale: float = 1.0) -> np.ndarray:
     return np.round(srgb * 255).astype(np.uint8)
 
 
-def contact_sheet(images: list[np.ndarray], labels: list[str] | None = None, cols: int = 8,
-                  pad: int = 2) -> np.ndarray:
-    """Tile equally sized 8-bit RGB images into one, with optional text labels."""
+LABEL_BAND_GAIN = 0.3  #: a label's band keeps this share of the picture's light under it: white text reads on any
+#: background (255 on ≤ 77)
+LABEL_MARGIN_PX = 2  #: the label's text stays this far inside the band and the frame
+LABEL_MIN_SCALE = 0.3  #: the smallest legible font scale (≈ 7 px capitals); a longer label is cut short
+
+
+def draw_label(tile: np.ndarray, text: str) -> np.ndarray:
+    """``text`` in white on a darkened band across the top of the 8-bit RGB ``tile`` (in place; returned): the
+    figure standard's label, inside the frame (sized to the tile's width, never clipped at an edge) and readable
+    on a white picture as on a black one."""
     import cv2  # noqa: PLC0415
 
+    h, w = tile.shape[:2]
+    font, scale = cv2.FONT_HERSHEY_SIMPLEX, max(0.3, min(w / 400, 0.8))
+    (tw, th), base = cv2.getTextSize(text, font, scale, 1)
+    while tw > w - 2 * LABEL_MARGIN_PX and scale > LABEL_MIN_SCALE:  # a long label shrinks to fit the width
+        scale = max(LABEL_MIN_SCALE, scale * 0.9)
+        (tw, th), base = cv2.getTextSize(text, font, scale, 1)
+    if tw > w - 2 * LABEL_MARGIN_PX:  # and, at the smallest legible size, is cut short with "..."
+        text = next((t for t in (text[:n].rstrip() + "..." for n in range(len(text) - 1, 0, -1))
+                     if cv2.getTextSize(t, font, scale, 1)[0][0] <= w - 2 * LABEL_MARGIN_PX), "...")
+        (tw, th), base = cv2.getTextSize(text, font, scale, 1)
+    band = min(h, th + base + 2 * LABEL_MARGIN_PX)
+    tile[:band] = (tile[:band].astype(np.float32) * LABEL_BAND_GAIN).astype(np.uint8)
+    cv2.putText(tile, text, (LABEL_MARGIN_PX, LABEL_MARGIN_PX + th), font, scale, (255, 255, 255), 1, cv2.LINE_AA)
+    return tile
+
+
+def contact_sheet(images: list[np.ndarray], labels: list[str] | None = None, cols: int = 8,
+                  pad: int = 2) -> np.ndarray:
+    """Tile equally sized 8-bit RGB images into one, each with its label (:func:`draw_label`)."""
     h, w = images[0].shape[:2]
     rows = int(np.ceil(len(images) / cols))
     sheet = np.full((rows * (h + pad) + pad, cols * (w + pad) + pad, 3), 32, np.uint8)
     for k, img in enumerate(images):
         r, c = divmod(k, cols)
         y, x = pad + r * (h + pad), pad + c * (w + pad)
-        tile = np.ascontiguousarray(img)
+        tile = np.array(img, np.uint8)  # a copy: the caller's picture is not drawn on
         if labels:
-            scale = max(0.3, w / 400)
-            cv2.putText(tile, labels[k], (3, int(14 * scale) + 2), cv2.FONT_HERSHEY_SIMPLEX, scale,
-                        (255, 255, 0), 1, cv2.LINE_AA)
+            draw_label(tile, labels[k])
         sheet[y : y + h, x : x + w] = tile
     return sheet
 

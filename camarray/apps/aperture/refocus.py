@@ -15,7 +15,7 @@ import os
 import numpy as np
 
 from camarray.apps.common import load_views
-from camarray.apps.pictures import u8, write_mp4, write_png
+from camarray.apps.pictures import contact_sheet, u8, write_mp4, write_png
 from common.errors import SensorError
 from common.jsonio import write_json
 from pipeline.aperture.refocus import FocalPlane, refocus
@@ -59,20 +59,6 @@ def refocus_to_files(directory: str, out: str, plane: FocalPlane | None = None, 
         records.append(_write(os.path.join(out, f"focus_{i:02d}_{z:.3f}m.png"), image, weight, p, how, frame))
         pictures.append(u8(image))
     write_mp4(os.path.join(out, "focal_stack.mp4"), pictures, fps=4.0)
-    write_png(os.path.join(out, "focal_stack.png"), _contact_sheet(pictures, [f"{z:.2f} m" for z in stack]))
+    write_png(os.path.join(out, "focal_stack.png"),
+              contact_sheet(pictures, [f"focused at {z:.2f} m" for z in stack], cols=4, pad=0))
     return records
-
-
-def _contact_sheet(pictures: list[np.ndarray], labels: list[str], columns: int = 4) -> np.ndarray:
-    """The pictures in rows of ``columns``, each labelled in its corner."""
-    import cv2  # noqa: PLC0415
-
-    h, w = pictures[0].shape[:2]
-    rows = -(-len(pictures) // columns)
-    sheet = np.zeros((rows * h, columns * w, 3), np.uint8)
-    for i, (p, label) in enumerate(zip(pictures, labels, strict=True)):
-        tile = np.ascontiguousarray(p)
-        cv2.putText(tile, label, (6, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 0), 2)
-        r, c = divmod(i, columns)
-        sheet[r * h:(r + 1) * h, c * w:(c + 1) * w] = tile
-    return sheet
