@@ -71,6 +71,9 @@ FIGURES = [
     ("vs 6.53 M/s: **{}**", "{:.2f}", [("results/benchmarks/render.json", "per_sample.ratio")]),
     ("1.23 M/s vs 1.63 M/s: **{}**", "{:.2f}", [("results/benchmarks/render.json", "effective.ratio")]),
     ("| peak memory (process RSS) | {} GB |", "{:.2f}", [("results/benchmarks/render.json", "peak_memory_gb")]),
+    ("one frame peaks **{} MB** above", "{:.1f}", [("results/benchmarks/loader.json", "one_frame_peak_mb")]),
+    ("the whole sample's frames, {} MB.", "{:.1f}", [("results/benchmarks/loader.json", "whole_sample_peak_mb")]),
+    ("(MPEG-2; {} MB on disk", "{:.0f}", [("results/benchmarks/loader.json", "sample_mb_on_disk")]),
 ]
 
 
