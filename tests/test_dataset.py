@@ -263,6 +263,7 @@ stream = "raw"
 "timing.trigger" = ["staggered", "synchronous"]
 [pipeline]
 highspeed = true
+depth = true
 """)
     out = tmp_path / "out"
     proc = _dataset(config, "--out", str(out), "--workers", "2")
@@ -270,13 +271,24 @@ highspeed = true
     staggered = json.loads((out / "samples" / "s0000" / "sample.json").read_text())
     synchronous = json.loads((out / "samples" / "s0001" / "sample.json").read_text())
     scores = staggered["scores"]
-    assert set(scores) == {"naive", "retimed", "retimed_sliced"}
+    assert set(scores) == {"naive", "retimed", "retimed_sliced", "depth planesweep"}
+    for sample in (staggered, synchronous):  # the depth stage scores both, the way camarray depth does
+        depth = sample["scores"]["depth planesweep"]
+        assert depth["pixels"] == 320 * 240 and 0 <= depth["badpix_0.07"] <= depth["badpix_0.01"] <= 100
+        assert np.isfinite(depth["mse_x100"]) and sample["depth"] == "depth"
+    sweep = json.loads((out / "samples" / "s0001" / "depth" / "scores" / "scores.json").read_text())
+    assert sweep["methods"]["planesweep"]["all"] == synchronous["scores"]["depth planesweep"]
+    scores = {k: v for k, v in scores.items() if not k.startswith("depth ")}
     # retiming the triggers from the calibration brings the rows' timing error under the naive interleave's
     assert scores["retimed"]["timing_error_rows_max"] < scores["naive"]["timing_error_rows_max"]
     assert scores["retimed_sliced"]["timing_error_rows_max"] < scores["retimed"]["timing_error_rows_max"]
     assert all(np.isfinite(m["psnr_db"]) for m in scores.values())
     assert (out / "samples" / "s0000" / "run" / "scores.json").exists()
-    assert "scores" not in synchronous and "staggered" in synchronous["scores_note"]
+    assert set(synchronous["scores"]) == {"depth planesweep"} and "staggered" in synchronous["scores_note"]
+    from camarray.report.page import write_report
+
+    page = pathlib.Path(write_report(str(out), str(tmp_path / "report.html"))).read_text()
+    assert "depth planesweep" in page and "badpix" in page.lower()
 
 
 def test_a_rig_file_is_a_rig_of_the_dataset_with_its_cameras_phases(tmp_path):

@@ -38,6 +38,7 @@ line before anything is rendered.
 
     [pipeline]               # optional: reconstruct and score every sample with staggered triggers
     highspeed = true         # the high-speed chain (camarray run: calibrate, retime, slice, score)
+    depth = true             # the reference view's depth (camarray depth: calibrate, plane sweep, HCI metrics)
 """
 
 from __future__ import annotations
@@ -64,7 +65,7 @@ from simulator.rig_file import is_rig_file, load_rig_file, rig_timing
 __all__ = ["DatasetSpec", "Sample", "load_dataset_config", "DATASET_SECTIONS"]
 
 DATASET_SECTIONS = ("dataset", "render", "timing", "scene", "rig", "sensor", "vary", "cluster", "pipeline")
-PIPELINE_KEYS = ("highspeed",)  #: reconstructions a sample can be scored with
+PIPELINE_KEYS = ("highspeed", "depth")  #: reconstructions a sample can be scored with
 DATASET_KEYS = ("seed", "duration_s", "cameras_per_task", "frames_per_task", "name")
 SENSOR_KEYS = ("preset", "stream", "bitrate_bps", "gop", "seed")
 SCENE_KEYS = ("name", "params", "xml", "motion")

@@ -72,6 +72,9 @@ def finish(payload: dict) -> dict:
               contact_sheet([first[c] for c in sorted(first)], [f"cam {c}" for c in sorted(first)],
                             cols=min(8, len(first))))
     scored = _score_highspeed(payload, cfg) if payload.get("highspeed") else {}
+    if payload.get("depth"):
+        depth = _score_depth(payload, cfg)
+        scored = {**scored, "depth": "depth", "scores": {**scored.get("scores", {}), **depth}}
     write_json(os.path.join(payload["dir"], "sample.json"), {
         "kind": SAMPLE_KIND, "version": 1, "complete": True, "id": payload["sample"], "seed": payload["seed"],
         **payload["describe"], "config": payload["config"], "sensor_settings": s, "capture": "capture",
@@ -96,6 +99,33 @@ def _score_highspeed(payload: dict, cfg) -> dict:
     table = {name: {k: v for k, v in m.items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
              for name, m in scores["methods"].items()}
     return {"run": "run", "scores": table}
+
+
+def _score_depth(payload: dict, cfg) -> dict:
+    """``camarray depth`` on this sample (into ``depth/``: its render linked there, the rig calibrated — or the
+    high-speed run's calibration reused — a calibrated sensor pass, the plane sweep): the whole frame's
+    scores of each method, as {"depth <method>": {metric: value}}."""
+    from camarray.apps.common import ensure_calibration, sense  # noqa: PLC0415
+    from camarray.apps.depth.run import run_depth  # noqa: PLC0415
+
+    capture, d = os.path.join(payload["dir"], "capture"), os.path.join(payload["dir"], "depth")
+    shutil.rmtree(d, ignore_errors=True)  # a killed attempt's leftovers: start afresh
+    for root, _, names in os.walk(capture):  # the render, linked (no copy) beside its own calibration
+        rel = os.path.relpath(root, capture)
+        if rel.split(os.sep)[0].startswith("sensor-") or rel.split(os.sep)[0] == "truth":
+            continue  # the uncalibrated sensor pass stays the sample's own
+        os.makedirs(os.path.join(d, rel), exist_ok=True)
+        for name in names:
+            os.link(os.path.join(root, name), os.path.join(d, rel, name))
+    run = os.path.join(payload["dir"], "run")
+    if os.path.exists(os.path.join(run, "calibration.json")):  # the high-speed stage calibrated this rig already
+        shutil.copy(os.path.join(run, "calibration.json"), d)
+        shutil.copytree(os.path.join(run, "targets"), os.path.join(d, "targets"), copy_function=os.link)
+    s = payload["sensor"]
+    cal, _ = ensure_calibration(d, s["preset"], s["seed"], progress=False, base=cfg)
+    sense(d, cal, s["preset"], s["seed"], s["stream"], gop=s["gop"], bitrate_bps=s["bitrate_bps"])
+    scores = run_depth(d, os.path.join(d, "scores"), progress=False)
+    return {f"depth {name}": m["all"] for name, m in scores["methods"].items()}
 
 
 def _peak_rss_bytes() -> int:

@@ -18,7 +18,8 @@ import re
 __all__ = ["esc", "fmt", "label", "direction", "score_table", "kv_table", "line_plot", "figure", "video",
            "page", "CSS"]
 
-_LOWER = re.compile(r"unmeasured|error|(^|_)n?ie(_|$)|flip|delta_e|residual|(^|_)rmse?(_|$)|(^|_)mae(_|$)|noise")
+_LOWER = re.compile(r"unmeasured|error|(^|_)n?ie(_|$)|flip|delta_e|residual|(^|_)rmse?(_|$)|(^|_)mae(_|$)|noise|badpix|"
+                    r"(^|_)mse|unknown")
 _HIGHER = re.compile(r"psnr|ssim|iou|covered|(^|_)within_|visible|dynamic_range|precision|recall|accuracy")
 _WORDS = {"psnr": "PSNR", "ssim": "SSIM", "iou": "IoU", "db": "dB", "dof": "DoF", "ie": "IE", "nie": "NIE",
           "dn": "DN", "flip": "FLIP", "hdr": "HDR", "px": "px", "rms": "RMS", "log2": "log₂", "s": "s",
