@@ -377,3 +377,18 @@ def test_a_dataset_of_another_config_is_refused_or_with_overwrite_deleted(whole,
     with pytest.raises(ConfigError, match="is not a camarray dataset"):
         check_dataset_out(str(stranger), spec, overwrite=True)
     assert (stranger / "notes.txt").read_text() == "mine"
+
+
+def test_a_dataset_sample_exports_with_its_true_cameras(whole, tmp_path, capfd):
+    """camarray export reads a dataset sample too: --truth (a sample has no calibration; host-side is refused in
+    one line naming --truth)."""
+    from conftest import run_main
+
+    sample, out = os.path.join(whole, "samples", "s0000"), tmp_path / "ns"
+    p = run_main(["export", sample, "--format", "nerfstudio", "--truth", "--out", str(out)], capfd)
+    assert p.returncode == 0, p.stderr
+    frames = json.loads((out / "transforms.json").read_text())["frames"]
+    assert sorted(f["camarray"]["camera"] for f in frames) == [0, 1, 2, 3]
+    assert all((out / f["file_path"]).exists() for f in frames)
+    p = run_main(["export", sample, "--format", "colmap", "--out", str(tmp_path / "c")], capfd)
+    assert p.returncode == 2 and "--truth" in p.stderr and len(p.stderr.strip().splitlines()) == 1

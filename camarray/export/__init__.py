@@ -48,9 +48,11 @@ def _images(src: ExportSource, out: str) -> tuple[list[str], Callable[[int], str
     return [name(k) for k in sorted(src.cameras)], name
 
 
-def export(directory: str, fmt: str, out: str, truth: bool = False, frame: int = 0) -> dict:
-    """Export frame ``frame`` of ``directory`` as ``fmt`` into ``out``; the provenance record written last."""
-    src = read_source(directory, truth, frame)
+def export(directory: str, fmt: str, out: str, truth: bool = False, frame: int = 0,
+           capture: str | None = None) -> dict:
+    """Export frame ``frame`` of ``directory`` (``capture``: which of its host-side captures) as ``fmt`` into
+    ``out``; the provenance record written last."""
+    src = read_source(directory, truth, frame, capture)
     depth = src.reference_depth_m()
     if fmt == "hci":  # refused before anything is written
         grid_layout({k: c.center_m for k, c in src.cameras.items()}, src.reference)

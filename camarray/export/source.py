@@ -56,14 +56,16 @@ class ExportSource:
         return reference_depth(self.render_dir, self.timing[self.reference].mid_exposure_s(self.resolution[1] / 2))
 
 
-def _host_capture(directory: str) -> tuple[str, HostCapture]:
-    """The render directory and host-side capture of ``directory`` (a run: its naive capture)."""
-    host = load_host_capture(host_capture_dir(directory, None))
+def _host_capture(directory: str, capture: str | None) -> tuple[str, HostCapture]:
+    """The render directory and host-side capture of ``directory`` (a run: its naive capture; ``capture``: the
+    sub-directory to use when it holds several)."""
+    host = load_host_capture(host_capture_dir(directory, capture))
     return os.path.dirname(host.directory), host
 
 
-def read_source(directory: str, truth: bool = False, frame: int = 0) -> ExportSource:
-    """Frame ``frame`` of every camera of the capture or run ``directory``; host-side unless ``truth``.
+def read_source(directory: str, truth: bool = False, frame: int = 0, capture: str | None = None) -> ExportSource:
+    """Frame ``frame`` of every camera of the capture, run or dataset sample ``directory`` (``capture``: which
+    host-side capture, when it holds several); host-side unless ``truth``.
     One-line errors (:class:`ConfigError` / :class:`SensorError`) name what is missing and how to make it."""
     if not os.path.isdir(directory):
         raise ConfigError(f"{directory} is not a directory; export a capture (camarray capture) or a run "
@@ -72,7 +74,7 @@ def read_source(directory: str, truth: bool = False, frame: int = 0) -> ExportSo
     if not truth and not os.path.exists(cal_path):
         raise SensorError(f"{directory} has no calibration.json: a host-side export needs the calibrated cameras; "
                           f"run camarray calibrate {directory}, or export the rig's true cameras with --truth")
-    render_dir, host = _host_capture(directory)
+    render_dir, host = _host_capture(directory, capture)
     timing = {f.camera: f for f in host.frames if f.frame == frame}
     if not timing:
         raise ConfigError(f"the capture has no frame {frame}; use --frame 0 … {host.frames_per_camera - 1}")
@@ -87,7 +89,7 @@ def read_source(directory: str, truth: bool = False, frame: int = 0) -> ExportSo
         return ExportSource(directory, render_dir, True, frame, (w, h), rig.reference, cameras, images,
                             {k: timing[k] for k in cameras}, {k: rig.homography_to_reference(k) for k in cameras},
                             rig.config.object_distance_m, pitch)
-    views, cal, _ = load_views(directory, frame)
+    views, cal, _ = load_views(directory, frame, capture)
     cameras = {k: c for k, c in host_cameras(cal, host.focal_length_px, (w, h)).items() if k in views}
     _check_reference(cal.reference, cameras, frame, directory)
     images = {k: np.clip(np.round(views[k]), 0, 255).astype(np.uint8) for k in cameras}
