@@ -156,3 +156,12 @@ def parallax_positions(homographies: dict[int, np.ndarray], near_corners: dict[i
                "cameras": len(cams), "points": int(M.shape[1])}
     ref_offset = offsets[cams.index(reference)]
     return {k: (offsets[i] - ref_offset) * scale for i, k in enumerate(cams)}, quality
+
+
+def median_neighbour_distance(points: np.ndarray) -> float:
+    """The median over ``points`` (N, D) of each one's distance to its nearest other: an array's camera step."""
+    p = np.asarray(points, float)
+    if len(p) < 2:
+        return 0.0
+    gaps = np.linalg.norm(p[:, None] - p[None], axis=-1) + np.diag(np.full(len(p), np.inf))
+    return float(np.median(gaps.min(axis=1)))

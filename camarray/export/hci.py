@@ -20,6 +20,7 @@ from camarray.export.source import ExportSource
 from common.errors import ConfigError
 from common.pfm import write_pfm
 from pipeline.aperture.refocus import warp_views
+from pipeline.geometric import median_neighbour_distance
 
 __all__ = ["write_hci", "grid_layout", "disparity_px"]
 
@@ -33,8 +34,7 @@ def grid_layout(centres: dict[int, np.ndarray], reference: int) -> tuple[int, in
     full grid with odd rows and columns, one spacing, and ``reference`` at its centre."""
     keys = sorted(centres)
     xy = np.array([centres[k][:2] for k in keys])
-    gaps = np.linalg.norm(xy[:, None] - xy[None], axis=-1) + np.eye(len(keys)) * 1e9
-    spacing = float(np.median(gaps.min(axis=1))) if len(keys) > 1 else 0.0
+    spacing = median_neighbour_distance(xy)
 
     def lines(values: np.ndarray) -> np.ndarray:
         order = np.sort(values)

@@ -23,6 +23,7 @@ from common.progress import progress_bar
 from evaluation.depth import BADPIX_PX, disparity_px, regions, score_depth
 from evaluation.truth import reference_depth
 from pipeline.depth.planesweep import DEFAULT_SWEEP, SweepConfig, plane_sweep
+from pipeline.geometric import median_neighbour_distance
 
 __all__ = ["run_depth", "read_depth_method", "camera_step_m", "BASELINE"]
 
@@ -32,9 +33,7 @@ _log = logger("depth")
 
 def camera_step_m(positions_m: dict[int, np.ndarray]) -> float:
     """The array's camera step: the median distance from each camera to its nearest neighbour, m."""
-    xy = np.array([np.asarray(p, float) for p in positions_m.values()])
-    gaps = np.linalg.norm(xy[:, None] - xy[None], axis=-1) + np.eye(len(xy)) * 1e9
-    return float(np.median(gaps.min(axis=1)))
+    return median_neighbour_distance(np.array([np.asarray(p, float) for p in positions_m.values()]))
 
 
 def read_depth_method(directory: str, resolution: tuple[int, int], label: str,
