@@ -99,3 +99,17 @@ def test_score_overlap_ranks_the_exact_reconstruction_above_a_blurred_one():
     assert k4["psnr_subject_db"] < 40 and k4["edge_contrast_subject"] < 0.9
     # errors are compared in the shortest exposure's DN: 4 DN at 4× the exposure is 1 DN, PSNR 20·log10(255)
     assert scores["k4b"]["psnr_center_db"] == pytest.approx(20 * np.log10(255.0), abs=0.01)
+
+
+def test_the_burst_frames_are_those_where_the_true_balloon_is_breaking():
+    from evaluation.highspeed.rupture import MOVING_ID, burst_frames
+
+    ids = np.zeros((20, 10, 10), np.int32)
+    for j in range(20):  # whole for 5 frames, then losing a row per frame, gone from frame 15
+        ids[j, max(0, j - 5):, :] = MOVING_ID if j < 15 else 0
+    ids[15:] = 0
+    frames = burst_frames(ids, list(range(20)), n=4)
+    assert frames[0] == 6 and frames[-1] == 14 and len(frames) == 4  # the first and the last of the breaking
+    assert all(6 <= i <= 14 for i in frames) and frames == sorted(set(frames))
+    assert burst_frames(ids, [0, 1, 2, 16, 17]) == []  # scored frames that miss the burst: none
+    assert burst_frames(np.zeros((3, 4, 4), np.int32), [0, 1, 2]) == []  # no balloon at all

@@ -13,7 +13,7 @@ import scenes
 from scenes.balloon import puncture_point
 from simulator.rig import Rig
 
-__all__ = ["rupture_origins", "MOTION_THRESHOLD_DN", "MOVING_ID"]
+__all__ = ["burst_frames", "BURST_SHOWN", "rupture_origins", "MOTION_THRESHOLD_DN", "MOVING_ID"]
 
 MOTION_THRESHOLD_DN = 30.0  #: differs from the static background by more than this: a moving object
 MOVING_ID = 1  #: the fan, the balloon: the scene's subject
@@ -43,6 +43,23 @@ def _first_cleared(seq: np.ndarray, roi: np.ndarray) -> tuple[np.ndarray | None,
     first = np.sort(gone[initial])[max(0, int(0.1 * initial.sum()) - 1)]
     ys, xs = np.nonzero(initial & (gone <= first))
     return np.array([ys.mean(), xs.mean()]), ""
+
+
+BURST_SHOWN = 4  #: the burst's frames shown in comparison.png and listed in scores.md
+BURST_AREA = (0.05, 0.95)  #: a frame is of the burst while the balloon's true area is between these shares of its first
+
+
+def burst_frames(ids: np.ndarray, gt_index: list[int], n: int = BURST_SHOWN) -> list[int]:
+    """Up to ``n`` positions in ``gt_index`` (scored frames → ground-truth frames) during the burst: the true
+    balloon (id :data:`MOVING_ID`) has lost some of its area but not all (:data:`BURST_AREA`), spread evenly over
+    them, the first and the last included; none when no scored frame catches the balloon breaking."""
+    area = np.array([(ids[j] == MOVING_ID).sum() for j in gt_index], float)
+    if not len(area) or area[0] == 0:
+        return []
+    during = np.nonzero((area > BURST_AREA[0] * area[0]) & (area < BURST_AREA[1] * area[0]))[0]
+    if len(during) <= n:
+        return during.tolist()
+    return sorted({int(during[round(k * (len(during) - 1) / (n - 1))]) for k in range(n)})
 
 
 def rupture_origins(sequences: dict, ideal: np.ndarray, ids: np.ndarray, scene_config: dict, rig: Rig) -> dict:

@@ -42,7 +42,12 @@ import numpy as np
 
 from common.errors import ConfigError
 from evaluation.highspeed.methods import match_method
-from evaluation.highspeed.rupture import MOTION_THRESHOLD_DN, MOVING_ID, rupture_origins
+from evaluation.highspeed.rupture import (
+    MOTION_THRESHOLD_DN,
+    MOVING_ID,
+    burst_frames,
+    rupture_origins,
+)
 from evaluation.metrics import fit_affine_colour, ideal_camera_dn, iou, psnr_db, ssim
 from evaluation.truth import GroundTruth
 from pipeline.highspeed.planning import alignment_depth_of_field
@@ -176,6 +181,19 @@ def matched(recon: Reconstruction, gt_times: np.ndarray, hz: float) -> dict:
     return out
 
 
+def _burst_frames(scores: dict, sequences: dict, gt: GroundTruth) -> dict:
+    """The frames of the retimed + sliced sequence during the burst (:func:`burst_frames`): their ground-truth
+    instants and every method's PSNR in the centre third there (each method's frame nearest in time)."""
+    sliced_idx = sequences["retimed_sliced"][1]
+    shown = burst_frames(gt.ids, sliced_idx)
+    psnr = {}
+    for name, (_, idx) in sequences.items():
+        per = scores["methods"][name]["psnr_center_db_per_frame"]
+        psnr[name] = [per[int(np.argmin(np.abs(np.asarray(idx) - sliced_idx[i])))] for i in shown]
+    return {"sliced_frame": shown, "ground_truth_time_s": [float(gt.times_s[sliced_idx[i]]) for i in shown],
+            "psnr_center_db": psnr}
+
+
 def score_methods(recon: Reconstruction, gt: GroundTruth, colour_map: np.ndarray, homographies: dict,
                   rig: Rig, cfg: CaptureConfig, user: dict[str, Sequence] | None = None, known: dict | None = None,
                   each: Callable[[Iterable], Iterable] = lambda methods: methods) -> tuple[dict, dict, np.ndarray]:
@@ -253,4 +271,5 @@ def score_methods(recon: Reconstruction, gt: GroundTruth, colour_map: np.ndarray
     scores["methods"] = {name: scores["methods"][name] for name in sequences}  # in the methods' order
     if cfg.scene == "balloon":
         scores["rupture"] = rupture_origins(sequences, ideal, gt.ids, gt.manifest["scene_config"], rig)
+        scores["burst_frames"] = _burst_frames(scores, sequences, gt)
     return scores, sequences, ideal

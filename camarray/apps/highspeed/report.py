@@ -54,6 +54,14 @@ def write_table(out: str, scores: dict, extra_lines: list[str] = ()) -> None:
             [[name, v["status"], "", ""] if "status" in v else
              [name, "({:.0f}, {:.0f})".format(*v["first_cleared_row_col_px"]), f"{v['distance_to_tack_px']:.1f}",
               f"{v['rows_below_tack']:.1f}"] for name, v in r.items() if name != "tack_row_col_px"])
+    if scores.get("burst_frames", {}).get("sliced_frame"):
+        b = scores["burst_frames"]
+        lines += ["", "The burst, frame by frame (the rows of comparison.png): PSNR in the centre third, dB, of each "
+                      "method's frame nearest the ground-truth instant:", ""]
+        lines += markdown_table(
+            ["ground-truth instant ms", *b["psnr_center_db"]],
+            [[f"{t * 1e3:.2f}", *(f"{v[k]:.2f}" for v in b["psnr_center_db"].values())]
+             for k, t in enumerate(b["ground_truth_time_s"])])
     lines += ["", "Background colour errors, frame to frame (CVPR04 §5, the sliding pattern after slicing): the scroll "
               "that best matches one frame's change to the next, and that correlation (unshifted in brackets):", ""]
     for name, s in scores["methods"].items():
@@ -70,8 +78,10 @@ def write_table(out: str, scores: dict, extra_lines: list[str] = ()) -> None:
     os.replace(path + ".partial", path)
 
 
-def write_pictures(out: str, sequences: dict, ideal: np.ndarray) -> None:
-    """``comparison.png`` and ``comparison.mp4``: ground truth | naive | retimed | retimed + sliced."""
+def write_pictures(out: str, sequences: dict, ideal: np.ndarray, rows_at: dict[int, str] | None = None) -> None:
+    """``comparison.png`` and ``comparison.mp4``: ground truth | naive | retimed | retimed + sliced; the picture's
+    rows at ``rows_at`` ({frame of the retimed + sliced sequence: when it is}: the balloon's burst), else four
+    spread over the sequence."""
     sliced, idx = sequences["retimed_sliced"]
     rows, frames = [], []
     for i, j in enumerate(idx):
@@ -82,9 +92,12 @@ def write_pictures(out: str, sequences: dict, ideal: np.ndarray) -> None:
             tiles.append(u8(seq[near]))
         tiles.append(u8(sliced[i]))
         frames.append(np.concatenate(tiles, axis=1))
-        if i % max(1, len(idx) // 4) == 0 and len(rows) < 16:
+        if (i in rows_at) if rows_at else (i % max(1, len(idx) // 4) == 0 and len(rows) < 16):
             rows += tiles
     labels = ["ground truth (ideal camera)", "naive interleave", "retimed", "retimed + sliced"] * (len(rows) // 4)
+    if rows_at:  # the burst: each row says when it is
+        when = [rows_at[i] for i in sorted(rows_at) for _ in range(4)]
+        labels = [f"{label}, {w}" for label, w in zip(labels, when, strict=True)]
     write_png(os.path.join(out, "comparison.png"), contact_sheet(rows, labels, cols=4))
     write_mp4(os.path.join(out, "comparison.mp4"), frames, fps=15)
 

@@ -382,7 +382,10 @@ def evaluate_run(out: str, methods: dict[str, str] | None = None, log=None, prog
     scores, sequences, ideal = _score(out, run, cal, recon, user, log, known, progress)
     for name, where in sources.items():
         scores["methods"][name]["user_method"].update(where)
-    write_pictures(out, sequences, ideal)
+    burst = scores.get("burst_frames") or {}
+    write_pictures(out, sequences, ideal, {i: f"{t * 1e3:.2f} ms" for i, t in
+                                           zip(burst.get("sliced_frame", []), burst.get("ground_truth_time_s", []),
+                                               strict=True)} or None)
     plot_per_frame(out, scores)
     extra = overlap_table_lines(scores["overlapped"], recon.deconvolution) if "overlapped" in scores else []
     write_table(out, scores, extra)
