@@ -288,9 +288,15 @@ def _score(capture_dir: str, tiled: ArrayViews, views, made, truths) -> dict:
     return score_views(capture_dir, tiled, views, made, truths)
 
 
+def _truth_label(view: tuple) -> str:
+    """The truth panel's label in words: where the virtual camera is and when."""
+    return (f"truth: virtual view {view[0]:+.2f}, {view[1]:+.2f} camera steps from the reference, "
+            f"{view[2] * 1e3:.1f} ms")
+
+
 def _row(m: dict, truth, view: tuple) -> np.ndarray:
     """One video frame: truth | flow | blend | cross-dissolve, labelled."""
-    labels = [f"truth ({view[0]:.2f}, {view[1]:.2f}, {view[2] * 1e3:.1f} ms)", *METHODS]
+    labels = [_truth_label(view), *METHODS]
     return contact_sheet([u8(truth.ideal)] + [u8(m[k].image) for k in METHODS], labels, cols=1 + len(METHODS))
 
 
@@ -298,7 +304,7 @@ def _pictures(out: str, views, made, truths) -> None:
     tiles, labels = [], []
     for v, m, t in list(zip(views, made, truths, strict=True))[:PICTURED_VIEWS]:
         tiles += [u8(t.ideal)] + [u8(m[k].image) for k in METHODS]
-        labels += [f"truth ({v[0]:.2f}, {v[1]:.2f}, {v[2] * 1e3:.1f} ms)"] + list(METHODS)
+        labels += [_truth_label(v)] + list(METHODS)
     write_png(os.path.join(out, "comparison.png"), contact_sheet(tiles, labels, cols=1 + len(METHODS)))
 
 
