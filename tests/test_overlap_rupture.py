@@ -108,8 +108,8 @@ def test_the_burst_frames_are_those_where_the_true_balloon_is_breaking():
     for j in range(20):  # whole for 5 frames, then losing a row per frame, gone from frame 15
         ids[j, max(0, j - 5):, :] = MOVING_ID if j < 15 else 0
     ids[15:] = 0
-    frames = burst_frames(ids, list(range(20)), n=4)
-    assert frames[0] == 6 and frames[-1] == 14 and len(frames) == 4  # the first and the last of the breaking
-    assert all(6 <= i <= 14 for i in frames) and frames == sorted(set(frames))
+    assert burst_frames(ids, list(range(20)), n=4) == [5, 6, 14, 15]  # whole, the first and last breaking, gone
+    assert burst_frames(ids, list(range(20)), n=5) == [5, 6, 10, 14, 15]
+    assert burst_frames(ids, [0, 4, 10, 16, 18]) == [1, 2, 3]  # one scored frame catches it: it and its neighbours
     assert burst_frames(ids, [0, 1, 2, 16, 17]) == []  # scored frames that miss the burst: none
     assert burst_frames(np.zeros((3, 4, 4), np.int32), [0, 1, 2]) == []  # no balloon at all

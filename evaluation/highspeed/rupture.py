@@ -50,16 +50,20 @@ BURST_AREA = (0.05, 0.95)  #: a frame is of the burst while the balloon's true a
 
 
 def burst_frames(ids: np.ndarray, gt_index: list[int], n: int = BURST_SHOWN) -> list[int]:
-    """Up to ``n`` positions in ``gt_index`` (scored frames → ground-truth frames) during the burst: the true
-    balloon (id :data:`MOVING_ID`) has lost some of its area but not all (:data:`BURST_AREA`), spread evenly over
-    them, the first and the last included; none when no scored frame catches the balloon breaking."""
+    """Up to ``n`` positions in ``gt_index`` (scored frames → ground-truth frames) that show the burst: the
+    frame before it (the balloon whole), frames during it — the true balloon (id :data:`MOVING_ID`) has lost
+    some of its area but not all (:data:`BURST_AREA`), spread evenly, the first and the last included — and
+    the frame after it (gone); none when no scored frame catches the balloon breaking."""
     area = np.array([(ids[j] == MOVING_ID).sum() for j in gt_index], float)
     if not len(area) or area[0] == 0:
         return []
     during = np.nonzero((area > BURST_AREA[0] * area[0]) & (area < BURST_AREA[1] * area[0]))[0]
-    if len(during) <= n:
-        return during.tolist()
-    return sorted({int(during[round(k * (len(during) - 1) / (n - 1))]) for k in range(n)})
+    if not len(during):
+        return []
+    inner = max(1, n - 2)
+    spread = during if len(during) <= inner else during[np.round(np.linspace(0, len(during) - 1, inner)).astype(int)]
+    around = {int(during[0]) - 1, int(during[-1]) + 1}
+    return sorted({int(i) for i in spread} | {i for i in around if 0 <= i < len(area)})
 
 
 def rupture_origins(sequences: dict, ideal: np.ndarray, ids: np.ndarray, scene_config: dict, rig: Rig) -> dict:
