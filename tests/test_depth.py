@@ -76,6 +76,11 @@ def test_the_plane_sweep_finds_depth_and_the_truth_scores_zero(depth_run):
     sweep = scores["methods"]["planesweep"]
     assert base["badpix_0.07"] < 95 and sweep["smooth"]["mse_x100"] < sweep["discontinuities"]["mse_x100"]
     assert "| mine † | all |" in stdout and "| planesweep | all |" in stdout and (out / "depth.png").exists()
+    from common.outputs import file_sha256
+
+    made = scores["provenance"]  # every file traced to the render's seed and config
+    assert made["seed"] == 0 and len(made["config_sha256"]) == 64 and made["methods"] == ["mine", "planesweep"]
+    assert made["files"]["depth.png"] == file_sha256(str(out / "depth.png")) and len(made["files"]) == 4
 
 
 @pytest.mark.slow

@@ -35,6 +35,7 @@ from sensors.stream import DEFAULT_GOP
 from simulator.config import CaptureConfig
 
 __all__ = ["logger", "ensure_calibration", "sense", "ideal_colour_map", "host_capture_dir", "load_frames", "load_views",
+           "provenance",
            "markdown_table"]
 
 
@@ -138,6 +139,29 @@ def load_views(directory: str, frame: int = 0, capture: str | None = None) -> tu
     if frame not in frames:
         raise SensorError(f"the capture has no frame {frame}; use --frame 0 … (its frames per camera - 1)")
     return frames[frame], cal, host
+
+
+def provenance(render_dir: str, out: str, files: list[str], **what) -> dict:
+    """What made the derived ``files`` (paths relative to ``out``): the render's seed and the SHA-256 of its
+    config, camarray's version, ``what`` (the command's own terms: format, method, frame …) and each file's
+    SHA-256 — the one place provenance is written, beside every export and every depth score (Kubric writes
+    such metadata beside its outputs)."""
+    import hashlib  # noqa: PLC0415
+    from importlib.metadata import PackageNotFoundError, version  # noqa: PLC0415
+
+    from common.outputs import file_sha256  # noqa: PLC0415
+    from evaluation.truth import load_config  # noqa: PLC0415
+    from simulator.config import to_dict  # noqa: PLC0415
+
+    try:
+        camarray_version = version("camarray")
+    except PackageNotFoundError:
+        camarray_version = "unknown (not installed)"
+    cfg = load_config(render_dir)
+    config_sha = hashlib.sha256(json.dumps(to_dict(cfg), sort_keys=True).encode()).hexdigest()
+    return {**what, "render": os.path.abspath(render_dir), "seed": cfg.seed, "config_sha256": config_sha,
+            "camarray_version": camarray_version,
+            "files": {rel: file_sha256(os.path.join(out, rel)) for rel in sorted(files)}}
 
 
 def markdown_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:

@@ -10,20 +10,18 @@ truth either way, and marked as such wherever it is written.
 
 from __future__ import annotations
 
-import hashlib
-import json
 import os
 from dataclasses import dataclass
 
 import numpy as np
 
 from camarray.apps.common import host_capture_dir, load_views
+from camarray.apps.common import provenance as common_provenance
 from camarray.apps.pictures import to_srgb8
 from common.errors import ConfigError, SensorError
-from evaluation.truth import camera_radiance, load_config, load_rig, reference_depth
+from evaluation.truth import camera_radiance, load_rig, reference_depth
 from pipeline.calibration.poses import PinholeCamera, host_cameras
 from pipeline.streams import HostCapture, HostFrame, load_host_capture
-from simulator.config import to_dict
 
 __all__ = ["ExportSource", "read_source", "provenance"]
 
@@ -105,28 +103,10 @@ def _check_reference(reference: int, cameras: dict, frame: int, directory: str) 
 
 
 def provenance(src: ExportSource, fmt: str, out: str, files: list[str]) -> dict:
-    """``export.json``: what made every file of the export — the directory, its seed and the SHA-256 of its
-    render config, camarray's version, the format, host side or truth, the frame — and each file's SHA-256.
-    The one place provenance is written (Kubric writes such metadata beside every output)."""
-    from importlib.metadata import PackageNotFoundError, version  # noqa: PLC0415
-
-    try:
-        camarray_version = version("camarray")
-    except PackageNotFoundError:
-        camarray_version = "unknown (not installed)"
-    cfg = load_config(src.render_dir)
-    config_json = json.dumps(to_dict(cfg), sort_keys=True).encode()
-
-    def sha(rel: str) -> str:
-        with open(os.path.join(out, rel), "rb") as f:
-            return hashlib.sha256(f.read()).hexdigest()
-
-    return {"kind": "camarray-export", "format": fmt, "source": os.path.abspath(src.directory),
-            "cameras_from": "truth: the rig's true cameras" if src.truth else "host: the calibration",
-            "images_from": "truth: the rendered radiance (sRGB)" if src.truth else
-                           "host: the streamed frames, calibrated colour",
-            "depth_from": "truth: the reference view's ground truth", "world": src.world, "frame": src.frame,
-            "seed": cfg.seed, "config_sha256": hashlib.sha256(config_json).hexdigest(),
-            "camarray_version": camarray_version, "files": {rel: sha(rel) for rel in sorted(files)}}
-
-
+    """``export.json``: what made every file of the export (:func:`camarray.apps.common.provenance`) — the
+    format, the directory, host side or truth, the world frame, the frame."""
+    return {"kind": "camarray-export", **common_provenance(
+        src.render_dir, out, files, format=fmt, source=os.path.abspath(src.directory),
+        cameras_from="truth: the rig's true cameras" if src.truth else "host: the calibration",
+        images_from="truth: the rendered radiance (sRGB)" if src.truth else "host: the streamed frames, calibrated colour",
+        depth_from="truth: the reference view's ground truth", world=src.world, frame=src.frame)}

@@ -15,7 +15,7 @@ import os
 
 import numpy as np
 
-from camarray.apps.common import load_views, logger, markdown_table
+from camarray.apps.common import load_views, logger, markdown_table, provenance
 from common.errors import ConfigError, SensorError
 from common.jsonio import write_json
 from common.pfm import read_pfm, write_pfm
@@ -98,9 +98,12 @@ def run_depth(directory: str, out: str, methods: dict[str, str] | None = None, f
                         "window_px": sweep.window},
               "methods": {name: score_depth(d, true_d, masks) for name, d in estimates.items()},
               "user_methods": {name: os.path.abspath(d) for name, d in methods.items()}}
-    write_json(os.path.join(out, "scores.json"), scores)
     _write_table(out, scores)
     _write_picture(out, true_d, estimates)
+    files = ["scores.md", "depth.png", f"{BASELINE}/depth_m.npy", f"{BASELINE}/disparity.pfm"]
+    scores["provenance"] = provenance(os.path.dirname(host.directory), out, files, command="camarray depth",
+                                      frame=frame, methods=sorted(estimates))
+    write_json(os.path.join(out, "scores.json"), scores)  # last: a depth run without it is unfinished
     return scores
 
 
