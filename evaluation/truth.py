@@ -53,7 +53,7 @@ def load_ground_truth(capture_dir: str) -> GroundTruth:
         raise CaptureError(f"capture {capture_dir} has no ground truth (a calibration target or a "
                            "retimed capture is rendered without it); score a capture made by camarray render")
     frames = [read_exr(os.path.join(capture_dir, g["path"])) for g in manifest["ground_truth"]]
-    times = np.array([g["time_s"] + g["exposure_s"] / 2 for g in manifest["ground_truth"]])
+    times = _truth_times(manifest)
     return GroundTruth(np.stack([f[0] for f in frames]), np.stack([f[1]["Z"] for f in frames]),
                        np.stack([f[1]["id"] for f in frames]), times, manifest)
 
@@ -61,12 +61,17 @@ def load_ground_truth(capture_dir: str) -> GroundTruth:
 def reference_depth(capture_dir: str, time_s: float) -> tuple[np.ndarray, float] | None:
     """The reference view's ground-truth z-depth (H, W), m, at the ground-truth instant nearest ``time_s``,
     and that instant, s; None when the capture was rendered without ground truth."""
-    try:
-        gt = load_ground_truth(capture_dir)
-    except CaptureError:
+    manifest, _ = load_render(capture_dir)
+    if not manifest["ground_truth"]:
         return None
-    i = int(np.argmin(np.abs(gt.times_s - time_s)))
-    return gt.depth_m[i], float(gt.times_s[i])
+    times = _truth_times(manifest)
+    i = int(np.argmin(np.abs(times - time_s)))  # that frame only is read
+    return read_exr(os.path.join(capture_dir, manifest["ground_truth"][i]["path"]))[1]["Z"], float(times[i])
+
+
+def _truth_times(manifest: dict) -> np.ndarray:
+    """The middle of each ground-truth frame's exposure, s."""
+    return np.array([g["time_s"] + g["exposure_s"] / 2 for g in manifest["ground_truth"]])
 
 
 def camera_radiance(capture_dir: str, camera: int, frame: int = 0) -> np.ndarray:

@@ -6,7 +6,7 @@ import argparse
 import os
 
 from camarray.apps.presets import APP_PRESETS
-from camarray.cli.depth import depth_method
+from camarray.cli.depth import depth_method, depth_methods
 from camarray.cli.options import (
     add_capture_options,
     add_stream_options,
@@ -134,7 +134,7 @@ def _evaluate_depth(args) -> int:
     read_run_record(args.run_dir)
     out = os.path.join(args.run_dir, "depth")
     check_writable(out)
-    run_depth(args.run_dir, out, dict(args.depth))
+    run_depth(args.run_dir, out, depth_methods(args.depth, "--depth"))
     with open(os.path.join(out, "scores.md")) as f:
         print(f.read(), end="")
     return 0

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from camarray.cli.options import check_writable, positive
 
-__all__ = ["add_parsers", "depth_method"]
+__all__ = ["add_parsers", "depth_method", "depth_methods"]
 
 
 def depth_method(text: str) -> tuple[str, str]:
@@ -16,6 +16,17 @@ def depth_method(text: str) -> tuple[str, str]:
     if not sep or not name or not directory:
         raise argparse.ArgumentTypeError(f"{text!r} is not NAME=DIR (e.g. mine=out/my-depth)")
     return name, directory
+
+
+def depth_methods(pairs: list[tuple[str, str]], option: str) -> dict[str, str]:
+    """``NAME=DIR`` pairs as {name: dir}; a name given twice is refused in one line."""
+    from common.errors import ConfigError  # noqa: PLC0415
+
+    names = [n for n, _ in pairs]
+    twice = next((n for n in names if names.count(n) > 1), None)
+    if twice is not None:
+        raise ConfigError(f"{option} {twice} is given twice; name each once")
+    return dict(pairs)
 
 
 def add_parsers(sub) -> dict:
@@ -42,9 +53,7 @@ def _depth(args) -> int:
     from camarray.apps.depth.run import run_depth  # noqa: PLC0415
     from pipeline.depth.planesweep import SweepConfig  # noqa: PLC0415
 
-    methods = dict(args.method)
-    if len(methods) != len(args.method):
-        raise _duplicate(args.method)
+    methods = depth_methods(args.method, "--method")
     sweep = SweepConfig(near=args.near, far=args.far, planes=args.planes)
     check_writable(args.out)
     run_depth(args.dir, args.out, methods, args.frame, sweep, progress=not args.quiet)
@@ -52,9 +61,3 @@ def _depth(args) -> int:
         print(f.read(), end="")
     return 0
 
-
-def _duplicate(pairs):
-    from common.errors import ConfigError  # noqa: PLC0415
-
-    names = [n for n, _ in pairs]
-    return ConfigError(f"--method {next(n for n in names if names.count(n) > 1)} is given twice; name each once")

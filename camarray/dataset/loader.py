@@ -102,13 +102,14 @@ class ArrayDataset:
         directory, record = self._record(i)
         return load_host_capture(os.path.join(directory, record["sensor_capture"]))
 
-    def frame(self, i: int, camera: int, frame: int, crop: tuple[slice, slice] | None = None) -> np.ndarray:
+    def frame(self, i: int, camera: int, frame: int, crop: tuple[slice, slice] | None = None,
+              capture=None) -> np.ndarray:
         """Camera ``camera``'s frame ``frame`` of sample ``i`` as the host received it, (H, W, 3) uint8 —
         ``crop`` (rows, columns) of it — reading only that frame's file (raw) or its camera's stream
-        (MPEG-2)."""
+        (MPEG-2); ``capture``: sample i's :meth:`host_capture`, when the caller holds it already."""
         from pipeline.streams import read_streamed_frame  # noqa: PLC0415
 
-        rgb = read_streamed_frame(self.host_capture(i), camera, frame)[1]
+        rgb = read_streamed_frame(capture or self.host_capture(i), camera, frame)[1]
         return np.ascontiguousarray(rgb[crop] if crop is not None else rgb)
 
     def geometry(self, i: int) -> dict:
@@ -139,14 +140,11 @@ class ArrayFrames:
         if not -len(self) <= j < len(self):
             raise IndexError(f"frame {j} of {len(self)}")
         i, camera, frame = self.items[j]
-        from pipeline.streams import read_streamed_frame  # noqa: PLC0415
-
         if i not in self._geometry:  # (small: each sample's manifest and rig once)
             self._geometry[i], self._hosts[i] = self.dataset.geometry(i), self.dataset.host_capture(i)
         g, host = self._geometry[i], self._hosts[i]
         f = host.frame(camera, frame)
-        rgb = read_streamed_frame(host, camera, frame)[1]
-        image = np.ascontiguousarray(rgb[self.crop] if self.crop is not None else rgb)
+        image = self.dataset.frame(i, camera, frame, self.crop, host)
         rows = np.arange(self.crop[0].start or 0, (self.crop[0].start or 0) + image.shape[0]) if self.crop else \
             np.arange(image.shape[0])
         return {"image": image, "row_start_s": f.trigger_s + f.row_time_s * rows, "exposure_s": f.exposure_s,

@@ -17,6 +17,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from camarray.apps.pictures import write_png
 from camarray.export.colmap import write_colmap
 from camarray.export.hci import grid_layout, write_hci
 from camarray.export.nerfstudio import DEPTH_UNIT_M, write_nerfstudio
@@ -29,13 +30,6 @@ FORMATS = ("colmap", "nerfstudio", "hci")
 PROVENANCE_FILE = "export.json"
 
 
-def _write_png(path: str, image: np.ndarray) -> None:
-    import cv2  # noqa: PLC0415
-
-    if not cv2.imwrite(path, image[..., ::-1] if image.ndim == 3 else image):
-        raise OSError(f"cannot write {path}")
-
-
 def _images(src: ExportSource, out: str) -> tuple[list[str], Callable[[int], str]]:
     """Every camera's frame as ``images/camNNN.png``: the files, and the name of camera k's."""
     os.makedirs(os.path.join(out, "images"), exist_ok=True)
@@ -44,7 +38,7 @@ def _images(src: ExportSource, out: str) -> tuple[list[str], Callable[[int], str
         return f"images/cam{k:03d}.png"
 
     for k in sorted(src.cameras):
-        _write_png(os.path.join(out, name(k)), src.images[k])
+        write_png(os.path.join(out, name(k)), src.images[k])
     return [name(k) for k in sorted(src.cameras)], name
 
 
@@ -69,7 +63,7 @@ def export(directory: str, fmt: str, out: str, truth: bool = False, frame: int =
             depth_name = f"depth/cam{src.reference:03d}.png"
             os.makedirs(os.path.join(out, "depth"), exist_ok=True)
             mm = np.where(np.isfinite(depth[0]), np.round(depth[0] / DEPTH_UNIT_M), 0)
-            _write_png(os.path.join(out, depth_name), np.clip(mm, 0, 65535).astype(np.uint16))
+            write_png(os.path.join(out, depth_name), np.clip(mm, 0, 65535).astype(np.uint16))
             files.append(depth_name)
         files += (write_colmap(src, out, name) if fmt == "colmap" else write_nerfstudio(src, out, name, depth_name))
     record = provenance(src, fmt, out, files)

@@ -16,6 +16,7 @@ import os
 
 import numpy as np
 
+from camarray.apps.pictures import write_png
 from camarray.export.source import ExportSource
 from common.errors import ConfigError
 from common.pfm import write_pfm
@@ -72,14 +73,10 @@ def write_hci(src: ExportSource, out: str, depth: tuple[np.ndarray, float] | Non
     rows, cols, index, baseline = grid_layout({k: c.center_m for k, c in src.cameras.items()}, src.reference)
     w, h = src.resolution
     views, valid = warp_views({k: src.images[k].astype(np.float32) for k in src.cameras}, src.homographies, (w, h))
-    import cv2  # noqa: PLC0415
-
     files = []
     for i, k in enumerate(sorted(src.cameras)):
         name = f"input_Cam{index[k]:03d}.png"
-        rgb = np.clip(np.round(np.nan_to_num(views[i])), 0, 255).astype(np.uint8)
-        if not cv2.imwrite(os.path.join(out, name), rgb[..., ::-1]):
-            raise OSError(f"cannot write {os.path.join(out, name)}")
+        write_png(os.path.join(out, name), np.clip(np.round(np.nan_to_num(views[i])), 0, 255).astype(np.uint8))
         files.append(name)
     z, _ = depth
     f = float(src.cameras[src.reference].K[0, 0])
