@@ -13,9 +13,18 @@ from __future__ import annotations
 import numpy as np
 
 from evaluation.metrics import ideal_camera_dn, psnr_db, ssim
-from evaluation.truth import camera_radiance, load_config, load_ground_truth, load_rig
+from evaluation.truth import (
+    camera_radiance,
+    load_config,
+    load_ground_truth,
+    load_rig,
+    reference_depth,
+)
 
-__all__ = ["score_apertures", "score_hybrid", "subject_disc_mask", "contrast_gain"]
+__all__ = ["score_apertures", "score_hybrid", "subject_disc_mask", "contrast_gain", "score_focal_stack",
+           "IN_FOCUS_PX"]
+
+IN_FOCUS_PX = 1.0  #: a point is in a synthetic aperture's focus when no camera sees it farther than this from the reference, px
 
 
 def score_apertures(truth_dir: str, instant_s: float, colour_map: np.ndarray, subject_ids: tuple[int, ...],
@@ -89,3 +98,39 @@ def score_hybrid(take_dir: str, camera: int, colour_map: np.ndarray, exposure_ra
                                    "ssim_fan": ssim(shown, ideal, box, fan[box]),
                                    "ssim_background": ssim(shown, ideal, whole, ~fan)}
     return scores, ideal, fan
+
+
+def focus_spread_px(capture_dir: str, depth_m: np.ndarray, focus_m: float) -> np.ndarray:
+    """(H, W) px: how far apart the array's cameras see each reference pixel's true point once the aperture is
+    focused at ``focus_m`` — the reference camera's focal length times the widest camera offset across its
+    optical axis times |1/Z − 1/Z_focus| (shift-and-add's parallax, SIG05 §6; the aperture's blur diameter)."""
+    rig = load_rig(capture_dir)
+    ref = rig.cameras[rig.reference]
+    offsets = (rig.positions_m - ref.center_m) @ ref.R.T  # in the reference camera's axes
+    aperture_m = float(np.max(np.hypot(offsets[:, 0], offsets[:, 1])))
+    return ref.K[0, 0] * aperture_m * np.abs(1.0 / depth_m - 1.0 / focus_m)
+
+
+def score_focal_stack(capture_dir: str, instant_s: float, colour_map: np.ndarray,
+                      pictures: dict[float, np.ndarray]) -> dict:
+    """A focal stack (``pictures``: focus depth m → (H, W, 3) float DN, NaN where no camera sees) against the
+    reference camera's truth at ``instant_s`` through the ideal camera. Per depth: the share of the frame whose
+    true points are in the aperture's focus there (spread ≤ :data:`IN_FOCUS_PX`), the PSNR on those pixels,
+    and the PSNR on the very same pixels in the stack's other pictures, focused elsewhere — the focal stack's
+    claim, each slice sharpest where the scene is at its depth, measured on matched content."""
+    found = reference_depth(capture_dir, instant_s)
+    if found is None:
+        raise ValueError(f"{capture_dir} was rendered without ground truth: nothing to score a focal stack against")
+    depth, t = found
+    gt = load_ground_truth(capture_dir)
+    ideal = ideal_camera_dn(colour_map, gt.rgb[int(np.argmin(np.abs(gt.times_s - t)))])
+    shown = {z: np.nan_to_num(image) for z, image in pictures.items()}  # no ray: black, as the picture shows it
+    sharp = {z: focus_spread_px(capture_dir, depth, z) <= IN_FOCUS_PX for z in pictures}
+    methods = {}
+    for z in pictures:
+        others = [psnr_db(shown[o], ideal, sharp[z]) for o in pictures if o != z] if sharp[z].any() else []
+        methods[f"{z:.2f} m"] = {
+            "focus_m": float(z), "in_focus_fraction": float(sharp[z].mean()),
+            "psnr_in_focus_db": psnr_db(shown[z], ideal, sharp[z]) if sharp[z].any() else None,  # nothing there
+            "psnr_same_pixels_elsewhere_db": float(np.mean(others)) if others else None}
+    return {"truth_time_s": t, "in_focus_px": IN_FOCUS_PX, "methods": methods}

@@ -69,6 +69,15 @@ $C dataset docs/examples/dataset.toml --workers 2 --out out/datasets/dataset --q
 mkdir -p results/dataset && cp out/datasets/dataset/dataset.json results/dataset/dataset.json
 .venv/bin/python -m camarray.dataset.loader out/datasets/dataset > results/dataset/loader.txt
 $C report out/datasets/dataset --screenshot results/dataset/report.png
+# results/dataset-stages/: every [pipeline] stage on the samples it can run on (3 samples, ≈ 1.5 min): each
+# sample's sample.json (its stages and scores), its focal stack, and the report's screenshot
+$C dataset docs/examples/dataset-stages.toml --workers 2 --out out/datasets/stages --overwrite --quiet
+mkdir -p results/dataset-stages
+for s in out/datasets/stages/samples/s*; do
+  cp "$s/sample.json" "results/dataset-stages/$(basename "$s").json"
+  [ -f "$s/refocus/focal_stack.png" ] && cp "$s/refocus/focal_stack.png" "results/dataset-stages/$(basename "$s")-focal_stack.png"
+done
+$C report out/datasets/stages --screenshot results/dataset-stages/report.png --window 1280x4400
 # results/depth/: the reference view's depth through a 5x5 grid, the plane-sweep baseline scored with the HCI
 # benchmark's metrics, for the fan and the foliage (beyond the papers; about 3 minutes each)
 for scene in fan foliage; do

@@ -75,6 +75,11 @@ def test_samples_are_every_combination_with_seeds_drawn_from_the_root_and_their_
     (CONFIG.replace("cameras = 4", "camras = 4"), "[[rig]]: unknown key 'camras'"),
     (CONFIG.replace('name = "balloon"', 'name = "baloon"'), "unknown scene 'baloon'"),
     (CONFIG.replace('stream = "raw"', 'stream = "mp4"'), "unknown stream 'mp4'"),
+    (CONFIG + "\n[pipeline]\nrefocuss = true\n", "[pipeline] (its stages): unknown key 'refocuss'"),
+    (CONFIG + "\n[pipeline]\nrefocus = [2.0, -1.0]\n", "refocus is true or a list of focal depths > 0 m"),
+    (CONFIG + "\n[pipeline]\ninterpolate = [[0.5, 0.5]]\n", "a list of views [x, y, t]"),
+    (CONFIG + "\n[pipeline]\nsap = 1\n", "[pipeline] sap = 1: give true or false"),
+    (CONFIG.replace('name = "fan"', 'name = "fan"\nrigs = ["grid-2x2"]'), "no [[rig]] is labelled 'grid-2x2'"),
 ])
 def test_a_bad_config_is_refused_in_one_line_before_anything_is_written(tmp_path, text, needle):
     out = tmp_path / "out"
@@ -275,8 +280,8 @@ depth = true
     for sample in (staggered, synchronous):  # the depth stage scores both, the way camarray depth does
         depth = sample["scores"]["depth planesweep"]
         assert depth["pixels"] == 320 * 240 and 0 <= depth["badpix_0.07"] <= depth["badpix_0.01"] <= 100
-        assert np.isfinite(depth["mse_x100"]) and sample["depth"] == "depth"
-    sweep = json.loads((out / "samples" / "s0001" / "depth" / "scores" / "scores.json").read_text())
+        assert np.isfinite(depth["mse_x100"]) and sample["stages"]["depth"]["dir"] == "depth"
+    sweep = json.loads((out / "samples" / "s0001" / "depth" / "scores.json").read_text())
     assert sweep["methods"]["planesweep"]["all"] == synchronous["scores"]["depth planesweep"]
     scores = {k: v for k, v in scores.items() if not k.startswith("depth ")}
     # retiming the triggers from the calibration brings the rows' timing error under the naive interleave's
@@ -284,11 +289,69 @@ depth = true
     assert scores["retimed_sliced"]["timing_error_rows_max"] < scores["retimed"]["timing_error_rows_max"]
     assert all(np.isfinite(m["psnr_db"]) for m in scores.values())
     assert (out / "samples" / "s0000" / "run" / "scores.json").exists()
-    assert set(synchronous["scores"]) == {"depth planesweep"} and "staggered" in synchronous["scores_note"]
+    assert set(synchronous["scores"]) == {"depth planesweep"}
+    assert "staggered" in synchronous["stages"]["highspeed"]["note"]
     from camarray.report.page import write_report
 
     page = pathlib.Path(write_report(str(out), str(tmp_path / "report.html"))).read_text()
     assert "depth planesweep" in page and "badpix" in page.lower()
+
+
+def test_a_scene_is_rendered_through_the_rigs_it_names_only(tmp_path):
+    text = CONFIG.replace('name = "balloon"', 'name = "balloon"\nrigs = ["grid-2x2"]').replace(
+        "[[sensor]]", '[[rig]]\npreset = "grid"\ngrid = [2, 2]\nresolution = [32, 24]\n\n[[sensor]]')
+    spec = load_dataset_config(_write(tmp_path, text))
+    assert [(s.id, s.describe["scene"], s.describe["rig"]) for s in spec.samples] == [
+        ("s0000", "fan", "stanford-52"), ("s0001", "fan", "grid-2x2"), ("s0002", "balloon", "grid-2x2")]
+    every = {(s.describe["scene"], s.describe["rig"]): s.seed for s in load_dataset_config(_write(
+        tmp_path, text.replace('\nrigs = ["grid-2x2"]', ""), "every.toml")).samples}
+    assert all(every[s.describe["scene"], s.describe["rig"]] == s.seed for s in spec.samples)  # seeds by content
+
+
+STAGES_EXAMPLE = pathlib.Path(__file__).parent.parent / "docs" / "examples" / "dataset-stages.toml"
+
+
+@pytest.mark.slow
+def test_the_stages_example_scores_every_stage_where_it_can_run(tmp_path):
+    """docs/examples/dataset-stages.toml as written: the foliage, the ball and the vista, each through its own
+    rig, with depth, refocus, sap, mosaic and interpolate; each stage scores the samples it can run on and
+    says why not on the others; the report has a table per stage."""
+    out = tmp_path / "stages"
+    proc = _dataset(str(STAGES_EXAMPLE), "--out", str(out), "--workers", "2")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    samples = {s["scene"]: s for s in (json.loads((out / "samples" / f"s000{k}" / "sample.json").read_text())
+                                       for k in range(3))}
+    ran = {scene: {name for name, st in s["stages"].items() if "dir" in st} for scene, s in samples.items()}
+    assert ran == {"foliage": {"depth", "refocus", "sap"}, "ball": {"depth", "refocus", "interpolate"},
+                   "vista": {"mosaic"}}
+    assert "foliage scene, not ball" in samples["ball"]["stages"]["sap"]["note"]
+    assert "splayed" in samples["vista"]["stages"]["depth"]["note"]
+    for scene, s in samples.items():  # each stage's own output, whose methods are the sample's scores
+        for name, st in s["stages"].items():
+            if "dir" in st:
+                assert (out / "samples" / s["id"] / st["dir"] / "scores.json").exists(), (scene, name)
+                assert set(st["methods"]) <= set(s["scores"]), (scene, name)
+    folia, ball, vista = (samples[k]["scores"] for k in ("foliage", "ball", "vista"))
+    # a focal stack is sharpest where the scene is at its depth: on the ball's pixels in focus at 3 m and the
+    # wall's at 4.5 m, that picture beats the same pixels in the stack's other pictures (measured 27.4 against
+    # 21.7 dB and 22.4 against 20.7). Not asserted on the foliage's wall at 4.5 m, which the leaves in front of
+    # it blur into (measured 16.6 against 17.7 dB there)
+    for depth in ("3.00 m", "4.50 m"):
+        slice_ = ball[f"refocus {depth}"]
+        assert slice_["in_focus_fraction"] > 0.01
+        assert slice_["psnr_in_focus_db"] > slice_["psnr_same_pixels_elsewhere_db"] + 1.0, slice_
+    # one camera sees part of the hidden figures; every pixel of them is reached by some camera's ray
+    assert folia["sap single_camera"]["visible_fraction"] < folia["sap plain_sap"]["visible_fraction"]
+    # flow warps the rolling ball where blending ghosts it (measured 8.3 against 22.1 DN on the subject)
+    assert ball["interpolate flow"]["ie_subject_dn"] < ball["interpolate blend"]["ie_subject_dn"]
+    assert vista["mosaic metered"]["log2_error_median_abs_stops"] < 0.1
+    assert all(np.isfinite(ball["depth planesweep"][k]) for k in ("badpix_0.07", "mse_x100"))
+    from camarray.report.page import write_report
+
+    page = pathlib.Path(write_report(str(out), str(tmp_path / "report.html"))).read_text()
+    for title in ("Scores: depth", "Scores: refocus", "Scores: sap", "Scores: mosaic", "Scores: interpolate",
+                  "Stages not run"):
+        assert title in page, title
 
 
 def test_a_rig_file_is_a_rig_of_the_dataset_with_its_cameras_phases(tmp_path):

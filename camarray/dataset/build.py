@@ -182,7 +182,7 @@ def _finish_payload(out: str, spec: DatasetSpec, sample: Sample) -> dict:
     return {"sample": sample.id, "dir": sample_dir(out, sample), "config": to_dict(sample.config),
             "sensor": sample.sensor, "describe": sample.describe, "seed": sample.seed,
             "cameras_per_task": spec.cameras_per_task, "frames_per_task": spec.frames_per_task,
-            "highspeed": bool(spec.pipeline.get("highspeed")), "depth": bool(spec.pipeline.get("depth"))}
+            "pipeline": spec.pipeline}
 
 
 def run_dataset(spec: DatasetSpec, out: str, workers: int = 1, scheduler: str | None = None,

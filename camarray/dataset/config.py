@@ -23,6 +23,8 @@ line before anything is rendered.
     [[scene]]                # a built-in scene and its parameters ...
     name = "fan"
     params = { rev_per_s = 5.0 }
+    rigs = ["stanford-52"]   # optional: only through these rigs (their labels: the preset, grid-RxC or the
+                             # rig file's name; default: every [[rig]])
 
     [[rig]]                  # a rig preset or a rig file, with simulator.config.RigConfig fields
     preset = "stanford-52"
@@ -36,9 +38,18 @@ line before anything is rendered.
     [vary]                   # lists; one sample per combination of their values
     "render.spp" = [1, 2]
 
-    [pipeline]               # optional: reconstruct and score every sample with staggered triggers
-    highspeed = true         # the high-speed chain (camarray run: calibrate, retime, slice, score)
+    [pipeline]               # optional: reconstruct and score every sample each stage can run on
+    highspeed = true         # the high-speed chain (camarray run: calibrate, retime, slice, score); staggered
     depth = true             # the reference view's depth (camarray depth: calibrate, plane sweep, HCI metrics)
+    refocus = [1.5, 3.0]     # a focal stack at these depths, m (true: 5 from half to twice the object plane),
+                             # each scored where the truth's depth is in focus and where it is not
+    sap = true               # seeing through foliage (camarray sap): the foliage scene's samples
+    mosaic = true            # the HDR mosaic (camarray mosaic): the vista's samples
+    interpolate = [[0.5, 0.5, 0.04]]  # views at (x, y camera spacings from the reference, t s) (true: 8
+                             # random ones; camarray interpolate): grid rigs, 3 frame periods or more
+
+A stage that cannot run on a sample (``sap`` on the fan, ``highspeed`` with synchronous triggers) leaves it
+unscored by that stage and says why in ``sample.json``'s ``stages``; a value of the wrong form is refused.
 """
 
 from __future__ import annotations
@@ -65,10 +76,11 @@ from simulator.rig_file import is_rig_file, load_rig_file, rig_timing
 __all__ = ["DatasetSpec", "Sample", "load_dataset_config", "DATASET_SECTIONS"]
 
 DATASET_SECTIONS = ("dataset", "render", "timing", "scene", "rig", "sensor", "vary", "cluster", "pipeline")
-PIPELINE_KEYS = ("highspeed", "depth")  #: reconstructions a sample can be scored with
+PIPELINE_KEYS = ("highspeed", "depth", "refocus", "sap", "mosaic", "interpolate")  #: the stages, in the order run
+REFOCUS_STACK = (0.5, 2.0, 5)  #: ``refocus = true``: 5 depths from 0.5× to 2× the object plane, even in 1/Z
 DATASET_KEYS = ("seed", "duration_s", "cameras_per_task", "frames_per_task", "name")
 SENSOR_KEYS = ("preset", "stream", "bitrate_bps", "gop", "seed")
-SCENE_KEYS = ("name", "params", "xml", "motion")
+SCENE_KEYS = ("name", "params", "xml", "motion", "rigs")
 VARY_PREFIXES = ("render", "timing", "rig", "scene", "sensor")
 CLUSTER_KEYS = ("kind", "jobs", "slurm")
 
@@ -149,9 +161,23 @@ def _rig(path: str, entry: dict, base: str) -> tuple[RigConfig, str]:
         rig_path = os.path.join(base, rig_file)
         if not is_rig_file(rig_path):
             _fail(path, f"rig file {rig_file!r} must be a .toml or .json rig file (simulator/rig_file.py)")
-        return load_rig_file(rig_path, **{k: v for k, v in entry.items() if k != "preset"}), os.path.basename(rig_path)
+        return load_rig_file(rig_path, **{k: v for k, v in entry.items() if k != "preset"}), rig_label("file", rig_file=rig_path)
     rig = RigConfig(**entry)
-    return rig, rig.preset if rig.preset != "grid" else f"grid-{rig.grid_rows}x{rig.grid_cols}"
+    return rig, rig_label(rig.preset, rig.grid_rows, rig.grid_cols)
+
+
+def rig_label(preset: str, rows: int = 0, cols: int = 0, rig_file: str | None = None) -> str:
+    """A rig's label in a dataset (its samples' ``rig``, a scene's ``rigs``): the rig file's name, the preset,
+    or ``grid-RxC``."""
+    if rig_file is not None:
+        return os.path.basename(rig_file)
+    return f"grid-{rows}x{cols}" if preset == "grid" else preset
+
+
+def _entry_label(entry: dict) -> str:
+    """:func:`rig_label` of a ``[[rig]]`` table as written (before any variation)."""
+    rows, cols = entry.get("grid", (entry.get("grid_rows", 8), entry.get("grid_cols", 8)))
+    return rig_label(entry.get("preset", "stanford-52"), rows, cols, entry.get("file"))
 
 
 def _apply_variation(variation: dict, render: dict, timing: dict, rig: dict, scene: dict, sensor: dict,
@@ -175,6 +201,46 @@ def _check_vary(path: str, vary: dict) -> None:
             _fail(path, f"[vary] {key!r} must be a non-empty list of values, e.g. [1, 2]")
 
 
+def _pipeline(path: str, table: dict) -> dict:
+    """The ``[pipeline]`` stages asked for, in :data:`PIPELINE_KEYS`' order: {stage: True, or refocus's depths
+    (m), or interpolate's views [(x, y, t s)]}; a stage set false is left out."""
+    reject_unknown(table, PIPELINE_KEYS, f"{path}: [pipeline] (its stages)")
+    stages = {}
+    for key in PIPELINE_KEYS:
+        value = table.get(key, False)
+        if value is False:
+            continue
+        if key == "refocus" and isinstance(value, list):
+            if not value or not all(isinstance(z, int | float) and not isinstance(z, bool) and z > 0 for z in value):
+                _fail(path, "[pipeline] refocus is true or a list of focal depths > 0 m, e.g. refocus = [1.5, 3.0]")
+            value = [float(z) for z in value]
+        elif key == "interpolate" and isinstance(value, list):
+            if not value or not all(isinstance(v, list) and len(v) == 3 and all(
+                    isinstance(x, int | float) and not isinstance(x, bool) for x in v) and v[2] >= 0 for v in value):
+                _fail(path, "[pipeline] interpolate is true or a list of views [x, y, t] (x, y in camera spacings "
+                            "from the reference camera, t ≥ 0 s), e.g. interpolate = [[0.5, 0.5, 0.04]]")
+            value = [tuple(float(x) for x in v) for v in value]
+        elif value is not True:
+            form = {"refocus": " or a list of depths, m", "interpolate": " or a list of views [x, y, t]"}.get(key, "")
+            _fail(path, f"[pipeline] {key} = {value!r}: give true or false{form}")
+        stages[key] = value
+    return stages
+
+
+def _through(path: str, scene_entry: dict, rig_labels: list[str]) -> set[str]:
+    """The rig labels a ``[[scene]]`` is rendered through: its ``rigs`` (each one a [[rig]]'s label), or all."""
+    chosen = scene_entry.get("rigs")
+    if chosen is None:
+        return set(rig_labels)
+    if not isinstance(chosen, list) or not chosen or not all(isinstance(r, str) for r in chosen):
+        _fail(path, "a [[scene]]'s rigs is a list of [[rig]] labels, e.g. rigs = [\"grid-2x2\"]")
+    unknown = sorted(set(chosen) - set(rig_labels))
+    if unknown:
+        _fail(path, f"[[scene]] rigs: no [[rig]] is labelled {unknown[0]!r}; the rigs are "
+                    f"{', '.join(dict.fromkeys(rig_labels))} (a preset, grid-RxC or a rig file's name)")
+    return set(chosen)
+
+
 def load_dataset_config(path: str) -> DatasetSpec:
     """Parse and check a dataset config; every sample's :class:`CaptureConfig` is built (and so validated)."""
     raw = read_toml(path, "dataset config", "docs/examples/dataset.toml")
@@ -187,10 +253,7 @@ def load_dataset_config(path: str) -> DatasetSpec:
         reject_unknown(raw.get(section, {}), _fields(cls), f"{path}: [{section}]")
     cluster = raw.get("cluster", {})
     reject_unknown(cluster, CLUSTER_KEYS, f"{path}: [cluster]")
-    pipeline = raw.get("pipeline", {})
-    reject_unknown(pipeline, PIPELINE_KEYS, f"{path}: [pipeline]")
-    if not all(isinstance(v, bool) for v in pipeline.values()):
-        _fail(path, "[pipeline] values are true or false, e.g. highspeed = true")
+    pipeline = _pipeline(path, raw.get("pipeline", {}))
     scenes_, rigs, sensors = raw.get("scene", []), raw.get("rig", []), raw.get("sensor", [{"preset": DEFAULT_SENSOR}])
     for what, items in (("scene", scenes_), ("rig", rigs), ("sensor", sensors)):
         if not isinstance(items, list) or not items:
@@ -206,8 +269,12 @@ def load_dataset_config(path: str) -> DatasetSpec:
 
     samples = []
     keys = list(vary)
-    for scene_entry, rig_entry, sensor_entry, values in itertools.product(
-            scenes_, rigs, sensors, itertools.product(*(vary[k] for k in keys))):
+    labels = [_entry_label(r) for r in rigs]
+    through = [_through(path, s, labels) for s in scenes_]
+    for (i, scene_entry), (j, rig_entry), sensor_entry, values in itertools.product(
+            enumerate(scenes_), enumerate(rigs), sensors, itertools.product(*(vary[k] for k in keys))):
+        if labels[j] not in through[i]:
+            continue
         variation = dict(zip(keys, values, strict=True))
         render, timing = dict(raw.get("render", {})), dict(raw.get("timing", {}))
         rig_t, scene_t, sensor_t = dict(rig_entry), dict(scene_entry), dict(sensor_entry)

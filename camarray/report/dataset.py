@@ -55,6 +55,44 @@ def _mean_scores(scored: list[tuple[str, dict]]) -> list[tuple[list[str], dict, 
     return rows
 
 
+def _stage_of(stages) -> dict[str, str]:
+    """{method label: its stage} from a sample's ``stages`` ({stage: {"methods": [labels]} or {"note"}})."""
+    if not isinstance(stages, dict):
+        return {}
+    return {m: name for name, st in stages.items() if isinstance(st, dict) for m in st.get("methods") or ()}
+
+
+def _score_blocks(scored: list[tuple[str, dict, bool, object]]) -> list[tuple[str, str]]:
+    """One pair of tables per stage (high-speed, depth, refocus, …): its methods' means over the complete
+    samples, then per sample; and the stages that could not run on a sample, with why."""
+    note = ('<p class="note">↑ higher is better, ↓ lower is better; the best value of each column is marked '
+            "green (per sample in the second table).</p>")
+    by_stage: dict[str, list[tuple[str, str, dict, bool]]] = {}
+    notes = []
+    for sid, scores, ok, stages in scored:
+        of = _stage_of(stages)
+        for method, m in scores.items():
+            if isinstance(m, dict):
+                by_stage.setdefault(of.get(method, "scores"), []).append((sid, method, m, ok))
+        notes += [(sid, name, st["note"]) for name, st in (stages or {}).items() if isinstance(st, dict) and "note" in st]
+    blocks = []
+    for stage, rows in by_stage.items():
+        title = "Scores" if stage == "scores" else f"Scores: {stage}"
+        done: dict[str, dict] = {}
+        for sid, method, m, ok in rows:
+            if ok:
+                done.setdefault(sid, {})[method] = m
+        if done:
+            blocks.append((f"{title}, mean over {len(done)} complete samples",
+                           note + score_table(_mean_scores(list(done.items())), ["method", "samples"])))
+        blocks.append((f"{title}, per sample", score_table([([sid, method], m, sid) for sid, method, m, _ in rows],
+                                                           ["sample", "method"])))
+    if notes:
+        items = "".join(f"<li>{esc(sid)} · {esc(stage)}: {esc(text)}</li>" for sid, stage, text in notes)
+        blocks.append(("Stages not run", f'<ul class="notes">{items}</ul>'))
+    return blocks
+
+
 def dataset_blocks(d: str, base: str, exclude: set[str]) -> list[tuple[str, str]]:
     """The blocks of a dataset's page (see the module's docstring)."""
     ds = read_json_object(os.path.join(d, "dataset.json"), required=True)
@@ -89,20 +127,12 @@ def dataset_blocks(d: str, base: str, exclude: set[str]) -> list[tuple[str, str]
                     f'<td class="num">{fmt((sample or {}).get("frames"))}</td><td>{mark}</td></tr>')
         scores = (sample or {}).get("scores") or s.get("scores")
         if isinstance(scores, dict) and scores:
-            scored.append((str(s.get("id")), scores, state == "complete"))
+            scored.append((str(s.get("id")), scores, state == "complete", (sample or {}).get("stages")))
     head = "".join(f"<th>{h}</th>" for h in ("preview", "id", "scene", "rig", "sensor", "variation", "seed", "cameras",
                                                   "frames", "state"))
     blocks.append((f"Samples ({len(samples)})", f'<div class="scroll"><table class="scores samples"><thead><tr>{head}'
                    f'</tr></thead><tbody>{"".join(rows)}</tbody></table></div>'))
     if scored:
-        note = ('<p class="note">↑ higher is better, ↓ lower is better; the best value of each column is marked '
-                "green (per sample in the second table).</p>")
-        done_scores = [(sid, sc) for sid, sc, ok in scored if ok]
-        if done_scores:
-            blocks.append((f"Scores, mean over {len(done_scores)} complete samples",
-                           note + score_table(_mean_scores(done_scores), ["method", "samples"])))
-        per = [([sid, method], m, sid) for sid, scores, _ in scored for method, m in scores.items()
-               if isinstance(m, dict)]
-        blocks.append(("Scores per sample", score_table(per, ["sample", "method"])))
+        blocks += _score_blocks(scored)
     pngs, mp4s = media(d, exclude)
     return [*blocks, video_block(mp4s, base), *picture_blocks(pngs, base)]
