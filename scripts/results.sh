@@ -72,7 +72,7 @@ $C report out/datasets/dataset --screenshot results/dataset/report.png
 # results/dataset-stages/: every [pipeline] stage on the samples it can run on (3 samples, ≈ 1.5 min): each
 # sample's sample.json (its stages and scores), its focal stack, and the report's screenshot
 $C dataset docs/examples/dataset-stages.toml --workers 2 --out out/datasets/stages --overwrite --quiet
-mkdir -p results/dataset-stages
+mkdir -p results/dataset-stages && cp out/datasets/stages/scores.md results/dataset-stages/
 for s in out/datasets/stages/samples/s*; do
   cp "$s/sample.json" "results/dataset-stages/$(basename "$s").json"
   [ -f "$s/refocus/focal_stack.png" ] && cp "$s/refocus/focal_stack.png" "results/dataset-stages/$(basename "$s")-focal_stack.png"

@@ -24,6 +24,20 @@ def tree_bytes(root: str) -> dict[str, bytes]:
     return out
 
 
+def assert_traced(out: pathlib.Path, record: dict, *files: str) -> None:
+    """``record["provenance"]`` (camarray.apps.common.provenance) traces ``files`` (relative to ``out``) to a
+    render that is there, with its seed and config hash, each file's SHA-256 that of the file."""
+    import hashlib
+    import json
+
+    made = record["provenance"]
+    render = out / made["render"]
+    manifest = json.loads((render / "manifest.json").read_text())
+    assert made["seed"] == manifest["seed"] and len(made["config_sha256"]) == 64 and made["camarray_version"]
+    for name in files:
+        assert made["files"][name] == hashlib.sha256((out / name).read_bytes()).hexdigest(), name
+
+
 def run_main(argv: list[str], capfd, timeout_s: int = 120) -> subprocess.CompletedProcess:
     """``camarray ARGV`` in this process, through :func:`camarray.cli.main` — what ``python -m camarray.cli``
     runs — with its exit status and its captured stdout and stderr, as :func:`subprocess.run` reports them.

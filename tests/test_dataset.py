@@ -346,6 +346,8 @@ def test_the_stages_example_scores_every_stage_where_it_can_run(tmp_path):
     assert ball["interpolate flow"]["ie_subject_dn"] < ball["interpolate blend"]["ie_subject_dn"]
     assert vista["mosaic metered"]["log2_error_median_abs_stops"] < 0.1
     assert all(np.isfinite(ball["depth planesweep"][k]) for k in ("badpix_0.07", "mse_x100"))
+    text = (out / "scores.md").read_text()  # the same, for people
+    assert "## refocus" in text and "| s0001 (ball × grid-2x2) | refocus 3.00 m |" in text and "## Stages not run" in text
     from camarray.report.page import write_report
 
     page = pathlib.Path(write_report(str(out), str(tmp_path / "report.html"))).read_text()

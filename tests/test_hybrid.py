@@ -7,6 +7,7 @@ import sys
 
 import numpy as np
 import pytest
+from conftest import assert_traced
 
 import scenes
 from common.errors import ConfigError
@@ -117,6 +118,7 @@ def test_camarray_hybrid_end_to_end_on_a_small_rig(tmp_path):
     scores = json.loads((out / "scores.json").read_text())
     m = scores["methods"]
     assert set(m) == {"single", "short_sap", "long_sap", "hybrid", "hybrid_matted", "single_short"}
+    assert_traced(out, scores, "scores.md", "hybrid.png")
     assert m["hybrid_matted"]["psnr_fan_db"] > m["single"]["psnr_fan_db"] + 2
     assert m["hybrid_matted"]["psnr_background_db"] > m["short_sap"]["psnr_background_db"] + 1
     assert m["hybrid_matted"]["psnr_background_db"] > m["single_short"]["psnr_background_db"] + 1

@@ -9,6 +9,7 @@ import sys
 
 import numpy as np
 import pytest
+from conftest import assert_traced
 
 CAMARRAY = [sys.executable, "-m", "camarray.cli"]
 
@@ -45,6 +46,7 @@ def test_the_run_writes_its_pictures_videos_and_scores(run):
     scores = json.loads((out / "scores.json").read_text())
     m = scores["methods"]
     assert set(m) == {"flow", "blend", "cross-dissolve"}
+    assert_traced(out, scores, "scores.md", "comparison.png")
     for s in m.values():
         assert np.isfinite([s["ie_dn"], s["nie"], s["flip"]]).all() and s["covered"] > 0.5
     # the flow finds the subject's correspondences: its error is well below that of not warping at all

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from conftest import assert_traced
 
 from simulator.config import RigConfig
 from simulator.rig import build_rig
@@ -85,6 +86,7 @@ def test_camarray_mosaic_end_to_end_on_16_cameras(tmp_path):
     scores = json.loads((out / "scores.json").read_text())
     m = scores["methods"]
     assert set(m) == {"uniform", "metered", "four-exposure", "four-exposure, single-band", "four-exposure, glare kept"}
+    assert_traced(out, scores, "scores.md", "mosaic.png", "errors.png")
     assert scores["matched_pairs"] >= 15 and scores["alignment_deg"] < 0.3
     assert m["metered"]["log2_error_median_abs_stops"] < 0.1 and m["metered"]["unmeasured_fraction"] < 0.01
     # HDR-FLIP as measured on this 16-camera run (uniform 0.257, metered 0.256, the four-exposure mosaics 0.45–0.46,

@@ -3,7 +3,7 @@ combiners, and bad input."""
 
 import numpy as np
 import pytest
-from conftest import SMALL_RIG, copy_calibration, host_side_only, require_chromium
+from conftest import SMALL_RIG, assert_traced, copy_calibration, host_side_only, require_chromium
 
 from common.errors import SensorError
 from pipeline.aperture.refocus import FocalPlane, combine, refocus_homographies
@@ -123,6 +123,7 @@ def test_refocus_command_is_sharpest_at_the_targets_depth(calibrated_capture, tm
         assert p.returncode == 0, p.stderr[-2000:]
         record = json.loads(out.with_suffix(".json").read_text())
         assert record["weight_max"] == 6 and out.exists()
+        assert_traced(out.parent, record, out.name, out.with_suffix(".npy").name)
         sharp[z] = _sharpness(np.load(out.with_suffix(".npy")))
     assert sharp[3.0] > 1.3 * sharp[2.0] and sharp[3.0] > 1.3 * sharp[4.5], sharp  # the board is at 3 m
     p = subprocess.run([*CAMARRAY, "refocus", str(calibrated_capture), "--stack", "2,4.5,3", "--combine", "median",
@@ -278,6 +279,7 @@ def test_camarray_sap_foliage_end_to_end_on_a_small_rig(tmp_path):
     scores = json.loads((out / "scores.json").read_text())
     m = scores["methods"]
     assert set(m) == {"single_camera", "plain_sap", "matted_sap"} and scores["frames"] == 6
+    assert_traced(out, scores, "scores.md", "foliage.png")
     assert m["single_camera"]["visible_fraction"] < m["matted_sap"]["visible_fraction"]
     # SIG05 §6.1's mechanism: the plain aperture keeps about K/N of the hidden subject's contrast (the cameras
     # that see it over all of them), the matted one more (measured here 0.45 against K/N = 0.40, matted 0.65).

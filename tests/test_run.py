@@ -8,7 +8,7 @@ import subprocess
 import sys
 
 import pytest
-from conftest import host_side_only
+from conftest import assert_traced, host_side_only
 
 CAMARRAY = [sys.executable, "-m", "camarray.cli"]
 
@@ -24,6 +24,7 @@ def test_methods_are_ordered_as_in_the_paper(run):
     scores = json.loads((out / "scores.json").read_text())
     m = scores["methods"]
     assert set(m) == {"naive", "retimed", "retimed_sliced"}
+    assert_traced(out, scores, "scores.md", "comparison.png", "comparison.mp4")
     # seeds 0, 1, 2 of this run: PSNR 20.77–21.27 dB, SSIM 0.472–0.496, 7 frames (8 sliced); the bands are
     # the three seeds' mean ± three times their spread
     for s in m.values():

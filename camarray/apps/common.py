@@ -142,10 +142,13 @@ def load_views(directory: str, frame: int = 0, capture: str | None = None) -> tu
 
 
 def provenance(render_dir: str, out: str, files: list[str], **what) -> dict:
-    """What made the derived ``files`` (paths relative to ``out``): the render's seed and the SHA-256 of its
+    """What made the derived ``files`` (paths relative to ``out``; those not there are left out): the render
+    (its path relative to ``out``, so that a moved tree still points at it), its seed and the SHA-256 of its
     config, camarray's version, ``what`` (the command's own terms: format, method, frame …) and each file's
-    SHA-256 — the one place provenance is written, beside every export and every depth score (Kubric writes
-    such metadata beside its outputs)."""
+    SHA-256 — the one place provenance is made, for every export and every application's scores (Kubric
+    writes such metadata beside its outputs). Host-side data without its render (the truth firewall's copy)
+    is traced as far as the host knows: its capture's manifest, by SHA-256; the render's seed and config are
+    then null."""
     import hashlib  # noqa: PLC0415
     from importlib.metadata import PackageNotFoundError, version  # noqa: PLC0415
 
@@ -157,11 +160,19 @@ def provenance(render_dir: str, out: str, files: list[str], **what) -> dict:
         camarray_version = version("camarray")
     except PackageNotFoundError:
         camarray_version = "unknown (not installed)"
-    cfg = load_config(render_dir)
-    config_sha = hashlib.sha256(json.dumps(to_dict(cfg), sort_keys=True).encode()).hexdigest()
-    return {**what, "render": os.path.abspath(render_dir), "seed": cfg.seed, "config_sha256": config_sha,
+    seed = config_sha = None
+    if os.path.isfile(os.path.join(render_dir, "manifest.json")) and \
+            (read_json_object(os.path.join(render_dir, "manifest.json")) or {}).get("kind") != SENSOR_MANIFEST_KIND:
+        cfg = load_config(render_dir)
+        seed, config_sha = cfg.seed, hashlib.sha256(json.dumps(to_dict(cfg), sort_keys=True).encode()).hexdigest()
+    host = what.pop("host_capture", None)
+    if host is not None:
+        what["host_capture"] = {"path": os.path.relpath(host, out),
+                                "manifest_sha256": file_sha256(os.path.join(host, "manifest.json"))}
+    return {**what, "render": os.path.relpath(render_dir, out), "seed": seed, "config_sha256": config_sha,
             "camarray_version": camarray_version,
-            "files": {rel: file_sha256(os.path.join(out, rel)) for rel in sorted(files)}}
+            "files": {rel: file_sha256(os.path.join(out, rel)) for rel in sorted(files)
+                      if os.path.isfile(os.path.join(out, rel))}}
 
 
 def markdown_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:

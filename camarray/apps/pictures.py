@@ -72,11 +72,18 @@ def contact_sheet(images: list[np.ndarray], labels: list[str] | None = None, col
     return sheet
 
 
-def write_scores(out: str, lines: list[str], scores: dict) -> None:
-    """``out/scores.md`` (the lines, for people) and ``out/scores.json`` (the scores, for programs)."""
-
+def write_scores(out: str, lines: list[str], scores: dict, made_by: dict | None = None) -> None:
+    """``out/scores.md`` (the lines, for people) and ``out/scores.json`` (the scores, for programs), last;
+    ``made_by``: :func:`camarray.apps.common.provenance`'s arguments but the files' folder ({"render_dir",
+    "files", and the command's own terms}) — the scores then carry it, ``scores.md`` among the files."""
     with open(os.path.join(out, "scores.md"), "w") as f:
         f.write("\n".join(lines) + "\n")
+    if made_by is not None:
+        from camarray.apps.common import provenance  # noqa: PLC0415 — common imports this module
+
+        what = {k: v for k, v in made_by.items() if k not in ("render_dir", "files")}
+        scores = {**scores, "provenance": provenance(made_by["render_dir"], out,
+                                                     ["scores.md", *made_by.get("files", ())], **what)}
     write_json(os.path.join(out, "scores.json"), scores)
 
 

@@ -208,6 +208,12 @@ def run_dataset(spec: DatasetSpec, out: str, workers: int = 1, scheduler: str | 
             client.close()
             if client.cluster is not None:
                 client.cluster.close()
+    if spec.pipeline:  # the stages' scores of every sample, for people (the report draws them too); before
+        # the index that says the dataset is complete
+        from camarray.report.dataset import scores_markdown  # noqa: PLC0415
+        from common.jsonio import write_atomic  # noqa: PLC0415
+
+        write_atomic(os.path.join(out, "scores.md"), scores_markdown(out).encode())
     index = _index(spec, done)
     write_json(os.path.join(out, "dataset.json"), index)
     index["_stats"] = {"reports": reports, "wall_s": time.perf_counter() - t0, "samples_done_before":

@@ -165,4 +165,5 @@ def _write(out: str, scores: dict, pictures: dict, ideal: np.ndarray, matte: np.
               f"matted {scores['signal']['matted']['measured_gain']:.2f} (predicted 1).",
               "", "foliage.png: single camera | plain SAP | matted SAP | ground truth (no leaves); below, the "
               "reference camera's matte from temporal variance | its true matte (subject ids)."]
-    write_scores(out, lines, scores)
+    write_scores(out, lines, scores, {"render_dir": os.path.join(out, "capture"), "files": ["foliage.png"],
+                                      "command": "camarray sap"})

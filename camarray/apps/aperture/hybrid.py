@@ -153,4 +153,5 @@ def _write(out: str, scores: dict, pictures: dict, ideal: np.ndarray, matte: np.
               f"{scores['matte_in_focus_fraction_on_fan']:.3f} of the fan's disc.",
               "", "hybrid.png: I_s | I_t | I_w | the alias matte; I_s + I_t − I_w | matted | one camera with the "
               "short exposure | truth."]
-    write_scores(out, lines, scores)
+    write_scores(out, lines, scores, {"render_dir": os.path.join(out, "capture"), "files": ["hybrid.png"],
+                                      "command": "camarray hybrid"})

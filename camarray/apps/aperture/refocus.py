@@ -39,7 +39,7 @@ def stack_depths(near_m: float, far_m: float, count: int) -> np.ndarray:
 
 
 def _write(out_png: str, image: np.ndarray, weight: np.ndarray, plane: FocalPlane, how: str, frame: int,
-           render_dir: str) -> dict:
+           host_dir: str) -> dict:
     base, _ = os.path.splitext(out_png)
     os.makedirs(os.path.dirname(os.path.abspath(out_png)), exist_ok=True)
     write_png(out_png, u8(image))
@@ -48,8 +48,9 @@ def _write(out_png: str, image: np.ndarray, weight: np.ndarray, plane: FocalPlan
               "tilt_y_deg": plane.tilt_y_deg, "combine": how, "frame": frame,
               "weight_min": float(weight.min()), "weight_max": float(weight.max()),
               "picture": os.path.basename(out_png), "float_dn": os.path.basename(base + ".npy")}
-    record["provenance"] = provenance(render_dir, os.path.dirname(os.path.abspath(out_png)),
-                                      [record["picture"], record["float_dn"]], command="camarray refocus")
+    record["provenance"] = provenance(os.path.dirname(host_dir), os.path.dirname(os.path.abspath(out_png)),
+                                      [record["picture"], record["float_dn"]], command="camarray refocus",
+                                      host_capture=host_dir)
     write_json(base + ".json", record)
     return record
 
@@ -59,16 +60,15 @@ def refocus_to_files(directory: str, out: str, plane: FocalPlane | None = None, 
     """One picture focused on ``plane`` at ``out`` (a .png), or a focal stack at ``stack``'s depths into the
     directory ``out``."""
     views, cal, host = load_views(directory, frame, capture)
-    render_dir = os.path.dirname(host.directory)
     if stack is None:
         image, weight = refocus(views, cal, plane, how)
-        return [_write(out, image, weight, plane, how, frame, render_dir)]
+        return [_write(out, image, weight, plane, how, frame, host.directory)]
     records, pictures = [], []
     for i, z in enumerate(stack):
         p = FocalPlane(float(z))
         image, weight = refocus(views, cal, p, how)
         records.append(_write(os.path.join(out, f"focus_{i:02d}_{z:.3f}m.png"), image, weight, p, how, frame,
-                              render_dir))
+                              host.directory))
         pictures.append(u8(image))
     write_mp4(os.path.join(out, "focal_stack.mp4"), pictures, fps=4.0)
     write_png(os.path.join(out, "focal_stack.png"),

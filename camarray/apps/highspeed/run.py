@@ -29,7 +29,14 @@ import tempfile
 
 import numpy as np
 
-from camarray.apps.common import ensure_calibration, ideal_colour_map, logger, sense
+from camarray.apps.common import (
+    ensure_calibration,
+    host_capture_dir,
+    ideal_colour_map,
+    logger,
+    provenance,
+    sense,
+)
 from camarray.apps.highspeed.report import (
     overlap_table_lines,
     plot_per_frame,
@@ -389,6 +396,9 @@ def evaluate_run(out: str, methods: dict[str, str] | None = None, log=None, prog
     plot_per_frame(out, scores)
     extra = overlap_table_lines(scores["overlapped"], recon.deconvolution) if "overlapped" in scores else []
     write_table(out, scores, extra)
+    scores["provenance"] = provenance(os.path.dirname(host_capture_dir(out, None)), out,
+                                      ["scores.md", "comparison.png", "comparison.mp4", "scores_per_frame.png"],
+                                      command="camarray run / evaluate", methods=sorted(scores["methods"]))
     write_json(os.path.join(out, "scores.json"), scores)
     return scores
 

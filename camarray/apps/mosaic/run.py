@@ -276,5 +276,6 @@ def _write(out: str, scores: dict, truth: np.ndarray, aligned: dict) -> None:
               *_resolution_lines(scores),
               "", "mosaic.png: uniform | metered | four-exposure | truth (one tone map, ¼ size); errors.png: "
               "|log₂ error| per metering (white ≥ 2 stops, magenta unmeasured)."]
-    write_scores(out, lines, scores)
+    write_scores(out, lines, scores, {"render_dir": os.path.join(out, "capture"),
+                                      "files": ["mosaic.png", "errors.png"], "command": "camarray mosaic"})
 

@@ -333,7 +333,8 @@ def _write(out: str, scores: dict) -> None:
               f"{scores['timings_s']['flow per view']:.2f} s.",
               "", "comparison.png: truth | flow | blend | cross-dissolve at the first views; time_dilation.mp4 and "
               "bullet_time.mp4: the same four side by side."]
-    write_scores(out, lines, scores)
+    write_scores(out, lines, scores, {"render_dir": os.path.join(out, "tiled"), "files": ["comparison.png"],
+                                      "command": "camarray interpolate"})
 
 
 def check_interpolation(scene: str, base: CaptureConfig, block: tuple[int, int] | None):
