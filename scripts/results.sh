@@ -75,7 +75,9 @@ $C dataset docs/examples/dataset-stages.toml --workers 2 --out out/datasets/stag
 mkdir -p results/dataset-stages && cp out/datasets/stages/scores.md results/dataset-stages/
 for s in out/datasets/stages/samples/s*; do
   cp "$s/sample.json" "results/dataset-stages/$(basename "$s").json"
-  [ -f "$s/refocus/focal_stack.png" ] && cp "$s/refocus/focal_stack.png" "results/dataset-stages/$(basename "$s")-focal_stack.png"
+  if [ -f "$s/refocus/focal_stack.png" ]; then
+    cp "$s/refocus/focal_stack.png" "results/dataset-stages/$(basename "$s")-focal_stack.png"
+  fi
 done
 $C report out/datasets/stages --screenshot results/dataset-stages/report.png --window 1280x4400
 # results/depth/: the reference view's depth through a 5x5 grid, the plane-sweep baseline scored with the HCI
