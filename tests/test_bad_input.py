@@ -42,6 +42,8 @@ CASES = {
     "resolution-abc": (["render", "fan", "--resolution", "abc", "--out", OUT], "WIDTHxHEIGHT"),
     "distance-nan": (["render", "fan", "--distance", "nan", "--out", OUT], "distance"),
     # view interpolation
+    "sap-frame-past-the-capture": (["sap", "foliage", "--duration", "0.1", "--frame", "3", "--out", OUT],
+                                   "has frames 0..2"),
     "interpolate-fan": (["interpolate", "fan", "--out", OUT], "choose ball or top"),
     "interpolate-block-9x13": (["interpolate", "ball", "--block", "9x13", "--out", OUT], "does not fit"),
     "interpolate-block-abc": (["interpolate", "ball", "--block", "abc", "--out", OUT], "must look like ROWSxCOLS"),

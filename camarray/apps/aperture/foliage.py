@@ -51,11 +51,15 @@ _log = logger("sap")
 def run_foliage(out: str, base: CaptureConfig, depth_m: float | None = None, frame: int = 0,
                 preset: str = DEFAULT_SENSOR, sensor_seed: int = 0, progress: bool = True) -> dict:
     cfg = dataclasses.replace(base, scene="foliage")
-    one = dataclasses.replace(cfg, duration_s=1.0 / cfg.timing.fps)
+    if frame < 0 or (frame + 1) / cfg.timing.fps > cfg.duration_s + 1e-9:
+        raise ConfigError(f"--frame {frame}: {cfg.duration_s:g} s at {cfg.timing.fps:g} fps has frames 0.."
+                          f"{int(cfg.duration_s * cfg.timing.fps + 1e-9) - 1}")
+    # the truth's captures run up to the scored frame, so that its instant has ground truth of its own
+    one = dataclasses.replace(cfg, duration_s=(frame + 1) / cfg.timing.fps)
     paths = {name: os.path.join(out, name) for name in ("capture", "leaves", "truth")}
     _log(f"rendering {cfg.duration_s:g} s of the foliage scene through {cfg.rig.camera_count} cameras")
     ensure_capture(cfg, paths["capture"], progress, ground_truth=False)
-    _log("rendering one frame with ground truth, with and without the leaves")
+    _log(f"rendering {frame + 1} frame(s) with ground truth (up to the scored frame), with and without the leaves")
     ensure_capture(one, paths["leaves"], progress, ground_truth=True)
     ensure_capture(dataclasses.replace(one, scene_params={**one.scene_params, "leaves": False}), paths["truth"], progress,
             ground_truth=True)
