@@ -62,8 +62,10 @@ for scene in ball top; do
   cp "out/interpolate-$scene"/{comparison.png,time_dilation.mp4,bullet_time.mp4,scores.md,scores.json} \
     "results/view-interpolation/$scene/"
 done
+# the sampling plots of those runs (SIG05 eq. 1 with interpolate's subject 0.8 m before the plane; seconds)
+.venv/bin/camarray sampling --near-m 0.8 --plot out/sampling-interpolate > /dev/null
 mkdir -p results/view-interpolation/sampling
-cp out/interpolate-ball/sampling/{sampling-xt.png,sampling-xy.png,sampling.json} results/view-interpolation/sampling/
+cp out/sampling-interpolate/{sampling-xt.png,sampling-xy.png,sampling.json} results/view-interpolation/sampling/
 # results/dataset/: the example dataset (8 samples, ≈ 3.5 min), its index, what the loader reads, its report
 $C dataset docs/examples/dataset.toml --workers 2 --out out/datasets/dataset --quiet
 mkdir -p results/dataset && cp out/datasets/dataset/dataset.json results/dataset/dataset.json

@@ -31,3 +31,25 @@ def test_a_contact_sheet_labels_copies_not_the_callers_pictures():
     sheet = contact_sheet(pictures, ["a", "b", "c"], cols=3)
     assert all(np.all(p == v) for p, v in zip(pictures, (0, 128, 255), strict=True))
     assert sheet.shape == (64, 3 * 82 + 2, 3) and (sheet.min(axis=-1) > 200).sum() > 0
+
+
+def test_fewer_pictures_than_columns_make_one_row_without_empty_panels():
+    pictures = [np.full((60, 80, 3), 200, np.uint8)] * 3
+    assert contact_sheet(pictures, cols=8).shape == (64, 3 * 82 + 2, 3)
+
+
+def test_a_colour_bar_ramps_from_its_low_to_its_high_colour_with_labelled_ticks_and_swatches():
+    from camarray.apps.pictures import colour_bar, false_colour
+
+    def grey(v):
+        return (np.stack([np.clip(v / 2.0, 0, 1)] * 3, -1) * 255).astype(np.uint8)
+
+    bar = colour_bar(600, 0.0, 2.0, "|log2 error|, stops", grey, swatches=(((153, 0, 153), "unmeasured"),))
+    assert bar.shape[1] == 600
+    ramp = bar[28, :, 0].astype(int)  # the ramp's middle row
+    inside = ramp[12:420]
+    assert inside[0] < 10 and inside[-1] > 245 and np.all(np.diff(inside) >= 0)  # black → white, monotonic
+    assert (np.all(bar == (153, 0, 153), axis=-1)).sum() >= 100  # the unmeasured swatch
+    assert (bar[36:, :420].min(axis=-1) > 200).sum() > 30 and (bar[:18].min(axis=-1) > 200).sum() > 30  # ticks, title
+    viridis = colour_bar(300, 2.1, 6.3, "depth, m")
+    np.testing.assert_array_equal(viridis[28, 12], false_colour(np.array([[2.1]]), 2.1, 6.3)[0, 0])

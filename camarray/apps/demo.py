@@ -25,7 +25,14 @@ import sys
 import numpy as np
 
 from camarray.apps.highspeed.run import read_run_record, run_highspeed
-from camarray.apps.pictures import contact_sheet, to_srgb8, write_mp4, write_png
+from camarray.apps.pictures import (
+    colour_bar,
+    contact_sheet,
+    false_colour,
+    to_srgb8,
+    write_mp4,
+    write_png,
+)
 from camarray.apps.presets import app_preset
 from common.jsonio import write_json
 from evaluation.truth import camera_radiance, load_ground_truth
@@ -33,13 +40,6 @@ from pipeline.streams import load_host_capture, read_streamed_frames
 from sensors.presets import DEFAULT_SENSOR
 
 __all__ = ["run_demo"]
-
-
-def _false_colour(values: np.ndarray, lo: float, hi: float) -> np.ndarray:
-    import cv2  # noqa: PLC0415
-
-    x = np.clip((np.nan_to_num(values, posinf=hi) - lo) / (hi - lo), 0, 1)
-    return cv2.applyColorMap((x * 255).astype(np.uint8), cv2.COLORMAP_VIRIDIS)[..., ::-1]
 
 
 def _thumbnail(rgb8: np.ndarray, width: int = 200) -> np.ndarray:
@@ -77,11 +77,16 @@ def run_demo(out: str, run_dir: str, resolution: tuple[int, int], spp: int, seed
     gt_rgb = [to_srgb8(g) for g in gt.rgb[: len(first)]]
     z, ids = gt.depth_m[0], gt.ids[0]
     finite = z[np.isfinite(z)]
-    extra = [gt_rgb[0], _false_colour(z, float(finite.min()), float(finite.max())),
-             _false_colour(ids.astype(float), 0, max(1, int(ids.max())))]
+    near, far = float(finite.min()), float(finite.max())
+    top = max(1, int(ids.max()))
+    extra = [gt_rgb[0], false_colour(z, near, far), false_colour(ids.astype(float), 0, top)]
     sheet = contact_sheet(thumbs + [_thumbnail(x) for x in extra],
-                          labels + ["ground truth t=0", "depth (m)", "object id"], cols=8)
-    write_png(os.path.join(out, "contact_sheet.png"), sheet)
+                          labels + ["ground truth t=0", "depth t=0 (scale below)", "object id t=0"], cols=8)
+    names = sorted((int(k), v) for k, v in (gt.manifest.get("object_ids") or {}).items())
+    bar = colour_bar(sheet.shape[1], near, far, "depth t=0, m (the reference view's ground truth)",
+                     swatches=tuple((tuple(int(c) for c in false_colour(np.array([[float(k)]]), 0, top)[0, 0]), v)
+                                    for k, v in names))
+    write_png(os.path.join(out, "contact_sheet.png"), np.concatenate([sheet, bar], 0))
     write_png(os.path.join(out, "sensors_sheet.png"),
               contact_sheet([_thumbnail(rgb) for _, rgb in streamed], labels, cols=8))
 

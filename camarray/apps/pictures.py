@@ -13,7 +13,8 @@ import numpy as np
 
 from common.jsonio import write_atomic, write_json
 
-__all__ = ["u8", "to_srgb8", "draw_label", "contact_sheet", "write_png", "write_mp4", "write_scores"]
+__all__ = ["u8", "to_srgb8", "draw_label", "contact_sheet", "colour_bar", "false_colour", "write_png", "write_mp4",
+           "write_scores"]
 
 
 def u8(x: np.ndarray) -> np.ndarray:
@@ -56,9 +57,50 @@ def draw_label(tile: np.ndarray, text: str) -> np.ndarray:
     return tile
 
 
+def false_colour(values: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    """8-bit RGB of ``values`` on viridis from ``lo`` (dark blue) to ``hi`` (yellow), clipped (+inf: ``hi``)."""
+    import cv2  # noqa: PLC0415
+
+    x = np.clip((np.nan_to_num(values, posinf=hi) - lo) / (hi - lo), 0, 1)
+    return cv2.applyColorMap((x * 255).astype(np.uint8), cv2.COLORMAP_VIRIDIS)[..., ::-1].copy()
+
+
+def colour_bar(width: int, lo: float, hi: float, title: str, colours=None, ticks: int = 5,
+               swatches: tuple[tuple[tuple[int, int, int], str], ...] = ()) -> np.ndarray:
+    """A figure's colour scale as an 8-bit RGB strip ``width`` px wide, to put under a sheet of false-colour
+    tiles: the ramp from ``lo`` to ``hi`` (``colours``: values → 8-bit RGB, default :func:`false_colour`),
+    ``ticks`` labelled values, ``title`` with the unit, and ``swatches`` ((RGB, meaning) for the values off
+    the scale, e.g. unmeasured), left to right. The figure standard's colour bar (white on the sheet's dark)."""
+    import cv2  # noqa: PLC0415
+
+    colours = colours or (lambda v: false_colour(v, lo, hi))
+    font, scale, height = cv2.FONT_HERSHEY_SIMPLEX, 0.42, 58
+    strip = np.full((height, width, 3), 32, np.uint8)
+    x0, x1 = 12, max(width // 2, min(width - 12, 420))
+    ramp = colours(np.linspace(lo, hi, x1 - x0)[None, :].repeat(12, 0))
+    strip[22:34, x0:x1] = ramp
+    for k in range(ticks):
+        v = lo + (hi - lo) * k / (ticks - 1)
+        x = x0 + round((x1 - x0 - 1) * k / (ticks - 1))
+        cv2.line(strip, (x, 34), (x, 38), (255, 255, 255), 1)
+        text = f"{v:.3g}"
+        tw = cv2.getTextSize(text, font, scale, 1)[0][0]
+        cv2.putText(strip, text, (min(max(x - tw // 2, 0), width - tw), 52), font, scale, (255, 255, 255), 1,
+                    cv2.LINE_AA)
+    cv2.putText(strip, title, (x0, 15), font, scale, (255, 255, 255), 1, cv2.LINE_AA)
+    x = x1 + 24
+    for rgb, meaning in swatches:
+        strip[22:34, x:x + 12] = rgb
+        cv2.putText(strip, meaning, (x + 18, 33), font, scale, (255, 255, 255), 1, cv2.LINE_AA)
+        x += 30 + cv2.getTextSize(meaning, font, scale, 1)[0][0]
+    return strip
+
+
 def contact_sheet(images: list[np.ndarray], labels: list[str] | None = None, cols: int = 8,
                   pad: int = 2) -> np.ndarray:
-    """Tile equally sized 8-bit RGB images into one, each with its label (:func:`draw_label`)."""
+    """Tile equally sized 8-bit RGB images into one, each with its label (:func:`draw_label`); fewer images
+    than ``cols`` make one row of them (no empty panels beside them)."""
+    cols = max(1, min(cols, len(images)))
     h, w = images[0].shape[:2]
     rows = int(np.ceil(len(images) / cols))
     sheet = np.full((rows * (h + pad) + pad, cols * (w + pad) + pad, 3), 32, np.uint8)

@@ -72,7 +72,7 @@ def refocus_to_files(directory: str, out: str, plane: FocalPlane | None = None, 
         pictures.append(u8(image))
     write_mp4(os.path.join(out, "focal_stack.mp4"), pictures, fps=4.0)
     write_png(os.path.join(out, "focal_stack.png"),
-              contact_sheet(pictures, [f"focused at {z:.2f} m" for z in stack], cols=min(4, len(pictures)), pad=0))
+              contact_sheet(pictures, [f"focused at {z:.2f} m" for z in stack], cols=4, pad=0))
     return records
 
 

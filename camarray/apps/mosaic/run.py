@@ -27,7 +27,7 @@ import time
 import numpy as np
 
 from camarray.apps.common import logger, markdown_table
-from camarray.apps.pictures import contact_sheet, to_srgb8, write_png, write_scores
+from camarray.apps.pictures import colour_bar, contact_sheet, to_srgb8, write_png, write_scores
 from camarray.cameras.host import ArrayHost
 from common.jsonio import write_json
 from evaluation.mosaic import LUMA, score_lens_calibration, score_mosaics, score_resolution
@@ -97,6 +97,8 @@ def plan_mosaic(out: str, base: CaptureConfig, preset: str = DEFAULT_SENSOR, sen
 
 
 #: the pipeline's variants scored beside the three meterings (all: glare removed, multi-band blended)
+ERROR_SCALE_STOPS = 2.0  #: errors.png's grey scale: black 0 stops … white this many or more
+UNMEASURED_RGB = (153, 0, 153)  #: errors.png: where a mosaic has no measurement (magenta)
 ABLATIONS = {"four-exposure, single-band": {"multiband": False}, "four-exposure, glare kept": {"deglare": False}}
 
 
@@ -244,12 +246,18 @@ def _write(out: str, scores: dict, truth: np.ndarray, aligned: dict) -> None:
     write_png(os.path.join(out, "mosaic.png"), contact_sheet(small, [*METHODS, "truth"], cols=2))
     y_truth = np.maximum(truth @ LUMA, 1e-12)
     errs = []
+
+    def grey(e):  # 0 stops (black) … ERROR_SCALE_STOPS or more (white)
+        return (np.stack([np.clip(e / ERROR_SCALE_STOPS, 0, 1)] * 3, -1) * 255).astype(np.uint8)
+
     for m in METHODS:
-        e = np.abs(np.log2(np.maximum(np.nan_to_num(aligned[m]) @ LUMA, 1e-12) / y_truth))
-        rgb = np.stack([np.clip(e / 2, 0, 1)] * 3, -1)  # 0 (black) … 2 stops or more (white)
-        rgb[np.isnan(aligned[m][..., 0])] = (0.6, 0.0, 0.6)  # unmeasured: magenta
-        errs.append((rgb[::4, ::4] * 255).astype(np.uint8))
-    write_png(os.path.join(out, "errors.png"), contact_sheet(errs, [f"{m}: |log2 error|" for m in METHODS], cols=3))
+        rgb = grey(np.abs(np.log2(np.maximum(np.nan_to_num(aligned[m]) @ LUMA, 1e-12) / y_truth)))
+        rgb[np.isnan(aligned[m][..., 0])] = UNMEASURED_RGB
+        errs.append(rgb[::4, ::4])
+    sheet = contact_sheet(errs, [f"{m}: |log2 error|" for m in METHODS], cols=3)
+    bar = colour_bar(sheet.shape[1], 0.0, ERROR_SCALE_STOPS, f"|log2 error| against the truth, stops "
+                     f"({ERROR_SCALE_STOPS:g} or more: white)", grey, swatches=((UNMEASURED_RGB, "unmeasured"),))
+    write_png(os.path.join(out, "errors.png"), np.concatenate([sheet, bar], 0))
     for m in METHODS:
         write_exr(os.path.join(out, f"{m}.exr"), np.nan_to_num(aligned[m]))
     lines = markdown_table(["metering", "RMS log₂ error (stops)", "median abs error", "HDR-FLIP", "unmeasured",

@@ -19,7 +19,6 @@ import os
 
 import numpy as np
 
-from camarray.apps.pictures import contact_sheet, write_png
 from common.errors import ConfigError
 from common.jsonio import write_json
 from pipeline.viewinterp.sampling import (
@@ -74,7 +73,7 @@ def run_sampling(preset: str, z_near_m: float, plane_m: float, speed_m_s: float,
         out["patterns"][name] = nearest_sample_distance(samples[name], (period, 2 * period), rng)
     if plot_dir:
         os.makedirs(plot_dir, exist_ok=True)
-        _plot(plot_dir, holes, phases, samples, period)
+        _plot(plot_dir, holes, phases, samples, period, dt)
         write_json(os.path.join(plot_dir, "sampling.json"), out)
         for name in PATTERNS:
             write_rig_file(os.path.join(plot_dir, f"{name}.toml"), preset, pos, phases[name] * frame, plane_m)
@@ -97,37 +96,37 @@ def write_rig_file(path: str, preset: str, positions_m: np.ndarray, phases_s: np
         f.write("\n".join(lines) + "\n")
 
 
-def _plot(out: str, holes: np.ndarray, phases: dict, samples: dict, period: float) -> None:
-    import cv2  # noqa: PLC0415
+def _plot(out: str, holes: np.ndarray, phases: dict, samples: dict, period: float, dt_s: float) -> None:
+    """``sampling-xt.png``: the middle row's samples in (x, t) per pattern (SIG05 fig. 9), frame boundaries
+    drawn; ``sampling-xy.png``: every camera's trigger phase on the grid, with its colour bar in ms."""
+    import matplotlib  # noqa: PLC0415
 
-    w, h = PLOT_SIZE
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt  # noqa: PLC0415
+
     row = holes[:, 0] == holes[len(holes) // 2, 0]  # one row of cameras, as fig. 9's linear array
     n_frames = SAMPLED_FRAMES
-    xt = []
-    for name in PATTERNS:
-        img = np.full((h, w, 3), 255, np.uint8)
+    fig, axes = plt.subplots(1, len(PATTERNS), figsize=(4.2 * len(PATTERNS), 3.4), sharey=True, layout="constrained")
+    for ax, name in zip(axes, PATTERNS, strict=True):
         s = samples[name].reshape(n_frames, len(holes), 3)[:, row].reshape(-1, 3)
-        x0, x1 = s[:, 0].min() - 0.5, s[:, 0].max() + 0.5
-        t1 = n_frames * period
         for f in range(n_frames + 1):  # frame boundaries
-            y = int(h - 20 - (h - 40) * f * period / t1)
-            cv2.line(img, (0, y), (w, y), (210, 210, 210), 1)
-        for x, _, t in s:
-            c = (int((x - x0) / (x1 - x0) * (w - 20)) + 10, int(h - 20 - (h - 40) * t / t1))
-            cv2.circle(img, c, 5, (200, 60, 20) if name != "synchronous" else (30, 30, 200), -1, cv2.LINE_AA)
-        cv2.putText(img, "x (camera spacings) ->", (10, h - 4), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1,
-                    cv2.LINE_AA)
-        cv2.putText(img, f"t (time steps), {n_frames} frames", (10, 44), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0),
-                    1, cv2.LINE_AA)
-        xt.append(img[..., ::-1])
-    write_png(os.path.join(out, "sampling-xt.png"), contact_sheet(xt, list(PATTERNS), cols=3))
+            ax.axhline(f * period * dt_s * 1e3, color="0.8", lw=0.8)
+        ax.scatter(s[:, 0], s[:, 2] * dt_s * 1e3, s=14, color="tab:blue" if name == "synchronous" else "tab:orange")
+        ax.set_title(f"{name}: the middle row's samples", fontsize=9)
+        ax.set_xlabel("x, camera spacings")
+        ax.grid(alpha=0.2)
+    axes[0].set_ylabel(f"t, ms ({n_frames} frames; grey: frame starts)")
+    fig.savefig(os.path.join(out, "sampling-xt.png"), dpi=110)
+    plt.close(fig)
     rows, cols = holes.max(0) + 1
-    cell = 40
-    xy = []
-    for name in PATTERNS:
-        grid = np.zeros((rows, cols))
-        grid[holes[:, 0], holes[:, 1]] = phases[name]
-        img = cv2.applyColorMap((grid * 255 / max(grid.max(), 1e-9) if grid.max() > 0 else grid).astype(np.uint8),
-                                cv2.COLORMAP_VIRIDIS)
-        xy.append(cv2.resize(img, (cols * cell, rows * cell), interpolation=cv2.INTER_NEAREST)[..., ::-1])
-    write_png(os.path.join(out, "sampling-xy.png"), contact_sheet(xy, [f"{p}: phase" for p in PATTERNS], cols=3))
+    fig, axes = plt.subplots(1, len(PATTERNS), figsize=(4.2 * len(PATTERNS), 3.2), layout="constrained")
+    for ax, name in zip(axes, PATTERNS, strict=True):
+        grid = np.full((rows, cols), np.nan)
+        grid[holes[:, 0], holes[:, 1]] = phases[name] * period * dt_s * 1e3
+        im = ax.imshow(grid, cmap="viridis", vmin=0, vmax=period * dt_s * 1e3, interpolation="nearest")
+        ax.set_title(f"{name}: trigger phase", fontsize=9)
+        ax.set_xlabel("camera column")
+        ax.set_ylabel("camera row")
+    fig.colorbar(im, ax=axes, fraction=0.02, pad=0.01).set_label("trigger phase, ms after the first")
+    fig.savefig(os.path.join(out, "sampling-xy.png"), dpi=110)
+    plt.close(fig)
