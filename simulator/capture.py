@@ -207,9 +207,12 @@ def check_capture_fits(cfg: CaptureConfig) -> None:
                           "--cameras, a lower --spp or a shorter --duration")
 
 
-#: bytes per pixel on disk: a camera frame's float32 RGB (ZIP does not shrink render noise: 1.00 of it
-#: measured on the fan at 160×120), a ground-truth frame's RGB + depth + ids (0.66 of it measured: ids and
-#: depth compress), a camera-truth frame's depth, ids and motion
+#: a camera frame's EXR codec: none, since ZIP does not shrink render noise (0.97 of the size on the balloon at
+#: 320×240) and costs 3.7× the write time and 2× the read (18.9 / 4.1 ms against 5.1 / 2.0 ms a frame, measured
+#: here on an idle 2-core machine); the truth's frames keep ZIP (0.63 of the size: ids and depth compress)
+CAMERA_FRAME_COMPRESSION = "none"
+#: bytes per pixel on disk: a camera frame's float32 RGB (uncompressed), a ground-truth frame's RGB + depth +
+#: ids (0.66 of it measured: ids and depth compress), a camera-truth frame's depth, ids and motion
 CAMERA_FRAME_BYTES_PER_PIXEL, TRUTH_FRAME_BYTES_PER_PIXEL, CAMERA_TRUTH_BYTES_PER_PIXEL = 12, 20, 16
 #: refuse before rendering when the free space is below this fraction of the estimate ("clearly short")
 DISK_REFUSE_FRACTION = 0.5
@@ -309,7 +312,8 @@ def render_capture(cfg: CaptureConfig, out: str, progress: bool = True, ground_t
             os.makedirs(os.path.join(out, os.path.dirname(rel)), exist_ok=True)
             cam = plan.rig.cameras[ft.camera]
             image = apply_optics(image, cam.optics, cam.K)  # the pinhole's light through the lens
-            write_exr(os.path.join(out, rel), image, None, {**attrs, "frame": ft.frame, "slot": ft.slot})
+            write_exr(os.path.join(out, rel), image, None, {**attrs, "frame": ft.frame, "slot": ft.slot},
+                      CAMERA_FRAME_COMPRESSION)
             entry = {"camera": ft.camera, "frame": ft.frame, "slot": ft.slot,
                      "trigger_s": ft.trigger_s, "commanded_trigger_s": ft.commanded_s, "row_time_s": ft.row_time_s,
                      "exposure_s": ft.exposure_s, "path": rel}

@@ -3,8 +3,9 @@
 Images are float32 'R', 'G', 'B' channels; optional extra float32 channels
 (e.g. 'Z' depth in metres) and uint32 channels (e.g. 'id'). Header attributes
 carry scalar metadata (floats, ints, strings). Files are written to a temporary
-name and renamed, so a half-written file never looks complete. ZIP compression
-is lossless and deterministic.
+name and renamed, so a half-written file never looks complete. Both codecs used are lossless and
+deterministic: ZIP by default, none where ZIP buys nothing (a render's camera frames: their noise does not
+compress, :data:`simulator.capture.CAMERA_FRAME_COMPRESSION`).
 """
 
 from __future__ import annotations
@@ -24,8 +25,10 @@ def write_exr(
     rgb: np.ndarray | None,
     extra: dict[str, np.ndarray] | None = None,
     attrs: dict[str, float | int | str] | None = None,
+    compression: str = "zip",
 ) -> None:
-    """Write ``rgb`` (H, W, 3; None: no colour channels) and ``extra`` (H, W) channels with header ``attrs``."""
+    """Write ``rgb`` (H, W, 3; None: no colour channels) and ``extra`` (H, W) channels with header ``attrs``,
+    ``compression`` ``"zip"`` or ``"none"``."""
     channels = {}
     if rgb is not None:
         rgb = np.asarray(rgb, np.float32)
@@ -33,7 +36,8 @@ def write_exr(
     for name, arr in (extra or {}).items():
         arr = np.ascontiguousarray(arr)
         channels[name] = arr.astype(np.uint32 if arr.dtype.kind in "iu" else np.float32)
-    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
+    codec = {"zip": OpenEXR.ZIP_COMPRESSION, "none": OpenEXR.NO_COMPRESSION}[compression]
+    header = {"compression": codec, "type": OpenEXR.scanlineimage}
     for key, value in (attrs or {}).items():
         # a 1-element float64 array is stored as a double attribute (a bare float would be float32)
         header[key] = np.array([value], np.float64) if isinstance(value, float) else value
