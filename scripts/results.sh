@@ -36,6 +36,9 @@ $C refocus out/refocus-fan --stack 2.0,5.0,7 --out out/refocus-fan/stack
 mkdir -p results/refocus
 cp out/refocus-fan/stack/*.png out/refocus-fan/stack/*.json out/refocus-fan/stack/focal_stack.mp4 results/refocus/  # pictures, records, video, contact sheet
 $C view out/refocus-fan --screenshot results/refocus/view.png   # the live page, in headless chromium
+# the wall's stripes in the stack, measured against the depths where the camera step's parallax is a whole
+# number of brick courses (the sparse aperture's aliasing; every camera, and every other row and column)
+.venv/bin/python -m camarray.apps.aperture.aliasing out/refocus-fan results/refocus
 # results/foliage/: seeing through foliage, single camera | plain | matted synthetic aperture (SIG05 §6.1; 12 minutes)
 $C sap foliage --out out/sap-foliage --quiet
 mkdir -p results/foliage

@@ -310,3 +310,26 @@ def test_camarray_sap_foliage_end_to_end_on_a_small_rig(tmp_path):
         np.testing.assert_array_equal(full[name][0], host_only[name][0])
     bad = subprocess.run([*CAMARRAY, "sap", "fan", "--out", str(tmp_path / "x")], capture_output=True, text=True)
     assert bad.returncode == 2 and "only the foliage scene" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_stripes_survive_a_shift_and_add_whose_step_is_their_period_and_cancel_at_half_of_it():
+    """The refocused wall's stripes (camarray.apps.aperture.aliasing): copies of a striped wall shifted by
+    whole periods from camera to camera add up to the stripes again; by half a period, they cancel. The
+    predicted depths are those where the wall's parallax per camera step is a whole number of courses."""
+    from camarray.apps.aperture.aliasing import aliasing_depths_m, stripe_amplitude
+
+    period, rows = 8.0, np.arange(240, dtype=float)[:, None, None]
+
+    def wall(shift):  # luma 100 ± 20 in horizontal stripes, shifted down by ``shift`` px
+        return np.broadcast_to(100 + 20 * np.cos(2 * np.pi * (rows - shift) / period), (240, 64, 3))
+
+    assert stripe_amplitude(wall(0), period) == pytest.approx(0.2, rel=0.02)  # 20 / 100
+    assert stripe_amplitude(np.full((240, 64, 3), 100.0), period) < 1e-9
+    whole = np.mean([wall(k * period) for k in range(6)], 0)
+    half = np.mean([wall(k * period / 2) for k in range(6)], 0)
+    assert stripe_amplitude(whole, period) == pytest.approx(0.2, rel=0.02) and stripe_amplitude(half, period) < 0.01
+    wall_m, pitch_m, step_m, f = 4.5, 0.075, 0.0762, 490.0
+    (z1,) = aliasing_depths_m(wall_m, pitch_m, step_m, (1.8, 3.2))
+    assert f * step_m * (1 / z1 - 1 / wall_m) == pytest.approx(pitch_m * f / wall_m)  # one course per step
+    assert aliasing_depths_m(wall_m, pitch_m, 2 * step_m, (1.8, 3.2)) == pytest.approx(
+        [1 / ((1 / wall_m) * (1 + n * pitch_m / (2 * step_m))) for n in (1, 2, 3)])
