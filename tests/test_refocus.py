@@ -316,7 +316,7 @@ def test_stripes_survive_a_shift_and_add_whose_step_is_their_period_and_cancel_a
     """The refocused wall's stripes (camarray.apps.aperture.aliasing): copies of a striped wall shifted by
     whole periods from camera to camera add up to the stripes again; by half a period, they cancel. The
     predicted depths are those where the wall's parallax per camera step is a whole number of courses."""
-    from camarray.apps.aperture.aliasing import aliasing_depths_m, stripe_amplitude
+    from camarray.apps.aperture.aliasing import aliasing_depths_m, main, stripe_amplitude
 
     period, rows = 8.0, np.arange(240, dtype=float)[:, None, None]
 
@@ -333,3 +333,4 @@ def test_stripes_survive_a_shift_and_add_whose_step_is_their_period_and_cancel_a
     assert f * step_m * (1 / z1 - 1 / wall_m) == pytest.approx(pitch_m * f / wall_m)  # one course per step
     assert aliasing_depths_m(wall_m, pitch_m, 2 * step_m, (1.8, 3.2)) == pytest.approx(
         [1 / ((1 / wall_m) * (1 + n * pitch_m / (2 * step_m))) for n in (1, 2, 3)])
+    assert main(["/nonexistent", "/tmp/x"]) == 2 and main([]) == 2  # one line, no traceback

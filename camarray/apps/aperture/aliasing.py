@@ -26,7 +26,7 @@ import numpy as np
 
 from camarray.apps.common import load_views
 from camarray.apps.depth.run import camera_step_m
-from common.errors import ConfigError
+from common.errors import ConfigError, SensorError
 from common.jsonio import write_json
 from pipeline.aperture.refocus import FocalPlane, refocus
 
@@ -70,6 +70,9 @@ def aliasing_sweep(directory: str, out: str, near_m: float = 1.8, far_m: float =
     from evaluation.truth import load_config  # noqa: PLC0415
     from scenes.backdrop import BRICK_M, MORTAR_M  # noqa: PLC0415
 
+    if not os.path.isfile(os.path.join(directory, "manifest.json")):
+        raise ConfigError(f"{directory} is not a render; give a calibrated capture of the fan (scripts/results.sh "
+                          "makes out/refocus-fan)")
     cfg = load_config(directory)
     scene = scenes.scene_config(cfg.scene, cfg.rig.object_distance_m, **cfg.scene_params)
     wall_m = getattr(scene, "backdrop_distance_m", None)
@@ -127,11 +130,21 @@ def _plot(out: str, result: dict) -> None:
     plt.close(fig)
 
 
-if __name__ == "__main__":
-    if len(sys.argv) != 3:
-        print("usage: python -m camarray.apps.aperture.aliasing DIR OUT", file=sys.stderr)
-        sys.exit(2)
-    r = aliasing_sweep(sys.argv[1], sys.argv[2])
+def main(argv: list[str]) -> int:
+    if len(argv) != 2:
+        print("usage: python -m camarray.apps.aperture.aliasing DIR OUT (DIR: a calibrated capture of the fan)",
+              file=sys.stderr)
+        return 2
+    try:
+        r = aliasing_sweep(argv[0], argv[1])
+    except (ConfigError, SensorError, OSError) as exc:
+        print(f"camarray aliasing: error: {exc}", file=sys.stderr)
+        return 2
     for name, a in r["apertures"].items():
         print(f"{name}: stripes peak at {a['peak_m']:.3f} m; predicted "
               f"{', '.join(f'{z:.3f}' for z in a['predicted_m'])} m")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
