@@ -134,7 +134,11 @@ def test_contact_sheets_are_52_cameras_then_truth_depth_and_ids(demo):
     sheet = _read_png(out / "contact_sheet.png")
     n = N_CAMERAS + 3
     rows = -(-n // 8)
-    assert sheet.shape == (rows * (th + PAD) + PAD, 8 * (tw + PAD) + PAD, 3)
+    tiled = rows * (th + PAD) + PAD
+    bar = sheet[tiled:]  # beneath the tiles: the depth's colour scale, m, and the ids' colours
+    assert sheet.shape[1:] == (8 * (tw + PAD) + PAD, 3) and 40 <= len(bar) <= 80
+    assert (bar.min(axis=-1) > 200).sum() > 100 and len(np.unique(bar.reshape(-1, 3), axis=0)) > 100  # text, ramp
+    sheet = sheet[:tiled]
     tiles = _tiles(sheet, th, tw)
     for k in range(n):
         assert tiles[k].std() > 5, k  # a picture, not a blank tile

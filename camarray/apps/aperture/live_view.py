@@ -39,11 +39,20 @@ KEEP_FRAMES = 4  #: kernels (uploaded views) kept for this many frames
 PAGE = """<!doctype html>
 <html><head><meta charset="utf-8"><title>camarray view</title>
 <style>body{font:14px sans-serif;margin:16px;background:#202124;color:#e8eaed}img{display:block;margin-top:10px;
-image-rendering:pixelated;width:640px;border:1px solid #555}label{margin-right:24px}input{width:240px}</style>
+image-rendering:pixelated;width:640px;border:1px solid #555}
+.controls{display:grid;grid-template-columns:auto auto 260px auto auto;gap:6px 10px;align-items:center;
+width:max-content;white-space:nowrap}.controls input{width:260px;margin:0}.end{color:#9aa0a6;font-size:12px}
+.val{min-width:9ch;font-variant-numeric:tabular-nums}</style>
 </head><body data-state="loading">
 <h3>camarray view: synthetic aperture of __NAME__ (__CAMERAS__ cameras)</h3>
-<label>focus <input id="depth" type="range" min="0" max="1000" step="1"> <span id="dval"></span> m</label>
-<label>frame <input id="frame" type="range" min="0" max="__LAST__" step="1"> <span id="fval"></span></label>
+<div class="controls">
+<label for="depth">focus depth</label><span class="end">__NEAR_TEXT__ m</span>
+<input id="depth" type="range" min="0" max="1000" step="1" aria-label="focus depth, m">
+<span class="end">__FAR_TEXT__ m</span><span class="val"><span id="dval"></span> m</span>
+<label for="frame">frame</label><span class="end">0</span>
+<input id="frame" type="range" min="0" max="__LAST__" step="1" aria-label="frame">
+<span class="end">__LAST__</span><span class="val">frame <span id="fval"></span></span>
+</div>
 <img id="img" alt="refocused view">
 <script>
 const near = __NEAR__, far = __FAR__;
@@ -113,7 +122,8 @@ class RefocusService:
     def page(self) -> str:
         values = {"__NAME__": os.path.basename(os.path.abspath(self.directory)), "__CAMERAS__": str(self.cameras),
                   "__LAST__": str(self.frames - 1), "__NEAR__": repr(self.near_m), "__FAR__": repr(self.far_m),
-                  "__START__": repr(self.start_m)}
+                  "__START__": repr(self.start_m), "__NEAR_TEXT__": f"{self.near_m:.2f}",
+                  "__FAR_TEXT__": f"{self.far_m:.2f}"}
         out = PAGE
         for k, v in values.items():
             out = out.replace(k, v)
