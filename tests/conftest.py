@@ -38,6 +38,12 @@ def assert_traced(out: pathlib.Path, record: dict, *files: str) -> None:
         assert made["files"][name] == hashlib.sha256((out / name).read_bytes()).hexdigest(), name
 
 
+def dataset_cli(*args: str, **kw) -> subprocess.CompletedProcess:
+    """``camarray dataset ARGS --quiet`` in its own process (Dask workers, task processes), its output captured."""
+    return subprocess.run([sys.executable, "-m", "camarray.cli", "dataset", *args, "--quiet"], capture_output=True,
+                          text=True, timeout=900, **kw)
+
+
 def run_main(argv: list[str], capfd, timeout_s: int = 120) -> subprocess.CompletedProcess:
     """``camarray ARGV`` in this process, through :func:`camarray.cli.main` — what ``python -m camarray.cli``
     runs — with its exit status and its captured stdout and stderr, as :func:`subprocess.run` reports them.

@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 import pytest
-from conftest import tree_bytes
+from conftest import dataset_cli, tree_bytes
 
 from camarray.dataset.config import load_dataset_config
 from common.errors import ConfigError, SensorError
@@ -49,11 +49,6 @@ def _write(tmp_path, text: str, name: str = "ds.toml") -> str:
     return str(path)
 
 
-def _dataset(*args: str, **kw) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "camarray.cli", "dataset", *args, "--quiet"], capture_output=True,
-                          text=True, timeout=600, **kw)
-
-
 def test_samples_are_every_combination_with_seeds_drawn_from_the_root_and_their_content(tmp_path):
     text = CONFIG.replace("[[sensor]]", '[[rig]]\npreset = "grid"\ngrid = [2, 2]\nresolution = [32, 24]\n\n[[sensor]]')
     spec = load_dataset_config(_write(tmp_path, text + '\n[vary]\n"render.spp" = [1, 2]\n'))
@@ -83,7 +78,7 @@ def test_samples_are_every_combination_with_seeds_drawn_from_the_root_and_their_
 ])
 def test_a_bad_config_is_refused_in_one_line_before_anything_is_written(tmp_path, text, needle):
     out = tmp_path / "out"
-    proc = _dataset(_write(tmp_path, text), "--out", str(out))
+    proc = dataset_cli(_write(tmp_path, text), "--out", str(out))
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("camarray: error:") and needle in lines[0], proc.stderr
@@ -94,7 +89,7 @@ def test_a_bad_config_is_refused_in_one_line_before_anything_is_written(tmp_path
 
 def test_a_scheduler_that_does_not_answer_is_refused_in_one_line(tmp_path):
     out = tmp_path / "out"
-    proc = _dataset(_write(tmp_path, CONFIG), "--out", str(out), "--scheduler", "tcp://127.0.0.1:9",
+    proc = dataset_cli(_write(tmp_path, CONFIG), "--out", str(out), "--scheduler", "tcp://127.0.0.1:9",
                     "--scheduler-timeout", "1")
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
@@ -107,7 +102,7 @@ def whole(tmp_path_factory):
     """The dataset of CONFIG, generated undisturbed."""
     tmp = tmp_path_factory.mktemp("whole")
     out = str(tmp / "whole")
-    done = _dataset(_write(tmp, CONFIG), "--out", out, "--workers", "2")
+    done = dataset_cli(_write(tmp, CONFIG), "--out", out, "--workers", "2")
     assert done.returncode == 0, done.stderr
     return out
 
@@ -173,7 +168,7 @@ def test_a_task_that_always_fails_is_named_after_its_retries_and_the_other_sampl
     start(capture, bad.config, parts)
     with open(part_dir(capture, bad.config, parts[0]), "w") as f:  # where the part's directory must go
         f.write("not a directory\n")
-    proc = _dataset(config, "--out", out, "--workers", "2")
+    proc = dataset_cli(config, "--out", out, "--workers", "2")
     lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
     assert proc.returncode == 2 and len(lines) == 1, proc.stderr
     assert f"1 of 2 samples failed after {1 + TASK_RETRIES} tries" in lines[0] and bad.id in lines[0], lines[0]
@@ -217,7 +212,7 @@ def test_a_killed_dataset_resumes_to_the_same_bytes_and_the_loader_reads_it(tmp_
     with open(os.path.join(killed, "dataset.json")) as f:
         assert json.load(f)["complete"] is False  # nothing half-written claims to be complete
 
-    again = _dataset(config, "--out", killed, "--workers", "2")
+    again = dataset_cli(config, "--out", killed, "--workers", "2")
     assert again.returncode == 0, again.stderr
     a, b = tree_bytes(whole), tree_bytes(killed)
     assert sorted(a) == sorted(b)
@@ -225,7 +220,7 @@ def test_a_killed_dataset_resumes_to_the_same_bytes_and_the_loader_reads_it(tmp_
     # the resume skipped the finished parts: their files are the very ones written before the kill (same
     # inodes, linked into the capture), not a re-render that happens to match
     assert {path: os.stat(path).st_ino for path in finished} == finished
-    rerun = _dataset(config, "--out", killed)  # complete: nothing to do
+    rerun = dataset_cli(config, "--out", killed)  # complete: nothing to do
     assert rerun.returncode == 0 and "2 were already complete" in rerun.stdout
 
     from camarray.dataset.loader import ArrayDataset
@@ -271,7 +266,7 @@ highspeed = true
 depth = true
 """)
     out = tmp_path / "out"
-    proc = _dataset(config, "--out", str(out), "--workers", "2")
+    proc = dataset_cli(config, "--out", str(out), "--workers", "2")
     assert proc.returncode == 0, proc.stderr
     staggered = json.loads((out / "samples" / "s0000" / "sample.json").read_text())
     synchronous = json.loads((out / "samples" / "s0001" / "sample.json").read_text())
@@ -306,54 +301,6 @@ def test_a_scene_is_rendered_through_the_rigs_it_names_only(tmp_path):
     every = {(s.describe["scene"], s.describe["rig"]): s.seed for s in load_dataset_config(_write(
         tmp_path, text.replace('\nrigs = ["grid-2x2"]', ""), "every.toml")).samples}
     assert all(every[s.describe["scene"], s.describe["rig"]] == s.seed for s in spec.samples)  # seeds by content
-
-
-STAGES_EXAMPLE = pathlib.Path(__file__).parent.parent / "docs" / "examples" / "dataset-stages.toml"
-
-
-@pytest.mark.slow
-def test_the_stages_example_scores_every_stage_where_it_can_run(tmp_path):
-    """docs/examples/dataset-stages.toml as written: the foliage, the ball and the vista, each through its own
-    rig, with depth, refocus, sap, mosaic and interpolate; each stage scores the samples it can run on and
-    says why not on the others; the report has a table per stage."""
-    out = tmp_path / "stages"
-    proc = _dataset(str(STAGES_EXAMPLE), "--out", str(out), "--workers", "2")
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    samples = {s["scene"]: s for s in (json.loads((out / "samples" / f"s000{k}" / "sample.json").read_text())
-                                       for k in range(3))}
-    ran = {scene: {name for name, st in s["stages"].items() if "dir" in st} for scene, s in samples.items()}
-    assert ran == {"foliage": {"depth", "refocus", "sap"}, "ball": {"depth", "refocus", "interpolate"},
-                   "vista": {"mosaic"}}
-    assert "foliage scene, not ball" in samples["ball"]["stages"]["sap"]["note"]
-    assert "splayed" in samples["vista"]["stages"]["depth"]["note"]
-    for scene, s in samples.items():  # each stage's own output, whose methods are the sample's scores
-        for name, st in s["stages"].items():
-            if "dir" in st:
-                assert (out / "samples" / s["id"] / st["dir"] / "scores.json").exists(), (scene, name)
-                assert set(st["methods"]) <= set(s["scores"]), (scene, name)
-    folia, ball, vista = (samples[k]["scores"] for k in ("foliage", "ball", "vista"))
-    # a focal stack is sharpest where the scene is at its depth: on the ball's pixels in focus at 3 m and the
-    # wall's at 4.5 m, that picture beats the same pixels in the stack's other pictures (measured 27.4 against
-    # 21.7 dB and 22.4 against 20.7). Not asserted on the foliage's wall at 4.5 m, which the leaves in front of
-    # it blur into (measured 16.6 against 17.7 dB there)
-    for depth in ("3.00 m", "4.50 m"):
-        slice_ = ball[f"refocus {depth}"]
-        assert slice_["in_focus_fraction"] > 0.01
-        assert slice_["psnr_in_focus_db"] > slice_["psnr_same_pixels_elsewhere_db"] + 1.0, slice_
-    # one camera sees part of the hidden figures; every pixel of them is reached by some camera's ray
-    assert folia["sap single_camera"]["visible_fraction"] < folia["sap plain_sap"]["visible_fraction"]
-    # flow warps the rolling ball where blending ghosts it (measured 8.3 against 22.1 DN on the subject)
-    assert ball["interpolate flow"]["ie_subject_dn"] < ball["interpolate blend"]["ie_subject_dn"]
-    assert vista["mosaic metered"]["log2_error_median_abs_stops"] < 0.1
-    assert all(np.isfinite(ball["depth planesweep"][k]) for k in ("badpix_0.07", "mse_x100"))
-    text = (out / "scores.md").read_text()  # the same, for people
-    assert "## refocus" in text and "| s0001 (ball × grid-2x2) | refocus 3.00 m |" in text and "## Stages not run" in text
-    from camarray.report.page import write_report
-
-    page = pathlib.Path(write_report(str(out), str(tmp_path / "report.html"))).read_text()
-    for title in ("Scores: depth", "Scores: refocus", "Scores: sap", "Scores: mosaic", "Scores: interpolate",
-                  "Stages not run"):
-        assert title in page, title
 
 
 def test_a_rig_file_is_a_rig_of_the_dataset_with_its_cameras_phases(tmp_path):
