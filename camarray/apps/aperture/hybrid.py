@@ -137,7 +137,7 @@ def _write(out: str, scores: dict, pictures: dict, ideal: np.ndarray, matte: np.
     grey = np.repeat((matte * 255).astype(np.uint8)[..., None], 3, -1)
     tiles = [u8(pictures[k]) for k in ("single", "short_sap", "long_sap")] + [grey]
     tiles += [u8(pictures[k]) for k in ("hybrid", "hybrid_matted", "single_short")] + [u8(ideal)]
-    labels = [LABELS[k] for k in ("single", "short_sap", "long_sap")] + ["alias matte (white: in focus)"]
+    labels = [LABELS[k] for k in ("single", "short_sap", "long_sap")] + ["alias matte: white where the views agree"]
     labels += [LABELS[k] for k in ("hybrid", "hybrid_matted", "single_short")] + ["truth"]
     write_png(os.path.join(out, "hybrid.png"), contact_sheet(tiles, labels, cols=4))
     lines = markdown_table(["method", "PSNR fan dB", "PSNR background dB", "SSIM fan", "SSIM background"],
@@ -149,7 +149,8 @@ def _write(out: str, scores: dict, pictures: dict, ideal: np.ndarray, matte: np.
               f"(I_t) {scores['short_exposure_s'] * 1e3:.3g} ms in the middle of it; every picture at the long "
               "exposure's brightness. Truth: the light the reference camera gathered in the short exposure, "
               "through the ideal camera.",
-              "", f"Alias matte: {scores['matte_in_focus_fraction']:.3f} of the picture in focus, "
+              "", f"Alias matte: white (kept) on {scores['matte_in_focus_fraction']:.3f} of the picture, where the "
+              "aperture's views agree — in focus, or too smooth for parallax to show (the blurred wall) — and on "
               f"{scores['matte_in_focus_fraction_on_fan']:.3f} of the fan's disc.",
               "", "hybrid.png: I_s | I_t | I_w | the alias matte; I_s + I_t − I_w | matted | one camera with the "
               "short exposure | truth."]
