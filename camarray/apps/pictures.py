@@ -13,8 +13,8 @@ import numpy as np
 
 from common.jsonio import write_atomic, write_json
 
-__all__ = ["u8", "to_srgb8", "draw_label", "contact_sheet", "colour_bar", "false_colour", "write_png", "write_mp4",
-           "write_scores"]
+__all__ = ["UNMEASURED_RGB", "u8", "to_srgb8", "draw_label", "contact_sheet", "colour_bar", "false_colour",
+           "write_png", "write_mp4", "write_scores"]
 
 
 def u8(x: np.ndarray) -> np.ndarray:
@@ -29,6 +29,7 @@ def to_srgb8(linear: np.ndarray, scale: float = 1.0) -> np.ndarray:
     return np.round(srgb * 255).astype(np.uint8)
 
 
+UNMEASURED_RGB = (153, 0, 153)  #: every picture's pixels that nothing measured (no ray, no exposure): magenta
 LABEL_BAND_GAIN = 0.3  #: a label's band keeps this share of the picture's light under it: white text reads on any
 #: background (255 on ≤ 77)
 LABEL_MARGIN_PX = 2  #: the label's text stays this far inside the band and the frame

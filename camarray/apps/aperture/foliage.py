@@ -32,7 +32,14 @@ from camarray.apps.common import (
     markdown_table,
     sense,
 )
-from camarray.apps.pictures import u8, write_mp4, write_png, write_scores
+from camarray.apps.pictures import (
+    UNMEASURED_RGB,
+    contact_sheet,
+    u8,
+    write_mp4,
+    write_png,
+    write_scores,
+)
 from common.errors import ConfigError
 from evaluation.aperture import contrast_gain, score_apertures
 from evaluation.truth import load_ground_truth
@@ -146,11 +153,14 @@ def _noise_gains(capture_dir: str, cal, preset: str, sensor_seed: int, frame: in
 
 
 def _write(out: str, scores: dict, pictures: dict, ideal: np.ndarray, matte: np.ndarray, true_matte: np.ndarray):
-    row = np.concatenate([u8(p[0]) for p in pictures.values()] + [u8(ideal)], 1)
+    shown = {name: u8(np.nan_to_num(p[0])) for name, p in pictures.items()}
+    shown["matted_sap"][~np.isfinite(pictures["matted_sap"][0]).all(-1)] = UNMEASURED_RGB  # unreached, not dark
     grey = [np.repeat((m * 255).astype(np.uint8)[..., None], 3, -1) for m in (matte, true_matte)]
-    h, w = matte.shape
-    masks = np.concatenate([*grey, np.zeros((h, 2 * w, 3), np.uint8)], 1)
-    write_png(os.path.join(out, "foliage.png"), np.concatenate([row, masks], 0))
+    tiles = [shown["single_camera"], shown["plain_sap"], shown["matted_sap"], u8(ideal), *grey]
+    labels = ["one camera (the reference)", "plain synthetic aperture",
+              "matted synthetic aperture (magenta: no matted ray)", "truth: the scene without its leaves",
+              "reference camera's matte (white: moving)", "its true matte (white: a subject)"]
+    write_png(os.path.join(out, "foliage.png"), contact_sheet(tiles, labels, cols=3))
     lines = markdown_table(["method", "PSNR subject dB", "SSIM subject", "visible fraction"],
                            [[name, f"{s['psnr_subject_db']:.2f}", f"{s['ssim_subject']:.3f}", f"{s['visible_fraction']:.3f}"]
                             for name, s in scores["methods"].items()])
@@ -167,7 +177,8 @@ def _write(out: str, scores: dict, pictures: dict, ideal: np.ndarray, matte: np.
               "", f"Signal (SIG05 §6.1): the share of the truth's contrast on the subject each aperture keeps — plain "
               f"{scores['signal']['plain']['measured_gain']:.2f} (K/N predicts {scores['signal']['plain']['predicted_k_over_n']:.2f}), "
               f"matted {scores['signal']['matted']['measured_gain']:.2f} (predicted 1).",
-              "", "foliage.png: single camera | plain SAP | matted SAP | ground truth (no leaves); below, the "
-              "reference camera's matte from temporal variance | its true matte (subject ids)."]
+              "", "foliage.png: single camera | plain SAP | matted SAP (magenta where no matted ray reached); "
+              "below, the truth without the leaves | the reference camera's matte from temporal variance | its "
+              "true matte (subject ids)."]
     write_scores(out, lines, scores, {"render_dir": os.path.join(out, "capture"), "files": ["foliage.png"],
                                       "command": "camarray sap"})

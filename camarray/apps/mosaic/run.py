@@ -27,7 +27,14 @@ import time
 import numpy as np
 
 from camarray.apps.common import logger, markdown_table
-from camarray.apps.pictures import colour_bar, contact_sheet, to_srgb8, write_png, write_scores
+from camarray.apps.pictures import (
+    UNMEASURED_RGB,
+    colour_bar,
+    contact_sheet,
+    to_srgb8,
+    write_png,
+    write_scores,
+)
 from camarray.cameras.host import ArrayHost
 from common.jsonio import write_json
 from evaluation.mosaic import LUMA, score_lens_calibration, score_mosaics, score_resolution
@@ -98,7 +105,6 @@ def plan_mosaic(out: str, base: CaptureConfig, preset: str = DEFAULT_SENSOR, sen
 
 #: the pipeline's variants scored beside the three meterings (all: glare removed, multi-band blended)
 ERROR_SCALE_STOPS = 2.0  #: errors.png's grey scale: black 0 stops … white this many or more
-UNMEASURED_RGB = (153, 0, 153)  #: errors.png: where a mosaic has no measurement (magenta)
 ABLATIONS = {"four-exposure, single-band": {"multiband": False}, "four-exposure, glare kept": {"deglare": False}}
 
 
