@@ -15,7 +15,7 @@ import html
 import math
 import re
 
-__all__ = ["esc", "fmt", "label", "direction", "score_table", "kv_table", "line_plot", "figure", "video",
+__all__ = ["esc", "fmt", "finite_number", "label", "direction", "score_table", "kv_table", "line_plot", "figure", "video",
            "page", "CSS"]
 
 _LOWER = re.compile(r"unmeasured|error|(^|_)n?ie(_|$)|flip|delta_e|residual|(^|_)rmse?(_|$)|(^|_)mae(_|$)|noise|badpix|"
@@ -68,7 +68,8 @@ def direction(metric: str) -> str | None:
     return None
 
 
-def _number(v) -> float | None:
+def finite_number(v) -> float | None:
+    """``v`` as a float when it is a finite number (not a bool), else None."""
     return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) else None
 
 
@@ -88,7 +89,7 @@ def score_table(rows: list[tuple[list[str], dict, object]], heads: list[str], ca
     for col in cols:
         d = direction(col)
         for group in {r[2] for r in rows}:
-            vals = [x for r in rows if r[2] == group and (x := _number(r[1].get(col))) is not None]
+            vals = [x for r in rows if r[2] == group and (x := finite_number(r[1].get(col))) is not None]
             if d and len(vals) >= 2 and min(vals) != max(vals):
                 best[group, col] = max(vals) if d == "higher" else min(vals)
     arrow = {"higher": " ↑", "lower": " ↓", None: ""}
@@ -102,7 +103,7 @@ def score_table(rows: list[tuple[list[str], dict, object]], heads: list[str], ca
         tds = []
         for col in cols:
             v, b = metrics.get(col), best.get((group, col))
-            cls = "num best" if b is not None and _number(v) == b else "num"
+            cls = "num best" if b is not None and finite_number(v) == b else "num"
             tds.append(f'<td class="{cls}">{fmt(v)}</td>')
         out.append("<tr>" + "".join(f"<th>{esc(c)}</th>" for c in cells) + "".join(tds) + "</tr>")
     out.append("</tbody></table></div>")
@@ -147,8 +148,8 @@ def _ticks(lo: float, hi: float, n: int = 5) -> list[float]:
 def line_plot(series: dict[str, tuple[list[float], list[float]]], title: str, xlabel: str, ylabel: str,
               width: int = 560, height: int = 260) -> str:
     """An inline SVG line chart: one line per series (x, y), NaNs leave gaps; a legend below the title."""
-    pts = [(x, y) for xs, ys in series.values() for x, y in zip(xs, ys, strict=False) if _number(x) is not None
-           and _number(y) is not None]
+    pts = [(x, y) for xs, ys in series.values() for x, y in zip(xs, ys, strict=False) if finite_number(x) is not None
+           and finite_number(y) is not None]
     if not pts:
         return ""
     x0, x1 = min(p[0] for p in pts), max(p[0] for p in pts)
@@ -182,7 +183,7 @@ def line_plot(series: dict[str, tuple[list[float], list[float]]], title: str, xl
         colour = PALETTE[i % len(PALETTE)]
         segs: list[list[tuple[float, float]]] = [[]]
         for x, y in zip(xs, ys, strict=False):
-            if _number(x) is None or _number(y) is None:
+            if finite_number(x) is None or finite_number(y) is None:
                 segs.append([])
             else:
                 segs[-1].append((sx(x), sy(y)))
