@@ -20,17 +20,16 @@ Same arithmetic as the reference in the same precision (float64 positions, times
 interpolation, as OpenCV's ``warpPerspective`` does on float32 images), so the frames agree to within
 float32 rounding: ``tests/test_kernels.py`` checks the maximum absolute difference (≤ 1e-3 DN).
 
-Dr.Jit's LLVM backend needs a libLLVM ≥ 16 in ``DRJIT_LIBLLVM_PATH`` before Dr.Jit is imported (see
-``docs/notes/mitsuba.md``); camarray's command line sets it. Without it, use the NumPy reference.
+The kernels run on the Dr.Jit back end of the requested Mitsuba variant (:mod:`common.jit`): LLVM by default,
+which needs a libLLVM ≥ 16 in ``DRJIT_LIBLLVM_PATH`` before Dr.Jit is imported (``docs/notes/mitsuba.md``);
+CUDA with ``CAMARRAY_VARIANT=cuda_ad_rgb``. Without either, use the NumPy reference.
 """
 
 from __future__ import annotations
 
-import os
-import sys
-
 import numpy as np
 
+from common.jit import jit_arrays
 from pipeline.highspeed.volume import SNAP_PX, nominal_trigger_s, opencv_homography, usable_frames
 
 __all__ = ["SliceKernel", "RefocusKernel", "WINDOW_FRAMES"]
@@ -39,13 +38,8 @@ WINDOW_FRAMES = 4.0  #: the candidate window either side of an instant, in high-
 
 
 def _dr():
-    if "drjit" not in sys.modules and not os.environ.get("DRJIT_LIBLLVM_PATH"):  # Dr.Jit would abort the process
-        raise RuntimeError("the compiled kernel needs Dr.Jit's LLVM backend: set DRJIT_LIBLLVM_PATH to a libLLVM "
-                           ">= 16 first (camarray's commands do; docs/notes/mitsuba.md)")
-    import drjit as dr  # noqa: PLC0415 — needs DRJIT_LIBLLVM_PATH (module docstring)
-    import drjit.llvm as jit  # noqa: PLC0415
-
-    return dr, jit
+    """Dr.Jit and its arrays on the back end that :mod:`common.jit` chooses (LLVM unless asked for CUDA)."""
+    return jit_arrays()
 
 
 def _owned(array_type, values):

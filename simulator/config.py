@@ -12,6 +12,7 @@ import math
 from dataclasses import dataclass, field
 
 from common.errors import ConfigError
+from common.jit import DEFAULT_VARIANT
 from common.timing import CameraTiming
 from simulator.constants import (
     EXPOSURE_STEP_S,
@@ -397,7 +398,7 @@ class RenderConfig:
     integrator: str = "direct"
     max_depth: int = 4
     max_motion_px: float = 1.0
-    variant: str = "llvm_ad_rgb"
+    variant: str = DEFAULT_VARIANT
     batch_pixels: int = 1 << 18
     gt_exposure_s: float | None = None
     gt_spp: int | None = None

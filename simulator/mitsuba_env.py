@@ -1,75 +1,34 @@
-"""Loading Mitsuba safely: point Dr.Jit at a libLLVM ≥ 16 before it is imported.
+"""Loading Mitsuba safely, on the back end that :mod:`common.jit` chooses.
 
-Mitsuba 3.9's ``llvm_*`` variants need libLLVM ≥ 16; with the libLLVM 15 that
-Debian 12 ships, Dr.Jit aborts the whole process (``LLVM ERROR: Cannot select:
-fminimum``) rather than raising. So camarray never lets Dr.Jit search for a
-library itself: it sets ``DRJIT_LIBLLVM_PATH`` to a libLLVM ≥ 16 it found, or,
-when there is none, selects ``scalar_rgb`` (same images, slower) with a
-one-line warning. See ``docs/notes/mitsuba.md``.
+Dr.Jit must be pointed at a libLLVM ≥ 16 before it is imported (:func:`common.jit.prepare_llvm`); when there
+is none, an LLVM variant falls back to ``scalar_rgb`` (same images, slower) with a one-line warning. See
+``docs/notes/mitsuba.md``.
 
 Nothing happens on import; :func:`load_mitsuba` does the work once.
 """
 
 from __future__ import annotations
 
-import glob
-import os
-import re
 import sys
 from types import ModuleType
 
 import numpy as np
 
-__all__ = ["find_libllvm", "choose_variant", "prepare_llvm", "load_mitsuba", "to_jit", "MIN_LLVM_MAJOR"]
+from common.jit import DEFAULT_VARIANT, MIN_LLVM_MAJOR, backend_of, prepare_llvm, requested_variant
 
-MIN_LLVM_MAJOR = 16  # first libLLVM Dr.Jit 1.5 runs on (docs/notes/mitsuba.md)
-_SEARCH_GLOBS = (
-    "/usr/lib/x86_64-linux-gnu/libLLVM*.so*",
-    "/usr/lib/aarch64-linux-gnu/libLLVM*.so*",
-    "/usr/lib/llvm-*/lib/libLLVM*.so*",
-    "/usr/lib64/libLLVM*.so*",
-    "/usr/local/lib/libLLVM*.so*",
-)
+__all__ = ["choose_variant", "load_mitsuba", "to_jit"]
+
 _loaded: tuple[ModuleType, str] | None = None
-
-
-def _major(path: str) -> int | None:
-    match = re.search(r"libLLVM[-.]?(?:so\.)?(\d+)", os.path.basename(path))
-    return int(match.group(1)) if match else None
-
-
-def find_libllvm() -> str | None:
-    """The newest libLLVM with major version ≥ 16 on this machine, or ``None``."""
-    env = os.environ.get("DRJIT_LIBLLVM_PATH")  # a user's own choice wins when it is new enough
-    if env and os.path.exists(env) and (_major(env) or 0) >= MIN_LLVM_MAJOR:
-        return env
-    found = []
-    patterns = os.environ.get("CAMARRAY_LIBLLVM_SEARCH")  # colon-separated globs (tests use it)
-    for pattern in patterns.split(":") if patterns is not None else _SEARCH_GLOBS:
-        for path in glob.glob(pattern):
-            major = _major(path)
-            if major is not None and major >= MIN_LLVM_MAJOR and os.path.isfile(path):
-                found.append((major, path))
-    return max(found)[1] if found else None
 
 
 def choose_variant(prefer: str, libllvm: str | None) -> str:
     """The variant to use: ``prefer`` unless it needs LLVM and no libLLVM ≥ 16 exists."""
-    if prefer.startswith("llvm") and libllvm is None:
+    if backend_of(prefer) == "llvm" and libllvm is None:
         return "scalar_rgb"
     return prefer
 
 
-def prepare_llvm() -> str | None:
-    """Point Dr.Jit at a libLLVM ≥ 16 (``DRJIT_LIBLLVM_PATH``) before anything imports it; the library's path,
-    or ``None`` where there is none (Dr.Jit's LLVM backend must then not be used)."""
-    lib = find_libllvm()
-    if lib is not None:
-        os.environ["DRJIT_LIBLLVM_PATH"] = lib
-    return lib
-
-
-def load_mitsuba(prefer: str = "llvm_ad_rgb") -> tuple[ModuleType, str]:
+def load_mitsuba(prefer: str = DEFAULT_VARIANT) -> tuple[ModuleType, str]:
     """Import Mitsuba with a safe variant and return ``(mitsuba, variant)``.
 
     ``prefer`` is used when a suitable libLLVM exists (or it is not an LLVM
@@ -79,8 +38,8 @@ def load_mitsuba(prefer: str = "llvm_ad_rgb") -> tuple[ModuleType, str]:
     global _loaded
     if _loaded is not None:
         return _loaded
-    prefer = os.environ.get("CAMARRAY_VARIANT", prefer)
-    lib = prepare_llvm() if prefer.startswith("llvm") else None
+    prefer = requested_variant(prefer)
+    lib = prepare_llvm() if backend_of(prefer) == "llvm" else None
     variant = choose_variant(prefer, lib)
     if lib is None and variant != prefer:
         print(

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from common.jit import DEFAULT_VARIANT
 from scenes.base import AreaLight, Material, Scene, SceneObject
 from simulator.mitsuba_env import load_mitsuba, to_jit
 
@@ -105,7 +106,7 @@ class MitsubaScene:
         (``dr.reinterpret_array(UInt32, si.shape)``) to the scene's object ids.
     """
 
-    def __init__(self, scene: Scene, max_depth: int = 4, variant: str = "llvm_ad_rgb",
+    def __init__(self, scene: Scene, max_depth: int = 4, variant: str = DEFAULT_VARIANT,
                  integrator: str = "direct"):
         mi, self.variant = load_mitsuba(variant)
         self.mi = mi

@@ -40,6 +40,7 @@ import tomllib
 
 import scenes
 from common.errors import ConfigError
+from common.jit import DEFAULT_VARIANT
 from common.outputs import file_sha256
 from scenes.base import Scene, SceneObject
 from scenes.motion import MotionError, load_motion, parse_motion, vertex_files
@@ -186,7 +187,7 @@ def _referenced_files(xml: str, seen: set) -> list[str]:
 # --- Mitsuba's scene → ours ---------------------------------------------------------------------------------
 
 def load_user_scene(source: str | dict, motion: str | dict | None = None, *, distance_m: float,
-                    variant: str = "llvm_ad_rgb") -> Scene:
+                    variant: str = DEFAULT_VARIANT) -> Scene:
     """A Mitsuba scene (an XML path or a ``mi.load_dict`` dict) and its motion (a TOML path, a parsed table
     ``{shape id: {...}}`` or None) as a :class:`~scenes.base.Scene` with its subject plane at ``distance_m``
     [m]. ``scene.objects[k].vertices`` are each shape's rest vertices, world metres, in the order a vertex

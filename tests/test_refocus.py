@@ -186,7 +186,7 @@ def test_the_live_view_in_headless_chromium_refocuses_when_the_slider_moves(cali
 
     from camarray.apps.aperture.live_view import RefocusService, start
     from camarray.report.browser import chromium
-    from simulator.mitsuba_env import prepare_llvm
+    from common.jit import prepare_llvm
 
     require_chromium()
     assert prepare_llvm() is not None

@@ -84,8 +84,8 @@ def test_the_streamed_kernel_reconstruction_equals_the_numpy_reference(run, tmp_
     import numpy as np
 
     from camarray.apps.highspeed.run import _load_run
+    from common.jit import prepare_llvm
     from pipeline.highspeed.reconstruct import reconstruct_run
-    from simulator.mitsuba_env import prepare_llvm
 
     out, _ = run
     assert prepare_llvm() is not None  # the set-up installs libllvm19

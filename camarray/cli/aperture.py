@@ -107,13 +107,13 @@ def _sap(args) -> int:
 
 def _view(args) -> int:
     from camarray.apps.aperture.live_view import RefocusService, screenshot, serve  # noqa: PLC0415
-    from simulator.mitsuba_env import prepare_llvm  # noqa: PLC0415
+    from common.jit import kernels_available  # noqa: PLC0415
 
     if not os.path.isdir(args.dir):
         raise ConfigError(f"{args.dir} is not a directory; give a run or a calibrated capture directory")
     if not 0 <= args.port < 65536:
         raise ConfigError(f"--port {args.port} is not a TCP port (0..65535)")
-    if prepare_llvm() is None:
+    if not kernels_available():
         raise ConfigError("camarray view refocuses with the compiled kernel, which needs libLLVM >= 16 "
                           "(apt-get install libllvm19); camarray refocus works without it")
     service = RefocusService(args.dir, args.capture, args.near, args.far)

@@ -45,6 +45,7 @@ from camarray.apps.highspeed.report import (
     write_table,
 )
 from common.errors import ConfigError
+from common.jit import MIN_LLVM_MAJOR, kernels_available
 from common.jsonio import read_json, read_json_object, write_json
 from common.progress import progress_bar
 from evaluation.highspeed.methods import (
@@ -67,7 +68,6 @@ from sensors.registers import EXPOSURE_STEP_S
 from sensors.stream import DEFAULT_GOP
 from simulator.capture import available_memory_bytes, render_capture
 from simulator.config import CaptureConfig
-from simulator.mitsuba_env import MIN_LLVM_MAJOR, prepare_llvm
 from simulator.timing import rendered_row_time_s
 
 __all__ = ["run_highspeed", "check_overlap", "low_light_configs", "read_run_record", "reconstruct", "evaluate_run",
@@ -239,7 +239,7 @@ def _reconstruct(run_dir: str, out: str, loaded: tuple[dict, Calibration, dict] 
                  pictures: bool = True, log=_log) -> tuple[dict, Calibration, Reconstruction]:
     run, cal, captures = loaded or _load_run(run_dir)
     check_reconstruction_fits(captures)
-    kernel = prepare_llvm() is not None  # the compiled kernel runs on Dr.Jit's LLVM backend
+    kernel = kernels_available()  # the compiled kernel runs on Dr.Jit (common.jit chooses the back end)
     if not kernel:
         log(f"no libLLVM >= {MIN_LLVM_MAJOR} (apt-get install libllvm19): slicing with the slower NumPy reference "
              "(the same frames to within 1e-3 DN)")
