@@ -207,12 +207,14 @@ def check_capture_fits(cfg: CaptureConfig) -> None:
                           "--cameras, a lower --spp or a shorter --duration")
 
 
-#: a camera frame's EXR codec: none, since ZIP does not shrink render noise (0.97 of the size on the balloon at
-#: 320×240) and costs 3.7× the write time and 2× the read (18.9 / 4.1 ms against 5.1 / 2.0 ms a frame, measured
-#: here on an idle 2-core machine); the truth's frames keep ZIP (0.63 of the size: ids and depth compress)
-CAMERA_FRAME_COMPRESSION = "none"
-#: bytes per pixel on disk: a camera frame's float32 RGB (uncompressed), a ground-truth frame's RGB + depth +
-#: ids (0.66 of it measured: ids and depth compress), a camera-truth frame's depth, ids and motion
+#: the EXR codec of the files a render writes, by ``RenderConfig.small_files``: none by default, ZIP where a user
+#: asks for small files. Measured here on an idle 2-core machine (ten 160×120 frames of the fan, lossless codecs
+#: of OpenEXR 3): a truth frame (RGB, depth, ids) ZIPs to 0.65 of its size for 3.0× the write time (6.9 against
+#: 2.3 ms; RLE 0.91 for 1.5×, ZIPS 0.76 for 3.9×, PIZ 0.79 for 8.6×); a camera frame's render noise ZIPs to
+#: 0.98 for 2.5× the time (at 320×240: 0.97, 18.9 against 5.1 ms to write, 4.1 against 2.0 to read)
+EXR_COMPRESSION = {False: "none", True: "zip"}
+#: bytes per pixel on disk, uncompressed: a camera frame's float32 RGB, a ground-truth frame's RGB + depth + ids,
+#: a camera-truth frame's depth, ids and motion (with ``small_files``, what ZIP saves is the margin)
 CAMERA_FRAME_BYTES_PER_PIXEL, TRUTH_FRAME_BYTES_PER_PIXEL, CAMERA_TRUTH_BYTES_PER_PIXEL = 12, 20, 16
 #: refuse before rendering when the free space is below this fraction of the estimate ("clearly short")
 DISK_REFUSE_FRACTION = 0.5
@@ -220,7 +222,7 @@ DISK_REFUSE_FRACTION = 0.5
 
 def render_disk_bytes(cfg: CaptureConfig, ground_truth: bool = True) -> int:
     """An estimate of the bytes a render writes: every camera frame, and its ground truth (uncompressed
-    sizes: what ZIP saves on the truth's ids and depth is the margin)."""
+    sizes)."""
     w, h = cfg.rig.resolution
     _, n_frames, n_truth = frame_counts(cfg)
     per_frame = CAMERA_FRAME_BYTES_PER_PIXEL + (CAMERA_TRUTH_BYTES_PER_PIXEL if cfg.render.camera_truth else 0)
@@ -248,7 +250,8 @@ def _write_camera_truth(out: str, renderer, ft: FrameTiming, cfg: CaptureConfig)
     to = "next frame" if cfg.render.motion_to_s is None else cfg.render.motion_to_s
     write_exr(os.path.join(out, rel), None, dict(zip(CAMERA_TRUTH_CHANNELS, (z, ids, flow[..., 0], flow[..., 1]), strict=True)),
               {"camera": int(ft.camera), "frame": int(ft.frame), "trigger_s": ft.trigger_s,
-               "row_time_s": ft.row_time_s, "exposure_s": ft.exposure_s, "motion_to": str(to)})
+               "row_time_s": ft.row_time_s, "exposure_s": ft.exposure_s, "motion_to": str(to)},
+              EXR_COMPRESSION[cfg.render.small_files])
     return rel
 
 
@@ -295,6 +298,7 @@ def render_capture(cfg: CaptureConfig, out: str, progress: bool = True, ground_t
 
     renderer = CaptureRenderer(scene, plan, ground_truth=ground_truth)
     frames, gts = [], []
+    codec = EXR_COMPRESSION[cfg.render.small_files]
 
     def on_done(e, image):
         attrs = {"trigger_s": e.trigger_s, "row_time_s": e.row_time_s, "exposure_s": e.exposure_s,
@@ -304,7 +308,7 @@ def render_capture(cfg: CaptureConfig, out: str, progress: bool = True, ground_t
             rel = f"ground_truth/gt_{k:04d}.exr"
             t = plan.gt_times_s[k]
             depth, ids = renderer.truth_tracer(t + plan.gt_exposure_s / 2)
-            write_exr(os.path.join(out, rel), image, {"Z": depth, "id": ids}, {**attrs, "time_s": t})
+            write_exr(os.path.join(out, rel), image, {"Z": depth, "id": ids}, {**attrs, "time_s": t}, codec)
             gts.append({"index": k, "time_s": t, "exposure_s": plan.gt_exposure_s, "path": rel})
         else:
             ft = renderer.timing_of[e.key]
@@ -312,8 +316,7 @@ def render_capture(cfg: CaptureConfig, out: str, progress: bool = True, ground_t
             os.makedirs(os.path.join(out, os.path.dirname(rel)), exist_ok=True)
             cam = plan.rig.cameras[ft.camera]
             image = apply_optics(image, cam.optics, cam.K)  # the pinhole's light through the lens
-            write_exr(os.path.join(out, rel), image, None, {**attrs, "frame": ft.frame, "slot": ft.slot},
-                      CAMERA_FRAME_COMPRESSION)
+            write_exr(os.path.join(out, rel), image, None, {**attrs, "frame": ft.frame, "slot": ft.slot}, codec)
             entry = {"camera": ft.camera, "frame": ft.frame, "slot": ft.slot,
                      "trigger_s": ft.trigger_s, "commanded_trigger_s": ft.commanded_s, "row_time_s": ft.row_time_s,
                      "exposure_s": ft.exposure_s, "path": rel}

@@ -411,6 +411,9 @@ class RenderConfig:
     camera_truth: bool = False
     motion_to_s: float | None = None
     truth_band_motion_px: float = 0.25
+    #: ZIP every EXR the render writes (:data:`simulator.capture.EXR_COMPRESSION`): the truth's frames to 0.65 of
+    #: their size, the camera frames' noise to 0.97, for about 3× the write time; default uncompressed
+    small_files: bool = False
 
     def __post_init__(self) -> None:
         if not (self.truth_band_motion_px > 0 and math.isfinite(self.truth_band_motion_px)):

@@ -4,8 +4,8 @@ Images are float32 'R', 'G', 'B' channels; optional extra float32 channels
 (e.g. 'Z' depth in metres) and uint32 channels (e.g. 'id'). Header attributes
 carry scalar metadata (floats, ints, strings). Files are written to a temporary
 name and renamed, so a half-written file never looks complete. Both codecs used are lossless and
-deterministic: ZIP by default, none where ZIP buys nothing (a render's camera frames: their noise does not
-compress, :data:`simulator.capture.CAMERA_FRAME_COMPRESSION`).
+deterministic: ZIP, and none, which a render uses unless asked for small files
+(:data:`simulator.capture.EXR_COMPRESSION`: ZIP costs about 3× the write time).
 """
 
 from __future__ import annotations

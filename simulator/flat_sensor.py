@@ -5,17 +5,17 @@ Lane ``i`` of a render (P·spp lanes, pixel-major, as Mitsuba's
 camera index and pixel coordinates are gathered from Dr.Jit arrays. Changing
 the pixel list does not recompile as long as P is fixed (pad to P).
 
-**Bit-reproducibility.** The film does not sum an entry's samples: it is
-(P·spp)×1, one film pixel per lane, rendered at Mitsuba spp = 1, and the mean over
-each entry's spp lanes is taken in NumPy (a fixed order). A P×1 film at spp
-samples would scatter-add them atomically, and Dr.Jit's LLVM back end cuts a
-launch into blocks at multiples of its SIMD width (8 lanes with AVX2, 16 with
-AVX-512) that run on different threads: an entry whose spp lanes straddle a block
-boundary (spp = 12, 6, …; 16 with AVX2 when a block is an odd number of packets)
-was summed in the order the threads happened to run, and its value varied by an
-ulp from run to run (issue 25). Each lane's sample is the same either way (same
-seed, same lane index, same wavefront size), so the estimator is unchanged; the
-film holds spp× the pixels (16 bytes a sample: RGB and weight).
+**No film, bit-reproducible.** In JIT variants a render call does not go through ``mi.render``: it takes the
+steps of Mitsuba's ``SamplingIntegrator::render_sample`` itself (seed the sampler, draw the film position and
+the aperture sample, ask the sensor for the ray, the integrator for its radiance) and returns each lane's
+radiance, P·spp lanes; the mean over each entry's spp lanes is taken in NumPy (a fixed order). The lanes draw
+the same numbers as ``mi.render`` on a (P·spp)×1 film, one film pixel per lane, at Mitsuba spp = 1, so the
+values are bit-identical to it (``tests/test_render.py``), without the film's writes and development. Neither
+ever sums an entry's samples in a film: a P×1 film at spp samples would scatter-add them atomically, and
+Dr.Jit's LLVM back end cuts a launch into blocks at multiples of its SIMD width (8 lanes with AVX2, 16 with
+AVX-512) that run on different threads: an entry whose spp lanes straddle a block boundary (spp = 12, 6, …;
+16 with AVX2 when a block is an odd number of packets) was summed in the order the threads happened to run,
+and its value varied by an ulp from run to run (issue 25).
 
 Rays follow the project's pinhole model: pixel (u, v) with u, v continuous
 pixel coordinates (pixel (0, 0) covers [0, 1)², centre (0.5, 0.5)) looks along
@@ -119,6 +119,11 @@ class PixelListSensor(mi.Sensor):
 
 
 mi.register_sensor("camarray_pixel_list", lambda props: PixelListSensor(props))
+
+
+def _with_pixels(sensor: PixelListSensor, cam, col, row) -> PixelListSensor:
+    sensor.cam, sensor.col, sensor.row = cam, col, row
+    return sensor
 FREEZE = __import__("os").environ.get("CAMARRAY_FREEZE", "1") == "1"
 
 
@@ -165,9 +170,9 @@ class PixelListRenderer:
 
     The camera table gets one extra *null camera* whose rays leave the array
     backwards (direction −z from the origin) and hit nothing: padding entries
-    cost almost nothing. In JIT variants each spp has its own sensor, whose film
-    holds one pixel per sample (see the module notes: bit-reproducible sums), and
-    its render call is frozen (``dr.freeze``): replaying recorded kernels skips
+    cost almost nothing. In JIT variants each spp has its own sensor and render
+    call, which returns every sample's radiance (see the module notes: no film,
+    bit-reproducible sums), and that call is frozen (``dr.freeze``): replaying recorded kernels skips
     re-tracing the integrator on every call; results are identical to an
     unfrozen call.
     """
@@ -184,20 +189,45 @@ class PixelListRenderer:
         self._calls: dict[int, object] = {}  # per spp (JIT), or one for every spp (scalar: key 0)
 
     def _call_for(self, spp: int):
-        """The render call of ``spp`` samples per entry, ``call(scene, cam, col, row, seed, spp)`` → film image;
-        made (and in JIT variants frozen) at first use."""
+        """The render call of ``spp`` samples per entry, ``call(scene, cam, col, row, seed)`` → radiance per lane
+        (JIT: ``size × spp`` lanes, entry-major) or film image (scalar); made, and in JIT variants frozen, at
+        first use."""
         key = spp if JIT else 0
         if key not in self._calls:
             sensor = make_pixel_list_sensor(self.size, spp if JIT else 1)
             sensor.set_cameras(self.centers, self.q)
-
-            def call(scene, cam, col, row, seed, spp):
-                sensor.cam, sensor.col, sensor.row = cam, col, row
-                # JIT: one film pixel per lane (no sums in the film); scalar: the film sums samples one by one
-                return mi.render(scene, sensor=sensor, spp=1 if JIT else spp, seed=seed)
-
-            self._calls[key] = dr.freeze(call, warn_after=10**6) if self.freeze else call
+            if JIT:
+                self._calls[key] = self._lanes_call(sensor, spp)
+            else:  # the film sums the samples one by one
+                self._calls[key] = lambda scene, cam, col, row, seed: mi.render(
+                    scene, sensor=_with_pixels(sensor, cam, col, row), spp=spp, seed=seed)
         return self._calls[key]
+
+    def _lanes_call(self, sensor, spp: int):
+        """Each lane's radiance, without a film: the steps of Mitsuba's ``SamplingIntegrator::render_sample``
+        for this sensor (film position, then aperture sample; no shutter or wavelength sample), in the same
+        order from a sampler seeded as ``mi.render`` seeds it — so every lane draws the same numbers and the
+        result is bit-identical to ``mi.render`` on a one-pixel-per-lane film (``tests/test_render.py``),
+        without the film's writes and development (≈ 20 % of the call at 640×480)."""
+        lanes = self.size * spp
+        sampler = sensor.sampler().clone()
+        integrator = self.scene.integrator()
+
+        def call(scene, sensor, sampler, cam, col, row, seed):
+            sensor.cam, sensor.col, sensor.row = cam, col, row
+            sampler.set_sample_count(1)
+            sampler.set_samples_per_wavefront(1)
+            sampler.seed(seed, lanes)
+            lane = mi.Float(dr.arange(mi.UInt32, lanes))
+            position = mi.Vector2f(lane, 0.0) + sampler.next_2d()
+            film_position = mi.Vector2f(position.x / lanes, position.y)  # the film's 1 × lanes crop
+            aperture = sampler.next_2d()
+            ray, weight = sensor.sample_ray_differential(0.0, 0.0, film_position, aperture)
+            radiance, _, _ = integrator.sample(scene, sampler, ray, None, True)
+            return weight * radiance
+
+        call = dr.freeze(call, warn_after=10**6) if self.freeze else call
+        return lambda scene, cam, col, row, seed: call(scene, sensor, sampler, cam, col, row, seed)
 
     def render(self, cam: np.ndarray, col: np.ndarray, row: np.ndarray, spp: int,
                seeds: list[int]) -> np.ndarray:
@@ -216,12 +246,13 @@ class PixelListRenderer:
                 cam_j, col_j, row_j = (to_jit(mi.UInt32, cam_c.astype(np.uint32)), to_jit(mi.Float, col_c),
                                        to_jit(mi.Float, row_c))
                 with _no_cyclic_gc():
-                    img = call(self.scene, cam_j, col_j, row_j, mi.UInt32(seeds[c]), spp)
-                lanes = np.asarray(img).reshape(self.size, spp, 3)[: hi - lo]
-                # the mean of each entry's samples, in NumPy's fixed order (Mitsuba's film divides the sum by
-                # the summed box weights, spp: the same)
+                    radiance = call(self.scene, cam_j, col_j, row_j, mi.UInt32(seeds[c]))
+                lanes = np.stack([np.asarray(radiance[ch]) for ch in range(3)], -1).reshape(self.size, spp, 3)
+                lanes = lanes[: hi - lo]
+                # the mean of each entry's samples, in NumPy's fixed order (as a film would: the sum over the
+                # summed box weights, spp)
                 out[lo:hi] = lanes[:, 0] if spp == 1 else lanes.sum(axis=1, dtype=np.float32) / np.float32(spp)
             else:
-                img = call(self.scene, cam_c, col_c, row_c, int(seeds[c]), spp)
+                img = call(self.scene, cam_c, col_c, row_c, int(seeds[c]))
                 out[lo:hi] = np.asarray(img).reshape(-1, 3)[: hi - lo]
         return out

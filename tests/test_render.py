@@ -56,6 +56,43 @@ def test_pixel_list_sensor_matches_mitsuba_perspective():
     assert np.corrcoef(ours.ravel(), theirs.ravel())[0, 1] > 0.95
 
 
+
+@pytest.mark.parametrize("integrator", ["direct", "path"])
+def test_the_filmless_call_is_bit_identical_to_mi_render(integrator):
+    """The pixel-list renderer takes render_sample's steps itself (no film): every lane's value is the one
+    mi.render gives on a one-pixel-per-lane film, for both integrators, at 1 and 4 spp."""
+    import scenes
+    from simulator.flat_sensor import JIT, PixelListRenderer, make_pixel_list_sensor, mi
+    from simulator.mitsuba_scene import MitsubaScene
+    from simulator.render import camera_tables
+
+    if not JIT:
+        pytest.skip("the scalar fallback renders through mi.render itself")
+    cfg = tiny_config(rig=RigConfig(preset="grid", grid_rows=1, grid_cols=2, resolution=(40, 30)))
+    plan = plan_capture(cfg)
+    scene = scenes.make_scene("fan", cfg.rig.object_distance_m)
+    backend = MitsubaScene(scene, integrator=integrator)
+    backend.set_time(0.004)
+    centers, q = camera_tables(plan.rig.cameras)
+    size = 1024
+    renderer = PixelListRenderer(backend.mi_scene, centers, q, size)
+    rng = np.random.default_rng(5)
+    n = 1000  # padded to the size by null-camera entries
+    cam = rng.integers(0, 2, n).astype(np.uint32)
+    col, row = rng.integers(0, 40, n).astype(np.float32), rng.integers(0, 30, n).astype(np.float32)
+    for spp in (1, 4):
+        ours = renderer.render(cam, col, row, spp, [99])
+        sensor = make_pixel_list_sensor(size, spp)
+        sensor.set_cameras(renderer.centers, renderer.q)
+        pad = size - n
+        sensor.set_pixels(np.concatenate([cam, np.full(pad, renderer.null_camera, np.uint32)]),
+                          np.concatenate([col, np.zeros(pad, np.float32)]),
+                          np.concatenate([row, np.zeros(pad, np.float32)]))
+        film = np.asarray(mi.render(backend.mi_scene, sensor=sensor, spp=1, seed=mi.UInt32(99)))
+        lanes = film.reshape(size, spp, 3)[:n]
+        theirs = lanes[:, 0] if spp == 1 else lanes.sum(axis=1, dtype=np.float32) / np.float32(spp)
+        assert ours.mean() > 0.01, "a black render would compare equal"
+        assert np.array_equal(ours, theirs), (integrator, spp, np.abs(ours - theirs).max())
 def test_row_time_zero_equals_global_shutter():
     import scenes
 
@@ -200,3 +237,30 @@ def test_every_scheduled_sample_lies_inside_its_rows_exposure(monkeypatch, offse
         assert np.all(j >= plan.first[rows]) and np.all(j <= plan.last[rows])
         counts[idx] += 1
     assert np.all(counts == plan.t[plan.row.astype(int)])  # every pixel gets its T samples
+
+
+def test_small_files_zip_every_exr_and_change_no_pixel(tmp_path):
+    """Renders write uncompressed EXR unless asked for small files (issue 28: ZIP costs ~3× the write time);
+    RenderConfig.small_files ZIPs every file, truth included, with the same pixels."""
+    import OpenEXR
+
+    from simulator.capture import render_capture
+    from simulator.exr import read_exr
+
+    written = {}
+    for small in (False, True):
+        out = tmp_path / ("small" if small else "plain")
+        render_capture(tiny_config(scene="fan", render=RenderConfig(spp=2, gt_spp=2, small_files=small)), str(out),
+                       progress=False)
+        written[small] = {p.relative_to(out): p for p in out.rglob("*.exr")}
+    assert set(written[False]) == set(written[True]) and any("ground_truth" in str(p) for p in written[False])
+    for rel, plain in written[False].items():
+        small = written[True][rel]
+        with OpenEXR.File(str(plain)) as a, OpenEXR.File(str(small)) as b:
+            assert a.header()["compression"] == OpenEXR.NO_COMPRESSION, rel
+            assert b.header()["compression"] == OpenEXR.ZIP_COMPRESSION, rel
+        (ra, ea, _), (rb, eb, _) = read_exr(str(plain)), read_exr(str(small))
+        assert np.array_equal(ra, rb) and all(np.array_equal(ea[k], eb[k]) for k in ea), rel
+    truth = [rel for rel in written[False] if str(rel).startswith("ground_truth")]
+    assert sum(written[True][r].stat().st_size for r in truth) < 0.9 * sum(written[False][r].stat().st_size
+                                                                          for r in truth)

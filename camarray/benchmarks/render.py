@@ -70,9 +70,9 @@ def _fan_config(resolution, cameras, frames: int, reuse: bool) -> CaptureConfig:
 def run_render_benchmark(resolution=(640, 480), cameras: int | None = None, frames: int = 6) -> dict:
     """Run the benchmark; return its figures as a dict."""
     sliced = _renderer(_fan_config(resolution, cameras, 1, reuse=False), 1)
-    # warm-up: compile the kernels on a short piece so that compilation is not timed
+    # warm-up: the same render once, untimed, so that compiling the kernels of every call size is not timed
+    # (as plain Mitsuba's first call is not); the timed renderer then only records its frozen calls again
     warm = _renderer(_fan_config(resolution, cameras, 1, reuse=False), 1)
-    warm.exposures = warm.exposures[:2]
     warm.run(1, lambda e, img: None, progress=False)
     stats = sliced.run(sliced.plan.cfg.seed, lambda e, img: None, progress=False)
     ours = stats["samples"] / stats["wall_s"]

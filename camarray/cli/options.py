@@ -146,6 +146,9 @@ def add_capture_options(p: argparse.ArgumentParser, defaults: CaptureConfig) -> 
                         "motion vectors, each row at its own instant)")
     p.add_argument("--motion-to", type=float, default=None, metavar="S",
                    help="with --camera-truth: motion vectors to this instant, s (default: one frame later)")
+    p.add_argument("--small-files", action="store_true",
+                   help="ZIP-compress every EXR (the truth's frames to 0.65 of their size, for about 3x the write "
+                        "time; default uncompressed)")
     p.add_argument("--no-variation", action="store_true", help="ideal cameras (no manufacturing variation)")
     p.add_argument("--seed", type=int, default=defaults.seed, help="root seed (default %(default)s)")
     p.add_argument("--gt-times", default="", metavar="T1,T2,…",
@@ -241,7 +244,7 @@ def capture_config_from_args(a: argparse.Namespace) -> CaptureConfig:
         timing=rig_timing(rig, order=a.order, exposure_s=a.exposure, shutter=a.shutter, trigger=a.trigger),
         render=RenderConfig(spp=a.spp, gt_spp=a.gt_spp, integrator=a.integrator, static_reuse=not a.no_static_reuse,
                             static_tolerance=a.static_tolerance, camera_truth=a.camera_truth,
-                            motion_to_s=a.motion_to),
+                            motion_to_s=a.motion_to, small_files=a.small_files),
     )
     if a.motion_to is not None and not a.camera_truth:
         raise ConfigError("--motion-to only applies with --camera-truth; add --camera-truth")
