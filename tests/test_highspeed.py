@@ -114,6 +114,58 @@ def test_deconvolution_uses_each_pixels_own_times_and_skips_missing_samples():
     assert np.abs(shifted).max() > 1.5  # the last row 2.25 frames early
 
 
+def test_a_banded_deconvolution_matches_the_whole_frame_one():
+    """Past its memory budget the solve runs in bands of rows with a halo (issue 28, item 6). On a moving slanted
+    edge over texture, at a budget that cuts 48 rows into bands of 8: solved near convergence (30 CG steps), the bands give the
+    whole frame's result (the halo covers the solve's reach; without it they do not); at the default two CG
+    steps, whose inner products are per band, the error against the true scene stays within 2 % of the whole
+    frame's."""
+    import dataclasses
+
+    from pipeline.highspeed.deconvolve import (
+        DeconvolutionSettings,
+        _bytes_per_row,
+        _System,
+        deconvolve_volume,
+    )
+
+    hz, k, h, w = 1560.0, 40, 48, 16
+    exposure = 8 * 205e-6
+    rng = np.random.default_rng(4)
+    rows = np.arange(h)[None, :, None]
+    times = (np.arange(k)[:, None, None] / hz + exposure / 2 + 0.3 * rows / hz + np.zeros((1, 1, w)))
+    edge = (18 + 0.25 * rows + 0.5 * np.arange(w)[None, None, :]) / hz  # a slanted edge sweeping the frame
+    texture = 30 * np.sin(np.arange(w)[None, None, :] * 1.3 + rows * 0.7)
+    samples = _box_samples_of_step(times, exposure, edge) + texture + rng.normal(0, 1.0, times.shape)
+    volume = _volume(samples, times)
+    fixed = (0.5, 0.1)  # λ_t, λ_s: the spatial terms couple rows, which is what a band cuts
+    t0, n_bins = _System.grid(times.reshape(k, -1), np.ones((k, h * w), bool), hz, exposure)
+    per_row = _bytes_per_row(k, w, n_bins, hz, exposure)
+
+    def solve(budget_rows=None, halo=16, cg=DeconvolutionSettings.cg_iterations):
+        settings = DeconvolutionSettings(cg_iterations=cg, halo_rows=halo)
+        if budget_rows is not None:
+            settings = dataclasses.replace(settings, memory_budget_bytes=int(per_row * (budget_rows + 2 * halo)))
+        said = []
+        out = deconvolve_volume(volume, hz, exposure, fixed, settings, log=said.append).volume
+        bands = [line for line in said if line.startswith("solving channel 1 ")]
+        assert len(bands) == (1 if budget_rows is None else h // budget_rows), bands  # the budget cuts the frame
+        return out
+
+    converged = {name: solve(*args, cg=30).images for name, args in
+                 (("whole", ()), ("bands", (8, 16)), ("bands without halo", (8, 0)))}
+    gap = {name: float(np.abs(x - converged["whole"]).max()) for name, x in converged.items()}
+    assert gap["bands"] < 0.5 and gap["bands without halo"] > 10 * gap["bands"], gap
+
+    def rms_error(out):  # against the scene at each bin's time, away from the grid's ends
+        true = 40 + 160 * (out.times_s >= edge) + texture
+        d = (out.images[..., 0] - true)[5:-5][out.valid[5:-5]]
+        return float(np.sqrt(np.mean(d * d)))
+
+    whole, bands = rms_error(solve()), rms_error(solve(8, 16))
+    assert bands <= 1.02 * whole, (bands, whole)
+
+
 def test_l_curve_corner_is_the_knee():
     from pipeline.highspeed.deconvolve import l_curve_corner
 

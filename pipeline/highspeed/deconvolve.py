@@ -36,6 +36,14 @@ low-light capture, discrepancy-principle and hold-out (cross-validation) rules c
 as signal what the cameras disagree on (parallax off the focal plane, small colour differences), because it
 varies with the firing order; CHANGELOG, issue 10.
 
+**Memory.** The normal equations take about :data:`WORKING_BYTES_PER_CELL` bytes per (box overlap × (sample or
+bin) × pixel): 11.2 GB for the fan's overlapped capture at 640×480. Above
+:attr:`DeconvolutionSettings.memory_budget_bytes` the solve runs in bands of rows on one common bin grid, each
+band with :attr:`DeconvolutionSettings.halo_rows` rows of its neighbours either side, and keeps its own rows.
+The reweighted solve reaches at most 12 rows, but the conjugate-gradient steps' inner products are sums over
+the band rather than the frame, so a banded solve is close to, not equal to, the whole-frame one
+(``tests/test_highspeed.py`` bounds the difference); a volume within the budget is solved whole, as before.
+
 The old solver assumed every pixel's samples sit exactly 1/h apart, filled missing samples with the temporal
 mean, regularised time only, and used λ = 0.1 from a sweep scored on the fan.
 """
@@ -50,11 +58,18 @@ import numpy as np
 from pipeline.highspeed.volume import AlignedVolume
 
 __all__ = ["Deconvolution", "DeconvolutionSettings", "deconvolve_volume", "noise_sigma", "l_curve_corner",
-           "working_memory_bytes"]
+           "working_memory_bytes", "peak_memory_bytes"]
 
 #: peak memory of :func:`deconvolve_volume` per (box overlap × (sample or bin) × pixel), bytes: tracemalloc peak
 #: 2.10 GB on the fan's low-light volume at 320×240 (104 samples, 149 bins, 6 overlaps per sample)
 WORKING_BYTES_PER_CELL = 18.1
+#: held over the whole frame while the bands are solved: each sample's time, value and validity in time order
+#: (float64 + 3 float32 + bool), and the result's value, coverage, time and support per bin (3 float32 + float32
+#: + float64 + bool)
+OUTPUT_BYTES_PER_BIN_PIXEL = 12 + 4 + 8 + 1
+#: a band's samples in time order while its system is built: time, value and validity copied (float64 + 3 float32
+#: + bool) and the sort's order (int64), per sample and pixel
+_SORTING_BYTES = 8 + 12 + 1 + 8
 
 
 @dataclasses.dataclass(frozen=True)
@@ -69,6 +84,12 @@ class DeconvolutionSettings:
     lambda_t_grid: tuple = tuple(10.0 ** np.arange(-1.5, 1.76, 0.25))  #: log grid, λ_t
     lambda_s_grid: tuple = tuple(10.0 ** np.arange(-2.0, 0.01, 0.25))  #: log grid, λ_s / λ_t
     seed: int = 0  #: the subset's draw
+    #: the solve's working-memory budget, bytes: a volume whose normal equations need more is solved in bands
+    #: of rows, each with ``halo_rows`` rows of its neighbours either side (module docstring, "Memory")
+    memory_budget_bytes: int = 2 * 2**30
+    #: rows shared with each neighbouring band: the solve's reach across rows is at most 3 px per reweighting
+    #: step (one residual and two PCG products, each coupling 4-neighbours), 12 px in 4 steps
+    halo_rows: int = 16
 
 
 @dataclasses.dataclass(frozen=True)
@@ -91,13 +112,44 @@ def _bins_per_sample(exposure_s: float, high_speed_hz: float) -> int:
 
 
 def working_memory_bytes(n_samples: int, resolution: tuple[int, int], high_speed_hz: float, exposure_s: float,
-                         row_time_s: float) -> int:
-    """The memory :func:`deconvolve_volume` needs for ``n_samples`` frames at ``resolution``, bytes: the bins
-    span the samples plus one frame's rolling-shutter readout (each pixel's own times)."""
+                         row_time_s: float, n_bins: int | None = None) -> int:
+    """The memory the normal equations of ``n_samples`` frames at ``resolution`` need, bytes, solved whole:
+    the bins span the samples plus one frame's rolling-shutter readout (each pixel's own times), or
+    ``n_bins``."""
+    w, h = resolution
+    m = _bins_per_sample(exposure_s, high_speed_hz)
+    if n_bins is None:
+        n_bins = n_samples + int(np.ceil(h * row_time_s * high_speed_hz)) + m + 1
+    return int(WORKING_BYTES_PER_CELL * m * (n_samples + n_bins) * w * h)
+
+
+def peak_memory_bytes(n_samples: int, resolution: tuple[int, int], high_speed_hz: float, exposure_s: float,
+                      row_time_s: float, settings: DeconvolutionSettings = DeconvolutionSettings()) -> int:
+    """What :func:`deconvolve_volume` needs at most: the normal equations of its largest band (the whole
+    frame within the budget)."""
     w, h = resolution
     m = _bins_per_sample(exposure_s, high_speed_hz)
     n_bins = n_samples + int(np.ceil(h * row_time_s * high_speed_hz)) + m + 1
-    return int(WORKING_BYTES_PER_CELL * m * (n_samples + n_bins) * w * h)
+    per_row = _bytes_per_row(n_samples, w, n_bins, high_speed_hz, exposure_s)
+    r0, r1, a, b = max(_bands(h, per_row, settings), key=lambda band: band[3] - band[2])
+    return int(per_row * (b - a) + w * h * n_bins * OUTPUT_BYTES_PER_BIN_PIXEL)
+
+
+def _bytes_per_row(n_samples: int, width: int, n_bins: int, high_speed_hz: float, exposure_s: float) -> float:
+    """What one row of a band costs while it is solved: its normal equations and its sorted samples."""
+    return (working_memory_bytes(n_samples, (width, 1), high_speed_hz, exposure_s, 0.0, n_bins)
+            + _SORTING_BYTES * n_samples * width)
+
+
+def _bands(height: int, bytes_per_row: float, settings: DeconvolutionSettings) -> list[tuple[int, int, int, int]]:
+    """The row bands of the solve: (first row, end row, first row with halo, end row with halo). One band —
+    the whole frame — when it fits the budget; else bands whose rows with halo fit it."""
+    if bytes_per_row * height <= settings.memory_budget_bytes:
+        return [(0, height, 0, height)]
+    halo = settings.halo_rows
+    own = max(1, int(settings.memory_budget_bytes // bytes_per_row) - 2 * halo)
+    return [(r0, min(height, r0 + own), max(0, r0 - halo), min(height, r0 + own + halo))
+            for r0 in range(0, height, own)]
 
 
 def noise_sigma(y: np.ndarray) -> np.ndarray:
@@ -108,18 +160,50 @@ def noise_sigma(y: np.ndarray) -> np.ndarray:
     return np.array([1.4826 * np.nanmedian(np.abs(d[..., c])) / np.sqrt(1.5) for c in range(y.shape[-1])])
 
 
-def _sorted_samples(volume: AlignedVolume) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per pixel, samples in time order: t (K, P), y (K, P, C) with NaN where missing, ok (K, P)."""
+def _flat(volume: AlignedVolume, pixels) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Samples of the flat pixel indices ``pixels`` (a slice or an index array), in capture order: t (K, P)
+    float64, y (K, P, C), and whether each is usable (valid, finite time and value)."""
     k = len(volume.times_s)
-    t = volume.times_s.reshape(k, -1).astype(np.float64)
-    y = volume.images.reshape(k, -1, volume.images.shape[-1])
-    ok = volume.valid.reshape(k, -1) & np.isfinite(t) & np.isfinite(y).all(axis=-1)
+    t = volume.times_s.reshape(k, -1)[:, pixels].astype(np.float64)
+    y = volume.images.reshape(k, -1, volume.images.shape[-1])[:, pixels]
+    return t, y, volume.valid.reshape(k, -1)[:, pixels] & np.isfinite(t) & np.isfinite(y).all(axis=-1)
+
+
+def _sorted_samples(volume: AlignedVolume, pixels=slice(None)) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per pixel of ``pixels`` (every pixel by default), samples in time order: t (K, P), y (K, P, C) with NaN
+    where missing, ok (K, P). Each pixel is sorted on its own, so a part of the frame comes out as it would
+    from the whole."""
+    t, y, ok = _flat(volume, pixels)
     order = np.argsort(np.where(ok, t, np.inf), axis=0, kind="stable")  # missing samples last
     t = np.take_along_axis(t, order, axis=0)
     ok = np.take_along_axis(ok, order, axis=0)
     y = np.take_along_axis(y, order[..., None], axis=0).astype(np.float32)
     y[~ok] = np.nan
     return t, y, ok
+
+
+def _frame_noise_sigma(volume: AlignedVolume, bands: list) -> np.ndarray:
+    """:func:`noise_sigma` of the whole frame, from one band of rows at a time (the median of the same
+    differences: the same value)."""
+    wid = volume.times_s.shape[2]
+    parts = []
+    for r0, r1, _, _ in bands:
+        _, y, _ = _sorted_samples(volume, slice(r0 * wid, r1 * wid))
+        parts.append(np.abs(y[1:-1] - 0.5 * (y[:-2] + y[2:])).reshape(-1, y.shape[-1]))
+    d = np.concatenate(parts)
+    return np.array([1.4826 * np.nanmedian(d[:, c]) / np.sqrt(1.5) for c in range(d.shape[1])])
+
+
+def _frame_grid(volume: AlignedVolume, bands: list, high_speed_hz: float, exposure_s: float) -> tuple[float, int]:
+    """:meth:`_System.grid` of the whole frame, from one band of rows at a time."""
+    wid = volume.times_s.shape[2]
+    lo, hi = np.inf, -np.inf
+    for r0, r1, _, _ in bands:
+        t, _, ok = _flat(volume, slice(r0 * wid, r1 * wid))
+        if ok.any():
+            lo, hi = min(lo, float(t[ok].min())), max(hi, float(t[ok].max()))
+    t0 = float(np.floor((lo - exposure_s / 2) * high_speed_hz))
+    return t0, int(np.floor((hi - exposure_s / 2) * high_speed_hz - t0)) + _bins_per_sample(exposure_s, high_speed_hz) + 1
 
 
 @dataclasses.dataclass
@@ -134,17 +218,24 @@ class _System:
     cover: np.ndarray  # (J, P): Aᵀ1, how much of each bin the samples saw
     t0_bins: float  # the grid's origin, in bins of 1/h
 
+    @staticmethod
+    def grid(t: np.ndarray, ok: np.ndarray, high_speed_hz: float, exposure_s: float) -> tuple[float, int]:
+        """The bin grid of these samples: its origin t₀ (bins of 1/h, the earliest exposure start) and size."""
+        start = (t - exposure_s / 2) * high_speed_hz
+        t0 = float(np.floor(np.min(start[ok])))
+        return t0, int(np.max(np.floor(start[ok] - t0))) + _bins_per_sample(exposure_s, high_speed_hz) + 1
+
     @classmethod
     def build(cls, t: np.ndarray, y: np.ndarray, ok: np.ndarray, high_speed_hz: float, exposure_s: float,
-              keep_samples: bool = True) -> _System:
+              keep_samples: bool = True, grid: tuple[float, int] | None = None) -> _System:
+        """The system of samples t, y, ok on their own bin grid, or on ``grid`` (t₀, size) shared with others."""
         k, n_pix = ok.shape
         e = exposure_s * high_speed_hz
         m = _bins_per_sample(exposure_s, high_speed_hz)
         start = (t - exposure_s / 2) * high_speed_hz  # exposure starts, bins
-        t0 = float(np.floor(np.min(start[ok])))
+        t0, n_bins = grid or cls.grid(t, ok, high_speed_hz, exposure_s)
         rel = np.where(ok, start - t0, 0.0)
         j0 = np.floor(rel).astype(np.int64)
-        n_bins = int(np.max(j0[ok])) + m + 1
         w = np.empty((m, k, n_pix), np.float32)
         for i in range(m):
             lo = j0 + i
@@ -310,15 +401,16 @@ def l_curve_corner(residuals: np.ndarray, penalties: np.ndarray, lambdas: np.nda
     return float(lambdas[int(np.argmax(np.where(np.isfinite(kappa), kappa, -np.inf)))])
 
 
-def _choose_lambdas(t: np.ndarray, y: np.ndarray, ok: np.ndarray, shape: tuple[int, int], high_speed_hz: float,
-                    exposure_s: float, delta: np.ndarray, settings: DeconvolutionSettings) -> tuple[np.ndarray, np.ndarray]:
+def _choose_lambdas(volume: AlignedVolume, high_speed_hz: float, exposure_s: float, delta: np.ndarray,
+                    settings: DeconvolutionSettings) -> tuple[np.ndarray, np.ndarray]:
     """(λ_t, λ_s) per channel, each the L-curve corner on a part of the data (module docstring)."""
-    hgt, wid = shape
-    n_ch = y.shape[-1]
-    seen = np.nonzero(ok.sum(axis=0) > 2)[0]
+    _, hgt, wid = volume.times_s.shape
+    n_ch = volume.images.shape[-1]
+    seen = np.nonzero(np.concatenate([_flat(volume, slice(r * wid, (r + 1) * wid))[2].sum(axis=0)
+                                      for r in range(hgt)]) > 2)[0]
     pix = np.random.default_rng(settings.seed).choice(seen, min(settings.lcurve_pixels, len(seen)), replace=False)
     pix.sort()
-    sub = _System.build(t[:, pix], y[:, pix], ok[:, pix], high_speed_hz, exposure_s)
+    sub = _System.build(*_sorted_samples(volume, pix), high_speed_hz, exposure_s)
     grid_t = np.array(settings.lambda_t_grid)
     lam_t = np.empty(n_ch)
     for c in range(n_ch):
@@ -328,7 +420,7 @@ def _choose_lambdas(t: np.ndarray, y: np.ndarray, ok: np.ndarray, shape: tuple[i
     side_y, side_x = min(settings.lcurve_crop_px, hgt), min(settings.lcurve_crop_px, wid)
     r0, c0 = (hgt - side_y) // 2, (wid - side_x) // 2
     crop = (np.arange(r0, r0 + side_y)[:, None] * wid + np.arange(c0, c0 + side_x)[None, :]).ravel()
-    box = _System.build(t[:, crop], y[:, crop], ok[:, crop], high_speed_hz, exposure_s)
+    box = _System.build(*_sorted_samples(volume, crop), high_speed_hz, exposure_s)
     grid_s = np.array(settings.lambda_s_grid)
     lam_s = np.empty(n_ch)
     for c in range(n_ch):
@@ -350,26 +442,32 @@ def deconvolve_volume(volume: AlignedVolume, high_speed_hz: float, exposure_s: f
     instantaneous samples (bin middles t₀ + (j + ½)/h, common to all pixels), ready for
     :func:`pipeline.highspeed.volume.slice_volume`. ``regularisation``: fixed (λ_t, λ_s) instead of the L-curve rule;
     ``log`` hears of each step (a minute or more each at 640×480)."""
-    _, hgt, wid = volume.times_s.shape
-    t, y, ok = _sorted_samples(volume)
-    n_ch = y.shape[-1]
-    sigma = noise_sigma(y)
+    k, hgt, wid = volume.times_s.shape
+    n_ch = volume.images.shape[-1]
+    t0_bins, n_bins = _frame_grid(volume, [(r, r + 1, r, r + 1) for r in range(hgt)], high_speed_hz, exposure_s)
+    bands = _bands(hgt, _bytes_per_row(k, wid, n_bins, high_speed_hz, exposure_s), settings)
+    sigma = _frame_noise_sigma(volume, bands)
     delta = settings.huber_sigmas * sigma
     if regularisation is None:
         log("choosing λ_t and λ_s (L-curves on a subset)")
-        lam_t, lam_s = _choose_lambdas(t, y, ok, (hgt, wid), high_speed_hz, exposure_s, delta, settings)
+        lam_t, lam_s = _choose_lambdas(volume, high_speed_hz, exposure_s, delta, settings)
     else:
         lam_t, lam_s = np.full(n_ch, float(regularisation[0])), np.full(n_ch, float(regularisation[1]))
-    system = _System.build(t, y, ok, high_speed_hz, exposure_s, keep_samples=False)
-    del t, y, ok
-    channels = []
-    for c in range(n_ch):
-        log(f"solving channel {c + 1} of {n_ch} (λ_t = {lam_t[c]:.3g}, λ_s = {lam_s[c]:.3g})")
-        channels.append(_solve_channel(system, c, lam_t[c], lam_s[c], delta[c], (hgt, wid), settings))
-    x = np.stack(channels, axis=-1)
-    n_bins = system.n_bins
-    bin_times = (system.t0_bins + np.arange(n_bins) + 0.5) / high_speed_hz
-    supported = (system.cover > 0).reshape(n_bins, hgt, wid)
+    x = np.empty((n_bins, hgt * wid, n_ch), np.float32)
+    cover = np.empty((n_bins, hgt * wid), np.float32)
+    for r0, r1, a, b in bands:
+        inner = slice((r0 - a) * wid, (r1 - a) * wid)
+        system = _System.build(*_sorted_samples(volume, slice(a * wid, b * wid)), high_speed_hz, exposure_s,
+                               keep_samples=False, grid=(t0_bins, n_bins))
+        for c in range(n_ch):
+            where = f" in rows {r0}–{r1 - 1}" if len(bands) > 1 else ""
+            log(f"solving channel {c + 1} of {n_ch}{where} (λ_t = {lam_t[c]:.3g}, λ_s = {lam_s[c]:.3g})")
+            x[:, r0 * wid:r1 * wid, c] = _solve_channel(system, c, lam_t[c], lam_s[c], delta[c], (b - a, wid),
+                                                        settings)[:, inner]
+        cover[:, r0 * wid:r1 * wid] = system.cover[:, inner]
+        del system
+    bin_times = (t0_bins + np.arange(n_bins) + 0.5) / high_speed_hz
+    supported = (cover > 0).reshape(n_bins, hgt, wid)
     # bins a pixel's samples never saw are extrapolation: their times are clamped to the pixel's first and
     # last seen bin, so that slicing stays inside what each pixel observed
     idx = np.arange(n_bins)[:, None, None]
@@ -377,6 +475,5 @@ def deconvolve_volume(volume: AlignedVolume, high_speed_hz: float, exposure_s: f
     last = np.where(supported, idx, -1).max(axis=0)
     first = np.minimum(first, n_bins - 1)  # a pixel no sample saw: any bin, it stays not valid
     times = bin_times[np.clip(idx, first, np.maximum(last, first))]
-    images = x.reshape(n_bins, hgt, wid, n_ch)
-    volume = AlignedVolume(images.astype(np.float32), times, supported, np.arange(n_bins), bin_times)
+    volume = AlignedVolume(x.reshape(n_bins, hgt, wid, n_ch), times, supported, np.arange(n_bins), bin_times)
     return Deconvolution(volume, tuple(map(float, lam_t)), tuple(map(float, lam_s)), tuple(map(float, sigma)))

@@ -59,7 +59,7 @@ from evaluation.highspeed.overlap import LOW_LIGHT_PRESET, score_overlap
 from evaluation.highspeed.scores import score_methods
 from evaluation.truth import load_config, load_ground_truth, load_rig
 from pipeline.calibration.file import Calibration, load_calibration
-from pipeline.highspeed.deconvolve import working_memory_bytes
+from pipeline.highspeed.deconvolve import peak_memory_bytes
 from pipeline.highspeed.reconstruct import FrameStore, Reconstruction, Sequence, reconstruct_run
 from pipeline.highspeed.volume import AlignedVolume, Coverage, retiming_phases
 from pipeline.streams import load_host_capture
@@ -213,7 +213,7 @@ def _check_memory(long_frames: int, resolution: tuple[int, int], hz: float,
                   long_exposure_s: float, row_time_s: float, note: str) -> None:
     w, h = resolution
     need = (long_frames * w * h * (AlignedVolume.BYTES_PER_SAMPLE_PIXEL + 3)  # + its decoded 8-bit frames
-            + working_memory_bytes(long_frames, (w, h), hz, long_exposure_s, row_time_s))
+            + peak_memory_bytes(long_frames, (w, h), hz, long_exposure_s, row_time_s))
     have = available_memory_bytes()
     if have is not None and need > have:
         raise ConfigError(f"reconstructing this run needs about {need / 1e9:.1f} GB of memory (the deconvolution of "
