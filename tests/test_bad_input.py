@@ -218,8 +218,8 @@ def test_a_reconstruction_that_would_not_fit_in_memory_stops_before_it_starts(mo
                 "lowlight-k4": capture(2665e-6)}
     monkeypatch.setattr(highspeed_run, "available_memory_bytes", lambda: 64 * 2**30)
     highspeed_run.check_reconstruction_fits(captures)  # fits in 64 GiB
-    monkeypatch.setattr(highspeed_run, "available_memory_bytes", lambda: 4 * 2**30)
-    with pytest.raises(ConfigError, match=r"needs about 9\.\d GB .* 4\.3 GB is available; free memory or run at a "
+    monkeypatch.setattr(highspeed_run, "available_memory_bytes", lambda: 2 * 2**30)
+    with pytest.raises(ConfigError, match=r"needs about 4\.\d GB .* 2\.1 GB is available; free memory or run at a "
                                           r"lower resolution"):
         highspeed_run.check_reconstruction_fits(captures)
     del captures["lowlight-k1"]  # nothing to deconvolve: no deconvolution memory to check
@@ -232,7 +232,7 @@ def test_a_run_whose_reconstruction_would_not_fit_stops_before_rendering(monkeyp
     from simulator.config import CaptureConfig, RigConfig
 
     base = CaptureConfig(scene="fan", rig=RigConfig(resolution=(640, 480)), duration_s=2 / 30)
-    monkeypatch.setattr(highspeed_run, "available_memory_bytes", lambda: 4 * 2**30)
-    with pytest.raises(ConfigError, match=r"needs about 9\.\d GB .*; nothing has been rendered yet"):
+    monkeypatch.setattr(highspeed_run, "available_memory_bytes", lambda: 2 * 2**30)
+    with pytest.raises(ConfigError, match=r"needs about 4\.\d GB .*; nothing has been rendered yet"):
         highspeed_run.check_overlap(base, 4)
     highspeed_run.check_overlap(base, 0)  # no overlapped exposures: nothing to deconvolve

@@ -52,10 +52,12 @@ def test_every_table_quoted_from_results_matches_its_file(line, table):
 
 
 def _field(path: str, key: str) -> float:
+    """The number at ``key`` (dotted) in a JSON file; ``key/1e6`` reads it in millions."""
+    key, _, divisor = key.partition("/")
     value = json.loads((ROOT / path).read_text())
     for part in key.split("."):
         value = value[part]
-    return float(value)
+    return float(value) / float(divisor or 1)
 
 
 #: figures the README states in its text: (the README's words with {} for each figure, format, [(file, field)])
@@ -68,8 +70,12 @@ FIGURES = [
     ("**{} ms per frame, ratio {}**", "{:.3g}", [("results/benchmarks/sensor.json", "sensor_ms_per_frame"),
                                                 ("results/benchmarks/sensor.json", "ratio_sensor_to_render")]),
     ("63.9 M samples in {} s", "{:.1f}", [("results/benchmarks/render.json", "per_sample.wall_s")]),
-    ("vs 6.53 M/s: **{}**", "{:.2f}", [("results/benchmarks/render.json", "per_sample.ratio")]),
-    ("1.23 M/s vs 1.63 M/s: **{}**", "{:.2f}", [("results/benchmarks/render.json", "effective.ratio")]),
+    ("| {} M/s vs {} M/s: **{}** |", "{:.2f}", [("results/benchmarks/render.json", "per_sample.samples_per_s/1e6"),
+                                               ("results/benchmarks/render.json", "per_sample.plain_mitsuba_samples_per_s/1e6"),
+                                               ("results/benchmarks/render.json", "per_sample.ratio")]),
+    ("| {} M/s vs {} M/s: **{}** |", "{:.2f}", [("results/benchmarks/render.json", "effective.pixel_frames_per_s/1e6"),
+                                               ("results/benchmarks/render.json", "effective.plain_mitsuba_pixel_frames_per_s/1e6"),
+                                               ("results/benchmarks/render.json", "effective.ratio")]),
     ("| peak memory (process RSS) | {} GB |", "{:.2f}", [("results/benchmarks/render.json", "peak_memory_gb")]),
     ("one frame peaks **{} MB** above", "{:.1f}", [("results/benchmarks/loader.json", "one_frame_peak_mb")]),
     ("the whole sample's frames, {} MB.", "{:.1f}", [("results/benchmarks/loader.json", "whole_sample_peak_mb")]),
