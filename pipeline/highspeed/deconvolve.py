@@ -202,8 +202,7 @@ def _frame_grid(volume: AlignedVolume, bands: list, high_speed_hz: float, exposu
         t, _, ok = _flat(volume, slice(r0 * wid, r1 * wid))
         if ok.any():
             lo, hi = min(lo, float(t[ok].min())), max(hi, float(t[ok].max()))
-    t0 = float(np.floor((lo - exposure_s / 2) * high_speed_hz))
-    return t0, int(np.floor((hi - exposure_s / 2) * high_speed_hz - t0)) + _bins_per_sample(exposure_s, high_speed_hz) + 1
+    return _System.grid(np.array([[lo], [hi]]), np.ones((2, 1), bool), high_speed_hz, exposure_s)  # the extremes'
 
 
 @dataclasses.dataclass
@@ -459,8 +458,8 @@ def deconvolve_volume(volume: AlignedVolume, high_speed_hz: float, exposure_s: f
         inner = slice((r0 - a) * wid, (r1 - a) * wid)
         system = _System.build(*_sorted_samples(volume, slice(a * wid, b * wid)), high_speed_hz, exposure_s,
                                keep_samples=False, grid=(t0_bins, n_bins))
+        where = f" in rows {r0}–{r1 - 1}" if len(bands) > 1 else ""
         for c in range(n_ch):
-            where = f" in rows {r0}–{r1 - 1}" if len(bands) > 1 else ""
             log(f"solving channel {c + 1} of {n_ch}{where} (λ_t = {lam_t[c]:.3g}, λ_s = {lam_s[c]:.3g})")
             x[:, r0 * wid:r1 * wid, c] = _solve_channel(system, c, lam_t[c], lam_s[c], delta[c], (b - a, wid),
                                                         settings)[:, inner]
