@@ -56,7 +56,7 @@ import numpy as np
 from scenes.base import Scene, SceneObject
 from simulator.ground_truth import pixel_rays
 
-__all__ = ["SweptSpheres", "swept_spheres", "reuse_blocker", "dynamic_mask", "SWEEP_STEP_M"]
+__all__ = ["SweptSpheres", "swept_spheres", "reuse_blocker", "dynamic_mask", "dynamic_causes", "SWEEP_STEP_M"]
 
 SWEEP_STEP_M = 0.005  #: m; the farthest any point moves between two samples of the sweep (it grows each sphere)
 MERGE_SLACK_M = 0.02  #: m; consecutive samples share a sphere while it is at most this much larger than each
@@ -226,36 +226,73 @@ def dynamic_mask(backend, camera, resolution: tuple[int, int], spheres: SweptSph
                  tolerance: float) -> np.ndarray:
     """(H, W) bool: True where the pixel must be time-sliced. ``backend`` is a
     :class:`simulator.mitsuba_scene.MitsubaScene` (a JIT variant); ``tolerance`` ε in radiance units."""
-    import drjit as dr  # noqa: PLC0415 — Mitsuba is loaded by the backend
-
     w, h = resolution
     if len(spheres.radii_m) == 0:
         return np.zeros((h, w), bool)
-    mi = backend.mi
-    corner_v, corner_u = np.mgrid[0 : h + 1, 0 : w + 1]
-    centre_v, centre_u = np.mgrid[0:h, 0:w] + 0.5
-    _, dirs = pixel_rays(camera, np.concatenate([corner_u.ravel(), centre_u.ravel()]),
-                         np.concatenate([corner_v.ravel(), centre_v.ravel()]))
-    o = mi.Point3f(*map(float, camera.center_m))
-    d = mi.Vector3f(*[mi.Float(dirs[:, k].astype(np.float32)) for k in range(3)])
-    si = backend.mi_scene.ray_intersect(mi.Ray3f(o, d))
-    valid = si.is_valid()
-    # every ray of a pixel lies within half a pixel (its edge midpoints) of one of its five rays
-    spread = 0.5 * math.sqrt(2) / float(min(camera.K[0, 0], camera.K[1, 1]))
-    dyn = _segment_touches(dr, mi, o, d, dr.select(valid, si.t, dr.inf), spheres, spread)
-    n = dr.select(dr.dot(si.n, d) > 0, -si.n, si.n)  # face the camera
-    ptr = dr.reinterpret_array(mi.UInt32, si.shape)
-    f, energy = mi.Float(0.0), mi.Bool(False)
-    bounds = _reflectance_bounds(backend.scene)
-    for p, oid in zip(*backend.shape_object_ids, strict=True):
-        fb, eb = bounds[int(oid)]
-        f = dr.select(ptr == int(p), fb, f)
-        energy = dr.select(ptr == int(p), eb, energy)
-    hidden = _hidden_radiance_bound(dr, mi, si.p, n, f, energy, spheres, _sources(backend.scene))
-    dyn |= valid & (hidden > tolerance)
-    dyn = np.asarray(dyn, bool)
+    rays = _PixelRays(backend, camera, resolution)
+    dyn = rays.visibility(spheres) | rays.valid & (rays.hidden(spheres, _sources(backend.scene)) > tolerance)
+    return rays.pixels(dyn)
 
-    corners = dyn[: (h + 1) * (w + 1)].reshape(h + 1, w + 1)
-    pixel = dyn[(h + 1) * (w + 1):].reshape(h, w)
-    pixel |= corners[:-1, :-1] | corners[:-1, 1:] | corners[1:, :-1] | corners[1:, 1:]
-    return _dilate(pixel, DILATE_PX)
+
+def dynamic_causes(backend, camera, resolution: tuple[int, int], spheres: SweptSpheres,
+                   tolerance: float) -> dict[str, np.ndarray]:
+    """Why each pixel of :func:`dynamic_mask` is dynamic (issue 28, item 2: the pixels whose primary hit could
+    be cached): ``visibility`` (H, W) bool where a moving object can cover the pixel's footprint, and
+    ``hideable_sources`` (H, W) int, how many emitters' light a moving object can hide at the pixel's
+    hits (each source's own bound above ε). A dynamic pixel that is not ``visibility`` is dynamic through
+    lighting only."""
+    w, h = resolution
+    if len(spheres.radii_m) == 0:
+        return {"visibility": np.zeros((h, w), bool), "hideable_sources": np.zeros((h, w), int)}
+    rays = _PixelRays(backend, camera, resolution)
+    count = sum(rays.pixels(rays.valid & (rays.hidden(spheres, [source]) > tolerance)).astype(int)
+                for source in _sources(backend.scene))
+    return {"visibility": rays.pixels(rays.visibility(spheres)), "hideable_sources": count}
+
+
+class _PixelRays:
+    """Each pixel's five rays (four corners, centre) traced once in the scene as it stands, their hits, and the
+    reflectance bounds there: what :func:`dynamic_mask` and :func:`dynamic_causes` test."""
+
+    def __init__(self, backend, camera, resolution: tuple[int, int]):
+        import drjit as dr  # noqa: PLC0415 — Mitsuba is loaded by the backend
+
+        self.dr, self.mi = dr, mi = dr, backend.mi
+        self.w, self.h = w, h = resolution
+        corner_v, corner_u = np.mgrid[0 : h + 1, 0 : w + 1]
+        centre_v, centre_u = np.mgrid[0:h, 0:w] + 0.5
+        _, dirs = pixel_rays(camera, np.concatenate([corner_u.ravel(), centre_u.ravel()]),
+                             np.concatenate([corner_v.ravel(), centre_v.ravel()]))
+        self.o = mi.Point3f(*map(float, camera.center_m))
+        self.d = mi.Vector3f(*[mi.Float(dirs[:, k].astype(np.float32)) for k in range(3)])
+        self.si = si = backend.mi_scene.ray_intersect(mi.Ray3f(self.o, self.d))
+        self.valid = si.is_valid()
+        # every ray of a pixel lies within half a pixel (its edge midpoints) of one of its five rays
+        self.spread = 0.5 * math.sqrt(2) / float(min(camera.K[0, 0], camera.K[1, 1]))
+        self.n = dr.select(dr.dot(si.n, self.d) > 0, -si.n, si.n)  # face the camera
+        ptr = dr.reinterpret_array(mi.UInt32, si.shape)
+        self.f, self.energy = mi.Float(0.0), mi.Bool(False)
+        bounds = _reflectance_bounds(backend.scene)
+        for p, oid in zip(*backend.shape_object_ids, strict=True):
+            fb, eb = bounds[int(oid)]
+            self.f = dr.select(ptr == int(p), fb, self.f)
+            self.energy = dr.select(ptr == int(p), eb, self.energy)
+
+    def visibility(self, spheres: SweptSpheres):
+        """Per ray: a moving object's sweep lies before its hit (or anywhere along it, when it hits nothing)."""
+        dr = self.dr
+        return _segment_touches(dr, self.mi, self.o, self.d, dr.select(self.valid, self.si.t, dr.inf), spheres,
+                                self.spread)
+
+    def hidden(self, spheres: SweptSpheres, sources):
+        """Per ray: the most radiance of ``sources`` the moving objects can hide at its hit."""
+        return _hidden_radiance_bound(self.dr, self.mi, self.si.p, self.n, self.f, self.energy, spheres, sources)
+
+    def pixels(self, per_ray) -> np.ndarray:
+        """(H, W): a pixel is flagged where any of its five rays is, then dilated by :data:`DILATE_PX`."""
+        flags = np.asarray(per_ray, bool)
+        w, h = self.w, self.h
+        corners = flags[: (h + 1) * (w + 1)].reshape(h + 1, w + 1)
+        pixel = flags[(h + 1) * (w + 1):].reshape(h, w)
+        pixel = pixel | corners[:-1, :-1] | corners[:-1, 1:] | corners[1:, :-1] | corners[1:, 1:]
+        return _dilate(pixel, DILATE_PX)

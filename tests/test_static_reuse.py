@@ -100,6 +100,37 @@ def test_moving_shadow_on_static_wall_is_classified_dynamic():
     assert 0.2 < 1 - dynamic.mean(), "most of the wall never sees the ball or its shadow"
 
 
+def test_dynamic_pixels_are_told_apart_by_cause():
+    """dynamic_causes (issue 28, item 2): the pixels the ball itself can cover are dynamic by visibility; the
+    shadow's pixels that the ball never covers are dynamic through lighting only, the light being the one
+    source whose light the ball hides there (the ambient's share, 0.02, stays below the tolerance far off)."""
+    from simulator.static_mask import dynamic_causes, dynamic_mask
+
+    cfg = one_camera()
+    scene = shadow_scene(cfg.duration_s)
+    r = CaptureRenderer(scene, plan_capture(cfg), ground_truth=False)
+    spheres = swept_spheres(scene, *r.span_s)
+    r.backend.set_time(r.span_s[0])
+    camera = r.plan.rig.cameras[0]
+    tolerance = cfg.render.static_tolerance
+    causes = dynamic_causes(r.backend, camera, cfg.rig.resolution, spheres, tolerance)
+    dynamic = dynamic_mask(r.backend, camera, cfg.rig.resolution, spheres, tolerance)
+    shadow, direct = crossed_by_shadow(cfg, r.span_s), seen_directly(cfg, r.span_s)
+    assert causes["visibility"][direct].all()
+    assert not causes["visibility"][shadow & ~_grown(direct, 3)].any()  # the shadow away from the ball's path
+    lighting_only = dynamic & ~causes["visibility"]
+    assert lighting_only[shadow & ~_grown(direct, 3)].all()
+    assert (causes["hideable_sources"][shadow & ~_grown(direct, 3)] >= 1).all()
+    assert (causes["hideable_sources"] <= 2).all()  # two sources: the light and the ambient
+    assert not (dynamic & ~causes["visibility"] & (causes["hideable_sources"] == 0)).any()
+
+
+def _grown(mask: np.ndarray, px: int) -> np.ndarray:
+    import cv2
+
+    return cv2.dilate(mask.astype(np.uint8), np.ones((2 * px + 1, 2 * px + 1), np.uint8)).astype(bool)
+
+
 TILE_PX = 16  #: z-scores per 16×16 tile: 256 independent pixel differences each (near-normal)
 
 

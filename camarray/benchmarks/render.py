@@ -11,8 +11,10 @@ ground truth or file output, and plain ``mi.render`` in the same process:
   camera pixel-frames delivered per second, against plain ``mi.render`` rendering every frame of every
   camera at the same spp (the plain throughput measured above, per pixel-frame). Target ≥ 3.
 
-Also the process's peak resident memory (target < 4 GB) and, per camera, the fraction of pixels rendered
-as static.
+Also the process's peak resident memory (target < 4 GB), per camera the fraction of pixels rendered as
+static, and why the reference camera's dynamic pixels are dynamic (:func:`simulator.static_mask.dynamic_causes`):
+a moving object can cover them (*visibility*), or only hide some light from their static hits (*lighting
+only*, with how many emitters it can hide there) — what a cached primary hit could save (issue 28, item 2).
 """
 
 from __future__ import annotations
@@ -87,6 +89,7 @@ def run_render_benchmark(resolution=(640, 480), cameras: int | None = None, fram
     reuse_stats = reused.run(reused.plan.cfg.seed, lambda e, img: None, progress=False)
     fractions = reuse_stats["static_reuse"]["static_fraction_per_camera"]
     effective = delivered / reuse_stats["wall_s"] / (plain / SPP)
+    causes = _dynamic_causes(reused)
     peak_gb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024 / 1e9
     return {
         "scene": "fan", "cameras": len(reused.plan.rig.cameras),
@@ -106,5 +109,27 @@ def run_render_benchmark(resolution=(640, 480), cameras: int | None = None, fram
             "static_fraction_mean": round(float(np.mean(fractions)), 4),
             "static_fraction_min": round(float(np.min(fractions)), 4),
         },
+        "dynamic_causes_reference_camera": causes,
         "peak_memory_gb": round(peak_gb, 3), "target_peak_memory_gb": 4.0,
     }
+
+
+def _dynamic_causes(renderer) -> dict:
+    """The reference camera's dynamic pixels by cause, at the capture's start (the masks' instant)."""
+    from simulator.static_mask import dynamic_causes, swept_spheres  # noqa: PLC0415 — imports Mitsuba
+
+    ref = renderer.plan.rig.reference
+    dynamic = renderer.masks[ref]
+    renderer.backend.set_time(renderer.span_s[0])
+    causes = dynamic_causes(renderer.backend, renderer.plan.rig.cameras[ref], renderer.plan.cfg.rig.resolution,
+                            swept_spheres(renderer.scene, *renderer.span_s), renderer.plan.cfg.render.static_tolerance)
+    lighting = dynamic & ~causes["visibility"]
+    counts = np.bincount(causes["hideable_sources"][lighting], minlength=len(renderer.scene.lights) + 2)
+    return {"dynamic_fraction": round(float(dynamic.mean()), 4),
+            "visibility_fraction": round(float((dynamic & causes["visibility"]).mean()), 4),
+            "lighting_only_fraction": round(float(lighting.mean()), 4),
+            "lighting_only_share_of_dynamic": round(float(lighting.sum() / max(1, dynamic.sum())), 4),
+            "emitters": len(renderer.scene.lights) + (1 if max(renderer.scene.ambient) > 0 else 0),
+            "hideable_emitters_mean_lighting_only": round(float(causes["hideable_sources"][lighting].mean()), 3)
+            if lighting.any() else None,
+            "lighting_only_pixels_by_hideable_emitters": counts.tolist()}
