@@ -4,7 +4,8 @@ Per pixel, for its own CFA channel c only (the mosaic acts on the light), in ord
 (EMVA 1288's linear camera model plus the nonlinearity of a cheap sensor):
 
 1. mean electrons μ = (M @ rgb)_c · exposure · relative illumination · (1 + PRNU);
-2. photo-electrons ~ Poisson(μ), dark electrons ~ Poisson(dark current · exposure)
+2. photo-electrons ~ Poisson(μ) (by inverting its CDF at one uniform per pixel:
+   :func:`poisson_by_inversion`), dark electrons ~ Poisson(dark current · exposure)
    (exact at low counts), plus the fixed DSNU pattern (e⁻); clipped to the full well;
 3. read noise N(0, σ_r²) and row noise N(0, σ_row²) (one draw per row), e⁻;
 4. linear DN = K · analog gain_c · electrons + offset_c (the gain and offset registers);
@@ -20,12 +21,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import special
 
 from sensors.camera import CameraSensor
 from sensors.registers import Registers
 from sensors.response import apply_response, invert_response
 
-__all__ = ["expose", "expose_electrons", "electrons", "mean_electrons", "invert", "Exposure"]
+__all__ = ["expose", "expose_electrons", "electrons", "mean_electrons", "invert", "Exposure", "poisson_by_inversion"]
 
 
 @dataclass
@@ -52,12 +54,39 @@ def electrons(cam: CameraSensor, mu_photo: np.ndarray, exposure_s: float,
     dark = cam.dark_current_e_per_s * exposure_s
     if not cfg.noise or rng is None:
         return np.minimum(np.maximum(mu, 0) + dark, cfg.full_well_e)
-    e = rng.poisson(np.maximum(mu, 0.0)).astype(np.float64) + rng.poisson(dark, mu.shape)
+    e = poisson_by_inversion(rng.random(np.shape(mu)), np.maximum(mu, 0.0)) + rng.poisson(dark, np.shape(mu))
     e = np.minimum(e + cam.dsnu_e, cfg.full_well_e)
     e += rng.normal(0.0, cam.read_noise_e, e.shape)
     if e.ndim == 2:  # images: one row-noise draw per row
         e += rng.normal(0.0, cfg.row_noise_e, (e.shape[0], 1))
     return e
+
+
+def poisson_by_inversion(u: np.ndarray, lam: np.ndarray) -> np.ndarray:
+    """Poisson(λ) counts by inverting the CDF at one uniform ``u`` per pixel: the least k with P(K ≤ k) ≥ u
+    (float64). Exact, and a continuous function of λ almost everywhere: a change of λ in its last bits — the
+    renders of two CPUs differ there (Dr.Jit's LLVM back end compiles for the host) — moves a count only where
+    u lies within that change of a step of the CDF, by one, and never shifts the random stream. NumPy's
+    ``Generator.poisson`` is a rejection sampler whose number of draws depends on λ: one changed decision and
+    every later pixel of the frame, and every later noise draw, took other numbers (0.02–0.08 dB on the suite's
+    small run between an AVX2 and an AVX-512 render). Start: the Cornish–Fisher quantile
+    λ + √λ·z + (z² − 1)/6, then steps of the exact CDF (``scipy.special.pdtr``) to the least k."""
+    shape = np.shape(u)
+    lam = np.broadcast_to(np.asarray(lam, np.float64), shape).ravel()
+    u = np.asarray(u, np.float64).ravel()
+    z = special.ndtri(np.clip(u, 1e-300, 1.0 - 2.0**-53))
+    k = np.maximum(np.floor(lam + np.sqrt(lam) * z + (z * z - 1.0) / 6.0 + 0.5), 0.0)
+    idx = np.flatnonzero(k > 0)  # step down while P(K ≤ k − 1) ≥ u
+    while idx.size:
+        down = special.pdtr(k[idx] - 1.0, lam[idx]) >= u[idx]
+        idx = idx[down]
+        k[idx] -= 1.0
+        idx = idx[k[idx] > 0]
+    idx = np.flatnonzero(special.pdtr(k, lam) < u)  # step up while P(K ≤ k) < u
+    while idx.size:
+        k[idx] += 1.0
+        idx = idx[special.pdtr(k[idx], lam[idx]) < u[idx]]
+    return k.reshape(shape)
 
 
 def _per_pixel(values, channels):

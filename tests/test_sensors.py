@@ -46,6 +46,46 @@ def test_shot_noise_exact_at_low_counts():
         assert abs((e == k).mean() - p) < Z_4SIGMA * np.sqrt(p * (1 - p) / n)
 
 
+@pytest.mark.parametrize("lam", [0.0, 0.3, 4.0, 60.0, 2500.0, 40_000.0])
+def test_poisson_by_inversion_draws_the_poisson_distribution(lam):
+    """χ² of the counts against Poisson(λ) over its central bins (each expecting ≥ 50), from λ = 0 to a full
+    well: the inversion is exact wherever it starts."""
+    from scipy import stats
+
+    from sensors.model import poisson_by_inversion
+
+    n = 100_000
+    k = poisson_by_inversion(np.random.default_rng(11).random(n), np.full(n, lam))
+    assert np.all(k == np.round(k)) and k.min() >= 0
+    if lam == 0:
+        assert not k.any()
+        return
+    lo, hi = stats.poisson.ppf([1e-3, 1 - 1e-3], lam).astype(int)
+    edges = np.unique(np.linspace(lo, hi + 1, 40).astype(int))
+    observed = np.histogram(k, np.concatenate([[-0.5], edges[1:-1] - 0.5, [np.inf]]))[0]
+    cdf = stats.poisson.cdf(edges[1:-1] - 1, lam)
+    expected = n * np.diff(np.concatenate([[0.0], cdf, [1.0]]))
+    chi2 = float(((observed - expected) ** 2 / expected).sum())
+    assert chi2 < stats.chi2.ppf(1 - 1e-4, len(expected) - 1), (lam, chi2)
+
+
+def test_a_render_that_differs_in_its_last_bits_keeps_the_frames_noise():
+    """Two CPUs' renders differ in their last bits (Dr.Jit compiles for the host: AVX2 against AVX-512 gave
+    79 % of an 80×60 fan frame different, by up to 7e-5 relative). The frame's noise must follow the radiance
+    continuously: counts move by at most one electron, and the read noise after them takes the same draws. A
+    sampler whose number of draws depends on μ (NumPy's rejection sampler) re-randomised the whole frame."""
+    c = cam(prnu=0.0, dsnu_e=0.0)
+    n = 200_000
+    c.prnu, c.dsnu_e = np.zeros(n), np.zeros(n)
+    mu = np.random.default_rng(1).uniform(0, 3000, n)
+    nudged = mu * (1 + np.random.default_rng(2).uniform(-7e-5, 7e-5, n))
+    a = electrons(c, mu, 1e-3, np.random.default_rng(5))
+    b = electrons(c, nudged, 1e-3, np.random.default_rng(5))
+    moved = np.abs(a - b)
+    assert moved.max() <= 1 + 1e-9, moved.max()
+    assert (moved > 1e-9).mean() < 0.1  # at μ ≈ 1500 a 0.05 e⁻ shift moves about 5 % of counts
+
+
 def dark_mean(c, frames, seed):
     rng = np.random.default_rng(seed)
     zero = np.zeros(RES[::-1] + (3,))
