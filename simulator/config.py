@@ -392,6 +392,14 @@ class RenderConfig:
     The default tolerance, 10⁻³, is 0.15 % of the fan and balloon scenes' white level at the subject
     (0.65); it passes the fan's occlusion of the ambient behind it
     (≤ 3·10⁻⁴) and stops every shadow the moving objects cast from the area lights.
+
+    Static-light reuse (``static_light_reuse``, with static-pixel reuse; issue 28, item 2): at a dynamic pixel
+    that no moving object can cover — its primary hit is static, only its lighting changes
+    (:func:`simulator.static_mask.dynamic_causes`) — the light of the emitters that no moving object can hide
+    there (each below ε/n; together below ε, the mask's own guarantee), and the light seen directly, is
+    rendered once with the static pixels; only the hideable emitters' light (their shadow rays and the BSDF
+    direction's hits on them) is time-sliced, and the two add up. Off by default until ``results/`` is
+    regenerated with it.
     """
 
     spp: int = 4
@@ -405,6 +413,7 @@ class RenderConfig:
     static_reuse: bool = True
     static_tolerance: float = 1e-3
     static_spp: int | None = None
+    static_light_reuse: bool = False
     #: write, beside every camera frame, its ground truth (``ground_truth/cameras/``): each pixel's z-depth and
     #: object id at its own row's mid-exposure, and its motion vector to ``motion_to_s`` (None: one frame
     #: period later); traced in row bands short enough that the scene moves ≤ ``truth_band_motion_px``
@@ -423,6 +432,9 @@ class RenderConfig:
         if not (self.static_tolerance >= 0 and math.isfinite(self.static_tolerance)):
             raise ConfigError(f"--static-tolerance {self.static_tolerance!r} must be a non-negative radiance "
                               "(0 gives the strictly conservative mask)")
+        if self.static_light_reuse and not self.static_reuse:
+            raise ConfigError("static_light_reuse reuses the static lights of dynamic pixels and needs static-pixel "
+                              "reuse: drop --no-static-reuse (static_reuse = false) or --static-light-reuse")
         if self.static_spp is not None and self.static_spp < 1:
             raise ConfigError(f"static_spp {self.static_spp} must be at least 1 (leave it out for the default)")
         if self.spp < 1:

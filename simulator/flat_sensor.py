@@ -186,34 +186,38 @@ class PixelListRenderer:
         self.q = np.concatenate([q, null_q])
         self.size = int(size)
         self.freeze = freeze and JIT
-        self._calls: dict[int, object] = {}  # per spp (JIT), or one for every spp (scalar: key 0)
+        self._calls: dict[tuple[int, bool], object] = {}  # per spp and source masks (JIT), or one (scalar)
 
-    def _call_for(self, spp: int):
-        """The render call of ``spp`` samples per entry, ``call(scene, cam, col, row, seed)`` → radiance per lane
-        (JIT: ``size × spp`` lanes, entry-major) or film image (scalar); made, and in JIT variants frozen, at
-        first use."""
-        key = spp if JIT else 0
+    def _call_for(self, spp: int, masked: bool = False):
+        """The render call of ``spp`` samples per entry, ``call(scene, cam, col, row, seed[, sources])`` →
+        radiance per lane (JIT: ``size × spp`` lanes, entry-major) or film image (scalar); with ``masked``, of
+        each entry's light sources only (JIT; see :meth:`render`). Made, and in JIT variants frozen, at first
+        use."""
+        key = (spp, masked) if JIT else (0, False)
+        if masked and not JIT:
+            raise ValueError("light-source masks need a JIT variant (the scalar fallback renders every source)")
         if key not in self._calls:
             sensor = make_pixel_list_sensor(self.size, spp if JIT else 1)
             sensor.set_cameras(self.centers, self.q)
             if JIT:
-                self._calls[key] = self._lanes_call(sensor, spp)
+                self._calls[key] = self._lanes_call(sensor, spp, masked)
             else:  # the film sums the samples one by one
                 self._calls[key] = lambda scene, cam, col, row, seed: mi.render(
                     scene, sensor=_with_pixels(sensor, cam, col, row), spp=spp, seed=seed)
         return self._calls[key]
 
-    def _lanes_call(self, sensor, spp: int):
+    def _lanes_call(self, sensor, spp: int, masked: bool):
         """Each lane's radiance, without a film: the steps of Mitsuba's ``SamplingIntegrator::render_sample``
         for this sensor (film position, then aperture sample; no shutter or wavelength sample), in the same
         order from a sampler seeded as ``mi.render`` seeds it — so every lane draws the same numbers and the
         result is bit-identical to ``mi.render`` on a one-pixel-per-lane film (``tests/test_render.py``),
-        without the film's writes and development (≈ 20 % of the call at 640×480)."""
+        without the film's writes and development (≈ 20 % of the call at 640×480). ``masked``: the call takes
+        one more argument, each entry's light-source mask, and asks the integrator for those sources only."""
         lanes = self.size * spp
         sampler = sensor.sampler().clone()
         integrator = self.scene.integrator()
 
-        def call(scene, sensor, sampler, cam, col, row, seed):
+        def call(scene, sensor, sampler, cam, col, row, seed, sources=None):
             sensor.cam, sensor.col, sensor.row = cam, col, row
             sampler.set_sample_count(1)
             sampler.set_samples_per_wavefront(1)
@@ -223,18 +227,27 @@ class PixelListRenderer:
             film_position = mi.Vector2f(position.x / lanes, position.y)  # the film's 1 × lanes crop
             aperture = sampler.next_2d()
             ray, weight = sensor.sample_ray_differential(0.0, 0.0, film_position, aperture)
-            radiance, _, _ = integrator.sample(scene, sampler, ray, None, True)
+            if sources is None:
+                radiance, _, _ = integrator.sample(scene, sampler, ray, None, True)
+            else:
+                lane_sources = dr.gather(mi.UInt32, sources, dr.arange(mi.UInt32, lanes) // spp)
+                radiance = integrator.sample_sources(scene, sampler, ray, lane_sources, True)
             return weight * radiance
 
         call = dr.freeze(call, warn_after=10**6) if self.freeze else call
+        if masked:
+            return lambda scene, cam, col, row, seed, sources: call(scene, sensor, sampler, cam, col, row, seed,
+                                                                     sources)
         return lambda scene, cam, col, row, seed: call(scene, sensor, sampler, cam, col, row, seed)
 
     def render(self, cam: np.ndarray, col: np.ndarray, row: np.ndarray, spp: int,
-               seeds: list[int]) -> np.ndarray:
-        """Mean radiance (n, 3) of each listed pixel; ``seeds`` gives one seed per chunk of P."""
+               seeds: list[int], sources: np.ndarray | None = None) -> np.ndarray:
+        """Mean radiance (n, 3) of each listed pixel; ``seeds`` gives one seed per chunk of P. ``sources``
+        (n,) uint32: each pixel's light-source mask (:mod:`simulator.light_sources`: the light of those
+        sources only; JIT variants and ``camarray_direct``); None: every source."""
         n = len(cam)
         spp = int(spp)
-        call = self._call_for(spp)
+        call = self._call_for(spp, sources is not None)
         out = np.empty((n, 3), np.float32)
         for c, lo in enumerate(range(0, n, self.size)):
             hi = min(n, lo + self.size)
@@ -245,8 +258,10 @@ class PixelListRenderer:
             if JIT:
                 cam_j, col_j, row_j = (to_jit(mi.UInt32, cam_c.astype(np.uint32)), to_jit(mi.Float, col_c),
                                        to_jit(mi.Float, row_c))
+                extra = () if sources is None else (to_jit(mi.UInt32, np.concatenate(
+                    [sources[lo:hi], np.zeros(pad, np.uint32)]).astype(np.uint32)),)
                 with _no_cyclic_gc():
-                    radiance = call(self.scene, cam_j, col_j, row_j, mi.UInt32(seeds[c]))
+                    radiance = call(self.scene, cam_j, col_j, row_j, mi.UInt32(seeds[c]), *extra)
                 lanes = np.stack([np.asarray(radiance[ch]) for ch in range(3)], -1).reshape(self.size, spp, 3)
                 lanes = lanes[: hi - lo]
                 # the mean of each entry's samples, in NumPy's fixed order (as a film would: the sum over the

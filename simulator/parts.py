@@ -158,7 +158,7 @@ def _link(src: str, dst: str) -> None:
 def _merge_static_reuse(manifests: list[dict]) -> dict:
     """The parts' per-camera static-reuse lists (None for the cameras a part does not render), merged."""
     merged = dict(manifests[0]["static_reuse"])
-    for key in ("static_fraction_per_camera", "static_spp_per_camera"):
+    for key in ("static_fraction_per_camera", "static_spp_per_camera", "lighting_only_fraction_per_camera"):
         lists = [m["static_reuse"].get(key) for m in manifests if m["static_reuse"].get(key)]
         if lists:
             merged[key] = [next((v[k] for v in lists if v[k] is not None), None) for k in range(len(lists[0]))]

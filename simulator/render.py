@@ -20,6 +20,7 @@ import numpy as np
 from common.errors import ConfigError
 from common.progress import progress_bar
 from scenes.base import Scene
+from simulator.light_sources import ALL_SOURCES, NEE_ONLY_BIT
 from simulator.timeslice import Exposure, TimeLattice, choose_lattice, render_exposures
 
 __all__ = ["CaptureRenderer", "camera_tables", "max_image_speed_px_per_s"]
@@ -112,16 +113,18 @@ class CaptureRenderer:
             samples = render_exposures(self.renderer_factory, self.backend.set_time, self.exposures,
                                        self.lattice, seed, batch, on_done, bar)
             return self._stats(samples, t0, None, None)
-        masks = self.masks = self._dynamic_masks(bar)
+        causes = self._dynamic_causes(bar)
+        masks = self.masks = {cam: c["dynamic"] for cam, c in causes.items()}
         w, h = self.plan.cfg.rig.resolution
         ref = self.plan.rig.reference
         static: dict[str, np.ndarray] = {}
+        once = {cam: _rendered_once(c) for cam, c in causes.items()}  # per camera: (pixels, their sources)
         static_exposures = [Exposure(f"static{cam:02d}", cam, 0.0, 0.0, 0.0, w, h, self._static_spp(cam),
-                                     2 * 10**9 + cam, np.flatnonzero(~dynamic))
-                            for cam, dynamic in masks.items() if self.frames_per_camera[cam]]  # not truth-only
+                                     2 * 10**9 + cam, *once[cam])
+                            for cam in masks if self.frames_per_camera[cam]]  # not truth-only
         if self.has_truth:
             static_exposures.append(Exposure("static_gt", ref, 0.0, 0.0, 0.0, w, h, self.gt_spp, 3 * 10**9,
-                                             np.flatnonzero(~masks[ref])))
+                                             *once[ref]))
 
         def keep(e, values):
             static[e.key] = values
@@ -133,13 +136,17 @@ class CaptureRenderer:
         for e in static_exposures:
             images[e.key] = np.zeros((h * w, 3), np.float32)
             images[e.key][e.pixels] = static.pop(e.key)
-        dynamic_pixels = {cam: np.flatnonzero(m) for cam, m in masks.items()}  # one list per camera, shared
-        dynamic_exposures = [dataclasses.replace(e, pixels=dynamic_pixels[e.camera]) for e in self.exposures]
+        sliced = {cam: _time_sliced(c) for cam, c in causes.items()}  # one list per camera, shared
+        dynamic_exposures = [dataclasses.replace(e, pixels=sliced[e.camera][0], sources=sliced[e.camera][1])
+                             for e in self.exposures]
 
         def compose(e, values):
             base = images["static_gt" if e.key.startswith("gt") else f"static{e.camera:02d}"]
             image = base.copy()
-            image[e.pixels] = values
+            if e.sources is None:
+                image[e.pixels] = values
+            else:  # the time-sliced light adds to the light rendered once (nothing at the visibility pixels)
+                image[e.pixels] += values
             on_done(e, image.reshape(h, w, 3))
 
         samples += render_exposures(self.renderer_factory, self.backend.set_time, dynamic_exposures,
@@ -147,7 +154,12 @@ class CaptureRenderer:
         n_cameras = len(self.plan.rig.cameras)
         fractions = [round(float(1 - masks[c].mean()), 6) if c in masks else None for c in range(n_cameras)]
         spp = [self._static_spp(c) if c in masks and self.frames_per_camera[c] else None for c in range(n_cameras)]
-        return self._stats(samples, t0, fractions, spp)
+        stats = self._stats(samples, t0, fractions, spp)
+        if self.plan.cfg.render.static_light_reuse:  # the key only where it is on: manifests stay as they were
+            stats["static_reuse"]["lighting_only_fraction_per_camera"] = [
+                round(float((causes[c]["dynamic"] & ~causes[c]["visibility"]).mean()), 6) if c in causes else None
+                for c in range(n_cameras)]
+        return stats
 
     @functools.cached_property
     def truth_tracer(self):
@@ -178,13 +190,21 @@ class CaptureRenderer:
 
     def _dynamic_masks(self, bar) -> dict[int, np.ndarray]:
         """Per camera that renders anything: (H, W) bool, True where the pixel is time-sliced."""
-        from simulator.static_mask import dynamic_mask, swept_spheres  # noqa: PLC0415
+        return {cam: c["dynamic"] for cam, c in self._dynamic_causes(bar).items()}
 
+    def _dynamic_causes(self, bar) -> dict[int, dict[str, np.ndarray]]:
+        """Per camera that renders anything: its ``dynamic`` mask (True where the pixel is time-sliced) and, with
+        static-light reuse, why (:func:`simulator.static_mask.dynamic_causes`)."""
+        from simulator.static_mask import dynamic_causes, dynamic_mask, swept_spheres  # noqa: PLC0415
+
+        render = self.plan.cfg.render
         spheres = swept_spheres(self.scene, *self.span_s)
         self.backend.set_time(self.span_s[0])
         cameras = sorted({e.camera for e in self.exposures})
-        return {c: dynamic_mask(self.backend, self.plan.rig.cameras[c], self.plan.cfg.rig.resolution, spheres,
-                                self.plan.cfg.render.static_tolerance) for c in cameras}
+        args = (self.plan.cfg.rig.resolution, spheres, render.static_tolerance)
+        if render.static_light_reuse:
+            return {c: dynamic_causes(self.backend, self.plan.rig.cameras[c], *args) for c in cameras}
+        return {c: {"dynamic": dynamic_mask(self.backend, self.plan.rig.cameras[c], *args)} for c in cameras}
 
     def _stats(self, samples, t0, fractions, static_spp) -> dict:
         return {"samples": samples, "wall_s": time.perf_counter() - t0, "dt_s": self.lattice.dt_s,
@@ -196,6 +216,29 @@ class CaptureRenderer:
 
 
 _STATIC = TimeLattice(None, 1)  #: render_exposures' lattice for pixels rendered once
+
+
+def _rendered_once(causes: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray | None]:
+    """A camera's pixels rendered once, and their light-source masks: the static pixels, every source (None);
+    with static-light reuse, also the lighting-only ones, with the sources nothing moving can hide there."""
+    if "hideable" not in causes:
+        return np.flatnonzero(~causes["dynamic"]), None
+    pixels = np.flatnonzero(~(causes["dynamic"] & causes["visibility"]))
+    hideable = causes["hideable"].ravel()[pixels]
+    lighting_only = causes["dynamic"].ravel()[pixels]
+    return pixels, np.where(lighting_only, np.uint32(ALL_SOURCES) & ~hideable, np.uint32(ALL_SOURCES))
+
+
+def _time_sliced(causes: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray | None]:
+    """A camera's time-sliced pixels, and their light-source masks: every source (None); with static-light
+    reuse, only the hideable ones at the lighting-only pixels, by their shadow rays alone where the BSDF allows
+    (:data:`simulator.light_sources.NEE_ONLY_BIT`: the BSDF direction of the part rendered once counts only the
+    other emitters), and every source where a moving object can cover the pixel."""
+    pixels = np.flatnonzero(causes["dynamic"])
+    if "hideable" not in causes:
+        return pixels, None
+    visible = causes["visibility"].ravel()[pixels]
+    return pixels, np.where(visible, np.uint32(ALL_SOURCES), causes["hideable"].ravel()[pixels] | NEE_ONLY_BIT)
 
 
 def _reuse_note(scene: Scene, render) -> str | None:

@@ -55,6 +55,7 @@ import numpy as np
 
 from scenes.base import Scene, SceneObject
 from simulator.ground_truth import pixel_rays
+from simulator.light_sources import MAX_EMITTERS
 
 __all__ = ["SweptSpheres", "swept_spheres", "reuse_blocker", "dynamic_mask", "dynamic_causes", "SWEEP_STEP_M"]
 
@@ -153,10 +154,12 @@ def _solid_angle(dr, sin_half, inside):
 def _hidden_radiance_bound(dr, mi, x, n, f_bound, energy_bound, spheres: SweptSpheres, sources):
     """Per point (Dr.Jit arrays): the most radiance the moving objects can hide of ``sources`` ((centre,
     radius, L), radius = inf for the ambient) at any instant — so the most a pixel's radiance can differ
-    between two instants. An object lies in one of its spheres at a time: its bound is the largest over its
-    spheres; the objects' bounds add. ``f_bound`` ρ/π of a Lambertian point; ``energy_bound`` True where the
-    BSDF is not Lambertian (then f·Ω is bounded by 1). Cone overlap θ ≤ α + β is tested on cosines."""
+    between two instants — and, second, the same of each source alone (a list). An object lies in one of its
+    spheres at a time: its bound is the largest over its spheres; the objects' bounds add. ``f_bound`` ρ/π of
+    a Lambertian point; ``energy_bound`` True where the BSDF is not Lambertian (then f·Ω is bounded by 1).
+    Cone overlap θ ≤ α + β is tested on cosines."""
     worst: dict[int, object] = {}  # per moving object: the most its spheres can hide, over its spheres
+    worst_of: dict[int, list] = {}  # the same, per source
     for c, r, obj in zip(spheres.centres_m, spheres.radii_m.tolist(), spheres.owner.tolist(), strict=True):
         v = mi.Vector3f(*map(float, c)) - x
         d = dr.norm(v)
@@ -165,7 +168,7 @@ def _hidden_radiance_bound(dr, mi, x, n, f_bound, energy_bound, spheres: SweptSp
         cos_b = dr.safe_sqrt(1 - dr.square(sin_b))
         omega_s = _solid_angle(dr, sin_b, inside)
         above = dr.dot(v, n) > -r  # some of the sphere is above the point's horizon
-        hidden = mi.Float(0.0)
+        hidden, of_source = mi.Float(0.0), []
         for centre, radius, radiance in sources:
             if math.isinf(radius):  # the ambient: every direction
                 hit, omega = above, omega_s
@@ -180,9 +183,13 @@ def _hidden_radiance_bound(dr, mi, x, n, f_bound, energy_bound, spheres: SweptSp
                 # bounding sphere, the light may lie in any direction
                 omega = dr.minimum(omega_s, _solid_angle(dr, sin_a, dl <= radius))
             bound = dr.select(energy_bound, 1.0, f_bound * omega) * radiance
-            hidden += dr.select(hit, bound, 0.0)
+            of_source.append(dr.select(hit, bound, 0.0))
+            hidden += of_source[-1]
         worst[obj] = dr.maximum(worst[obj], hidden) if obj in worst else hidden
-    return sum(worst.values(), mi.Float(0.0))
+        worst_of[obj] = [dr.maximum(a, b) for a, b in zip(worst_of[obj], of_source, strict=True)] \
+            if obj in worst_of else of_source
+    per_source = [sum((w[k] for w in worst_of.values()), mi.Float(0.0)) for k in range(len(sources))]
+    return sum(worst.values(), mi.Float(0.0)), per_source
 
 
 def _segment_touches(dr, mi, o, d, length, spheres: SweptSpheres, spread_rad: float):
@@ -230,24 +237,59 @@ def dynamic_mask(backend, camera, resolution: tuple[int, int], spheres: SweptSph
     if len(spheres.radii_m) == 0:
         return np.zeros((h, w), bool)
     rays = _PixelRays(backend, camera, resolution)
-    dyn = rays.visibility(spheres) | rays.valid & (rays.hidden(spheres, _sources(backend.scene)) > tolerance)
+    dyn = rays.visibility(spheres) | rays.valid & (rays.hidden(spheres, _sources(backend.scene))[0] > tolerance)
     return rays.pixels(dyn)
 
 
 def dynamic_causes(backend, camera, resolution: tuple[int, int], spheres: SweptSpheres,
                    tolerance: float) -> dict[str, np.ndarray]:
-    """Why each pixel of :func:`dynamic_mask` is dynamic (issue 28, item 2: the pixels whose primary hit could
-    be cached): ``visibility`` (H, W) bool where a moving object can cover the pixel's footprint, and
-    ``hideable_sources`` (H, W) int, how many emitters' light a moving object can hide at the pixel's
-    hits (each source's own bound above ε). A dynamic pixel that is not ``visibility`` is dynamic through
-    lighting only."""
+    """Why each pixel of :func:`dynamic_mask` is dynamic (issue 28, item 2), from one trace of its rays:
+
+    * ``dynamic`` (H, W) bool: :func:`dynamic_mask` itself;
+    * ``visibility`` (H, W) bool: a moving object can cover the pixel's footprint;
+    * ``hideable`` (H, W) uint32: the emitters whose light a moving object can hide at the pixel's hits, as
+      bits 1 << k of ``backend.mi_scene.emitters()[k]`` — each emitter whose own bound exceeds ε / n (n
+      sources), so that the light of all the others together changes by at most ε (the mask's own guarantee);
+    * ``hideable_sources`` (H, W) int: how many.
+
+    A dynamic pixel that is not ``visibility`` is dynamic through lighting only: its primary hit is static,
+    and only its ``hideable`` emitters' light changes (:attr:`simulator.config.RenderConfig.static_light_reuse`
+    renders the rest once)."""
     w, h = resolution
     if len(spheres.radii_m) == 0:
-        return {"visibility": np.zeros((h, w), bool), "hideable_sources": np.zeros((h, w), int)}
+        return {"dynamic": np.zeros((h, w), bool), "visibility": np.zeros((h, w), bool),
+                "hideable": np.zeros((h, w), np.uint32), "hideable_sources": np.zeros((h, w), int)}
     rays = _PixelRays(backend, camera, resolution)
-    count = sum(rays.pixels(rays.valid & (rays.hidden(spheres, [source]) > tolerance)).astype(int)
-                for source in _sources(backend.scene))
-    return {"visibility": rays.pixels(rays.visibility(spheres)), "hideable_sources": count}
+    sources = _sources(backend.scene)
+    visible = rays.visibility(spheres)
+    total, per_source = rays.hidden(spheres, sources)
+    flags = [visible, visible | rays.valid & (total > tolerance)] + [
+        rays.valid & (b > tolerance / len(sources)) for b in per_source]
+    rays.dr.eval(*flags)  # one kernel for the mask and every source's bound
+    visibility, dynamic, *can_hide = (rays.pixels(f) for f in flags)
+    hideable, count = np.zeros((h, w), np.uint32), np.zeros((h, w), int)
+    for can, bit in zip(can_hide, _source_bits(backend), strict=True):
+        hideable |= np.where(can, np.uint32(bit), np.uint32(0))
+        count += can
+    return {"dynamic": dynamic, "visibility": visibility, "hideable": hideable,
+            "hideable_sources": count}
+
+
+def _source_bits(backend) -> list[int]:
+    """For each of :func:`_sources`'s emitters, its bit 1 << k in Mitsuba's ``scene.emitters()`` order: the
+    ambient is the environment emitter, each area light the emitter whose rectangle is centred on it."""
+    emitters = list(backend.mi_scene.emitters())
+    centres = {k: np.array(e.get_shape().bbox().center(), float) for k, e in enumerate(emitters)
+               if not e.is_environment()}
+    bits = []
+    for light in backend.scene.lights:
+        k = min(centres, key=lambda k: float(np.linalg.norm(centres[k] - np.asarray(light.center, float))))
+        bits.append(1 << k)
+    if max(backend.scene.ambient) > 0:
+        bits.append(1 << next(k for k, e in enumerate(emitters) if e.is_environment()))
+    if len(set(bits)) != len(bits) or len(emitters) > MAX_EMITTERS:
+        raise ValueError("the scene's emitters could not be matched one to one with its lights and ambient")
+    return bits
 
 
 class _PixelRays:
@@ -285,7 +327,7 @@ class _PixelRays:
                                 self.spread)
 
     def hidden(self, spheres: SweptSpheres, sources):
-        """Per ray: the most radiance of ``sources`` the moving objects can hide at its hit."""
+        """Per ray: the most radiance of ``sources`` the moving objects can hide at its hit, and of each alone."""
         return _hidden_radiance_bound(self.dr, self.mi, self.si.p, self.n, self.f, self.energy, spheres, sources)
 
     def pixels(self, per_ray) -> np.ndarray:

@@ -32,6 +32,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from simulator.constants import EXPOSURE_STEP_S
+from simulator.light_sources import ALL_SOURCES
 
 __all__ = ["Exposure", "TimeLattice", "choose_lattice", "render_exposures", "render_once"]
 
@@ -43,7 +44,9 @@ class Exposure:
     ``camera`` indexes the camera table given to :func:`render_exposures`;
     ``uid`` is a stable integer used to seed its random time offsets; ``spp`` its
     sample budget per pixel. ``pixels``: the row-major flat indices of the pixels
-    to render (sorted), or None for all of them.
+    to render (sorted), or None for all of them. ``sources``: with ``pixels``, each listed pixel's light-source
+    mask (uint32, :mod:`simulator.light_sources`: the light it renders of those sources only); None: every
+    source.
     """
 
     key: str
@@ -56,6 +59,11 @@ class Exposure:
     spp: int
     uid: int
     pixels: np.ndarray | None = field(default=None, compare=False, repr=False)
+    sources: np.ndarray | None = field(default=None, compare=False, repr=False)
+
+    def __post_init__(self) -> None:
+        if self.sources is not None and (self.pixels is None or len(self.sources) != len(self.pixels)):
+            raise ValueError(f"exposure {self.key}: a light-source mask needs one entry per listed pixel")
 
     def pixel_indices(self) -> np.ndarray:
         return np.arange(self.width * self.height) if self.pixels is None else self.pixels
@@ -132,6 +140,7 @@ class _Plan:
         flat = self.pixels[self.order]
         self.col = (flat % e.width).astype(np.float32)
         self.row = (flat // e.width).astype(np.float32)
+        self.sources = None if e.sources is None else e.sources[self.order]
         self.sums = np.zeros((len(flat), 3), np.float32)  # ≤ T (≪ 2¹⁰) terms: float32 is exact to 1e-4 relative
 
     def runs(self, j: int) -> tuple[np.ndarray, np.ndarray]:
@@ -159,6 +168,7 @@ class _Plan:
         values = np.empty((len(self.pixels), 3), np.float32)
         values[self.order] = self.sums / self.t[self.pixel_row[self.order]][:, None]
         self.key = self.col = self.row = self.sums = self.order = self.pixels = self.pixel_row = None
+        self.sources = None
         return values.reshape(e.height, e.width, 3) if e.pixels is None else values
 
 
@@ -181,7 +191,7 @@ def render_exposures(
     float32 for a whole exposure and (P, 3) for one with a pixel list. With a static lattice each exposure
     is rendered once, at ``static_time_s``.
 
-    ``renderer_factory(P)`` returns an object with ``render(cam, col, row, spp, seeds)``
+    ``renderer_factory(P)`` returns an object with ``render(cam, col, row, spp, seeds, sources)``
     (see :class:`simulator.flat_sensor.PixelListRenderer`). Returns the number of
     samples traced, padding excluded.
     """
@@ -212,7 +222,8 @@ def render_exposures(
             cam = np.concatenate([np.full(len(idx), p.e.camera, np.uint32) for p, idx in parts])
             col = np.concatenate([p.col[idx] for p, idx in parts])
             row = np.concatenate([p.row[idx] for p, idx in parts])
-            vals = renderer.render(cam, col, row, lattice.spp_per_instant, seed, (j,))
+            sources = _sources_of([(p.sources, idx) for p, idx in parts])
+            vals = renderer.render(cam, col, row, lattice.spp_per_instant, seed, (j,), sources)
             samples += len(cam) * lattice.spp_per_instant
             at = 0
             for p, idx in parts:
@@ -222,6 +233,15 @@ def render_exposures(
             active.remove(p)
             on_done(p.e, p.finish())
     return samples
+
+
+def _sources_of(parts: list[tuple[np.ndarray | None, np.ndarray]]) -> np.ndarray | None:
+    """The light-source masks of a render call's pixels, from each part's (masks or None, indices); None when
+    every pixel renders every source."""
+    if all(masks is None for masks, _ in parts):
+        return None
+    return np.concatenate([np.full(len(idx), ALL_SOURCES, np.uint32) if masks is None else masks[idx]
+                           for masks, idx in parts])
 
 
 def _expand(starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
@@ -243,12 +263,12 @@ class _SizeClasses:
         self.sizes = sorted({max(1024, size // d // 1024 * 1024) for d in (4, 2)} | {size})
         self.renderers: dict[int, object] = {}
 
-    def render(self, cam, col, row, spp, seed, tag):
+    def render(self, cam, col, row, spp, seed, tag, sources=None):
         size = next((s for s in self.sizes if s >= len(cam)), self.sizes[-1])
         if size not in self.renderers:
             self.renderers[size] = self.factory(size)
         seeds = _seeds(seed, tag, math.ceil(len(cam) / size))
-        return self.renderers[size].render(cam, col, row, spp, seeds)
+        return self.renderers[size].render(cam, col, row, spp, seeds, sources)
 
 
 def _expected_samples_per_instant(plans: list[_Plan], j0: int, j1: int) -> np.ndarray:
@@ -275,7 +295,7 @@ def render_once(renderer_factory, set_time, exposures, seed, batch_pixels, on_do
         n = len(flat)
         cam = np.full(n, e.camera, np.uint32)
         vals = renderer.render(cam, (flat % e.width).astype(np.float32), (flat // e.width).astype(np.float32),
-                               e.spp, _seeds(seed, (e.uid,), math.ceil(n / size)))
+                               e.spp, _seeds(seed, (e.uid,), math.ceil(n / size)), e.sources)
         samples += n * e.spp
         on_done(e, vals.reshape(e.height, e.width, 3) if e.pixels is None else vals)
     return samples

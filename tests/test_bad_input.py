@@ -29,6 +29,8 @@ CASES = {
     "render-100000x100000": (["render", "fan", "--resolution", "100000x100000", "--out", OUT], "--resolution"),
     "render-spp-1e9": (["render", "fan", "--spp", "1000000000", "--out", OUT], "--spp"),
     "render-duration-1e9": (["render", "fan", "--duration", "1e9", "--out", OUT], "shorter --duration"),
+    "render-light-reuse-without-reuse": (["render", "fan", "--no-static-reuse", "--static-light-reuse", "--out", OUT],
+                                         "needs static-pixel reuse"),
     # the rig
     "cameras-1000-on-stanford-52": (["render", "fan", "--cameras", "1000", "--out", OUT], "more than the 52"),
     "cameras-0": (["render", "fan", "--cameras", "0", "--out", OUT], "--cameras 0"),

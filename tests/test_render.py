@@ -93,6 +93,40 @@ def test_the_filmless_call_is_bit_identical_to_mi_render(integrator):
         theirs = lanes[:, 0] if spp == 1 else lanes.sum(axis=1, dtype=np.float32) / np.float32(spp)
         assert ours.mean() > 0.01, "a black render would compare equal"
         assert np.array_equal(ours, theirs), (integrator, spp, np.abs(ours - theirs).max())
+def test_the_light_sources_of_a_render_add_up_to_the_whole():
+    """sample_sources (static-light reuse, issue 28 item 2): each estimator term belongs to one source and the
+    sampler draws the same numbers whatever the mask, so renders of a partition of the sources, at one seed,
+    sum to the render of them all (rounding apart), and the mask of every source gives that render exactly."""
+    import scenes
+    from simulator.flat_sensor import JIT, PixelListRenderer
+    from simulator.light_sources import ALL_SOURCES, SEEN_BIT
+    from simulator.mitsuba_scene import MitsubaScene
+    from simulator.render import camera_tables
+
+    if not JIT:
+        pytest.skip("light-source masks need a JIT variant")
+    cfg = tiny_config(rig=RigConfig(preset="grid", grid_rows=1, grid_cols=1, resolution=(40, 30)))
+    backend = MitsubaScene(scenes.make_scene("fan", cfg.rig.object_distance_m))
+    backend.set_time(0.004)
+    renderer = PixelListRenderer(backend.mi_scene, *camera_tables(plan_capture(cfg).rig.cameras), 1024)
+    v, u = np.mgrid[0:30, 0:40]
+    cam, col, row = np.zeros(1200, np.uint32), u.ravel().astype(np.float32), v.ravel().astype(np.float32)
+    seeds = [7, 8]
+    whole = renderer.render(cam, col, row, 4, seeds)
+    n_emitters = len(backend.mi_scene.emitters())
+    assert n_emitters >= 3
+    rng = np.random.default_rng(0)
+    part = rng.integers(0, 1 << n_emitters, 1200).astype(np.uint32) | np.where(rng.random(1200) < 0.5, SEEN_BIT, 0)
+    part = part.astype(np.uint32)
+    a = renderer.render(cam, col, row, 4, seeds, part)
+    b = renderer.render(cam, col, row, 4, seeds, np.uint32(ALL_SOURCES) & ~part)
+    assert np.array_equal(renderer.render(cam, col, row, 4, seeds, np.full(1200, ALL_SOURCES, np.uint32)), whole)
+    assert a.mean() > 0.01 and b.mean() > 0.01, "a black part would add up trivially"
+    np.testing.assert_allclose(a + b, whole, rtol=1e-5, atol=1e-6)
+    one_light = renderer.render(cam, col, row, 4, seeds, np.full(1200, 1, np.uint32))
+    assert not np.allclose(one_light, whole, rtol=0.05), "a mask that renders every source anyway"
+
+
 def test_row_time_zero_equals_global_shutter():
     import scenes
 

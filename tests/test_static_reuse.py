@@ -115,6 +115,7 @@ def test_dynamic_pixels_are_told_apart_by_cause():
     tolerance = cfg.render.static_tolerance
     causes = dynamic_causes(r.backend, camera, cfg.rig.resolution, spheres, tolerance)
     dynamic = dynamic_mask(r.backend, camera, cfg.rig.resolution, spheres, tolerance)
+    assert np.array_equal(causes["dynamic"], dynamic)
     shadow, direct = crossed_by_shadow(cfg, r.span_s), seen_directly(cfg, r.span_s)
     assert causes["visibility"][direct].all()
     assert not causes["visibility"][shadow & ~_grown(direct, 3)].any()  # the shadow away from the ball's path
@@ -150,7 +151,7 @@ def tile_z_scores(a: dict, b: dict, keys) -> np.ndarray:
 def assert_same_in_expectation(scene, cfg, ground_truth=True):
     _, reused, stats = render(scene, cfg, seed=1, ground_truth=ground_truth)
     _, uniform, _ = render(scene, dataclasses.replace(cfg, render=dataclasses.replace(
-        cfg.render, static_reuse=False)), seed=2, ground_truth=ground_truth)
+        cfg.render, static_reuse=False, static_light_reuse=False)), seed=2, ground_truth=ground_truth)
     assert stats["static_reuse"]["enabled"]
     assert 0 < min(stats["static_reuse"]["static_fraction_per_camera"]) < 1
     z = tile_z_scores(reused, uniform, sorted(reused))
@@ -170,6 +171,35 @@ def test_reuse_matches_uniform_render(name, duration_s):
     cfg = dataclasses.replace(cfg, scene=name)
     scene = scenes.make_scene(name, cfg.rig.object_distance_m)
     assert_same_in_expectation(scene, cfg)
+
+
+def test_static_light_reuse_matches_uniform_render_on_the_moving_shadow():
+    """Static-light reuse (issue 28, item 2): the shadow's pixels, dynamic through the light only, time-slice
+    that light alone and add the ambient rendered once; the same images in expectation, truth included."""
+    cfg = one_camera(static_light_reuse=True)
+    r, out, _ = render(shadow_scene(cfg.duration_s), cfg)
+    causes = r._dynamic_causes(lambda it: it)[0]
+    assert (causes["dynamic"] & ~causes["visibility"]).mean() > 0.05, "no lighting-only pixels to test"
+    assert_same_in_expectation(shadow_scene(cfg.duration_s), cfg)
+
+
+@pytest.mark.parametrize("name", ["fan", "balloon"])
+def test_static_light_reuse_matches_uniform_render(name):
+    cfg = one_camera(resolution=(80, 60), duration_s=0.05, static_light_reuse=True)
+    cfg = dataclasses.replace(cfg, scene=name)
+    assert_same_in_expectation(scenes.make_scene(name, cfg.rig.object_distance_m), cfg)
+
+
+def test_the_statistical_test_catches_lights_matched_to_the_wrong_emitters(monkeypatch):
+    """With the light's and the ambient's emitter bits swapped, the light's moving shadow is rendered once, at
+    the start: the same test fails (it has the power to see a wrong source split)."""
+    import simulator.static_mask as static_mask
+
+    right = static_mask._source_bits
+    monkeypatch.setattr(static_mask, "_source_bits", lambda backend: right(backend)[::-1])
+    cfg = one_camera(static_light_reuse=True)
+    with pytest.raises(AssertionError, match="z-scores"):
+        assert_same_in_expectation(shadow_scene(cfg.duration_s), cfg, ground_truth=False)
 
 
 def test_the_statistical_test_catches_a_mask_that_misses_the_shadow():

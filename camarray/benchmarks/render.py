@@ -10,11 +10,14 @@ ground truth or file output, and plain ``mi.render`` in the same process:
 * **effective** — what a user gets: ``frames`` frames per camera (default 6) with static-pixel reuse on,
   camera pixel-frames delivered per second, against plain ``mi.render`` rendering every frame of every
   camera at the same spp (the plain throughput measured above, per pixel-frame). Target ≥ 3.
+* **effective, static-light reuse** — the same with ``static_light_reuse`` on (issue 28, item 2): at the
+  dynamic pixels no moving object can cover, only the hideable emitters' light is time-sliced. Its ratio to
+  plain Mitsuba, and its speed-up over static-pixel reuse alone.
 
 Also the process's peak resident memory (target < 4 GB), per camera the fraction of pixels rendered as
 static, and why the reference camera's dynamic pixels are dynamic (:func:`simulator.static_mask.dynamic_causes`):
 a moving object can cover them (*visibility*), or only hide some light from their static hits (*lighting
-only*, with how many emitters it can hide there) — what a cached primary hit could save (issue 28, item 2).
+only*, with how many emitters it can hide there) — what static-light reuse saves.
 """
 
 from __future__ import annotations
@@ -63,10 +66,27 @@ def _renderer(cfg: CaptureConfig, frames: int):
     return CaptureRenderer(scenes.make_scene("fan", cfg.rig.object_distance_m), plan, ground_truth=False)
 
 
-def _fan_config(resolution, cameras, frames: int, reuse: bool) -> CaptureConfig:
+def _fan_config(resolution, cameras, frames: int, reuse: bool, light_reuse: bool = False) -> CaptureConfig:
     return CaptureConfig(scene="fan", duration_s=frames / FRAME_RATE_HZ,
                          rig=RigConfig(resolution=tuple(resolution), cameras=cameras),
-                         render=RenderConfig(spp=SPP, static_reuse=reuse))
+                         render=RenderConfig(spp=SPP, static_reuse=reuse, static_light_reuse=light_reuse))
+
+
+def _effective(resolution, cameras, frames: int, plain_pixel_frames_per_s: float, light_reuse: bool):
+    """The reused render of ``frames`` frames per camera: (its figures, the renderer)."""
+    reused = _renderer(_fan_config(resolution, cameras, frames, reuse=True, light_reuse=light_reuse), frames)
+    delivered = len(reused.exposures) * resolution[0] * resolution[1]
+    stats = reused.run(reused.plan.cfg.seed, lambda e, img: None, progress=False)
+    fractions = stats["static_reuse"]["static_fraction_per_camera"]
+    return {
+        "frames_per_camera": frames, "camera_frames": len(reused.exposures),
+        "wall_s": round(stats["wall_s"], 3), "samples": stats["samples"],
+        "pixel_frames_per_s": round(delivered / stats["wall_s"]),
+        "plain_mitsuba_pixel_frames_per_s": round(plain_pixel_frames_per_s),
+        "ratio": round(delivered / stats["wall_s"] / plain_pixel_frames_per_s, 3), "target_ratio": 3.0,
+        "static_fraction_mean": round(float(np.mean(fractions)), 4),
+        "static_fraction_min": round(float(np.min(fractions)), 4),
+    }, reused
 
 
 def run_render_benchmark(resolution=(640, 480), cameras: int | None = None, frames: int = 6) -> dict:
@@ -81,34 +101,26 @@ def run_render_benchmark(resolution=(640, 480), cameras: int | None = None, fram
     plain_s, plain_samples = _plain_mitsuba(sliced.backend, sliced.plan.rig.cameras[sliced.plan.rig.reference],
                                             resolution, stats["samples"])
     plain = plain_samples / plain_s
-    n_sliced = len(sliced.exposures)
+    n_sliced, n_cameras, variant = len(sliced.exposures), len(sliced.plan.rig.cameras), sliced.backend.variant
     del sliced, warm
 
-    reused = _renderer(_fan_config(resolution, cameras, frames, reuse=True), frames)
-    delivered = len(reused.exposures) * resolution[0] * resolution[1]
-    reuse_stats = reused.run(reused.plan.cfg.seed, lambda e, img: None, progress=False)
-    fractions = reuse_stats["static_reuse"]["static_fraction_per_camera"]
-    effective = delivered / reuse_stats["wall_s"] / (plain / SPP)
+    effective, reused = _effective(resolution, cameras, frames, plain / SPP, light_reuse=False)
     causes = _dynamic_causes(reused)
+    del reused
+    light, _ = _effective(resolution, cameras, frames, plain / SPP, light_reuse=True)
+    light["ratio_to_static_pixel_reuse_alone"] = round(effective["wall_s"] / light["wall_s"], 3)
     peak_gb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024 / 1e9
     return {
-        "scene": "fan", "cameras": len(reused.plan.rig.cameras),
-        "resolution": f"{resolution[0]}x{resolution[1]}", "spp": SPP, "variant": reused.backend.variant,
+        "scene": "fan", "cameras": n_cameras,
+        "resolution": f"{resolution[0]}x{resolution[1]}", "spp": SPP, "variant": variant,
         "per_sample": {
             "camera_frames": n_sliced, "time_bin_s": stats["dt_s"],
             "wall_s": round(stats["wall_s"], 3), "samples": stats["samples"],
             "samples_per_s": round(ours), "plain_mitsuba_samples_per_s": round(plain),
             "ratio": round(ours / plain, 3), "target_ratio": 0.8,
         },
-        "effective": {
-            "frames_per_camera": frames, "camera_frames": len(reused.exposures),
-            "wall_s": round(reuse_stats["wall_s"], 3), "samples": reuse_stats["samples"],
-            "pixel_frames_per_s": round(delivered / reuse_stats["wall_s"]),
-            "plain_mitsuba_pixel_frames_per_s": round(plain / SPP),
-            "ratio": round(effective, 3), "target_ratio": 3.0,
-            "static_fraction_mean": round(float(np.mean(fractions)), 4),
-            "static_fraction_min": round(float(np.min(fractions)), 4),
-        },
+        "effective": effective,
+        "effective_static_light_reuse": light,
         "dynamic_causes_reference_camera": causes,
         "peak_memory_gb": round(peak_gb, 3), "target_peak_memory_gb": 4.0,
     }
@@ -119,10 +131,10 @@ def _dynamic_causes(renderer) -> dict:
     from simulator.static_mask import dynamic_causes, swept_spheres  # noqa: PLC0415 — imports Mitsuba
 
     ref = renderer.plan.rig.reference
-    dynamic = renderer.masks[ref]
     renderer.backend.set_time(renderer.span_s[0])
     causes = dynamic_causes(renderer.backend, renderer.plan.rig.cameras[ref], renderer.plan.cfg.rig.resolution,
                             swept_spheres(renderer.scene, *renderer.span_s), renderer.plan.cfg.render.static_tolerance)
+    dynamic = causes["dynamic"]
     lighting = dynamic & ~causes["visibility"]
     counts = np.bincount(causes["hideable_sources"][lighting], minlength=len(renderer.scene.lights) + 2)
     return {"dynamic_fraction": round(float(dynamic.mean()), 4),

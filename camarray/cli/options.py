@@ -138,6 +138,9 @@ def add_capture_options(p: argparse.ArgumentParser, defaults: CaptureConfig) -> 
     p.add_argument("--no-static-reuse", action="store_true",
                    help="time-slice every pixel (default: pixels nothing moving can reach are rendered once "
                         "per camera)")
+    p.add_argument("--static-light-reuse", action="store_true",
+                   help="at dynamic pixels nothing moving can cover, render the light of the emitters nothing "
+                        "moving can hide once, and time-slice only the rest (default off)")
     p.add_argument("--static-tolerance", type=float, default=render.static_tolerance,
                    help="radiance a static pixel may differ by through the motion (default %(default)s; 0: "
                         "strictly conservative)")
@@ -243,7 +246,8 @@ def capture_config_from_args(a: argparse.Namespace) -> CaptureConfig:
         rig=rig,
         timing=rig_timing(rig, order=a.order, exposure_s=a.exposure, shutter=a.shutter, trigger=a.trigger),
         render=RenderConfig(spp=a.spp, gt_spp=a.gt_spp, integrator=a.integrator, static_reuse=not a.no_static_reuse,
-                            static_tolerance=a.static_tolerance, camera_truth=a.camera_truth,
+                            static_tolerance=a.static_tolerance, static_light_reuse=a.static_light_reuse,
+                            camera_truth=a.camera_truth,
                             motion_to_s=a.motion_to, small_files=a.small_files),
     )
     if a.motion_to is not None and not a.camera_truth:
