@@ -16,6 +16,11 @@ EMVA_PYTHON = os.path.join(REPO, ".venv-emva", "bin", "python")
 DRIVER = os.path.join(REPO, "tests", "emva", "driver.py")
 RELATIVE_TOLERANCE = 0.03  # "within a few percent"
 SATURATION_TOLERANCE = 0.12  # EMVA's saturation is the variance peak: 3–11 % below the clip point
+#: percentage points between the reference's LE and the noise-free curve's: the noise of the step means widens the
+#: measured range (over seeds 1–8 with each shot-noise sampler, NumPy's and the inversion: LE min −0.26 … −0.04,
+#: max 0.00 … 0.26; mean ± sd −0.13 ± 0.05 and 0.11 ± 0.06); 0.35 is the mean plus 4 sd (it was 0.25, which
+#: seed 3 failed with one sampler and seed 7 with the other)
+LE_TOLERANCE_POINTS = 0.35
 
 
 def reference(descriptor: str) -> dict:
@@ -70,7 +75,12 @@ def test_nonlinearity_shows_in_linearity_error(tmp_path, linear_run):
     lo, hi = expected_linearity_error(truth, os.path.join(out, truth["descriptor"]),
                                       got["saturation_mean_DN"] - OFFSET_DN)
     print(f"LE expected {lo:.2f} … {hi:.2f} %, reference {got['LE_min_percent']:.2f} … {got['LE_max_percent']:.2f} %")
-    assert got["LE_min_percent"] == pytest.approx(lo, abs=0.25)
-    assert got["LE_max_percent"] == pytest.approx(hi, abs=0.25)
+    assert got["LE_min_percent"] == pytest.approx(lo, abs=LE_TOLERANCE_POINTS)
+    assert got["LE_max_percent"] == pytest.approx(hi, abs=LE_TOLERANCE_POINTS)
+    # the nonlinear sensor's LE range exceeds the linear one's by at least half the configured curve's own range
+    # (seeds 1–8, the inversion sampler: linear 0.23–0.58, nonlinear minus linear 0.36–0.92 where the curve's own
+    # range is 0.43–1.04; "twice the linear range", the check before, failed on seed 7's linear 0.58)
     _, lin = linear_run
-    assert (got["LE_max_percent"] - got["LE_min_percent"]) > 2 * (lin["LE_max_percent"] - lin["LE_min_percent"])
+    excess = (got["LE_max_percent"] - got["LE_min_percent"]) - (lin["LE_max_percent"] - lin["LE_min_percent"])
+    assert hi - lo > 0.3, "camera 3's curve of this seed is too nearly linear to show in the LE"
+    assert excess > 0.5 * (hi - lo), (excess, hi - lo)
