@@ -8,3 +8,6 @@ for what in render reconstruct sensor refocus mosaic interpolate video dataset l
   .venv/bin/camarray bench "$what" --json > "results/benchmarks/$what.json.partial"
   mv "results/benchmarks/$what.json.partial" "results/benchmarks/$what.json"
 done
+# static-light reuse pays on long takes: the same render benchmark, 8 cameras, 30 frames each (1 s)
+.venv/bin/camarray bench render --cameras 8 --frames 30 --json > results/benchmarks/render_long_take.json.partial
+mv results/benchmarks/render_long_take.json.partial results/benchmarks/render_long_take.json

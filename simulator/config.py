@@ -396,10 +396,10 @@ class RenderConfig:
     Static-light reuse (``static_light_reuse``, with static-pixel reuse; issue 28, item 2): at a dynamic pixel
     that no moving object can cover — its primary hit is static, only its lighting changes
     (:func:`simulator.static_mask.dynamic_causes`) — the light of the emitters that no moving object can hide
-    there (each below ε/n; together below ε, the mask's own guarantee), and the light seen directly, is
-    rendered once with the static pixels; only the hideable emitters' light (their shadow rays and the BSDF
-    direction's hits on them) is time-sliced, and the two add up. Off by default until ``results/`` is
-    regenerated with it.
+    there (together below ε, the mask's own guarantee), and the light seen directly, is rendered once with the
+    static pixels; only the hideable emitters' light is time-sliced (by their shadow rays alone where the
+    surface has no delta lobe), and the two add up. Off by default: on the fan it is slower
+    (README, "Benchmarks": the once-per-take part costs more than the per-instant savings).
     """
 
     spp: int = 4

@@ -248,8 +248,9 @@ def dynamic_causes(backend, camera, resolution: tuple[int, int], spheres: SweptS
     * ``dynamic`` (H, W) bool: :func:`dynamic_mask` itself;
     * ``visibility`` (H, W) bool: a moving object can cover the pixel's footprint;
     * ``hideable`` (H, W) uint32: the emitters whose light a moving object can hide at the pixel's hits, as
-      bits 1 << k of ``backend.mi_scene.emitters()[k]`` — each emitter whose own bound exceeds ε / n (n
-      sources), so that the light of all the others together changes by at most ε (the mask's own guarantee);
+      bits 1 << k of ``backend.mi_scene.emitters()[k]``: at each ray, all but the sources of smallest bound
+      whose bounds sum to at most ε — so that the light of the others together changes by at most ε (the
+      mask's own guarantee) — and at a pixel, those of any of its rays (and, dilated, its neighbours');
     * ``hideable_sources`` (H, W) int: how many.
 
     A dynamic pixel that is not ``visibility`` is dynamic through lighting only: its primary hit is static,
@@ -263,14 +264,20 @@ def dynamic_causes(backend, camera, resolution: tuple[int, int], spheres: SweptS
     sources = _sources(backend.scene)
     visible = rays.visibility(spheres)
     total, per_source = rays.hidden(spheres, sources)
-    flags = [visible, visible | rays.valid & (total > tolerance)] + [
-        rays.valid & (b > tolerance / len(sources)) for b in per_source]
-    rays.dr.eval(*flags)  # one kernel for the mask and every source's bound
-    visibility, dynamic, *can_hide = (rays.pixels(f) for f in flags)
+    flags = [visible, visible | rays.valid & (total > tolerance)]
+    rays.dr.eval(*flags, *per_source)  # one kernel for the mask and every source's bound
+    visibility, dynamic = (rays.pixels(f) for f in flags)
+    bounds = np.stack([np.asarray(b, np.float64) for b in per_source], -1)  # (rays, sources)
+    order = np.argsort(bounds, axis=1, kind="stable")
+    kept_below = np.cumsum(np.take_along_axis(bounds, order, 1), axis=1) <= tolerance  # smallest first
+    can = np.empty_like(kept_below)
+    np.put_along_axis(can, order, ~kept_below, 1)
+    can &= np.asarray(rays.valid, bool)[:, None]
     hideable, count = np.zeros((h, w), np.uint32), np.zeros((h, w), int)
-    for can, bit in zip(can_hide, _source_bits(backend), strict=True):
-        hideable |= np.where(can, np.uint32(bit), np.uint32(0))
-        count += can
+    for k, bit in enumerate(_source_bits(backend)):
+        pixel_can = rays.pixels(can[:, k])
+        hideable |= np.where(pixel_can, np.uint32(bit), np.uint32(0))
+        count += pixel_can
     return {"dynamic": dynamic, "visibility": visibility, "hideable": hideable,
             "hideable_sources": count}
 

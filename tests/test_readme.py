@@ -76,6 +76,16 @@ FIGURES = [
     ("| {} M/s vs {} M/s: **{}** |", "{:.2f}", [("results/benchmarks/render.json", "effective.pixel_frames_per_s/1e6"),
                                                ("results/benchmarks/render.json", "effective.plain_mitsuba_pixel_frames_per_s/1e6"),
                                                ("results/benchmarks/render.json", "effective.ratio")]),
+    ("| {} M/s vs {} M/s: **{}**, {}× static-pixel reuse alone |", "{:.2f}", [
+        ("results/benchmarks/render.json", "effective_static_light_reuse.pixel_frames_per_s/1e6"),
+        ("results/benchmarks/render.json", "effective_static_light_reuse.plain_mitsuba_pixel_frames_per_s/1e6"),
+        ("results/benchmarks/render.json", "effective_static_light_reuse.ratio"),
+        ("results/benchmarks/render.json", "effective_static_light_reuse.ratio_to_static_pixel_reuse_alone")]),
+    ("and still {}× over a 1 s take", "{:.2f}", [
+        ("results/benchmarks/render_long_take.json", "effective_static_light_reuse.ratio_to_static_pixel_reuse_alone")]),
+    ("`render_long_take.json`: {} s against {} s)", "{:.1f}", [
+        ("results/benchmarks/render_long_take.json", "effective.wall_s"),
+        ("results/benchmarks/render_long_take.json", "effective_static_light_reuse.wall_s")]),
     ("| peak memory (process RSS) | {} GB |", "{:.2f}", [("results/benchmarks/render.json", "peak_memory_gb")]),
     ("one frame peaks **{} MB** above", "{:.1f}", [("results/benchmarks/loader.json", "one_frame_peak_mb")]),
     ("the whole sample's frames, {} MB.", "{:.1f}", [("results/benchmarks/loader.json", "whole_sample_peak_mb")]),
