@@ -30,7 +30,7 @@ import numpy as np
 
 from evaluation.truth import camera_radiance, load_config, load_rig
 
-__all__ = ["align_to_truth", "registration_errors_px", "score_mosaics", "score_resolution", "score_lens_calibration",
+__all__ = ["align_to_truth", "registration_errors_px", "score_mosaics", "in_truth_pixels", "score_resolution", "score_lens_calibration",
            "LUMA"]
 
 LUMA = np.array([0.2126, 0.7152, 0.0722])  #: Rec. 709 luminance weights of linear sRGB
@@ -134,6 +134,17 @@ def score_mosaics(truth_dir: str, capture_dir: str, rotations: dict[int, np.ndar
     scores["truth_dynamic_range_stops"] = float(np.log2(np.percentile(y_truth, 99.9)
                                                         / max(np.percentile(y_truth[y_truth > 0], 0.1), 1e-12)))
     return scores, truth, aligned
+
+
+def in_truth_pixels(capture_dir: str, rotations: dict[int, np.ndarray], K: np.ndarray, layer: np.ndarray,
+                    size: tuple[int, int]) -> np.ndarray:
+    """A (H, W) layer in mosaic pixels (e.g. :func:`pipeline.mosaic.stitch.clipped_share`) resampled into the
+    truth camera's pixels, ``size`` = (W, H), as :func:`score_mosaics` aligns the mosaics (nearest; NaN outside)."""
+    import cv2  # noqa: PLC0415
+
+    warp = K @ align_to_truth(capture_dir, rotations).T @ np.linalg.inv(K)
+    return cv2.warpPerspective(np.asarray(layer, np.float32), warp, size, flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
+                               borderValue=float("nan"))
 
 
 SINGLE_CAMERA_MARGIN_PX = 20  #: the single camera scored is one that sees the chart's square this far inside

@@ -53,3 +53,38 @@ def test_a_colour_bar_ramps_from_its_low_to_its_high_colour_with_labelled_ticks_
     assert (bar[36:, :420].min(axis=-1) > 200).sum() > 30 and (bar[:18].min(axis=-1) > 200).sum() > 30  # ticks, title
     viridis = colour_bar(300, 2.1, 6.3, "depth, m")
     np.testing.assert_array_equal(viridis[28, 12], false_colour(np.array([[2.1]]), 2.1, 6.3)[0, 0])
+
+
+def test_an_hdr_picture_draws_clipped_white_too_dark_black_and_unseen_hatched():
+    """The display rule of an HDR picture (issue 26, item 4): where a mosaic measured nothing, a pixel every
+    camera saw saturated is white, one too dark for every camera black, one no camera saw hatched — never a
+    black hole for a saturated one; the measured pixels keep their order of brightness through the tone map,
+    within an image and between two (one tone map for all)."""
+    from camarray.apps.pictures import CLIPPED_RGB, UNMEASURED_RGB, hatched, hdr_pictures
+
+    h, w = 40, 60
+    radiance = np.repeat(np.geomspace(0.01, 10.0, w, dtype=np.float32)[None, :, None], h, 0).repeat(3, -1)
+    image, share = radiance.copy(), np.zeros((h, w), np.float32)
+    image[0:10, 0:20], share[0:10, 0:20] = np.nan, 1.0  # saturated
+    image[10:20, 0:20], share[10:20, 0:20] = np.nan, 0.0  # too dark
+    image[20:40, 0:20], share[20:40, 0:20] = np.nan, np.nan  # seen by no camera
+    out, brighter = hdr_pictures([image, radiance * 4], [share, None])
+    assert (out[0:10, 0:20] == CLIPPED_RGB).all()
+    assert (out[10:20, 0:20] == 0).all()
+    assert np.array_equal(out[20:40, 0:20], hatched((h, w))[20:40, 0:20])
+    assert (out[20:40, 0:20] == UNMEASURED_RGB).all(-1).mean() > 0.3  # stripes of both colours
+    assert (out[20:40, 0:20] != UNMEASURED_RGB).any(-1).mean() > 0.3
+    measured = out[:, 20:].astype(int).sum(-1)
+    assert (np.diff(measured[30]) >= 0).all() and measured[30, -1] > measured[30, 0] + 200
+    assert (brighter[:, 20:].astype(int).sum(-1) >= measured).all()
+    assert (brighter[:, 20:].astype(int).sum(-1) > measured).mean() > 0.5
+
+
+def test_a_legend_wraps_its_swatches_to_the_width():
+    from camarray.apps.pictures import hatched, legend
+
+    swatches = (((255, 255, 255), "saturated in every camera that saw it"), ((0, 0, 0), "too dark"),
+                (hatched((12, 12)), "seen by no camera"))
+    wide, narrow = legend(1200, "where nothing measured:", swatches), legend(200, "where nothing measured:", swatches)
+    assert wide.shape[1] == 1200 and narrow.shape[1] == 200
+    assert narrow.shape[0] > wide.shape[0]  # more lines, nothing cut

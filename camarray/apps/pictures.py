@@ -13,7 +13,7 @@ import numpy as np
 
 from common.jsonio import write_atomic, write_json
 
-__all__ = ["UNMEASURED_RGB", "u8", "to_srgb8", "draw_label", "contact_sheet", "colour_bar", "false_colour",
+__all__ = ["UNMEASURED_RGB", "CLIPPED_RGB", "u8", "to_srgb8", "hdr_pictures", "hatched", "legend", "draw_label", "contact_sheet", "colour_bar", "false_colour",
            "write_png", "write_mp4", "write_scores"]
 
 
@@ -30,6 +30,49 @@ def to_srgb8(linear: np.ndarray, scale: float = 1.0) -> np.ndarray:
 
 
 UNMEASURED_RGB = (153, 0, 153)  #: every picture's pixels that nothing measured (no ray, no exposure): magenta
+CLIPPED_RGB = (255, 255, 255)  #: an HDR picture's pixels that every camera seeing them recorded saturated
+HATCH_PERIOD_PX = 8  #: the diagonal stripes of an HDR picture's unseen pixels: magenta and dark grey
+HATCH_DARK_RGB = (48, 0, 48)
+
+
+def hatched(shape: tuple[int, int]) -> np.ndarray:
+    """(H, W, 3) uint8: the hatch that marks pixels no camera saw — magenta and dark diagonal stripes, never
+    mistaken for a dark part of the scene (:data:`UNMEASURED_RGB` names it in legends)."""
+    y, x = np.mgrid[0 : shape[0], 0 : shape[1]]
+    stripe = ((x + y) % HATCH_PERIOD_PX) < HATCH_PERIOD_PX // 2
+    return np.where(stripe[..., None], np.uint8(UNMEASURED_RGB), np.uint8(HATCH_DARK_RGB)).astype(np.uint8)
+
+
+def hdr_pictures(images: list[np.ndarray], clipped: list[np.ndarray | None]) -> list[np.ndarray]:
+    """Linear HDR RGB images (H, W, 3), NaN where nothing measured, → 8-bit RGB through one tone map: OpenCV's
+    Reinhard operator (global; ``cv2.createTonemapReinhard``, γ 2.2), over all the images together so that
+    their brightness compares. The display rule of an HDR picture, where an image measured nothing: white
+    (:data:`CLIPPED_RGB`) where its ``clipped`` share — of the cameras that saw the pixel, those that recorded
+    it saturated (:func:`pipeline.mosaic.stitch.clipped_share`) — is positive; black where cameras saw it and
+    it was too dark for every one (clipped low); :func:`hatched` where no camera saw it (``clipped`` NaN, or
+    None for the whole image: a truth render has no unseen pixels)."""
+    import cv2  # noqa: PLC0415
+
+    finite = np.concatenate([im[np.isfinite(im).all(-1)] for im in images])
+    fill = np.median(finite, axis=0) if len(finite) else np.zeros(3)
+    row = np.concatenate([np.where(np.isfinite(im), np.maximum(im, 0), fill) for im in images], 1).astype(np.float32)
+    mapped = cv2.createTonemapReinhard(gamma=2.2, intensity=0.0, light_adapt=0.0, color_adapt=0.0).process(
+        np.ascontiguousarray(row[..., ::-1]))[..., ::-1]
+    out, x = [], 0
+    for im, share in zip(images, clipped, strict=True):
+        w = im.shape[1]
+        rgb = np.round(np.clip(np.nan_to_num(mapped[:, x : x + w]), 0, 1) * 255).astype(np.uint8)
+        x += w
+        hole = ~np.isfinite(im).all(-1)
+        if share is None:
+            share = np.where(hole, np.nan, 0.0)
+        seen = np.isfinite(share)
+        rgb[hole & seen & (share > 0)] = CLIPPED_RGB
+        rgb[hole & seen & ~(share > 0)] = 0
+        unseen = hole & ~seen
+        rgb[unseen] = hatched(im.shape[:2])[unseen]
+        out.append(rgb)
+    return out
 LABEL_BAND_GAIN = 0.3  #: a label's band keeps this share of the picture's light under it: white text reads on any
 #: background (255 on ≤ 77)
 LABEL_MARGIN_PX = 2  #: the label's text stays this far inside the band and the frame
@@ -89,12 +132,43 @@ def colour_bar(width: int, lo: float, hi: float, title: str, colours=None, ticks
         cv2.putText(strip, text, (min(max(x - tw // 2, 0), width - tw), 52), font, scale, (255, 255, 255), 1,
                     cv2.LINE_AA)
     cv2.putText(strip, title, (x0, 15), font, scale, (255, 255, 255), 1, cv2.LINE_AA)
-    x = x1 + 24
-    for rgb, meaning in swatches:
-        strip[22:34, x:x + 12] = rgb
-        cv2.putText(strip, meaning, (x + 18, 33), font, scale, (255, 255, 255), 1, cv2.LINE_AA)
-        x += 30 + cv2.getTextSize(meaning, font, scale, 1)[0][0]
+    _draw_swatches(strip, x1 + 24, swatches)
     return strip
+
+
+def legend(width: int, title: str, swatches: tuple[tuple[object, str], ...]) -> np.ndarray:
+    """A figure's legend as an 8-bit RGB strip ``width`` px wide: ``title``, then each swatch — an RGB colour, or
+    a 12×12 RGB patch (e.g. :func:`hatched`'s) — with its meaning, left to right, on as many lines as the width
+    needs (white on the sheet's dark)."""
+    import cv2  # noqa: PLC0415
+
+    font, scale = cv2.FONT_HERSHEY_SIMPLEX, 0.42
+    lines, line, x = [], [], 12
+    for patch, meaning in swatches:
+        step = 30 + cv2.getTextSize(meaning, font, scale, 1)[0][0]
+        if line and x + step > width:
+            lines.append(line)
+            line, x = [], 12
+        line.append((patch, meaning))
+        x += step
+    lines.append(line)
+    strip = np.full((22 + 18 * len(lines), width, 3), 32, np.uint8)
+    cv2.putText(strip, title, (12, 15), font, scale, (255, 255, 255), 1, cv2.LINE_AA)
+    for k, items in enumerate(lines):
+        _draw_swatches(strip, 12, items, 22 + 18 * k)
+    return strip
+
+
+def _draw_swatches(strip: np.ndarray, x: int, swatches, top: int = 22) -> None:
+    import cv2  # noqa: PLC0415
+
+    font, scale = cv2.FONT_HERSHEY_SIMPLEX, 0.42
+    for patch, meaning in swatches:
+        if x + 12 > strip.shape[1]:
+            return
+        strip[top:top + 12, x:x + 12] = patch
+        cv2.putText(strip, meaning, (x + 18, top + 11), font, scale, (255, 255, 255), 1, cv2.LINE_AA)
+        x += 30 + cv2.getTextSize(meaning, font, scale, 1)[0][0]
 
 
 def contact_sheet(images: list[np.ndarray], labels: list[str] | None = None, cols: int = 8,

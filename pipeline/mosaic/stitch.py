@@ -27,11 +27,12 @@ import numpy as np
 
 from common.errors import SensorError
 from pipeline.calibration.flatfield import expand_flat_field
+from pipeline.calibration.radiometric import SATURATION_DN
 from pipeline.mosaic.hdr import InverseResponse, confidence
 from pipeline.mosaic.lens import remove_glare, undistort
 from sensors.registers import EXPOSURE_MAX_STEPS
 
-__all__ = ["meter", "register", "camera_irradiance", "composite", "remove_veils", "blend", "check_overlap", "mosaic_camera", "Registration", "Mosaic", "FOUR_EXPOSURE_STEPS", "METER_TARGET_DN",
+__all__ = ["meter", "register", "camera_irradiance", "clipped_share", "composite", "remove_veils", "blend", "check_overlap", "mosaic_camera", "Registration", "Mosaic", "FOUR_EXPOSURE_STEPS", "METER_TARGET_DN",
            "METHODS"]
 
 METHODS = ("uniform", "metered", "four-exposure")
@@ -309,6 +310,22 @@ def camera_irradiance(frames: dict[int, np.ndarray], exposures_s: dict[int, floa
             k1 = lenses[k].radial_k1
             E[k], w[k] = undistort(E[k], k1, focal_px), undistort(w[k], k1, focal_px, fill=0.0)
     return E, w
+
+
+def clipped_share(frames: dict[int, np.ndarray], registration: Registration, K: np.ndarray, size: tuple[int, int],
+                  lenses: dict | None = None, focal_px: float | None = None) -> np.ndarray:
+    """(H, W) float32 in the mosaic camera (K, size): the share of the cameras seeing each pixel whose pixel
+    there clipped high (a channel at or above :data:`~pipeline.calibration.radiometric.SATURATION_DN`),
+    undistorted as :func:`camera_irradiance` undistorts; NaN where no camera sees it. Where the mosaic measured
+    nothing, it tells saturated (drawn white) from too dark (drawn black) and from unseen."""
+    clipped, seen = {}, {}
+    for k, rgb in frames.items():
+        m = (np.asarray(rgb) >= SATURATION_DN).any(-1).astype(np.float32)
+        one = np.ones(m.shape, np.float32)
+        if lenses is not None and focal_px is not None:
+            m, one = undistort(m, lenses[k].radial_k1, focal_px), undistort(one, lenses[k].radial_k1, focal_px, 0.0)
+        clipped[k], seen[k] = np.repeat(m[..., None], 3, -1), one
+    return composite(clipped, seen, registration, K, size).irradiance[..., 0]
 
 
 def _placement(registration: Registration, k: int, K: np.ndarray, resolution: tuple[int, int],

@@ -28,16 +28,25 @@ import numpy as np
 
 from camarray.apps.common import logger, markdown_table
 from camarray.apps.pictures import (
+    CLIPPED_RGB,
     UNMEASURED_RGB,
     colour_bar,
     contact_sheet,
-    to_srgb8,
+    hatched,
+    hdr_pictures,
+    legend,
     write_png,
     write_scores,
 )
 from camarray.cameras.host import ArrayHost
 from common.jsonio import write_json
-from evaluation.mosaic import LUMA, score_lens_calibration, score_mosaics, score_resolution
+from evaluation.mosaic import (
+    LUMA,
+    in_truth_pixels,
+    score_lens_calibration,
+    score_mosaics,
+    score_resolution,
+)
 from pipeline.calibration.calibrate import exposure_sweep
 from pipeline.calibration.flatfield import measure_flat_fields
 from pipeline.mosaic.hdr import inverse_response
@@ -48,6 +57,7 @@ from pipeline.mosaic.stitch import (
     blend,
     camera_irradiance,
     check_overlap,
+    clipped_share,
     composite,
     meter,
     mosaic_camera,
@@ -171,7 +181,10 @@ def run_mosaic(out: str, base: CaptureConfig, preset: str = DEFAULT_SENSOR, sens
                    "lenses": {str(k): m.to_json() for k, m in lenses.items()},
                    "seconds": {**clock, "total_s": time.perf_counter() - t0},
                    "seed": cfg.seed, "sensor_seed": sensor_seed})
-    _write(out, scores, truth, aligned)
+    truth_size = (truth.shape[1], truth.shape[0])
+    clipped = {m: in_truth_pixels(paths["capture"], reg.rotations, K,
+                                  clipped_share(frames[m], reg, K, size, lenses, focal), truth_size) for m in METHODS}
+    _write(out, scores, truth, aligned, clipped)
     return scores
 
 
@@ -245,11 +258,18 @@ def _truth_config(cfg: CaptureConfig, K: np.ndarray, size: tuple[int, int]) -> C
         cfg.render, spp=TRUTH_SPP_FACTOR * cfg.render.spp, static_reuse=False))
 
 
-def _write(out: str, scores: dict, truth: np.ndarray, aligned: dict) -> None:
-    scale = 0.18 / float(np.median(truth @ LUMA))  # one exposure for every picture: the truth's median grey
-    tiles = [to_srgb8(np.nan_to_num(aligned[m]), scale) for m in METHODS] + [to_srgb8(truth, scale)]
-    small = [t[::4, ::4] for t in tiles]
-    write_png(os.path.join(out, "mosaic.png"), contact_sheet(small, [*METHODS, "truth"], cols=2))
+PICTURE_STEP = 4  #: mosaic.png and errors.png show every 4th pixel of the truth camera's
+
+
+def _write(out: str, scores: dict, truth: np.ndarray, aligned: dict, clipped: dict) -> None:
+    s = slice(None, None, PICTURE_STEP)
+    tiles = hdr_pictures([aligned[m][s, s] for m in METHODS] + [truth[s, s]],
+                         [clipped[m][s, s] for m in METHODS] + [None])
+    sheet = contact_sheet(tiles, [*METHODS, "truth"], cols=2)
+    key = legend(sheet.shape[1], "where a mosaic measured nothing:",
+                 ((CLIPPED_RGB, "saturated (a camera clipped it)"), ((0, 0, 0), "too dark for every camera"),
+                  (hatched((12, 12)), "seen by no camera")))
+    write_png(os.path.join(out, "mosaic.png"), np.concatenate([sheet, key], 0))
     y_truth = np.maximum(truth @ LUMA, 1e-12)
     errs = []
 
@@ -259,7 +279,7 @@ def _write(out: str, scores: dict, truth: np.ndarray, aligned: dict) -> None:
     for m in METHODS:
         rgb = grey(np.abs(np.log2(np.maximum(np.nan_to_num(aligned[m]) @ LUMA, 1e-12) / y_truth)))
         rgb[np.isnan(aligned[m][..., 0])] = UNMEASURED_RGB
-        errs.append(rgb[::4, ::4])
+        errs.append(rgb[s, s])
     sheet = contact_sheet(errs, [f"{m}: |log2 error|" for m in METHODS], cols=3)
     bar = colour_bar(sheet.shape[1], 0.0, ERROR_SCALE_STOPS, f"|log2 error| against the truth, stops "
                      f"({ERROR_SCALE_STOPS:g} or more: white)", grey, swatches=((UNMEASURED_RGB, "unmeasured"),))
@@ -288,8 +308,10 @@ def _write(out: str, scores: dict, truth: np.ndarray, aligned: dict) -> None:
               f"compositing {c['compositing_s']:.0f}, truth render {c['truth_render_s']:.0f}; total {c['total_s']:.0f}.",
               f"HDR-FLIP over one exposure range for all, FLIP's own for the truth: {scores['flip_exposures']}.",
               *_resolution_lines(scores),
-              "", "mosaic.png: uniform | metered | four-exposure | truth (one tone map, ¼ size); errors.png: "
-              "|log₂ error| per metering (white ≥ 2 stops, magenta unmeasured)."]
+              "", "mosaic.png: uniform | metered | four-exposure | truth (one Reinhard tone map, ¼ size; where a "
+              "mosaic measured nothing: white where a camera seeing it saturated, black where it was too dark for "
+              "every one, hatched where no camera saw it); errors.png: |log₂ error| per metering (white ≥ 2 stops, "
+              "magenta unmeasured)."]
     write_scores(out, lines, scores, {"render_dir": os.path.join(out, "capture"),
                                       "files": ["mosaic.png", "errors.png"], "command": "camarray mosaic"})
 
