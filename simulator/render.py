@@ -59,7 +59,10 @@ class CaptureRenderer:
 
     With static-pixel reuse (``RenderConfig.static_reuse``), each camera's static pixels
     (:mod:`simulator.static_mask`) are rendered once and written into all its frames; the ground truth's are
-    rendered once more, independently, at the truth's spp. Only the dynamic pixels are time-sliced.
+    rendered once more, independently, at the truth's spp. Only the dynamic pixels are time-sliced. With
+    static-light reuse (``RenderConfig.static_light_reuse``) the lighting-only dynamic pixels are rendered in
+    two parts that add up: the light nothing moving can hide, once with the static pixels, and the rest,
+    time-sliced (:func:`_rendered_once`, :func:`_time_sliced`).
     """
 
     def __init__(self, scene: Scene, plan, ground_truth: bool = True):
