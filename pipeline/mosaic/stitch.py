@@ -305,11 +305,17 @@ def camera_irradiance(frames: dict[int, np.ndarray], exposures_s: dict[int, floa
     for k, rgb in frames.items():
         h, wd = rgb.shape[:2]
         E[k] = responses[k].irradiance(rgb, exposures_s[k]) / expand_flat_field(flats[k], (wd, h))[..., None]
-        w[k] = confidence(rgb)
-        if lenses is not None and focal_px is not None:
-            k1 = lenses[k].radial_k1
-            E[k], w[k] = undistort(E[k], k1, focal_px), undistort(w[k], k1, focal_px, fill=0.0)
+        E[k], w[k] = _pinhole(E[k], confidence(rgb), lenses and lenses[k], focal_px)
     return E, w
+
+
+def _pinhole(image: np.ndarray, weight: np.ndarray, lens, focal_px: float | None):
+    """A camera's image and its weight undistorted by its ``lens``'s measured radial distortion into the pinhole
+    camera (the weight 0 where the frame was left); unchanged without a lens or a focal length."""
+    if not lens or focal_px is None:
+        return image, weight
+    k1 = lens.radial_k1
+    return undistort(image, k1, focal_px), undistort(weight, k1, focal_px, fill=0.0)
 
 
 def clipped_share(frames: dict[int, np.ndarray], registration: Registration, K: np.ndarray, size: tuple[int, int],
@@ -321,10 +327,8 @@ def clipped_share(frames: dict[int, np.ndarray], registration: Registration, K: 
     clipped, seen = {}, {}
     for k, rgb in frames.items():
         m = (np.asarray(rgb) >= SATURATION_DN).any(-1).astype(np.float32)
-        one = np.ones(m.shape, np.float32)
-        if lenses is not None and focal_px is not None:
-            m, one = undistort(m, lenses[k].radial_k1, focal_px), undistort(one, lenses[k].radial_k1, focal_px, 0.0)
-        clipped[k], seen[k] = np.repeat(m[..., None], 3, -1), one
+        m, seen[k] = _pinhole(m, np.ones(m.shape, np.float32), lenses and lenses[k], focal_px)
+        clipped[k] = np.repeat(m[..., None], 3, -1)
     return composite(clipped, seen, registration, K, size).irradiance[..., 0]
 
 
