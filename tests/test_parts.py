@@ -40,9 +40,11 @@ def test_a_killed_render_resumes_and_matches_an_uninterrupted_one(tmp_path, caps
     proc = subprocess.Popen([sys.executable, "-m", "camarray.cli", *RENDER, "--out", killed],
                             start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     parts_dir = os.path.join(killed, PARTS_DIR)
-    deadline = time.monotonic() + 120
+    deadline = time.monotonic() + 120  # until a part is renamed into place (a .partial- directory whose
+    # manifest is written but not yet renamed looks done, and is dropped on resume: killing then resumes nothing)
     while time.monotonic() < deadline and proc.poll() is None:
-        if os.path.isdir(parts_dir) and any(part_is_done(os.path.join(parts_dir, e)) for e in os.listdir(parts_dir)):
+        if os.path.isdir(parts_dir) and any(part_is_done(os.path.join(parts_dir, e))
+                                             for e in os.listdir(parts_dir) if ".partial-" not in e):
             break
         time.sleep(0.05)
     assert proc.poll() is None, "the render finished before it could be killed: give it more work"
