@@ -21,7 +21,8 @@ from evaluation.truth import (
     reference_depth,
 )
 
-__all__ = ["score_apertures", "score_hybrid", "subject_disc_mask", "contrast_gain", "score_focal_stack",
+__all__ = ["score_apertures", "score_hybrid", "subject_disc_mask", "contrast_gain", "score_focal_stack", "score_matte",
+           "stray_share", "MIXED_BAND_PX", "STRAY_PX",
            "IN_FOCUS_PX"]
 
 IN_FOCUS_PX = 1.0  #: a point is in a synthetic aperture's focus when no camera sees it farther than this from the reference, px
@@ -134,3 +135,48 @@ def score_focal_stack(capture_dir: str, instant_s: float, colour_map: np.ndarray
             "psnr_in_focus_db": psnr_db(shown[z], ideal, sharp[z]) if sharp[z].any() else None,  # nothing there
             "psnr_same_pixels_elsewhere_db": float(np.mean(others)) if others else None}
     return {"truth_time_s": t, "in_focus_px": IN_FOCUS_PX, "methods": methods}
+
+
+MIXED_BAND_PX = 2  #: a matte is also scored without the pixels this close to the true silhouette's edge (the
+#: unknown band of a trimap, as matting benchmarks leave it out): the truth's ids come from each pixel's centre
+#: ray, while a camera's pixel mixes its whole footprint and demosaicing spreads an edge over its 3×3
+#: neighbours, so an edge pixel that is part leaf, part moving subject varies and is counted a leaf. Measured
+#: on the foliage through a 2×3 grid (frame 20): 63 % of the leaf pixels the whole-second matte took lie within
+#: 1 px of the subject, 76 % within 2 px
+STRAY_PX = 3  #: a matted picture's pixel farther than this from the subject's true silhouette shows no subject
+
+
+def _edge_band(mask: np.ndarray, px: int) -> np.ndarray:
+    import cv2  # noqa: PLC0415
+
+    k = np.ones((2 * px + 1, 2 * px + 1), np.uint8)
+    m = mask.astype(np.uint8)
+    return (cv2.dilate(m, k) > 0) & ~(cv2.erode(m, k) > 0)
+
+
+def score_matte(estimated: np.ndarray, true_matte: np.ndarray, ids: np.ndarray, occluder_id: int) -> dict:
+    """A camera's matte (H, W bool) against its true matte (where it sees a subject, from the truth's ids at
+    the same instant): precision and recall on every pixel and without the mixed band (:data:`MIXED_BAND_PX`),
+    and its false positives by what the pixel shows: the occluder (its edges against the subject; trembling
+    leaves) or the backdrop (where the subject was at other instants of the matte's window; its moving shadow)."""
+    out = {}
+    for name, care in (("all_pixels", np.ones_like(true_matte)), ("without_mixed_band", ~_edge_band(true_matte, MIXED_BAND_PX))):
+        e, t = estimated & care, true_matte & care
+        out[name] = {"precision": float((e & t).sum() / max(e.sum(), 1)), "recall": float((e & t).sum() / max(t.sum(), 1))}
+    false = estimated & ~true_matte
+    out["false_positive_share"] = {"occluder": float((false & (ids == occluder_id)).sum() / max(estimated.sum(), 1)),
+                                   "backdrop_and_other": float((false & (ids != occluder_id)).sum() / max(estimated.sum(), 1))}
+    return out
+
+
+def stray_share(weight: np.ndarray, subject: np.ndarray) -> dict:
+    """Of a matted picture's pixels that any matted ray reached (``weight`` > 0), the share farther than
+    :data:`STRAY_PX` from the subject's true silhouette (``subject``, at the picture's instant): the halo
+    and the confetti of leaves and backdrop that passed a matte — and that share of the whole picture."""
+    import cv2  # noqa: PLC0415
+
+    near = cv2.dilate(subject.astype(np.uint8), np.ones((2 * STRAY_PX + 1,) * 2, np.uint8)) > 0
+    reached = weight > 0
+    stray = reached & ~near
+    return {"of_reached": float(stray.sum() / max(reached.sum(), 1)), "of_picture": float(stray.mean()),
+            "upper_half_of_picture": float(stray[: stray.shape[0] // 2].mean())}

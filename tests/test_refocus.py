@@ -247,6 +247,52 @@ def test_temporal_mattes_find_a_moving_textured_patch_and_not_the_noise():
     assert matte[outside].mean() < 0.01
 
 
+def test_a_windowed_matte_follows_a_moving_disc_where_the_whole_capture_covers_its_sweep():
+    """A textured disc crossing a still, noisy background at 1 px per frame: the matte over every frame
+    covers its 30 px sweep (the paper's, SIG05 §6.1), the matte over ±2 frames around frame 15 its place at
+    that frame, scored against the disc's true matte there (precision and recall)."""
+    from pipeline.aperture.matting import temporal_mattes
+
+    rng = np.random.default_rng(3)
+    h, w, t, r = 48, 96, 30, 9
+    background = rng.uniform(60, 180, (h, w))
+    texture = rng.uniform(20, 240, (2 * r + 1, 2 * r + 1))  # moves with the disc
+    yy, xx = np.mgrid[-r:r + 1, -r:r + 1]
+    disc = xx ** 2 + yy ** 2 <= r ** 2
+    frames, truth = np.empty((t, h, w, 3)), np.zeros((t, h, w), bool)
+    for i in range(t):
+        img = background.copy()
+        cx = 20 + i
+        patch = img[24 - r:24 + r + 1, cx - r:cx + r + 1]
+        patch[disc] = texture[disc]
+        truth[i, 24 - r:24 + r + 1, cx - r:cx + r + 1] = disc
+        frames[i] = (img + rng.normal(0, 1, img.shape) * np.sqrt(1 + 0.05 * img))[..., None]
+
+    def scores(matte, k):
+        m = matte > 0
+        return (m & truth[k]).sum() / max(m.sum(), 1), (m & truth[k]).sum() / truth[k].sum()
+
+    p_whole, r_whole = scores(temporal_mattes({0: frames})[0], 15)
+    p_win, r_win = scores(temporal_mattes({0: frames}, at=15, window=2)[0], 15)
+    assert r_whole > 0.95 and p_whole < 0.45  # the sweep: about (2r + 1) × 48 px for a disc of π r²
+    assert r_win > 0.9 and p_win > 0.75, (p_win, r_win)
+    # at the capture's first frame the window is shifted inwards (frames 0..4), not cut short
+    p0, r0 = scores(temporal_mattes({0: frames}, at=0, window=2)[0], 0)
+    assert r0 > 0.85 and p0 > 0.6, (p0, r0)
+
+
+def test_a_matte_window_the_capture_cannot_hold_is_refused_in_one_line():
+    from common.errors import SensorError
+    from pipeline.aperture.matting import window_frames
+
+    assert window_frames(30, 0, 2) == slice(0, 5) and window_frames(30, 29, 2) == slice(25, 30)
+    assert window_frames(30, 10, None) == slice(0, 30) and window_frames(30, 10, 3) == slice(7, 14)
+    for frames, at, window in ((30, 0, 1), (10, 0, 5), (30, 30, 2), (30, None, 2)):
+        with pytest.raises(SensorError) as e:
+            window_frames(frames, at, window)
+        assert "\n" not in str(e.value)
+
+
 def test_matted_refocus_with_every_matte_one_is_the_plain_mean():
     from pipeline.aperture.matting import matted_refocus
     from pipeline.aperture.refocus import refocus
@@ -290,7 +336,7 @@ def test_camarray_sap_foliage_end_to_end_on_a_small_rig(tmp_path):
     assert 0.7 < sig["plain"]["measured_gain"] / sig["plain"]["predicted_k_over_n"] < 1.4, sig
     assert m["single_camera"]["psnr_subject_db"] < m["plain_sap"]["psnr_subject_db"]
     # the reference camera's matte is mostly subject, not backdrop (measured precision 0.80, recall 0.59)
-    mv = scores["matte_vs_true_reference"]
+    mv = scores["matte_vs_true_reference"]["all_pixels"]
     assert mv["precision"] > 0.6 and mv["recall"] > 0.4, mv
     snr = scores["snr"]  # averaging lowers the sensor's noise by about √N (plain) and √K (matted), §6.1
     for name, key in (("plain", "predicted_gain_sqrt_n"), ("matted", "predicted_gain_sqrt_k")):

@@ -48,6 +48,9 @@ def add_parsers(sub) -> dict:
     p.add_argument("--out", required=True, help="run directory (renders and calibration are reused)")
     p.add_argument("--depth", type=float, default=None, help="focus, m (default: the object plane)")
     p.add_argument("--frame", type=int, default=0, help="the frame the pictures are made from (default %(default)s)")
+    p.add_argument("--matte-window", type=int, default=0, metavar="N",
+                   help="each camera's matte from the temporal variance over ±N frames around --frame (0, the "
+                        "default: over every frame, SIG05 §6.1's each second)")
     p.add_argument("--sensor", default=DEFAULT_SENSOR, help="sensor preset (default %(default)s)")
     p.add_argument("--sensor-seed", type=int, default=0)
     p.add_argument("--quiet", action="store_true")
@@ -97,9 +100,16 @@ def _sap(args) -> int:
     if args.scene != "foliage":
         raise ConfigError(f"camarray sap {args.scene}: only the foliage scene has its occluder-free truth; use "
                           "camarray sap foliage (camarray refocus works on any capture)")
+    from pipeline.aperture.matting import window_frames  # noqa: PLC0415
+
     cfg = capture_config_from_args(args)
+    window = args.matte_window or None
+    frames = int(cfg.duration_s * cfg.timing.fps + 1e-9)
+    if window is not None and 0 <= args.frame < frames:  # before anything is rendered (--frame: run_foliage)
+        window_frames(frames, args.frame, window)
     check_writable(args.out)
-    run_foliage(args.out, cfg, args.depth, args.frame, args.sensor, args.sensor_seed, progress=not args.quiet)
+    run_foliage(args.out, cfg, args.depth, args.frame, args.sensor, args.sensor_seed, progress=not args.quiet,
+                matte_window=window)
     with open(os.path.join(args.out, "scores.md")) as f:
         print(f.read(), end="")
     return 0

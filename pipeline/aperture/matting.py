@@ -12,7 +12,12 @@ the noise alone gives at their brightness:
 * a pixel is **moving** where its variance is more than ``factor`` (default 6) times that expected noise
   variance: with N frames a noise-only variance has a relative spread of √(2/(N−1)) (0.26 at 30 frames), so
   6× lies about 19 spreads above it;
-* the matte is opened by a 3×3 square: what moves is a surface, not a lone pixel or a one-pixel line.
+* the matte is opened by a 3×3 square: what moves is a surface, not a lone pixel or a one-pixel line;
+* the variance is taken over every frame of the capture (``window=None``: the paper's "each second of input
+  video", so a subject's matte covers its whole sweep over the second), or over ``2·window + 1`` frames
+  centred on one frame (shifted inwards at the capture's ends), so that it follows the subject in time. A
+  shorter window sweeps less but loses the subject wherever it pauses (a swaying figure at its turning
+  points moves < 1 px over several frames): ``camarray sap`` measures both against the true matte.
 
 :func:`matted_refocus` then combines, for one frame, Σ_k warp(m_k·I_k) / Σ_k warp(m_k): every camera
 contributes only where its ray passed between the leaves (pixels no camera matted stay black, as in the
@@ -23,13 +28,16 @@ from __future__ import annotations
 
 import numpy as np
 
+from common.errors import SensorError
 from pipeline.aperture.refocus import FocalPlane, refocus_homographies, warp_views
 from pipeline.calibration.file import Calibration
 
-__all__ = ["temporal_mattes", "matted_refocus", "MATTE_FACTOR", "noise_curve"]
+__all__ = ["temporal_mattes", "matted_refocus", "MATTE_FACTOR", "noise_curve", "window_frames", "MIN_WINDOW_FRAMES"]
 
 MATTE_FACTOR = 6.0  #: moving where the temporal variance exceeds this many times the noise's
 BINS = 32  #: brightness bins of the measured noise curve
+MIN_WINDOW_FRAMES = 5  #: fewer frames give a noise-only variance a relative spread over 0.7 (√(2/(N−1))): a 6× test
+#: would no longer lie many spreads above the noise
 
 
 def noise_curve(mean: np.ndarray, variance: np.ndarray, frames: int, bins: int = BINS) -> np.ndarray:
@@ -58,15 +66,34 @@ def noise_curve(mean: np.ndarray, variance: np.ndarray, frames: int, bins: int =
     return np.maximum(a + b * mean, float(np.min(y[keep])) if keep.any() else 1e-12)
 
 
-def temporal_mattes(frames: dict[int, np.ndarray], factor: float = MATTE_FACTOR) -> dict[int, np.ndarray]:
-    """Per camera, (H, W) float mattes (1 moving, 0 still) from its (T, H, W, 3) colour-corrected frames;
-    opened by a 3×3 square, so that lone pixels and one-pixel lines (noise; the renderer's noise along the
-    edges of still leaves) do not pass."""
+def window_frames(frames: int, at: int | None, window: int | None) -> slice:
+    """The frames a matte's variance is taken over: all ``frames`` (``window`` None), or the ``2·window + 1``
+    centred on frame ``at``, shifted inwards where they would run past the capture's first or last frame."""
+    if window is None:
+        return slice(0, frames)
+    n = 2 * window + 1
+    if window < 0 or n < MIN_WINDOW_FRAMES or n > frames:
+        raise SensorError(f"a matte window of ±{window} frames needs {MIN_WINDOW_FRAMES}..{frames} frames in all "
+                          f"(the capture has {frames}); give --matte-window {(MIN_WINDOW_FRAMES - 1) // 2}.."
+                          f"{(frames - 1) // 2}, or 0 for every frame")
+    if at is None or not 0 <= at < frames:
+        raise SensorError(f"a windowed matte needs the frame it is centred on (0..{frames - 1}), not {at}")
+    start = min(max(at - window, 0), frames - n)
+    return slice(start, start + n)
+
+
+def temporal_mattes(frames: dict[int, np.ndarray], factor: float = MATTE_FACTOR, at: int | None = None,
+                    window: int | None = None) -> dict[int, np.ndarray]:
+    """Per camera, (H, W) float mattes (1 moving, 0 still) from its (T, H, W, 3) colour-corrected frames,
+    over all of them or over ±``window`` frames around frame ``at`` (:func:`window_frames`); opened by a 3×3
+    square, so that lone pixels and one-pixel lines (noise; the renderer's noise along the edges of still
+    leaves) do not pass."""
     import cv2  # noqa: PLC0415
 
     out = {}
     for k, stack in frames.items():
         s = np.asarray(stack, np.float64).mean(-1)  # (T, H, W) brightness
+        s = s[window_frames(len(s), at, window)]
         mean, var = s.mean(0), s.var(0, ddof=1)
         moving = (var > factor * noise_curve(mean, var, len(s))).astype(np.uint8)
         out[k] = cv2.morphologyEx(moving, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8)).astype(np.float32)

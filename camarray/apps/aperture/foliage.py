@@ -41,11 +41,18 @@ from camarray.apps.pictures import (
     write_scores,
 )
 from common.errors import ConfigError
-from evaluation.aperture import contrast_gain, score_apertures
+from evaluation.aperture import (
+    MIXED_BAND_PX,
+    STRAY_PX,
+    contrast_gain,
+    score_apertures,
+    score_matte,
+    stray_share,
+)
 from evaluation.truth import load_ground_truth
-from pipeline.aperture.matting import matted_refocus, temporal_mattes
+from pipeline.aperture.matting import MIN_WINDOW_FRAMES, matted_refocus, temporal_mattes
 from pipeline.aperture.refocus import FocalPlane, refocus
-from scenes.foliage import SUBJECT_IDS
+from scenes.foliage import LEAVES_ID, SUBJECT_IDS
 from sensors.presets import DEFAULT_SENSOR
 from simulator.capture import ensure_capture
 from simulator.config import CaptureConfig
@@ -56,7 +63,8 @@ _log = logger("sap")
 
 
 def run_foliage(out: str, base: CaptureConfig, depth_m: float | None = None, frame: int = 0,
-                preset: str = DEFAULT_SENSOR, sensor_seed: int = 0, progress: bool = True) -> dict:
+                preset: str = DEFAULT_SENSOR, sensor_seed: int = 0, progress: bool = True,
+                matte_window: int | None = None) -> dict:
     cfg = dataclasses.replace(base, scene="foliage")
     if frame < 0 or (frame + 1) / cfg.timing.fps > cfg.duration_s + 1e-9:
         raise ConfigError(f"--frame {frame}: {cfg.duration_s:g} s at {cfg.timing.fps:g} fps has frames 0.."
@@ -72,7 +80,7 @@ def run_foliage(out: str, base: CaptureConfig, depth_m: float | None = None, fra
             ground_truth=True)
     cal, calibration = ensure_calibration(paths["capture"], preset, sensor_seed, progress, log=_log)
     capture = os.path.relpath(sense(paths["capture"], cal, preset, sensor_seed, progress=progress), paths["capture"])
-    host_side = host_pictures(paths["capture"], capture, frame, depth_m)  # the pipeline: host-side data only
+    host_side = host_pictures(paths["capture"], capture, frame, depth_m, matte_window)  # host-side data only
     host, views, mattes, n_frames = host_side["host"], host_side["views"], host_side["mattes"], host_side["frames"]
     cameras, depth, ref = sorted(views), host_side["depth_m"], cal.reference
     plane = FocalPlane(depth)
@@ -86,10 +94,12 @@ def run_foliage(out: str, base: CaptureConfig, depth_m: float | None = None, fra
     pictures = {"single_camera": (views[ref], true_matte), "plain_sap": (plain, plain_w > 0),
                 "matted_sap": (matted, matted_w > 0)}
     scores, ideal, subject = score_apertures(paths["truth"], instant, colour_map, SUBJECT_IDS, pictures)
-    est = mattes[ref] > 0
     scores.update({"depth_m": depth, "frame": frame, "frames": n_frames, "cameras": len(cameras),
-                   "matte_vs_true_reference": {"precision": float((est & true_matte).sum() / max(est.sum(), 1)),
-                                               "recall": float((est & true_matte).sum() / max(true_matte.sum(), 1))},
+                   "matte_window_frames": matte_window,
+                   "matte_vs_true_reference": score_matte(mattes[ref] > 0, true_matte, leaves_gt.ids[j], LEAVES_ID),
+                   "matte_windows": _matte_windows(host_side["reference_series"], frame, true_matte,
+                                                   leaves_gt.ids[j]),
+                   "stray": stray_share(matted_w, subject),
                    "matted_fraction_mean": float(np.mean([m.mean() for m in mattes.values()])),
                    "seed": cfg.seed, "sensor_seed": sensor_seed})
     scores["snr"] = _noise_gains(paths["capture"], cal, preset, sensor_seed, frame, plane, mattes, subject)
@@ -105,22 +115,41 @@ def run_foliage(out: str, base: CaptureConfig, depth_m: float | None = None, fra
     return scores
 
 
-def host_pictures(capture_dir: str, capture: str, frame: int = 0, depth_m: float | None = None) -> dict:
+def host_pictures(capture_dir: str, capture: str, frame: int = 0, depth_m: float | None = None,
+                  matte_window: int | None = None) -> dict:
     """The pipeline's part of ``camarray sap``, from what the host has alone — ``capture_dir``'s
     ``calibration.json`` and its host-side capture ``capture`` (streamed frames): every camera's temporal
-    matte over the capture, and frame ``frame``'s plain and matted synthetic apertures focused at ``depth_m``
-    (default: the calibration's object plane), each (picture, weight). Runs with every truth file deleted."""
+    matte over the capture (or over ±``matte_window`` frames around ``frame``), and frame ``frame``'s plain
+    and matted synthetic apertures focused at ``depth_m`` (default: the calibration's object plane), each
+    (picture, weight). Runs with every truth file deleted."""
     by_frame, cal, host = load_frames(capture_dir, None, capture)
     n_frames = len(by_frame)
     if not 0 <= frame < n_frames:
         raise ConfigError(f"--frame {frame}: the capture has frames 0..{n_frames - 1}")
     stacks = [by_frame[f] for f in range(n_frames)]
-    mattes = temporal_mattes({k: np.stack([s[k] for s in stacks]) for k in sorted(stacks[0])})
+    series = {k: np.stack([s[k] for s in stacks]) for k in sorted(stacks[0])}
+    mattes = temporal_mattes(series, at=frame, window=matte_window)
     depth = depth_m or float(cal.object_distance_m)
     views = stacks[frame]
     return {"host": host, "views": views, "mattes": mattes, "frames": n_frames, "depth_m": depth,
+            "reference_series": series[cal.reference],
             "plain_sap": refocus(views, cal, FocalPlane(depth), "mean"),
             "matted_sap": matted_refocus(views, mattes, cal, FocalPlane(depth))}
+
+
+MATTE_WINDOWS = (None, 10, 5, 2)  #: the reference camera's matte is scored over these windows, ±frames (None:
+#: the whole capture, the paper's), whichever one the pictures use
+
+
+def _matte_windows(series: np.ndarray, frame: int, true_matte: np.ndarray, ids: np.ndarray) -> dict:
+    """The reference camera's matte at ``frame`` over each of :data:`MATTE_WINDOWS` that the capture's length
+    allows, scored against its true matte: what a shorter window gains in precision and loses in recall."""
+    out = {}
+    for w in MATTE_WINDOWS:
+        if w is None or MIN_WINDOW_FRAMES <= 2 * w + 1 <= len(series):
+            m = temporal_mattes({0: series}, at=frame, window=w)[0] > 0
+            out["whole" if w is None else f"±{w}"] = score_matte(m, true_matte, ids, LEAVES_ID)
+    return out
 
 
 def _noise_gains(capture_dir: str, cal, preset: str, sensor_seed: int, frame: int, plane: FocalPlane,
@@ -164,10 +193,27 @@ def _write(out: str, scores: dict, pictures: dict, ideal: np.ndarray, matte: np.
     lines = markdown_table(["method", "PSNR subject dB", "SSIM subject", "visible fraction"],
                            [[name, f"{s['psnr_subject_db']:.2f}", f"{s['ssim_subject']:.3f}", f"{s['visible_fraction']:.3f}"]
                             for name, s in scores["methods"].items()])
-    m = scores["matte_vs_true_reference"]
+    m, st = scores["matte_vs_true_reference"], scores["stray"]
+    window = scores["matte_window_frames"]
     lines += ["", f"Focused at {scores['depth_m']:g} m, frame {scores['frame']} of {scores['frames']}, "
-              f"{scores['cameras']} cameras. Reference camera's matte against its true matte: precision "
-              f"{m['precision']:.3f}, recall {m['recall']:.3f}; mean matted fraction {scores['matted_fraction_mean']:.3f}.",
+              f"{scores['cameras']} cameras; mattes from the temporal variance over "
+              + ("every frame (SIG05 §6.1: each second)" if window is None else f"±{window} frames around frame {scores['frame']}")
+              + f". Reference camera's matte against its true matte: precision {m['all_pixels']['precision']:.3f}, "
+              f"recall {m['all_pixels']['recall']:.3f}; mean matted fraction {scores['matted_fraction_mean']:.3f}. "
+              f"Of the matted picture's reached pixels, {st['of_reached']:.3f} lie more than {STRAY_PX} px from the "
+              f"subject (halo and leaf confetti: {st['of_picture']:.3f} of the picture, {st['upper_half_of_picture']:.3f} "
+              "of its upper half).",
+              "", "The reference camera's matte over shorter windows (SIG05 §6.1 takes each second), against its "
+              f"true matte at frame {scores['frame']}; without the mixed band: the pixels within {MIXED_BAND_PX} px of "
+              "the true silhouette's edge left out (the truth's ids are each pixel's centre ray); false positives, "
+              "as a share of the matte, by what the pixel shows at that instant:", "",
+              *markdown_table(["window", "precision", "recall", "precision without mixed band", "recall without mixed band",
+                               "false: a leaf", "false: backdrop"],
+                              [[name, f"{r['all_pixels']['precision']:.3f}", f"{r['all_pixels']['recall']:.3f}",
+                                f"{r['without_mixed_band']['precision']:.3f}", f"{r['without_mixed_band']['recall']:.3f}",
+                                f"{r['false_positive_share']['occluder']:.3f}",
+                                f"{r['false_positive_share']['backdrop_and_other']:.3f}"]
+                               for name, r in scores["matte_windows"].items()]),
               "", f"Noise (SIG05 §6.1), measured by exposing frame {scores['frame']} twice: single camera "
               f"{scores['snr']['noise_dn']['single_camera']:.2f} DN; plain SAP {scores['snr']['noise_dn']['plain_sap']:.2f} DN "
               f"(gain {scores['snr']['plain']['measured_gain']:.1f}, √N predicts {scores['snr']['plain']['predicted_gain_sqrt_n']:.1f}); "
