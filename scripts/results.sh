@@ -57,7 +57,7 @@ mkdir -p results/mosaic
 cp out/mosaic/{mosaic.png,errors.png,scores.md,scores.json} results/mosaic/
 cp out/mosaic-plan-10/plan.json results/mosaic/plan-10.json
 
-# results/view-interpolation/: virtual views at any (x, y, t) of the wide rig, flow | blend | cross-dissolve
+# results/view-interpolation/: virtual views at any (x, y, t) of the wide rig, flow | blend | the dissolves
 # against the truth, for the ball and the spinning top, with the sampling plots (SIG05 §5; 20 minutes)
 for scene in ball top; do
   $C interpolate "$scene" --out "out/interpolate-$scene" --quiet

@@ -45,16 +45,21 @@ def test_the_run_writes_its_pictures_videos_and_scores(run):
     assert "| flow |" in stdout  # the table is printed
     scores = json.loads((out / "scores.json").read_text())
     m = scores["methods"]
-    assert set(m) == {"flow", "blend", "cross-dissolve"}
+    assert set(m) == {"flow", "blend", "one-camera dissolve", "synchronous dissolve"}
     assert_traced(out, scores, "scores.md", "comparison.png")
     for s in m.values():
-        assert np.isfinite([s["ie_dn"], s["nie"], s["flip"]]).all() and s["covered"] > 0.5
+        assert np.isfinite([s["ie_dn"], s["nie"], s["flip"], s["ghost_ie_dn"]]).all() and s["covered"] > 0.5
+    # every method is scored on the same pixels
+    assert len({s["covered"] for s in m.values()}) == 1
+    # the ghost IE reaches beyond the subject's pixels, so the subject's ghosts weigh in it
+    assert all(s["ghost_ie_dn"] != s["ie_subject_dn"] for s in m.values())
+    assert "Ordering on the subject's ghosting by ghost IE" in (out / "scores.md").read_text()
     # the flow finds the subject's correspondences: its error is well below that of not warping at all
     assert m["flow"]["endpoint_error_subject_px"] < 0.5 * m["blend"]["endpoint_error_subject_px"]
     assert m["flow"]["ie_subject_dn"] < m["blend"]["ie_subject_dn"]
-    # and below the cross-dissolve of one camera's frames (SIG05 fig. 10; measured IE 9.1 against 13.4 DN,
-    # 6.9 against 23.3 DN on the ball)
-    assert m["flow"]["ie_dn"] < m["cross-dissolve"]["ie_dn"] and m["flow"]["ie_subject_dn"] < m["cross-dissolve"]["ie_subject_dn"]
+    # and below the dissolves of one camera's frames (SIG05 fig. 10), on all pixels and on the subject's ghosting
+    for dissolve in ("one-camera dissolve", "synchronous dissolve"):
+        assert m["flow"]["ie_dn"] < m[dissolve]["ie_dn"] and m["flow"]["ghost_ie_dn"] < m[dissolve]["ghost_ie_dn"]
     # every camera frame of the tiled capture carries its truth: depth, ids and motion vectors
     manifest = json.loads((out / "tiled" / "manifest.json").read_text())
     assert all(os.path.exists(out / "tiled" / f["truth_path"]) for f in manifest["frames"])

@@ -242,7 +242,7 @@ def _mosaic(payload: dict, cfg, _value) -> tuple[str, dict]:
 
 def _interpolate(payload: dict, cfg, views) -> tuple[str, dict]:
     """``camarray interpolate`` into ``interpolate/`` at ``views`` ([(x, y, t s)]; True: its random views),
-    without videos: flow, blend and the cross-dissolve against the truth at each view, averaged. Needs a
+    without videos: flow, blend and the two dissolves against the truth at each view, averaged. Needs a
     grid rig, a rigid subject (the ball or the blocks) and three frame periods."""
     from camarray.apps.viewinterp.run import check_interpolation, run_interpolation  # noqa: PLC0415
     from common.errors import ConfigError  # noqa: PLC0415

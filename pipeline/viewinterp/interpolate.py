@@ -168,8 +168,8 @@ class ArrayViews:
                     method: str = "flow", flow_params=None) -> Interpolated:
         """The virtual view at normalised (x, y) and time ``t`` **seconds** from the ``images`` {(camera, frame):
         colour-corrected float DN}: ``"flow"`` (multibaseline spatiotemporal flow, then the barycentric blend of
-        the four warped sources), ``"blend"`` (the barycentric blend alone) or ``"cross-dissolve"`` (the
-        camera nearest (x, y): its frames before and after t, dissolved)."""
+        the four warped sources), ``"blend"`` (the barycentric blend alone) or ``"cross-dissolve"`` (fig. 10a's
+        dissolve of one camera: :meth:`dissolve_pair`)."""
         from pipeline.viewinterp import stflow  # noqa: PLC0415
 
         if method not in METHODS:
@@ -199,7 +199,11 @@ class ArrayViews:
                             offsets, taus)
 
     def dissolve_pair(self, x: float, y: float, t: float) -> tuple[list[int], np.ndarray]:
-        """The camera nearest (x, y) and its two frames around ``t``, weighted by nearness in time."""
+        """SIG05 fig. 10(a)'s "cross-dissolve between two subsequent frames" of one 30 Hz camera: the camera
+        nearest the view's normalised (x, y) (ties: the lower index), and of its own frames (its own stream,
+        whatever its trigger phase: no other camera's frame is used, however near in time) the last whose
+        sample instant is at or before ``t`` (s) and the next after it, weighted 1 − a and a, a = (t − t₀)/(t₁ − t₀)
+        (linear in time). Returns their indices into :attr:`frames` and the weights."""
         cams = sorted({f.camera for f in self.frames})
         near = min(cams, key=lambda k: (np.hypot(*(self.positions[k] - [x, y])), k))
         own = sorted((self.sample_time_s(f), i) for i, f in enumerate(self.frames) if f.camera == near)

@@ -12,10 +12,16 @@
    * ``flow``: the Delaunay tetrahedron's four sources, multibaseline spatiotemporal flow (parallax d and
      motion (u, v) separated, :mod:`pipeline.viewinterp.stflow`), warped and blended with their barycentric weights;
    * ``blend``: the same four sources blended without flow (fig. 10b);
-   * ``cross-dissolve``: synchronous triggers: the nearest camera's frames before and after t (fig. 10a).
-4. Scores against the truth rendered at each virtual (x, y, t) (:mod:`evaluation.viewinterp`): IE, NIE, FLIP
-   and the flow's endpoint error against the true correspondences: ``DIR/scores.md``, ``scores.json``;
-   ``DIR/comparison.png`` (truth | flow | blend | cross-dissolve at several views); the videos
+   * ``one-camera dissolve`` (fig. 10a, "a cross-dissolve between two subsequent frames" of one 30 Hz camera):
+     of the tiled capture, the camera nearest (x, y), its own two subsequent frames before and after t,
+     weighted linearly in time (:meth:`ArrayViews.dissolve_pair`);
+   * ``synchronous dissolve``: the same dissolve of the synchronous capture (every camera triggered at once).
+   The two dissolves differ only in the camera's trigger phase, so over random views they should score alike.
+4. Scores against the truth rendered at each virtual (x, y, t) (:mod:`evaluation.viewinterp`), over the pixels
+   the truth and every method cover: IE, NIE, FLIP, the ghost IE around the subject and the flow's endpoint
+   error against the true correspondences: ``DIR/scores.md``, ``scores.json``; ``DIR/comparison.png`` (truth
+   and each method at several views, every panel masked to the same scored pixels, the rest
+   :data:`camarray.apps.pictures.UNMEASURED_RGB`); the videos
    ``DIR/time_dilation.mp4`` (slow motion seen from a camera moving across the array) and
    ``DIR/bullet_time.mp4`` (time stopped, the camera sweeping); and the sampling plots (``DIR/sampling/``).
 """
@@ -36,19 +42,28 @@ from camarray.apps.common import (
     markdown_table,
     sense,
 )
-from camarray.apps.pictures import contact_sheet, u8, write_mp4, write_png, write_scores
+from camarray.apps.pictures import (
+    UNMEASURED_RGB,
+    contact_sheet,
+    legend,
+    u8,
+    write_mp4,
+    write_png,
+    write_scores,
+)
 from camarray.apps.viewinterp.sampling import run_sampling
 from common.errors import ConfigError
 from common.jsonio import read_json, write_json
 from pipeline.aperture.hybrid import normalise_exposure
-from pipeline.viewinterp.interpolate import METHODS, ArrayViews, SourceFrame
+from pipeline.viewinterp.interpolate import ArrayViews, SourceFrame
 from pipeline.viewinterp.sampling import synchronous_phases, tiled_phases, time_step_s
 from sensors.presets import DEFAULT_SENSOR
 from simulator.capture import ensure_capture
 from simulator.config import RIG_PRESET_TABLE, CaptureConfig
 from simulator.layouts import grid_holes
 
-__all__ = ["run_interpolation", "load_host_views", "check_interpolation", "centre_block", "RUN_KIND", "DEFAULT_BLOCK", "TRIGGERS", "SCENES"]
+__all__ = ["run_interpolation", "load_host_views", "check_interpolation", "centre_block", "RUN_KIND", "DEFAULT_BLOCK", "TRIGGERS", "SCENES",
+           "MADE_BY"]
 
 RUN_KIND = "camarray-interpolation"
 SCENES = ("ball", "top")  #: the subjects with rigid motion (the truth's correspondences are exact)
@@ -63,6 +78,13 @@ Z_NEAR_M = 0.8  #: the subject stands this far in front of the reference plane (
 #: eq. 1's near limit (the wall behind it, 0.7 m behind the plane, is the far one)
 SPEED_M_S = 2.0  #: eq. 1's top speed, m/s: the ball's flight (the top's rim spins at ≈ 3.8 m/s, its glide 0.5)
 SEED = 0  #: the views scored
+#: every scored method: (the capture it is made from, the host's method) — SIG05 fig. 10 (c), (b), (a), and the
+#: same one-camera dissolve of the synchronous capture as a second baseline
+MADE_BY = {"flow": ("tiled", "flow"), "blend": ("tiled", "blend"), "one-camera dissolve": ("tiled", "cross-dissolve"),
+           "synchronous dissolve": ("synchronous", "cross-dissolve")}
+#: the pictures' key: every panel shows the same pixels, and what UNMEASURED_RGB marks
+SCORED_KEY = ("every panel shows the same pixels: those the truth and every method cover, the scored ones",
+              "the rest (not scored)")
 
 
 _log = logger("interpolate")
@@ -112,8 +134,8 @@ def _host_views(capture_dir: str, capture: str, cal_path: str, spacing_m: float,
 
 
 def _pick_views(tiled: ArrayViews, sync: ArrayViews, n: int, rng: np.random.Generator) -> list[tuple]:
-    """``n`` random views (x, y, t s) that both captures can make: inside the tiled samples' hull, a frame of
-    the nearest synchronous camera on either side, half a spacing inside the block."""
+    """``n`` random views (x, y, t s) that every method can make: inside the tiled samples' hull, a frame of
+    the nearest camera on either side in each capture, half a spacing inside the block."""
     xy = tiled.captured_positions
     lo, hi = xy.min(0) + 0.5, xy.max(0) - 0.5
     t_lo, t_hi = tiled.samples[:, 2].min() * tiled.time_step_s, tiled.samples[:, 2].max() * tiled.time_step_s
@@ -122,6 +144,7 @@ def _pick_views(tiled: ArrayViews, sync: ArrayViews, n: int, rng: np.random.Gene
         v = (*rng.uniform(lo, hi), float(rng.uniform(t_lo, t_hi)))
         try:
             tiled.sampler.sources((v[0], v[1], v[2] / tiled.time_step_s))
+            tiled.dissolve_pair(*v)
             sync.dissolve_pair(*v)
         except ValueError:
             continue
@@ -172,12 +195,15 @@ def run_interpolation(scene: str, out: str, base: CaptureConfig, block: tuple[in
     views = _check_views(tiled, sync, at) if at else _pick_views(tiled, sync, n_views, np.random.default_rng(SEED))
     paths = _video_paths(tiled, sync, video_frames, 1.0 / fps)
 
+    hosts = {"tiled": (tiled, tiled_images), "synchronous": (sync, sync_images)}
+
     def make(view) -> dict:
-        t0 = time.perf_counter()
-        made = {"flow": tiled.interpolate(tiled_images, view, "flow")}
-        watch.add("flow per view", time.perf_counter() - t0)
-        made["blend"] = tiled.interpolate(tiled_images, view, "blend")
-        made["cross-dissolve"] = sync.interpolate(sync_images, view, "cross-dissolve")
+        made = {}
+        for name, (trigger, method) in MADE_BY.items():
+            t0 = time.perf_counter()
+            made[name] = hosts[trigger][0].interpolate(hosts[trigger][1], view, method)
+            if method == "flow":
+                watch.add("flow per view", time.perf_counter() - t0)
         return made
 
     _log(f"interpolating {len(views)} views and {sum(len(p) for p in paths.values())} video frames")
@@ -242,22 +268,25 @@ def _check_views(tiled: ArrayViews, sync: ArrayViews, at: list[tuple]) -> list[t
             raise ConfigError(f"--at {x:g},{y:g},{t:g} lies outside the captured views' convex hull (x {x0:.2f}…"
                               f"{x1:.2f}, y {y0:.2f}…{y1:.2f} camera spacings, t {t0 * tiled.time_step_s:.4f}…"
                               f"{t1 * tiled.time_step_s:.4f} s, less the hull's corners); choose a view inside it") from None
-        try:
-            sync.dissolve_pair(x, y, t)
-        except ValueError as exc:
-            raise ConfigError(f"--at {x:g},{y:g},{t:g}: {exc}") from None
+        for host in (tiled, sync):
+            try:
+                host.dissolve_pair(x, y, t)
+            except ValueError as exc:
+                raise ConfigError(f"--at {x:g},{y:g},{t:g}: {exc}") from None
     return [tuple(float(a) for a in v) for v in at]
 
 
 def _video_paths(tiled: ArrayViews, sync: ArrayViews, n: int, period_s: float) -> dict[str, list[tuple]]:
     """Time dilation: the camera glides along the middle row while (up to) one frame period passes; bullet
-    time: the same glide at one instant. Both inside both captures' samples, with a margin."""
+    time: the same glide at one instant. Both inside both captures' samples and between every camera's first
+    and last frame (each can be a dissolve's camera), with a margin."""
     if n < 2:
         return {}
     xy = tiled.captured_positions
     x0, x1 = xy[:, 0].min() + 0.5, xy[:, 0].max() - 0.5
     y = float(np.median(xy[:, 1]))
-    spans = [[h.sample_time_s(f) for f in h.frames] for h in (tiled, sync)]
+    spans = [[h.sample_time_s(f) for f in h.frames if f.camera == k] for h in (tiled, sync)
+             for k in {f.camera for f in h.frames}]
     lo, hi = max(min(t) for t in spans) + period_s / 9, min(max(t) for t in spans) - period_s / 9
     span = min(period_s, hi - lo)
     if span <= 0:
@@ -294,45 +323,85 @@ def _truth_label(view: tuple) -> str:
             f"{view[2] * 1e3:.1f} ms")
 
 
+def _panels(m: dict, truth, view: tuple) -> tuple[list[np.ndarray], list[str]]:
+    """One view's panels, truth first, then each method, each labelled; every panel shows only the pixels the
+    truth and every method cover (:func:`evaluation.viewinterp.common_mask`, the scored ones), the rest in
+    :data:`UNMEASURED_RGB`: one framing for all."""
+    from evaluation.viewinterp import common_mask  # noqa: PLC0415
+
+    mask = common_mask(truth, m)
+    tiles = []
+    for image in [truth.ideal] + [m[k].image for k in MADE_BY]:
+        tile = u8(image)
+        tile[~mask] = UNMEASURED_RGB
+        tiles.append(tile)
+    return tiles, [_truth_label(view), *MADE_BY]
+
+
+def _with_legend(sheet: np.ndarray) -> np.ndarray:
+    """A sheet with the key of its :data:`UNMEASURED_RGB` beneath."""
+    return np.concatenate([sheet, legend(sheet.shape[1], SCORED_KEY[0], ((UNMEASURED_RGB, SCORED_KEY[1]),))], 0)
+
+
 def _row(m: dict, truth, view: tuple) -> np.ndarray:
-    """One video frame: truth | flow | blend | cross-dissolve, labelled."""
-    labels = [_truth_label(view), *METHODS]
-    return contact_sheet([u8(truth.ideal)] + [u8(m[k].image) for k in METHODS], labels, cols=1 + len(METHODS))
+    """One video frame: truth and each method, labelled."""
+    tiles, labels = _panels(m, truth, view)
+    return _with_legend(contact_sheet(tiles, labels, cols=len(tiles)))
 
 
 def _pictures(out: str, views, made, truths) -> None:
     tiles, labels = [], []
     for v, m, t in list(zip(views, made, truths, strict=True))[:PICTURED_VIEWS]:
-        tiles += [u8(t.ideal)] + [u8(m[k].image) for k in METHODS]
-        labels += [_truth_label(v)] + list(METHODS)
-    write_png(os.path.join(out, "comparison.png"), contact_sheet(tiles, labels, cols=1 + len(METHODS)))
+        more, names = _panels(m, t, v)
+        tiles += more
+        labels += names
+    write_png(os.path.join(out, "comparison.png"), _with_legend(contact_sheet(tiles, labels, cols=1 + len(MADE_BY))))
 
 
 def _write(out: str, scores: dict) -> None:
+    from evaluation.viewinterp import EXPECTED_ORDER, GHOST_REACH_OF_WIDTH  # noqa: PLC0415
+
     def px(v) -> str:
         return "—" if v is None else f"{v:.2f}"
 
-    lines = markdown_table(["method", "IE (DN)", "NIE", "FLIP", "IE subject (DN)", "flow endpoint error subject (px)",
-                            "all (px)"],
+    lines = markdown_table(["method", "IE (DN)", "NIE", "FLIP", "IE subject (DN)", "ghost IE subject (DN)",
+                            "flow endpoint error subject (px)", "all (px)"],
                            [[name, f"{s['ie_dn']:.2f}", f"{s['nie']:.3f}", f"{s['flip']:.4f}", f"{s['ie_subject_dn']:.2f}",
-                             px(s.get("endpoint_error_subject_px")), px(s.get("endpoint_error_px"))]
+                             f"{s['ghost_ie_dn']:.2f}", px(s.get("endpoint_error_subject_px")),
+                             px(s.get("endpoint_error_px"))]
                             for name, s in scores["methods"].items()])
-    o = scores["ordering"]
-    lines += ["", f"Means over {scores['views']} virtual views (x, y in camera spacings from the reference camera, t "
+    o, n = scores["ordering"], scores["views"]
+    reach = GHOST_REACH_OF_WIDTH * scores["resolution"][0]
+    expected = " < ".join(EXPECTED_ORDER)
+    covered = np.mean([s["covered"] for s in scores["methods"].values()])
+
+    def verdict(ok: bool) -> str:
+        return "as expected" if ok else "NOT as expected"
+
+    lines += ["", f"Means over {n} virtual views (x, y in camera spacings from the reference camera, t "
               f"in s) of the {scores['scene']} scene, {scores['cameras']} cameras; Δt = "
               f"{scores['time_step_s'] * 1e3:.2f} ms (eq. 1: near {scores['z_near_m']} m, {scores['speed_m_s']} m/s, "
-              f"plane {scores['plane_m']} m).",
-              f"Ordering by IE (SIG05 fig. 10 expects flow < blend < cross-dissolve): {' < '.join(o['by_ie'])} "
-              f"({'as expected' if o['as_expected'] else 'NOT as expected'}).",
-              "Views won (lower IE, all pixels / the subject's): " + "; ".join(
-                  f"{pair} in {n} of {scores['views']} / {o['views_won']['ie_subject_dn'][pair]}"
-                  for pair, n in o["views_won"]["ie_dn"].items()) + ".",
+              f"plane {scores['plane_m']} m). Every method is scored on the same pixels, those the truth and all "
+              f"of them cover ({covered:.1%} of the view).",
+              "Methods: flow and blend (SIG05 fig. 10c, 10b) from the four sources of the tiled capture; "
+              "one-camera dissolve (fig. 10a): the tiled capture's camera nearest (x, y), its two subsequent "
+              "frames before and after t, mixed linearly in time; synchronous dissolve: the same of the "
+              "synchronous capture.",
+              f"Ghost IE: the IE over the pixels within {reach:.0f} px of the subject's true pixels, these "
+              "included, where a ghost of the subject lands.",
+              f"Ordering on the subject's ghosting by ghost IE (SIG05 fig. 10 expects {expected}): "
+              f"{' < '.join(o['by_ghost_ie'])} ({verdict(o['by_ghost_ie_as_expected'])}).",
+              f"Ordering by IE over all pixels (the same expectation): {' < '.join(o['by_ie'])} "
+              f"({verdict(o['by_ie_as_expected'])}).",
+              "Views won (lower IE, all pixels / the subject's / ghost IE): " + "; ".join(
+                  f"{pair} in {won} of {n} / {o['views_won']['ie_subject_dn'][pair]} / "
+                  f"{o['views_won']['ghost_ie_dn'][pair]}" for pair, won in o["views_won"]["ie_dn"].items()) + ".",
               "The blend's endpoint error is that of zero flow (it warps nothing): the image motion the flow had "
               "to find.",
               "", f"Flow run time per virtual view ({scores['resolution'][0]}x{scores['resolution'][1]}): "
               f"{scores['timings_s']['flow per view']:.2f} s.",
-              "", "comparison.png: truth | flow | blend | cross-dissolve at the first views; time_dilation.mp4 and "
-              "bullet_time.mp4: the same four side by side."]
+              "", f"comparison.png: truth | {' | '.join(MADE_BY)} at the first views, every panel showing only the "
+              "scored pixels (magenta: the rest); time_dilation.mp4 and bullet_time.mp4: the same side by side."]
     write_scores(out, lines, scores, {"render_dir": os.path.join(out, "tiled"), "files": ["comparison.png"],
                                       "command": "camarray interpolate"})
 
