@@ -113,3 +113,31 @@ def test_the_burst_frames_are_those_where_the_true_balloon_is_breaking():
     assert burst_frames(ids, [0, 4, 10, 16, 18]) == [1, 2, 3]  # one scored frame catches it: it and its neighbours
     assert burst_frames(ids, [0, 1, 2, 16, 17]) == []  # scored frames that miss the burst: none
     assert burst_frames(np.zeros((3, 4, 4), np.int32), [0, 1, 2]) == []  # no balloon at all
+
+
+def test_burst_png_shows_the_balloon_close_up_pixel_for_pixel_with_the_tack_ringed(tmp_path):
+    import cv2
+
+    from camarray.apps.highspeed.report import CLOSE_UP_PX, write_burst
+    from camarray.apps.pictures import u8
+
+    rng = np.random.default_rng(0)
+    frames = rng.uniform(0, 255, (6, 60, 80, 3)).astype(np.float32)
+    sequences = {name: (frames, list(range(6))) for name in ("naive", "retimed", "retimed_sliced")}
+    box = [20, 40, 30, 60]  # rows 20..39, columns 30..59
+    burst = {"sliced_frame": [2, 3], "ground_truth_time_s": [0.0253, 0.0259], "balloon_box_rows_cols_px": box}
+    write_burst(str(tmp_path), sequences, frames, burst, [22.0, 45.0])
+    sheet = cv2.imread(str(tmp_path / "burst.png"))[..., ::-1]
+    k = CLOSE_UP_PX // 20
+    assert sheet.shape[1] == 4 * (30 * k + 2) + 2  # four close-ups a row, each 30 columns of k×k blocks
+    tile = sheet[2 + 20 * k + 2:2 + 2 * (20 * k + 2) - 2, 2:2 + 30 * k]  # the second row's truth (frame 3)
+    assert tile.shape[0] == 20 * k
+    # a block far from the ring and below the label is the source pixel, repeated k×k (no smoothing)
+    y, x = 15, 5
+    np.testing.assert_array_equal(tile[y * k:(y + 1) * k, x * k:(x + 1) * k],
+                                  np.broadcast_to(u8(frames[3, 20 + y, 30 + x]), (k, k, 3)))
+    # the ring (white over black) is drawn around the tack: at (22, 45) → close-up (2.5 k, 15.5 k), radius 3 k
+    cy, cx = round(2.5 * k), round(15.5 * k)
+    ring = tile[cy + 3 * k - 1:cy + 3 * k + 2, cx - 1:cx + 2]
+    grey = (ring.max(axis=-1) == ring.min(axis=-1))  # the ring's pixels are grey; the random picture's are not
+    assert (grey & (ring[..., 0] > 200)).any() and (grey & (ring[..., 0] < 80)).any(), ring

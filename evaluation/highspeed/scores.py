@@ -190,8 +190,16 @@ def _burst_frames(scores: dict, sequences: dict, gt: GroundTruth) -> dict:
     for name, (_, idx) in sequences.items():
         per = scores["methods"][name]["psnr_center_db_per_frame"]
         psnr[name] = [per[int(np.argmin(np.abs(np.asarray(idx) - sliced_idx[i])))] for i in shown]
+    box = []
+    if shown:  # where the balloon is, grown by half its size on every side (burst.png's close-ups)
+        ys, xs = np.nonzero(gt.ids[sliced_idx[shown[0]]] == MOVING_ID)
+        h, w = gt.ids.shape[1:]
+        if len(ys):
+            gy, gx = (ys.max() - ys.min() + 1) // 2, (xs.max() - xs.min() + 1) // 2
+            box = [int(max(ys.min() - gy, 0)), int(min(ys.max() + gy + 1, h)),
+                   int(max(xs.min() - gx, 0)), int(min(xs.max() + gx + 1, w))]
     return {"sliced_frame": shown, "ground_truth_time_s": [float(gt.times_s[sliced_idx[i]]) for i in shown],
-            "psnr_center_db": psnr}
+            "psnr_center_db": psnr, "balloon_box_rows_cols_px": box}
 
 
 def score_methods(recon: Reconstruction, gt: GroundTruth, colour_map: np.ndarray, homographies: dict,

@@ -9,9 +9,9 @@ import os
 import numpy as np
 
 from camarray.apps.common import markdown_table
-from camarray.apps.pictures import contact_sheet, u8, write_mp4, write_png
+from camarray.apps.pictures import contact_sheet, legend, u8, write_mp4, write_png
 
-__all__ = ["write_table", "write_pictures", "plot_per_frame", "overlap_table_lines", "write_frame",
+__all__ = ["write_table", "write_pictures", "write_burst", "plot_per_frame", "overlap_table_lines", "write_frame",
            "USER_MARK"]
 
 USER_MARK = "†"  #: after a user's method's name in ``scores.md``
@@ -78,28 +78,69 @@ def write_table(out: str, scores: dict, extra_lines: list[str] = ()) -> None:
     os.replace(path + ".partial", path)
 
 
+BURST_HOLD_FRAMES = 8  #: comparison.mp4 holds each frame of the burst this many video frames (at 15 fps, about
+#: half a second: the burst lasts 2 ms, three frames of the 1560 fps sequence)
+CLOSE_UP_PX = 240  #: burst.png's close-ups are scaled up (by a whole factor: each pixel a block) to about this height
+METHOD_LABELS = ("ground truth (ideal camera)", "naive interleave", "retimed", "retimed + sliced")
+
+
+def _row_tiles(sequences: dict, ideal: np.ndarray, i: int, j: int) -> list[np.ndarray]:
+    """Frame ``i`` of the retimed + sliced sequence (ground-truth frame ``j``) beside the truth and the naive and
+    retimed sequences' frames nearest it in time: 8-bit RGB tiles in :data:`METHOD_LABELS`' order."""
+    tiles = [u8(ideal[j])]
+    for name in ("naive", "retimed"):
+        seq, sidx = sequences[name]
+        tiles.append(u8(seq[int(np.argmin(np.abs(np.array(sidx) - j)))]))
+    return [*tiles, u8(sequences["retimed_sliced"][0][i])]
+
+
 def write_pictures(out: str, sequences: dict, ideal: np.ndarray, rows_at: dict[int, str] | None = None) -> None:
     """``comparison.png`` and ``comparison.mp4``: ground truth | naive | retimed | retimed + sliced; the picture's
-    rows at ``rows_at`` ({frame of the retimed + sliced sequence: when it is}: the balloon's burst), else four
-    spread over the sequence."""
-    sliced, idx = sequences["retimed_sliced"]
+    rows at ``rows_at`` ({frame of the retimed + sliced sequence: when it is}: the balloon's burst, each held
+    :data:`BURST_HOLD_FRAMES` in the video), else four spread over the sequence."""
+    _, idx = sequences["retimed_sliced"]
     rows, frames = [], []
     for i, j in enumerate(idx):
-        tiles = [u8(ideal[j])]
-        for name in ("naive", "retimed"):
-            seq, sidx = sequences[name]
-            near = int(np.argmin(np.abs(np.array(sidx) - j)))
-            tiles.append(u8(seq[near]))
-        tiles.append(u8(sliced[i]))
-        frames.append(np.concatenate(tiles, axis=1))
+        tiles = _row_tiles(sequences, ideal, i, j)
+        frames += [np.concatenate(tiles, axis=1)] * (BURST_HOLD_FRAMES if rows_at and i in rows_at else 1)
         if (i in rows_at) if rows_at else (i % max(1, len(idx) // 4) == 0 and len(rows) < 16):
             rows += tiles
-    labels = ["ground truth (ideal camera)", "naive interleave", "retimed", "retimed + sliced"] * (len(rows) // 4)
+    labels = list(METHOD_LABELS) * (len(rows) // 4)
     if rows_at:  # the burst: each row says when it is
         when = [rows_at[i] for i in sorted(rows_at) for _ in range(4)]
         labels = [f"{label}, {w}" for label, w in zip(labels, when, strict=True)]
     write_png(os.path.join(out, "comparison.png"), contact_sheet(rows, labels, cols=4))
     write_mp4(os.path.join(out, "comparison.mp4"), frames, fps=15)
+
+
+def write_burst(out: str, sequences: dict, ideal: np.ndarray, burst: dict, tack_row_col: list[float]) -> None:
+    """``burst.png``: the balloon close up in every frame of the burst (``burst``: scores.json's
+    ``burst_frames``), truth | naive | retimed | retimed + sliced, each pixel a block, with a ring where the tack
+    struck — so that the reader sees where each sequence has the skin split first (CVPR04 fig. 10)."""
+    import cv2  # noqa: PLC0415
+
+    r0, r1, c0, c1 = burst["balloon_box_rows_cols_px"]
+    k = max(1, round(CLOSE_UP_PX / (r1 - r0)))
+    ring = (round((tack_row_col[1] - c0 + 0.5) * k), round((tack_row_col[0] - r0 + 0.5) * k))  # (x, y) in the close-up
+
+    def close_up(tile: np.ndarray) -> np.ndarray:
+        big = np.ascontiguousarray(np.repeat(np.repeat(tile[r0:r1, c0:c1], k, 0), k, 1))
+        cv2.circle(big, ring, 3 * k, (0, 0, 0), 3, cv2.LINE_AA)  # dark under light: seen on any background
+        cv2.circle(big, ring, 3 * k, (255, 255, 255), 1, cv2.LINE_AA)
+        return big
+
+    _, idx = sequences["retimed_sliced"]
+    tiles, labels = [], []
+    for i, t in zip(burst["sliced_frame"], burst["ground_truth_time_s"], strict=True):
+        tiles += [close_up(x) for x in _row_tiles(sequences, ideal, i, idx[i])]
+        labels += [f"{name}, {t * 1e3:.2f} ms" for name in METHOD_LABELS]
+    sheet = contact_sheet(tiles, labels, cols=4)
+    swatch = np.full((12, 12, 3), 32, np.uint8)
+    cv2.circle(swatch, (6, 6), 4, (255, 255, 255), 1, cv2.LINE_AA)
+    key = legend(sheet.shape[1], f"the balloon close up (rows {r0}-{r1 - 1}, columns {c0}-{c1 - 1} of the reference "
+                 f"view, each pixel a {k}x{k} block), one row per frame of the burst",
+                 ((swatch, "where the tack struck (the puncture point, projected into the reference camera)"),))
+    write_png(os.path.join(out, "burst.png"), np.concatenate([sheet, key], axis=0))
 
 
 def plot_per_frame(out: str, scores: dict) -> None:

@@ -40,6 +40,7 @@ from camarray.apps.common import (
 from camarray.apps.highspeed.report import (
     overlap_table_lines,
     plot_per_frame,
+    write_burst,
     write_frame,
     write_pictures,
     write_table,
@@ -393,11 +394,14 @@ def evaluate_run(out: str, methods: dict[str, str] | None = None, log=None, prog
     write_pictures(out, sequences, ideal, {i: f"{t * 1e3:.2f} ms" for i, t in
                                            zip(burst.get("sliced_frame", []), burst.get("ground_truth_time_s", []),
                                                strict=True)} or None)
+    if burst.get("balloon_box_rows_cols_px"):
+        write_burst(out, sequences, ideal, burst, scores["rupture"]["tack_row_col_px"])
     plot_per_frame(out, scores)
     extra = overlap_table_lines(scores["overlapped"], recon.deconvolution) if "overlapped" in scores else []
     write_table(out, scores, extra)
     scores["provenance"] = provenance(os.path.dirname(host_capture_dir(out, None)), out,
-                                      ["scores.md", "comparison.png", "comparison.mp4", "scores_per_frame.png"],
+                                      ["scores.md", "comparison.png", "comparison.mp4", "scores_per_frame.png"]
+                                      + (["burst.png"] if burst.get("balloon_box_rows_cols_px") else []),
                                       command="camarray run / evaluate", methods=sorted(scores["methods"]))
     write_json(os.path.join(out, "scores.json"), scores)
     return scores
