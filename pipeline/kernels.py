@@ -11,8 +11,8 @@ themselves, never materialising that volume. For each output instant t and refer
    frames whose time range over the image lies within ``window_s`` of t, and a pixel whose bracket it cannot
    prove from them (t near the ends of the capture, a gap in the samples) is scanned again over every frame;
 2. fetches each of the two samples by bilinear interpolation of the source frame at p's source position —
-   every tap through the camera's LUTs and colour matrix first, as the reference colour-corrects before it
-   warps — missing (NaN) when the taps leave the source (:func:`pipeline.highspeed.volume.taps_inside`: the
+   every tap through the camera's LUTs and colour matrix first (and, with the flat-field switch, its flat
+   field: ``Calibration.correct``), as the reference calibrates before it warps — missing (NaN) when the taps leave the source (:func:`pipeline.highspeed.volume.taps_inside`: the
    reference's own rule, not OpenCV's border) or p's source position lies outside the image;
 3. blends them linearly in time (clamped at the ends), falling back to the other sample where one is missing.
 
@@ -30,6 +30,7 @@ from __future__ import annotations
 import numpy as np
 
 from common.jit import jit_arrays
+from pipeline.calibration.flatfield import expand_flat_field
 from pipeline.highspeed.volume import SNAP_PX, nominal_trigger_s, opencv_homography, usable_frames
 
 __all__ = ["SliceKernel", "RefocusKernel", "WINDOW_FRAMES"]
@@ -132,6 +133,11 @@ class SliceKernel:
         self.cam = _owned(jit.UInt32, np.array(cam_table, np.uint32))
         self.luts = _owned(jit.Float64, np.array([np.asarray(calibration.luts[c], np.float64) for c in cams]).ravel())
         self.ccms = _owned(jit.Float64, np.array([np.asarray(calibration.ccms[c], np.float64) for c in cams]).ravel())
+        self.flats = None  # with the flat-field switch on (Calibration.correct): each camera's, and its black
+        if calibration.apply_flat_fields:
+            self.flats = _owned(jit.Float32, np.array([expand_flat_field(calibration.flat_fields[c], (w, h))
+                                                       for c in cams], np.float32).ravel())
+            self.blacks = _owned(jit.Float64, np.array([calibration.black_dn(c) for c in cams], np.float64).ravel())
         self.all_frames = _owned(jit.UInt32, np.arange(self.k, dtype=np.uint32))
         idx = dr.arange(jit.UInt32, h * w)
         self.px, self.py = jit.Float64(idx % w), jit.Float64(idx // w)  # OpenCV pixel centres (integers)
@@ -186,13 +192,19 @@ class SliceKernel:
         base = i * (self.h * self.w) + yi * self.w + xi
         cam = dr.gather(jit.UInt32, self.cam, i)
         ccm = [self._coeff(self.ccms, cam, k, 9) for k in range(9)]
+        black = [self._coeff(self.blacks, cam, ch, 3) for ch in range(3)] if self.flats is not None else None
         taps = []
         for off in (0, 1, self.w, self.w + 1):
             packed = dr.gather(jit.UInt32, self.src, base + off, inside)
             lut = [dr.gather(jit.Float64, self.luts, cam * 768 + ch * 256 + ((packed >> (8 * ch)) & 255), inside)
                    for ch in range(3)]
-            taps.append([jit.Float(ccm[3 * ch] * lut[0] + ccm[3 * ch + 1] * lut[1] + ccm[3 * ch + 2] * lut[2])
-                         for ch in range(3)])
+            tap = [jit.Float(ccm[3 * ch] * lut[0] + ccm[3 * ch + 1] * lut[1] + ccm[3 * ch + 2] * lut[2])
+                   for ch in range(3)]
+            if black is not None:  # the reference's flatten: black + (v − black) / flat, in float64
+                flat = jit.Float64(dr.gather(jit.Float32, self.flats, cam * (self.h * self.w) + yi * self.w + xi + off,
+                                             inside))
+                tap = [jit.Float(black[ch] + (jit.Float64(tap[ch]) - black[ch]) / flat) for ch in range(3)]
+            taps.append(tap)
         w00, w01 = (1 - ay) * (1 - ax), (1 - ay) * ax
         w10, w11 = ay * (1 - ax), ay * ax
         out = [((taps[0][ch] * w00 + taps[1][ch] * w01) + taps[2][ch] * w10) + taps[3][ch] * w11

@@ -2,6 +2,7 @@
 
 import json
 import os
+import pathlib
 import shutil
 import subprocess
 import sys
@@ -137,6 +138,40 @@ def test_calibration_is_reusable(calibrated, tmp_path):
     assert set(c.homographies) == set(range(6)) and not c.excluded
     out = c.correct_colour(1, np.full((2, 2, 3), 128, np.uint8))
     assert out.shape == (2, 2, 3) and np.isfinite(out).all()
+
+
+def test_the_flat_field_switch_divides_out_the_vignetting_and_refuses_a_calibration_without_flat_fields(
+        calibrated, tmp_path, monkeypatch):
+    """On by default, every calibrated frame is flat-fielded (brighter at the corners than colour correction
+    alone, as the Sunex lens vignettes); CAMARRAY_FLAT_FIELDS=0 (camarray --no-flat-fields) leaves it in; a
+    calibration with no flat fields is refused while the switch is on, in one line."""
+    from common.errors import SensorError
+    from pipeline.calibration.file import FLAT_FIELDS_ENV, flat_fields_on, load_calibration
+
+    shared, cal, _ = calibrated
+    path = os.path.join(shared, "calibration.json")
+    monkeypatch.delenv(FLAT_FIELDS_ENV, raising=False)
+    on = load_calibration(path)
+    assert on.apply_flat_fields and flat_fields_on()
+    grey = np.full((24, 32, 3), 120, np.uint8)
+    k = sorted(on.flat_fields)[1]
+    flat, plain = on.correct(k, grey), on.correct_colour(k, grey)
+    assert flat[0, 0].mean() > plain[0, 0].mean() + 1  # the corner, raised by 1 / its relative illumination
+    monkeypatch.setenv(FLAT_FIELDS_ENV, "0")
+    off = load_calibration(path)
+    assert not off.apply_flat_fields and not flat_fields_on()
+    np.testing.assert_array_equal(off.correct(k, grey), plain.astype(np.float32))
+    monkeypatch.setenv(FLAT_FIELDS_ENV, "maybe")
+    with pytest.raises(SensorError, match="use 1"):
+        flat_fields_on()
+    monkeypatch.delenv(FLAT_FIELDS_ENV)
+    old = json.loads(pathlib.Path(path).read_text())
+    for c in old["cameras"].values():
+        c.pop("flat_field", None)
+    (tmp_path / "old.json").write_text(json.dumps(old))
+    with pytest.raises(SensorError, match="no flat field for camera .*--no-flat-fields"):
+        load_calibration(str(tmp_path / "old.json"))
+    assert not load_calibration(str(tmp_path / "old.json"), flat_fields=False).apply_flat_fields
 
 
 def test_chart_too_small_to_find_is_a_clear_error(tmp_path):

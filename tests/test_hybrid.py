@@ -54,15 +54,17 @@ def _calibration_with_flat(flat_grid):
                        {0: identity_lut}, {0: np.eye(3)}, {}, flat_fields={0: flat_grid})
 
 
-def test_normalise_exposure_scales_the_signal_above_black_and_divides_out_the_flat_field():
+def test_normalise_exposure_scales_the_signal_above_black_and_correct_divides_out_the_flat_field():
+    import dataclasses
+
     flat = np.full((24, 32), 0.5)
     cal = _calibration_with_flat(flat)
     image = np.full((24, 32, 3), 22.0, np.float32)  # 10 DN above the black of 12
-    out = normalise_exposure(cal, 0, image, 4.0)
-    np.testing.assert_allclose(out, 12 + 10 * 4 / 0.5, rtol=1e-5)
-    with pytest.raises(Exception, match="no flat field"):
-        normalise_exposure(Calibration(0, {}, {0: {"offset": [12] * 3}}, {0: np.tile(np.arange(256.0), (3, 1))},
-                                       {0: np.eye(3)}, {}), 0, image, 1.0)
+    np.testing.assert_allclose(normalise_exposure(cal, 0, image, 4.0), 12 + 10 * 4, rtol=1e-6)
+    raw = np.full((24, 32, 3), 22, np.uint8)
+    np.testing.assert_allclose(cal.correct(0, raw), 22.0)  # the switch off: the vignetting stays
+    flattened = dataclasses.replace(cal, apply_flat_fields=True).correct(0, raw)
+    np.testing.assert_allclose(flattened, 12 + 10 / 0.5, rtol=1e-6)  # on: the signal above black / the flat field
 
 
 def test_alias_matte_keeps_what_the_views_agree_on_and_drops_what_parallax_moves():

@@ -25,10 +25,10 @@ def test_methods_are_ordered_as_in_the_paper(run):
     m = scores["methods"]
     assert set(m) == {"naive", "retimed", "retimed_sliced"}
     assert_traced(out, scores, "scores.md", "comparison.png", "comparison.mp4")
-    # seeds 0, 1, 2 of this run: PSNR 20.77–21.27 dB, SSIM 0.472–0.496, 7 frames (8 sliced); the bands are
-    # the three seeds' mean ± three times their spread
+    # seeds 0, 1, 2 of this run, flat fields divided out: PSNR 22.34–22.69 dB, SSIM 0.464–0.488, 7 frames (8
+    # sliced; without the flat fields 20.77–21.27 dB, 0.472–0.496); the bands are as wide as they were then
     for s in m.values():
-        assert s["frames"] >= 7 and 19.5 < s["psnr_db"] < 22.5 and 0.42 < s["ssim"] < 0.55, s
+        assert s["frames"] >= 7 and 21.0 < s["psnr_db"] < 24.0 and 0.42 < s["ssim"] < 0.55, s
     # CVPR04 §4: retiming cancels the vertical shifts at the centre, slicing per pixel — in the timing error
     # and in what it buys in the picture: PSNR over the centre third and over the aligned depth of field
     order = ("naive", "retimed", "retimed_sliced")
@@ -39,8 +39,10 @@ def test_methods_are_ordered_as_in_the_paper(run):
     assert centre[0] < centre[1] < centre[2]
     dof = [m[k]["psnr_dof_db"] for k in order]
     assert dof[0] < dof[2] and dof[1] < dof[2]
-    # off the plane parallax, not timing, sets the error: slicing cannot help there (CVPR04 §5)
-    assert m["retimed_sliced"]["psnr_off_plane_db"] < m["retimed_sliced"]["psnr_dof_db"] - 1.0
+    # off the plane parallax, not timing, sets the error: slicing cannot help there (CVPR04 §5). Seeds 0, 1, 2:
+    # slicing gains 2.2–3.0 dB over naive in the depth of field, 0.03–0.13 dB off the plane
+    off = [m[k]["psnr_off_plane_db"] for k in order]
+    assert off[2] - off[0] < 0.5 < 1.5 < dof[2] - dof[0], (off, dof)
     assert scores["depth_of_field_m"]["near_m"] < 3.0 < scores["depth_of_field_m"]["far_m"]
     assert len(scores["retiming_phases_s"]) == 6
     assert (out / "comparison.png").exists() and (out / "comparison.mp4").exists()

@@ -86,7 +86,7 @@ def _delivered_chart(cal_dir: str, cal: Calibration, calibration: dict) -> np.nd
     ref = cal.reference
     r = cal.registers[ref]
     host.set_registers(ref, host.registers(ref).with_(gain=tuple(r["gain"]), offset=tuple(r["offset"])))
-    return np.mean([cal.correct_colour(ref, host.capture_rgb(cameras=[ref])[ref]) for _ in range(4)], axis=0)
+    return np.mean([cal.correct(ref, host.capture_rgb(cameras=[ref])[ref]) for _ in range(4)], axis=0)
 
 
 def ideal_colour_map(cal_dir: str, cal: Calibration, calibration: dict) -> np.ndarray:
@@ -118,7 +118,8 @@ def host_capture_dir(directory: str, capture: str | None) -> str:
 
 def load_frames(directory: str, frames=None, capture: str | None = None,
                 cal_path: str | None = None) -> tuple[dict, Calibration, HostCapture]:
-    """Every calibrated camera's frames (those in ``frames``, default all), colour-corrected (float DN), as
+    """Every calibrated camera's frames (those in ``frames``, default all), colour-corrected and flat-fielded
+    (float DN, :meth:`Calibration.correct`: the switch), as
     {frame: {camera: image}}, decoded once; the calibration (``cal_path``, default DIR/calibration.json) and
     the capture. Host side: streamed frames and the host's calibration only."""
     cal_path = cal_path or os.path.join(directory, "calibration.json")
@@ -129,7 +130,7 @@ def load_frames(directory: str, frames=None, capture: str | None = None,
     out: dict[int, dict] = {}
     for e, rgb in read_streamed_frames(host):
         if (frames is None or e["frame"] in frames) and e["camera"] in cal.homographies:
-            out.setdefault(e["frame"], {})[e["camera"]] = cal.correct_colour(e["camera"], rgb).astype(np.float32)
+            out.setdefault(e["frame"], {})[e["camera"]] = cal.correct(e["camera"], rgb)
     return out, cal, host
 
 
@@ -145,7 +146,8 @@ def provenance(render_dir: str, out: str, files: list[str], **what) -> dict:
     """What made the derived ``files`` (paths relative to ``out``; those not there are left out): the render
     (its path relative to ``out``, so that a moved tree still points at it), its seed and the SHA-256 of its
     config, camarray's version, ``what`` (the command's own terms: format, method, frame …) and each file's
-    SHA-256 — the one place provenance is made, for every export and every application's scores (Kubric
+    SHA-256, and whether the flat fields were divided out (the switch, :mod:`pipeline.calibration.file`) — the
+    one place provenance is made, for every export and every application's scores (Kubric
     writes such metadata beside its outputs). Host-side data without its render (the truth firewall's copy)
     is traced as far as the host knows: its capture's manifest, by SHA-256; the render's seed and config are
     then null."""
@@ -154,6 +156,7 @@ def provenance(render_dir: str, out: str, files: list[str], **what) -> dict:
 
     from common.outputs import file_sha256  # noqa: PLC0415
     from evaluation.truth import load_config  # noqa: PLC0415
+    from pipeline.calibration.file import flat_fields_on  # noqa: PLC0415
     from simulator.config import to_dict  # noqa: PLC0415
 
     try:
@@ -170,7 +173,7 @@ def provenance(render_dir: str, out: str, files: list[str], **what) -> dict:
         what["host_capture"] = {"path": os.path.relpath(host, out),
                                 "manifest_sha256": file_sha256(os.path.join(host, "manifest.json"))}
     return {**what, "render": os.path.relpath(render_dir, out), "seed": seed, "config_sha256": config_sha,
-            "camarray_version": camarray_version,
+            "camarray_version": camarray_version, "flat_fields": flat_fields_on(),
             "files": {rel: file_sha256(os.path.join(out, rel)) for rel in sorted(files)
                       if os.path.isfile(os.path.join(out, rel))}}
 

@@ -38,6 +38,7 @@ from camarray.cli import (
 from camarray.cli.options import HELD_OUTPUTS, Parser, capture_config_from_args
 from common.errors import CamarrayError
 from common.outputs import WRITE_ERRNOS, write_error
+from pipeline.calibration.file import FLAT_FIELDS_ENV
 
 __all__ = ["main", "build_parser", "capture_config_from_args", "EXIT_USAGE"]
 
@@ -49,6 +50,9 @@ def build_parser() -> tuple[Parser, dict]:
     """The parser and, per command, the function that runs it."""
     parser = Parser(prog="camarray", description="camarray: a virtual Stanford Multi-Camera Array "
                     "(Wilburn et al. 2004/2005), rendered row by row with Mitsuba 3.")
+    parser.add_argument("--no-flat-fields", action="store_true",
+                        help="leave every camera's vignetting in its calibrated frames (default: the calibration's "
+                             f"flat fields are divided out; the same as {FLAT_FIELDS_ENV}=0)")
     sub = parser.add_subparsers(dest="command", parser_class=Parser, required=True)
     handlers = {}
     for group in (world, chain, aperture, mosaic, interpolate, depth, dataset, export, tools, report):
@@ -80,7 +84,17 @@ def _run(argv: list[str] | None) -> int:
     try:
         parser, handlers = build_parser()
         args = parser.parse_args(argv)
-        return handlers[args.command](args)
+        if not args.no_flat_fields:
+            return handlers[args.command](args)
+        before = os.environ.get(FLAT_FIELDS_ENV)
+        os.environ[FLAT_FIELDS_ENV] = "0"  # in the environment: a dataset's worker processes inherit it
+        try:
+            return handlers[args.command](args)
+        finally:
+            if before is None:
+                os.environ.pop(FLAT_FIELDS_ENV)
+            else:
+                os.environ[FLAT_FIELDS_ENV] = before
     except CamarrayError as exc:  # config, input, sensor and capture errors: one line each
         print(f"camarray: error: {exc}", file=sys.stderr)
         return EXIT_USAGE

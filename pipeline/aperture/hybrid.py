@@ -6,8 +6,8 @@ temporally wide aperture ``s`` (long exposure: everything in focus, the subject 
 other cameras, in a checkerboard over their plane + parallax positions, are the wide, short aperture ``t``
 (short exposures, synthetic aperture focused on the subject: no motion blur, everything off the focal plane
 defocused) and the wide, long aperture ``w`` (long exposures, the same focus: both blurs). After normalising
-each image to the reference's exposure and flat-fielding it (:func:`normalise_exposure`: the black level
-stays, the signal scales, the vignetting is divided out),
+each image to the reference's exposure (:func:`normalise_exposure`: the black level stays, the signal
+scales; the vignetting is already divided out where the frames were loaded, :meth:`Calibration.correct`),
 
     I = I_s + I_t − I_w
 
@@ -32,9 +32,8 @@ from common.errors import SensorError
 from pipeline.aperture.matting import MATTE_FACTOR, noise_curve
 from pipeline.aperture.refocus import FocalPlane, combine, refocus_homographies, warp_views
 from pipeline.calibration.file import Calibration
-from pipeline.calibration.flatfield import expand_flat_field, flatten
 
-__all__ = ["checkerboard_roles", "black_level_dn", "normalise_exposure", "alias_matte", "hybrid_aperture",
+__all__ = ["checkerboard_roles", "normalise_exposure", "alias_matte", "hybrid_aperture",
            "ALIAS_FILTER_SIGMA_PX", "ALIAS_GROW_PX"]
 
 ALIAS_FILTER_SIGMA_PX = 2.0  #: σ of the reconstruction filter on I_w's samples, px (ours: the paper gives none)
@@ -54,24 +53,12 @@ def checkerboard_roles(positions_m: dict[int, np.ndarray], reference: int, spaci
     return out
 
 
-def black_level_dn(cal: Calibration, camera: int) -> np.ndarray:
-    """(3,) the colour-corrected DN of no light: the camera's offset registers (DN ≈ offset + gain·signal,
-    :mod:`pipeline.calibration.radiometric`) through its colour correction."""
-    offset = np.asarray(cal.registers[camera]["offset"], float)
-    return np.asarray(cal.correct_colour(camera, offset[None, None]), float)[0, 0]
-
-
 def normalise_exposure(cal: Calibration, camera: int, image: np.ndarray, ratio: float) -> np.ndarray:
-    """Camera ``camera``'s colour-corrected frame as an unvignetted camera (its flat field,
-    :mod:`pipeline.calibration.flatfield`) exposed ``ratio`` times as long would report it: the black level stays, the
+    """Camera ``camera``'s calibrated frame (:meth:`Calibration.correct`: colour-corrected, flat-fielded by
+    the switch) as the camera exposed ``ratio`` times as long would report it: the black level stays, the
     signal above it scales."""
-    if camera not in cal.flat_fields:
-        raise SensorError(f"camera {camera} has no flat field in the calibration (made before flat fields); run "
-                          "camarray calibrate again")
-    black = black_level_dn(cal, camera)
-    h, w = np.shape(image)[:2]
-    flat = expand_flat_field(cal.flat_fields[camera], (w, h)) / ratio
-    return flatten(image, black, flat)
+    black = cal.black_dn(camera).astype(np.float32)
+    return (black + (np.asarray(image, np.float32) - black) * np.float32(ratio)).astype(np.float32)
 
 
 def alias_matte(views: np.ndarray, valid: np.ndarray, sigma_px: float = ALIAS_FILTER_SIGMA_PX,

@@ -163,7 +163,7 @@ class AlignedFrame:
 
 def aligned_frames(frames: list[tuple[dict, np.ndarray]], calibration, fps: float, n_cameras: int,
                    row_time_s: float, exposure_s: float, images: bool = True) -> Iterator[AlignedFrame]:
-    """Colour-correct and warp every frame into the reference view, one at a time, in slot order; excluded
+    """Colour-correct (and flat-field: ``Calibration.correct``) and warp every frame into the reference view, one at a time, in slot order; excluded
     cameras are skipped. Without ``images``, only the sample times and validity (no warp)."""
     usable = usable_frames(frames, calibration, fps, n_cameras)
     h, w = usable[0][1].shape[:2]
@@ -176,7 +176,7 @@ def aligned_frames(frames: list[tuple[dict, np.ndarray]], calibration, fps: floa
         times = nominal_trigger_s(e, fps, n_cameras) + (src_y - 0.5) * row_time_s + exposure_s / 2  # row r
         image = None  # starts at trigger + r·rt
         if images:
-            image = _warp(calibration.correct_colour(k, rgb).astype(np.float32), H, (w, h))
+            image = _warp(calibration.correct(k, rgb), H, (w, h))
             image[~(valid[..., None] & np.isfinite(image))] = np.nan
         yield AlignedFrame(image, times, valid, k, slot_s(e, fps, n_cameras))
 

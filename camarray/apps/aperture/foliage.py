@@ -166,7 +166,7 @@ def _noise_gains(capture_dir: str, cal, preset: str, sensor_seed: int, frame: in
         host.set_registers(k, host.registers(k).with_(gain=tuple(r["gain"]), offset=tuple(r["offset"])))
     takes = []
     for _ in range(2):
-        views = {k: cal.correct_colour(k, v).astype(np.float32) for k, v in host.capture_rgb(frame=frame).items()
+        views = {k: cal.correct(k, v) for k, v in host.capture_rgb(frame=frame).items()
                  if k in cal.homographies}
         plain, n = refocus(views, cal, plane, "mean")
         matted, kk = matted_refocus(views, mattes, cal, plane)

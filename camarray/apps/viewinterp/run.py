@@ -54,7 +54,6 @@ from camarray.apps.pictures import (
 from camarray.apps.viewinterp.sampling import run_sampling
 from common.errors import ConfigError
 from common.jsonio import read_json, write_json
-from pipeline.aperture.hybrid import normalise_exposure
 from pipeline.viewinterp.interpolate import ArrayViews, SourceFrame
 from pipeline.viewinterp.sampling import synchronous_phases, tiled_phases, time_step_s
 from sensors.presets import DEFAULT_SENSOR
@@ -127,7 +126,7 @@ def load_host_views(run_dir: str, trigger: str) -> tuple[dict, ArrayViews]:
 
 def _host_views(capture_dir: str, capture: str, cal_path: str, spacing_m: float, dt_s: float):
     by_frame, cal, host = load_frames(capture_dir, None, capture, cal_path)
-    images = {(k, f): normalise_exposure(cal, k, im, 1.0) for f, views in by_frame.items() for k, im in views.items()}
+    images = {(k, f): im for f, views in by_frame.items() for k, im in views.items()}  # flat-fielded (the switch)
     frames = [SourceFrame(f.camera, f.frame, f.trigger_s, f.row_time_s, f.exposure_s)
               for f in host.frames if (f.camera, f.frame) in images]
     return images, ArrayViews(cal, frames, host.resolution, spacing_m, dt_s)
