@@ -49,8 +49,8 @@ def add_parsers(sub) -> dict:
     p.add_argument("--depth", type=float, default=None, help="focus, m (default: the object plane)")
     p.add_argument("--frame", type=int, default=0, help="the frame the pictures are made from (default %(default)s)")
     p.add_argument("--matte-window", type=int, default=0, metavar="N",
-                   help="each camera's matte from the temporal variance over ±N frames around --frame (0, the "
-                        "default: over every frame, SIG05 §6.1's each second)")
+                   help="each camera's matte from the temporal variance over ±N frames around --frame; 0: over "
+                        "every frame, SIG05 §6.1's each second (default %(default)s)")
     p.add_argument("--sensor", default=DEFAULT_SENSOR, help="sensor preset (default %(default)s)")
     p.add_argument("--sensor-seed", type=int, default=0)
     p.add_argument("--quiet", action="store_true")
