@@ -106,7 +106,7 @@ def test_every_option_an_error_names_exists():
     """No error advises an option that no command has (e.g. the MPEG-2 encoder's ``--bitrate`` advice when
     ``camarray run`` had none): every ``--option`` in a raised message is some command's option."""
     commands = _commands()
-    known = set().union(*(_options(p) for p in commands.values())) | {"--help"}
+    known = set().union(*(_options(p) for p in commands.values())) | _options(build_parser()[0])  # + camarray's own
     missing = [f"{where}: {opt} in {text!r}" for where, text in _raised_messages()
                for opt in OPTION.findall(text) if opt not in known]
     assert not missing, "\n".join(missing)
