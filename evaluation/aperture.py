@@ -22,7 +22,7 @@ from evaluation.truth import (
 )
 
 __all__ = ["score_apertures", "score_hybrid", "subject_disc_mask", "contrast_gain", "score_focal_stack", "score_matte",
-           "stray_share", "MIXED_BAND_PX", "STRAY_PX",
+           "stray_share", "alias_energy", "MIXED_BAND_PX", "STRAY_PX",
            "IN_FOCUS_PX"]
 
 IN_FOCUS_PX = 1.0  #: a point is in a synthetic aperture's focus when no camera sees it farther than this from the reference, px
@@ -180,3 +180,16 @@ def stray_share(weight: np.ndarray, subject: np.ndarray) -> dict:
     stray = reached & ~near
     return {"of_reached": float(stray.sum() / max(reached.sum(), 1)), "of_picture": float(stray.mean()),
             "upper_half_of_picture": float(stray[: stray.shape[0] // 2].mean())}
+
+
+def alias_energy(difference: np.ndarray, mask: np.ndarray, sigma_px: float) -> float:
+    """The high-frequency energy of an aperture difference such as I_t − I_w (SIG05 §6.2: two point samplings of
+    one aperture alias differently off the focal plane; their difference keeps the aliases), DN² per pixel and
+    channel over ``mask``: the mean square of ``difference`` less its Gaussian low-pass of σ = ``sigma_px`` (the
+    alias matte's reconstruction filter, :data:`pipeline.aperture.hybrid.ALIAS_FILTER_SIGMA_PX`) — what the
+    defocus blur, which cancels, leaves out. Sensor noise adds its own high-pass variance."""
+    import cv2  # noqa: PLC0415
+
+    d = np.nan_to_num(np.asarray(difference, np.float32))
+    high = d - cv2.GaussianBlur(d, (0, 0), sigma_px)
+    return float(np.mean(high[np.asarray(mask, bool)] ** 2))

@@ -146,3 +146,26 @@ def test_camarray_hybrid_end_to_end_on_a_small_rig(tmp_path):
         bad = subprocess.run([*CAMARRAY, "hybrid", *args, "--out", str(tmp_path / "x")], capture_output=True,
                              text=True)
         assert bad.returncode == 2 and message in bad.stderr and "Traceback" not in bad.stderr, bad.stderr
+
+
+def test_alias_energy_sees_a_pairs_differing_aliases_and_not_their_shared_blur():
+    """Two samplings of one defocused texture: the same smooth blur in both (their difference's low
+    frequencies, which the hybrid cancels) plus each its own high-frequency alias — a fine grating shifted by
+    half a period between them. The alias energy of the difference is the gratings' (4·A²/2 for amplitude A),
+    that of a pair differing by a smooth ramp about 0, of an identical pair 0."""
+    from evaluation.aperture import alias_energy
+    from pipeline.aperture.hybrid import ALIAS_FILTER_SIGMA_PX
+
+    h, w = 64, 96
+    y, x = np.mgrid[0:h, 0:w].astype(np.float32)
+    blur = (100 + 40 * np.sin(2 * np.pi * x / 60))[..., None].repeat(3, -1)  # the shared defocus blur
+    a = 6.0
+    grating = a * np.sin(2 * np.pi * x / 3)[..., None]  # a period of 3 px: far above the filter's pass band
+    i_t, i_w = blur + grating, blur - grating  # shifted by half a period
+    inside = np.zeros((h, w), bool)
+    inside[8:-8, 8:-8] = True  # away from the low-pass's borders
+    aliased = alias_energy(i_t - i_w, inside, ALIAS_FILTER_SIGMA_PX)
+    assert aliased == pytest.approx(4 * a ** 2 / 2, rel=0.05)
+    ramp = alias_energy((blur + 0.2 * x[..., None]) - blur, inside, ALIAS_FILTER_SIGMA_PX)
+    assert ramp < 0.01 * aliased
+    assert alias_energy(i_t - i_t, inside, ALIAS_FILTER_SIGMA_PX) == 0.0

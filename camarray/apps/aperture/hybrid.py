@@ -34,8 +34,13 @@ from camarray.apps.pictures import contact_sheet, u8, write_png, write_scores
 from camarray.apps.presets import APP_PRESETS
 from common.errors import ConfigError
 from common.jsonio import read_json
-from evaluation.aperture import score_hybrid
-from pipeline.aperture.hybrid import checkerboard_roles, hybrid_aperture, normalise_exposure
+from evaluation.aperture import alias_energy, score_hybrid
+from pipeline.aperture.hybrid import (
+    ALIAS_FILTER_SIGMA_PX,
+    checkerboard_roles,
+    hybrid_aperture,
+    normalise_exposure,
+)
 from pipeline.aperture.refocus import FocalPlane
 from pipeline.calibration.file import load_calibration
 from sensors.presets import DEFAULT_SENSOR
@@ -103,6 +108,7 @@ def run_hybrid(out: str, base: CaptureConfig, depth_m: float | None = None, pres
                    "cameras": {role: sorted(k for k, r in roles.items() if r == role) for role in "stw"},
                    "matte_in_focus_fraction": float(result["matte"].mean()),
                    "matte_in_focus_fraction_on_fan": float(result["matte"][fan].mean()),
+                   "alias_energy_background_dn2": _alias_energies(result, fan),
                    "seed": cfg.seed, "sensor_seed": sensor_seed})
     _write(out, scores, shown, ideal, result["matte"])
     return scores
@@ -133,11 +139,22 @@ def host_pictures(capture: tuple[str, str], take: tuple[str, str], cal_path: str
     return {"pictures": pictures, "exposures_s": exposures, "roles": roles, "depth_m": depth}
 
 
+def _alias_energies(result: dict, fan: np.ndarray) -> dict:
+    """SIG05 §6.2's aliases, measured: the high-frequency energy (:func:`evaluation.aperture.alias_energy`) on the
+    background (off the fan's disc, the focal plane) of what each hybrid adds to I_s — I_t − I_w, and the
+    matted m·(I_t − I_w) — and, for scale, of I_s's own detail there."""
+    d = result["short_sap"] - result["long_sap"]
+    single = result["single"]
+    return {"unmatted": alias_energy(d, ~fan, ALIAS_FILTER_SIGMA_PX),
+            "matted": alias_energy(result["matte"][..., None] * d, ~fan, ALIAS_FILTER_SIGMA_PX),
+            "single_detail": alias_energy(single, ~fan, ALIAS_FILTER_SIGMA_PX)}
+
+
 def _write(out: str, scores: dict, pictures: dict, ideal: np.ndarray, matte: np.ndarray) -> None:
     grey = np.repeat((matte * 255).astype(np.uint8)[..., None], 3, -1)
     tiles = [u8(pictures[k]) for k in ("single", "short_sap", "long_sap")] + [grey]
     tiles += [u8(pictures[k]) for k in ("hybrid", "hybrid_matted", "single_short")] + [u8(ideal)]
-    labels = [LABELS[k] for k in ("single", "short_sap", "long_sap")] + ["alias matte: white where the views agree"]
+    labels = [LABELS[k] for k in ("single", "short_sap", "long_sap")] + ["alias matte (white: kept, the views agree)"]
     labels += [LABELS[k] for k in ("hybrid", "hybrid_matted", "single_short")] + ["truth"]
     write_png(os.path.join(out, "hybrid.png"), contact_sheet(tiles, labels, cols=4))
     lines = markdown_table(["method", "PSNR fan dB", "PSNR background dB", "SSIM fan", "SSIM background"],
@@ -152,6 +169,15 @@ def _write(out: str, scores: dict, pictures: dict, ideal: np.ndarray, matte: np.
               "", f"Alias matte: white (kept) on {scores['matte_in_focus_fraction']:.3f} of the picture, where the "
               "aperture's views agree — in focus, or too smooth for parallax to show (the blurred wall) — and on "
               f"{scores['matte_in_focus_fraction_on_fan']:.3f} of the fan's disc.",
+              "", "Aliases off the focal plane (SIG05 §6.2), measured on the background (all but the fan's disc): the "
+              "high-frequency energy (less a Gaussian low-pass of σ = "
+              f"{ALIAS_FILTER_SIGMA_PX:g} px) of what the hybrid adds to I_s — I_t − I_w "
+              f"{scores['alias_energy_background_dn2']['unmatted']:.2f} DN², matted m·(I_t − I_w) "
+              f"{scores['alias_energy_background_dn2']['matted']:.2f} DN² — against I_s's own detail there, "
+              f"{scores['alias_energy_background_dn2']['single_detail']:.2f} DN² (sensor noise counts in each). "
+              "Background PSNR, matted hybrid less the single long camera: "
+              f"{scores['methods']['hybrid_matted']['psnr_background_db'] - scores['methods']['single']['psnr_background_db']:+.2f} dB "
+              "(the paper's claim, defocus cancelling: 0).",
               "", "hybrid.png: I_s | I_t | I_w | the alias matte; I_s + I_t − I_w | matted | one camera with the "
               "short exposure | truth."]
     write_scores(out, lines, scores, {"render_dir": os.path.join(out, "capture"), "files": ["hybrid.png"],
