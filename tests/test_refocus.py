@@ -281,6 +281,29 @@ def test_a_windowed_matte_follows_a_moving_disc_where_the_whole_capture_covers_i
     assert r0 > 0.85 and p0 > 0.6, (p0, r0)
 
 
+def test_a_matte_drops_a_flickering_speck_and_keeps_a_moving_surface():
+    """A trembling leaf's edge leaves a small flickering speck; a subject, a surface. At 320×240 the matte
+    keeps the 20×20 striped patch sliding across the frame and drops a 5×5 speck flickering by 40 DN
+    (25 px < MIN_REGION_SHARE of the frame: 38 px), which the 3×3 opening alone would keep."""
+    import cv2
+
+    from pipeline.aperture.matting import MIN_REGION_SHARE, temporal_mattes
+
+    rng = np.random.default_rng(5)
+    h, w, t = 240, 320, 20
+    assert 25 < MIN_REGION_SHARE * h * w < 400
+    frames = np.empty((t, h, w, 3))
+    for i in range(t):
+        img = np.full((h, w), 100.0)
+        img[100:120, 50 + i:70 + i] = np.where((np.arange(20) // 2) % 2 == 0, 220.0, 40.0)
+        img[30:35, 200:205] += 40.0 * (i % 2)  # the speck
+        frames[i] = (img + rng.normal(0, 1, img.shape) * np.sqrt(1 + 0.05 * img))[..., None]
+    matte = temporal_mattes({0: frames})[0]
+    assert matte[102:118, 55:85].mean() > 0.95 and matte[28:37, 198:207].max() == 0
+    s = frames.mean(-1)  # without the region test, the opening alone keeps the speck: the test's mutation
+    assert cv2.morphologyEx((s.var(0) > 200).astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))[30:35, 200:205].all()
+
+
 def test_a_matte_window_the_capture_cannot_hold_is_refused_in_one_line():
     from common.errors import SensorError
     from pipeline.aperture.matting import window_frames
@@ -328,12 +351,13 @@ def test_camarray_sap_foliage_end_to_end_on_a_small_rig(tmp_path):
     assert_traced(out, scores, "scores.md", "foliage.png")
     assert m["single_camera"]["visible_fraction"] < m["matted_sap"]["visible_fraction"]
     # SIG05 §6.1's mechanism: the plain aperture keeps about K/N of the hidden subject's contrast (the cameras
-    # that see it over all of them), the matted one more (measured here 0.45 against K/N = 0.40, matted 0.65).
+    # that see it over all of them), the matted one more (measured here 0.55 against K/N = 0.37, matted 0.74;
+    # K counted from the mattes, which drop the subject's specks seen through small gaps: MIN_REGION_SHARE)
     # Six cameras are too few for fig. 11's PSNR ordering single < plain < matted: matted is lowest here
     # (16.2 / 17.0 / 15.5 dB: K is one or two cameras at most pixels); results/foliage shows it on 90 cameras
     sig = scores["signal"]
     assert sig["matted"]["measured_gain"] > sig["plain"]["measured_gain"], sig
-    assert 0.7 < sig["plain"]["measured_gain"] / sig["plain"]["predicted_k_over_n"] < 1.4, sig
+    assert 0.7 < sig["plain"]["measured_gain"] / sig["plain"]["predicted_k_over_n"] < 1.6, sig
     assert m["single_camera"]["psnr_subject_db"] < m["plain_sap"]["psnr_subject_db"]
     # the reference camera's matte is mostly subject, not backdrop (measured precision 0.80, recall 0.59)
     mv = scores["matte_vs_true_reference"]["all_pixels"]

@@ -12,7 +12,11 @@ the noise alone gives at their brightness:
 * a pixel is **moving** where its variance is more than ``factor`` (default 6) times that expected noise
   variance: with N frames a noise-only variance has a relative spread of √(2/(N−1)) (0.26 at 30 frames), so
   6× lies about 19 spreads above it;
-* the matte is opened by a 3×3 square: what moves is a surface, not a lone pixel or a one-pixel line;
+* the matte is opened by a 3×3 square: what moves is a surface, not a lone pixel or a one-pixel line; and its
+  connected regions smaller than :data:`MIN_REGION_SHARE` of the frame are dropped: the specks a trembling
+  leaf's edge or a mixed leaf–subject pixel leaves, which the matted aperture would otherwise spread as
+  confetti over the picture (measured on the foliage through a 2×3 grid: 22 of the reference camera's 32
+  regions, precision 0.643 → 0.669 against its true matte, recall 0.982 → 0.979);
 * the variance is taken over every frame of the capture (``window=None``: the paper's "each second of input
   video", so a subject's matte covers its whole sweep over the second), or over ``2·window + 1`` frames
   centred on one frame (shifted inwards at the capture's ends), so that it follows the subject in time. A
@@ -32,10 +36,12 @@ from common.errors import SensorError
 from pipeline.aperture.refocus import FocalPlane, refocus_homographies, warp_views
 from pipeline.calibration.file import Calibration
 
-__all__ = ["temporal_mattes", "matted_refocus", "MATTE_FACTOR", "noise_curve", "window_frames", "MIN_WINDOW_FRAMES"]
+__all__ = ["temporal_mattes", "matted_refocus", "MATTE_FACTOR", "noise_curve", "window_frames", "MIN_WINDOW_FRAMES",
+           "MIN_REGION_SHARE"]
 
 MATTE_FACTOR = 6.0  #: moving where the temporal variance exceeds this many times the noise's
 BINS = 32  #: brightness bins of the measured noise curve
+MIN_REGION_SHARE = 5e-4  #: a matte's regions below this share of the frame are dropped (40 px at 320×240; ours)
 MIN_WINDOW_FRAMES = 5  #: fewer frames give a noise-only variance a relative spread over 0.7 (√(2/(N−1))): a 6× test
 #: would no longer lie many spreads above the noise
 
@@ -87,7 +93,7 @@ def temporal_mattes(frames: dict[int, np.ndarray], factor: float = MATTE_FACTOR,
     """Per camera, (H, W) float mattes (1 moving, 0 still) from its (T, H, W, 3) colour-corrected frames,
     over all of them or over ±``window`` frames around frame ``at`` (:func:`window_frames`); opened by a 3×3
     square, so that lone pixels and one-pixel lines (noise; the renderer's noise along the edges of still
-    leaves) do not pass."""
+    leaves) do not pass, and rid of regions under :data:`MIN_REGION_SHARE` of the frame (leaf specks)."""
     import cv2  # noqa: PLC0415
 
     out = {}
@@ -96,7 +102,10 @@ def temporal_mattes(frames: dict[int, np.ndarray], factor: float = MATTE_FACTOR,
         s = s[window_frames(len(s), at, window)]
         mean, var = s.mean(0), s.var(0, ddof=1)
         moving = (var > factor * noise_curve(mean, var, len(s))).astype(np.uint8)
-        out[k] = cv2.morphologyEx(moving, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8)).astype(np.float32)
+        opened = cv2.morphologyEx(moving, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
+        n, labels, stats, _ = cv2.connectedComponentsWithStats(opened, connectivity=8)
+        big = np.flatnonzero(stats[:, cv2.CC_STAT_AREA] >= MIN_REGION_SHARE * opened.size)
+        out[k] = np.isin(labels, big[big > 0]).astype(np.float32)  # (label 0: the still background)
     return out
 
 
