@@ -38,6 +38,15 @@ def test_fewer_pictures_than_columns_make_one_row_without_empty_panels():
     assert contact_sheet(pictures, cols=8).shape == (64, 3 * 82 + 2, 3)
 
 
+def test_a_sheets_empty_slots_carry_its_caption_not_a_blank_panel():
+    pictures = [np.full((60, 80, 3), 100, np.uint8)] * 3
+    bare = contact_sheet(pictures, cols=2)
+    captioned = contact_sheet(pictures, cols=2, caption="three grey pictures, two to a row")
+    slot = (slice(64, 124), slice(84, 164))  # the second row's second slot
+    assert (bare[slot] == 32).all()  # without a caption: the sheet's dark, an empty panel
+    assert (captioned[slot].min(axis=-1) > 200).sum() > 20  # with one: its words, in white
+
+
 def test_a_colour_bar_ramps_from_its_low_to_its_high_colour_with_labelled_ticks_and_swatches():
     from camarray.apps.pictures import colour_bar, false_colour
 

@@ -172,9 +172,10 @@ def _draw_swatches(strip: np.ndarray, x: int, swatches, top: int = 22) -> None:
 
 
 def contact_sheet(images: list[np.ndarray], labels: list[str] | None = None, cols: int = 8,
-                  pad: int = 2) -> np.ndarray:
+                  pad: int = 2, caption: str | None = None) -> np.ndarray:
     """Tile equally sized 8-bit RGB images into one, each with its label (:func:`draw_label`); fewer images
-    than ``cols`` make one row of them (no empty panels beside them)."""
+    than ``cols`` make one row of them (no empty panels beside them), and ``caption`` — what the figure is, in
+    words — fills the last row's empty slots, so that no panel is left blank."""
     cols = max(1, min(cols, len(images)))
     h, w = images[0].shape[:2]
     rows = int(np.ceil(len(images) / cols))
@@ -186,7 +187,31 @@ def contact_sheet(images: list[np.ndarray], labels: list[str] | None = None, col
         if labels:
             draw_label(tile, labels[k])
         sheet[y : y + h, x : x + w] = tile
+    empty = rows * cols - len(images)
+    if caption and empty:
+        r, c = divmod(len(images), cols)
+        y, x = pad + r * (h + pad), pad + c * (w + pad)
+        _draw_text(sheet[y:y + h, x:x + empty * (w + pad) - pad], caption)
     return sheet
+
+
+def _draw_text(area: np.ndarray, text: str) -> None:
+    """``text`` in white on ``area`` (8-bit RGB, in place), wrapped at words to its width, from its top left."""
+    import cv2  # noqa: PLC0415
+
+    font, scale = cv2.FONT_HERSHEY_SIMPLEX, max(0.35, min(area.shape[1] / 600, 0.5))
+    lines, line = [], ""
+    for word in text.split():
+        trial = f"{line} {word}".strip()
+        if line and cv2.getTextSize(trial, font, scale, 1)[0][0] > area.shape[1] - 2 * LABEL_MARGIN_PX:
+            lines.append(line)
+            trial = word
+        line = trial
+    lines.append(line)
+    step = cv2.getTextSize("Ag", font, scale, 1)[0][1] + 6
+    for k, t in enumerate(lines):
+        cv2.putText(area, t, (LABEL_MARGIN_PX, LABEL_MARGIN_PX + step * (k + 1)), font, scale, (255, 255, 255), 1,
+                    cv2.LINE_AA)
 
 
 def write_scores(out: str, lines: list[str], scores: dict, made_by: dict | None = None) -> None:

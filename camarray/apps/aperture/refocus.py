@@ -72,7 +72,10 @@ def refocus_to_files(directory: str, out: str, plane: FocalPlane | None = None, 
         pictures.append(u8(image))
     write_mp4(os.path.join(out, "focal_stack.mp4"), pictures, fps=4.0)
     write_png(os.path.join(out, "focal_stack.png"),
-              contact_sheet(pictures, [f"focused at {z:.2f} m" for z in stack], cols=4, pad=0))
+              contact_sheet(pictures, [f"focused at {z:.2f} m" for z in stack], cols=4, pad=0,
+                            caption=f"A focal stack: {len(stack)} depths from {min(stack):.2f} to {max(stack):.2f} m, "
+                                    f"even in 1/Z; each picture the {how} of the {len(views)} cameras' views of frame "
+                                    f"{frame}, warped to that plane (synthetic aperture, SIG05 §6)."))
     return records
 
 
