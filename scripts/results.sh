@@ -16,6 +16,7 @@ for scene in fan balloon; do                              # results/<scene>/: th
   $C run "$scene" --resolution 320x240 --out "out/run-$scene" --overlap "$overlap" --bitrate 4000000 --quiet
   mkdir -p "results/$scene"
   cp "out/run-$scene"/{scores.md,scores.json,comparison.png,comparison.mp4,scores_per_frame.png} "results/$scene/"
+  if [ "$scene" = balloon ]; then cp out/run-balloon/burst.png results/balloon/; fi  # the burst, close up
 done
 # results/fan-640x480/: the fan at the sensor's own resolution (about 10 more minutes)
 $C run fan --resolution 640x480 --out out/run-fan-640 --overlap 4 --quiet
