@@ -87,7 +87,7 @@ def aliasing_sweep(directory: str, out: str, near_m: float = 1.8, far_m: float =
                  "every other row and column": (sorted(k for k in views if k in grid and not (grid[k] % 2).any()),
                                                 2 * step)}
     depths = np.linspace(near_m, far_m, count)
-    result = {"kind": "camarray-refocus-aliasing", "source": os.path.abspath(directory), "wall_m": wall_m,
+    result = {"kind": "camarray-refocus-aliasing", "source": directory, "wall_m": wall_m,
               "course_pitch_m": pitch_m, "focal_length_px": f, "course_period_px": period_px,
               "depths_m": depths.tolist(), "apertures": {}}
     for name, (cams, b) in apertures.items():
