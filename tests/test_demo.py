@@ -142,8 +142,7 @@ def test_contact_sheets_are_52_cameras_then_truth_depth_and_ids(demo):
     tiles = _tiles(sheet, th, tw)
     for k in range(n):
         assert tiles[k].std() > 5, k  # a picture, not a blank tile
-    for k in range(n, len(tiles)):
-        assert np.all(tiles[k] == 32), k  # exactly 55 tiles: the rest is background
+    assert (tiles[n].min(axis=-1) > 200).sum() > 20  # exactly 55 tiles; the empty slot holds the caption's words
     # the cameras see the scene from different places and instants: no two neighbours are identical
     cams = [t.astype(float) for t in tiles[:N_CAMERAS]]
     assert min(np.abs(a - b).mean() for a, b in zip(cams, cams[1:], strict=False)) > 1.0
@@ -155,7 +154,7 @@ def test_contact_sheets_are_52_cameras_then_truth_depth_and_ids(demo):
     assert sensed.shape == sheet.shape  # 52 tiles also take 7 rows of 8
     stiles = _tiles(sensed, th, tw)
     assert all(stiles[k].std() > 5 for k in range(N_CAMERAS))
-    assert all(np.all(stiles[k] == 32) for k in range(N_CAMERAS, len(stiles)))
+    assert (stiles[N_CAMERAS].min(axis=-1) > 200).sum() > 20  # the caption, in the first empty slot
     # the uncalibrated streams are not the renders
     assert np.abs(stiles[0].astype(float) - tiles[0]).mean() > 2.0
 

@@ -81,14 +81,18 @@ def run_demo(out: str, run_dir: str, resolution: tuple[int, int], spp: int, seed
     top = max(1, int(ids.max()))
     extra = [gt_rgb[0], false_colour(z, near, far), false_colour(ids.astype(float), 0, top)]
     sheet = contact_sheet(thumbs + [_thumbnail(x) for x in extra],
-                          labels + ["ground truth t=0", "depth t=0 (scale below)", "object id t=0"], cols=8)
+                          labels + ["ground truth t=0", "depth t=0 (scale below)", "object id t=0"], cols=8,
+                          caption=f"Frame 0 of each of the {len(first)} cameras as rendered, in firing order k (its "
+                                  "trigger slot), then the reference view's ground truth at t = 0.")
     names = sorted((int(k), v) for k, v in (gt.manifest.get("object_ids") or {}).items())
     bar = colour_bar(sheet.shape[1], near, far, "depth t=0, m (the reference view's ground truth)",
                      swatches=tuple((tuple(int(c) for c in false_colour(np.array([[float(k)]]), 0, top)[0, 0]), v)
                                     for k, v in names))
     write_png(os.path.join(out, "contact_sheet.png"), np.concatenate([sheet, bar], 0))
     write_png(os.path.join(out, "sensors_sheet.png"),
-              contact_sheet([_thumbnail(rgb) for _, rgb in streamed], labels, cols=8))
+              contact_sheet([_thumbnail(rgb) for _, rgb in streamed], labels, cols=8,
+                            caption=f"Frame 0 of each of the {len(streamed)} cameras as the sensors delivered it "
+                                    "(Bayer, response, noise, vignetting; uncalibrated), in firing order k."))
 
     n = min(len(cams), len(gt_rgb), len(streamed))
     video = [np.concatenate([gt_rgb[k], cams[k], streamed[k][1]], axis=1) for k in range(n)]
