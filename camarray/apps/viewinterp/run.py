@@ -82,7 +82,8 @@ SEED = 0  #: the views scored
 MADE_BY = {"flow": ("tiled", "flow"), "blend": ("tiled", "blend"), "one-camera dissolve": ("tiled", "cross-dissolve"),
            "synchronous dissolve": ("synchronous", "cross-dissolve")}
 #: the pictures' key: every panel shows the same pixels, and what UNMEASURED_RGB marks
-SCORED_KEY = ("every panel shows the same pixels: those the truth and every method cover, the scored ones",
+SCORED_KEY = ("truth, x y t: the virtual camera x, y camera steps from the reference camera, t after the first "
+              "trigger; every panel shows the same pixels: those the truth and every method cover, the scored ones",
               "the rest (not scored)")
 
 
@@ -318,8 +319,7 @@ def _score(capture_dir: str, tiled: ArrayViews, views, made, truths) -> dict:
 
 def _truth_label(view: tuple) -> str:
     """The truth panel's label in words: where the virtual camera is and when."""
-    return (f"truth: virtual view {view[0]:+.2f}, {view[1]:+.2f} camera steps from the reference, "
-            f"{view[2] * 1e3:.1f} ms")
+    return f"truth, x {view[0]:+.2f} y {view[1]:+.2f}, {view[2] * 1e3:.1f} ms"  # the words: SCORED_KEY
 
 
 def _panels(m: dict, truth, view: tuple) -> tuple[list[np.ndarray], list[str]]:
