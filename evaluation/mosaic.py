@@ -15,7 +15,8 @@ field of view and resolution.
   share of the mosaic's pixels with no usable measurement (every camera there clipped or underexposed); the
   dynamic range measured: the stops between the 0.1st and 99.9th percentiles of the truth's radiance over the
   pixels the mosaic got right (within :data:`GOOD_STOPS`); and each camera's registration error, the angle
-  between its estimated and its true rotation (after the alignment) in mosaic pixels.
+  between its estimated and its true pixel rays (after the alignment) in mosaic pixels
+  (:func:`registration_errors_px`: no parallax in it).
 * **Effective resolution** (:func:`score_resolution`): the ISO 12233 slanted-edge SFR (:mod:`pipeline.mosaic.sfr`) of
   the vista's chart — a black square tilted 5° on a grey board — in the truth, in every mosaic and in one
   camera of the rig (the one that sees it nearest its centre): MTF50 and the effective pixels (MTF10 limit;
@@ -30,48 +31,60 @@ import numpy as np
 
 from evaluation.truth import camera_radiance, load_config, load_rig
 
-__all__ = ["align_to_truth", "registration_errors_px", "score_mosaics", "in_truth_pixels", "score_resolution", "score_lens_calibration",
+__all__ = ["align_to_truth", "registration_errors_px", "score_registration", "score_mosaics", "in_truth_pixels", "score_resolution", "score_lens_calibration",
            "LUMA"]
 
 LUMA = np.array([0.2126, 0.7152, 0.0722])  #: Rec. 709 luminance weights of linear sRGB
 GOOD_STOPS = 0.5  #: a pixel within this of the truth counts as measured right, for the dynamic range
+RAY_GRID = 5  #: rays are compared over a RAY_GRID × RAY_GRID grid of each camera's pixels, corners included
 
 
-def align_to_truth(capture_dir: str, rotations: dict[int, np.ndarray]) -> np.ndarray:
-    """Q (3×3) with R̂_k ≈ R_k·Q over the registered cameras, R_k the true world → camera rotations."""
+def align_to_truth(capture_dir: str, rotations: dict[int, np.ndarray], intrinsics: dict[int, np.ndarray]) -> np.ndarray:
+    """Q (3×3) turning the registration's world into the truth's: the rotation that best maps every camera's
+    estimated pixel rays (:func:`_pixel_rays`, its K and rotation) onto its true ones, t ≈ Q·e (Kabsch). On
+    rays, not rotations: a registration that puts the principal point at the centre turns each camera to
+    look the same way, which matching rotations would count as a common turn of the mosaic."""
     rig = load_rig(capture_dir)
-    m = sum(rig.cameras[k].R.T @ R for k, R in rotations.items())
+    true, est = zip(*[(_pixel_rays(rig, rig.cameras[k].K, rig.cameras[k].R),
+                       _pixel_rays(rig, intrinsics[k], R)) for k, R in rotations.items()], strict=True)
+    m = np.concatenate(true).T @ np.concatenate(est)
     u, _, vt = np.linalg.svd(m)
     return u @ np.diag([1.0, 1.0, np.sign(np.linalg.det(u @ vt))]) @ vt
 
 
+def _pixel_rays(rig, K: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """(RAY_GRID², 3) unit world rays of a :data:`RAY_GRID` × :data:`RAY_GRID` grid of a camera's pixels, centre,
+    edges and corners (R world → camera: d_world = Rᵀ·K⁻¹·x)."""
+    w, h = rig.config.resolution
+    u, v = np.meshgrid(np.linspace(0, w, RAY_GRID), np.linspace(0, h, RAY_GRID))
+    d = np.c_[u.ravel(), v.ravel(), np.ones(u.size)] @ np.linalg.inv(K).T @ R
+    return d / np.linalg.norm(d, axis=1, keepdims=True)
+
+
 def registration_errors_px(capture_dir: str, rotations: dict[int, np.ndarray], intrinsics: dict[int, np.ndarray],
                            Q: np.ndarray, mosaic_focal_px: float) -> np.ndarray:
-    """Per registered camera, the mean angle — in mosaic pixels — between where its image's centre and
-    corners truly look, seen from the rig's centre (the truth camera's) on the object plane (the cameras sit
-    up to 0.2 m apart: a rotation-only registration aligns them there), and the ray the registration assigns
-    them (its estimated K and rotation, in the truth's orientation)."""
+    """Per camera, the ray error: the RMS angle — in mosaic pixels — between where a :data:`RAY_GRID` ×
+    :data:`RAY_GRID` grid of its pixels (centre, edges and corners) truly look and the rays the registration
+    assigns them (its estimated K and rotation, turned into the truth's orientation by ``Q``,
+    :func:`align_to_truth`). Both rays leave the camera's own centre, so no parallax enters it."""
     rig = load_rig(capture_dir)
-    z0 = rig.config.object_distance_m
     out = []
     for k, R in rotations.items():
-        cam = rig.cameras[k]
-        w, h = rig.config.resolution
-        pix = np.array([[w / 2, h / 2, 1], [0, 0, 1], [w, 0, 1], [0, h, 1], [w, h, 1]], float)
-        rays = pix @ np.linalg.inv(cam.K).T @ cam.R
-        true = cam.center_m + rays * ((z0 - cam.center_m[2]) / rays[:, 2:3])  # on the object plane
-        est = pix @ np.linalg.inv(intrinsics[k]).T @ R @ Q.T  # the estimated rays, turned into the truth's frame
-        cos = np.sum(true * est, 1) / np.linalg.norm(true, axis=1) / np.linalg.norm(est, axis=1)
-        out.append(float(np.mean(np.arccos(np.clip(cos, -1, 1)))) * mosaic_focal_px)
+        true = _pixel_rays(rig, rig.cameras[k].K, rig.cameras[k].R)
+        est = _pixel_rays(rig, intrinsics[k], R) @ Q.T
+        out.append(float(np.sqrt(np.mean(np.arccos(np.clip(np.sum(true * est, 1), -1, 1)) ** 2))) * mosaic_focal_px)
     return np.array(out)
 
 
-def _error_stats(px: np.ndarray, cameras: list[int], adjusted: list[int] | None) -> dict:
-    """Median and max of the registration errors, over the cameras the features placed and over those left at
-    their design."""
-    placed = np.isin(cameras, adjusted if adjusted is not None else cameras)
-    out = {}
-    for name, sel in (("registered", placed), ("design_only", ~placed)):
+def score_registration(capture_dir: str, rotations: dict[int, np.ndarray], intrinsics: dict[int, np.ndarray],
+                       mosaic_focal_px: float, adjusted: list[int] | None = None) -> dict:
+    """Every camera's ray error (:func:`registration_errors_px`, after :func:`align_to_truth`), median and max:
+    over all cameras, over those the features placed (``adjusted``) and over those left at their design."""
+    Q = align_to_truth(capture_dir, rotations, intrinsics)
+    px = registration_errors_px(capture_dir, rotations, intrinsics, Q, mosaic_focal_px)
+    placed = np.isin(list(rotations), adjusted if adjusted is not None else list(rotations))
+    out = {"per_camera": {str(k): round(float(e), 4) for k, e in zip(rotations, px, strict=True)}}
+    for name, sel in (("all", np.ones_like(placed)), ("registered", placed), ("design_only", ~placed)):
         if sel.any():
             out[name] = {"cameras": int(sel.sum()), "median": float(np.median(px[sel])), "max": float(px[sel].max())}
     return out
@@ -100,13 +113,12 @@ def score_mosaics(truth_dir: str, capture_dir: str, rotations: dict[int, np.ndar
 
     truth = camera_radiance(truth_dir, 0)
     h, w = truth.shape[:2]
-    Q = align_to_truth(capture_dir, rotations)
-    px = registration_errors_px(capture_dir, rotations, intrinsics, Q, K[0, 0])
+    Q = align_to_truth(capture_dir, rotations, intrinsics)
     warp = K @ Q.T @ np.linalg.inv(K)  # truth pixel → mosaic pixel
     y_truth = truth @ LUMA
     scores = {"alignment_deg": float(np.degrees(np.arccos(np.clip((np.trace(Q) - 1) / 2, -1, 1)))),
               "truth_size": [w, h], "methods": {},
-              "registration_error_px": _error_stats(px, list(rotations), adjusted)}
+              "registration_error_px": score_registration(capture_dir, rotations, intrinsics, K[0, 0], adjusted)}
     aligned = {}
     for name, (E, weight, cover) in mosaics.items():
         E_t = cv2.warpPerspective(np.nan_to_num(E), warp, (w, h), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP)
@@ -136,13 +148,13 @@ def score_mosaics(truth_dir: str, capture_dir: str, rotations: dict[int, np.ndar
     return scores, truth, aligned
 
 
-def in_truth_pixels(capture_dir: str, rotations: dict[int, np.ndarray], K: np.ndarray, layer: np.ndarray,
-                    size: tuple[int, int]) -> np.ndarray:
+def in_truth_pixels(capture_dir: str, rotations: dict[int, np.ndarray], intrinsics: dict[int, np.ndarray],
+                    K: np.ndarray, layer: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     """A (H, W) layer in mosaic pixels (e.g. :func:`pipeline.mosaic.stitch.clipped_share`) resampled into the
     truth camera's pixels, ``size`` = (W, H), as :func:`score_mosaics` aligns the mosaics (nearest; NaN outside)."""
     import cv2  # noqa: PLC0415
 
-    warp = K @ align_to_truth(capture_dir, rotations).T @ np.linalg.inv(K)
+    warp = K @ align_to_truth(capture_dir, rotations, intrinsics).T @ np.linalg.inv(K)
     return cv2.warpPerspective(np.asarray(layer, np.float32), warp, size, flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
                                borderValue=float("nan"))
 

@@ -27,11 +27,13 @@ from .targets import (
     ColorCheckerConfig,
     FlatFieldConfig,
     LensChartConfig,
+    RegistrationWallConfig,
     WhiteCardConfig,
     make_checkerboard,
     make_colorchecker,
     make_flat_field,
     make_lens_chart,
+    make_registration_wall,
     make_white_card,
 )
 from .top import TopConfig, make_top
@@ -61,6 +63,7 @@ SCENES: dict[str, tuple[type, Callable[[Any], Scene]]] = {
     "white": (WhiteCardConfig, make_white_card),
     "flat": (FlatFieldConfig, make_flat_field),
     "lens-chart": (LensChartConfig, make_lens_chart),
+    "registration-wall": (RegistrationWallConfig, make_registration_wall),
 }
 
 

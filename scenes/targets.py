@@ -11,6 +11,8 @@ Each target lies on the plane z = ``distance_m`` that the caller gives (see
 * :func:`make_white_card` — a uniform white card.
 * :func:`make_flat_field` — a light box; :func:`make_lens_chart` — the light box behind tilted black squares
   (slanted edges and glare).
+* :func:`make_registration_wall` — a wall painted with fractal texture, filling every view of a splayed rig
+  at its depth: what a fixed mount is registered on once (SIG05 §4.1's cameras are rigidly mounted).
 
 Each sits in front of a plain grey wall ``WALL_BEHIND_M`` behind it (the wall and
 the lights move with the target). Ids:
@@ -45,6 +47,8 @@ __all__ = [
     "make_flat_field",
     "LensChartConfig",
     "make_lens_chart",
+    "RegistrationWallConfig",
+    "make_registration_wall",
 ]
 
 BLACK, WHITE = 0.05, 0.85  # reflectance of printed black / matte white paper (typical)
@@ -272,3 +276,56 @@ def make_lens_chart(cfg: LensChartConfig) -> Scene:
                       for y in centres for x in centres])
     chart = SceneObject("squares", 1, squares.vertices, squares.faces, Material("diffuse", rgb=(0.0, 0.0, 0.0)))
     return Scene("lens-chart", [chart], box.lights, ambient=(0.0, 0.0, 0.0), distance_m=cfg.distance_m)
+
+
+WALL_FIELD_DEG = (60.0, 36.0)  #: the registration wall's extent seen from the rig, degrees (every splayed rig here:
+#: sig05-mosaic-10 spans ≈ 50° × 25°)
+WALL_TEXELS = 2400  #: texels per distance_m: 5 cm at 120 m, 3.4 of the mosaic cameras' pixels (8065 px focal length)
+WALL_ALBEDO = (0.15, 0.75)  #: the paint's reflectance range (the fractal's 0 … 1)
+WALL_SEED = 20050704  #: fixed: the wall is the same in every run
+WALL_ROUGHNESS = 1.0  #: every octave of the wall's fractal as strong as the coarser one (the vista's: 0.8)
+
+
+@dataclass(frozen=True, kw_only=True)
+class RegistrationWallConfig:
+    """A plane at ``distance_m`` (required) facing the array, painted grey with fractal noise and spots (detail
+    at every scale, never repeating), lit only by a uniform sky of ``sky_level`` (linear radiance): its mean
+    radiance is about the light box's (``FLAT_RADIANCE``), so the flat field's exposure reads it mid-range.
+    In the field, a textured facade or a projected pattern at the scene's depth; here, what every camera of a
+    splayed telephoto rig can be registered on, the sky-only views included."""
+
+    distance_m: float
+    sky_level: float = 0.68
+
+    def __post_init__(self) -> None:
+        check_subject_distance("registration-wall", self.distance_m)
+        if not self.sky_level > 0:
+            raise ValueError(f"scene 'registration-wall': sky_level {self.sky_level!r} must be positive")
+
+
+def registration_wall_texture(aspect: tuple[float, float]) -> np.ndarray:
+    """(H, W, 3) float32 grey reflectance, :data:`WALL_TEXELS` × ``aspect`` wide; read-only: fractal noise of
+    equal contrast at every scale (:data:`WALL_ROUGHNESS`), equalised over the paint's range, under dark and
+    pale spots — distinct detail from 2 texels up wherever a camera looks."""
+    import cv2  # noqa: PLC0415
+
+    from .textures import fractal_noise, scatter_spots  # noqa: PLC0415
+
+    rng = np.random.default_rng(WALL_SEED)
+    shape = (round(WALL_TEXELS * aspect[1]), round(WALL_TEXELS * aspect[0]))
+    noise = cv2.equalizeHist(np.round(255 * fractal_noise(shape, rng, WALL_ROUGHNESS)).astype(np.uint8)) / 255.0
+    lo, hi = WALL_ALBEDO
+    img = (lo + (hi - lo) * noise)[..., None].astype(np.float32)
+    scatter_spots(img, rng, 4.0, 1.0, 200.0)  # a spot of up to 4 texels per 200 texels²
+    out = np.repeat(np.clip(img, 0.02, 0.95), 3, -1).astype(np.float32)
+    out.setflags(write=False)
+    return out
+
+
+def make_registration_wall(cfg: RegistrationWallConfig) -> Scene:
+    """The painted wall (id 1) under a uniform sky (the scene's ambient); no lights, no shadows."""
+    size = tuple(2 * np.tan(np.radians(a / 2)) for a in WALL_FIELD_DEG)  # per metre of depth
+    mesh = rectangle(size[0] * cfg.distance_m, size[1] * cfg.distance_m, (0.0, 0.0, cfg.distance_m))
+    wall = SceneObject("wall", 1, mesh.vertices, mesh.faces,
+                       Material("diffuse", texture=registration_wall_texture(size)), uv=mesh.uv)
+    return Scene("registration-wall", [wall], [], ambient=(cfg.sky_level,) * 3, distance_m=cfg.distance_m)

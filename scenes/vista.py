@@ -45,6 +45,7 @@ from .geometry import (
     uv_sphere,
 )
 from .lighting import facing_light, light_for_white_level, white_level
+from .textures import fractal_noise, scatter_spots
 
 __all__ = ["VistaConfig", "make_vista", "chart_square_corners", "HILLS_ID", "MEADOW_ID", "TREES_ID", "WALKWAY_ID",
            "RADAR_ID", "CHART_ID", "CHART_SQUARE_ID"]
@@ -63,7 +64,6 @@ SUN_SIZE_M = 10.0  #: its side, m: 0.57° seen from the scene, about the real su
 SUN_DIRECTION = (-0.35, -0.6, -0.72)  #: from the scene towards the sun: behind the array, up, to the left
 TEXELS_PER_M = 40  #: 2.5 cm texels: 1.7 of the mosaic cameras' pixels at 120 m (8065 px focal length), so that
 #: a telephoto view finds detail to match everywhere (grass, stones, leaves)
-ROUGHNESS = 0.8  #: each finer octave of the fractal textures keeps this share of the coarser one's contrast
 TEXTURE_SEED = 20050703  #: fixed: the vista is the same in every run
 
 
@@ -86,31 +86,16 @@ class VistaConfig:
                              "(0, 0.3)")
 
 
-def _fractal(shape: tuple[int, int], rng: np.random.Generator) -> np.ndarray:
-    """Noise with detail at every scale down to two texels, in [0, 1]: random grids from 4 cells across up,
-    doubling, resized and summed (each octave :data:`ROUGHNESS` of the one before)."""
-    import cv2  # noqa: PLC0415
-
-    h, w = shape
-    out = np.zeros(shape, np.float32)
-    n, amplitude = 4, 1.0
-    while n <= max(h, w) // 2:
-        grid = rng.uniform(-1, 1, (max(2, n * h // max(h, w)), max(2, n * w // max(h, w)))).astype(np.float32)
-        out += cv2.resize(grid, (w, h), interpolation=cv2.INTER_CUBIC) * amplitude
-        n, amplitude = 2 * n, amplitude * ROUGHNESS
-    return (out - out.min()) / (out.max() - out.min())
-
-
 @lru_cache(maxsize=4)
 def _texture(kind: str, width_m: float, height_m: float, surface: int) -> np.ndarray:
     """Grass, rock, foliage or stone reflectance (H, W, 3), linear, read-only; ``surface`` tells the
     surfaces apart (each its own draws: a pattern repeated on two surfaces would be matched across them)."""
     rng = np.random.default_rng([TEXTURE_SEED, surface])
     shape = (max(8, round(height_m * TEXELS_PER_M)), max(8, round(width_m * TEXELS_PER_M)))
-    n = _fractal(shape, rng)[..., None]
+    n = fractal_noise(shape, rng)[..., None]
     if kind == "grass":
         base = np.array([0.06, 0.16, 0.03]) + n * np.array([0.22, 0.24, 0.07])
-        rock = _fractal(shape, rng)[..., None] > 0.7
+        rock = fractal_noise(shape, rng)[..., None] > 0.7
         img = np.where(rock, 0.2 + 0.45 * n, base)
     elif kind == "foliage":
         img = np.array([0.01, 0.03, 0.01]) + n * np.array([0.06, 0.12, 0.04])
@@ -118,28 +103,10 @@ def _texture(kind: str, width_m: float, height_m: float, surface: int) -> np.nda
         img = (0.35 + 0.3 * n) * np.array([1.0, 0.95, 0.88])
     img = img * rng.uniform(0.85, 1.15, shape + (1,))
     if kind in ("grass", "foliage"):
-        _spots(img, rng, 0.08 if kind == "grass" else 0.12)
+        scatter_spots(img, rng, 0.08 if kind == "grass" else 0.12, TEXELS_PER_M)
     out = np.clip(img, 0.01, 0.95).astype(np.float32)
     out.setflags(write=False)
     return out
-
-
-def _spots(img: np.ndarray, rng: np.random.Generator, radius_m: float) -> None:
-    """Scatter dark and pale spots (stones and tufts, clumps of leaves) of up to ``radius_m``: blobs a few
-    pixels across in the telephoto views, what features are found on; one per 0.3 m²."""
-    import cv2  # noqa: PLC0415
-
-    h, w = img.shape[:2]
-    count = int(h * w / TEXELS_PER_M**2 / 0.3)
-    xs, ys = rng.uniform(0, w, count).astype(int), rng.uniform(0, h, count).astype(int)
-    radii = (rng.uniform(0.25, 1.0, count) * radius_m * TEXELS_PER_M).astype(int) + 1
-    shades = rng.choice([0.25, 2.2], count) * rng.uniform(0.8, 1.2, count)
-    for x, y, r, g in zip(xs, ys, radii, shades, strict=True):
-        y0, y1, x0, x1 = max(y - r, 0), min(y + r + 1, h), max(x - r, 0), min(x + r + 1, w)
-        patch = img[y0:y1, x0:x1]
-        disc = np.zeros(patch.shape[:2], np.uint8)
-        cv2.circle(disc, (x - x0, y - y0), r, 1, -1)
-        patch[disc.astype(bool)] *= g
 
 
 def _hills(cfg: VistaConfig, ground_y: float) -> SceneObject:

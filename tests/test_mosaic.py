@@ -69,6 +69,95 @@ def test_inverse_response_undoes_a_kneed_response_and_confidence_fades_at_the_en
     assert w[0, 60] < 0.1 and 0.4 < w[5, 60] < 0.6  # fading to the image's edge (10 px here)
 
 
+def test_to_mosaic_maps_a_point_of_the_plane_where_the_mosaic_camera_sees_it():
+    """Registration.to_mosaic goes through the plane: a point of z = D seen by a camera off the origin lands
+    where a camera at the origin sees it; the rotation-only map misses it by the camera's parallax."""
+    from pipeline.mosaic.stitch import Registration, camera_matrix
+
+    rig = build_rig(RigConfig(preset="sig05-mosaic", object_distance_m=120.0, cameras=6), np.random.default_rng(3))
+    cam = rig.cameras[5]
+    K = camera_matrix(8000.0, 4000.0, 2000.0)
+    ray = cam.R.T @ np.linalg.inv(cam.K) @ [100.0, 200.0, 1.0]  # the pixel's ray in the world
+    point = cam.center_m + ray * (120.0 - cam.center_m[2]) / ray[2]  # where it meets the plane
+    seen = K @ point
+    for centres, off in (({5: cam.center_m}, 0.0), (None, K[0, 0] * np.hypot(*cam.center_m[:2]) / 120.0)):
+        reg = Registration({5: cam.R}, {5: cam.K}, 0, 0, [5], centres, 120.0)
+        q = reg.to_mosaic(5, K) @ [100.0, 200.0, 1.0]
+        assert np.hypot(*(q[:2] / q[2] - seen[:2] / seen[2])) == pytest.approx(off, abs=1e-6)
+    assert off > 2.0  # the test has teeth: this camera's parallax at 120 m is px, not a rounding error
+
+
+@pytest.fixture(scope="module")
+def splayed_wall(tmp_path_factory):
+    """Six cameras of the mosaic rig (3 rows × 2 columns) at 320×240, ideal lenses, manufacturing variation
+    (orientation, focal length, principal point), the registration wall at 120 m through them; their grey
+    frames through the sensors."""
+    import cv2
+
+    from camarray.cameras.host import ArrayHost
+    from simulator.capture import ensure_capture
+    from simulator.config import CaptureConfig, LensConfig, RenderConfig
+
+    rig = RigConfig(preset="sig05-mosaic", object_distance_m=120.0, cameras=6, resolution=(320, 240),
+                    lens=LensConfig("ideal", 0.05))
+    path = str(tmp_path_factory.mktemp("wall") / "capture")
+    ensure_capture(CaptureConfig(scene="registration-wall", rig=rig, render=RenderConfig(spp=4)), path, False,
+                   ground_truth=False)
+    host = ArrayHost(path)
+    for k in range(host.n_cameras):
+        host.set_registers(k, host.registers(k).with_(exposure=3))
+    return path, host, {k: cv2.cvtColor(v, cv2.COLOR_RGB2GRAY) for k, v in host.capture_rgb().items()}
+
+
+def test_registration_on_the_wall_puts_every_cameras_rays_within_half_a_pixel(splayed_wall):
+    """SIG05 §4.1's tolerance, on a small splayed rig registered on the textured wall: the ray error (registered
+    against true pixel rays, mosaic pixels) ≤ 0.5 px median and ≤ 1.5 px max over every camera (measured: 0.08
+    median, 0.14 max). Through the wall's plane from the designed centres: the rotation-only model, which hides
+    each camera's parallax in its rotation, is 1.31 px off."""
+    from evaluation.mosaic import score_registration
+    from pipeline.mosaic.stitch import camera_matrix, mosaic_camera, register
+
+    path, host, greys = splayed_wall
+    reg = register(greys, dict(enumerate(host.nominal_rotations)), host.nominal_focal_length_px, host.resolution,
+                   dict(enumerate(host.nominal_centres_m)), host.object_distance_m)
+    assert reg.adjusted == list(range(6)) and reg.pairs >= 7
+    K, _ = mosaic_camera(reg, host.resolution)
+    err = score_registration(path, reg.rotations, reg.intrinsics, K[0, 0], reg.adjusted)["all"]
+    assert err["cameras"] == 6 and err["median"] <= 0.5 and err["max"] <= 1.5, err
+    flat = register(greys, dict(enumerate(host.nominal_rotations)), host.nominal_focal_length_px, host.resolution)
+    at_infinity = score_registration(path, flat.rotations, flat.intrinsics, K[0, 0])["all"]
+    assert at_infinity["median"] > 4 * err["median"], (at_infinity, err)
+    design = {k: camera_matrix(host.nominal_focal_length_px, *host.resolution) for k in range(6)}
+    start = score_registration(path, dict(enumerate(host.nominal_rotations)), design, K[0, 0])["all"]
+    assert start["median"] > 4 * err["median"], (start, err)  # the design alone is pixels off: registration did it
+
+
+def test_registration_on_the_wall_beats_opencvs_stitching_on_the_same_frames(splayed_wall):
+    """The paper's peer, OpenCV's stitching, on the same grey frames: its expert configurations (the ray adjuster;
+    the reprojection adjuster holding the known focal length) and the default stitcher, every camera scored by
+    ray error. Measured: camarray 0.08 px median; OpenCV 85 px (its ray adjuster lets the focal lengths shrink
+    30 %), 1.24 px (the known focal length held: no parallax, no lens's own focal length), the default 181 px."""
+    import cv2
+
+    from evaluation.mosaic import score_registration
+    from pipeline.mosaic.opencv_peer import ADJUSTERS, register_detail, stitch_default
+    from pipeline.mosaic.stitch import mosaic_camera, register
+
+    path, host, greys = splayed_wall
+    args = (dict(enumerate(host.nominal_rotations)), host.nominal_focal_length_px, host.resolution)
+    ours = register(greys, *args, dict(enumerate(host.nominal_centres_m)), host.object_distance_m)
+    K, _ = mosaic_camera(ours, host.resolution)
+    theirs = register_detail(greys, *args)
+    assert set(theirs) == set(ADJUSTERS)
+    median = {name: score_registration(path, r.rotations, r.intrinsics, K[0, 0])["all"]["median"]
+              for name, r in {"camarray": ours, **theirs}.items()}
+    assert all(median["camarray"] < 0.5 * median[a] for a in ADJUSTERS), median
+    default = stitch_default({k: cv2.cvtColor(g, cv2.COLOR_GRAY2RGB) for k, g in greys.items()})
+    assert default.status == cv2.Stitcher_OK and default.kept, default.status
+    d = score_registration(path, default.rotations, default.intrinsics, K[0, 0])["all"]["median"]
+    assert d > 10 * median["camarray"], (d, median)
+
+
 @pytest.mark.slow
 def test_camarray_mosaic_end_to_end_on_16_cameras(tmp_path):
     """16 of the mosaic rig's cameras at 320×240: lenses measured on the chart, registered by features,
@@ -86,8 +175,14 @@ def test_camarray_mosaic_end_to_end_on_16_cameras(tmp_path):
     scores = json.loads((out / "scores.json").read_text())
     m = scores["methods"]
     assert set(m) == {"uniform", "metered", "four-exposure", "four-exposure, single-band", "four-exposure, glare kept"}
-    assert_traced(out, scores, "scores.md", "mosaic.png", "errors.png")
+    assert_traced(out, scores, "scores.md", "mosaic.png", "errors.png", "peers.png")
     assert scores["matched_pairs"] >= 15 and scores["alignment_deg"] < 0.3
+    # registered on the wall: every camera's rays within SIG05's half pixel (measured 0.12 median, 0.21 max);
+    # OpenCV's expert pipeline on the vista's features, 1.80 (the sky-only view keeps its design: 10.6 max)
+    reg, peers = scores["registration_error_px"]["all"], scores["peers"]
+    assert reg["cameras"] == 16 and reg["median"] <= 0.5 and reg["max"] <= 1.5, reg
+    expert = next(v for k, v in peers.items() if "known focal length" in k)
+    assert expert["all"]["median"] > 4 * reg["median"] and "hdr_flip" in expert["metered"], expert
     assert m["metered"]["log2_error_median_abs_stops"] < 0.1 and m["metered"]["unmeasured_fraction"] < 0.01
     # HDR-FLIP as measured on this 16-camera run (uniform 0.257, metered 0.256, the four-exposure mosaics 0.45–0.46,
     # issue 26's open claim), each with a quarter of its value as margin
@@ -101,7 +196,7 @@ def test_camarray_mosaic_end_to_end_on_16_cameras(tmp_path):
     assert 0.65 < metered["mtf50_cy_per_px"] / one["mtf50_cy_per_px"] < 0.95
     assert one["mtf50_cy_per_px"] < 0.5 * res["truth"]["mtf50_cy_per_px"]  # the lens and the demosaic blur: 0.39×
     assert cal["glare_fraction_rel_error"]["median_abs"] < 0.15 and cal["blur_sigma_px"]["correlation"] > 0.5
-    for name in ("mosaic.png", "errors.png", "metered.exr", "scores.md"):
+    for name in ("mosaic.png", "errors.png", "peers.png", "metered.exr", "scores.md"):
         assert (out / name).stat().st_size > 500
     rig = tmp_path / "apart.toml"
     rig.write_text('lens = { name = "tele", focal_length_m = 0.05 }\n[[camera]]\nposition_m = [-0.02, 0, 0]\n'

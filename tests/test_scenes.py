@@ -56,7 +56,7 @@ def scenes():
 
 def test_registry_keys():
     assert set(ALL) == {"fan", "balloon", "foliage", "room", "vista", "checkerboard", "colorchecker", "white",
-                        "flat", "lens-chart", "ball", "top"}
+                        "flat", "lens-chart", "ball", "top", "registration-wall"}
 
 
 @pytest.mark.parametrize("name", ALL)

@@ -1,10 +1,10 @@
 """``camarray bench mosaic``: the 96-camera HDR mosaic of the vista on this machine, from nothing (SIG05 §4.1).
 
 The vista is static, so the capture costs one render per camera (checked: the manifest's frames), as do the
-light box and the lens chart; the rest is host work — the light-box and lens calibration, metering three ways,
-registration (SIFT, matching, bundle adjustment), compositing (five mosaics: three meterings, two ablations) —
-and, for scoring only, the truth through the virtual wide camera. Everything is timed in one run,
-into a temporary directory.
+light box, the lens chart and the registration wall; the rest is host work — the light-box and lens calibration,
+registration on the wall (SIFT, matching, bundle adjustment), metering three ways, compositing (five mosaics: three meterings, two ablations) —
+and, for scoring only, the truth through the virtual wide camera; the comparison with OpenCV's stitching is
+left out (``camarray mosaic`` runs it). Everything is timed in one run, into a temporary directory.
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ def run_mosaic_benchmark(resolution=(640, 480), cameras: int | None = None) -> d
                                                      resolution=tuple(resolution), cameras=cameras),
                         render=RenderConfig(spp=4))
     with tempfile.TemporaryDirectory(prefix="camarray-bench-mosaic-") as out:
-        scores = run_mosaic(out, cfg, progress=False)
+        scores = run_mosaic(out, cfg, progress=False, compare=False)  # the pipeline alone: no peers
         manifest = read_json(os.path.join(out, "capture", "manifest.json"), ConfigError, "no capture manifest")
     frames = len(manifest["frames"])
     n = cfg.rig.camera_count

@@ -32,7 +32,7 @@ from sensors.registers import Registers
 from sensors.stream import board_rgb
 from simulator.capture import load_render
 from simulator.exr import read_exr
-from simulator.rig import design_rotations
+from simulator.rig import camera_specs, design_rotations
 
 __all__ = ["ArrayHost"]
 
@@ -74,6 +74,9 @@ class ArrayHost:
                                   adjacent_spacing(np.array([s.position_m for s in rig_cfg.specs])[:, :2]))
         #: the mount's design: each camera's world → camera rotation as aimed and splayed, not as built (by index)
         self.nominal_rotations: tuple[np.ndarray, ...] = tuple(design_rotations(rig_cfg))
+        #: the mount's design: each camera's centre, m (by index)
+        self.nominal_centres_m: tuple[np.ndarray, ...] = tuple(np.array(s.position_m, float)
+                                                               for s in camera_specs(rig_cfg))
         self._light: dict[tuple[int, int], np.ndarray] = {}
         self._triggers = 0
         timing = rendered_timing(self._manifest)

@@ -237,7 +237,7 @@ def _mosaic(payload: dict, cfg, _value) -> tuple[str, dict]:
     one = dataclasses.replace(cfg, duration_s=1.0 / cfg.timing.fps)  # what camarray mosaic renders
     _link_render(payload, one, os.path.join(d, "capture"))
     s = payload["sensor"]
-    return "mosaic", run_mosaic(d, cfg, s["preset"], s["seed"], progress=False)["methods"]
+    return "mosaic", run_mosaic(d, cfg, s["preset"], s["seed"], progress=False, compare=False)["methods"]
 
 
 def _interpolate(payload: dict, cfg, views) -> tuple[str, dict]:

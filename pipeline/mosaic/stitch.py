@@ -32,7 +32,7 @@ from pipeline.mosaic.hdr import InverseResponse, confidence
 from pipeline.mosaic.lens import remove_glare, undistort
 from sensors.registers import EXPOSURE_MAX_STEPS
 
-__all__ = ["meter", "register", "camera_irradiance", "clipped_share", "composite", "remove_veils", "blend", "check_overlap", "mosaic_camera", "Registration", "Mosaic", "FOUR_EXPOSURE_STEPS", "METER_TARGET_DN",
+__all__ = ["meter", "register", "camera_matrix", "gauge_rotation", "camera_irradiance", "clipped_share", "composite", "remove_veils", "blend", "check_overlap", "mosaic_camera", "Registration", "Mosaic", "FOUR_EXPOSURE_STEPS", "METER_TARGET_DN",
            "METHODS"]
 
 METHODS = ("uniform", "metered", "four-exposure")
@@ -47,6 +47,18 @@ DESIGN_TOLERANCE_DEG = 0.6  #: a matched pair farther than this from the design'
 #: (the cameras' orientation errors, σ 0.12° per axis, rarely put two neighbours 0.6° from their design)
 PAIR_RESIDUAL_PX = 3.0  #: after the first adjustment, a pair whose matches still disagree by more is dropped
 MAX_DEPARTURE_DEG = 1.0  #: a camera the adjustment turned farther than this from its design keeps its design
+#: the focal lengths' prior: the lens's nominal one, within its tolerance (relative σ; the rig's lenses are drawn
+#: with 0.3 %, simulator.config.RigConfig.focal_sigma_rel). A narrow view barely shows its own scale: every focal
+#: length × (1 + ε) with every relative turn ÷ (1 + ε) explains the matches as well, so without it the scale drifts
+FOCAL_TOLERANCE_REL = 0.003
+#: ... and their mean held at the datasheet's (one batch of one lens model): the mosaic's angular scale. The
+#: views' overlaps leave it almost free, and matches a hundredth of a pixel off were enough to pull it 0.09 %
+#: (1.4 px of ray error at the mount's edges, 96 cameras); this weight makes a 10⁻⁵ departure of the mean cost 1 px
+BATCH_SCALE_PX = 1e5
+MATCH_SIGMA_PX = 0.3  #: a matched keypoint's uncertainty, px: the weight of the priors against the matches
+MAX_ITERATIONS = 100  #: the adjustment's iterations at most
+CONVERGED_REL = 1e-10  #: it stops when an iteration lowers the cost by less than this share
+FINITE_STEP = 1e-7  #: the Jacobian's finite-difference step, radians and relative focal length
 
 
 def meter(host, method: str, holes: dict[int, tuple[int, int]]) -> dict[int, int]:
@@ -83,20 +95,38 @@ def _next_steps(steps: int, mean_dn: float) -> int:
 @dataclass(frozen=True)
 class Registration:
     """Every camera's world → camera rotation (the mosaic's gauge: the design's on average) and intrinsic
-    matrix K (focal length and principal point, px); the matches that registered them."""
+    matrix K (focal length and principal point, px); the matches that registered them. With the cameras'
+    designed centres (``centres_m``, m) and a plane's depth (``plane_m``, m), views are related through that
+    plane (parallax at its depth included); without them, by rotations alone (a scene at infinity)."""
 
     rotations: dict[int, np.ndarray]
     intrinsics: dict[int, np.ndarray]
     pairs: int
     matches: int
     adjusted: list[int]  #: the cameras the bundle adjustment placed (the others keep their design)
+    centres_m: dict[int, np.ndarray] | None = None
+    plane_m: float = float("inf")
+
+    def to_mosaic(self, k: int, K: np.ndarray) -> np.ndarray:
+        """3×3: camera ``k``'s pixels → the pixels of a camera ``K`` at the world's origin looking along +z,
+        through the plane z = :attr:`plane_m` (a pixel's ray from the camera's centre meets it at
+        c + (D − c_z)·d/d_z, which in homogeneous form is ((D − c_z)·I + c·e_zᵀ)·d)."""
+        through = np.eye(3)
+        if self.centres_m is not None and np.isfinite(self.plane_m):
+            c = np.asarray(self.centres_m[k], float)
+            through = (self.plane_m - c[2]) * np.eye(3) + np.outer(c, [0.0, 0.0, 1.0])
+        return K @ through @ self.rotations[k].T @ np.linalg.inv(self.intrinsics[k])
 
 
 def register(images: dict[int, np.ndarray], nominal: dict[int, np.ndarray], focal_px: float,
-             resolution: tuple[int, int]) -> Registration:
+             resolution: tuple[int, int], centres_m: dict[int, np.ndarray] | None = None,
+             plane_m: float = float("inf")) -> Registration:
     """Rotations and focal lengths of the cameras from their 8-bit grey frames (``images``), the mount's
     designed rotations (``nominal``, world → camera) and the lens's nominal focal length; matches only pairs
-    whose designed views overlap. Cameras outside the largest connected set of confident matches (a view of
+    whose designed views overlap. With the mount's designed camera centres (``centres_m``) and the depth of
+    the plane the frames see (``plane_m``: a registration wall, or the object plane of a far scene), every
+    match is a point of that plane (each camera's parallax at its depth is modelled, not absorbed into its
+    rotation); otherwise the scene is taken to be at infinity. Cameras outside the largest connected set of confident matches (a view of
     featureless sky), or that the adjustment turned more than :data:`MAX_DEPARTURE_DEG` from their design,
     keep their designed rotation, in the adjusted cameras' gauge."""
     import cv2  # noqa: PLC0415
@@ -124,38 +154,44 @@ def register(images: dict[int, np.ndarray], nominal: dict[int, np.ndarray], foca
         f.img_idx = j
     pairwise = cv2.detail_BestOf2NearestMatcher(False, MATCH_CONFIDENCE).apply2(
         sub, np.ascontiguousarray(mask[np.ix_(component, component)]))
-    rotations_in, focal_in = _adjust([nominal[keys[i]] for i in component], focal_px, sub, pairwise, (w, h))
+    centres = None if centres_m is None else [np.asarray(centres_m[keys[i]], float) for i in component]
+    rotations_in, focal_in = _adjust([nominal[keys[i]] for i in component], focal_px, sub, pairwise, (w, h),
+                                     centres, plane_m)
     adjusted = {keys[i]: R for i, R in zip(component, rotations_in, strict=True)}
-    found = {keys[i]: _K(f, w, h) for i, f in zip(component, focal_in, strict=True)}
-    gauge = _procrustes(list(adjusted.values()), [nominal[k] for k in adjusted])
+    found = {keys[i]: camera_matrix(f, w, h) for i, f in zip(component, focal_in, strict=True)}
+    gauge = gauge_rotation(list(adjusted.values()), [nominal[k] for k in adjusted])
     for k in list(adjusted):  # a wild solution (a weakly matched camera) is worse than the design
         turn = np.degrees(np.arccos(np.clip((np.trace((adjusted[k] @ gauge).T @ nominal[k]) - 1) / 2, -1, 1)))
         if turn > MAX_DEPARTURE_DEG or abs(found[k][0, 0] / focal_px - 1) > 0.05:
             del adjusted[k], found[k]
     if not adjusted:
         raise SensorError("the bundle adjustment placed no camera near its design: the matches are wrong")
-    gauge = _procrustes(list(adjusted.values()), [nominal[k] for k in adjusted])
+    gauge = gauge_rotation(list(adjusted.values()), [nominal[k] for k in adjusted])
     rotations = {k: adjusted[k] @ gauge if k in adjusted else nominal[k] for k in keys}
     f_median = float(np.median([K[0, 0] for K in found.values()]))
     good = [m for m in pairwise if m.src_img_idx != m.dst_img_idx and m.confidence > 1.0]
-    return Registration(rotations, {k: found.get(k, _K(f_median, w, h)) for k in keys}, len(good) // 2,
-                        sum(int(np.sum(m.inliers_mask)) for m in good) // 2, sorted(adjusted))
+    return Registration(rotations, {k: found.get(k, camera_matrix(f_median, w, h)) for k in keys}, len(good) // 2,
+                        sum(int(np.sum(m.inliers_mask)) for m in good) // 2, sorted(adjusted),
+                        None if centres_m is None else {k: np.asarray(centres_m[k], float) for k in keys}, plane_m)
 
 
-def _adjust(nominal: list[np.ndarray], focal_px: float, features, pairwise, resolution) -> tuple[list, list]:
-    """Bundle adjustment of every camera's rotation and focal length on the rays of the matched features
-    (robust: Huber over 1 px), started from the design and held to it by a weak prior (a 100 px departure
-    costs 1 px: it fixes the world's orientation, which the rays alone leave free). Pairs whose matches sit
-    more than :data:`DESIGN_TOLERANCE_DEG` from the design's relative turn are false (a repeated pattern) and
-    left out. (OpenCV's ray adjuster, given the same matches, false pairs included, left 96 cameras within a
-    few pixels of their design.)"""
-    from scipy.optimize import least_squares  # noqa: PLC0415
+def _adjust(nominal: list[np.ndarray], focal_px: float, features, pairwise, resolution,
+            centres: list[np.ndarray] | None = None, plane_m: float = float("inf")) -> tuple[list, list]:
+    """Bundle adjustment of every camera's rotation and focal length on the matched features: each pair's
+    two rays must meet the plane z = ``plane_m`` (from the cameras' ``centres``) at one point, or, without a
+    finite plane, point the same way (robust: Huber over 1 px). Started from the design and held to it by a
+    weak prior (a 100 px departure costs 1 px: it fixes the world's orientation, which the rays alone leave
+    free); the focal lengths by the lens's tolerance (:data:`FOCAL_TOLERANCE_REL`: without it, six cameras'
+    focal lengths drifted 5 % in the flat direction a narrow view leaves). Pairs whose matches sit more than
+    :data:`DESIGN_TOLERANCE_DEG` from the design's relative turn are false (a repeated pattern) and left out.
+    (OpenCV's ray adjuster, given the same matches, false pairs included, left 96 cameras within a few pixels
+    of their design.)"""
     from scipy.spatial.transform import Rotation  # noqa: PLC0415
 
     w, h = resolution
     n = len(nominal)
     R0 = np.stack(nominal)
-    K0i = np.linalg.inv(_K(focal_px, w, h))
+    K0i = np.linalg.inv(camera_matrix(focal_px, w, h))
     ci, cj, xi, xj = [], [], [], []
     for m in pairwise:
         if not (0 <= m.src_img_idx < m.dst_img_idx and m.confidence > 1.0):
@@ -166,7 +202,7 @@ def _adjust(nominal: list[np.ndarray], focal_px: float, features, pairwise, reso
         a, b = (np.c_[np.array(p) + 0.5, np.ones(len(pairs))] for p in zip(*pairs, strict=True))
         # the design's homography between the two views: a pair far from it matched something else (a
         # repeated pattern); its camera errors are a few tenths of a degree
-        H = _K(focal_px, w, h) @ R0[m.dst_img_idx] @ R0[m.src_img_idx].T @ K0i
+        H = camera_matrix(focal_px, w, h) @ R0[m.dst_img_idx] @ R0[m.src_img_idx].T @ K0i
         q = a @ H.T
         off = np.median(np.linalg.norm(q[:, :2] / q[:, 2:] - b[:, :2], axis=1))
         if off > focal_px * np.tan(np.radians(DESIGN_TOLERANCE_DEG)):
@@ -181,53 +217,103 @@ def _adjust(nominal: list[np.ndarray], focal_px: float, features, pairwise, reso
     xi = np.c_[np.array(xi) - [w / 2 - 0.5, h / 2 - 0.5], np.ones(len(ci))]  # OpenCV keypoints: centres at .0
     xj = np.c_[np.array(xj) - [w / 2 - 0.5, h / 2 - 0.5], np.ones(len(ci))]
 
-    def rays(params, cams, x):
+    finite = centres is not None and np.isfinite(plane_m)
+    C = np.stack(centres) / plane_m if finite else np.zeros((n, 3))  # in units of the plane's depth
+
+    def on_plane(params, cams, x):
+        """Where the pixels' rays meet the plane (x, y in units of its depth; at infinity: the rays' slopes)."""
         omega, scale = params[: 3 * n].reshape(n, 3), 1 + params[3 * n:]
         R = Rotation.from_rotvec(omega[cams]).as_matrix() @ R0[cams]  # a turn of the camera from its design
         d = x / np.c_[scale[cams] * focal_px, scale[cams] * focal_px, np.ones(len(cams))]
         d = np.einsum("mji,mj->mi", R, d)  # world = Rᵀ·camera
-        return d / np.linalg.norm(d, axis=1, keepdims=True)
+        c = C[cams]
+        return c[:, :2] + (1 - c[:, 2:]) * d[:, :2] / d[:, 2:]
 
-    def residuals(params):
-        r = focal_px * (rays(params, ci, xi) - rays(params, cj, xj)).ravel()
-        return np.concatenate([r, 0.01 * focal_px * params[: 3 * n]])
+    def residuals(params, pairs):
+        """The matches' disagreements on the plane in the pair's own pixels (× its focal lengths' mean: in the
+        plane's units alone, a longer focal length shrinks every disagreement, and the adjustment bought a
+        lower cost with a wrong scale, +6 % on six cameras), then the priors."""
+        a, b = pairs
+        pixels = focal_px * (1 + 0.5 * (params[3 * n + ci[a]] + params[3 * n + cj[a]]))[:, None]
+        r = (pixels * (on_plane(params, ci[a], xi[a]) - on_plane(params, cj[a], xj[a]))).ravel()
+        return np.concatenate([r, priors * params, [BATCH_SCALE_PX * params[3 * n:].mean()]])
+
+    priors = np.r_[np.full(3 * n, 0.01 * focal_px), np.full(n, MATCH_SIGMA_PX / FOCAL_TOLERANCE_REL)]
+
+    def jacobian(params, pairs):
+        """Sparse (2 per match + 4n + 1) × 4n: each match's two rows depend on its two cameras' four parameters;
+        by finite differences of all cameras' parameter a at once (a camera's rays depend on its own only),
+        and the pixels' scale's own derivative."""
+        from scipy.sparse import coo_matrix  # noqa: PLC0415
+
+        a, _ = pairs
+        pixels = focal_px * (1 + 0.5 * (params[3 * n + ci[a]] + params[3 * n + cj[a]]))[:, None]
+        rows = np.arange(2 * len(a))
+        at = (on_plane(params, ci[a], xi[a]), on_plane(params, cj[a], xj[a]))
+        r_idx, c_idx, vals = [], [], []
+        for p in range(4):
+            step = np.zeros(4 * n)
+            cols = (3 * np.arange(n) + p) if p < 3 else (3 * n + np.arange(n))
+            step[cols] = FINITE_STEP
+            for sign, cams, x, base in ((1, ci[a], xi[a], at[0]), (-1, cj[a], xj[a], at[1])):
+                d = sign * pixels * (on_plane(params + step, cams, x) - base) / FINITE_STEP
+                if p == 3:  # the pixels' own scale: half of each camera's
+                    d = d + 0.5 * focal_px * (at[0] - at[1])
+                r_idx.append(rows)
+                c_idx.append(np.repeat(cols[cams], 2))
+                vals.append(d.ravel())
+        r_idx += [2 * len(a) + np.arange(4 * n), np.full(n, 2 * len(a) + 4 * n)]
+        c_idx += [np.arange(4 * n), 3 * n + np.arange(n)]
+        vals += [priors, np.full(n, BATCH_SCALE_PX / n)]
+        return coo_matrix((np.concatenate(vals), (np.concatenate(r_idx), np.concatenate(c_idx))),
+                          shape=(2 * len(a) + 4 * n + 1, 4 * n)).tocsr()
 
     m = len(ci)
-    sparsity = _sparsity(ci, cj, n)
-    fit = least_squares(residuals, np.zeros(4 * n), jac_sparsity=sparsity, loss="huber", f_scale=1.0,
-                        x_scale="jac", max_nfev=200)
+    everything = (np.arange(m), None)
+    params = _levenberg_marquardt(lambda x: residuals(x, everything), lambda x: jacobian(x, everything),
+                                  np.zeros(4 * n))
     # a second pass without the pairs the first could not reconcile (false matches the design let through)
-    per_match = np.linalg.norm(residuals(fit.x)[: 3 * m].reshape(m, 3), axis=1)
+    per_match = np.linalg.norm(residuals(params, everything)[: 2 * m].reshape(m, 2), axis=1)
     pair = ci * n + cj
     bad = {p for p in np.unique(pair) if np.median(per_match[pair == p]) > PAIR_RESIDUAL_PX}
     if bad:
-        keep = ~np.isin(pair, list(bad))
-        ci, cj, xi, xj = ci[keep], cj[keep], xi[keep], xj[keep]
-        m = len(ci)
-        sparsity = _sparsity(ci, cj, n)
-        fit = least_squares(residuals, fit.x, jac_sparsity=sparsity, loss="huber", f_scale=1.0, x_scale="jac",
-                            max_nfev=200)
-    omega, scale = fit.x[: 3 * n].reshape(n, 3), 1 + fit.x[3 * n:]
+        kept = (np.flatnonzero(~np.isin(pair, list(bad))), None)
+        params = _levenberg_marquardt(lambda x: residuals(x, kept), lambda x: jacobian(x, kept), params)
+    omega, scale = params[: 3 * n].reshape(n, 3), 1 + params[3 * n:]
     R = Rotation.from_rotvec(omega).as_matrix() @ R0
     return list(R), list(focal_px * scale)
 
 
-def _sparsity(ci: np.ndarray, cj: np.ndarray, n: int):
-    """Which parameters (3 rotation + 1 focal per camera) each residual (3 per match, then 3 per camera's
-    prior) depends on."""
-    from scipy.sparse import lil_matrix  # noqa: PLC0415
+def _levenberg_marquardt(residuals, jacobian, x: np.ndarray) -> np.ndarray:
+    """Robust (Huber over 1 px, by reweighting) Levenberg–Marquardt on a sparse Jacobian, its normal equations
+    solved exactly (4 parameters per camera: a few hundred unknowns). scipy's least_squares with a sparse
+    Jacobian (LSMR) crept along the narrow views' ill-conditioned directions without converging in 200
+    iterations (1.2 px off on 36 cameras); its dense solver converged but took minutes on 96."""
+    def cost(r):
+        a = np.abs(r)
+        return float(np.sum(np.where(a <= 1, 0.5 * r**2, a - 0.5)))
 
-    m = len(ci)
-    out = lil_matrix((3 * m + 3 * n, 4 * n), dtype=np.uint8)
-    rows = np.arange(m)
-    for cams in (ci, cj):
-        for a in range(3):
-            for b in range(3):
-                out[3 * rows + a, 3 * cams + b] = 1
-            out[3 * rows + a, 3 * n + cams] = 1
-    for a in range(3 * n):
-        out[3 * m + a, a] = 1
-    return out
+    r = residuals(x)
+    current, damping = cost(r), 1e-3
+    for _ in range(MAX_ITERATIONS):
+        J = jacobian(x)
+        weight = 1 / np.maximum(np.abs(r), 1)  # Huber's IRLS weights
+        A = (J.T @ J.multiply(weight[:, None])).toarray()
+        g = J.T @ (weight * r)
+        while damping < 1e12:
+            step = np.linalg.solve(A + damping * np.diag(np.diag(A)), -g)
+            r_new = residuals(x + step)
+            new = cost(r_new)
+            if new < current:
+                break
+            damping *= 10
+        else:
+            return x
+        x, r, gain, current = x + step, r_new, current - new, new
+        damping = max(damping / 10, 1e-12)
+        if gain < CONVERGED_REL * current:
+            break
+    return x
 
 
 def check_overlap(nominal: dict[int, np.ndarray], focal_px: float, resolution: tuple[int, int]) -> np.ndarray:
@@ -253,7 +339,7 @@ def _overlap_mask(rotations: list[np.ndarray], focal_px: float, resolution: tupl
     return mask
 
 
-def _procrustes(estimated: list[np.ndarray], nominal: list[np.ndarray]) -> np.ndarray:
+def gauge_rotation(estimated: list[np.ndarray], nominal: list[np.ndarray]) -> np.ndarray:
     """The rotation G minimising Σ‖R̂_k·G − R_k‖ (the bundle adjustment leaves the world's orientation free)."""
     m = sum(e.T @ n for e, n in zip(estimated, nominal, strict=True))
     u, _, vt = np.linalg.svd(m)
@@ -279,18 +365,18 @@ def mosaic_camera(registration: Registration, resolution: tuple[int, int]) -> tu
     f = float(np.median([K[0, 0] for K in registration.intrinsics.values()]))
     corners = np.array([[0, 0, 1], [w, 0, 1], [0, h, 1], [w, h, 1]], float)
     pts = []
-    for k, R in registration.rotations.items():
-        Ki = np.linalg.inv(registration.intrinsics[k])
-        d = corners @ Ki.T @ R  # rays in the world (R world → camera: d_world = Rᵀ d_cam)
-        pts.append(f * d[:, :2] / d[:, 2:3])
+    for k in registration.rotations:
+        q = corners @ registration.to_mosaic(k, camera_matrix(f, 0.0, 0.0)).T  # in a mosaic camera centred on the origin
+        pts.append(q[:, :2] / q[:, 2:3])
     pts = np.concatenate(pts)
     lo, hi = pts.min(0), pts.max(0)
     half = np.maximum(-lo, hi)  # centred on the forward direction
     size = (int(np.ceil(2 * half[0])), int(np.ceil(2 * half[1])))
-    return _K(f, *size), size
+    return camera_matrix(f, *size), size
 
 
-def _K(f: float, w: float, h: float) -> np.ndarray:
+def camera_matrix(f: float, w: float, h: float) -> np.ndarray:
+    """The pinhole K of focal length ``f`` (px) with its principal point at the centre of a ``w`` × ``h`` image."""
     return np.array([[f, 0.0, w / 2], [0.0, f, h / 2], [0.0, 0.0, 1.0]])
 
 
@@ -340,7 +426,7 @@ def _placement(registration: Registration, k: int, K: np.ndarray, resolution: tu
 
     w, h = resolution
     W, H = size
-    Hk = K @ registration.rotations[k].T @ np.linalg.inv(registration.intrinsics[k])
+    Hk = registration.to_mosaic(k, K)
     corners = cv2.perspectiveTransform(np.array([[[0, 0]], [[w, 0]], [[0, h]], [[w, h]]], np.float64), Hk)[:, 0]
     x0, y0 = np.maximum(np.floor(corners.min(0)).astype(int), 0)
     x1, y1 = np.minimum(np.ceil(corners.max(0)).astype(int), [W, H])
@@ -403,7 +489,7 @@ def remove_veils(E: dict[int, np.ndarray], w: dict[int, np.ndarray], lenses: dic
             out[k] = Ek
             continue
         h, wd = Ek.shape[:2]
-        Hk = estimate.K @ registration.rotations[k].T @ np.linalg.inv(registration.intrinsics[k])
+        Hk = registration.to_mosaic(k, estimate.K)
         back = cv2.warpPerspective(scene, Hk, (wd, h), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderValue=0)
         own = (w[k] > 0)[..., None] | (back.max(-1, keepdims=True) <= 0)
         out[k] = remove_glare(Ek, np.where(own, Ek, np.maximum(back, Ek)), lens.glare_fraction, lens.glare_scale_px)

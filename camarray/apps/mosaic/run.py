@@ -2,20 +2,24 @@
 §4.1, figs. 6–7).
 
 1. Render the static ``vista`` through the splayed telephoto rig (default ``sig05-mosaic``): one frame per
-   camera (``DIR/capture``); the light box (``DIR/lightbox``) and the lens chart (``DIR/chart``) through the
-   same cameras. Every camera's lens blurs, veils and distorts its light (:mod:`simulator.optics`).
+   camera (``DIR/capture``); the light box (``DIR/lightbox``), the lens chart (``DIR/chart``) and the
+   registration wall (``DIR/wall``: fractal paint at the vista's depth, :func:`scenes.targets.make_registration_wall`)
+   through the same cameras. Every camera's lens blurs, veils and distorts its light (:mod:`simulator.optics`).
 2. Calibration through the host: on the light box an exposure sweep → each camera's inverted response
    (:mod:`pipeline.mosaic.hdr`) and its flat field (:mod:`pipeline.calibration.flatfield`); on the chart its lens — sharpness,
-   veiling glare, radial distortion (:mod:`pipeline.mosaic.lens`).
+   veiling glare, radial distortion (:mod:`pipeline.mosaic.lens`); on the wall the mount's registration, once
+   (the cameras are rigidly mounted, SIG05 §4.1): every camera's rotation and focal length, each match's rays
+   meeting the wall's plane from the mount's designed centres (:func:`pipeline.mosaic.stitch.register`).
 3. For each metering (uniform, metered, four-exposure; :func:`pipeline.mosaic.stitch.meter`): set the exposure
-   registers, capture, convert to relative irradiance and undistort; register the cameras once, on the
-   metered capture (the rig does not move between exposures); composite: the average, each camera's glare
-   taken out, the multi-band blend (:mod:`pipeline.mosaic.stitch`); two ablations of the four-exposure mosaic
-   (:data:`ABLATIONS`).
+   registers, capture, convert to relative irradiance and undistort; composite through the object plane with
+   the wall's registration: the average, each camera's glare taken out, the multi-band blend
+   (:mod:`pipeline.mosaic.stitch`); two ablations of the four-exposure mosaic (:data:`ABLATIONS`). For
+   comparison only, the registration the vista's own features give (its sky-only views keep their design).
 4. The truth: the vista through a virtual wide camera with the mosaic's field of view and pixels, an ideal
-   lens (``DIR/truth``); scores (:mod:`evaluation.mosaic`), the slanted-edge resolution and the lens
-   calibration's accuracy included; ``DIR/mosaic.png`` (uniform | metered | four-exposure | truth, one tone
-   map for all), ``DIR/errors.png``, ``DIR/<method>.exr``, ``DIR/scores.md``, ``DIR/scores.json``.
+   lens (``DIR/truth``); scores (:mod:`evaluation.mosaic`): the ray registration error of every camera, the
+   slanted-edge resolution and the lens calibration's accuracy included; ``DIR/mosaic.png`` (uniform | metered
+   | four-exposure | truth, one tone map for all), ``DIR/errors.png``, ``DIR/<method>.exr``, ``DIR/scores.md``,
+   ``DIR/scores.json``.
 """
 
 from __future__ import annotations
@@ -45,17 +49,20 @@ from evaluation.mosaic import (
     in_truth_pixels,
     score_lens_calibration,
     score_mosaics,
+    score_registration,
     score_resolution,
 )
 from pipeline.calibration.calibrate import exposure_sweep
 from pipeline.calibration.flatfield import measure_flat_fields
 from pipeline.mosaic.hdr import inverse_response
 from pipeline.mosaic.lens import ChartLayout, measure_lenses
+from pipeline.mosaic.opencv_peer import ADJUSTERS, register_detail, stitch_default, to_eight_bit
 from pipeline.mosaic.stitch import (
     METHODS,
     Registration,
     blend,
     camera_irradiance,
+    camera_matrix,
     check_overlap,
     clipped_share,
     composite,
@@ -76,7 +83,8 @@ __all__ = ["run_mosaic", "SWEEP_STEPS", "LIGHTBOX_DISTANCE_M"]
 SWEEP_STEPS = (1, 2, 3, 4, 5, 6, 7, 8)  #: the light-box sweep's exposures, 205 µs steps: 40 DN to saturation
 LIGHTBOX_DISTANCE_M = 3.0  #: the light box stands close, filling every splayed view (SIG05 §4.1: "close enough
 #: to the array to fill the field of view of all cameras")
-FLAT_STEPS = 3  #: the flat field's exposure, steps (≈ 130 DN)
+FLAT_STEPS = 3  #: the flat field's exposure, steps (≈ 130 DN); the registration wall's too (≈ 105 DN mean)
+WALL_SCENE = "registration-wall"  #: what the rig is registered on, at the object plane's depth
 TRUTH_SPP_FACTOR = 4  #: the truth's samples per pixel, × the capture's
 
 
@@ -90,10 +98,9 @@ def _lightbox_config(cfg: CaptureConfig, scene: str = "flat") -> CaptureConfig:
 
 def design_size(host: ArrayHost) -> tuple[int, int]:
     """The mosaic's size, px, as the mount was designed (its cameras' designed rotations, the nominal lens)."""
-    f = host.nominal_focal_length_px
-    w, h = host.resolution
-    K = np.array([[f, 0.0, w / 2], [0.0, f, h / 2], [0.0, 0.0, 1.0]])
-    design = Registration(dict(enumerate(host.nominal_rotations)), {k: K for k in range(host.n_cameras)}, 0, 0, [])
+    K = camera_matrix(host.nominal_focal_length_px, *host.resolution)
+    design = Registration(dict(enumerate(host.nominal_rotations)), {k: K for k in range(host.n_cameras)}, 0, 0, [],
+                          dict(enumerate(host.nominal_centres_m)), host.object_distance_m)
     return mosaic_camera(design, host.resolution)[1]
 
 
@@ -119,30 +126,25 @@ ABLATIONS = {"four-exposure, single-band": {"multiband": False}, "four-exposure,
 
 
 def run_mosaic(out: str, base: CaptureConfig, preset: str = DEFAULT_SENSOR, sensor_seed: int = 0,
-               progress: bool = True) -> dict:
+               progress: bool = True, compare: bool = True) -> dict:
+    """The whole chain (module docstring); ``compare``: also the registrations the vista's own features give,
+    camarray's and OpenCV's, and OpenCV's stitcher (``peers`` in the scores, ``DIR/peers.png``)."""
     t0 = time.perf_counter()
     cfg = dataclasses.replace(base, duration_s=1.0 / base.timing.fps)
-    paths = {name: os.path.join(out, name) for name in ("capture", "lightbox", "chart", "truth")}
-    _log(f"rendering the light box, the lens chart and the {cfg.scene} through {cfg.rig.camera_count} cameras")
-    ensure_capture(_lightbox_config(cfg), paths["lightbox"], progress, ground_truth=False)
-    box = ArrayHost(paths["lightbox"], preset, sensor_seed)
-    check_overlap(dict(enumerate(box.nominal_rotations)), box.nominal_focal_length_px, box.resolution)  # before the long render
-    ensure_capture(_lightbox_config(cfg, "lens-chart"), paths["chart"], progress, ground_truth=False)
-    ensure_capture(cfg, paths["capture"], progress, ground_truth=False)
+    paths = {name: os.path.join(out, name) for name in ("capture", "lightbox", "chart", "wall", "truth")}
+    _render(cfg, paths, preset, sensor_seed, progress)
     clock = {"render_s": time.perf_counter() - t0}
     t = time.perf_counter()
-    # radiometric and lens calibration on the light box and the chart, through the host
-    registers = {k: box.registers(k) for k in range(box.n_cameras)}
-    sweep = exposure_sweep(box, registers, SWEEP_STEPS)
-    exposures = np.array(SWEEP_STEPS) * EXPOSURE_STEP_S
-    responses = {k: inverse_response(exposures, sweep[k]) for k in range(box.n_cameras)}
-    flats = measure_flat_fields(box, {k: r.with_(exposure=FLAT_STEPS) for k, r in registers.items()})
-    layout = _chart_layout()
-    lenses = measure_lenses(ArrayHost(paths["chart"], preset, sensor_seed), registers, responses, flats, layout,
-                            box.nominal_focal_length_px)
-    mtf50 = np.median([m.mtf50 for m in lenses.values()])
-    sharpness = {k: m.mtf50 / mtf50 for k, m in lenses.items()}
+    cal = _calibrate(paths, preset, sensor_seed)
     clock["calibration_s"], t = time.perf_counter() - t, time.perf_counter()
+    # the mount is rigid (SIG05 §4.1): registered once, on the wall, for every capture after it
+    _log("registering the cameras on the wall (SIFT, matching, bundle adjustment through its plane)")
+    wall = ArrayHost(paths["wall"], preset, sensor_seed)
+    for k, r in cal.registers.items():
+        wall.set_registers(k, r.with_(exposure=FLAT_STEPS))
+    wall_light = cal.irradiance(wall.capture_rgb(), {k: FLAT_STEPS for k in cal.registers})[0]
+    reg = _register(wall, {k: _log_grey(E) for k, E in wall_light.items()})
+    clock["registration_s"], t = time.perf_counter() - t, time.perf_counter()
     # the capture, metered three ways
     host = ArrayHost(paths["capture"], preset, sensor_seed)
     holes = _holes(host)
@@ -152,49 +154,161 @@ def run_mosaic(out: str, base: CaptureConfig, preset: str = DEFAULT_SENSOR, sens
         frames[method] = host.capture_rgb()
         _log(f"{method}: exposures {min(steps[method].values())}–{max(steps[method].values())} steps")
     clock["metering_s"], t = time.perf_counter() - t, time.perf_counter()
-    # registration on the metered frames, as log-irradiance greys (the same scale for every camera)
-    seconds = {m: {k: s * EXPOSURE_STEP_S for k, s in st.items()} for m, st in steps.items()}
-    focal = host.nominal_focal_length_px
-    irradiance = {m: camera_irradiance(frames[m], seconds[m], responses, flats, lenses, focal) for m in METHODS}
-    greys = {k: _log_grey(E) for k, E in irradiance["metered"][0].items()}
-    _log("registering the cameras (SIFT, matching, bundle adjustment)")
-    reg = register(greys, dict(enumerate(host.nominal_rotations)), host.nominal_focal_length_px, host.resolution)
+    irradiance = {m: cal.irradiance(frames[m], steps[m]) for m in METHODS}
     K, size = mosaic_camera(reg, host.resolution)
-    clock["registration_s"], t = time.perf_counter() - t, time.perf_counter()
     _log(f"compositing {size[0]}x{size[1]}: glare removed, multi-band blended")
     variants = {m: (m, {}) for m in METHODS} | {name: ("four-exposure", o) for name, o in ABLATIONS.items()}
-    mosaics = {name: _mosaic(*irradiance[m], lenses, sharpness, reg, K, size, **o) for name, (m, o) in variants.items()}
+    mosaics = {name: _mosaic(*irradiance[m], cal, reg, K, size, **o) for name, (m, o) in variants.items()}
     clock["compositing_s"], t = time.perf_counter() - t, time.perf_counter()
     _log(f"mosaic {size[0]}x{size[1]}; rendering the truth through a virtual wide camera")
     ensure_capture(_truth_config(cfg, K, size), paths["truth"], progress, ground_truth=False)
-    clock["truth_render_s"], t = time.perf_counter() - t, time.perf_counter()
+    clock["truth_render_s"] = time.perf_counter() - t
     scores, truth, aligned = score_mosaics(paths["truth"], paths["capture"], reg.rotations, reg.intrinsics, K,
                                            {m: (v.irradiance, v.weight, v.coverage) for m, v in mosaics.items()},
                                            reg.adjusted)
     scores["resolution"] = score_resolution(paths["truth"], paths["capture"], truth, aligned,
                                             irradiance["metered"][0])
-    scores["lens_calibration"] = score_lens_calibration(paths["capture"], lenses)
+    scores["lens_calibration"] = score_lens_calibration(paths["capture"], cal.lenses)
+    if compare:
+        scores["peers"], peer_aligned, panorama = _compare_peers(host, paths, irradiance["metered"], cal, K, size, clock)
+        _write_peers(out, truth, aligned["metered"], peer_aligned, panorama)
     scores.update({"mosaic_size": list(size), "design_size": list(design_size(host)),
-                   "registered_cameras": len(reg.adjusted), "matched_pairs": reg.pairs,
+                   "registered_cameras": len(reg.adjusted), "matched_pairs": reg.pairs, "nominal_focal_px": cal.focal,
                    "matches": reg.matches, "exposure_steps": {m: {str(k): s for k, s in st.items()}
                                                               for m, st in steps.items()},
-                   "lenses": {str(k): m.to_json() for k, m in lenses.items()},
+                   "lenses": {str(k): m.to_json() for k, m in cal.lenses.items()},
                    "seconds": {**clock, "total_s": time.perf_counter() - t0},
                    "seed": cfg.seed, "sensor_seed": sensor_seed})
     truth_size = (truth.shape[1], truth.shape[0])
-    clipped = {m: in_truth_pixels(paths["capture"], reg.rotations, K,
-                                  clipped_share(frames[m], reg, K, size, lenses, focal), truth_size) for m in METHODS}
+    clipped = {m: in_truth_pixels(paths["capture"], reg.rotations, reg.intrinsics, K,
+                                  clipped_share(frames[m], reg, K, size, cal.lenses, cal.focal), truth_size)
+               for m in METHODS}
     _write(out, scores, truth, aligned, clipped)
     return scores
 
 
-def _mosaic(E: dict, w: dict, lenses: dict, priority: dict, reg: Registration, K: np.ndarray,
-            size: tuple[int, int], deglare: bool = True, multiband: bool = True):
+def _render(cfg: CaptureConfig, paths: dict, preset: str, sensor_seed: int, progress: bool) -> None:
+    """The light box, the lens chart, the registration wall and the scene, one frame per camera (each reused
+    when its config matches); the mount's overlaps checked before the long renders."""
+    _log(f"rendering the light box, the lens chart, the registration wall and the {cfg.scene} through "
+         f"{cfg.rig.camera_count} cameras")
+    ensure_capture(_lightbox_config(cfg), paths["lightbox"], progress, ground_truth=False)
+    box = ArrayHost(paths["lightbox"], preset, sensor_seed)
+    check_overlap(dict(enumerate(box.nominal_rotations)), box.nominal_focal_length_px, box.resolution)
+    ensure_capture(_lightbox_config(cfg, "lens-chart"), paths["chart"], progress, ground_truth=False)
+    ensure_capture(dataclasses.replace(cfg, scene=WALL_SCENE, scene_params={}), paths["wall"], progress,
+                   ground_truth=False)
+    ensure_capture(cfg, paths["capture"], progress, ground_truth=False)
+
+
+@dataclasses.dataclass(frozen=True)
+class _Calibration:
+    """What the light box and the chart measured of every camera, through the host."""
+
+    registers: dict
+    responses: dict
+    flats: dict
+    lenses: dict
+    sharpness: dict  #: each lens's MTF50 relative to the median: the blend's priority
+    focal: float  #: the lens's nominal focal length, px
+
+    def irradiance(self, frames: dict, steps: dict) -> tuple[dict, dict]:
+        """Frames at exposures of ``steps`` (205 µs) → relative irradiance and confidence, undistorted."""
+        return camera_irradiance(frames, {k: s * EXPOSURE_STEP_S for k, s in steps.items()}, self.responses,
+                                 self.flats, self.lenses, self.focal)
+
+
+def _calibrate(paths: dict, preset: str, sensor_seed: int) -> _Calibration:
+    """Radiometric and lens calibration on the light box and the chart, through the host."""
+    box = ArrayHost(paths["lightbox"], preset, sensor_seed)
+    registers = {k: box.registers(k) for k in range(box.n_cameras)}
+    sweep = exposure_sweep(box, registers, SWEEP_STEPS)
+    exposures = np.array(SWEEP_STEPS) * EXPOSURE_STEP_S
+    responses = {k: inverse_response(exposures, sweep[k]) for k in range(box.n_cameras)}
+    flats = measure_flat_fields(box, {k: r.with_(exposure=FLAT_STEPS) for k, r in registers.items()})
+    lenses = measure_lenses(ArrayHost(paths["chart"], preset, sensor_seed), registers, responses, flats,
+                            _chart_layout(), box.nominal_focal_length_px)
+    mtf50 = np.median([m.mtf50 for m in lenses.values()])
+    return _Calibration(registers, responses, flats, lenses, {k: m.mtf50 / mtf50 for k, m in lenses.items()},
+                        box.nominal_focal_length_px)
+
+
+def _compare_peers(host: ArrayHost, paths: dict, metered: tuple[dict, dict], cal: _Calibration, K: np.ndarray,
+                   size: tuple[int, int], clock: dict) -> tuple[dict, np.ndarray, np.ndarray | None]:
+    """For comparison only, on the metered frames: the registration the vista's own features give, camarray's
+    and OpenCV's (the paper's peer, :mod:`pipeline.mosaic.opencv_peer`), OpenCV's expert one composited as
+    camarray's, and OpenCV's stitcher as a user would first try it. Returns the scores, that mosaic aligned to
+    the truth and the stitcher's panorama; adds the stages' seconds to ``clock``."""
+    _log("registering the cameras on the vista's own features, for comparison: camarray's and OpenCV's")
+    t = time.perf_counter()
+    greys = {k: _log_grey(E) for k, E in metered[0].items()}
+    registrations = {"camarray, the vista's features": _register(host, greys)}
+    clock["vista_registration_s"], t = time.perf_counter() - t, time.perf_counter()
+    opencv = register_detail(greys, dict(enumerate(host.nominal_rotations)), cal.focal, host.resolution)
+    registrations |= {_peer_name(a): r for a, r in opencv.items()}
+    clock["opencv_detail_s"], t = time.perf_counter() - t, time.perf_counter()
+    default = stitch_default(to_eight_bit(metered[0], _peer_stops(metered[0])))
+    clock["opencv_default_s"] = time.perf_counter() - t
+    peers, aligned = _score_peers(paths, K, registrations, default,
+                                  _mosaic(*metered, cal, opencv[EXPERT_ADJUSTER], K, size))
+    return peers, aligned, default.panorama
+
+
+def _register(host: ArrayHost, greys: dict[int, np.ndarray]) -> Registration:
+    """The cameras of ``host`` registered on their log-irradiance greys (:func:`_log_grey`), through the plane
+    at the host's object distance from the mount's designed centres."""
+    return register(greys, dict(enumerate(host.nominal_rotations)), host.nominal_focal_length_px, host.resolution,
+                    dict(enumerate(host.nominal_centres_m)), host.object_distance_m)
+
+
+#: the expert's configuration whose mosaic is composited and scored (chosen before any score: it uses what the
+#: expert knows, the lens's focal length; OpenCV's ray adjuster refines it and lets it drift)
+EXPERT_ADJUSTER = ADJUSTERS[1]
+
+
+def _peer_name(adjuster: str) -> str:
+    return f"OpenCV detail (expert), {adjuster}, the vista's features"
+
+
+PEER_STOPS_PERCENTILES = (0.1, 99.9)  #: the 8-bit frames given to cv2.Stitcher span these percentiles of log₂ irradiance
+
+
+def _peer_stops(light: dict[int, np.ndarray]) -> tuple[float, float]:
+    """One log₂-irradiance range for every camera's 8-bit frame (:func:`pipeline.mosaic.opencv_peer.to_eight_bit`):
+    :data:`PEER_STOPS_PERCENTILES` of the luminance over all cameras."""
+    y = np.log2(np.maximum(np.concatenate([(E @ LUMA).ravel() for E in light.values()]), 2.0**-30))
+    lo, hi = np.percentile(y, PEER_STOPS_PERCENTILES)
+    return float(lo), float(hi)
+
+
+def _score_peers(paths: dict, K: np.ndarray, registrations: dict[str, Registration], default,
+                 peer_mosaic) -> tuple[dict, np.ndarray]:
+    """The comparison rows: each registration's ray error over every camera; OpenCV's expert registration's
+    metered mosaic (composited as camarray's) scored as the mosaics are; what OpenCV's default stitcher kept.
+    Also that mosaic aligned to the truth, for the picture."""
+    out = {name: {**score_registration(paths["capture"], r.rotations, r.intrinsics, K[0, 0], r.adjusted),
+                  "placed": len(r.adjusted)} for name, r in registrations.items()}
+    expert = _peer_name(EXPERT_ADJUSTER)
+    opencv = registrations[expert]
+    peer, _, aligned = score_mosaics(paths["truth"], paths["capture"], opencv.rotations, opencv.intrinsics, K,
+                                     {"metered": (peer_mosaic.irradiance, peer_mosaic.weight, peer_mosaic.coverage)})
+    out[expert]["metered"] = peer["methods"]["metered"]
+    row = {"status": default.status, "placed": len(default.kept)}
+    if default.kept:
+        row |= score_registration(paths["capture"], default.rotations, default.intrinsics, K[0, 0])
+        row["focal_px_median"] = float(np.median([Ki[0, 0] for Ki in default.intrinsics.values()]))
+        row["panorama_size"] = [int(default.panorama.shape[1]), int(default.panorama.shape[0])]
+    out["OpenCV Stitcher (default)"] = row
+    return out, aligned["metered"]
+
+
+def _mosaic(E: dict, w: dict, cal: _Calibration, reg: Registration, K: np.ndarray, size: tuple[int, int],
+            deglare: bool = True, multiband: bool = True):
     """One mosaic: the average as the scene estimate, each camera's veil taken out, then blended (each camera's
-    ``priority`` its lens's sharpness)."""
+    priority its lens's sharpness)."""
     if deglare:
-        E = remove_veils(E, w, lenses, reg, composite(E, w, reg, K, size))
-    return blend(E, w, reg, K, size, priority) if multiband else composite(E, w, reg, K, size)
+        E = remove_veils(E, w, cal.lenses, reg, composite(E, w, reg, K, size))
+    return blend(E, w, reg, K, size, cal.sharpness) if multiband else composite(E, w, reg, K, size)
 
 
 def _chart_layout() -> ChartLayout:
@@ -261,6 +375,57 @@ def _truth_config(cfg: CaptureConfig, K: np.ndarray, size: tuple[int, int]) -> C
 PICTURE_STEP = 4  #: mosaic.png and errors.png show every 4th pixel of the truth camera's
 
 
+def _write_peers(out: str, truth: np.ndarray, ours: np.ndarray, opencv: np.ndarray, panorama) -> None:
+    """peers.png: camarray's metered mosaic (registered on the wall) | the same frames composited the same way
+    on OpenCV's expert registration | OpenCV's default stitcher's own 8-bit panorama, fitted into the frame |
+    the truth."""
+    import cv2  # noqa: PLC0415
+
+    s = slice(None, None, PICTURE_STEP)
+    tiles = hdr_pictures([ours[s, s], opencv[s, s], truth[s, s]], [None, None, None])
+    h, w = tiles[0].shape[:2]
+    fitted = np.full((h, w, 3), 32, np.uint8)
+    label = "OpenCV Stitcher (default): failed"
+    if panorama is not None:
+        scale = min(w / panorama.shape[1], h / panorama.shape[0])
+        small = cv2.resize(panorama, (max(1, round(panorama.shape[1] * scale)), max(1, round(panorama.shape[0] * scale))),
+                           interpolation=cv2.INTER_AREA)
+        fitted[:small.shape[0], :small.shape[1]] = small
+        label = "OpenCV Stitcher (default)"
+    sheet = contact_sheet([tiles[0], tiles[1], fitted, tiles[2]],
+                          ["camarray: registered on the wall", "OpenCV detail (expert): on the vista", label,
+                           "truth"], cols=2)
+    key = legend(sheet.shape[1], "where nothing was measured:",
+                 ((CLIPPED_RGB, "saturated"), ((0, 0, 0), "too dark"), (hatched((12, 12)), "seen by no camera")))
+    write_png(os.path.join(out, "peers.png"), np.concatenate([sheet, key], 0))
+
+
+def _peer_lines(scores: dict) -> list[str]:
+    """The registration table: camarray's on the wall and on the vista, OpenCV's expert and default pipelines."""
+    lines = ["", "Registration against the paper's peer (OpenCV's stitching, Autostitch's descendant), on the same "
+              "metered frames and the same greys; ray error over every camera, mosaic pixels; the metered mosaic "
+              "composited the same way on each registration (peers.png; on the vista's own features the sky-only "
+              "views keep their designed aim):", ""]
+    ours, rows = scores["registration_error_px"], []
+    for name, r in [("camarray, on the registration wall", {**ours, "placed": scores["registered_cameras"],
+                                                             "metered": scores["methods"]["metered"]}),
+                    *scores["peers"].items()]:
+        m = r.get("metered")
+        rows.append([name, f"{r['placed']} of {len(scores['exposure_steps']['metered'])}",
+                     f"{r['all']['median']:.2f}" if "all" in r else "—", f"{r['all']['max']:.2f}" if "all" in r else "—",
+                     f"{m['hdr_flip']:.4f}" if m else "—", f"{m['log2_error_rms_stops']:.3f}" if m else "—"])
+    lines += markdown_table(["registration", "cameras placed", "ray error median (px)", "max (px)",
+                             "metered HDR-FLIP", "metered RMS log₂ (stops)"], rows)
+    d = scores["peers"]["OpenCV Stitcher (default)"]
+    if "focal_px_median" in d:
+        lines += ["", f"OpenCV's default stitcher (cv2.Stitcher PANORAMA, every default) kept {d['placed']} cameras, "
+                  f"estimated their focal length at {d['focal_px_median']:.0f} px (the lens's: "
+                  f"{scores['nominal_focal_px']:.0f} px) and returned a {d['panorama_size'][0]}×{d['panorama_size'][1]} "
+                  "panorama in its own spherical projection (peers.png): not the vista's geometry, so its mosaic is "
+                  "not scored."]
+    return lines
+
+
 def _write(out: str, scores: dict, truth: np.ndarray, aligned: dict, clipped: dict) -> None:
     s = slice(None, None, PICTURE_STEP)
     tiles = hdr_pictures([aligned[m][s, s] for m in METHODS] + [truth[s, s]],
@@ -293,25 +458,29 @@ def _write(out: str, scores: dict, truth: np.ndarray, aligned: dict, clipped: di
                             for m, s in scores["methods"].items()])
     w, h = scores["mosaic_size"]
     c = scores["seconds"]
-    r = scores["registration_error_px"]["registered"]
-    d = scores["registration_error_px"].get("design_only")
-    lines += ["", f"Mosaic {w}×{h} px (designed: {scores['design_size'][0]}×{scores['design_size'][1]}); "
-              f"{scores['registered_cameras']} of {len(scores['exposure_steps']['metered'])} cameras registered by "
-              f"features ({scores['matched_pairs']} matched pairs, {scores['matches']} inlier matches; the rest, seeing "
-              f"only sky, keep their designed aim); registration error on the object plane: registered cameras median "
-              f"{r['median']:.2f} px, max {r['max']:.1f} px"
-              + (f"; design-only median {d['median']:.1f} px" if d else "") + ". The truth spans "
-              f"{scores['truth_dynamic_range_stops']:.1f} stops; the mosaic's world orientation was off the true "
-              f"one by {scores['alignment_deg']:.3f}° (aligned before scoring).",
+    r = scores["registration_error_px"]["all"]
+    lines += ["", f"Mosaic {w}×{h} px (designed: {scores['design_size'][0]}×{scores['design_size'][1]}). "
+              f"Registration, once, on the registration wall (the mount is rigid: SIG05 §4.1): "
+              f"{scores['registered_cameras']} of {len(scores['exposure_steps']['metered'])} cameras placed by "
+              f"features ({scores['matched_pairs']} matched pairs, {scores['matches']} inlier matches), each pair's "
+              f"rays meeting the wall's plane from the mount's designed centres. Ray error (the angle between each "
+              f"camera's registered and true pixel rays after one best rotation, mosaic pixels; no parallax in it): "
+              f"median {r['median']:.2f} px, max {r['max']:.2f} px over all {r['cameras']} cameras (SIG05 §4.1 "
+              f"tolerates < 0.5 px). The truth spans {scores['truth_dynamic_range_stops']:.1f} stops; the mosaic's world "
+              f"orientation was off the true one by {scores['alignment_deg']:.3f}° (aligned before scoring).",
               f"Time (s): renders {c['render_s']:.0f} (reused when present), light-box calibration "
-              f"{c['calibration_s']:.0f}, metering {c['metering_s']:.0f}, registration {c['registration_s']:.0f}, "
-              f"compositing {c['compositing_s']:.0f}, truth render {c['truth_render_s']:.0f}; total {c['total_s']:.0f}.",
+              f"{c['calibration_s']:.0f}, registration on the wall {c['registration_s']:.0f}, metering "
+              f"{c['metering_s']:.0f}, compositing {c['compositing_s']:.0f}, truth render {c['truth_render_s']:.0f}"
+              + (f"; for comparison, registration on the vista {c['vista_registration_s']:.0f}, OpenCV detail "
+                 f"{c['opencv_detail_s']:.0f}, OpenCV Stitcher {c['opencv_default_s']:.0f}" if "peers" in scores else "")
+              + f"; total {c['total_s']:.0f}.",
               f"HDR-FLIP over one exposure range for all, FLIP's own for the truth: {scores['flip_exposures']}.",
-              *_resolution_lines(scores),
+              *(_peer_lines(scores) if "peers" in scores else []), *_resolution_lines(scores),
               "", "mosaic.png: uniform | metered | four-exposure | truth (one Reinhard tone map, ¼ size; where a "
               "mosaic measured nothing: white where a camera seeing it saturated, black where it was too dark for "
               "every one, hatched where no camera saw it); errors.png: |log₂ error| per metering (white ≥ 2 stops, "
               "magenta unmeasured)."]
     write_scores(out, lines, scores, {"render_dir": os.path.join(out, "capture"),
-                                      "files": ["mosaic.png", "errors.png"], "command": "camarray mosaic"})
+                                      "files": ["mosaic.png", "errors.png"] + (["peers.png"] if "peers" in scores else []),
+                                      "command": "camarray mosaic"})
 
