@@ -31,7 +31,7 @@ import numpy as np
 
 from evaluation.truth import camera_radiance, load_config, load_rig
 
-__all__ = ["align_to_truth", "registration_errors_px", "score_registration", "score_mosaics", "in_truth_pixels", "score_resolution", "score_lens_calibration",
+__all__ = ["align_to_truth", "registration_errors_px", "score_registration", "inset_regions", "score_insets", "INSETS", "score_mosaics", "in_truth_pixels", "score_resolution", "score_lens_calibration",
            "LUMA"]
 
 LUMA = np.array([0.2126, 0.7152, 0.0722])  #: Rec. 709 luminance weights of linear sRGB
@@ -157,6 +157,45 @@ def in_truth_pixels(capture_dir: str, rotations: dict[int, np.ndarray], intrinsi
     warp = K @ align_to_truth(capture_dir, rotations, intrinsics).T @ np.linalg.inv(K)
     return cv2.warpPerspective(np.asarray(layer, np.float32), warp, size, flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
                                borderValue=float("nan"))
+
+
+INSETS = ("walkway", "radar dish")  #: figs. 6–7's insets: the covered walkway's inside and the radar dish
+
+
+def inset_regions(truth_dir: str, capture_dir: str) -> dict[str, np.ndarray]:
+    """Each inset's region in the truth camera's pixels, (4, 2), from the vista's design
+    (:func:`scenes.vista.walkway_opening_corners`, :func:`scenes.vista.radar_dish_corners`)."""
+    from scenes import scene_config  # noqa: PLC0415
+    from scenes.vista import radar_dish_corners, walkway_opening_corners  # noqa: PLC0415
+
+    cfg = load_config(capture_dir)
+    vista = scene_config(cfg.scene, cfg.rig.object_distance_m, **cfg.scene_params)
+    wide = load_rig(truth_dir).cameras[0]
+    return {"walkway": wide.project(walkway_opening_corners(vista)), "radar dish": wide.project(radar_dish_corners(vista))}
+
+
+def score_insets(truth_dir: str, capture_dir: str, truth: np.ndarray, aligned: dict[str, np.ndarray]) -> dict:
+    """Per inset (:data:`INSETS`) and method: the median |log₂ error| (stops) over the region's pixels that the
+    mosaic measured, and the share it measured; the region's pixels (inside the frame) and its bounding box."""
+    import cv2  # noqa: PLC0415
+
+    h, w = truth.shape[:2]
+    y_truth = np.maximum(truth @ LUMA, 1e-12)
+    out = {}
+    for name, polygon in inset_regions(truth_dir, capture_dir).items():
+        mask = np.zeros((h, w), np.uint8)
+        cv2.fillPoly(mask, [np.round(polygon).astype(np.int32)], 1)
+        inside = mask.astype(bool)
+        row = {"pixels": int(inside.sum()), "box_xyxy": [int(v) for v in (*np.clip(polygon.min(0), 0, [w, h]),
+                                                                           *np.clip(polygon.max(0), 0, [w, h]))]}
+        for method, image in aligned.items():
+            y = image[inside] @ LUMA
+            seen = np.isfinite(y) & (y > 0)
+            err = np.abs(np.log2(y[seen] / y_truth[inside][seen]))
+            row[method] = {"median_abs_stops": float(np.median(err)) if seen.any() else None,
+                           "measured_share": float(seen.mean()) if inside.any() else 0.0}
+        out[name] = row
+    return out
 
 
 SINGLE_CAMERA_MARGIN_PX = 20  #: the single camera scored is one that sees the chart's square this far inside

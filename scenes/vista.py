@@ -47,7 +47,7 @@ from .geometry import (
 from .lighting import facing_light, light_for_white_level, white_level
 from .textures import fractal_noise, scatter_spots
 
-__all__ = ["VistaConfig", "make_vista", "chart_square_corners", "HILLS_ID", "MEADOW_ID", "TREES_ID", "WALKWAY_ID",
+__all__ = ["VistaConfig", "make_vista", "chart_square_corners", "walkway_opening_corners", "radar_dish_corners", "HILLS_ID", "MEADOW_ID", "TREES_ID", "WALKWAY_ID",
            "RADAR_ID", "CHART_ID", "CHART_SQUARE_ID"]
 
 HILLS_ID, MEADOW_ID, TREES_ID, WALKWAY_ID, RADAR_ID, CHART_ID, CHART_SQUARE_ID = 1, 2, 3, 4, 5, 6, 7
@@ -156,8 +156,8 @@ def _walkway(cfg: VistaConfig, ground_y: float) -> SceneObject:
     """A covered walkway at 0.9 × distance_m, left of centre: a deep gallery behind a parapet, under a low
     roof, its inside painted dark — it sees only a sliver of sky, the scene's deepest shade."""
     d = cfg.distance_m
-    z, x0, x1 = 0.9 * d, -0.42 * d, -0.12 * d
-    length, depth, height = x1 - x0, 0.07 * d, 0.03 * d
+    z, x0, x1, depth, height = _walkway_frame(cfg)
+    length = x1 - x0
     xm = (x0 + x1) / 2
     t = 0.003 * d  # wall thickness
     front = z - depth / 2
@@ -171,11 +171,37 @@ def _walkway(cfg: VistaConfig, ground_y: float) -> SceneObject:
     return SceneObject("walkway", WALKWAY_ID, mesh.vertices, mesh.faces, Material("diffuse", rgb=(0.05, 0.045, 0.04)))
 
 
+def _walkway_frame(cfg: VistaConfig) -> tuple[float, float, float, float, float]:
+    """The walkway's depth z, its ends x0 < x1, its gallery's depth and height (m)."""
+    d = cfg.distance_m
+    return 0.9 * d, -0.42 * d, -0.12 * d, 0.07 * d, 0.03 * d
+
+
+def walkway_opening_corners(cfg: VistaConfig) -> np.ndarray:
+    """(4, 3) world corners of the walkway's opening as the array sees it — between the parapet's top and the
+    roof, along its front — in order round it: the gallery's dark inside (fig. 7b's inset)."""
+    z, x0, x1, depth, height = _walkway_frame(cfg)
+    ground_y, front = cfg.ground_drop * cfg.distance_m, z - depth / 2
+    top, bottom = ground_y - height, ground_y - 0.45 * height
+    return np.array([[x0, top, front], [x1, top, front], [x1, bottom, front], [x0, bottom, front]])
+
+
+def _radar_frame(cfg: VistaConfig) -> tuple[np.ndarray, float]:
+    """The dish's centre (world, m) and radius (m)."""
+    d = cfg.distance_m
+    return np.array([0.2 * d, cfg.ground_drop * d - 0.16 * d, 1.08 * d]), 0.035 * d
+
+
+def radar_dish_corners(cfg: VistaConfig) -> np.ndarray:
+    """(4, 3) world corners of a square facing the array round the radar dish (fig. 6b's "radar dish")."""
+    (x, y, z), r = _radar_frame(cfg)
+    return np.array([[x - r, y - r, z], [x + r, y - r, z], [x + r, y + r, z], [x - r, y + r, z]])
+
+
 def _walkway_lamp(cfg: VistaConfig, ground_y: float):
     """A strip light under the gallery's roof, behind the parapet, facing its back wall."""
     d = cfg.distance_m
-    z, x0, x1 = 0.9 * d, -0.42 * d, -0.12 * d
-    depth, height = 0.07 * d, 0.03 * d
+    z, x0, x1, depth, height = _walkway_frame(cfg)
     centre = ((x0 + x1) / 2, ground_y - 0.85 * height, z - 0.4 * depth)
     back = ((x0 + x1) / 2, ground_y - 0.5 * height, z + depth / 2 - 0.003 * d)
     return light_for_white_level(centre, back, (0.8 * (x1 - x0), 0.2), cfg.shade_level)
@@ -184,9 +210,7 @@ def _walkway_lamp(cfg: VistaConfig, ground_y: float):
 def _radar(cfg: VistaConfig, ground_y: float) -> SceneObject:
     """A white dish on a mast on the ridge, right of centre, turned up toward the sky."""
     d = cfg.distance_m
-    x, z = 0.2 * d, 1.08 * d
-    top = ground_y - 0.16 * d
-    r = 0.035 * d
+    (x, top, z), r = _radar_frame(cfg)
     dish = uv_sphere(1.0, 12, 32)
     v = dish.vertices
     keep = v[:, 2] < -0.55  # the front cap of a sphere: a shallow bowl

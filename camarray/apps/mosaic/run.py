@@ -47,6 +47,7 @@ from common.jsonio import write_json
 from evaluation.mosaic import (
     LUMA,
     in_truth_pixels,
+    score_insets,
     score_lens_calibration,
     score_mosaics,
     score_registration,
@@ -169,6 +170,7 @@ def run_mosaic(out: str, base: CaptureConfig, preset: str = DEFAULT_SENSOR, sens
     scores["resolution"] = score_resolution(paths["truth"], paths["capture"], truth, aligned,
                                             irradiance["metered"][0])
     scores["lens_calibration"] = score_lens_calibration(paths["capture"], cal.lenses)
+    scores["insets"] = score_insets(paths["truth"], paths["capture"], truth, {m: aligned[m] for m in METHODS})
     if compare:
         scores["peers"], peer_aligned, panorama = _compare_peers(host, paths, irradiance["metered"], cal, K, size, clock)
         _write_peers(out, truth, aligned["metered"], peer_aligned, panorama)
@@ -183,6 +185,7 @@ def run_mosaic(out: str, base: CaptureConfig, preset: str = DEFAULT_SENSOR, sens
     clipped = {m: in_truth_pixels(paths["capture"], reg.rotations, reg.intrinsics, K,
                                   clipped_share(frames[m], reg, K, size, cal.lenses, cal.focal), truth_size)
                for m in METHODS}
+    _write_insets(out, scores["insets"], truth, aligned, clipped)
     _write(out, scores, truth, aligned, clipped)
     return scores
 
@@ -400,6 +403,57 @@ def _write_peers(out: str, truth: np.ndarray, ours: np.ndarray, opencv: np.ndarr
     write_png(os.path.join(out, "peers.png"), np.concatenate([sheet, key], 0))
 
 
+INSET_MARGIN = 0.3  #: insets.png shows each region with this share of its size around it
+INSET_TILE_PX = (360, 180)  #: … each crop fitted into this many pixels (width, height)
+
+
+def _write_insets(out: str, insets: dict, truth: np.ndarray, aligned: dict, clipped: dict) -> None:
+    """insets.png (figs. 6–7's insets): for the walkway and the radar dish, a row of crops — uniform | metered |
+    four-exposure | truth, one tone map per row, the display rule of mosaic.png — each labelled with its
+    median |log₂ error| inside the region (outlined); none where neither is inside the mosaic."""
+    import cv2  # noqa: PLC0415
+
+    h, w = truth.shape[:2]
+    rows = []
+    for name, row in insets.items():
+        if not row["pixels"]:  # outside this mosaic (a small rig's)
+            continue
+        x0, y0, x1, y1 = row["box_xyxy"]
+        mx, my = INSET_MARGIN * (x1 - x0), INSET_MARGIN * (y1 - y0)
+        crop = (slice(max(int(y0 - my), 0), min(int(y1 + my) + 1, h)), slice(max(int(x0 - mx), 0), min(int(x1 + mx) + 1, w)))
+        tiles = hdr_pictures([aligned[m][crop] for m in METHODS] + [truth[crop]],
+                             [clipped[m][crop] for m in METHODS] + [None])
+        scale = min(INSET_TILE_PX[0] / tiles[0].shape[1], INSET_TILE_PX[1] / tiles[0].shape[0])
+        size = (max(1, round(tiles[0].shape[1] * scale)), max(1, round(tiles[0].shape[0] * scale)))
+        corner = np.array([crop[1].start, crop[0].start])
+        for t in range(len(tiles)):
+            tiles[t] = cv2.resize(tiles[t], size, interpolation=cv2.INTER_NEAREST)
+            box = np.round((np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]]) - corner) * scale).astype(np.int32)
+            cv2.polylines(tiles[t], [box], True, (255, 200, 0), 1)
+        labels = [f"{name}, {m}: " + (f"{row[m]['median_abs_stops']:.2f} stops" if row[m]["median_abs_stops"] is not None
+                                      else "nothing measured") for m in METHODS] + [f"{name}, truth"]
+        rows.append(contact_sheet(tiles, labels, cols=4))
+    if not rows:
+        return
+    width = max(r.shape[1] for r in rows)
+    sheet = np.concatenate([np.pad(r, ((0, 0), (0, width - r.shape[1]), (0, 0)), constant_values=32) for r in rows], 0)
+    key = legend(sheet.shape[1], "median |log2 error| inside the outline; where nothing was measured:",
+                 ((CLIPPED_RGB, "saturated"), ((0, 0, 0), "too dark"), (hatched((12, 12)), "seen by no camera")))
+    write_png(os.path.join(out, "insets.png"), np.concatenate([sheet, key], 0))
+
+
+def _inset_lines(scores: dict) -> list[str]:
+    """The insets' table: median |log₂ error| inside the walkway's opening and round the radar dish."""
+    rows = [[name, str(row["pixels"])] + [f"{row[m]['median_abs_stops']:.2f} ({100 * row[m]['measured_share']:.0f} %)"
+                                          if row[m]["median_abs_stops"] is not None else "—" for m in METHODS]
+            for name, row in scores["insets"].items() if row["pixels"]]
+    if not rows:
+        return ["", "Insets: neither the walkway nor the radar dish is inside this mosaic."]
+    return ["", "Insets (insets.png, figs. 6–7): median |log₂ error| in stops inside each region (the share of its "
+            "pixels the mosaic measured):", "",
+            *markdown_table(["region", "truth pixels", *METHODS], rows)]
+
+
 def _peer_lines(scores: dict) -> list[str]:
     """The registration table: camarray's on the wall and on the vista, OpenCV's expert and default pipelines."""
     lines = ["", "Registration against the paper's peer (OpenCV's stitching, Autostitch's descendant), on the same "
@@ -475,12 +529,14 @@ def _write(out: str, scores: dict, truth: np.ndarray, aligned: dict, clipped: di
                  f"{c['opencv_detail_s']:.0f}, OpenCV Stitcher {c['opencv_default_s']:.0f}" if "peers" in scores else "")
               + f"; total {c['total_s']:.0f}.",
               f"HDR-FLIP over one exposure range for all, FLIP's own for the truth: {scores['flip_exposures']}.",
-              *(_peer_lines(scores) if "peers" in scores else []), *_resolution_lines(scores),
+              *_inset_lines(scores), *(_peer_lines(scores) if "peers" in scores else []), *_resolution_lines(scores),
               "", "mosaic.png: uniform | metered | four-exposure | truth (one Reinhard tone map, ¼ size; where a "
               "mosaic measured nothing: white where a camera seeing it saturated, black where it was too dark for "
               "every one, hatched where no camera saw it); errors.png: |log₂ error| per metering (white ≥ 2 stops, "
               "magenta unmeasured)."]
     write_scores(out, lines, scores, {"render_dir": os.path.join(out, "capture"),
-                                      "files": ["mosaic.png", "errors.png"] + (["peers.png"] if "peers" in scores else []),
+                                      "files": ["mosaic.png", "errors.png"]
+                                      + (["insets.png"] if any(r["pixels"] for r in scores["insets"].values()) else [])
+                                      + (["peers.png"] if "peers" in scores else []),
                                       "command": "camarray mosaic"})
 
