@@ -90,8 +90,9 @@ def score_registration(capture_dir: str, rotations: dict[int, np.ndarray], intri
     return out
 
 
-def _add_flip(scores: dict, truth: np.ndarray, aligned: dict) -> None:
-    """Mean HDR-FLIP of every method against the truth, over the exposure range FLIP picks for the truth."""
+def _add_flip(scores: dict, truth: np.ndarray, aligned: dict, regions: dict[str, np.ndarray]) -> None:
+    """Mean HDR-FLIP of every method against the truth, over the exposure range FLIP picks for the truth; and
+    its mean over each of ``regions`` (truth-pixel masks)."""
     import flip_evaluator  # noqa: PLC0415
 
     reference = np.ascontiguousarray(np.maximum(truth, 0), np.float32)
@@ -100,15 +101,38 @@ def _add_flip(scores: dict, truth: np.ndarray, aligned: dict) -> None:
     scores["flip_exposures"] = {k: float(v) for k, v in fixed.items()}
     for name, image in aligned.items():
         test = np.ascontiguousarray(np.maximum(np.nan_to_num(image), 0), np.float32)
-        _, mean, _ = flip_evaluator.evaluate(reference, test, "HDR", applyMagma=False, parameters=dict(fixed))
+        error, mean, _ = flip_evaluator.evaluate(reference, test, "HDR", applyMagma=False, parameters=dict(fixed))
         scores["methods"][name]["hdr_flip"] = float(mean)
+        for region, mask in regions.items():
+            scores["methods"][name]["regions"][region]["hdr_flip"] = float(np.asarray(error)[mask].mean())
+
+
+def _method_scores(mapped: np.ndarray, measured: np.ndarray, covered: np.ndarray, y_truth: np.ndarray,
+                   within: np.ndarray) -> dict:
+    """One mosaic's scores over the truth pixels ``within``: log₂ errors on the measured ones, the share of the
+    covered ones left unmeasured, the dynamic range measured right."""
+    measured, covered = measured & within, covered & within
+    y = mapped[measured] @ LUMA
+    ok = y > 0
+    err = np.log2(y[ok] / y_truth[measured][ok])
+    yt = y_truth[measured][ok][np.abs(err) < GOOD_STOPS]  # the radiances the mosaic got right
+    if not len(yt):
+        return {"pixels": int(within.sum()), "unmeasured_fraction": 1.0}
+    return {"pixels": int(within.sum()),
+            "log2_error_rms_stops": float(np.sqrt(np.mean(err**2))),
+            "log2_error_median_abs_stops": float(np.median(np.abs(err))),
+            "unmeasured_fraction": float((covered & ~measured).sum() / max(covered.sum(), 1)),
+            "within_0.1_stop_fraction": float(np.mean(np.abs(err) < 0.1)),
+            "dynamic_range_stops": float(np.log2(np.percentile(yt, 99.9) / max(np.percentile(yt, 0.1), 1e-12)))}
 
 
 def score_mosaics(truth_dir: str, capture_dir: str, rotations: dict[int, np.ndarray], intrinsics: dict[int, np.ndarray],
                   K: np.ndarray, mosaics: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]],
-                  adjusted: list[int] | None = None) -> tuple[dict, np.ndarray, dict]:
-    """``mosaics``: name → (irradiance (H, W, 3), weight (H, W), coverage (H, W)). Returns the scores, the
-    truth (H, W, 3) linear radiance and each mosaic aligned and colour-mapped into it (NaN where unmeasured)."""
+                  adjusted: list[int] | None = None,
+                  regions: dict[str, np.ndarray] | None = None) -> tuple[dict, np.ndarray, dict]:
+    """``mosaics``: name → (irradiance (H, W, 3), weight (H, W), coverage (H, W)). Returns the scores — over the
+    whole truth and over each of ``regions`` (name → (H, W) bool mask in the truth camera's pixels) — the truth
+    (H, W, 3) linear radiance and each mosaic aligned and colour-mapped into it (NaN where unmeasured)."""
     import cv2  # noqa: PLC0415
 
     truth = camera_radiance(truth_dir, 0)
@@ -120,6 +144,7 @@ def score_mosaics(truth_dir: str, capture_dir: str, rotations: dict[int, np.ndar
               "truth_size": [w, h], "methods": {},
               "registration_error_px": score_registration(capture_dir, rotations, intrinsics, K[0, 0], adjusted)}
     aligned = {}
+    everywhere = np.ones((h, w), bool)
     for name, (E, weight, cover) in mosaics.items():
         E_t = cv2.warpPerspective(np.nan_to_num(E), warp, (w, h), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP)
         w_t = cv2.warpPerspective(weight, warp, (w, h), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP)
@@ -129,20 +154,12 @@ def score_mosaics(truth_dir: str, capture_dir: str, rotations: dict[int, np.ndar
         covered = c_t > 0
         M, *_ = np.linalg.lstsq(E_t[measured].astype(np.float64), truth[measured].astype(np.float64), rcond=None)
         mapped = np.where(measured[..., None], E_t @ M, np.nan).astype(np.float32)
-        y = mapped[measured] @ LUMA
-        ok = y > 0
-        err = np.log2(y[ok] / y_truth[measured][ok])
-        yt = y_truth[measured][ok][np.abs(err) < GOOD_STOPS]  # the radiances the mosaic got right
-        scores["methods"][name] = {
-            "log2_error_rms_stops": float(np.sqrt(np.mean(err**2))),
-            "log2_error_median_abs_stops": float(np.median(np.abs(err))),
-            "unmeasured_fraction": float((covered & ~measured).sum() / max(covered.sum(), 1)),
-            "within_0.1_stop_fraction": float(np.mean(np.abs(err) < 0.1)),
-            "dynamic_range_stops": float(np.log2(np.percentile(yt, 99.9) / max(np.percentile(yt, 0.1), 1e-12))),
-            "colour_matrix": M.T.tolist(),
-        }
+        scores["methods"][name] = {**_method_scores(mapped, measured, covered, y_truth, everywhere),
+                                   "colour_matrix": M.T.tolist(),
+                                   "regions": {r: _method_scores(mapped, measured, covered, y_truth, mask)
+                                               for r, mask in (regions or {}).items()}}
         aligned[name] = mapped
-    _add_flip(scores, truth, aligned)
+    _add_flip(scores, truth, aligned, regions or {})
     scores["truth_dynamic_range_stops"] = float(np.log2(np.percentile(y_truth, 99.9)
                                                         / max(np.percentile(y_truth[y_truth > 0], 0.1), 1e-12)))
     return scores, truth, aligned

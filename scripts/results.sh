@@ -55,7 +55,7 @@ cp out/hybrid/{hybrid.png,scores.md,scores.json} results/hybrid/
 $C mosaic --out out/mosaic --quiet
 $C mosaic --plan --rig sig05-mosaic-10 --out out/mosaic-plan-10 --quiet
 mkdir -p results/mosaic
-cp out/mosaic/{mosaic.png,errors.png,scores.md,scores.json} results/mosaic/
+cp out/mosaic/{mosaic.png,errors.png,insets.png,peers.png,scores.md,scores.json} results/mosaic/
 cp out/mosaic-plan-10/plan.json results/mosaic/plan-10.json
 
 # results/view-interpolation/: virtual views at any (x, y, t) of the wide rig, flow | blend | the dissolves

@@ -158,6 +158,28 @@ def test_registration_on_the_wall_beats_opencvs_stitching_on_the_same_frames(spl
     assert d > 10 * median["camarray"], (d, median)
 
 
+def test_exposures_seen_counts_four_inside_the_tiling_and_fewer_on_its_border():
+    """The four-exposure tiling (SIG05 fig. 7a) on 4×4 splayed cameras at 50 % overlap, by design: the mosaic's
+    centre is seen at all four exposures, its corners by one camera, its edges' middles at two."""
+    from pipeline.mosaic.stitch import FOUR_EXPOSURE_STEPS, Registration, camera_matrix, exposures_seen, mosaic_camera
+
+    rig = build_rig(RigConfig(preset="sig05-mosaic", object_distance_m=120.0, cameras=16, resolution=(160, 120),
+                              variation=False), np.random.default_rng(0))
+    K = camera_matrix(rig.cameras[0].K[0, 0], 160, 120)
+    reg = Registration({c.index: c.R for c in rig.cameras}, {c.index: K for c in rig.cameras}, 0, 0, [],
+                       {c.index: c.center_m for c in rig.cameras}, 120.0)
+    steps = {c.index: FOUR_EXPOSURE_STEPS[c.hole[0] % 2][c.hole[1] % 2] for c in rig.cameras}
+    Km, size = mosaic_camera(reg, (160, 120))
+    seen = exposures_seen(steps, reg, Km, size, (160, 120))
+    h, w = seen.shape
+    assert seen[h // 2, w // 2] == 4 and seen.max() == 4
+    assert seen[3, 3] == 1 and seen[h - 4, w - 4] == 1  # a corner: one camera
+    assert seen[h // 2, 3] == 2 and seen[3, w // 2] == 2  # an edge's middle: two
+    assert 0.2 < (seen == 4).mean() < 0.6
+    one = exposures_seen({k: 3 for k in steps}, reg, Km, size, (160, 120))  # distinct exposures, not cameras
+    assert one.max() == 1 and (one == 1).mean() > 0.95
+
+
 @pytest.mark.slow
 def test_camarray_mosaic_end_to_end_on_16_cameras(tmp_path):
     """16 of the mosaic rig's cameras at 320×240: lenses measured on the chart, registered by features,

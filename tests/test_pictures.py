@@ -97,3 +97,14 @@ def test_a_legend_wraps_its_swatches_to_the_width():
     wide, narrow = legend(1200, "where nothing measured:", swatches), legend(200, "where nothing measured:", swatches)
     assert wide.shape[1] == 1200 and narrow.shape[1] == 200
     assert narrow.shape[0] > wide.shape[0]  # more lines, nothing cut
+
+
+def test_a_text_panel_carries_its_words_and_is_never_blank():
+    """What stands where a picture could not be made (e.g. OpenCV's stitcher failing) says so in white."""
+    from camarray.apps.pictures import text_panel
+
+    panel = text_panel((120, 200), "no panorama: a view of featureless sky")
+    assert panel.shape == (120, 200, 3) and panel.dtype == np.uint8
+    lit = (panel > 200).all(-1)
+    assert lit.sum() > 100 and lit[:, 100:].any()  # words, wrapped across the width
+    assert not (text_panel((120, 200), "") > 200).any()

@@ -13,7 +13,7 @@ import numpy as np
 
 from common.jsonio import write_atomic, write_json
 
-__all__ = ["UNMEASURED_RGB", "CLIPPED_RGB", "u8", "to_srgb8", "hdr_pictures", "hatched", "legend", "draw_label", "contact_sheet", "colour_bar", "false_colour",
+__all__ = ["UNMEASURED_RGB", "CLIPPED_RGB", "u8", "to_srgb8", "hdr_pictures", "hatched", "legend", "draw_label", "contact_sheet", "text_panel", "colour_bar", "false_colour",
            "write_png", "write_mp4", "write_scores"]
 
 
@@ -193,6 +193,13 @@ def contact_sheet(images: list[np.ndarray], labels: list[str] | None = None, col
         y, x = pad + r * (h + pad), pad + c * (w + pad)
         _draw_text(sheet[y:y + h, x:x + empty * (w + pad) - pad], caption)
     return sheet
+
+
+def text_panel(shape: tuple[int, int], text: str) -> np.ndarray:
+    """An (H, W, 3) 8-bit panel with ``text`` on it, wrapped: what stands where a picture could not be made."""
+    panel = np.full((*shape, 3), 32, np.uint8)
+    _draw_text(panel[LABEL_MARGIN_PX * 4:], text)
+    return panel
 
 
 def _draw_text(area: np.ndarray, text: str) -> None:

@@ -45,14 +45,15 @@ def to_eight_bit(light: dict[int, np.ndarray], stops: tuple[float, float]) -> di
 
 @dataclass(frozen=True)
 class DefaultStitch:
-    """What ``cv2.Stitcher`` (PANORAMA) returned: its status, the 8-bit panorama (None on failure), the cameras it
-    kept (indices into the frames given) and their estimated world → camera rotations and K."""
+    """What ``cv2.Stitcher`` (PANORAMA) returned: its status, the 8-bit panorama (None on failure, and why), the
+    cameras it kept (indices into the frames given) and their estimated world → camera rotations and K."""
 
-    status: int
+    status: int  #: cv2.Stitcher's status; −1 where it raised an error
     panorama: np.ndarray | None
     kept: list[int]
     rotations: dict[int, np.ndarray]
     intrinsics: dict[int, np.ndarray]
+    failure: str = ""  #: why it returned no panorama
 
 
 def stitch_default(images: dict[int, np.ndarray]) -> DefaultStitch:
@@ -62,9 +63,12 @@ def stitch_default(images: dict[int, np.ndarray]) -> DefaultStitch:
 
     keys = sorted(images)
     stitcher = cv2.Stitcher_create(cv2.Stitcher_PANORAMA)
-    status, pano = stitcher.stitch([cv2.cvtColor(images[k], cv2.COLOR_RGB2BGR) for k in keys])
+    try:
+        status, pano = stitcher.stitch([cv2.cvtColor(images[k], cv2.COLOR_RGB2BGR) for k in keys])
+    except cv2.error as e:  # e.g. FLANN's assertion on a view of featureless sky: what a user would meet
+        return DefaultStitch(-1, None, [], {}, {}, str(e).strip().splitlines()[-1])
     if status != cv2.Stitcher_OK:
-        return DefaultStitch(int(status), None, [], {}, {})
+        return DefaultStitch(int(status), None, [], {}, {}, f"status {int(status)}")
     kept = [keys[i] for i in np.ravel(stitcher.component())]
     rotations = {k: np.asarray(c.R, float).T for k, c in zip(kept, stitcher.cameras(), strict=True)}
     intrinsics = {k: np.asarray(c.K(), float) for k, c in zip(kept, stitcher.cameras(), strict=True)}

@@ -32,7 +32,7 @@ from pipeline.mosaic.hdr import InverseResponse, confidence
 from pipeline.mosaic.lens import remove_glare, undistort
 from sensors.registers import EXPOSURE_MAX_STEPS
 
-__all__ = ["meter", "register", "camera_matrix", "gauge_rotation", "camera_irradiance", "clipped_share", "composite", "remove_veils", "blend", "check_overlap", "mosaic_camera", "Registration", "Mosaic", "FOUR_EXPOSURE_STEPS", "METER_TARGET_DN",
+__all__ = ["meter", "register", "camera_matrix", "gauge_rotation", "exposures_seen", "camera_irradiance", "clipped_share", "composite", "remove_veils", "blend", "check_overlap", "mosaic_camera", "Registration", "Mosaic", "FOUR_EXPOSURE_STEPS", "METER_TARGET_DN",
            "METHODS"]
 
 METHODS = ("uniform", "metered", "four-exposure")
@@ -454,6 +454,26 @@ def _warped(registration: Registration, K: np.ndarray, size: tuple[int, int], E:
                cv2.warpPerspective(w[k], shift, roi, flags=cv2.INTER_LINEAR, borderValue=0),
                cv2.warpPerspective(np.ones((h, wd), np.uint8), shift, roi, flags=cv2.INTER_NEAREST, borderValue=0),
                corner)
+
+
+def exposures_seen(steps: dict[int, int], registration: Registration, K: np.ndarray, size: tuple[int, int],
+                   resolution: tuple[int, int]) -> np.ndarray:
+    """(H, W) int in the mosaic camera (K, size): how many distinct exposures (``steps``, per camera) the cameras
+    whose frames cover each pixel were set to — 4 inside a four-exposure tiling's interior, fewer on its borders
+    (SIG05 fig. 7a: "viewing those portions of the scene with fewer than four different exposures")."""
+    import cv2  # noqa: PLC0415
+
+    W, H = size
+    seen = {s: np.zeros((H, W), bool) for s in set(steps.values())}
+    for k, s in steps.items():
+        place = _placement(registration, k, K, resolution, size) if k in registration.rotations else None
+        if place is None:
+            continue
+        shift, roi, (x0, y0) = place
+        footprint = cv2.warpPerspective(np.ones(resolution[::-1], np.uint8), shift, roi, flags=cv2.INTER_NEAREST,
+                                        borderValue=0)
+        seen[s][y0:y0 + roi[1], x0:x0 + roi[0]] |= footprint > 0
+    return sum(v.astype(np.int32) for v in seen.values())
 
 
 def composite(E: dict[int, np.ndarray], w: dict[int, np.ndarray], registration: Registration, K: np.ndarray,

@@ -39,6 +39,7 @@ from camarray.apps.pictures import (
     hatched,
     hdr_pictures,
     legend,
+    text_panel,
     write_png,
     write_scores,
 )
@@ -59,6 +60,7 @@ from pipeline.mosaic.hdr import inverse_response
 from pipeline.mosaic.lens import ChartLayout, measure_lenses
 from pipeline.mosaic.opencv_peer import ADJUSTERS, register_detail, stitch_default, to_eight_bit
 from pipeline.mosaic.stitch import (
+    FOUR_EXPOSURE_STEPS,
     METHODS,
     Registration,
     blend,
@@ -67,6 +69,7 @@ from pipeline.mosaic.stitch import (
     check_overlap,
     clipped_share,
     composite,
+    exposures_seen,
     meter,
     mosaic_camera,
     register,
@@ -164,16 +167,21 @@ def run_mosaic(out: str, base: CaptureConfig, preset: str = DEFAULT_SENSOR, sens
     _log(f"mosaic {size[0]}x{size[1]}; rendering the truth through a virtual wide camera")
     ensure_capture(_truth_config(cfg, K, size), paths["truth"], progress, ground_truth=False)
     clock["truth_render_s"] = time.perf_counter() - t
+    tiling = in_truth_pixels(paths["capture"], reg.rotations, reg.intrinsics, K,
+                             exposures_seen(steps["four-exposure"], reg, K, size, host.resolution), size)
+    four = len({s for row in FOUR_EXPOSURE_STEPS for s in row})
+    regions = {FOUR_REGION: tiling == four,
+               BORDER_REGION: (tiling >= 1) & (tiling < four)}
     scores, truth, aligned = score_mosaics(paths["truth"], paths["capture"], reg.rotations, reg.intrinsics, K,
                                            {m: (v.irradiance, v.weight, v.coverage) for m, v in mosaics.items()},
-                                           reg.adjusted)
+                                           reg.adjusted, regions)
     scores["resolution"] = score_resolution(paths["truth"], paths["capture"], truth, aligned,
                                             irradiance["metered"][0])
     scores["lens_calibration"] = score_lens_calibration(paths["capture"], cal.lenses)
     scores["insets"] = score_insets(paths["truth"], paths["capture"], truth, {m: aligned[m] for m in METHODS})
     if compare:
-        scores["peers"], peer_aligned, panorama = _compare_peers(host, paths, irradiance["metered"], cal, K, size, clock)
-        _write_peers(out, truth, aligned["metered"], peer_aligned, panorama)
+        scores["peers"], peer_aligned, default = _compare_peers(host, paths, irradiance["metered"], cal, K, size, clock)
+        _write_peers(out, truth, aligned["metered"], peer_aligned, default)
     scores.update({"mosaic_size": list(size), "design_size": list(design_size(host)),
                    "registered_cameras": len(reg.adjusted), "matched_pairs": reg.pairs, "nominal_focal_px": cal.focal,
                    "matches": reg.matches, "exposure_steps": {m: {str(k): s for k, s in st.items()}
@@ -237,11 +245,12 @@ def _calibrate(paths: dict, preset: str, sensor_seed: int) -> _Calibration:
 
 
 def _compare_peers(host: ArrayHost, paths: dict, metered: tuple[dict, dict], cal: _Calibration, K: np.ndarray,
-                   size: tuple[int, int], clock: dict) -> tuple[dict, np.ndarray, np.ndarray | None]:
+                   size: tuple[int, int], clock: dict) -> tuple[dict, np.ndarray, object]:
     """For comparison only, on the metered frames: the registration the vista's own features give, camarray's
     and OpenCV's (the paper's peer, :mod:`pipeline.mosaic.opencv_peer`), OpenCV's expert one composited as
     camarray's, and OpenCV's stitcher as a user would first try it. Returns the scores, that mosaic aligned to
-    the truth and the stitcher's panorama; adds the stages' seconds to ``clock``."""
+    the truth and what the stitcher returned (:class:`pipeline.mosaic.opencv_peer.DefaultStitch`); adds the
+    stages' seconds to ``clock``."""
     _log("registering the cameras on the vista's own features, for comparison: camarray's and OpenCV's")
     t = time.perf_counter()
     greys = {k: _log_grey(E) for k, E in metered[0].items()}
@@ -254,7 +263,7 @@ def _compare_peers(host: ArrayHost, paths: dict, metered: tuple[dict, dict], cal
     clock["opencv_default_s"] = time.perf_counter() - t
     peers, aligned = _score_peers(paths, K, registrations, default,
                                   _mosaic(*metered, cal, opencv[EXPERT_ADJUSTER], K, size))
-    return peers, aligned, default.panorama
+    return peers, aligned, default
 
 
 def _register(host: ArrayHost, greys: dict[int, np.ndarray]) -> Registration:
@@ -296,7 +305,7 @@ def _score_peers(paths: dict, K: np.ndarray, registrations: dict[str, Registrati
     peer, _, aligned = score_mosaics(paths["truth"], paths["capture"], opencv.rotations, opencv.intrinsics, K,
                                      {"metered": (peer_mosaic.irradiance, peer_mosaic.weight, peer_mosaic.coverage)})
     out[expert]["metered"] = peer["methods"]["metered"]
-    row = {"status": default.status, "placed": len(default.kept)}
+    row = {"status": default.status, "placed": len(default.kept), "failure": default.failure}
     if default.kept:
         row |= score_registration(paths["capture"], default.rotations, default.intrinsics, K[0, 0])
         row["focal_px_median"] = float(np.median([Ki[0, 0] for Ki in default.intrinsics.values()]))
@@ -378,29 +387,49 @@ def _truth_config(cfg: CaptureConfig, K: np.ndarray, size: tuple[int, int]) -> C
 PICTURE_STEP = 4  #: mosaic.png and errors.png show every 4th pixel of the truth camera's
 
 
-def _write_peers(out: str, truth: np.ndarray, ours: np.ndarray, opencv: np.ndarray, panorama) -> None:
+def _write_peers(out: str, truth: np.ndarray, ours: np.ndarray, opencv: np.ndarray, default) -> None:
     """peers.png: camarray's metered mosaic (registered on the wall) | the same frames composited the same way
-    on OpenCV's expert registration | OpenCV's default stitcher's own 8-bit panorama, fitted into the frame |
-    the truth."""
+    on OpenCV's expert registration | OpenCV's default stitcher's own 8-bit panorama, fitted into the frame (or
+    why it made none) | the truth."""
     import cv2  # noqa: PLC0415
 
     s = slice(None, None, PICTURE_STEP)
     tiles = hdr_pictures([ours[s, s], opencv[s, s], truth[s, s]], [None, None, None])
     h, w = tiles[0].shape[:2]
-    fitted = np.full((h, w, 3), 32, np.uint8)
-    label = "OpenCV Stitcher (default): failed"
-    if panorama is not None:
-        scale = min(w / panorama.shape[1], h / panorama.shape[0])
-        small = cv2.resize(panorama, (max(1, round(panorama.shape[1] * scale)), max(1, round(panorama.shape[0] * scale))),
+    if default.panorama is None:
+        fitted = text_panel((h, w), f"OpenCV's default stitcher made no panorama: {default.failure}")
+    else:
+        pano = default.panorama
+        scale = min(w / pano.shape[1], h / pano.shape[0])
+        small = cv2.resize(pano, (max(1, round(pano.shape[1] * scale)), max(1, round(pano.shape[0] * scale))),
                            interpolation=cv2.INTER_AREA)
+        fitted = np.full((h, w, 3), 32, np.uint8)
         fitted[:small.shape[0], :small.shape[1]] = small
-        label = "OpenCV Stitcher (default)"
     sheet = contact_sheet([tiles[0], tiles[1], fitted, tiles[2]],
-                          ["camarray: registered on the wall", "OpenCV detail (expert): on the vista", label,
-                           "truth"], cols=2)
+                          ["camarray: registered on the wall", "OpenCV detail (expert): on the vista",
+                           "OpenCV Stitcher (default)", "truth"], cols=2)
     key = legend(sheet.shape[1], "where nothing was measured:",
                  ((CLIPPED_RGB, "saturated"), ((0, 0, 0), "too dark"), (hatched((12, 12)), "seen by no camera")))
     write_png(os.path.join(out, "peers.png"), np.concatenate([sheet, key], 0))
+
+
+FOUR_REGION = "seen at four exposures"  #: the four-exposure tiling's interior: every pixel seen at 1, 3, 7 and 15 steps
+BORDER_REGION = "border (fewer than four)"  #: its borders (SIG05 fig. 7a's "color variations along the borders")
+
+
+def _region_lines(scores: dict) -> list[str]:
+    """Every metering scored inside the four-exposure tiling's interior and on its border."""
+    rows = []
+    for region in (FOUR_REGION, BORDER_REGION):
+        for m in METHODS:
+            r = scores["methods"][m]["regions"][region]
+            rows.append([region, m, f"{100 * r['pixels'] / np.prod(scores['truth_size']):.0f} %"]
+                        + ([f"{r['log2_error_rms_stops']:.3f}", f"{r['hdr_flip']:.4f}", f"{r['unmeasured_fraction']:.4f}",
+                            f"{r['dynamic_range_stops']:.1f}"] if "log2_error_rms_stops" in r else ["—"] * 4))
+    return ["", "The meterings inside the four-exposure tiling (every pixel seen at 1, 3, 7 and 15 steps) and on its "
+            "border (fewer exposures: SIG05 fig. 7a's \"color variations along the borders\"):", "",
+            *markdown_table(["region", "metering", "share of the mosaic", "RMS log₂ error (stops)", "HDR-FLIP",
+                             "unmeasured", "dynamic range measured (stops)"], rows)]
 
 
 INSET_MARGIN = 0.3  #: insets.png shows each region with this share of its size around it
@@ -471,6 +500,9 @@ def _peer_lines(scores: dict) -> list[str]:
     lines += markdown_table(["registration", "cameras placed", "ray error median (px)", "max (px)",
                              "metered HDR-FLIP", "metered RMS log₂ (stops)"], rows)
     d = scores["peers"]["OpenCV Stitcher (default)"]
+    if d["failure"]:
+        lines += ["", f"OpenCV's default stitcher (cv2.Stitcher PANORAMA, every default) returned no panorama: "
+                  f"{d['failure']}"]
     if "focal_px_median" in d:
         lines += ["", f"OpenCV's default stitcher (cv2.Stitcher PANORAMA, every default) kept {d['placed']} cameras, "
                   f"estimated their focal length at {d['focal_px_median']:.0f} px (the lens's: "
@@ -529,7 +561,8 @@ def _write(out: str, scores: dict, truth: np.ndarray, aligned: dict, clipped: di
                  f"{c['opencv_detail_s']:.0f}, OpenCV Stitcher {c['opencv_default_s']:.0f}" if "peers" in scores else "")
               + f"; total {c['total_s']:.0f}.",
               f"HDR-FLIP over one exposure range for all, FLIP's own for the truth: {scores['flip_exposures']}.",
-              *_inset_lines(scores), *(_peer_lines(scores) if "peers" in scores else []), *_resolution_lines(scores),
+              *_region_lines(scores), *_inset_lines(scores), *(_peer_lines(scores) if "peers" in scores else []),
+              *_resolution_lines(scores),
               "", "mosaic.png: uniform | metered | four-exposure | truth (one Reinhard tone map, ¼ size; where a "
               "mosaic measured nothing: white where a camera seeing it saturated, black where it was too dark for "
               "every one, hatched where no camera saw it); errors.png: |log₂ error| per metering (white ≥ 2 stops, "
