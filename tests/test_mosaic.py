@@ -161,7 +161,13 @@ def test_registration_on_the_wall_beats_opencvs_stitching_on_the_same_frames(spl
 def test_exposures_seen_counts_four_inside_the_tiling_and_fewer_on_its_border():
     """The four-exposure tiling (SIG05 fig. 7a) on 4×4 splayed cameras at 50 % overlap, by design: the mosaic's
     centre is seen at all four exposures, its corners by one camera, its edges' middles at two."""
-    from pipeline.mosaic.stitch import FOUR_EXPOSURE_STEPS, Registration, camera_matrix, exposures_seen, mosaic_camera
+    from pipeline.mosaic.stitch import (
+        FOUR_EXPOSURE_STEPS,
+        Registration,
+        camera_matrix,
+        exposures_seen,
+        mosaic_camera,
+    )
 
     rig = build_rig(RigConfig(preset="sig05-mosaic", object_distance_m=120.0, cameras=16, resolution=(160, 120),
                               variation=False), np.random.default_rng(0))
