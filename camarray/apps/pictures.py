@@ -198,7 +198,7 @@ def contact_sheet(images: list[np.ndarray], labels: list[str] | None = None, col
 def text_panel(shape: tuple[int, int], text: str) -> np.ndarray:
     """An (H, W, 3) 8-bit panel with ``text`` on it, wrapped: what stands where a picture could not be made."""
     panel = np.full((*shape, 3), 32, np.uint8)
-    _draw_text(panel[LABEL_MARGIN_PX * 4:], text)
+    _draw_text(panel[max(LABEL_MARGIN_PX * 4, shape[0] // 8):], text)  # below the label a sheet draws on it
     return panel
 
 

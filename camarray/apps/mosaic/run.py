@@ -179,9 +179,13 @@ def run_mosaic(out: str, base: CaptureConfig, preset: str = DEFAULT_SENSOR, sens
                                             irradiance["metered"][0])
     scores["lens_calibration"] = score_lens_calibration(paths["capture"], cal.lenses)
     scores["insets"] = score_insets(paths["truth"], paths["capture"], truth, {m: aligned[m] for m in METHODS})
+    clipped = {m: in_truth_pixels(paths["capture"], reg.rotations, reg.intrinsics, K,
+                                  clipped_share(frames[m], reg, K, size, cal.lenses, cal.focal), size)
+               for m in METHODS}
     if compare:
-        scores["peers"], peer_aligned, default = _compare_peers(host, paths, irradiance["metered"], cal, K, size, clock)
-        _write_peers(out, truth, aligned["metered"], peer_aligned, default)
+        scores["peers"], peer, default = _compare_peers(host, paths, frames["metered"], irradiance["metered"], cal, K,
+                                                        size, clock)
+        _write_peers(out, truth, (aligned["metered"], clipped["metered"]), peer, default)
     scores.update({"mosaic_size": list(size), "design_size": list(design_size(host)),
                    "registered_cameras": len(reg.adjusted), "matched_pairs": reg.pairs, "nominal_focal_px": cal.focal,
                    "matches": reg.matches, "exposure_steps": {m: {str(k): s for k, s in st.items()}
@@ -189,10 +193,6 @@ def run_mosaic(out: str, base: CaptureConfig, preset: str = DEFAULT_SENSOR, sens
                    "lenses": {str(k): m.to_json() for k, m in cal.lenses.items()},
                    "seconds": {**clock, "total_s": time.perf_counter() - t0},
                    "seed": cfg.seed, "sensor_seed": sensor_seed})
-    truth_size = (truth.shape[1], truth.shape[0])
-    clipped = {m: in_truth_pixels(paths["capture"], reg.rotations, reg.intrinsics, K,
-                                  clipped_share(frames[m], reg, K, size, cal.lenses, cal.focal), truth_size)
-               for m in METHODS}
     _write_insets(out, scores["insets"], truth, aligned, clipped)
     _write(out, scores, truth, aligned, clipped)
     return scores
@@ -244,12 +244,12 @@ def _calibrate(paths: dict, preset: str, sensor_seed: int) -> _Calibration:
                         box.nominal_focal_length_px)
 
 
-def _compare_peers(host: ArrayHost, paths: dict, metered: tuple[dict, dict], cal: _Calibration, K: np.ndarray,
-                   size: tuple[int, int], clock: dict) -> tuple[dict, np.ndarray, object]:
+def _compare_peers(host: ArrayHost, paths: dict, frames: dict, metered: tuple[dict, dict], cal: _Calibration,
+                   K: np.ndarray, size: tuple[int, int], clock: dict) -> tuple[dict, tuple, object]:
     """For comparison only, on the metered frames: the registration the vista's own features give, camarray's
     and OpenCV's (the paper's peer, :mod:`pipeline.mosaic.opencv_peer`), OpenCV's expert one composited as
     camarray's, and OpenCV's stitcher as a user would first try it. Returns the scores, that mosaic aligned to
-    the truth and what the stitcher returned (:class:`pipeline.mosaic.opencv_peer.DefaultStitch`); adds the
+    the truth with its clipped share (from the metered ``frames``), and what the stitcher returned (:class:`pipeline.mosaic.opencv_peer.DefaultStitch`); adds the
     stages' seconds to ``clock``."""
     _log("registering the cameras on the vista's own features, for comparison: camarray's and OpenCV's")
     t = time.perf_counter()
@@ -261,9 +261,11 @@ def _compare_peers(host: ArrayHost, paths: dict, metered: tuple[dict, dict], cal
     clock["opencv_detail_s"], t = time.perf_counter() - t, time.perf_counter()
     default = stitch_default(to_eight_bit(metered[0], _peer_stops(metered[0])))
     clock["opencv_default_s"] = time.perf_counter() - t
-    peers, aligned = _score_peers(paths, K, registrations, default,
-                                  _mosaic(*metered, cal, opencv[EXPERT_ADJUSTER], K, size))
-    return peers, aligned, default
+    expert = opencv[EXPERT_ADJUSTER]
+    peers, aligned = _score_peers(paths, K, registrations, default, _mosaic(*metered, cal, expert, K, size))
+    clipped = in_truth_pixels(paths["capture"], expert.rotations, expert.intrinsics, K,
+                              clipped_share(frames, expert, K, size, cal.lenses, cal.focal), size)
+    return peers, (aligned, clipped), default
 
 
 def _register(host: ArrayHost, greys: dict[int, np.ndarray]) -> Registration:
@@ -387,14 +389,14 @@ def _truth_config(cfg: CaptureConfig, K: np.ndarray, size: tuple[int, int]) -> C
 PICTURE_STEP = 4  #: mosaic.png and errors.png show every 4th pixel of the truth camera's
 
 
-def _write_peers(out: str, truth: np.ndarray, ours: np.ndarray, opencv: np.ndarray, default) -> None:
+def _write_peers(out: str, truth: np.ndarray, ours: tuple, opencv: tuple, default) -> None:
     """peers.png: camarray's metered mosaic (registered on the wall) | the same frames composited the same way
     on OpenCV's expert registration | OpenCV's default stitcher's own 8-bit panorama, fitted into the frame (or
-    why it made none) | the truth."""
+    why it made none) | the truth. ``ours``, ``opencv``: (mosaic aligned to the truth, its clipped share)."""
     import cv2  # noqa: PLC0415
 
     s = slice(None, None, PICTURE_STEP)
-    tiles = hdr_pictures([ours[s, s], opencv[s, s], truth[s, s]], [None, None, None])
+    tiles = hdr_pictures([ours[0][s, s], opencv[0][s, s], truth[s, s]], [ours[1][s, s], opencv[1][s, s], None])
     h, w = tiles[0].shape[:2]
     if default.panorama is None:
         fitted = text_panel((h, w), f"OpenCV's default stitcher made no panorama: {default.failure}")
@@ -433,6 +435,8 @@ def _region_lines(scores: dict) -> list[str]:
 
 
 INSET_MARGIN = 0.3  #: insets.png shows each region with this share of its size around it
+INSET_MAX_ASPECT = 2.5  #: … and a crop no wider than this many times its height (the walkway is a thin strip)
+INSET_MIN_HEIGHT = 1.0  #: (no crop taller than wide)
 INSET_TILE_PX = (360, 180)  #: … each crop fitted into this many pixels (width, height)
 
 
@@ -449,6 +453,8 @@ def _write_insets(out: str, insets: dict, truth: np.ndarray, aligned: dict, clip
             continue
         x0, y0, x1, y1 = row["box_xyxy"]
         mx, my = INSET_MARGIN * (x1 - x0), INSET_MARGIN * (y1 - y0)
+        span = max(x1 - x0 + 2 * mx, INSET_MIN_HEIGHT * (y1 - y0 + 2 * my))  # a thin strip gets room above and below
+        my = max(my, (span / INSET_MAX_ASPECT - (y1 - y0)) / 2)
         crop = (slice(max(int(y0 - my), 0), min(int(y1 + my) + 1, h)), slice(max(int(x0 - mx), 0), min(int(x1 + mx) + 1, w)))
         tiles = hdr_pictures([aligned[m][crop] for m in METHODS] + [truth[crop]],
                              [clipped[m][crop] for m in METHODS] + [None])
@@ -459,8 +465,8 @@ def _write_insets(out: str, insets: dict, truth: np.ndarray, aligned: dict, clip
             tiles[t] = cv2.resize(tiles[t], size, interpolation=cv2.INTER_NEAREST)
             box = np.round((np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]]) - corner) * scale).astype(np.int32)
             cv2.polylines(tiles[t], [box], True, (255, 200, 0), 1)
-        labels = [f"{name}, {m}: " + (f"{row[m]['median_abs_stops']:.2f} stops" if row[m]["median_abs_stops"] is not None
-                                      else "nothing measured") for m in METHODS] + [f"{name}, truth"]
+        labels = [f"{m}: " + (f"{row[m]['median_abs_stops']:.2f} stops" if row[m]["median_abs_stops"] is not None
+                              else "nothing measured") for m in METHODS] + [f"{name}: truth"]
         rows.append(contact_sheet(tiles, labels, cols=4))
     if not rows:
         return
