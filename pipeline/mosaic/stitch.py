@@ -177,21 +177,38 @@ def register(images: dict[int, np.ndarray], nominal: dict[int, np.ndarray], foca
 
 def _adjust(nominal: list[np.ndarray], focal_px: float, features, pairwise, resolution,
             centres: list[np.ndarray] | None = None, plane_m: float = float("inf")) -> tuple[list, list]:
-    """Bundle adjustment of every camera's rotation and focal length on the matched features: each pair's
-    two rays must meet the plane z = ``plane_m`` (from the cameras' ``centres``) at one point, or, without a
-    finite plane, point the same way (robust: Huber over 1 px). Started from the design and held to it by a
-    weak prior (a 100 px departure costs 1 px: it fixes the world's orientation, which the rays alone leave
-    free); the focal lengths by the lens's tolerance (:data:`FOCAL_TOLERANCE_REL`: without it, six cameras'
-    focal lengths drifted 5 % in the flat direction a narrow view leaves). Pairs whose matches sit more than
-    :data:`DESIGN_TOLERANCE_DEG` from the design's relative turn are false (a repeated pattern) and left out.
+    """Bundle adjustment of every camera's rotation and focal length on the matched features
+    (:class:`_PlaneBundle`), started from the design, robust (Huber over 1 px); then again without the pairs
+    the first pass could not reconcile to :data:`PAIR_RESIDUAL_PX` (false matches the design let through).
     (OpenCV's ray adjuster, given the same matches, false pairs included, left 96 cameras within a few pixels
     of their design.)"""
     from scipy.spatial.transform import Rotation  # noqa: PLC0415
 
-    w, h = resolution
-    n = len(nominal)
     R0 = np.stack(nominal)
-    K0i = np.linalg.inv(camera_matrix(focal_px, w, h))
+    n = len(nominal)
+    finite = centres is not None and np.isfinite(plane_m)
+    bundle = _PlaneBundle(R0, np.stack(centres) / plane_m if finite else np.zeros((n, 3)), focal_px,
+                          *_matched_rays(features, pairwise, R0, focal_px, resolution))
+    m = len(bundle.ci)
+    everything = np.arange(m)
+    params = _levenberg_marquardt(lambda x: bundle.residuals(x, everything), lambda x: bundle.jacobian(x, everything),
+                                  np.zeros(4 * n))
+    per_match = np.linalg.norm(bundle.residuals(params, everything)[: 2 * m].reshape(m, 2), axis=1)
+    pair = bundle.ci * n + bundle.cj
+    bad = {p for p in np.unique(pair) if np.median(per_match[pair == p]) > PAIR_RESIDUAL_PX}
+    if bad:
+        kept = np.flatnonzero(~np.isin(pair, list(bad)))
+        params = _levenberg_marquardt(lambda x: bundle.residuals(x, kept), lambda x: bundle.jacobian(x, kept), params)
+    omega, scale = params[: 3 * n].reshape(n, 3), 1 + params[3 * n:]
+    return list(Rotation.from_rotvec(omega).as_matrix() @ R0), list(focal_px * scale)
+
+
+def _matched_rays(features, pairwise, R0: np.ndarray, focal_px: float, resolution) -> tuple[np.ndarray, ...]:
+    """The confident pairs' inlier matches: each one's two cameras (indices) and pixels (centred on the
+    principal point, homogeneous). A pair whose matches sit more than :data:`DESIGN_TOLERANCE_DEG` from the
+    design's relative turn matched something else (a repeated pattern) and is left out."""
+    w, h = resolution
+    K = camera_matrix(focal_px, w, h)
     ci, cj, xi, xj = [], [], [], []
     for m in pairwise:
         if not (0 <= m.src_img_idx < m.dst_img_idx and m.confidence > 1.0):
@@ -200,10 +217,7 @@ def _adjust(nominal: list[np.ndarray], focal_px: float, features, pairwise, reso
         pairs = [(kp_i[d.queryIdx].pt, kp_j[d.trainIdx].pt)
                  for d, ok in zip(m.getMatches(), np.ravel(m.inliers_mask), strict=True) if ok]
         a, b = (np.c_[np.array(p) + 0.5, np.ones(len(pairs))] for p in zip(*pairs, strict=True))
-        # the design's homography between the two views: a pair far from it matched something else (a
-        # repeated pattern); its camera errors are a few tenths of a degree
-        H = camera_matrix(focal_px, w, h) @ R0[m.dst_img_idx] @ R0[m.src_img_idx].T @ K0i
-        q = a @ H.T
+        q = a @ (K @ R0[m.dst_img_idx] @ R0[m.src_img_idx].T @ np.linalg.inv(K)).T  # the design's homography
         off = np.median(np.linalg.norm(q[:, :2] / q[:, 2:] - b[:, :2], axis=1))
         if off > focal_px * np.tan(np.radians(DESIGN_TOLERANCE_DEG)):
             continue
@@ -213,75 +227,86 @@ def _adjust(nominal: list[np.ndarray], focal_px: float, features, pairwise, reso
         xj += [p[1] for p in pairs]
     if not ci:
         raise SensorError("no confident matches between overlapping views: the scene needs texture there")
-    ci, cj = np.array(ci), np.array(cj)
-    xi = np.c_[np.array(xi) - [w / 2 - 0.5, h / 2 - 0.5], np.ones(len(ci))]  # OpenCV keypoints: centres at .0
-    xj = np.c_[np.array(xj) - [w / 2 - 0.5, h / 2 - 0.5], np.ones(len(ci))]
+    centred = [np.c_[np.array(x) - [w / 2 - 0.5, h / 2 - 0.5], np.ones(len(ci))] for x in (xi, xj)]  # OpenCV: .0
+    return np.array(ci), np.array(cj), *centred
 
-    finite = centres is not None and np.isfinite(plane_m)
-    C = np.stack(centres) / plane_m if finite else np.zeros((n, 3))  # in units of the plane's depth
 
-    def on_plane(params, cams, x):
+@dataclass(frozen=True)
+class _PlaneBundle:
+    """The adjustment's model. Parameters: each camera's turn from its design (rotation vector, 3) then each
+    one's relative focal-length change (1). A match's two rays, from the cameras' centres ``C`` (in units of
+    the plane's depth; zero for a plane at infinity), must meet the plane at one point. Priors: the design (a
+    100 px departure costs 1 px: it fixes the world's orientation, which the rays leave free), each lens within
+    :data:`FOCAL_TOLERANCE_REL`, and the batch's mean focal length held (:data:`BATCH_SCALE_PX`)."""
+
+    R0: np.ndarray
+    C: np.ndarray
+    focal_px: float
+    ci: np.ndarray
+    cj: np.ndarray
+    xi: np.ndarray
+    xj: np.ndarray
+
+    @property
+    def n(self) -> int:
+        return len(self.R0)
+
+    @property
+    def priors(self) -> np.ndarray:
+        return np.r_[np.full(3 * self.n, 0.01 * self.focal_px), np.full(self.n, MATCH_SIGMA_PX / FOCAL_TOLERANCE_REL)]
+
+    def on_plane(self, params: np.ndarray, cams: np.ndarray, x: np.ndarray) -> np.ndarray:
         """Where the pixels' rays meet the plane (x, y in units of its depth; at infinity: the rays' slopes)."""
+        from scipy.spatial.transform import Rotation  # noqa: PLC0415
+
+        n = self.n
         omega, scale = params[: 3 * n].reshape(n, 3), 1 + params[3 * n:]
-        R = Rotation.from_rotvec(omega[cams]).as_matrix() @ R0[cams]  # a turn of the camera from its design
-        d = x / np.c_[scale[cams] * focal_px, scale[cams] * focal_px, np.ones(len(cams))]
+        R = Rotation.from_rotvec(omega[cams]).as_matrix() @ self.R0[cams]  # a turn of the camera from its design
+        d = x / np.c_[scale[cams] * self.focal_px, scale[cams] * self.focal_px, np.ones(len(cams))]
         d = np.einsum("mji,mj->mi", R, d)  # world = Rᵀ·camera
-        c = C[cams]
+        c = self.C[cams]
         return c[:, :2] + (1 - c[:, 2:]) * d[:, :2] / d[:, 2:]
 
-    def residuals(params, pairs):
-        """The matches' disagreements on the plane in the pair's own pixels (× its focal lengths' mean: in the
-        plane's units alone, a longer focal length shrinks every disagreement, and the adjustment bought a
-        lower cost with a wrong scale, +6 % on six cameras), then the priors."""
-        a, b = pairs
-        pixels = focal_px * (1 + 0.5 * (params[3 * n + ci[a]] + params[3 * n + cj[a]]))[:, None]
-        r = (pixels * (on_plane(params, ci[a], xi[a]) - on_plane(params, cj[a], xj[a]))).ravel()
-        return np.concatenate([r, priors * params, [BATCH_SCALE_PX * params[3 * n:].mean()]])
+    def _pixels(self, params: np.ndarray, sel: np.ndarray) -> np.ndarray:
+        """The pairs' own pixel scale: the focal length × the mean of their two relative changes."""
+        n = self.n
+        return self.focal_px * (1 + 0.5 * (params[3 * n + self.ci[sel]] + params[3 * n + self.cj[sel]]))[:, None]
 
-    priors = np.r_[np.full(3 * n, 0.01 * focal_px), np.full(n, MATCH_SIGMA_PX / FOCAL_TOLERANCE_REL)]
+    def residuals(self, params: np.ndarray, sel: np.ndarray) -> np.ndarray:
+        """The matches ``sel``'s disagreements on the plane in the pair's own pixels (in the plane's units
+        alone, a longer focal length shrinks every disagreement, and the adjustment bought a lower cost with a
+        wrong scale, +6 % on six cameras), then the priors."""
+        ci, cj = self.ci[sel], self.cj[sel]
+        r = self._pixels(params, sel) * (self.on_plane(params, ci, self.xi[sel]) - self.on_plane(params, cj, self.xj[sel]))
+        return np.concatenate([r.ravel(), self.priors * params, [BATCH_SCALE_PX * params[3 * self.n:].mean()]])
 
-    def jacobian(params, pairs):
+    def jacobian(self, params: np.ndarray, sel: np.ndarray):
         """Sparse (2 per match + 4n + 1) × 4n: each match's two rows depend on its two cameras' four parameters;
-        by finite differences of all cameras' parameter a at once (a camera's rays depend on its own only),
+        by finite differences of all cameras' parameter p at once (a camera's rays depend on its own only),
         and the pixels' scale's own derivative."""
         from scipy.sparse import coo_matrix  # noqa: PLC0415
 
-        a, _ = pairs
-        pixels = focal_px * (1 + 0.5 * (params[3 * n + ci[a]] + params[3 * n + cj[a]]))[:, None]
-        rows = np.arange(2 * len(a))
-        at = (on_plane(params, ci[a], xi[a]), on_plane(params, cj[a], xj[a]))
+        n, k = self.n, len(sel)
+        pixels = self._pixels(params, sel)
+        sides = ((1, self.ci[sel], self.xi[sel]), (-1, self.cj[sel], self.xj[sel]))
+        at = [self.on_plane(params, cams, x) for _, cams, x in sides]
         r_idx, c_idx, vals = [], [], []
         for p in range(4):
             step = np.zeros(4 * n)
             cols = (3 * np.arange(n) + p) if p < 3 else (3 * n + np.arange(n))
             step[cols] = FINITE_STEP
-            for sign, cams, x, base in ((1, ci[a], xi[a], at[0]), (-1, cj[a], xj[a], at[1])):
-                d = sign * pixels * (on_plane(params + step, cams, x) - base) / FINITE_STEP
+            for (sign, cams, x), base in zip(sides, at, strict=True):
+                d = sign * pixels * (self.on_plane(params + step, cams, x) - base) / FINITE_STEP
                 if p == 3:  # the pixels' own scale: half of each camera's
-                    d = d + 0.5 * focal_px * (at[0] - at[1])
-                r_idx.append(rows)
+                    d = d + 0.5 * self.focal_px * (at[0] - at[1])
+                r_idx.append(np.arange(2 * k))
                 c_idx.append(np.repeat(cols[cams], 2))
                 vals.append(d.ravel())
-        r_idx += [2 * len(a) + np.arange(4 * n), np.full(n, 2 * len(a) + 4 * n)]
+        r_idx += [2 * k + np.arange(4 * n), np.full(n, 2 * k + 4 * n)]
         c_idx += [np.arange(4 * n), 3 * n + np.arange(n)]
-        vals += [priors, np.full(n, BATCH_SCALE_PX / n)]
+        vals += [self.priors, np.full(n, BATCH_SCALE_PX / n)]
         return coo_matrix((np.concatenate(vals), (np.concatenate(r_idx), np.concatenate(c_idx))),
-                          shape=(2 * len(a) + 4 * n + 1, 4 * n)).tocsr()
-
-    m = len(ci)
-    everything = (np.arange(m), None)
-    params = _levenberg_marquardt(lambda x: residuals(x, everything), lambda x: jacobian(x, everything),
-                                  np.zeros(4 * n))
-    # a second pass without the pairs the first could not reconcile (false matches the design let through)
-    per_match = np.linalg.norm(residuals(params, everything)[: 2 * m].reshape(m, 2), axis=1)
-    pair = ci * n + cj
-    bad = {p for p in np.unique(pair) if np.median(per_match[pair == p]) > PAIR_RESIDUAL_PX}
-    if bad:
-        kept = (np.flatnonzero(~np.isin(pair, list(bad))), None)
-        params = _levenberg_marquardt(lambda x: residuals(x, kept), lambda x: jacobian(x, kept), params)
-    omega, scale = params[: 3 * n].reshape(n, 3), 1 + params[3 * n:]
-    R = Rotation.from_rotvec(omega).as_matrix() @ R0
-    return list(R), list(focal_px * scale)
+                          shape=(2 * k + 4 * n + 1, 4 * n)).tocsr()
 
 
 def _levenberg_marquardt(residuals, jacobian, x: np.ndarray) -> np.ndarray:
