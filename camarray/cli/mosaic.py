@@ -24,6 +24,8 @@ def add_parsers(sub) -> dict:
     p.add_argument("--sensor-seed", type=int, default=0)
     p.add_argument("--plan", action="store_true",
                    help="only the designed mosaic's size and field of view (renders the light box alone)")
+    p.add_argument("--no-peers", action="store_true",
+                   help="leave out the comparison with OpenCV's stitching (peers.png, about a minute on 96 cameras)")
     p.add_argument("--quiet", action="store_true")
     return {"mosaic": _mosaic}
 
@@ -44,7 +46,7 @@ def _mosaic(args) -> int:
         raise ConfigError(f"camarray mosaic {cfg.scene}: the mosaic is scored on the vista (its wide truth); use "
                           "camarray mosaic vista")
     check_writable(args.out)
-    run_mosaic(args.out, cfg, args.sensor, args.sensor_seed, progress=not args.quiet)
+    run_mosaic(args.out, cfg, args.sensor, args.sensor_seed, progress=not args.quiet, compare=not args.no_peers)
     with open(os.path.join(args.out, "scores.md")) as f:
         print(f.read(), end="")
     return 0
