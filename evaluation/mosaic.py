@@ -154,7 +154,9 @@ def score_mosaics(truth_dir: str, capture_dir: str, rotations: dict[int, np.ndar
         covered = c_t > 0
         M, *_ = np.linalg.lstsq(E_t[measured].astype(np.float64), truth[measured].astype(np.float64), rcond=None)
         mapped = np.where(measured[..., None], E_t @ M, np.nan).astype(np.float32)
-        scores["methods"][name] = {**_method_scores(mapped, measured, covered, y_truth, everywhere),
+        whole = _method_scores(mapped, measured, covered, y_truth, everywhere)
+        del whole["pixels"]  # all of them
+        scores["methods"][name] = {**whole,
                                    "colour_matrix": M.T.tolist(),
                                    "regions": {r: _method_scores(mapped, measured, covered, y_truth, mask)
                                                for r, mask in (regions or {}).items()}}
