@@ -52,7 +52,7 @@ MAX_DEPARTURE_DEG = 1.0  #: a camera the adjustment turned farther than this fro
 #: length × (1 + ε) with every relative turn ÷ (1 + ε) explains the matches as well, so without it the scale drifts
 FOCAL_TOLERANCE_REL = 0.003
 #: ... and their mean held at the datasheet's (one batch of one lens model): the mosaic's angular scale. The
-#: views' overlaps leave it almost free, and matches a hundredth of a pixel off were enough to pull it 0.09 %
+#: views' overlaps leave it almost free, and matches a few hundredths of a pixel off were enough to pull it 0.09 %
 #: (1.4 px of ray error at the mount's edges, 96 cameras); this weight makes a 10⁻⁵ departure of the mean cost 1 px
 BATCH_SCALE_PX = 1e5
 MATCH_SIGMA_PX = 0.3  #: a matched keypoint's uncertainty, px: the weight of the priors against the matches
