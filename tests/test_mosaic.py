@@ -69,6 +69,47 @@ def test_inverse_response_undoes_a_kneed_response_and_confidence_fades_at_the_en
     assert w[0, 60] < 0.1 and 0.4 < w[5, 60] < 0.6  # fading to the image's edge (10 px here)
 
 
+def test_four_exposures_fuse_a_radiance_ramp_within_a_tenth_of_a_stop_over_a_wider_range_than_any_one():
+    """SIG05 fig. 7's fusion on a synthetic ramp: four cameras seeing the same 12-stop radiance ramp at 1, 3, 7
+    and 15 steps (a kneed response, 8-bit frames), each through its inverted response and confidence, then the
+    confidence-weighted composite. Wherever all four exposures see it, the fused irradiance is the ramp within
+    0.1 stops (measured 0.033), and the fusion measures more stops than any one exposure alone. Measured, not
+    asserted: where three see it 0.082 stops, two 0.27, one 0.41 — the darkest camera's 16–40 DN, on the
+    response's toe and below the light-box sweep's first point (≈ 45 DN), weighted in by the confidence ramp."""
+    from pipeline.mosaic.hdr import inverse_response
+    from pipeline.mosaic.stitch import (
+        FOUR_EXPOSURE_STEPS,
+        Registration,
+        camera_irradiance,
+        camera_matrix,
+        composite,
+    )
+    from sensors.registers import EXPOSURE_STEP_S
+    from sensors.response import ResponseCurve, apply_response
+
+    curve = ResponseCurve("ov8610-knee", 20.0, 200.0, 0.05, 255.0)
+    rate, offset = np.array([160e3, 190e3, 150e3]), 12.0  # DN/s on the light box (relative irradiance 1)
+    sweep = np.arange(1, 9) * EXPOSURE_STEP_S
+    response = inverse_response(sweep, apply_response(offset + rate[None] * sweep[:, None], curve))
+    w, h = 480, 40
+    ramp = 2.0 ** np.linspace(-6, 6, w)  # relative irradiance, 12 stops left to right
+    steps = {k: s for k, s in enumerate(s for row in FOUR_EXPOSURE_STEPS for s in row)}
+    frames = {k: np.round(np.clip(apply_response(offset + rate * ramp[:, None] * s * EXPOSURE_STEP_S, curve),
+                                  0, 255)).astype(np.uint8)[None].repeat(h, 0) for k, s in steps.items()}
+    E, weight = camera_irradiance(frames, {k: s * EXPOSURE_STEP_S for k, s in steps.items()}, dict.fromkeys(steps, response),
+                                  dict.fromkeys(steps, np.ones((4, 4), np.float32)))
+    K = camera_matrix(8000.0, w, h)
+    reg = Registration(dict.fromkeys(steps, np.eye(3)), dict.fromkeys(steps, K), 0, 0, list(steps))
+    fused = composite(E, weight, reg, K, (w, h)).irradiance[h // 2]
+    error = np.abs(np.log2(fused / ramp[:, None])).max(-1)
+    seen = np.array([weight[k][h // 2] > 0 for k in steps])  # (4, W): which exposures measured each pixel
+    assert error[seen.all(0)].max() < 0.1, error[seen.all(0)].max()  # where all four see it
+    measured = np.isfinite(fused).all(-1)
+    stops = np.ptp(np.log2(ramp[measured]))
+    alone = max(np.ptp(np.log2(ramp[row])) for row in seen)
+    assert stops > alone + 2 and stops > 8, (stops, alone)
+
+
 def test_to_mosaic_maps_a_point_of_the_plane_where_the_mosaic_camera_sees_it():
     """Registration.to_mosaic goes through the plane: a point of z = D seen by a camera off the origin lands
     where a camera at the origin sees it; the rotation-only map misses it by the camera's parallax."""
