@@ -20,14 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from common.errors import SensorError
-from pipeline.mosaic.stitch import (
-    MATCH_CONFIDENCE,
-    SIFT_FEATURES,
-    Registration,
-    camera_matrix,
-    check_overlap,
-    gauge_rotation,
-)
+from pipeline.mosaic.stitch import Registration, camera_matrix, gauge_rotation, match_views
 
 __all__ = ["stitch_default", "register_detail", "DefaultStitch", "to_eight_bit"]
 
@@ -84,28 +77,16 @@ ADJUSTERS = ("ray adjuster", "reprojection adjuster, known focal length")
 def register_detail(images: dict[int, np.ndarray], nominal: dict[int, np.ndarray], focal_px: float,
                     resolution: tuple[int, int]) -> dict[str, Registration]:
     """The expert's ``cv2.detail`` registrations of the 8-bit grey ``images``, one per :data:`ADJUSTERS`:
-    features and matches as :func:`pipeline.mosaic.stitch.register` makes them, OpenCV's estimator and bundle
+    features and matches as :func:`pipeline.mosaic.stitch.register` makes them (:func:`~pipeline.mosaic.stitch.match_views`,
+    every camera matched however few its keypoints), OpenCV's estimator and bundle
     adjusters instead of camarray's. Cameras outside the largest matched set keep their designed rotation, in
     the adjusted ones' gauge (the design's on average, as camarray's)."""
     import cv2  # noqa: PLC0415
 
     keys = sorted(images)
     w, h = resolution
-    mask = check_overlap({k: nominal[k] for k in keys}, focal_px, resolution)
-    finder = cv2.SIFT_create(SIFT_FEATURES)
-    features = [cv2.detail.computeImageFeatures2(finder, images[k]) for k in keys]
-    matcher = cv2.detail_BestOf2NearestMatcher(False, MATCH_CONFIDENCE)
-    pairwise = matcher.apply2(features, np.ascontiguousarray(mask))
-    matcher.collectGarbage()
-    index = np.ravel(cv2.detail.leaveBiggestComponent(features, pairwise, ADJUSTER_CONFIDENCE))
-    if len(index) < 2:
-        raise SensorError("OpenCV matched no two cameras' views: the scene needs texture where views overlap")
+    index, features, pairwise = match_views(images, nominal, focal_px, resolution, min_features=0)
     component = [keys[i] for i in index]
-    features = [features[i] for i in index]  # the largest set, matched again among themselves (as stitching_detail)
-    for j, f in enumerate(features):
-        f.img_idx = j
-    pairwise = cv2.detail_BestOf2NearestMatcher(False, MATCH_CONFIDENCE).apply2(
-        features, np.ascontiguousarray(mask[np.ix_(index, index)]))
     good = [m for m in pairwise if m.src_img_idx < m.dst_img_idx and m.confidence > ADJUSTER_CONFIDENCE]
     counts = (len(good), sum(int(np.sum(m.inliers_mask)) for m in good))
     out = {}

@@ -32,7 +32,7 @@ from pipeline.mosaic.hdr import InverseResponse, confidence
 from pipeline.mosaic.lens import remove_glare, undistort
 from sensors.registers import EXPOSURE_MAX_STEPS
 
-__all__ = ["meter", "register", "camera_matrix", "gauge_rotation", "exposures_seen", "camera_irradiance", "clipped_share", "composite", "remove_veils", "blend", "check_overlap", "mosaic_camera", "Registration", "Mosaic", "FOUR_EXPOSURE_STEPS", "METER_TARGET_DN",
+__all__ = ["meter", "register", "match_views", "camera_matrix", "gauge_rotation", "exposures_seen", "camera_irradiance", "clipped_share", "composite", "remove_veils", "blend", "check_overlap", "mosaic_camera", "Registration", "Mosaic", "FOUR_EXPOSURE_STEPS", "METER_TARGET_DN",
            "METHODS"]
 
 METHODS = ("uniform", "metered", "four-exposure")
@@ -129,31 +129,9 @@ def register(images: dict[int, np.ndarray], nominal: dict[int, np.ndarray], foca
     rotation); otherwise the scene is taken to be at infinity. Cameras outside the largest connected set of confident matches (a view of
     featureless sky), or that the adjustment turned more than :data:`MAX_DEPARTURE_DEG` from their design,
     keep their designed rotation, in the adjusted cameras' gauge."""
-    import cv2  # noqa: PLC0415
-
     keys = sorted(images)
     w, h = resolution
-    mask = check_overlap({k: nominal[k] for k in keys}, focal_px, resolution)
-    finder = cv2.SIFT_create(SIFT_FEATURES)
-    features = [cv2.detail.computeImageFeatures2(finder, images[k]) for k in keys]
-    textured = [i for i, f in enumerate(features) if len(f.getKeypoints()) >= MIN_FEATURES]
-    sub = [features[i] for i in textured]
-    for j, f in enumerate(sub):
-        f.img_idx = j
-    matcher = cv2.detail_BestOf2NearestMatcher(False, MATCH_CONFIDENCE)
-    pairwise = matcher.apply2(sub, np.ascontiguousarray(mask[np.ix_(textured, textured)]))
-    matcher.collectGarbage()
-    component = [textured[j] for j in np.ravel(cv2.detail.leaveBiggestComponent(sub, pairwise, 1.0))]
-    if len(component) < 2:
-        raise SensorError("no two cameras' views could be matched: the scene needs texture where views overlap")
-    # the component's cameras matched again among themselves: the matcher's results depend on the set it is
-    # given (reusing the first pass's pairs gave 186 pairs for 185 and another solution), so this is the pass
-    # the scores were made with
-    sub = [features[i] for i in component]
-    for j, f in enumerate(sub):
-        f.img_idx = j
-    pairwise = cv2.detail_BestOf2NearestMatcher(False, MATCH_CONFIDENCE).apply2(
-        sub, np.ascontiguousarray(mask[np.ix_(component, component)]))
+    component, sub, pairwise = match_views(images, nominal, focal_px, resolution)
     centres = None if centres_m is None else [np.asarray(centres_m[keys[i]], float) for i in component]
     rotations_in, focal_in = _adjust([nominal[keys[i]] for i in component], focal_px, sub, pairwise, (w, h),
                                      centres, plane_m)
@@ -173,6 +151,39 @@ def register(images: dict[int, np.ndarray], nominal: dict[int, np.ndarray], foca
     return Registration(rotations, {k: found.get(k, camera_matrix(f_median, w, h)) for k in keys}, len(good) // 2,
                         sum(int(np.sum(m.inliers_mask)) for m in good) // 2, sorted(adjusted),
                         None if centres_m is None else {k: np.asarray(centres_m[k], float) for k in keys}, plane_m)
+
+
+def match_views(images: dict[int, np.ndarray], nominal: dict[int, np.ndarray], focal_px: float,
+                resolution: tuple[int, int], min_features: int = MIN_FEATURES) -> tuple[list[int], list, list]:
+    """SIFT features of every camera's 8-bit grey frame (``images``) and BestOf2Nearest matches between the
+    cameras whose designed views overlap — of those with at least ``min_features`` keypoints (fewer: a view
+    of featureless sky) — kept to the largest connected set of confident pairs. Returns that set (indices
+    into the sorted cameras), its features and its pairwise matches."""
+    import cv2  # noqa: PLC0415
+
+    keys = sorted(images)
+    mask = check_overlap({k: nominal[k] for k in keys}, focal_px, resolution)
+    finder = cv2.SIFT_create(SIFT_FEATURES)
+    features = [cv2.detail.computeImageFeatures2(finder, images[k]) for k in keys]
+    textured = [i for i, f in enumerate(features) if len(f.getKeypoints()) >= min_features]
+    sub = [features[i] for i in textured]
+    for j, f in enumerate(sub):
+        f.img_idx = j
+    matcher = cv2.detail_BestOf2NearestMatcher(False, MATCH_CONFIDENCE)
+    pairwise = matcher.apply2(sub, np.ascontiguousarray(mask[np.ix_(textured, textured)]))
+    matcher.collectGarbage()
+    component = [textured[j] for j in np.ravel(cv2.detail.leaveBiggestComponent(sub, pairwise, 1.0))]
+    if len(component) < 2:
+        raise SensorError("no two cameras' views could be matched: the scene needs texture where views overlap")
+    # the component's cameras matched again among themselves: the matcher's results depend on the set it is
+    # given (reusing the first pass's pairs gave 186 pairs for 185 and another solution), so this is the pass
+    # the scores were made with
+    sub = [features[i] for i in component]
+    for j, f in enumerate(sub):
+        f.img_idx = j
+    pairwise = cv2.detail_BestOf2NearestMatcher(False, MATCH_CONFIDENCE).apply2(
+        sub, np.ascontiguousarray(mask[np.ix_(component, component)]))
+    return component, sub, pairwise
 
 
 def _adjust(nominal: list[np.ndarray], focal_px: float, features, pairwise, resolution,
