@@ -389,6 +389,11 @@ def _truth_config(cfg: CaptureConfig, K: np.ndarray, size: tuple[int, int]) -> C
 PICTURE_STEP = 4  #: mosaic.png and errors.png show every 4th pixel of the truth camera's
 
 
+def _hole_swatches() -> tuple:
+    """The display rule's legend, short form (insets.png, peers.png): what each kind of unmeasured pixel is."""
+    return (CLIPPED_RGB, "saturated"), ((0, 0, 0), "too dark"), (hatched((12, 12)), "seen by no camera")
+
+
 def _write_peers(out: str, truth: np.ndarray, ours: tuple, opencv: tuple, default) -> None:
     """peers.png: camarray's metered mosaic (registered on the wall) | the same frames composited the same way
     on OpenCV's expert registration | OpenCV's default stitcher's own 8-bit panorama, fitted into the frame (or
@@ -411,7 +416,7 @@ def _write_peers(out: str, truth: np.ndarray, ours: tuple, opencv: tuple, defaul
                           ["camarray: registered on the wall", "OpenCV detail (expert): on the vista",
                            "OpenCV Stitcher (default)", "truth"], cols=2)
     key = legend(sheet.shape[1], "where nothing was measured:",
-                 ((CLIPPED_RGB, "saturated"), ((0, 0, 0), "too dark"), (hatched((12, 12)), "seen by no camera")))
+                 _hole_swatches())
     write_png(os.path.join(out, "peers.png"), np.concatenate([sheet, key], 0))
 
 
@@ -473,7 +478,7 @@ def _write_insets(out: str, insets: dict, truth: np.ndarray, aligned: dict, clip
     width = max(r.shape[1] for r in rows)
     sheet = np.concatenate([np.pad(r, ((0, 0), (0, width - r.shape[1]), (0, 0)), constant_values=32) for r in rows], 0)
     key = legend(sheet.shape[1], "median |log2 error| inside the outline; where nothing was measured:",
-                 ((CLIPPED_RGB, "saturated"), ((0, 0, 0), "too dark"), (hatched((12, 12)), "seen by no camera")))
+                 _hole_swatches())
     write_png(os.path.join(out, "insets.png"), np.concatenate([sheet, key], 0))
 
 
