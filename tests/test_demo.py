@@ -161,11 +161,15 @@ def test_contact_sheets_are_52_cameras_then_truth_depth_and_ids(demo):
 
 def test_comparison_is_four_columns_of_full_size_frames(demo):
     out, _ = demo
+    from camarray.apps.pictures import UNMEASURED_RGB  # noqa: PLC0415
+
     img = _read_png(out / "comparison.png")
     assert img.shape[1] == 4 * (W + PAD) + PAD and img.shape[2] == 3
     rows = (img.shape[0] - PAD) // (H + PAD)
-    assert img.shape[0] == rows * (H + PAD) + PAD and 1 <= rows <= 4
-    tiles = _tiles(img, H, W, cols=4)
+    sheet_h = rows * (H + PAD) + PAD
+    assert 1 <= rows <= 4 and 22 <= img.shape[0] - sheet_h < H  # the sheet, then its legend strip
+    assert (img[sheet_h:] == UNMEASURED_RGB).all(-1).sum() >= 100  # the legend's unmeasured swatch (12x12)
+    tiles = _tiles(img[:sheet_h], H, W, cols=4)
     assert all(t.std() > 5 for t in tiles)
     truth, naive, sliced = (tiles[0].astype(float), tiles[1].astype(float), tiles[3].astype(float))
     assert np.abs(truth - naive).mean() > 1.0 and np.abs(truth - sliced).mean() > 1.0  # distinct columns

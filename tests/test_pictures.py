@@ -108,3 +108,29 @@ def test_a_text_panel_carries_its_words_and_is_never_blank():
     lit = (panel > 200).all(-1)
     assert lit.sum() > 100 and lit[:, 100:].any()  # words, wrapped across the width
     assert not (text_panel((120, 200), "") > 200).any()
+
+
+def test_the_high_speed_comparison_draws_what_no_camera_saw_as_unmeasured_not_black():
+    """comparison.png's tiles (camarray.apps.highspeed.report): a reconstructed pixel no camera saw (NaN) is
+    UNMEASURED_RGB in every column; a measured black pixel stays black, and the legend names the colour."""
+    from camarray.apps.highspeed.report import _row_tiles
+    from camarray.apps.pictures import UNMEASURED_RGB
+
+    frames = np.full((3, 24, 32, 3), 120.0, np.float32)
+    frames[:, :, :5] = np.nan  # a border no camera saw
+    frames[:, 10:12, 10:20] = 0.0  # measured black
+    sequences = {name: (frames, [0, 1, 2]) for name in ("naive", "retimed", "retimed_sliced")}
+    ideal = np.full((3, 24, 32, 3), 120.0, np.float32)
+    for tile in _row_tiles(sequences, ideal, 1, 1)[1:]:
+        assert (tile[:, :5] == UNMEASURED_RGB).all()
+        assert (tile[10:12, 10:20] == 0).all() and (tile[:, 5:] != UNMEASURED_RGB).any(-1).all()
+    assert not (_row_tiles(sequences, ideal, 1, 1)[0] == UNMEASURED_RGB).all(-1).any()  # the truth saw everything
+
+
+def test_u8_marked_marks_a_pixel_missing_in_any_channel():
+    from camarray.apps.pictures import UNMEASURED_RGB, u8_marked
+
+    x = np.full((2, 2, 3), 300.0, np.float32)
+    x[0, 0, 1] = np.nan
+    out = u8_marked(x)
+    assert tuple(out[0, 0]) == UNMEASURED_RGB and (out[1, 1] == 255).all()

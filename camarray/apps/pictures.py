@@ -13,13 +13,21 @@ import numpy as np
 
 from common.jsonio import write_atomic, write_json
 
-__all__ = ["UNMEASURED_RGB", "CLIPPED_RGB", "u8", "to_srgb8", "hdr_pictures", "hatched", "legend", "draw_label", "contact_sheet", "text_panel", "colour_bar", "false_colour",
+__all__ = ["UNMEASURED_RGB", "CLIPPED_RGB", "u8", "u8_marked", "to_srgb8", "hdr_pictures", "hatched", "legend", "draw_label", "contact_sheet", "text_panel", "colour_bar", "false_colour",
            "write_png", "write_mp4", "write_scores"]
 
 
 def u8(x: np.ndarray) -> np.ndarray:
     """Float DN → 8-bit (NaN, where no camera saw, as 0)."""
     return np.clip(np.nan_to_num(x), 0, 255).astype(np.uint8)
+
+
+def u8_marked(x: np.ndarray) -> np.ndarray:
+    """Float DN (H, W, 3) → 8-bit, the pixels no camera saw (NaN in any channel) in :data:`UNMEASURED_RGB`:
+    drawn as unmeasured, never as a dark part of the scene."""
+    tile = u8(x)
+    tile[~np.isfinite(x).all(-1)] = UNMEASURED_RGB
+    return tile
 
 
 def to_srgb8(linear: np.ndarray, scale: float = 1.0) -> np.ndarray:

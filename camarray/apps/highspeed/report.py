@@ -9,7 +9,15 @@ import os
 import numpy as np
 
 from camarray.apps.common import markdown_table
-from camarray.apps.pictures import contact_sheet, legend, u8, write_mp4, write_png
+from camarray.apps.pictures import (
+    UNMEASURED_RGB,
+    contact_sheet,
+    legend,
+    u8,
+    u8_marked,
+    write_mp4,
+    write_png,
+)
 
 __all__ = ["write_table", "write_pictures", "write_burst", "plot_per_frame", "overlap_table_lines", "write_frame",
            "USER_MARK"]
@@ -86,12 +94,16 @@ METHOD_LABELS = ("ground truth (ideal camera)", "naive interleave", "retimed", "
 
 def _row_tiles(sequences: dict, ideal: np.ndarray, i: int, j: int) -> list[np.ndarray]:
     """Frame ``i`` of the retimed + sliced sequence (ground-truth frame ``j``) beside the truth and the naive and
-    retimed sequences' frames nearest it in time: 8-bit RGB tiles in :data:`METHOD_LABELS`' order."""
-    tiles = [u8(ideal[j])]
+    retimed sequences' frames nearest it in time: 8-bit RGB tiles in :data:`METHOD_LABELS`' order, the pixels no
+    camera saw in :data:`camarray.apps.pictures.UNMEASURED_RGB`."""
+    tiles = [u8_marked(ideal[j])]
     for name in ("naive", "retimed"):
         seq, sidx = sequences[name]
-        tiles.append(u8(seq[int(np.argmin(np.abs(np.array(sidx) - j)))]))
-    return [*tiles, u8(sequences["retimed_sliced"][0][i])]
+        tiles.append(u8_marked(seq[int(np.argmin(np.abs(np.array(sidx) - j)))]))
+    return [*tiles, u8_marked(sequences["retimed_sliced"][0][i])]
+
+
+UNMEASURED_MEANING = "no camera saw the pixel (outside the views that reach the reference view)"
 
 
 def write_pictures(out: str, sequences: dict, ideal: np.ndarray, rows_at: dict[int, str] | None = None) -> None:
@@ -109,7 +121,10 @@ def write_pictures(out: str, sequences: dict, ideal: np.ndarray, rows_at: dict[i
     if rows_at:  # the burst: each row says when it is
         when = [rows_at[i] for i in sorted(rows_at) for _ in range(4)]
         labels = [f"{label}, {w}" for label, w in zip(labels, when, strict=True)]
-    write_png(os.path.join(out, "comparison.png"), contact_sheet(rows, labels, cols=4))
+    sheet = contact_sheet(rows, labels, cols=4)
+    key = legend(sheet.shape[1], "each row one instant: the truth, then each method's frame nearest it in time",
+                 ((UNMEASURED_RGB, UNMEASURED_MEANING),))
+    write_png(os.path.join(out, "comparison.png"), np.concatenate([sheet, key], axis=0))
     write_mp4(os.path.join(out, "comparison.mp4"), frames, fps=15)
 
 
@@ -139,7 +154,8 @@ def write_burst(out: str, sequences: dict, ideal: np.ndarray, burst: dict, tack_
     cv2.circle(swatch, (6, 6), 4, (255, 255, 255), 1, cv2.LINE_AA)
     key = legend(sheet.shape[1], f"the balloon close up (rows {r0}-{r1 - 1}, columns {c0}-{c1 - 1} of the reference "
                  f"view, each pixel a {k}x{k} block), one row per frame of the burst",
-                 ((swatch, "where the tack struck (the puncture point, projected into the reference camera)"),))
+                 ((swatch, "where the tack struck (the puncture point, projected into the reference camera)"),
+                  (UNMEASURED_RGB, UNMEASURED_MEANING)))
     write_png(os.path.join(out, "burst.png"), np.concatenate([sheet, key], axis=0))
 
 
