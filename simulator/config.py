@@ -28,6 +28,7 @@ from simulator.constants import (
     OBJECT_DISTANCE_M,
     PIXEL_PITCH_M,
     SIG05_GRID,
+    SIG05_MOSAIC_MARGIN_OVERLAP,
     SIG05_MOSAIC_OVERLAP,
     SIG05_MOSAIC_SPACING_M,
     SIG05_MOSAIC_WIDE_OVERLAP,
@@ -159,6 +160,10 @@ RIG_PRESET_TABLE = {
     "sig05-mosaic": RigPreset("grid", SIG05_MOSAIC_SPACING_M, MARSHALL_LENS, False, SIG05_GRID,
                               about="SIG05 fig. 1a, §4.1: 12×8 telephoto cameras at 34 mm, splayed so that adjacent "
                                     "views overlap by 50 % (≈ 30° × 15° in all)", splay_overlap=SIG05_MOSAIC_OVERLAP),
+    "sig05-mosaic-55": RigPreset("grid", SIG05_MOSAIC_SPACING_M, MARSHALL_LENS, False, SIG05_GRID,
+                                 about="the SIG05 mosaic rig splayed to overlap by 55 % (ours): a margin for the "
+                                       "mount's aiming error, which opens seams between abutting views at 50 %",
+                                 splay_overlap=SIG05_MOSAIC_MARGIN_OVERLAP),
     "sig05-mosaic-10": RigPreset("grid", SIG05_MOSAIC_SPACING_M, MARSHALL_LENS, False, SIG05_GRID,
                                  about="SIG05 §4.1's larger mosaic: the same cameras splayed to overlap by 10 %",
                                  splay_overlap=SIG05_MOSAIC_WIDE_OVERLAP),

@@ -30,6 +30,7 @@ __all__ = [
     "SIG05_MOSAIC_SPACING_M",
     "SIG05_MOSAIC_OVERLAP",
     "SIG05_MOSAIC_WIDE_OVERLAP",
+    "SIG05_MOSAIC_MARGIN_OVERLAP",
     "CAMERA_TILE_M",
     "FOLIAGE_CAMERAS",
 ]
@@ -74,6 +75,12 @@ MARSHALL_V4350_QUALITY = {"blur_sigma_m": 0.8 * 6.2e-6, "blur_sigma_rel": 0.1, "
                           "radial_k1_rel": 0.1}
 SIG05_MOSAIC_SPACING_M = 0.034  #: the mosaic's camera separation, m (SIG05 §4.1: "the 34mm separation of our cameras")
 SIG05_MOSAIC_OVERLAP = 0.5  #: adjacent views overlap by half (SIG05 §4.1: "approximately 50% overlapping fields of view")
+#: the same cameras splayed with a margin (ours): at exactly 50 % the edges of cameras of one exposure meet, and each
+#: camera's placement errors (simulator.config.RigConfig: its aim, σ 0.12° per axis, ≈ 17 px at 640×480; its
+#: principal point, σ 4 px) open gaps between them, seen at fewer than four exposures; 55 % overlaps the views by
+#: 0.23° × 0.17° more (32 px × 24 px at 640×480: about 2σ and 1.4σ of the aim).
+#: ``camarray mosaic`` reports what is left (scores.json ``four_exposure_tiling_gaps``)
+SIG05_MOSAIC_MARGIN_OVERLAP = 0.55
 SIG05_MOSAIC_WIDE_OVERLAP = 0.1  #: the larger mosaic's overlap (SIG05 §4.1: "reducing the camera overlap to 10%")
 CAMERA_TILE_M = 0.030  #: a camera tile's side, m (SIG05 §3: "The camera tiles measure 30mm on a side"): two
 #: cameras closer than this overlap

@@ -13,7 +13,7 @@ def _view_angles(rig):
     return np.degrees(np.arctan2(axes[:, 0], axes[:, 2])), np.degrees(np.arctan2(axes[:, 1], axes[:, 2]))
 
 
-@pytest.mark.parametrize("preset, overlap", [("sig05-mosaic", 0.5), ("sig05-mosaic-10", 0.1)])
+@pytest.mark.parametrize("preset, overlap", [("sig05-mosaic", 0.5), ("sig05-mosaic-55", 0.55), ("sig05-mosaic-10", 0.1)])
 def test_mosaic_rig_splays_telephoto_views_to_overlap_by_its_fraction(preset, overlap):
     """12×8 cameras at 34 mm with 50 mm lenses (4.55° × 3.41° at 640×480 of 6.2 µm), turned so that adjacent
     views overlap by ``overlap``: the whole array sees ≈ 30° × 15° at 50 % (SIG05 §4.1)."""
@@ -274,3 +274,42 @@ def test_camarray_mosaic_end_to_end_on_16_cameras(tmp_path):
                           str(tmp_path / "x")], capture_output=True, text=True)
     assert bad.returncode == 2 and "cameras [0, 1] share no view" in bad.stderr and "Traceback" not in bad.stderr, \
         bad.stderr
+
+
+def test_tiling_gaps_is_the_share_of_the_tilings_box_seen_at_fewer_exposures():
+    from pipeline.mosaic.stitch import tiling_gaps
+
+    seen = np.zeros((20, 30), np.int32)
+    seen[2:18, 5:25] = 4
+    seen[10, 5:25] = 2  # one gap line across the box
+    seen[2:4, 5:7] = 3  # a corner of the rim
+    assert tiling_gaps(seen, 4) == pytest.approx((20 + 4) / (16 * 20))
+    assert tiling_gaps(np.ones((5, 5), np.int32), 4) == 0.0
+
+
+def _seams(preset: str, variation: bool) -> float:
+    from pipeline.mosaic.stitch import (
+        FOUR_EXPOSURE_STEPS,
+        Registration,
+        exposures_seen,
+        mosaic_camera,
+        tiling_gaps,
+    )
+
+    rig = build_rig(RigConfig(preset=preset, object_distance_m=120.0, resolution=(160, 120), variation=variation),
+                    np.random.default_rng(3))
+    reg = Registration({c.index: c.R for c in rig.cameras}, {c.index: c.K for c in rig.cameras}, 0, 0, [],
+                       {c.index: c.center_m for c in rig.cameras}, 120.0)
+    steps = {c.index: FOUR_EXPOSURE_STEPS[c.hole[0] % 2][c.hole[1] % 2] for c in rig.cameras}
+    K, size = mosaic_camera(reg, (160, 120))
+    return tiling_gaps(exposures_seen(steps, reg, K, size, (160, 120)), 4)
+
+
+def test_the_mounts_aiming_errors_open_seams_at_fifty_percent_overlap_and_a_margin_closes_them():
+    """Why the four-exposure mosaic has seams (issue 26, item 3): at exactly 50 % overlap the edges of cameras of
+    one exposure meet, and each camera's placement errors — its aim (σ 0.12°) and its principal point (σ 4 px) —
+    open gaps between them, seen at fewer than four exposures; the 55 % rig (sig05-mosaic-55) overlaps them by a
+    margin. (Seen failing with both errors set to 0.)"""
+    design, aimed, margin = _seams("sig05-mosaic", False), _seams("sig05-mosaic", True), _seams("sig05-mosaic-55", True)
+    assert aimed > 3 * design and aimed > 0.1
+    assert margin < 0.5 * aimed

@@ -32,7 +32,7 @@ from pipeline.mosaic.hdr import InverseResponse, confidence
 from pipeline.mosaic.lens import remove_glare, undistort
 from sensors.registers import EXPOSURE_MAX_STEPS
 
-__all__ = ["meter", "register", "match_views", "camera_matrix", "gauge_rotation", "exposures_seen", "camera_irradiance", "clipped_share", "composite", "remove_veils", "blend", "check_overlap", "mosaic_camera", "Registration", "Mosaic", "FOUR_EXPOSURE_STEPS", "METER_TARGET_DN",
+__all__ = ["meter", "register", "match_views", "camera_matrix", "gauge_rotation", "exposures_seen", "tiling_gaps", "camera_irradiance", "clipped_share", "composite", "remove_veils", "blend", "check_overlap", "mosaic_camera", "Registration", "Mosaic", "FOUR_EXPOSURE_STEPS", "METER_TARGET_DN",
            "METHODS"]
 
 METHODS = ("uniform", "metered", "four-exposure")
@@ -510,6 +510,18 @@ def exposures_seen(steps: dict[int, int], registration: Registration, K: np.ndar
                                         borderValue=0)
         seen[s][y0:y0 + roi[1], x0:x0 + roi[0]] |= footprint > 0
     return sum(v.astype(np.int32) for v in seen.values())
+
+
+def tiling_gaps(seen: np.ndarray, exposures: int) -> float:
+    """Of the four-exposure tiling's bounding box (the rows and columns from the first to the last pixel that
+    :func:`exposures_seen` counts at all ``exposures``), the share seen at fewer: the rim's corners, and the
+    gaps that the mount's aiming errors open between cameras of one exposure that the design has abut (at
+    exactly 50 % overlap their edges meet); 0 when nothing is seen at all of them."""
+    rows, cols = np.nonzero(seen >= exposures)
+    if not len(rows):
+        return 0.0
+    box = seen[rows.min():rows.max() + 1, cols.min():cols.max() + 1]
+    return float((box < exposures).mean())
 
 
 def composite(E: dict[int, np.ndarray], w: dict[int, np.ndarray], registration: Registration, K: np.ndarray,

@@ -74,6 +74,7 @@ from pipeline.mosaic.stitch import (
     mosaic_camera,
     register,
     remove_veils,
+    tiling_gaps,
 )
 from scenes import scene_config
 from sensors.presets import DEFAULT_SENSOR
@@ -167,8 +168,8 @@ def run_mosaic(out: str, base: CaptureConfig, preset: str = DEFAULT_SENSOR, sens
     _log(f"mosaic {size[0]}x{size[1]}; rendering the truth through a virtual wide camera")
     ensure_capture(_truth_config(cfg, K, size), paths["truth"], progress, ground_truth=False)
     clock["truth_render_s"] = time.perf_counter() - t
-    tiling = in_truth_pixels(paths["capture"], reg.rotations, reg.intrinsics, K,
-                             exposures_seen(steps["four-exposure"], reg, K, size, host.resolution), size)
+    seen = exposures_seen(steps["four-exposure"], reg, K, size, host.resolution)
+    tiling = in_truth_pixels(paths["capture"], reg.rotations, reg.intrinsics, K, seen, size)
     four = len({s for row in FOUR_EXPOSURE_STEPS for s in row})
     regions = {FOUR_REGION: tiling == four,
                BORDER_REGION: (tiling >= 1) & (tiling < four)}
@@ -187,6 +188,7 @@ def run_mosaic(out: str, base: CaptureConfig, preset: str = DEFAULT_SENSOR, sens
                                                         size, clock)
         _write_peers(out, truth, (aligned["metered"], clipped["metered"]), peer, default)
     scores.update({"mosaic_size": list(size), "design_size": list(design_size(host)),
+                   "four_exposure_tiling_gaps": tiling_gaps(seen, four),
                    "registered_cameras": len(reg.adjusted), "matched_pairs": reg.pairs, "nominal_focal_px": cal.focal,
                    "matches": reg.matches, "exposure_steps": {m: {str(k): s for k, s in st.items()}
                                                               for m, st in steps.items()},
@@ -433,8 +435,11 @@ def _region_lines(scores: dict) -> list[str]:
             rows.append([region, m, f"{100 * r['pixels'] / np.prod(scores['truth_size']):.0f} %"]
                         + ([f"{r['log2_error_rms_stops']:.3f}", f"{r['hdr_flip']:.4f}", f"{r['unmeasured_fraction']:.4f}",
                             f"{r['dynamic_range_stops']:.1f}"] if "log2_error_rms_stops" in r else ["—"] * 4))
+    gaps = scores.get("four_exposure_tiling_gaps")
     return ["", "The meterings inside the four-exposure tiling (every pixel seen at 1, 3, 7 and 15 steps) and on its "
-            "border (fewer exposures: SIG05 fig. 7a's \"color variations along the borders\"):", "",
+            "border (fewer exposures: SIG05 fig. 7a's \"color variations along the borders\"; of the tiling's bounding "
+            f"box {'—' if gaps is None else f'{100 * gaps:.1f} %'} sees fewer than four, its rim's corners and the "
+            "gaps the mount's aiming errors open between cameras of one exposure that the design has abut):", "",
             *markdown_table(["region", "metering", "share of the mosaic", "RMS log₂ error (stops)", "HDR-FLIP",
                              "unmeasured", "dynamic range measured (stops)"], rows)]
 
@@ -442,7 +447,7 @@ def _region_lines(scores: dict) -> list[str]:
 INSET_MARGIN = 0.3  #: insets.png shows each region with this share of its size around it
 INSET_MAX_ASPECT = 2.5  #: … and a crop no wider than this many times its height (the walkway is a thin strip)
 INSET_MIN_HEIGHT = 1.0  #: (no crop taller than wide)
-INSET_TILE_PX = (360, 180)  #: … each crop fitted into this many pixels (width, height)
+INSET_TILE_WIDTH_PX = 360  #: … each crop scaled to this width, so that every row of insets.png is as wide
 
 
 def _write_insets(out: str, insets: dict, truth: np.ndarray, aligned: dict, clipped: dict) -> None:
@@ -463,7 +468,7 @@ def _write_insets(out: str, insets: dict, truth: np.ndarray, aligned: dict, clip
         crop = (slice(max(int(y0 - my), 0), min(int(y1 + my) + 1, h)), slice(max(int(x0 - mx), 0), min(int(x1 + mx) + 1, w)))
         tiles = hdr_pictures([aligned[m][crop] for m in METHODS] + [truth[crop]],
                              [clipped[m][crop] for m in METHODS] + [None])
-        scale = min(INSET_TILE_PX[0] / tiles[0].shape[1], INSET_TILE_PX[1] / tiles[0].shape[0])
+        scale = INSET_TILE_WIDTH_PX / tiles[0].shape[1]
         size = (max(1, round(tiles[0].shape[1] * scale)), max(1, round(tiles[0].shape[0] * scale)))
         corner = np.array([crop[1].start, crop[0].start])
         for t in range(len(tiles)):
@@ -475,8 +480,7 @@ def _write_insets(out: str, insets: dict, truth: np.ndarray, aligned: dict, clip
         rows.append(contact_sheet(tiles, labels, cols=4))
     if not rows:
         return
-    width = max(r.shape[1] for r in rows)
-    sheet = np.concatenate([np.pad(r, ((0, 0), (0, width - r.shape[1]), (0, 0)), constant_values=32) for r in rows], 0)
+    sheet = np.concatenate(rows, 0)
     key = legend(sheet.shape[1], "median |log2 error| inside the outline; where nothing was measured:",
                  _hole_swatches())
     write_png(os.path.join(out, "insets.png"), np.concatenate([sheet, key], 0))
