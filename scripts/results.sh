@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Regenerates everything under results/ (about 90 minutes on 2 cores). Run after `make setup`.
+# Regenerates everything under results/ (about 105 minutes on 2 cores). Run after `make setup`.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 C=.venv/bin/camarray
@@ -57,6 +57,11 @@ $C mosaic --plan --rig sig05-mosaic-10 --out out/mosaic-plan-10 --quiet
 mkdir -p results/mosaic
 cp out/mosaic/{mosaic.png,errors.png,insets.png,peers.png,scores.md,scores.json} results/mosaic/
 cp out/mosaic-plan-10/plan.json results/mosaic/plan-10.json
+# results/mosaic-55/: the same cameras at 55 % overlap (sig05-mosaic-55, ours): the margin that closes the seams
+# the cameras' placement errors open at 50 % (about 14 minutes: renders of its own)
+$C mosaic --rig sig05-mosaic-55 --out out/mosaic-55 --no-peers --quiet
+mkdir -p results/mosaic-55
+cp out/mosaic-55/{mosaic.png,insets.png,scores.md,scores.json} results/mosaic-55/
 
 # results/view-interpolation/: virtual views at any (x, y, t) of the wide rig, flow | blend | the dissolves
 # against the truth, for the ball and the spinning top, with the sampling plots (SIG05 §5; 20 minutes)

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+from concurrent.futures import ThreadPoolExecutor
 from types import SimpleNamespace
 
 import numpy as np
@@ -118,11 +119,17 @@ class ArrayHost:
         """Trigger once: the raw 8-bit Bayer frame of each of ``cameras`` (default :attr:`cameras`) with its
         current registers."""
         self._triggers += 1
-        out = {}
-        for k in self.captured if cameras is None else cameras:
+        keys = list(self.captured if cameras is None else cameras)
+        radiance = {k: self._radiance(k, frame) for k in keys}  # read here: the threads below only compute
+
+        def one(k: int) -> np.ndarray:
             rng = np.random.default_rng(np.random.SeedSequence([self._seed, 7, self._triggers, k, frame]))
-            out[k] = expose(self._sensors[k], self._radiance(k, frame), self._registers[k], rng).raw
-        return out
+            return expose(self._sensors[k], radiance[k], self._registers[k], rng).raw
+
+        # every camera draws from its own seeded stream, so the boards expose in parallel (NumPy and SciPy's
+        # shot-noise sampling release the GIL) and the frames are the same bytes as one after the other
+        with ThreadPoolExecutor(max(1, min(len(keys), os.cpu_count() or 1))) as pool:
+            return dict(zip(keys, pool.map(one, keys), strict=True))
 
     def capture_rgb(self, frame: int = 0, cameras=None) -> dict[int, np.ndarray]:
         """Trigger once and return the boards' demosaiced 8-bit RGB frames."""
