@@ -19,13 +19,13 @@ from __future__ import annotations
 
 import dataclasses
 import os
-from concurrent.futures import ThreadPoolExecutor
 from types import SimpleNamespace
 
 import numpy as np
 
 from camarray.cameras.sensor_pass import draw_array_sensors, rendered_timing
 from common.errors import SensorError
+from common.parallel import ordered_map
 from pipeline.geometric import adjacent_spacing
 from sensors.model import expose
 from sensors.presets import DEFAULT_SENSOR, sensor_preset
@@ -128,8 +128,7 @@ class ArrayHost:
 
         # every camera draws from its own seeded stream, so the boards expose in parallel (NumPy and SciPy's
         # shot-noise sampling release the GIL) and the frames are the same bytes as one after the other
-        with ThreadPoolExecutor(max(1, min(len(keys), os.cpu_count() or 1))) as pool:
-            return dict(zip(keys, pool.map(one, keys), strict=True))
+        return dict(zip(keys, ordered_map(one, keys), strict=True))
 
     def capture_rgb(self, frame: int = 0, cameras=None) -> dict[int, np.ndarray]:
         """Trigger once and return the boards' demosaiced 8-bit RGB frames."""

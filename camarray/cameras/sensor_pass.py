@@ -17,6 +17,7 @@ never over this one.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import os
 import shutil
 
@@ -25,6 +26,7 @@ import numpy as np
 from camarray.apps.pictures import write_png
 from common.errors import CaptureError, SensorError
 from common.jsonio import write_json
+from common.parallel import ordered_map
 from common.timing import CameraTiming
 from evaluation.metrics import psnr_db
 from pipeline.streams import SENSOR_MANIFEST_KIND
@@ -154,6 +156,47 @@ def check_sensor_options(preset: str, stream: str = "raw", bitrate_bps: int | No
     return sensor_preset(preset)
 
 
+def _sense_camera(directory: str, out: str, cams, regs, cfg, stream: str, seed: int, encoding: tuple,
+                  k: int, cam_frames: list[dict]) -> tuple[list[dict], int, tuple | None]:
+    """One camera's frames through its sensor: its host-side frame entries, its raw bytes, and with MPEG-2 its
+    stream's (path, info, per-frame PSNR, manifest statistics); writes its raw PNGs and its stream."""
+    fps, bitrate_bps, gop = encoding
+    board, entries, raw_bytes = [], [], 0
+    for i, f in enumerate(cam_frames):
+        radiance = read_exr(os.path.join(directory, f["path"]))[0]
+        rng = np.random.default_rng(np.random.SeedSequence([seed, 1 + k, f["frame"]]))
+        raw = expose(cams[k], radiance, regs[k], rng).raw
+        entry = {"camera": k, "frame": f["frame"], "slot": f["slot"], "trigger_s": f["commanded_trigger_s"],
+                 "row_time_s": f["row_time_s"], "exposure_s": regs[k].exposure_s, "registers": regs[k].to_json()}
+        if stream == "raw" or i < RAW_KEPT:
+            entry["raw"] = f"raw/cam_{k:02d}/frame_{f['frame']:04d}.png"
+            os.makedirs(os.path.join(out, os.path.dirname(entry["raw"])), exist_ok=True)
+            write_png(os.path.join(out, entry["raw"]), raw)
+        board.append(board_rgb(raw, cfg.cfa))
+        raw_bytes += raw.size
+        entries.append(entry)
+    if stream != "mpeg2":
+        return entries, raw_bytes, None
+    rel = f"mpeg2/cam_{k:02d}.mpg"
+    data = encode_mpeg2(board, fps, bitrate_bps, gop)
+    os.makedirs(os.path.join(out, "mpeg2"), exist_ok=True)
+    with open(os.path.join(out, rel), "wb") as fh:
+        fh.write(data)
+    info = stream_info(data)
+    decoded = decode_mpeg2(data)
+    psnr = [psnr_db(a, b) for a, b in zip(board, decoded, strict=True)]
+    board_bytes = sum(board_frame.shape[0] * board_frame.shape[1] for board_frame in board)
+    stats = {"path": rel, "frames": info.frames, "picture_types": info.picture_types,
+             "es_bytes": info.es_bytes, "stuffing_bytes": info.stuffing_bytes, "file_bytes": info.file_bytes,
+             "es_bitrate_bps": info.bitrate_bps(fps, "es"), "file_bitrate_bps": info.bitrate_bps(fps, "file"),
+             "compression_ratio_es": board_bytes / info.es_bytes,
+             "compression_ratio_file": board_bytes / info.file_bytes,
+             "psnr_db_mean": float(np.mean(psnr)), "psnr_db_min": float(np.min(psnr))}
+    for entry in entries:
+        entry["stream"] = rel
+    return entries, raw_bytes, (rel, info, psnr, stats)
+
+
 def apply_sensors(directory: str, preset: str = DEFAULT_SENSOR, stream: str = "raw",
                   bitrate_bps: int | None = None, seed: int = 0,
                   registers: dict | None = None, progress=lambda it: it, gop: int = DEFAULT_GOP) -> dict:
@@ -184,43 +227,21 @@ def apply_sensors(directory: str, preset: str = DEFAULT_SENSOR, stream: str = "r
     for f in sorted(manifest["frames"], key=lambda f: (f["camera"], f["frame"])):
         by_camera.setdefault(f["camera"], []).append(f)
     frames, sizes = [], {"raw_bytes": 0, "es_bytes": 0, "file_bytes": 0, "psnr": [], "streams": {}}
-    for k, cam_frames in progress(sorted(by_camera.items())):
-        board = []
-        for i, f in enumerate(cam_frames):
-            radiance = read_exr(os.path.join(directory, f["path"]))[0]
-            rng = np.random.default_rng(np.random.SeedSequence([seed, 1 + k, f["frame"]]))
-            raw = expose(cams[k], radiance, regs[k], rng).raw
-            entry = {"camera": k, "frame": f["frame"], "slot": f["slot"], "trigger_s": f["commanded_trigger_s"],
-                     "row_time_s": f["row_time_s"], "exposure_s": regs[k].exposure_s, "registers": regs[k].to_json()}
-            if stream == "raw" or i < RAW_KEPT:
-                entry["raw"] = f"raw/cam_{k:02d}/frame_{f['frame']:04d}.png"
-                os.makedirs(os.path.join(out, os.path.dirname(entry["raw"])), exist_ok=True)
-                write_png(os.path.join(out, entry["raw"]), raw)
-            board.append(board_rgb(raw, cfg.cfa))
-            sizes["raw_bytes"] += raw.size
-            frames.append(entry)
-        if stream == "mpeg2":
-            rel = f"mpeg2/cam_{k:02d}.mpg"
-            data = encode_mpeg2(board, host["fps"], bitrate_bps, gop)
-            os.makedirs(os.path.join(out, "mpeg2"), exist_ok=True)
-            with open(os.path.join(out, rel), "wb") as fh:
-                fh.write(data)
-            info = stream_info(data)
+    sense = functools.partial(_sense_camera, directory, out, cams, regs, cfg, stream, seed,
+                              (host["fps"], bitrate_bps, gop))
+    items = sorted(by_camera.items())
+    # every camera draws from its own seeded stream and writes its own files, so the cameras are sensed in
+    # parallel (NumPy, SciPy and the encoder release the GIL) and the outputs are the same bytes as in turn
+    sensed = ordered_map(lambda item: sense(*item), items)
+    for (k, _), (entries, raw_bytes, streamed) in zip(progress(items), sensed, strict=True):
+        frames += entries
+        sizes["raw_bytes"] += raw_bytes
+        if streamed is not None:
+            _, info, psnr, stats = streamed
             sizes["es_bytes"] += info.es_bytes
             sizes["file_bytes"] += info.file_bytes
-            decoded = decode_mpeg2(data)
-            psnr = [psnr_db(a, b) for a, b in zip(board, decoded, strict=True)]
             sizes["psnr"] += psnr
-            raw_bytes = sum(board_frame.shape[0] * board_frame.shape[1] for board_frame in board)
-            sizes["streams"][str(k)] = {
-                "path": rel, "frames": info.frames, "picture_types": info.picture_types,
-                "es_bytes": info.es_bytes, "stuffing_bytes": info.stuffing_bytes, "file_bytes": info.file_bytes,
-                "es_bitrate_bps": info.bitrate_bps(host["fps"], "es"),
-                "file_bitrate_bps": info.bitrate_bps(host["fps"], "file"),
-                "compression_ratio_es": raw_bytes / info.es_bytes, "compression_ratio_file": raw_bytes / info.file_bytes,
-                "psnr_db_mean": float(np.mean(psnr)), "psnr_db_min": float(np.min(psnr))}
-            for entry in frames[-len(cam_frames):]:
-                entry["stream"] = rel
+            sizes["streams"][str(k)] = stats
     host["frames"] = sorted(frames, key=lambda e: (e["trigger_s"], e["camera"]))
     if stream == "mpeg2":  # against 8-bit raw Bayer: the elementary streams, and the whole .mpg files
         n_frames = len(frames)
