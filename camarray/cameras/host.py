@@ -126,8 +126,7 @@ class ArrayHost:
             rng = np.random.default_rng(np.random.SeedSequence([self._seed, 7, self._triggers, k, frame]))
             return expose(self._sensors[k], radiance[k], self._registers[k], rng).raw
 
-        # every camera draws from its own seeded stream, so the boards expose in parallel (NumPy and SciPy's
-        # shot-noise sampling release the GIL) and the frames are the same bytes as one after the other
+        # each camera its own seeded stream: exposed side by side (common.parallel), the same bytes as in turn
         return dict(zip(keys, ordered_map(one, keys), strict=True))
 
     def capture_rgb(self, frame: int = 0, cameras=None) -> dict[int, np.ndarray]:

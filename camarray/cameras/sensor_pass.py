@@ -17,7 +17,6 @@ never over this one.
 from __future__ import annotations
 
 import dataclasses
-import functools
 import os
 import shutil
 
@@ -159,7 +158,7 @@ def check_sensor_options(preset: str, stream: str = "raw", bitrate_bps: int | No
 def _sense_camera(directory: str, out: str, cams, regs, cfg, stream: str, seed: int, encoding: tuple,
                   k: int, cam_frames: list[dict]) -> tuple[list[dict], int, tuple | None]:
     """One camera's frames through its sensor: its host-side frame entries, its raw bytes, and with MPEG-2 its
-    stream's (path, info, per-frame PSNR, manifest statistics); writes its raw PNGs and its stream."""
+    stream's (info, per-frame PSNR, manifest statistics); writes its raw PNGs and its stream."""
     fps, bitrate_bps, gop = encoding
     board, entries, raw_bytes = [], [], 0
     for i, f in enumerate(cam_frames):
@@ -194,7 +193,7 @@ def _sense_camera(directory: str, out: str, cams, regs, cfg, stream: str, seed: 
              "psnr_db_mean": float(np.mean(psnr)), "psnr_db_min": float(np.min(psnr))}
     for entry in entries:
         entry["stream"] = rel
-    return entries, raw_bytes, (rel, info, psnr, stats)
+    return entries, raw_bytes, (info, psnr, stats)
 
 
 def apply_sensors(directory: str, preset: str = DEFAULT_SENSOR, stream: str = "raw",
@@ -227,17 +226,16 @@ def apply_sensors(directory: str, preset: str = DEFAULT_SENSOR, stream: str = "r
     for f in sorted(manifest["frames"], key=lambda f: (f["camera"], f["frame"])):
         by_camera.setdefault(f["camera"], []).append(f)
     frames, sizes = [], {"raw_bytes": 0, "es_bytes": 0, "file_bytes": 0, "psnr": [], "streams": {}}
-    sense = functools.partial(_sense_camera, directory, out, cams, regs, cfg, stream, seed,
-                              (host["fps"], bitrate_bps, gop))
     items = sorted(by_camera.items())
-    # every camera draws from its own seeded stream and writes its own files, so the cameras are sensed in
-    # parallel (NumPy, SciPy and the encoder release the GIL) and the outputs are the same bytes as in turn
-    sensed = ordered_map(lambda item: sense(*item), items)
+    encoding = (host["fps"], bitrate_bps, gop)
+    # each camera its own seeded stream and its own files: sensed side by side, the same bytes as in turn
+    sensed = ordered_map(lambda item: _sense_camera(directory, out, cams, regs, cfg, stream, seed, encoding, *item),
+                         items)
     for (k, _), (entries, raw_bytes, streamed) in zip(progress(items), sensed, strict=True):
         frames += entries
         sizes["raw_bytes"] += raw_bytes
         if streamed is not None:
-            _, info, psnr, stats = streamed
+            info, psnr, stats = streamed
             sizes["es_bytes"] += info.es_bytes
             sizes["file_bytes"] += info.file_bytes
             sizes["psnr"] += psnr

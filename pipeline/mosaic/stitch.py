@@ -515,8 +515,8 @@ def exposures_seen(steps: dict[int, int], registration: Registration, K: np.ndar
 def tiling_gaps(seen: np.ndarray, exposures: int) -> float:
     """Of the four-exposure tiling's bounding box (the rows and columns from the first to the last pixel that
     :func:`exposures_seen` counts at all ``exposures``), the share seen at fewer: the rim's corners, and the
-    gaps that the mount's aiming errors open between cameras of one exposure that the design has abut (at
-    exactly 50 % overlap their edges meet); 0 when nothing is seen at all of them."""
+    gaps that the cameras' placement errors (aim, principal point) open between cameras of one exposure that
+    the design has abut (at exactly 50 % overlap their edges meet); 0 when nothing is seen at all of them."""
     rows, cols = np.nonzero(seen >= exposures)
     if not len(rows):
         return 0.0
