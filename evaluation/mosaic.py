@@ -32,7 +32,7 @@ import numpy as np
 from evaluation.truth import camera_radiance, load_config, load_rig
 
 __all__ = ["align_to_truth", "registration_errors_px", "score_registration", "inset_regions", "score_insets", "INSETS", "score_mosaics", "in_truth_pixels", "score_resolution", "score_lens_calibration",
-           "LUMA"]
+           "brightness_drift_stops", "LUMA"]
 
 LUMA = np.array([0.2126, 0.7152, 0.0722])  #: Rec. 709 luminance weights of linear sRGB
 GOOD_STOPS = 0.5  #: a pixel within this of the truth counts as measured right, for the dynamic range
@@ -129,13 +129,14 @@ def _method_scores(mapped: np.ndarray, measured: np.ndarray, covered: np.ndarray
 def score_mosaics(truth_dir: str, capture_dir: str, rotations: dict[int, np.ndarray], intrinsics: dict[int, np.ndarray],
                   K: np.ndarray, mosaics: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]],
                   adjusted: list[int] | None = None,
-                  regions: dict[str, np.ndarray] | None = None) -> tuple[dict, np.ndarray, dict]:
-    """``mosaics``: name → (irradiance (H, W, 3), weight (H, W), coverage (H, W)). Returns the scores — over the
-    whole truth and over each of ``regions`` (name → (H, W) bool mask in the truth camera's pixels) — the truth
-    (H, W, 3) linear radiance and each mosaic aligned and colour-mapped into it (NaN where unmeasured)."""
+                  regions: dict[str, np.ndarray] | None = None, frame: int = 0) -> tuple[dict, np.ndarray, dict]:
+    """``mosaics``: name → (irradiance (H, W, 3), weight (H, W), coverage (H, W)), of the capture's ``frame``.
+    Returns the scores — over the whole truth and over each of ``regions`` (name → (H, W) bool mask in the
+    truth camera's pixels) — the truth (H, W, 3) linear radiance and each mosaic aligned and colour-mapped into
+    it (NaN where unmeasured)."""
     import cv2  # noqa: PLC0415
 
-    truth = camera_radiance(truth_dir, 0)
+    truth = camera_radiance(truth_dir, 0, frame)
     h, w = truth.shape[:2]
     Q = align_to_truth(capture_dir, rotations, intrinsics)
     warp = K @ Q.T @ np.linalg.inv(K)  # truth pixel → mosaic pixel
@@ -165,6 +166,18 @@ def score_mosaics(truth_dir: str, capture_dir: str, rotations: dict[int, np.ndar
     scores["truth_dynamic_range_stops"] = float(np.log2(np.percentile(y_truth, 99.9)
                                                         / max(np.percentile(y_truth[y_truth > 0], 0.1), 1e-12)))
     return scores, truth, aligned
+
+
+def brightness_drift_stops(lumas: list[np.ndarray]) -> list[float]:
+    """A video mosaic's flicker: for each frame, the median over the pixels measured in it and in frame 0 of
+    log₂(its luminance / frame 0's), stops — in the mosaic's own units, before any colour fit to the truth
+    (which would take a global change out). The median ignores what moves (a car covers a few per cent)."""
+    first = lumas[0]
+    out = []
+    for y in lumas:
+        both = np.isfinite(y) & np.isfinite(first) & (y > 0) & (first > 0)
+        out.append(float(np.median(np.log2(y[both] / first[both]))) if both.any() else float("nan"))
+    return out
 
 
 def in_truth_pixels(capture_dir: str, rotations: dict[int, np.ndarray], intrinsics: dict[int, np.ndarray],

@@ -16,11 +16,14 @@ gives under half a pixel of parallax (SIG05 §4.1):
   only a sliver of sky; a dim lamp under its roof (``shade_level``) keeps its inside from the exact black a
   one-bounce renderer would give it — the scene's deepest shade, about 14 stops below the sky;
 * a radar dish (id 5) on a mast on the ridge, white;
+* with ``vehicle``, a car (id 8) driving left to right along the meadow in front of the chart at
+  ``vehicle_speed_m_s`` (parked at its start at 0), for the HDR video mosaic (the array records video); none
+  by default, so that the stills' vista is as it was;
 * a resolution chart (ids 6 and 7, as SIG05 §4.1 measured its cameras with "resolution chart measurements"):
   a grey board standing in the meadow with a black square tilted 5° on it, whose near-vertical edges give
   the mosaic's slanted-edge SFR (:func:`chart_square_corners`).
 
-Ids: hills 1, meadow 2, trees 3, walkway 4, radar 5, chart board 6, chart square 7.
+Ids: hills 1, meadow 2, trees 3, walkway 4, radar 5, chart board 6, chart square 7, car 8.
 """
 
 from __future__ import annotations
@@ -48,9 +51,13 @@ from .lighting import facing_light, light_for_white_level, white_level
 from .textures import fractal_noise, scatter_spots
 
 __all__ = ["VistaConfig", "make_vista", "chart_square_corners", "walkway_opening_corners", "radar_dish_corners", "HILLS_ID", "MEADOW_ID", "TREES_ID", "WALKWAY_ID",
-           "RADAR_ID", "CHART_ID", "CHART_SQUARE_ID"]
+           "RADAR_ID", "CHART_ID", "CHART_SQUARE_ID", "CAR_ID", "car_centre_m"]
 
-HILLS_ID, MEADOW_ID, TREES_ID, WALKWAY_ID, RADAR_ID, CHART_ID, CHART_SQUARE_ID = 1, 2, 3, 4, 5, 6, 7
+HILLS_ID, MEADOW_ID, TREES_ID, WALKWAY_ID, RADAR_ID, CHART_ID, CHART_SQUARE_ID, CAR_ID = 1, 2, 3, 4, 5, 6, 7, 8
+CAR_START = (-0.06, 0.81)  #: the car's (x, z) at t = 0 as fractions of distance_m: on the meadow, left of the
+#: chart, in front of it (it passes below the board: its roof is 4.1° below the rig, the board's foot 2.7°)
+CAR_SIZE_M = (4.5, 1.5, 1.8)  #: length, height, width (m): a saloon car
+CAR_PAINT = (0.7, 0.08, 0.05)  #: its reflectance: red
 CHART_PLACE = (-0.025, 0.82)  #: the chart's (x, z) as fractions of distance_m: left of the trees, in the meadow
 CHART_BOARD_M = 0.02  #: the board's side as a fraction of distance_m (2.4 m at 120 m: 200 mosaic pixels)
 CHART_SQUARE = 0.6  #: the black square's side, a fraction of the board's (115 mosaic pixels at 120 m)
@@ -78,12 +85,15 @@ class VistaConfig:
     sun_level: float = 2.5
     ground_drop: float = 0.07  #: the meadow lies this fraction of distance_m below the rig
     shade_level: float = 1e-3  #: the walkway's lamp: what it gives a white surface at the gallery's back wall
+    vehicle: bool = False  #: a car on the meadow
+    vehicle_speed_m_s: float = 20.0  #: its speed, m/s, + to the right (72 km/h; 0: parked, a static vista)
 
     def __post_init__(self) -> None:
         check_subject_distance("vista", self.distance_m)
-        if not (self.sky_level > 0 and self.sun_level > 0 and self.shade_level > 0 and 0 < self.ground_drop < 0.3):
-            raise ValueError("scene 'vista': sky_level, sun_level and shade_level must be > 0 and ground_drop in "
-                             "(0, 0.3)")
+        if not (self.sky_level > 0 and self.sun_level > 0 and self.shade_level > 0 and 0 < self.ground_drop < 0.3
+                and self.vehicle_speed_m_s >= 0):
+            raise ValueError("scene 'vista': sky_level, sun_level and shade_level must be > 0, ground_drop in "
+                             "(0, 0.3) and vehicle_speed_m_s ≥ 0")
 
 
 @lru_cache(maxsize=4)
@@ -268,8 +278,30 @@ def _two_sided(obj: SceneObject) -> SceneObject:
                        obj.material, uv=obj.uv)
 
 
+def car_centre_m(cfg: VistaConfig, t: float) -> np.ndarray:
+    """The car's centre at time ``t`` (s), world metres: on the meadow, driving along +x."""
+    d = cfg.distance_m
+    x, z = CAR_START
+    return np.array([x * d + cfg.vehicle_speed_m_s * t, cfg.ground_drop * d - CAR_SIZE_M[1] / 2, z * d])
+
+
+def _car(cfg: VistaConfig) -> SceneObject:
+    """A red saloon (a body under a narrower cabin) driving to the right at ``vehicle_speed_m_s``."""
+    length, height, width = CAR_SIZE_M
+    body = box((length, 0.55 * height, width), (0.0, 0.225 * height, 0.0))
+    cabin = box((0.55 * length, 0.45 * height, 0.9 * width), (-0.05 * length, -0.275 * height, 0.0))
+    mesh = merge(body, cabin)
+    if cfg.vehicle_speed_m_s == 0:  # parked: static geometry where it starts
+        verts = mesh.vertices + car_centre_m(cfg, 0.0)
+        return SceneObject("car", CAR_ID, verts, mesh.faces, Material("diffuse", rgb=CAR_PAINT))
+    return SceneObject("car", CAR_ID, mesh.vertices, mesh.faces, Material("diffuse", rgb=CAR_PAINT),
+                       transform_at=lambda t: rigid_transform(np.eye(3), tuple(car_centre_m(cfg, t))),
+                       max_speed_m_per_s=cfg.vehicle_speed_m_s)
+
+
 def make_vista(cfg: VistaConfig) -> Scene:
-    """Hills (1), meadow (2), trees (3), walkway (4), radar (5), chart (6, 7) under a bright sky and the sun."""
+    """Hills (1), meadow (2), trees (3), walkway (4), radar (5), chart (6, 7) under a bright sky and the sun;
+    the car (8) where it drives."""
     d = cfg.distance_m
     ground_y = cfg.ground_drop * d
     meadow = _flat_on_ground(1.0 * d, 0.2 * d, ground_y, 0.9 * d)  # in front of the hills' foot
@@ -278,7 +310,7 @@ def make_vista(cfg: VistaConfig) -> Scene:
                SceneObject("meadow", MEADOW_ID, meadow.vertices, meadow.faces, Material("diffuse", texture=tex),
                            uv=meadow.uv),
                _trees(cfg, ground_y), _two_sided(_walkway(cfg, ground_y)), _two_sided(_radar(cfg, ground_y)),
-               *_chart(cfg)]
+               *_chart(cfg)] + ([_car(cfg)] if cfg.vehicle else [])
     toward = np.asarray(SUN_DIRECTION) / np.linalg.norm(SUN_DIRECTION)
     target = (0.0, ground_y - 0.08 * d, d)
     centre = tuple(np.asarray(target) + SUN_DISTANCE_M * toward)

@@ -267,6 +267,7 @@ def test_camarray_mosaic_end_to_end_on_16_cameras(tmp_path):
     assert cal["glare_fraction_rel_error"]["median_abs"] < 0.15 and cal["blur_sigma_px"]["correlation"] > 0.5
     for name in ("mosaic.png", "errors.png", "peers.png", "metered.exr", "scores.md"):
         assert (out / name).stat().st_size > 500
+    _check_video(cli, out)
     rig = tmp_path / "apart.toml"
     rig.write_text('lens = { name = "tele", focal_length_m = 0.05 }\n[[camera]]\nposition_m = [-0.02, 0, 0]\n'
                    'yaw_deg = -20.0\n[[camera]]\nposition_m = [0.02, 0, 0]\nyaw_deg = 20.0\n')
@@ -274,6 +275,47 @@ def test_camarray_mosaic_end_to_end_on_16_cameras(tmp_path):
                           str(tmp_path / "x")], capture_output=True, text=True)
     assert bad.returncode == 2 and "cameras [0, 1] share no view" in bad.stderr and "Traceback" not in bad.stderr, \
         bad.stderr
+
+
+def _check_video(cli: list[str], out) -> None:
+    """``camarray mosaic --video 3`` beside the stills (their light box, chart and wall reused): every frame
+    scored; the exposures hold (no change a following AE would ask for) and so does the brightness; the car
+    moves in the truth and in the video."""
+    import json
+    import subprocess
+
+    import av
+
+    from evaluation.truth import camera_radiance
+
+    p = subprocess.run([*cli, "mosaic", "--video", "3", "--cameras", "16", "--resolution", "320x240", "--quiet",
+                        "--out", str(out)], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr[-3000:]
+    video = out / "video"
+    scores = json.loads((video / "scores.json").read_text())
+    assert_traced(video, scores, "scores.md", "video.mp4", "per_frame.png")
+    assert [r["frame"] for r in scores["per_frame"]] == [0, 1, 2]
+    assert set(scores["exposure_steps"]["four-exposure"].values()) == {1, 3, 7, 15}
+    for m, s in scores["summary"].items():
+        # measured on this run: no change asked, brightness within 0.000 stops, HDR-FLIP spread ≤ 0.0006
+        assert s["exposure_changes_asked"] == 0 and s["brightness_drift_max_stops"] < 0.01, (m, s)
+        assert s["hdr_flip_spread"] < 0.01, (m, s)
+    assert scores["summary"]["metered"]["hdr_flip_mean"] < 0.32  # the stills' band (measured 0.248)
+    first, last = camera_radiance(str(video / "truth"), 0, 0), camera_radiance(str(video / "truth"), 0, 2)
+    moved = np.abs(first - last).max(-1) > 0.05 * first.max()
+    assert 0 < moved.mean() < 0.05, moved.mean()  # the car, and only the car, moved
+    with av.open(str(video / "video.mp4")) as c:
+        frames = [f.to_ndarray(format="rgb24").astype(int) for f in c.decode(video=0)]
+    assert len(frames) == 3 and all(f.mean() > 30 for f in frames)
+    assert np.abs(frames[0] - frames[2]).max() > 50  # what moved shows
+
+
+def test_a_video_of_fewer_than_two_frames_is_refused_in_one_line(capfd, tmp_path):
+    from conftest import run_main
+
+    p = run_main(["mosaic", "--video", "1", "--out", str(tmp_path / "v")], capfd)
+    assert p.returncode == 2 and "--video 1: a video needs at least 2 frames" in p.stderr, p.stderr
+    assert "Traceback" not in p.stderr and not (tmp_path / "v" / "video").exists()
 
 
 def test_tiling_gaps_is_the_share_of_the_tilings_box_seen_at_fewer_exposures():
@@ -313,3 +355,43 @@ def test_the_mounts_aiming_errors_open_seams_at_fifty_percent_overlap_and_a_marg
     design, aimed, margin = _seams("sig05-mosaic", False), _seams("sig05-mosaic", True), _seams("sig05-mosaic-55", True)
     assert aimed > 3 * design and aimed > 0.1
     assert margin < 0.5 * aimed
+
+
+def test_following_auto_exposure_holds_inside_its_deadband_and_steps_outside_it():
+    """The video's auto-exposure (pipeline.mosaic.stitch.follow_exposures): a camera within a third of a stop
+    of the 110 DN target keeps its exposure (no flicker from noise or a passing car); one 0.6 stops dark
+    steps up proportionally, a clipped one halves; "uniform" follows its median camera; the four-exposure
+    tiling never changes."""
+    from common.errors import SensorError
+    from pipeline.mosaic.stitch import METER_DEADBAND_STOPS, METER_TARGET_DN, follow_exposures
+
+    def frame(mean_dn):
+        return np.full((4, 4, 3), mean_dn, np.float64)
+
+    inside = METER_TARGET_DN * 2 ** (0.9 * METER_DEADBAND_STOPS)
+    dark = METER_TARGET_DN * 2 ** -0.6
+    steps = {0: 6, 1: 6, 2: 8}
+    frames = {0: frame(inside), 1: frame(dark), 2: frame(255)}
+    assert follow_exposures("metered", steps, frames) == {0: 6, 1: round(6 * 2 ** 0.6), 2: 4}
+    assert follow_exposures("metered", steps, {k: frame(METER_TARGET_DN / inside * METER_TARGET_DN) for k in steps}) \
+        == steps  # just inside, below the target too
+    uniform = follow_exposures("uniform", {0: 6, 1: 6, 2: 6}, {0: frame(dark), 1: frame(dark), 2: frame(inside)})
+    assert set(uniform.values()) == {round(6 * 2 ** 0.6)}
+    assert follow_exposures("four-exposure", {0: 1, 1: 15}, {0: frame(255), 1: frame(3)}) == {0: 1, 1: 15}
+    with pytest.raises(SensorError, match="unknown metering"):
+        follow_exposures("spot", steps, frames)
+
+
+def test_brightness_drift_is_the_median_change_and_ignores_a_small_moving_patch():
+    """evaluation.mosaic.brightness_drift_stops: a mosaic half a stop brighter reads +0.5; a car-sized bright
+    patch moving over an unchanged mosaic reads 0; unmeasured pixels (NaN) are left out."""
+    from evaluation.mosaic import brightness_drift_stops
+
+    rng = np.random.default_rng(3)
+    base = rng.uniform(0.1, 4.0, (60, 80))
+    moved = base.copy()
+    moved[10:16, 20:30] *= 8.0  # 1.25 % of the pixels
+    brighter = base * 2**0.5
+    brighter[:5] = np.nan
+    drift = brightness_drift_stops([base, moved, brighter])
+    assert drift[0] == 0.0 and drift[1] == 0.0 and drift[2] == pytest.approx(0.5)

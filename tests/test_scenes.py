@@ -438,3 +438,29 @@ def test_vista_lies_within_a_fifth_of_its_distance_and_is_lit_by_sun_and_sky():
     assert sun.center[2] < -500 and max(sun.radiance) > 1e4  # 1 km away, behind the array
     assert white_level(lamp, (0.0, 0.0, 0.0)) == 0 or lamp.center[2] > 100  # the lamp is in the walkway
     assert max(scene.ambient) == scene_config("vista", 120.0).sky_level
+
+
+def test_the_vistas_car_drives_on_the_meadow_below_the_chart_and_parks_when_still():
+    """The HDR video's moving object (``vehicle``): a car standing on the meadow, in front of the chart and
+    below its board, moving at ``vehicle_speed_m_s`` along +x; at speed 0 a static, parked car; none by default."""
+    from scenes.vista import CAR_ID, car_centre_m
+
+    assert "car" not in {o.name for o in make_scene("vista", 120.0).objects}
+    cfg = scene_config("vista", 120.0, vehicle=True, vehicle_speed_m_s=20.0)
+    car = next(o for o in make_scene("vista", 120.0, vehicle=True).objects if o.name == "car")
+    assert car.object_id == CAR_ID and car.max_speed_m_per_s == 20.0 and not car.is_static
+    ground = cfg.ground_drop * 120.0
+    at0, at1 = (car.vertices @ car.transform_at(t)[:3, :3].T + car.transform_at(t)[:3, 3] for t in (0.0, 0.1))
+    assert at0[:, 1].max() == pytest.approx(ground)  # its wheels on the meadow (y down)
+    np.testing.assert_allclose(at1 - at0, [[2.0, 0.0, 0.0]] * len(at0), atol=1e-9)  # 20 m/s for 0.1 s
+    meadow = next(o for o in make_scene("vista", 120.0).objects if o.name == "meadow")
+    assert meadow.vertices[:, 2].min() < at0[:, 2].min() and at0[:, 2].max() < meadow.vertices[:, 2].max()
+    board = next(o for o in make_scene("vista", 120.0).objects if o.name == "chart")
+    # seen from the rig, its roof lies lower in the picture than the chart board's foot: it never hides the chart
+    roof = np.degrees(np.arctan(at0[:, 1].min() / at0[:, 2].max()))
+    foot = np.degrees(np.arctan(board.vertices[:, 1][board.vertices[:, 1] < ground - 1].max() / board.vertices[:, 2].min()))
+    assert roof > foot, (roof, foot)
+    assert np.allclose(car_centre_m(cfg, 0.5) - car_centre_m(cfg, 0.0), [10.0, 0.0, 0.0])
+    parked = next(o for o in make_scene("vista", 120.0, vehicle=True, vehicle_speed_m_s=0.0).objects
+                  if o.name == "car")
+    assert parked.is_static and np.allclose(parked.vertices, at0)

@@ -26,6 +26,10 @@ def add_parsers(sub) -> dict:
                    help="only the designed mosaic's size and field of view (renders the light box alone)")
     p.add_argument("--no-peers", action="store_true",
                    help="leave out the comparison with OpenCV's stitching (peers.png, about a minute on 96 cameras)")
+    p.add_argument("--video", type=int, metavar="N",
+                   help="an HDR video mosaic instead: N frames (at least 2) of the vista with a car driving through, "
+                        "metered and four-exposure, scored frame by frame (DIR/video/; the calibration renders "
+                        "are shared with the stills in DIR)")
     p.add_argument("--quiet", action="store_true")
     return {"mosaic": _mosaic}
 
@@ -46,6 +50,16 @@ def _mosaic(args) -> int:
         raise ConfigError(f"camarray mosaic {cfg.scene}: the mosaic is scored on the vista (its wide truth); use "
                           "camarray mosaic vista")
     check_writable(args.out)
+    if args.video is not None:
+        from camarray.apps.mosaic.video import MIN_VIDEO_FRAMES, run_mosaic_video  # noqa: PLC0415
+
+        if args.video < MIN_VIDEO_FRAMES:
+            raise ConfigError(f"--video {args.video}: a video needs at least {MIN_VIDEO_FRAMES} frames; use e.g. "
+                              "--video 8")
+        run_mosaic_video(args.out, cfg, args.video, args.sensor, args.sensor_seed, progress=not args.quiet)
+        with open(os.path.join(args.out, "video", "scores.md")) as f:
+            print(f.read(), end="")
+        return 0
     run_mosaic(args.out, cfg, args.sensor, args.sensor_seed, progress=not args.quiet, compare=not args.no_peers)
     with open(os.path.join(args.out, "scores.md")) as f:
         print(f.read(), end="")

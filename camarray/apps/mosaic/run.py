@@ -137,22 +137,18 @@ def run_mosaic(out: str, base: CaptureConfig, preset: str = DEFAULT_SENSOR, sens
     t0 = time.perf_counter()
     cfg = dataclasses.replace(base, duration_s=1.0 / base.timing.fps)
     paths = {name: os.path.join(out, name) for name in ("capture", "lightbox", "chart", "wall", "truth")}
-    _render(cfg, paths, preset, sensor_seed, progress)
+    render_targets(cfg, paths, preset, sensor_seed, progress)
+    _log(f"rendering the {cfg.scene} through {cfg.rig.camera_count} cameras")
+    ensure_capture(cfg, paths["capture"], progress, ground_truth=False)
     clock = {"render_s": time.perf_counter() - t0}
     t = time.perf_counter()
-    cal = _calibrate(paths, preset, sensor_seed)
+    cal = calibrate_mount(paths, preset, sensor_seed)
     clock["calibration_s"], t = time.perf_counter() - t, time.perf_counter()
-    # the mount is rigid (SIG05 §4.1): registered once, on the wall, for every capture after it
-    _log("registering the cameras on the wall (SIFT, matching, bundle adjustment through its plane)")
-    wall = ArrayHost(paths["wall"], preset, sensor_seed)
-    for k, r in cal.registers.items():
-        wall.set_registers(k, r.with_(exposure=FLAT_STEPS))
-    wall_light = cal.irradiance(wall.capture_rgb(), {k: FLAT_STEPS for k in cal.registers})[0]
-    reg = _register(wall, {k: _log_grey(E) for k, E in wall_light.items()})
+    reg = register_mount(paths, cal, preset, sensor_seed)
     clock["registration_s"], t = time.perf_counter() - t, time.perf_counter()
     # the capture, metered three ways
     host = ArrayHost(paths["capture"], preset, sensor_seed)
-    holes = _holes(host)
+    holes = mount_holes(host)
     frames, steps = {}, {}
     for method in METHODS:
         steps[method] = meter(host, method, holes)
@@ -163,10 +159,10 @@ def run_mosaic(out: str, base: CaptureConfig, preset: str = DEFAULT_SENSOR, sens
     K, size = mosaic_camera(reg, host.resolution)
     _log(f"compositing {size[0]}x{size[1]}: glare removed, multi-band blended")
     variants = {m: (m, {}) for m in METHODS} | {name: ("four-exposure", o) for name, o in ABLATIONS.items()}
-    mosaics = {name: _mosaic(*irradiance[m], cal, reg, K, size, **o) for name, (m, o) in variants.items()}
+    mosaics = {name: composite_mosaic(*irradiance[m], cal, reg, K, size, **o) for name, (m, o) in variants.items()}
     clock["compositing_s"], t = time.perf_counter() - t, time.perf_counter()
     _log(f"mosaic {size[0]}x{size[1]}; rendering the truth through a virtual wide camera")
-    ensure_capture(_truth_config(cfg, K, size), paths["truth"], progress, ground_truth=False)
+    ensure_capture(truth_config(cfg, K, size), paths["truth"], progress, ground_truth=False)
     clock["truth_render_s"] = time.perf_counter() - t
     seen = exposures_seen(steps["four-exposure"], reg, K, size, host.resolution)
     tiling = in_truth_pixels(paths["capture"], reg.rotations, reg.intrinsics, K, seen, size)
@@ -200,18 +196,18 @@ def run_mosaic(out: str, base: CaptureConfig, preset: str = DEFAULT_SENSOR, sens
     return scores
 
 
-def _render(cfg: CaptureConfig, paths: dict, preset: str, sensor_seed: int, progress: bool) -> None:
-    """The light box, the lens chart, the registration wall and the scene, one frame per camera (each reused
-    when its config matches); the mount's overlaps checked before the long renders."""
-    _log(f"rendering the light box, the lens chart, the registration wall and the {cfg.scene} through "
-         f"{cfg.rig.camera_count} cameras")
+def render_targets(cfg: CaptureConfig, paths: dict, preset: str, sensor_seed: int, progress: bool) -> None:
+    """The light box, the lens chart and the registration wall, one frame per camera (each reused when its
+    config matches); the mount's overlaps checked before the long renders."""
+    _log(f"rendering the light box, the lens chart and the registration wall through {cfg.rig.camera_count} "
+         "cameras")
+    cfg = dataclasses.replace(cfg, duration_s=1.0 / cfg.timing.fps)
     ensure_capture(_lightbox_config(cfg), paths["lightbox"], progress, ground_truth=False)
     box = ArrayHost(paths["lightbox"], preset, sensor_seed)
     check_overlap(dict(enumerate(box.nominal_rotations)), box.nominal_focal_length_px, box.resolution)
     ensure_capture(_lightbox_config(cfg, "lens-chart"), paths["chart"], progress, ground_truth=False)
     ensure_capture(dataclasses.replace(cfg, scene=WALL_SCENE, scene_params={}), paths["wall"], progress,
                    ground_truth=False)
-    ensure_capture(cfg, paths["capture"], progress, ground_truth=False)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -231,7 +227,7 @@ class _Calibration:
                                  self.flats, self.lenses, self.focal)
 
 
-def _calibrate(paths: dict, preset: str, sensor_seed: int) -> _Calibration:
+def calibrate_mount(paths: dict, preset: str, sensor_seed: int) -> _Calibration:
     """Radiometric and lens calibration on the light box and the chart, through the host."""
     box = ArrayHost(paths["lightbox"], preset, sensor_seed)
     registers = {k: box.registers(k) for k in range(box.n_cameras)}
@@ -264,10 +260,20 @@ def _compare_peers(host: ArrayHost, paths: dict, frames: dict, metered: tuple[di
     default = stitch_default(to_eight_bit(metered[0], _peer_stops(metered[0])))
     clock["opencv_default_s"] = time.perf_counter() - t
     expert = opencv[EXPERT_ADJUSTER]
-    peers, aligned = _score_peers(paths, K, registrations, default, _mosaic(*metered, cal, expert, K, size))
+    peers, aligned = _score_peers(paths, K, registrations, default, composite_mosaic(*metered, cal, expert, K, size))
     clipped = in_truth_pixels(paths["capture"], expert.rotations, expert.intrinsics, K,
                               clipped_share(frames, expert, K, size, cal.lenses, cal.focal), size)
     return peers, (aligned, clipped), default
+
+
+def register_mount(paths: dict, cal: _Calibration, preset: str, sensor_seed: int) -> Registration:
+    """The mount registered once, on the wall (it is rigid, SIG05 §4.1), for every capture after it."""
+    _log("registering the cameras on the wall (SIFT, matching, bundle adjustment through its plane)")
+    wall = ArrayHost(paths["wall"], preset, sensor_seed)
+    for k, r in cal.registers.items():
+        wall.set_registers(k, r.with_(exposure=FLAT_STEPS))
+    wall_light = cal.irradiance(wall.capture_rgb(), {k: FLAT_STEPS for k in cal.registers})[0]
+    return _register(wall, {k: _log_grey(E) for k, E in wall_light.items()})
 
 
 def _register(host: ArrayHost, greys: dict[int, np.ndarray]) -> Registration:
@@ -318,7 +324,7 @@ def _score_peers(paths: dict, K: np.ndarray, registrations: dict[str, Registrati
     return out, aligned["metered"]
 
 
-def _mosaic(E: dict, w: dict, cal: _Calibration, reg: Registration, K: np.ndarray, size: tuple[int, int],
+def composite_mosaic(E: dict, w: dict, cal: _Calibration, reg: Registration, K: np.ndarray, size: tuple[int, int],
             deglare: bool = True, multiband: bool = True):
     """One mosaic: the average as the scene estimate, each camera's veil taken out, then blended (each camera's
     priority its lens's sharpness)."""
@@ -333,7 +339,7 @@ def _chart_layout() -> ChartLayout:
     return ChartLayout(chart.square_m / chart.pitch_m, chart.tilt_deg)
 
 
-def _holes(host: ArrayHost) -> dict[int, tuple[int, int]]:
+def mount_holes(host: ArrayHost) -> dict[int, tuple[int, int]]:
     """Each camera's (row, column) on the mount, from its designed view direction (rows share a pitch)."""
     axes = {k: R[2] for k, R in enumerate(host.nominal_rotations)}
     pitch = np.round([np.arcsin(a[1]) for a in axes.values()], 6)
@@ -378,7 +384,7 @@ def _resolution_lines(scores: dict) -> list[str]:
     return lines
 
 
-def _truth_config(cfg: CaptureConfig, K: np.ndarray, size: tuple[int, int]) -> CaptureConfig:
+def truth_config(cfg: CaptureConfig, K: np.ndarray, size: tuple[int, int]) -> CaptureConfig:
     """One ideal pinhole camera at the rig's centre, looking forward, with the mosaic's K and size."""
     pitch = cfg.rig.pixel_pitch_m * 640 / size[0]  # the rig's pixel pitch at this width (RigConfig's binning)
     lens = LensConfig("virtual wide camera", float(K[0, 0]) * pitch)
@@ -527,6 +533,19 @@ def _peer_lines(scores: dict) -> list[str]:
     return lines
 
 
+def error_grey(e: np.ndarray) -> np.ndarray:
+    """|log₂ error| (stops) → 8-bit grey: black 0 … white :data:`ERROR_SCALE_STOPS` or more."""
+    return (np.stack([np.clip(e / ERROR_SCALE_STOPS, 0, 1)] * 3, -1) * 255).astype(np.uint8)
+
+
+def error_tile(aligned: np.ndarray, truth: np.ndarray) -> np.ndarray:
+    """A mosaic's |log₂ error| against the truth (luminance) as :func:`error_grey`, magenta where unmeasured."""
+    y = np.maximum(np.nan_to_num(aligned) @ LUMA, 1e-12)
+    rgb = error_grey(np.abs(np.log2(y / np.maximum(truth @ LUMA, 1e-12))))
+    rgb[np.isnan(aligned[..., 0])] = UNMEASURED_RGB
+    return rgb
+
+
 def _write(out: str, scores: dict, truth: np.ndarray, aligned: dict, clipped: dict) -> None:
     s = slice(None, None, PICTURE_STEP)
     tiles = hdr_pictures([aligned[m][s, s] for m in METHODS] + [truth[s, s]],
@@ -536,19 +555,11 @@ def _write(out: str, scores: dict, truth: np.ndarray, aligned: dict, clipped: di
                  ((CLIPPED_RGB, "saturated (a camera clipped it)"), ((0, 0, 0), "too dark for every camera"),
                   (hatched((12, 12)), "seen by no camera")))
     write_png(os.path.join(out, "mosaic.png"), np.concatenate([sheet, key], 0))
-    y_truth = np.maximum(truth @ LUMA, 1e-12)
-    errs = []
-
-    def grey(e):  # 0 stops (black) … ERROR_SCALE_STOPS or more (white)
-        return (np.stack([np.clip(e / ERROR_SCALE_STOPS, 0, 1)] * 3, -1) * 255).astype(np.uint8)
-
-    for m in METHODS:
-        rgb = grey(np.abs(np.log2(np.maximum(np.nan_to_num(aligned[m]) @ LUMA, 1e-12) / y_truth)))
-        rgb[np.isnan(aligned[m][..., 0])] = UNMEASURED_RGB
-        errs.append(rgb[s, s])
+    errs = [error_tile(aligned[m], truth)[s, s] for m in METHODS]
     sheet = contact_sheet(errs, [f"{m}: |log2 error|" for m in METHODS], cols=3)
     bar = colour_bar(sheet.shape[1], 0.0, ERROR_SCALE_STOPS, f"|log2 error| against the truth, stops "
-                     f"({ERROR_SCALE_STOPS:g} or more: white)", grey, swatches=((UNMEASURED_RGB, "unmeasured"),))
+                     f"({ERROR_SCALE_STOPS:g} or more: white)", error_grey,
+                     swatches=((UNMEASURED_RGB, "unmeasured"),))
     write_png(os.path.join(out, "errors.png"), np.concatenate([sheet, bar], 0))
     for m in METHODS:
         write_exr(os.path.join(out, f"{m}.exr"), np.nan_to_num(aligned[m]))
