@@ -57,6 +57,11 @@ $C mosaic --plan --rig sig05-mosaic-10 --out out/mosaic-plan-10 --quiet
 mkdir -p results/mosaic
 cp out/mosaic/{mosaic.png,errors.png,insets.png,peers.png,scores.md,scores.json} results/mosaic/
 cp out/mosaic-plan-10/plan.json results/mosaic/plan-10.json
+# results/mosaic/video/: the HDR video mosaic, 8 frames of the vista with a car driving through, registered once
+# (the stills' calibration renders reused; about 30 minutes: each metering's 8 frames rendered at its exposures)
+$C mosaic --video 8 --out out/mosaic --quiet
+mkdir -p results/mosaic/video
+cp out/mosaic/video/{video.mp4,per_frame.png,scores.md,scores.json} results/mosaic/video/
 # results/mosaic-55/: the same cameras at 55 % overlap (sig05-mosaic-55, ours): the margin that closes the seams
 # the cameras' placement errors open at 50 % (about 14 minutes: renders of its own)
 $C mosaic --rig sig05-mosaic-55 --out out/mosaic-55 --no-peers --quiet

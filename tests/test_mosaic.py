@@ -359,9 +359,9 @@ def test_the_mounts_aiming_errors_open_seams_at_fifty_percent_overlap_and_a_marg
 
 def test_following_auto_exposure_holds_inside_its_deadband_and_steps_outside_it():
     """The video's auto-exposure (pipeline.mosaic.stitch.follow_exposures): a camera within a third of a stop
-    of the 110 DN target keeps its exposure (no flicker from noise or a passing car); one 0.6 stops dark
-    steps up proportionally, a clipped one halves; "uniform" follows its median camera; the four-exposure
-    tiling never changes."""
+    of the 110 DN target keeps its exposure (no flicker from noise or a passing car), and so does one whose
+    next step would not bring it a third of a stop closer; one 0.6 stops dark steps up proportionally, a
+    clipped one halves; "uniform" follows its median camera; the four-exposure tiling never changes."""
     from common.errors import SensorError
     from pipeline.mosaic.stitch import METER_DEADBAND_STOPS, METER_TARGET_DN, follow_exposures
 
@@ -377,6 +377,9 @@ def test_following_auto_exposure_holds_inside_its_deadband_and_steps_outside_it(
         == steps  # just inside, below the target too
     uniform = follow_exposures("uniform", {0: 6, 1: 6, 2: 6}, {0: frame(dark), 1: frame(dark), 2: frame(inside)})
     assert set(uniform.values()) == {round(6 * 2 ** 0.6)}
+    # 0.42 stops over at 2 steps (a car entered the view, measured on the 96-camera video): 1 step would leave it
+    # 0.58 under, so it holds — a plain deadband on the mean would flip it between 1 and 2 steps, frame to frame
+    assert follow_exposures("metered", {0: 2}, {0: frame(147.0)}) == {0: 2}
     assert follow_exposures("four-exposure", {0: 1, 1: 15}, {0: frame(255), 1: frame(3)}) == {0: 1, 1: 15}
     with pytest.raises(SensorError, match="unknown metering"):
         follow_exposures("spot", steps, frames)

@@ -115,6 +115,12 @@ class ArrayHost:
             self._light[key] = read_exr(os.path.join(self._dir, entry["path"]))[0]
         return self._light[key]
 
+    def release(self, frame: int) -> None:
+        """Drop the light of ``frame`` read for the captures (a video's frames need not stay in memory once
+        captured: 96 cameras' VGA light is 350 MB a frame)."""
+        for key in [k for k in self._light if k[1] == frame]:
+            del self._light[key]
+
     def capture(self, frame: int = 0, cameras=None) -> dict[int, np.ndarray]:
         """Trigger once: the raw 8-bit Bayer frame of each of ``cameras`` (default :attr:`cameras`) with its
         current registers."""

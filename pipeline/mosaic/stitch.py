@@ -38,9 +38,10 @@ __all__ = ["meter", "follow_exposures", "register", "match_views", "camera_matri
 METHODS = ("uniform", "metered", "four-exposure")
 METER_TARGET_DN = 110.0  #: a metered camera's mean, DN: mid-range of the usable 16–240 (CVPR04 §3.4)
 METER_ITERATIONS = 5  #: captures per camera to settle its exposure
-#: video auto-exposure holds a camera's exposure while its frame's mean stays within this many stops of the
-#: target: a deadband, as camera AE loops have, so that a passing object or rounding to 205 µs steps does not
-#: make the exposures (and the mosaic's brightness) flicker frame to frame; a third of a stop, the usual AE step
+#: video auto-exposure changes a camera's exposure only when the change brings its frame's mean at least this
+#: many stops closer to the target: a deadband, as camera AE loops have, so that a passing object does not make
+#: the exposures (and the mosaic's brightness) flicker frame to frame, and wider than half of any 205 µs step,
+#: so that a short exposure (1 ↔ 2 steps is a whole stop) cannot oscillate; a third of a stop, the usual AE step
 METER_DEADBAND_STOPS = 1.0 / 3.0
 #: SIG05 §4.1, fig. 7: "one of four exposure times (0.20ms, 0.62ms, 1.4ms, and 3.07ms)": 1, 3, 7, 15 steps
 FOUR_EXPOSURE_STEPS = ((1, 3), (7, 15))
@@ -92,9 +93,9 @@ def meter(host, method: str, holes: dict[int, tuple[int, int]]) -> dict[int, int
 
 def follow_exposures(method: str, steps: dict[int, int], frames: dict[int, np.ndarray]) -> dict[int, int]:
     """Video auto-exposure: each camera's exposure (205 µs steps) for the next frame, from this frame's 8-bit
-    ``frames`` captured at ``steps``: one metering step per frame, none while the mean stays within
-    :data:`METER_DEADBAND_STOPS` of the target. The four-exposure tiling keeps its designed exposures, so it
-    cannot flicker."""
+    ``frames`` captured at ``steps``: one metering step per frame, taken only when it brings the mean at least
+    :data:`METER_DEADBAND_STOPS` closer to the target (a clipped frame's exposure always halves). The
+    four-exposure tiling keeps its designed exposures, so it cannot flicker."""
     if method not in METHODS:
         raise SensorError(f"unknown metering {method!r}; choose one of {', '.join(METHODS)}")
     if method == "four-exposure":
@@ -102,8 +103,12 @@ def follow_exposures(method: str, steps: dict[int, int], frames: dict[int, np.nd
     means = {k: float(v.mean()) for k, v in frames.items()}
 
     def step(k: int) -> int:
-        off = means[k] >= 250 or abs(np.log2(max(means[k], 1.0) / METER_TARGET_DN)) > METER_DEADBAND_STOPS
-        return _next_steps(steps[k], means[k]) if off else steps[k]
+        wanted = _next_steps(steps[k], means[k])
+        if means[k] >= 250:
+            return wanted
+        now = abs(np.log2(max(means[k], 1.0) / METER_TARGET_DN))
+        then = abs(np.log2(max(means[k], 1.0) * wanted / steps[k] / METER_TARGET_DN))
+        return wanted if now - then >= METER_DEADBAND_STOPS else steps[k]
 
     if method == "uniform":  # one exposure for all, the median camera's
         s = step(sorted(means, key=lambda k: means[k])[len(means) // 2])

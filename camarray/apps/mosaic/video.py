@@ -172,6 +172,7 @@ def _frame(f: int, hosts: dict, steps: dict, cal, reg, K: np.ndarray, size: tupl
     s = slice(None, None, PICTURE_STEP)
     for m in VIDEO_METHODS:
         frames = hosts[m].capture_rgb(f)
+        hosts[m].release(f)
         following = follow_exposures(m, steps[m], frames)
         asked[m] = sum(following[k] != steps[m][k] for k in steps[m])
         mosaic = composite_mosaic(*cal.irradiance(frames, steps[m]), cal, reg, K, size)
