@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Regenerates everything under results/ (about 105 minutes on 2 cores). Run after `make setup`.
+# Regenerates everything under results/ (about 150 minutes on 2 cores). Run after `make setup`.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 C=.venv/bin/camarray
