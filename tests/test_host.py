@@ -217,3 +217,18 @@ def test_phase_register_must_match_the_render(fan_dir):
         host.set_registers(1, host.registers(1).with_(phase_s=5e-3))
     with pytest.raises(SensorError, match="phase register"):
         apply_sensors(str(fan_dir), "ov8610", "raw", seed=0, registers={"1": {"phase_s": 5e-3}})
+
+
+def test_a_released_frame_is_read_again_and_captures_as_before(fan_dir):
+    """ArrayHost.release drops a frame's light from memory (a video's frames, once captured); a later capture
+    of that frame reads it again: the same light, so the same frame for the same trigger."""
+    a, b = ArrayHost(fan_dir), ArrayHost(fan_dir)
+    first = a.capture(0, cameras=[0, 1])
+    assert {k for k in a._light if k[1] == 0} == {(0, 0), (1, 0)}
+    a.release(0)
+    assert not any(k[1] == 0 for k in a._light)
+    b.capture(0, cameras=[0, 1])  # b's first trigger, as a's was
+    again = b.capture(0, cameras=[0, 1])
+    a_again = a.capture(0, cameras=[0, 1])  # a's second trigger, its light read again
+    assert all(np.array_equal(a_again[k], again[k]) for k in (0, 1))
+    assert all(first[k].shape == again[k].shape for k in (0, 1))

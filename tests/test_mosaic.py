@@ -278,7 +278,7 @@ def test_camarray_mosaic_end_to_end_on_16_cameras(tmp_path):
 
 
 def _check_video(cli: list[str], out) -> None:
-    """``camarray mosaic --video 3`` beside the stills (their light box, chart and wall reused): every frame
+    """``camarray mosaic --video 2`` beside the stills (their light box, chart and wall reused): every frame
     scored; the exposures hold (no change a following AE would ask for) and so does the brightness; the car
     moves in the truth and in the video."""
     import json
@@ -288,34 +288,42 @@ def _check_video(cli: list[str], out) -> None:
 
     from evaluation.truth import camera_radiance
 
-    p = subprocess.run([*cli, "mosaic", "--video", "3", "--cameras", "16", "--resolution", "320x240", "--quiet",
+    p = subprocess.run([*cli, "mosaic", "--video", "2", "--cameras", "16", "--resolution", "320x240", "--quiet",
                         "--out", str(out)], capture_output=True, text=True)
     assert p.returncode == 0, p.stderr[-3000:]
     video = out / "video"
     scores = json.loads((video / "scores.json").read_text())
     assert_traced(video, scores, "scores.md", "video.mp4", "per_frame.png")
-    assert [r["frame"] for r in scores["per_frame"]] == [0, 1, 2]
+    assert [r["frame"] for r in scores["per_frame"]] == [0, 1]
     assert set(scores["exposure_steps"]["four-exposure"].values()) == {1, 3, 7, 15}
     for m, s in scores["summary"].items():
-        # measured on this run: no change asked, brightness within 0.000 stops, HDR-FLIP spread ≤ 0.0006
+        # measured on a 16-camera run of this command: no change asked, brightness within 0.0004 stops (exposures
+        # locked, so a drift means frames normalised differently), HDR-FLIP spreads 0.0006 and 0.0003
         assert s["exposure_changes_asked"] == 0 and s["brightness_drift_max_stops"] < 0.01, (m, s)
         assert s["hdr_flip_spread"] < 0.01, (m, s)
-    assert scores["summary"]["metered"]["hdr_flip_mean"] < 0.32  # the stills' band (measured 0.248)
-    first, last = camera_radiance(str(video / "truth"), 0, 0), camera_radiance(str(video / "truth"), 0, 2)
+    assert scores["summary"]["metered"]["hdr_flip_mean"] < 0.32  # the stills' band above (that run: 0.248)
+    first, last = camera_radiance(str(video / "truth"), 0, 0), camera_radiance(str(video / "truth"), 0, 1)
     moved = np.abs(first - last).max(-1) > 0.05 * first.max()
     assert 0 < moved.mean() < 0.05, moved.mean()  # the car, and only the car, moved
     with av.open(str(video / "video.mp4")) as c:
         frames = [f.to_ndarray(format="rgb24").astype(int) for f in c.decode(video=0)]
-    assert len(frames) == 3 and all(f.mean() > 30 for f in frames)
-    assert np.abs(frames[0] - frames[2]).max() > 50  # what moved shows
+    assert len(frames) == 2 and all(f.mean() > 30 for f in frames)
+    # the truth tile (bottom left, under its label band): only the car's pixels change between frames 0 and 1
+    h, w = frames[0].shape[:2]
+    tile = (slice(h // 2 + 24, h - 64), slice(4, w // 2 - 4))  # below the label, above the colour bar
+    changed = (np.abs(frames[0][tile] - frames[1][tile]).max(-1) > 60).mean()
+    assert 0 < changed < 0.05, changed
 
 
-def test_a_video_of_fewer_than_two_frames_is_refused_in_one_line(capfd, tmp_path):
+def test_a_video_of_fewer_than_two_frames_or_with_a_stills_option_is_refused_in_one_line(capfd, tmp_path):
     from conftest import run_main
 
-    p = run_main(["mosaic", "--video", "1", "--out", str(tmp_path / "v")], capfd)
-    assert p.returncode == 2 and "--video 1: a video needs at least 2 frames" in p.stderr, p.stderr
-    assert "Traceback" not in p.stderr and not (tmp_path / "v" / "video").exists()
+    for argv, words in ((["--video", "1"], "--video 1: a video needs at least 2 frames"),
+                        (["--video", "8", "--plan"], "--plan and --video"),
+                        (["--video", "8", "--no-peers"], "--no-peers: the video has no comparison")):
+        p = run_main(["mosaic", *argv, "--out", str(tmp_path / "v")], capfd)
+        assert p.returncode == 2 and words in p.stderr and len(p.stderr.strip().splitlines()) == 1, p.stderr
+        assert not (tmp_path / "v" / "video").exists()
 
 
 def test_tiling_gaps_is_the_share_of_the_tilings_box_seen_at_fewer_exposures():

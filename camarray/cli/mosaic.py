@@ -39,6 +39,8 @@ def _mosaic(args) -> int:
     from camarray.cli.options import capture_config_from_args  # noqa: PLC0415
 
     cfg = capture_config_from_args(args)
+    if args.plan and args.video is not None:
+        raise ConfigError("--plan and --video: the plan renders only the light box; choose one")
     if args.plan:
         check_writable(args.out)
         plan = plan_mosaic(args.out, cfg, args.sensor, args.sensor_seed, progress=not args.quiet)
@@ -53,6 +55,9 @@ def _mosaic(args) -> int:
     if args.video is not None:
         from camarray.apps.mosaic.video import MIN_VIDEO_FRAMES, run_mosaic_video  # noqa: PLC0415
 
+        if args.no_peers:
+            raise ConfigError("--no-peers: the video has no comparison with OpenCV's stitching; leave it out with "
+                              "--video")
         if args.video < MIN_VIDEO_FRAMES:
             raise ConfigError(f"--video {args.video}: a video needs at least {MIN_VIDEO_FRAMES} frames; use e.g. "
                               "--video 8")

@@ -39,9 +39,9 @@ METHODS = ("uniform", "metered", "four-exposure")
 METER_TARGET_DN = 110.0  #: a metered camera's mean, DN: mid-range of the usable 16–240 (CVPR04 §3.4)
 METER_ITERATIONS = 5  #: captures per camera to settle its exposure
 #: video auto-exposure changes a camera's exposure only when the change brings its frame's mean at least this
-#: many stops closer to the target: a deadband, as camera AE loops have, so that a passing object does not make
-#: the exposures (and the mosaic's brightness) flicker frame to frame, and wider than half of any 205 µs step,
-#: so that a short exposure (1 ↔ 2 steps is a whole stop) cannot oscillate; a third of a stop, the usual AE step
+#: many stops closer to the target (a third of a stop, the usual AE step): a mean that drifts by less — a
+#: passing object, noise — keeps the exposure, so the mosaic's brightness does not flicker frame to frame; and
+#: since a step must bring the mean *closer*, a short exposure (1 ↔ 2 steps is a whole stop) cannot oscillate
 METER_DEADBAND_STOPS = 1.0 / 3.0
 #: SIG05 §4.1, fig. 7: "one of four exposure times (0.20ms, 0.62ms, 1.4ms, and 3.07ms)": 1, 3, 7, 15 steps
 FOUR_EXPOSURE_STEPS = ((1, 3), (7, 15))

@@ -70,10 +70,9 @@ from simulator.capture import ensure_capture
 from simulator.config import CaptureConfig
 from simulator.constants import NATIVE_RESOLUTION, NATIVE_ROW_TIME_S
 
-__all__ = ["run_mosaic_video", "VIDEO_METHODS", "VIDEO_VEHICLE_SPEED_M_S", "MIN_VIDEO_FRAMES"]
+__all__ = ["run_mosaic_video", "VIDEO_METHODS", "MIN_VIDEO_FRAMES"]
 
 VIDEO_METHODS = ("metered", "four-exposure")  #: the meterings the video records (uniform is the stills' baseline)
-VIDEO_VEHICLE_SPEED_M_S = 20.0  #: the car's speed (72 km/h): 0.67 m a frame, about 55 mosaic pixels at 97 m
 MIN_VIDEO_FRAMES = 2
 #: the truth's instant in each frame: the cameras' middle rows' start of exposure (a rolling shutter reads the
 #: rows out over 24.6 ms, so a mosaic frame is no one instant; the car's rows are near the middle of theirs)
@@ -83,7 +82,8 @@ _log = logger("mosaic --video")
 
 
 def video_config(base: CaptureConfig, frames: int) -> CaptureConfig:
-    """The vista with the car (at its speed unless the user set one), ``frames`` frames, every camera at once."""
+    """The vista with the car (at the scene's default 20 m/s, :class:`scenes.vista.VistaConfig`, unless the user
+    set a speed), ``frames`` frames, every camera at once."""
     params = {"vehicle": True, **dict(base.scene_params)}
     return dataclasses.replace(base, duration_s=frames / base.timing.fps, scene_params=params,
                                timing=dataclasses.replace(base.timing, trigger="synchronous"))
@@ -101,8 +101,9 @@ def run_mosaic_video(out: str, base: CaptureConfig, frames: int, preset: str = D
     cal = calibrate_mount(paths, preset, sensor_seed)
     reg = register_mount(paths, cal, preset, sensor_seed)
     clock = {"calibration_and_registration_s": time.perf_counter() - t0}
-    steps = _meter(cfg, paths["metering"], preset, sensor_seed, progress)
     t = time.perf_counter()
+    steps = _meter(cfg, paths["metering"], preset, sensor_seed, progress)
+    clock["metering_s"], t = time.perf_counter() - t, time.perf_counter()
     hosts = {}
     for m in VIDEO_METHODS:
         _log(f"{m}: rendering {frames} frames of the {cfg.scene} with the car through {cfg.rig.camera_count} "
@@ -289,14 +290,16 @@ def _lines(scores: dict) -> list[str]:
               "exposures over the frames." for m in VIDEO_METHODS],
             "", "Metered: each camera's exposure metered before recording, on the first frame with the car parked, "
             "then locked: a moving scene's light depends on each row's exposure, so the capture is rendered at "
-            "the metered exposures. Beside it, what a following auto-exposure (one metering step per frame, held "
-            "while the mean stays within a third of a stop of the target) would have asked for after each frame. "
+            "the metered exposures. Beside it, what a following auto-exposure (one metering step per frame, taken "
+            "only when it brings the mean a third of a stop closer to the target) would have asked for after each "
+            "frame. "
             "Four-exposure: the designed 1/3/7/15-step tiling. The truth: a global shutter at the instant "
             "the cameras' middle rows start their exposure; the cameras' rolling shutters put the car's rows up to "
             f"half a readout ({1e3 * TRUTH_PHASE_S:.1f} ms, {scores['vehicle_speed_m_s'] * TRUTH_PHASE_S:.2f} m of the "
             "car's travel) from it, which the scores count as error.",
             f"Time (s): calibration and registration {c['calibration_and_registration_s']:.0f} (their renders "
-            f"included, reused when present), the video's renders {c['render_s']:.0f}, frames {c['frames_s']:.0f}; "
+            f"included, reused when present), metering on the parked frame {c['metering_s']:.0f} (its render "
+            f"included), the video's renders {c['render_s']:.0f}, frames {c['frames_s']:.0f}; "
             f"total {c['total_s']:.0f}.",
             "", f"video.mp4 (played at {PLAYBACK_FPS:g} fps): metered | four-exposure / truth | four-exposure's "
             "|log₂ error| (one Reinhard tone map "
