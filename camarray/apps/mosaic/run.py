@@ -164,11 +164,7 @@ def run_mosaic(out: str, base: CaptureConfig, preset: str = DEFAULT_SENSOR, sens
     _log(f"mosaic {size[0]}x{size[1]}; rendering the truth through a virtual wide camera")
     ensure_capture(truth_config(cfg, K, size), paths["truth"], progress, ground_truth=False)
     clock["truth_render_s"] = time.perf_counter() - t
-    seen = exposures_seen(steps["four-exposure"], reg, K, size, host.resolution)
-    tiling = in_truth_pixels(paths["capture"], reg.rotations, reg.intrinsics, K, seen, size)
-    four = len({s for row in FOUR_EXPOSURE_STEPS for s in row})
-    regions = {FOUR_REGION: tiling == four,
-               BORDER_REGION: (tiling >= 1) & (tiling < four)}
+    regions, seen = tiling_regions(paths["capture"], steps["four-exposure"], reg, K, size, host.resolution)
     scores, truth, aligned = score_mosaics(paths["truth"], paths["capture"], reg.rotations, reg.intrinsics, K,
                                            {m: (v.irradiance, v.weight, v.coverage) for m, v in mosaics.items()},
                                            reg.adjusted, regions)
@@ -176,15 +172,13 @@ def run_mosaic(out: str, base: CaptureConfig, preset: str = DEFAULT_SENSOR, sens
                                             irradiance["metered"][0])
     scores["lens_calibration"] = score_lens_calibration(paths["capture"], cal.lenses)
     scores["insets"] = score_insets(paths["truth"], paths["capture"], truth, {m: aligned[m] for m in METHODS})
-    clipped = {m: in_truth_pixels(paths["capture"], reg.rotations, reg.intrinsics, K,
-                                  clipped_share(frames[m], reg, K, size, cal.lenses, cal.focal), size)
-               for m in METHODS}
+    clipped = {m: clipped_in_truth(paths["capture"], frames[m], reg, cal, K, size) for m in METHODS}
     if compare:
         scores["peers"], peer, default = _compare_peers(host, paths, frames["metered"], irradiance["metered"], cal, K,
                                                         size, clock)
         _write_peers(out, truth, (aligned["metered"], clipped["metered"]), peer, default)
     scores.update({"mosaic_size": list(size), "design_size": list(design_size(host)),
-                   "four_exposure_tiling_gaps": tiling_gaps(seen, four),
+                   "four_exposure_tiling_gaps": tiling_gaps(seen, FOUR_EXPOSURES),
                    "registered_cameras": len(reg.adjusted), "matched_pairs": reg.pairs, "nominal_focal_px": cal.focal,
                    "matches": reg.matches, "exposure_steps": {m: {str(k): s for k, s in st.items()}
                                                               for m, st in steps.items()},
@@ -261,8 +255,7 @@ def _compare_peers(host: ArrayHost, paths: dict, frames: dict, metered: tuple[di
     clock["opencv_default_s"] = time.perf_counter() - t
     expert = opencv[EXPERT_ADJUSTER]
     peers, aligned = _score_peers(paths, K, registrations, default, composite_mosaic(*metered, cal, expert, K, size))
-    clipped = in_truth_pixels(paths["capture"], expert.rotations, expert.intrinsics, K,
-                              clipped_share(frames, expert, K, size, cal.lenses, cal.focal), size)
+    clipped = clipped_in_truth(paths["capture"], frames, expert, cal, K, size)
     return peers, (aligned, clipped), default
 
 
@@ -322,6 +315,28 @@ def _score_peers(paths: dict, K: np.ndarray, registrations: dict[str, Registrati
         row["panorama_size"] = [int(default.panorama.shape[1]), int(default.panorama.shape[0])]
     out["OpenCV Stitcher (default)"] = row
     return out, aligned["metered"]
+
+
+FOUR_EXPOSURES = len({s for row in FOUR_EXPOSURE_STEPS for s in row})  #: the tiling's distinct exposures (4)
+
+
+def tiling_regions(capture_dir: str, four: dict[int, int], reg: Registration, K: np.ndarray,
+                   size: tuple[int, int], resolution: tuple[int, int]) -> tuple[dict, np.ndarray]:
+    """The four-exposure tiling's interior and its border as truth-pixel masks ({:data:`FOUR_REGION`,
+    :data:`BORDER_REGION`}), and the distinct exposures seen at each mosaic pixel (``four``: each camera's
+    steps), for the cameras of ``capture_dir``."""
+    seen = exposures_seen(four, reg, K, size, resolution)
+    tiling = in_truth_pixels(capture_dir, reg.rotations, reg.intrinsics, K, seen, size)
+    return {FOUR_REGION: tiling == FOUR_EXPOSURES,
+            BORDER_REGION: (tiling >= 1) & (tiling < FOUR_EXPOSURES)}, seen
+
+
+def clipped_in_truth(capture_dir: str, frames: dict, reg: Registration, cal: _Calibration, K: np.ndarray,
+                     size: tuple[int, int]) -> np.ndarray:
+    """The share of the cameras seeing each pixel that recorded it saturated (:func:`clipped_share`), in the
+    truth camera's pixels: the display rule's input."""
+    return in_truth_pixels(capture_dir, reg.rotations, reg.intrinsics, K,
+                           clipped_share(frames, reg, K, size, cal.lenses, cal.focal), size)
 
 
 def composite_mosaic(E: dict, w: dict, cal: _Calibration, reg: Registration, K: np.ndarray, size: tuple[int, int],

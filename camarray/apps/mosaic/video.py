@@ -32,17 +32,18 @@ import numpy as np
 
 from camarray.apps.common import logger, markdown_table
 from camarray.apps.mosaic.run import (
-    BORDER_REGION,
     ERROR_SCALE_STOPS,
     FOUR_REGION,
     PICTURE_STEP,
     calibrate_mount,
+    clipped_in_truth,
     composite_mosaic,
     error_grey,
     error_tile,
     mount_holes,
     register_mount,
     render_targets,
+    tiling_regions,
     truth_config,
 )
 from camarray.apps.pictures import (
@@ -54,11 +55,8 @@ from camarray.apps.pictures import (
     write_scores,
 )
 from camarray.cameras.host import ArrayHost
-from evaluation.mosaic import LUMA, brightness_drift_stops, in_truth_pixels, score_mosaics
+from evaluation.mosaic import LUMA, brightness_drift_stops, score_mosaics
 from pipeline.mosaic.stitch import (
-    FOUR_EXPOSURE_STEPS,
-    clipped_share,
-    exposures_seen,
     follow_exposures,
     meter,
     mosaic_camera,
@@ -114,7 +112,8 @@ def run_mosaic_video(out: str, base: CaptureConfig, frames: int, preset: str = D
     _log(f"the truth: {frames} frames of a virtual wide camera, {size[0]}x{size[1]}")
     ensure_capture(_video_truth_config(cfg, K, size), paths["truth"], progress, ground_truth=False)
     clock["render_s"], t = time.perf_counter() - t, time.perf_counter()
-    regions = _regions(paths, hosts["four-exposure"], reg, K, size, steps["four-exposure"])
+    regions, _ = tiling_regions(paths["four-exposure"], steps["four-exposure"], reg, K, size,
+                                hosts["four-exposure"].resolution)
     per_frame, pictures = [], []
     for f in range(frames):
         _log(f"frame {f + 1} of {frames}: capturing, compositing and scoring")
@@ -155,14 +154,6 @@ def _video_truth_config(cfg: CaptureConfig, K: np.ndarray, size: tuple[int, int]
     return dataclasses.replace(truth, timing=timing, render=dataclasses.replace(truth.render, static_reuse=True))
 
 
-def _regions(paths: dict, host: ArrayHost, reg, K: np.ndarray, size: tuple[int, int], four: dict) -> dict:
-    """The four-exposure tiling's interior and its border, in the truth camera's pixels (fixed: the mount is)."""
-    seen = exposures_seen(four, reg, K, size, host.resolution)
-    tiling = in_truth_pixels(paths["four-exposure"], reg.rotations, reg.intrinsics, K, seen, size)
-    n = len({s for row in FOUR_EXPOSURE_STEPS for s in row})
-    return {FOUR_REGION: tiling == n, BORDER_REGION: (tiling >= 1) & (tiling < n)}
-
-
 def _frame(f: int, hosts: dict, steps: dict, cal, reg, K: np.ndarray, size: tuple[int, int], paths: dict,
            regions: dict) -> tuple[dict, dict]:
     """Frame ``f`` of each metering's capture, composited and scored: its scores (with the exposure changes a
@@ -178,8 +169,7 @@ def _frame(f: int, hosts: dict, steps: dict, cal, reg, K: np.ndarray, size: tupl
         asked[m] = sum(following[k] != steps[m][k] for k in steps[m])
         mosaic = composite_mosaic(*cal.irradiance(frames, steps[m]), cal, reg, K, size)
         mosaics[m] = (mosaic.irradiance, mosaic.weight, mosaic.coverage)
-        clipped[m] = in_truth_pixels(paths[m], reg.rotations, reg.intrinsics, K,
-                                     clipped_share(frames, reg, K, size, cal.lenses, cal.focal), size)[s, s]
+        clipped[m] = clipped_in_truth(paths[m], frames, reg, cal, K, size)[s, s]
         luma[m] = np.where(mosaic.weight > 1e-3, np.nan_to_num(mosaic.irradiance) @ LUMA, np.nan)[s, s]
     scores, truth, aligned = score_mosaics(paths["truth"], paths["metered"], reg.rotations, reg.intrinsics, K,
                                            mosaics, reg.adjusted, regions, frame=f)
