@@ -7,8 +7,8 @@ demo: setup
 test: setup
 	.venv/bin/ruff check common scenes simulator sensors pipeline evaluation camarray tests
 	.venv/bin/lint-imports
-	.venv/bin/python -m pytest -q -n 2 --dist loadfile --durations=15  # pytest-xdist: one test file per process, 2 cores; the 15 slowest tests listed
+	.venv/bin/python -m pytest -q -n 2 --dist loadfile --no-loadscope-reorder --durations=15  # pytest-xdist: one test file per process, 2 cores, the long files first (tests/conftest.py); the 15 slowest tests listed
 test-fast: setup  # the suite without the tests marked slow (the end-to-end runs): for a quick check while working
-	.venv/bin/python -m pytest -q -n 2 --dist loadfile -m "not slow" --durations=15
+	.venv/bin/python -m pytest -q -n 2 --dist loadfile --no-loadscope-reorder -m "not slow" --durations=15
 bench: setup
 	.venv/bin/camarray bench render

@@ -22,11 +22,12 @@ import sys
 
 from common.errors import ConfigError
 
-__all__ = ["DEFAULT_VARIANT", "VARIANT_ENV", "MIN_LLVM_MAJOR", "requested_variant", "backend_of", "find_libllvm",
-           "prepare_llvm", "kernels_available", "jit_arrays"]
+__all__ = ["DEFAULT_VARIANT", "VARIANT_ENV", "THREADS_ENV", "MIN_LLVM_MAJOR", "requested_variant", "backend_of",
+           "find_libllvm", "prepare_llvm", "kernels_available", "jit_arrays", "requested_threads", "apply_thread_count"]
 
 DEFAULT_VARIANT = "llvm_ad_rgb"  #: Mitsuba's vectorised CPU variant, with automatic differentiation
 VARIANT_ENV = "CAMARRAY_VARIANT"  #: e.g. ``cuda_ad_rgb`` to render and reconstruct on a GPU
+THREADS_ENV = "CAMARRAY_THREADS"  #: Dr.Jit's worker threads in this process (unset: one per core)
 MIN_LLVM_MAJOR = 16  #: the first libLLVM that Dr.Jit 1.5 runs on (docs/notes/mitsuba.md)
 _BACKENDS = ("llvm", "cuda")  #: a variant's prefix → Dr.Jit's array module ``drjit.<prefix>``
 _SEARCH_GLOBS = (
@@ -78,6 +79,26 @@ def prepare_llvm() -> str | None:
     return lib
 
 
+def requested_threads() -> int | None:
+    """``CAMARRAY_THREADS``: how many threads Dr.Jit may run this process's kernels on, or ``None`` (unset: one
+    per core, Dr.Jit's own default). Processes that share the cores set it — a dataset's task processes, the
+    test suite's workers — so that their thread pools do not spin against each other."""
+    text = os.environ.get(THREADS_ENV)
+    if not text:
+        return None
+    if not text.isdigit() or int(text) < 1:
+        raise ConfigError(f"{THREADS_ENV}={text}: give a whole number of threads, at least 1, or unset it to use "
+                          "every core")
+    return int(text)
+
+
+def apply_thread_count(dr) -> None:
+    """Give Dr.Jit the thread count of :func:`requested_threads`, if one is asked for."""
+    threads = requested_threads()
+    if threads is not None and dr.thread_count() != threads:
+        dr.set_thread_count(threads)
+
+
 def kernels_available(variant: str | None = None) -> bool:
     """Whether the compiled reconstruction kernels can run on the requested back end: a libLLVM ≥ 16 for LLVM
     (prepared as a side effect), always for CUDA (:func:`jit_arrays` refuses a machine without a GPU)."""
@@ -101,4 +122,5 @@ def jit_arrays(variant: str | None = None):
     if not dr.has_backend(getattr(dr.JitBackend, backend.upper())):
         raise ConfigError(f"{VARIANT_ENV}={variant} asks for Dr.Jit's {backend.upper()} back end, which this "
                           f"machine does not have: unset {VARIANT_ENV} for the default {DEFAULT_VARIANT}")
+    apply_thread_count(dr)
     return dr, importlib.import_module(f"drjit.{backend}")

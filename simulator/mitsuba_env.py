@@ -14,7 +14,14 @@ from types import ModuleType
 
 import numpy as np
 
-from common.jit import DEFAULT_VARIANT, MIN_LLVM_MAJOR, backend_of, prepare_llvm, requested_variant
+from common.jit import (
+    DEFAULT_VARIANT,
+    MIN_LLVM_MAJOR,
+    apply_thread_count,
+    backend_of,
+    prepare_llvm,
+    requested_variant,
+)
 
 __all__ = ["choose_variant", "load_mitsuba", "to_jit"]
 
@@ -50,6 +57,9 @@ def load_mitsuba(prefer: str = DEFAULT_VARIANT) -> tuple[ModuleType, str]:
     import mitsuba as mi  # noqa: PLC0415 — deliberately late: the environment must be set first
 
     mi.set_variant(variant)
+    import drjit as dr  # noqa: PLC0415 — loaded by Mitsuba's variant above
+
+    apply_thread_count(dr)
     _loaded = (mi, variant)
     return _loaded
 

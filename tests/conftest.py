@@ -11,7 +11,23 @@ import sys
 import numpy as np
 import pytest
 
+from common.jit import THREADS_ENV
 from simulator.config import CaptureConfig, RenderConfig, RigConfig, TimingConfig
+
+# pytest-xdist's workers share the cores: each worker, and every camarray process its tests start, gets its share
+# of Dr.Jit threads instead of one per core, so that the thread pools do not spin against each other (measured on
+# 2 cores, -n 2, test_refocus.py + test_interpolate.py: 103 s with one thread each, 115–125 s with two).
+if os.environ.get("PYTEST_XDIST_WORKER") and not os.environ.get(THREADS_ENV):
+    _workers = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
+    os.environ[THREADS_ENV] = str(max(1, (os.cpu_count() or 1) // _workers))
+
+
+def pytest_collection_modifyitems(config, items):
+    """Files with a test marked slow (the end-to-end runs) first, each file's tests in their own order: with
+    ``--dist loadfile --no-loadscope-reorder`` (make test) the long files start at once, and the many short ones
+    fill both workers at the end, instead of one long file running alone after the rest."""
+    slow_files = {item.path for item in items if item.get_closest_marker("slow")}
+    items.sort(key=lambda item: item.path not in slow_files)  # stable: file order and test order kept
 
 
 def tree_bytes(root: str) -> dict[str, bytes]:

@@ -9,6 +9,7 @@ import sys
 
 import numpy as np
 import pytest
+from conftest import run_main
 
 CAMARRAY = [sys.executable, "-m", "camarray.cli"]
 
@@ -103,21 +104,21 @@ def test_camera_without_target_is_excluded(calibrated, tmp_path):
     assert sum(c["status"] == "ok" for c in cal["cameras"].values()) == 5
 
 
-def test_capture_without_targets(tmp_path):
+def test_capture_without_targets(tmp_path, capfd):  # refusals, in-process (camarray.cli.main)
     empty = tmp_path / "nothing"
-    p = subprocess.run([*CAMARRAY, "calibrate", str(empty), "--new", "--use-existing"], capture_output=True, text=True)
+    p = run_main(["calibrate", str(empty), "--new", "--use-existing"], capfd)
     lines = [x for x in p.stderr.splitlines() if x.strip()]
     assert p.returncode == 2 and len(lines) == 1 and "no complete checkerboard target capture" in lines[0]
     for state, path in (("does not exist", tmp_path / "typo"), ("is empty", tmp_path / "empty")):
         if state == "is empty":
             path.mkdir()
-        p = subprocess.run([*CAMARRAY, "calibrate", str(path)], capture_output=True, text=True)
+        p = run_main(["calibrate", str(path)], capfd)
         lines = [x for x in p.stderr.splitlines() if x.strip()]  # refused at once: nothing rendered
         assert p.returncode == 2 and len(lines) == 1 and state in lines[0] and "add --new" in lines[0], p.stderr
         assert not os.path.exists(path / "targets")
     (tmp_path / "junk").mkdir()
     (tmp_path / "junk" / "notes.txt").write_text("x")
-    p = subprocess.run([*CAMARRAY, "calibrate", str(tmp_path / "junk")], capture_output=True, text=True)
+    p = run_main(["calibrate", str(tmp_path / "junk")], capfd)
     assert p.returncode == 2 and "neither a camarray capture nor empty" in p.stderr
     assert not os.path.exists(tmp_path / "junk" / "calibration.json")
 

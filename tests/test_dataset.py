@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 import pytest
-from conftest import dataset_cli, tree_bytes
+from conftest import dataset_cli, run_main, tree_bytes
 
 from camarray.dataset.config import load_dataset_config
 from common.errors import ConfigError, SensorError
@@ -76,9 +76,9 @@ def test_samples_are_every_combination_with_seeds_drawn_from_the_root_and_their_
     (CONFIG + "\n[pipeline]\nsap = 1\n", "[pipeline] sap = 1: give true or false"),
     (CONFIG.replace('name = "fan"', 'name = "fan"\nrigs = ["grid-2x2"]'), "no [[rig]] is labelled 'grid-2x2'"),
 ])
-def test_a_bad_config_is_refused_in_one_line_before_anything_is_written(tmp_path, text, needle):
+def test_a_bad_config_is_refused_in_one_line_before_anything_is_written(tmp_path, capfd, text, needle):
     out = tmp_path / "out"
-    proc = dataset_cli(_write(tmp_path, text), "--out", str(out))
+    proc = run_main(["dataset", _write(tmp_path, text), "--out", str(out), "--quiet"], capfd)  # in-process
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("camarray: error:") and needle in lines[0], proc.stderr

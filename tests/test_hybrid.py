@@ -109,7 +109,7 @@ def test_room_scene_has_its_subjects_at_their_depths():
 
 
 @pytest.mark.slow
-def test_camarray_hybrid_end_to_end_on_a_small_rig(tmp_path):
+def test_camarray_hybrid_end_to_end_on_a_small_rig(tmp_path, capfd):
     """16 cameras: the hybrid keeps the single camera's background and the short aperture's sharp fan, so it
     beats the long single camera on the fan (motion blur), the short synthetic aperture on the background
     (defocus) and the short single camera on the background (noise)."""
@@ -130,7 +130,7 @@ def test_camarray_hybrid_end_to_end_on_a_small_rig(tmp_path):
     assert (out / "hybrid.png").stat().st_size > 50_000
     # the truth firewall: the pipeline's part, from a copy holding only the host's data (the calibration and
     # both captures' streamed frames), makes the same pictures as from the full run directory
-    from conftest import host_side_only
+    from conftest import host_side_only, run_main
 
     from camarray.apps.aperture.hybrid import host_pictures
 
@@ -143,8 +143,7 @@ def test_camarray_hybrid_end_to_end_on_a_small_rig(tmp_path):
         np.testing.assert_array_equal(picture, b["pictures"][name], err_msg=name)
     for args, message in ((["fan"], "scored on the room scene"), (["--trigger", "staggered"], "synchronous"),
                           (["--long", "0.05002"], "longer than the frame period")):
-        bad = subprocess.run([*CAMARRAY, "hybrid", *args, "--out", str(tmp_path / "x")], capture_output=True,
-                             text=True)
+        bad = run_main(["hybrid", *args, "--out", str(tmp_path / "x")], capfd)  # in-process
         assert bad.returncode == 2 and message in bad.stderr and "Traceback" not in bad.stderr, bad.stderr
 
 

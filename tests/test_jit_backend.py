@@ -3,6 +3,7 @@ requested variant, LLVM by default (issue 28, item 4)."""
 
 from __future__ import annotations
 
+import os
 import pathlib
 import re
 
@@ -62,3 +63,23 @@ def test_the_kernels_follow_the_requested_backend(monkeypatch):
     else:  # no GPU: one line that says so and how to go back, never a crash
         with pytest.raises(ConfigError, match=r"CAMARRAY_VARIANT=cuda_ad_rgb .* unset CAMARRAY_VARIANT"):
             kernels._dr()
+
+
+def test_the_thread_count_is_asked_for_in_the_environment(monkeypatch):
+    """CAMARRAY_THREADS sets Dr.Jit's threads (the suite's workers and a dataset's tasks share the cores); a bad
+    value is one ConfigError that names it; unset leaves Dr.Jit's own default."""
+    import subprocess
+    import sys
+
+    monkeypatch.delenv(jit.THREADS_ENV, raising=False)
+    assert jit.requested_threads() is None
+    for bad in ("0", "two", "-1"):
+        monkeypatch.setenv(jit.THREADS_ENV, bad)
+        with pytest.raises(ConfigError, match=f"{jit.THREADS_ENV}={bad}: give a whole number"):
+            jit.requested_threads()
+    script = ("from simulator.mitsuba_env import load_mitsuba; load_mitsuba(); import drjit as dr; "
+              "print(dr.thread_count())")
+    for threads in ("1", "3"):
+        env = {**os.environ, jit.THREADS_ENV: threads}
+        p = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env, cwd=ROOT)
+        assert p.returncode == 0 and p.stdout.split()[-1] == threads, p.stderr[-2000:]

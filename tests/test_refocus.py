@@ -3,7 +3,14 @@ combiners, and bad input."""
 
 import numpy as np
 import pytest
-from conftest import SMALL_RIG, assert_traced, copy_calibration, host_side_only, require_chromium
+from conftest import (
+    SMALL_RIG,
+    assert_traced,
+    copy_calibration,
+    host_side_only,
+    require_chromium,
+    run_main,
+)
 
 from common.errors import SensorError
 from pipeline.aperture.refocus import FocalPlane, combine, refocus_homographies
@@ -156,20 +163,14 @@ def test_refocus_runs_with_every_truth_file_deleted(calibrated_capture, tmp_path
     (["--depth", "3", "--stack", "2,4,3"], "exactly one of"),
     (["--depth", "3", "--combine", "max"], "choose one of mean, median"),
 ])
-def test_refocus_bad_input_gets_one_line_errors(calibrated_capture, tmp_path, args, needle):
-    import subprocess
-
-    p = subprocess.run([*CAMARRAY, "refocus", str(calibrated_capture), *args, "--out", str(tmp_path / "x.png")],
-                       capture_output=True, text=True)
+def test_refocus_bad_input_gets_one_line_errors(calibrated_capture, tmp_path, capfd, args, needle):
+    p = run_main(["refocus", str(calibrated_capture), *args, "--out", str(tmp_path / "x.png")], capfd)
     assert p.returncode == 2 and needle in p.stderr and "Traceback" not in p.stderr, p.stderr
     assert not (tmp_path / "x.png").exists()
 
 
-def test_refocus_without_a_calibration_says_how_to_make_one(tmp_path):
-    import subprocess
-
-    p = subprocess.run([*CAMARRAY, "refocus", str(tmp_path), "--depth", "3", "--out", str(tmp_path / "x.png")],
-                       capture_output=True, text=True)
+def test_refocus_without_a_calibration_says_how_to_make_one(tmp_path, capfd):
+    p = run_main(["refocus", str(tmp_path), "--depth", "3", "--out", str(tmp_path / "x.png")], capfd)
     assert p.returncode == 2 and "camarray calibrate" in p.stderr and "Traceback" not in p.stderr, p.stderr
 
 
@@ -335,7 +336,7 @@ def test_matted_refocus_with_every_matte_one_is_the_plain_mean():
 
 
 @pytest.mark.slow
-def test_camarray_sap_foliage_end_to_end_on_a_small_rig(tmp_path):
+def test_camarray_sap_foliage_end_to_end_on_a_small_rig(tmp_path, capfd):
     """The whole matted-aperture chain on 6 cameras and 6 frames: renders, calibration, sensors, mattes,
     pictures and scores; more of the hidden subject is reached by the matted aperture than one camera sees."""
     import json
@@ -378,7 +379,7 @@ def test_camarray_sap_foliage_end_to_end_on_a_small_rig(tmp_path):
         np.testing.assert_array_equal(full["mattes"][k], host_only["mattes"][k])
     for name in ("plain_sap", "matted_sap"):
         np.testing.assert_array_equal(full[name][0], host_only[name][0])
-    bad = subprocess.run([*CAMARRAY, "sap", "fan", "--out", str(tmp_path / "x")], capture_output=True, text=True)
+    bad = run_main(["sap", "fan", "--out", str(tmp_path / "x")], capfd)  # in-process
     assert bad.returncode == 2 and "only the foliage scene" in bad.stderr and "Traceback" not in bad.stderr
 
 

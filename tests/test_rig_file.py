@@ -8,6 +8,7 @@ import sys
 
 import numpy as np
 import pytest
+from conftest import run_main
 
 from common.errors import ConfigError
 from simulator.config import RigConfig, TimingConfig, capture_config_from_dict, to_dict
@@ -116,23 +117,21 @@ def test_a_rig_file_sets_poses_lenses_exposures_and_phases(tmp_path):
     ("[[camera]]\nposition_m = [0, 0, 0]\nexposure_s = 0.0003\n", "not a positive multiple of 205 µs"),
     ("[[camera]\n", "is not valid TOML"),
 ])
-def test_bad_rig_files_get_one_line_errors(tmp_path, text, needle):
+def test_bad_rig_files_get_one_line_errors(tmp_path, capfd, text, needle):
     path = tmp_path / "bad.toml"
     path.write_text(text)
-    p = subprocess.run([*CAMARRAY, "render", "fan", "--rig", str(path), "--resolution", "32x24", "--out",
-                        str(tmp_path / "out")], capture_output=True, text=True)
+    p = run_main(["render", "fan", "--rig", str(path), "--resolution", "32x24", "--out", str(tmp_path / "out")], capfd)
     assert p.returncode == 2 and needle in p.stderr and "Traceback" not in p.stderr, p.stderr
     assert len(p.stderr.strip().splitlines()) == 1 and not (tmp_path / "out").exists()
 
 
-def test_synchronous_triggers_fire_every_camera_at_once_and_the_high_speed_chain_refuses_them(tmp_path):
+def test_synchronous_triggers_fire_every_camera_at_once_and_the_high_speed_chain_refuses_them(tmp_path, capfd):
     timing = TimingConfig(trigger="synchronous")
     frames = frame_timings(timing, list(range(6)), 48, 2 / 30, np.random.default_rng(0))
     for f in (0, 1):
         commanded = [t.commanded_s for t in frames if t.frame == f]
         assert len(commanded) == 6 and np.ptp(commanded) == 0 and commanded[0] == pytest.approx(f / 30)
-    p = subprocess.run([*CAMARRAY, "run", "fan", "--trigger", "synchronous", "--out", str(tmp_path / "r")],
-                       capture_output=True, text=True)
+    p = run_main(["run", "fan", "--trigger", "synchronous", "--out", str(tmp_path / "r")], capfd)
     assert p.returncode == 2 and "--trigger staggered" in p.stderr and "Traceback" not in p.stderr, p.stderr
 
 

@@ -165,7 +165,7 @@ def test_reuse_matches_uniform_render_on_the_moving_shadow():
     assert_same_in_expectation(shadow_scene(cfg.duration_s), cfg)
 
 
-@pytest.mark.parametrize("name, duration_s", [("fan", 0.05), ("balloon", 0.05)])
+@pytest.mark.parametrize("name, duration_s", [("fan", 0.05), pytest.param("balloon", 0.05, marks=pytest.mark.slow)])
 def test_reuse_matches_uniform_render(name, duration_s):
     cfg = one_camera(resolution=(80, 60), duration_s=duration_s)
     cfg = dataclasses.replace(cfg, scene=name)
@@ -183,7 +183,7 @@ def test_static_light_reuse_matches_uniform_render_on_the_moving_shadow():
     assert_same_in_expectation(shadow_scene(cfg.duration_s), cfg)
 
 
-@pytest.mark.parametrize("name", ["fan", "balloon"])
+@pytest.mark.parametrize("name", ["fan", pytest.param("balloon", marks=pytest.mark.slow)])
 def test_static_light_reuse_matches_uniform_render(name):
     cfg = one_camera(resolution=(80, 60), duration_s=0.05, static_light_reuse=True)
     cfg = dataclasses.replace(cfg, scene=name)

@@ -37,6 +37,7 @@ import time
 
 from camarray.dataset.config import DatasetSpec, Sample
 from common.errors import ConfigError
+from common.jit import THREADS_ENV
 from common.jsonio import read_json, write_json
 from common.progress import progress_bar
 from simulator.config import to_dict
@@ -150,7 +151,7 @@ def connect(workers: int, scheduler: str | None, cluster: dict | None = None,
 
 def run_task(kind: str, payload: dict, threads: int) -> dict:
     """Run one dataset task in a fresh Python process (one render per process); return its report."""
-    env = {**os.environ, "CAMARRAY_TASK_THREADS": str(threads),  # Dr.Jit's and OpenCV's (camarray.dataset.task)
+    env = {**os.environ, THREADS_ENV: str(threads),  # Dr.Jit's and OpenCV's (camarray.dataset.task)
            **{v: str(threads) for v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}}
     t0 = time.perf_counter()
     proc = subprocess.run([sys.executable, "-m", "camarray.dataset.task", kind], input=json.dumps(payload),

@@ -3,7 +3,8 @@
 ``part`` renders one part of a sample's capture (:func:`simulator.parts.render_part`); ``finish`` assembles
 the sample's capture from its parts, runs the sensor pass, draws the preview and writes ``sample.json`` with
 ``"complete": true`` — last, atomically. Prints one JSON line (its report) on success; on failure one line on
-stderr and exit status 1. ``CAMARRAY_TASK_THREADS`` sets Dr.Jit's thread count (one worker, one core).
+stderr and exit status 1. ``CAMARRAY_THREADS`` (:data:`common.jit.THREADS_ENV`) sets Dr.Jit's and OpenCV's thread count (one
+worker, one core).
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import shutil
 import sys
 import time
 
+from common.jit import requested_threads
 from common.jsonio import write_json
 from simulator.config import capture_config_from_dict
 
@@ -24,13 +26,10 @@ __all__ = ["main"]
 def _threads(variant: str) -> None:
     from simulator.mitsuba_env import load_mitsuba  # noqa: PLC0415 — sets the environment before Dr.Jit loads
 
-    load_mitsuba(variant)
+    load_mitsuba(variant)  # Dr.Jit's threads: CAMARRAY_THREADS, which run_task sets
     import cv2  # noqa: PLC0415
-    import drjit as dr  # noqa: PLC0415
 
-    threads = int(os.environ.get("CAMARRAY_TASK_THREADS", "1"))
-    dr.set_thread_count(threads)
-    cv2.setNumThreads(threads)
+    cv2.setNumThreads(requested_threads() or 1)
 
 
 def part(payload: dict) -> dict:
