@@ -62,6 +62,9 @@ def electrons(cam: CameraSensor, mu_photo: np.ndarray, exposure_s: float,
     return e
 
 
+CDF_MARGIN = 1e-9  #: a CDF step decided from P(K ≤ k) − P(K = k) only this far from u: ~10⁶ × their rounding
+
+
 def poisson_by_inversion(u: np.ndarray, lam: np.ndarray) -> np.ndarray:
     """Poisson(λ) counts by inverting the CDF at one uniform ``u`` per pixel: the least k with P(K ≤ k) ≥ u
     (float64). Exact, and a continuous function of λ almost everywhere: a change of λ in its last bits — the
@@ -70,12 +73,29 @@ def poisson_by_inversion(u: np.ndarray, lam: np.ndarray) -> np.ndarray:
     ``Generator.poisson`` is a rejection sampler whose number of draws depends on λ: one changed decision and
     every later pixel of the frame, and every later noise draw, took other numbers (0.02–0.08 dB on the suite's
     small run between an AVX2 and an AVX-512 render). Start: the Cornish–Fisher quantile
-    λ + √λ·z + (z² − 1)/6, then steps of the exact CDF (``scipy.special.pdtr``) to the least k."""
+    λ + √λ·z + (z² − 1)/6, right at 98–99.9 % of the pixels; then steps of the exact CDF (``scipy.special.pdtr``)
+    to the least k.
+
+    The start is proven right with one exact CDF value, P(K ≤ k) ≥ u, and P(K ≤ k − 1) = P(K ≤ k) − P(K = k)
+    below u by more than :data:`CDF_MARGIN` (the probability from ``gammaln``, which costs a tenth of a
+    ``pdtr``); every other pixel takes the exact steps (:func:`_settle`), so the counts are those of the exact
+    steps everywhere (``tests/test_sensors.py`` compares them), in 0.6 of the time."""
     shape = np.shape(u)
     lam = np.broadcast_to(np.asarray(lam, np.float64), shape).ravel()
     u = np.asarray(u, np.float64).ravel()
     z = special.ndtri(np.clip(u, 1e-300, 1.0 - 2.0**-53))
     k = np.maximum(np.floor(lam + np.sqrt(lam) * z + (z * z - 1.0) / 6.0 + 0.5), 0.0)
+    at_k = special.pdtr(k, lam)
+    with np.errstate(divide="ignore", invalid="ignore"):  # λ = 0: log 0 = −inf, a probability of 0
+        below = at_k - np.exp(k * np.log(lam) - lam - special.gammaln(k + 1.0))
+    proven = (at_k >= u) & ((k == 0) | (below < u - CDF_MARGIN))
+    rest = np.flatnonzero(~proven)
+    k[rest] = _settle(k[rest], lam[rest], u[rest])
+    return k.reshape(shape)
+
+
+def _settle(k: np.ndarray, lam: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """From the start ``k``, exact steps of the CDF to the least k with P(K ≤ k) ≥ u."""
     idx = np.flatnonzero(k > 0)  # step down while P(K ≤ k − 1) ≥ u
     while idx.size:
         down = special.pdtr(k[idx] - 1.0, lam[idx]) >= u[idx]
@@ -86,7 +106,7 @@ def poisson_by_inversion(u: np.ndarray, lam: np.ndarray) -> np.ndarray:
     while idx.size:
         k[idx] += 1.0
         idx = idx[special.pdtr(k[idx], lam[idx]) < u[idx]]
-    return k.reshape(shape)
+    return k
 
 
 def _per_pixel(values, channels):

@@ -69,6 +69,27 @@ def test_poisson_by_inversion_draws_the_poisson_distribution(lam):
     assert chi2 < stats.chi2.ppf(1 - 1e-4, len(expected) - 1), (lam, chi2)
 
 
+def test_the_proven_start_gives_the_counts_of_the_exact_steps():
+    """The Cornish–Fisher start kept where one exact CDF value and P(K = k) prove it (sensors.model.
+    poisson_by_inversion) gives every count that the exact steps from that start give, at λ from 0 to a full
+    well and u down to 1e-12 and up to 1 − 1e-14 (the start is least sure there), and at the ends of a step:
+    u set to the CDF itself at the count."""
+    from scipy import special
+
+    from sensors.model import _settle, poisson_by_inversion
+
+    rng = np.random.default_rng(5)
+    lam = np.concatenate([np.zeros(500), rng.random(20_000) * 3, rng.random(20_000) * 300, rng.random(20_000) * 4e4])
+    u = rng.random(lam.size)
+    u[::3] = rng.random(u[::3].size) * 1e-12
+    u[1::3] = 1 - rng.random(u[1::3].size) * 1e-14
+    edge = np.arange(lam.size) % 7 == 0  # u exactly at P(K ≤ k) for a count near the mean: a tie at the step
+    u[edge] = special.pdtr(np.floor(lam[edge]), lam[edge])
+    z = special.ndtri(np.clip(u, 1e-300, 1.0 - 2.0**-53))
+    start = np.maximum(np.floor(lam + np.sqrt(lam) * z + (z * z - 1.0) / 6.0 + 0.5), 0.0)
+    np.testing.assert_array_equal(poisson_by_inversion(u, lam), _settle(start, lam, u))
+
+
 def test_a_render_that_differs_in_its_last_bits_keeps_the_frames_noise():
     """Two CPUs' renders differ in their last bits (Dr.Jit compiles for the host: AVX2 against AVX-512 gave
     79 % of an 80×60 fan frame different, by up to 7e-5 relative). The frame's noise must follow the radiance
