@@ -232,3 +232,28 @@ def test_a_released_frame_is_read_again_and_captures_as_before(fan_dir):
     a_again = a.capture(0, cameras=[0, 1])  # a's second trigger, its light read again
     assert all(np.array_equal(a_again[k], again[k]) for k in (0, 1))
     assert all(first[k].shape == again[k].shape for k in (0, 1))
+
+
+def test_an_array_is_drawn_once_per_process_and_each_caller_gets_its_own_sensors():
+    """camarray.cameras.sensor_pass.draw_array_sensors: the same rig, resolution, sensor and seed give the
+    sensors of a fresh draw, whose patterns are drawn once (shared, read-only) while each caller's objects, and
+    their per-exposure caches, are its own; another seed is another array."""
+    from camarray.cameras.sensor_pass import draw_array_sensors
+    from sensors.camera import draw_sensor
+    from sensors.presets import DEFAULT_SENSOR, sensor_preset
+    from simulator.config import RigConfig
+    from simulator.rig import build_rig
+
+    rig = build_rig(RigConfig(preset="grid", grid_rows=1, grid_cols=2, resolution=(32, 24)), np.random.default_rng(0))
+    cfg = sensor_preset(DEFAULT_SENSOR)
+    a, b = draw_array_sensors(rig, (32, 24), cfg, 3), draw_array_sensors(rig, (32, 24), cfg, 3)
+    seqs = np.random.SeedSequence(3).spawn(2)
+    fresh = [draw_sensor(cfg, c.K, (32, 24), np.random.default_rng(s)) for c, s in zip(rig.cameras, seqs, strict=True)]
+    for x, y, z in zip(a, b, fresh, strict=True):
+        assert x is not y and x.dsnu_e is y.dsnu_e and not x.dsnu_e.flags.writeable
+        for name in ("dsnu_e", "prnu", "illumination", "channels", "electron_rate"):
+            np.testing.assert_array_equal(getattr(x, name), getattr(z, name))
+        assert x.conversion_gain_dn_per_e == z.conversion_gain_dn_per_e and x.response == z.response
+    a[0].pixel_weights(1e-3)
+    assert getattr(b[0], "_weights_key", None) is None  # a's cache is not b's
+    assert not np.array_equal(draw_array_sensors(rig, (32, 24), cfg, 4)[0].dsnu_e, a[0].dsnu_e)

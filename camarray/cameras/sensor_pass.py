@@ -16,9 +16,11 @@ never over this one.
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import os
 import shutil
+import threading
 
 import numpy as np
 
@@ -51,13 +53,39 @@ __all__ = ["apply_sensors", "check_sensor_options", "draw_array_sensors", "rende
 RAW_KEPT = 20  #: raw frames kept per camera beside the MPEG-2 stream (SIG05 §3: "about 20")
 
 
+_DRAWN: collections.OrderedDict = collections.OrderedDict()  #: the last arrays drawn (draw_array_sensors)
+_DRAWN_KEPT = 2  #: a host draws its rig at two resolutions (ArrayHost: the capture's and the binned one)
+_DRAWN_LOCK = threading.Lock()
+
+
 def draw_array_sensors(rig, resolution: tuple[int, int], cfg, seed: int) -> list:
     """Every camera's sensor for a rig: drawn from ``SeedSequence(seed)`` spawned per camera, so the same
     seed is the same physical array in every capture of the same rig (vignetting follows each camera's true
-    intrinsics)."""
-    seqs = np.random.SeedSequence(seed).spawn(len(rig.cameras))
-    return [draw_sensor(cfg, c.K, resolution, np.random.default_rng(s))
-            for c, s in zip(rig.cameras, seqs, strict=True)]
+    intrinsics).
+
+    The same array is drawn once per process: a calibration opens six hosts on its targets, each of which drew
+    every camera twice (a fifth of a 52-camera calibration's time). Each caller gets its own sensor objects
+    (their per-exposure caches apart) over the drawn patterns, which are read-only."""
+    key = (cfg, tuple(resolution), int(seed), tuple(np.asarray(c.K, np.float64).tobytes() for c in rig.cameras))
+    with _DRAWN_LOCK:
+        drawn = _DRAWN.get(key)
+        if drawn is None:
+            seqs = np.random.SeedSequence(seed).spawn(len(rig.cameras))
+            drawn = [_read_only(draw_sensor(cfg, c.K, resolution, np.random.default_rng(s)))
+                     for c, s in zip(rig.cameras, seqs, strict=True)]
+            _DRAWN[key] = drawn
+            while len(_DRAWN) > _DRAWN_KEPT:
+                _DRAWN.popitem(last=False)
+        _DRAWN.move_to_end(key)
+    return [dataclasses.replace(sensor) for sensor in drawn]
+
+
+def _read_only(sensor):
+    for f in dataclasses.fields(sensor):
+        value = getattr(sensor, f.name)
+        if isinstance(value, np.ndarray):
+            value.setflags(write=False)
+    return sensor
 
 
 def sensor_dir_name(preset: str, stream: str, bitrate_bps: int, seed: int, gop: int = DEFAULT_GOP) -> str:
