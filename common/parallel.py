@@ -11,17 +11,15 @@ import os
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 
-from common.jit import requested_threads
-
 __all__ = ["ordered_map"]
 
 
 def ordered_map(fn: Callable, items: Iterable, workers: int | None = None) -> Iterator:
-    """``fn(item)`` for every item, on up to ``workers`` threads (default: ``CAMARRAY_THREADS``, else the
-    machine's cores — :func:`common.jit.requested_threads`), yielded in the items' order. If the caller stops early — an error in ``fn``, Ctrl-C, SIGTERM — the items not yet started
+    """``fn(item)`` for every item, on up to ``workers`` threads (default: the machine's cores), yielded in the
+    items' order. If the caller stops early — an error in ``fn``, Ctrl-C, SIGTERM — the items not yet started
     are cancelled, so that the process ends as soon as the running ones finish."""
     items = list(items)
-    n = max(1, min(len(items), workers or requested_threads() or os.cpu_count() or 1))
+    n = max(1, min(len(items), workers or os.cpu_count() or 1))
     pool = ThreadPoolExecutor(n)
     try:
         futures = [pool.submit(fn, item) for item in items]
