@@ -86,7 +86,7 @@ def requested_threads() -> int | None:
     text = os.environ.get(THREADS_ENV)
     if not text:
         return None
-    if not text.isdigit() or int(text) < 1:
+    if not text.isdecimal() or not text.isascii() or int(text) < 1:
         raise ConfigError(f"{THREADS_ENV}={text}: give a whole number of threads, at least 1, or unset it to use "
                           "every core")
     return int(text)

@@ -27,7 +27,8 @@ from sensors.camera import CameraSensor
 from sensors.registers import Registers
 from sensors.response import apply_response, invert_response
 
-__all__ = ["expose", "expose_electrons", "electrons", "mean_electrons", "invert", "Exposure", "poisson_by_inversion"]
+__all__ = ["expose", "expose_electrons", "electrons", "mean_electrons", "invert", "Exposure", "poisson_by_inversion",
+           "cornish_fisher_start"]
 
 
 @dataclass
@@ -62,7 +63,9 @@ def electrons(cam: CameraSensor, mu_photo: np.ndarray, exposure_s: float,
     return e
 
 
-CDF_MARGIN = 1e-9  #: a CDF step decided from P(K ≤ k) − P(K = k) only this far from u: ~10⁶ × their rounding
+CDF_MARGIN = 1e-9  #: a CDF step decided from P(K ≤ k) − P(K = k) only this far from u
+PROVEN_MAX_LAMBDA = 1e8  #: above it the margin is not proof: P(K ≤ k) − P(K = k) drifts from P(K ≤ k − 1) by
+#: about ε·√λ·ln λ (6e-13 at λ = 1e5, 1e-9 at 1e11); a full well is 1e4–1e5 e⁻, so only direct calls reach it
 
 
 def poisson_by_inversion(u: np.ndarray, lam: np.ndarray) -> np.ndarray:
@@ -78,20 +81,27 @@ def poisson_by_inversion(u: np.ndarray, lam: np.ndarray) -> np.ndarray:
 
     The start is proven right with one exact CDF value, P(K ≤ k) ≥ u, and P(K ≤ k − 1) = P(K ≤ k) − P(K = k)
     below u by more than :data:`CDF_MARGIN` (the probability from ``gammaln``, which costs a tenth of a
-    ``pdtr``); every other pixel takes the exact steps (:func:`_settle`), so the counts are those of the exact
-    steps everywhere (``tests/test_sensors.py`` compares them), in 0.6 of the time."""
+    ``pdtr``), up to λ = :data:`PROVEN_MAX_LAMBDA`; every other pixel takes the exact steps (:func:`_settle`), so
+    the counts are those of the exact steps everywhere (``tests/test_sensors.py`` compares them), in 0.6 of the
+    time."""
     shape = np.shape(u)
     lam = np.broadcast_to(np.asarray(lam, np.float64), shape).ravel()
     u = np.asarray(u, np.float64).ravel()
-    z = special.ndtri(np.clip(u, 1e-300, 1.0 - 2.0**-53))
-    k = np.maximum(np.floor(lam + np.sqrt(lam) * z + (z * z - 1.0) / 6.0 + 0.5), 0.0)
+    k = cornish_fisher_start(u, lam)
     at_k = special.pdtr(k, lam)
     with np.errstate(divide="ignore", invalid="ignore"):  # λ = 0: log 0 = −inf, a probability of 0
         below = at_k - np.exp(k * np.log(lam) - lam - special.gammaln(k + 1.0))
-    proven = (at_k >= u) & ((k == 0) | (below < u - CDF_MARGIN))
+    proven = (at_k >= u) & ((k == 0) | (below < u - CDF_MARGIN)) & (lam <= PROVEN_MAX_LAMBDA)
     rest = np.flatnonzero(~proven)
     k[rest] = _settle(k[rest], lam[rest], u[rest])
     return k.reshape(shape)
+
+
+def cornish_fisher_start(u: np.ndarray, lam: np.ndarray) -> np.ndarray:
+    """The start of :func:`poisson_by_inversion` (flat float64 ``u`` and ``lam``): the Cornish–Fisher quantile
+    λ + √λ·z + (z² − 1)/6 at z = Φ⁻¹(u), rounded, at least 0."""
+    z = special.ndtri(np.clip(u, 1e-300, 1.0 - 2.0**-53))
+    return np.maximum(np.floor(lam + np.sqrt(lam) * z + (z * z - 1.0) / 6.0 + 0.5), 0.0)
 
 
 def _settle(k: np.ndarray, lam: np.ndarray, u: np.ndarray) -> np.ndarray:

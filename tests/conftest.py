@@ -19,7 +19,7 @@ from simulator.config import CaptureConfig, RenderConfig, RigConfig, TimingConfi
 # 2 cores, -n 2, test_refocus.py + test_interpolate.py: 103 s with one thread each, 115–125 s with two).
 if os.environ.get("PYTEST_XDIST_WORKER") and not os.environ.get(THREADS_ENV):
     _workers = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
-    os.environ[THREADS_ENV] = str(max(1, (os.cpu_count() or 1) // _workers))
+    os.environ[THREADS_ENV] = str(max(1, len(os.sched_getaffinity(0)) // _workers))
 
 
 def pytest_collection_modifyitems(config, items):

@@ -73,7 +73,7 @@ def test_the_thread_count_is_asked_for_in_the_environment(monkeypatch):
 
     monkeypatch.delenv(jit.THREADS_ENV, raising=False)
     assert jit.requested_threads() is None
-    for bad in ("0", "two", "-1"):
+    for bad in ("0", "two", "-1", "²"):
         monkeypatch.setenv(jit.THREADS_ENV, bad)
         with pytest.raises(ConfigError, match=f"{jit.THREADS_ENV}={bad}: give a whole number"):
             jit.requested_threads()

@@ -71,12 +71,12 @@ def test_poisson_by_inversion_draws_the_poisson_distribution(lam):
 
 def test_the_proven_start_gives_the_counts_of_the_exact_steps():
     """The Cornish–Fisher start kept where one exact CDF value and P(K = k) prove it (sensors.model.
-    poisson_by_inversion) gives every count that the exact steps from that start give, at λ from 0 to a full
-    well and u down to 1e-12 and up to 1 − 1e-14 (the start is least sure there), and at the ends of a step:
-    u set to the CDF itself at the count."""
+    poisson_by_inversion) gives every count that the exact steps from that start give: at λ from 0 to a full
+    well with u down to 1e-12 and up to 1 − 1e-14 (the start is least sure there) and at the ends of a step (u
+    set to the CDF itself at the count), and past PROVEN_MAX_LAMBDA, where the margin is not taken as proof."""
     from scipy import special
 
-    from sensors.model import _settle, poisson_by_inversion
+    from sensors.model import _settle, cornish_fisher_start, poisson_by_inversion
 
     rng = np.random.default_rng(5)
     lam = np.concatenate([np.zeros(500), rng.random(20_000) * 3, rng.random(20_000) * 300, rng.random(20_000) * 4e4])
@@ -85,9 +85,9 @@ def test_the_proven_start_gives_the_counts_of_the_exact_steps():
     u[1::3] = 1 - rng.random(u[1::3].size) * 1e-14
     edge = np.arange(lam.size) % 7 == 0  # u exactly at P(K ≤ k) for a count near the mean: a tie at the step
     u[edge] = special.pdtr(np.floor(lam[edge]), lam[edge])
-    z = special.ndtri(np.clip(u, 1e-300, 1.0 - 2.0**-53))
-    start = np.maximum(np.floor(lam + np.sqrt(lam) * z + (z * z - 1.0) / 6.0 + 0.5), 0.0)
-    np.testing.assert_array_equal(poisson_by_inversion(u, lam), _settle(start, lam, u))
+    huge = 10.0 ** rng.uniform(8.5, 10, 2_000)  # exact steps only
+    lam, u = np.concatenate([lam, huge]), np.concatenate([u, rng.random(huge.size)])
+    np.testing.assert_array_equal(poisson_by_inversion(u, lam), _settle(cornish_fisher_start(u, lam), lam, u))
 
 
 def test_a_render_that_differs_in_its_last_bits_keeps_the_frames_noise():

@@ -65,8 +65,10 @@ def draw_array_sensors(rig, resolution: tuple[int, int], cfg, seed: int) -> list
 
     The same array is drawn once per process: a calibration opens six hosts on its targets, each of which drew
     every camera twice (a fifth of a 52-camera calibration's time). Each caller gets its own sensor objects
-    (their per-exposure caches apart) over the drawn patterns, which are read-only."""
-    key = (cfg, tuple(resolution), int(seed), tuple(np.asarray(c.K, np.float64).tobytes() for c in rig.cameras))
+    (their per-exposure caches apart) over the drawn patterns, which are read-only. The last
+    :data:`_DRAWN_KEPT` arrays stay in memory after their hosts (about 10 MB per camera at 640×480)."""
+    key = (cfg, tuple(resolution), int(seed),
+           tuple((np.shape(c.K), np.asarray(c.K, np.float64).tobytes()) for c in rig.cameras))
     with _DRAWN_LOCK:
         drawn = _DRAWN.get(key)
         if drawn is None:
@@ -81,10 +83,14 @@ def draw_array_sensors(rig, resolution: tuple[int, int], cfg, seed: int) -> list
 
 
 def _read_only(sensor):
+    """``sensor`` holding read-only views of its arrays (the arrays themselves, some shared with module caches
+    such as the QE tables' wavelengths, keep their flags)."""
     for f in dataclasses.fields(sensor):
         value = getattr(sensor, f.name)
         if isinstance(value, np.ndarray):
-            value.setflags(write=False)
+            view = value.view()
+            view.setflags(write=False)
+            setattr(sensor, f.name, view)
     return sensor
 
 
