@@ -70,15 +70,14 @@ def draw_array_sensors(rig, resolution: tuple[int, int], cfg, seed: int) -> list
     key = (cfg, tuple(resolution), int(seed),
            tuple((np.shape(c.K), np.asarray(c.K, np.float64).tobytes()) for c in rig.cameras))
     with _DRAWN_LOCK:
-        drawn = _DRAWN.get(key)
+        drawn = _DRAWN.pop(key, None)
         if drawn is None:
             seqs = np.random.SeedSequence(seed).spawn(len(rig.cameras))
             drawn = [_read_only(draw_sensor(cfg, c.K, resolution, np.random.default_rng(s)))
                      for c, s in zip(rig.cameras, seqs, strict=True)]
-            _DRAWN[key] = drawn
-            while len(_DRAWN) > _DRAWN_KEPT:
-                _DRAWN.popitem(last=False)
-        _DRAWN.move_to_end(key)
+        _DRAWN[key] = drawn  # the newest last
+        while len(_DRAWN) > _DRAWN_KEPT:
+            _DRAWN.popitem(last=False)
     return [dataclasses.replace(sensor) for sensor in drawn]
 
 

@@ -3,8 +3,8 @@
 ``part`` renders one part of a sample's capture (:func:`simulator.parts.render_part`); ``finish`` assembles
 the sample's capture from its parts, runs the sensor pass, draws the preview and writes ``sample.json`` with
 ``"complete": true`` — last, atomically. Prints one JSON line (its report) on success; on failure one line on
-stderr and exit status 1. ``CAMARRAY_THREADS`` (:data:`common.jit.THREADS_ENV`) sets Dr.Jit's and OpenCV's thread count (one
-worker, one core).
+stderr and exit status 1. ``CAMARRAY_THREADS`` (:data:`common.jit.THREADS_ENV`), which :func:`camarray.dataset.
+build.run_task` sets, is Dr.Jit's and OpenCV's thread count (one worker, one core).
 """
 
 from __future__ import annotations
