@@ -131,6 +131,23 @@ def rng():
     return np.random.default_rng(1234)
 
 
+@pytest.fixture(scope="module")
+def module_tmp(tmp_path_factory, request):
+    """``module_tmp(name)``: a fresh directory for a module's shared fixtures, deleted when the module's last
+    test is done unless a test failed (pyproject's ``tmp_path_retention_policy = "failed"``, which only
+    covers ``tmp_path``). The suite writes gigabytes in all; kept to its end, they fill a small CI disk."""
+    made, failed_before = [], request.session.testsfailed
+
+    def make(name: str) -> pathlib.Path:
+        made.append(tmp_path_factory.mktemp(name))
+        return made[-1]
+
+    yield make
+    if request.session.testsfailed == failed_before:
+        for d in made:
+            shutil.rmtree(d, ignore_errors=True)
+
+
 # --- built once per test run, shared by every test file and xdist worker ---------------------------------
 
 CAMARRAY_CLI = [sys.executable, "-m", "camarray.cli"]

@@ -145,9 +145,9 @@ SUBPROCESS_CASES = ("no-command", "render-out-in-proc", "capture-unknown-sensor"
 
 
 @pytest.fixture(scope="module")
-def tiny_capture(tmp_path_factory):
+def tiny_capture(module_tmp):
     """A complete, trivial render: one camera, 8×6 px, one frame."""
-    out = tmp_path_factory.mktemp("tiny") / "cap"
+    out = module_tmp("tiny") / "cap"
     p = subprocess.run([*CAMARRAY, "render", "white", "--rig", "grid", "--grid", "1x1", "--resolution", "8x6",
                         "--spp", "1", "--gt-spp", "1", "--duration", "0.001", "--quiet", "--out", str(out)],
                        capture_output=True, text=True, timeout=120)

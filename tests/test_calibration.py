@@ -191,7 +191,7 @@ GRID_3X4 = {"preset": "grid", "grid_rows": 3, "grid_cols": 4, "resolution": (320
 
 
 @pytest.fixture(scope="module")
-def block_calibration(tmp_path_factory):
+def block_calibration(module_tmp):
     """A quick look's calibration (``camarray interpolate --block 2x3``): the 2×3 block at the centre of a 3×4
     grid rig at 320×240, calibrated through the intact rig. (directory, calibration.json, the block)"""
     from camarray.apps.calibration.run import calibrate
@@ -199,7 +199,7 @@ def block_calibration(tmp_path_factory):
     from simulator.config import CaptureConfig, RigConfig
 
     block = centre_block((3, 4), (2, 3))
-    d = tmp_path_factory.mktemp("block") / "calibration"
+    d = module_tmp("block") / "calibration"
     calibrate(str(d), base=CaptureConfig(rig=RigConfig(**GRID_3X4), only_cameras=block), progress=False)
     return d, json.loads((d / "calibration.json").read_text()), block
 

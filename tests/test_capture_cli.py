@@ -126,8 +126,8 @@ def test_help():
 
 
 @pytest.fixture(scope="module")
-def rendered(tmp_path_factory):
-    out = tmp_path_factory.mktemp("render") / "cap"
+def rendered(module_tmp):
+    out = module_tmp("render") / "cap"
     assert main(["render", "--out", str(out), *TINY, "--duration", "0.07"]) == 0
     return out
 

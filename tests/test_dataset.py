@@ -98,9 +98,9 @@ def test_a_scheduler_that_does_not_answer_is_refused_in_one_line(tmp_path):
 
 
 @pytest.fixture(scope="module")
-def whole(tmp_path_factory):
+def whole(module_tmp):
     """The dataset of CONFIG, generated undisturbed."""
-    tmp = tmp_path_factory.mktemp("whole")
+    tmp = module_tmp("whole")
     out = str(tmp / "whole")
     done = dataset_cli(_write(tmp, CONFIG), "--out", out, "--workers", "2")
     assert done.returncode == 0, done.stderr

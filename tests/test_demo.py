@@ -28,8 +28,8 @@ pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")
-def demo(tmp_path_factory):
-    base = tmp_path_factory.mktemp("demo")
+def demo(module_tmp):
+    base = module_tmp("demo")
     out, run = base / "results", base / "run"
     p = subprocess.run([sys.executable, "-m", "camarray.cli", "demo", "--out", str(out), "--run-dir", str(run),
                         "--resolution", f"{W}x{H}", "--spp", "1", "--seed", str(SEED)],

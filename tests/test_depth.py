@@ -41,7 +41,7 @@ def test_regions_put_a_depth_step_in_the_discontinuities_and_texture_where_the_i
 
 
 @pytest.fixture(scope="module")
-def depth_run(small_run, tmp_path_factory):
+def depth_run(small_run, module_tmp):
     """camarray depth on the shared small run, with the truth itself given as a user's map."""
     import subprocess
 
@@ -49,7 +49,7 @@ def depth_run(small_run, tmp_path_factory):
 
     from camarray.export.source import read_source
 
-    base = tmp_path_factory.mktemp("depth")
+    base = module_tmp("depth")
     src = read_source(str(small_run[0]), truth=True)
     mine = base / "truth-as-mine"
     mine.mkdir()

@@ -31,8 +31,8 @@ def reference(descriptor: str) -> dict:
 
 
 @pytest.fixture(scope="module")
-def linear_run(tmp_path_factory):
-    out = str(tmp_path_factory.mktemp("ptc_linear"))
+def linear_run(module_tmp):
+    out = str(module_tmp("ptc_linear"))
     truth = simulate_ptc(sensor_preset("ov8610").replace(response="linear"), camera=3, seed=7, out=out)
     return truth, reference(os.path.join(out, truth["descriptor"]))
 

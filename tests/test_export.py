@@ -50,11 +50,11 @@ def test_a_truncated_or_foreign_pfm_is_refused_by_name(tmp_path):
 
 
 @pytest.fixture(scope="module")
-def exports(small_run, tmp_path_factory):
+def exports(small_run, module_tmp):
     """The small run exported host-side and as truth, to COLMAP and nerfstudio."""
     import subprocess
 
-    base = tmp_path_factory.mktemp("exports")
+    base = module_tmp("exports")
     out = {}
     for fmt in ("colmap", "nerfstudio"):
         for truth in (False, True):
@@ -159,10 +159,10 @@ BOARD_M, FOCUS_M = 2.4, 3.0  #: the checkerboard's depth and the object plane's
 
 
 @pytest.fixture(scope="module")
-def hci(tmp_path_factory):
+def hci(module_tmp):
     import subprocess
 
-    base = tmp_path_factory.mktemp("hci")
+    base = module_tmp("hci")
     cap, out = base / "plane", base / "hci"
     for argv in (["render", "checkerboard", "--rig", "grid", "--grid", "3x3", "--resolution", "160x120",
                   "--trigger", "synchronous", "--duration", "0.0333", "--no-variation", "--spp", "4",

@@ -33,9 +33,9 @@ CAMARRAY = [sys.executable, "-m", "camarray.cli"]
 
 
 @pytest.fixture(scope="module")
-def undisturbed(tmp_path_factory):
+def undisturbed(module_tmp):
     """The bytes of the render nothing happened to."""
-    out = tmp_path_factory.mktemp("undisturbed") / "cap"
+    out = module_tmp("undisturbed") / "cap"
     p = subprocess.run([*CAMARRAY, *RENDER, "--out", str(out)], capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stderr
     return tree_bytes(str(out))

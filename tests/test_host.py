@@ -23,18 +23,18 @@ SKEW_MAX_S = TimingConfig().board_skew_max_s  #: between any two boards, 200 ns
 
 
 @pytest.fixture(scope="module")
-def static_dir(tmp_path_factory):
+def static_dir(module_tmp):
     """A checkerboard (static) through the 2×2 rig, two frame periods, with per-camera trigger phases."""
-    d = str(tmp_path_factory.mktemp("static") / "capture")
+    d = str(module_tmp("static") / "capture")
     render_capture(tiny_config(scene="checkerboard", duration_s=2 / 30,
                                timing=TimingConfig(phase_offsets_s=PHASES)), d, progress=False)
     return d
 
 
 @pytest.fixture(scope="module")
-def fan_dir(tmp_path_factory):
+def fan_dir(module_tmp):
     """The fan (moving): just long enough that every camera fires once (slot 3 of 4 at 3/120 s)."""
-    d = str(tmp_path_factory.mktemp("fan") / "capture")
+    d = str(module_tmp("fan") / "capture")
     render_capture(tiny_config(scene="fan", duration_s=0.026, render=RenderConfig(spp=1, gt_spp=1)), d,
                    progress=False, ground_truth=False)
     return d

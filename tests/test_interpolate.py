@@ -21,8 +21,8 @@ def _command(out, *extra):
 
 
 @pytest.fixture(scope="module")
-def run(tmp_path_factory):
-    out = tmp_path_factory.mktemp("interp") / "ball"
+def run(module_tmp):
+    out = module_tmp("interp") / "ball"
     done = subprocess.run(_command(out), capture_output=True, text=True)
     assert done.returncode == 0, done.stderr[-2000:]
     return out, done.stdout

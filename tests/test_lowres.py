@@ -56,9 +56,9 @@ def test_target_rig_is_the_run_rig_unbinned():
 
 
 @pytest.fixture(scope="module")
-def small(tmp_path_factory):
+def small(module_tmp):
     """A 2×2 rig rendered at 160×120, calibrated with `camarray calibrate` (targets at 640×480)."""
-    d = tmp_path_factory.mktemp("lowres") / "rig"
+    d = module_tmp("lowres") / "rig"
     p = subprocess.run([*CAMARRAY, "render", "white", "--rig", "grid", "--grid", "2x2", "--resolution", "160x120",
                         "--spp", "1", "--gt-spp", "1", "--duration", "0.001", "--quiet", "--out", str(d)],
                        capture_output=True, text=True)

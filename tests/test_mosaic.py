@@ -129,7 +129,7 @@ def test_to_mosaic_maps_a_point_of_the_plane_where_the_mosaic_camera_sees_it():
 
 
 @pytest.fixture(scope="module")
-def splayed_wall(tmp_path_factory):
+def splayed_wall(module_tmp):
     """Six cameras of the mosaic rig (3 rows × 2 columns) at 320×240, ideal lenses, manufacturing variation
     (orientation, focal length, principal point), the registration wall at 120 m through them; their grey
     frames through the sensors."""
@@ -141,7 +141,7 @@ def splayed_wall(tmp_path_factory):
 
     rig = RigConfig(preset="sig05-mosaic", object_distance_m=120.0, cameras=6, resolution=(320, 240),
                     lens=LensConfig("ideal", 0.05))
-    path = str(tmp_path_factory.mktemp("wall") / "capture")
+    path = str(module_tmp("wall") / "capture")
     ensure_capture(CaptureConfig(scene="registration-wall", rig=rig, render=RenderConfig(spp=4)), path, False,
                    ground_truth=False)
     host = ArrayHost(path)

@@ -96,12 +96,12 @@ CAMARRAY = [__import__("sys").executable, "-m", "camarray.cli"]
 
 
 @pytest.fixture(scope="module")
-def calibrated_capture(tmp_path_factory, calibrated_rig):
+def calibrated_capture(module_tmp, calibrated_rig):
     """The checkerboard at 3 m through a 2×3 grid, calibrated (plane + parallax) and captured through the
     sensors with the calibrated registers."""
     import subprocess
 
-    d = tmp_path_factory.mktemp("sap") / "board"
+    d = module_tmp("sap") / "board"
     for cmd in (["render", "checkerboard", *SMALL_RIG, "--duration", "0.0333", "--spp", "4", "--quiet", "--out", str(d)],
                 ["capture", str(d), "--registers", str(calibrated_rig[0] / "calibration.json"), "--stream", "raw",
                  "--quiet"]):

@@ -102,11 +102,11 @@ def _write_json(path, data):
 
 
 @pytest.fixture(scope="module")
-def run_dir(tmp_path_factory):
+def run_dir(module_tmp):
     """A ``camarray run`` directory as the run leaves it, in miniature."""
     from camarray.apps.pictures import write_mp4
 
-    d = tmp_path_factory.mktemp("report") / "run dir"  # a space: links must be quoted
+    d = module_tmp("report") / "run dir"  # a space: links must be quoted
     _write_json(d / "run.json", {"kind": "camarray-run", "scene": HOSTILE, "sensor": "ov8610", "sensor_seed": 3,
                                  "stream": "mpeg2", "retiming_phases_s": {str(i): i * 1e-4 for i in range(20)},
                                  "captures": {"naive": "naive/sensor-ov8610", "retimed": "retimed/sensor-ov8610"}})
