@@ -254,7 +254,7 @@ def _plot(video: str, scores: dict) -> None:
     b.set_xlabel("frame time, ms")
     for ax in (a, b):
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
+        ax.legend(fontsize=7, handlelength=4)  # long enough to show the dashes
     fig.savefig(os.path.join(video, "per_frame.png"), dpi=110)
     plt.close(fig)
 
