@@ -134,8 +134,9 @@ def rng():
 @pytest.fixture(scope="module")
 def module_tmp(tmp_path_factory, request):
     """``module_tmp(name)``: a fresh directory for a module's shared fixtures, deleted when the module's last
-    test is done unless a test failed (pyproject's ``tmp_path_retention_policy = "failed"``, which only
-    covers ``tmp_path``). The suite writes gigabytes in all; kept to its end, they fill a small CI disk."""
+    test is done unless a test failed, as pyproject's ``tmp_path_retention_policy = "failed"`` does for each
+    test's ``tmp_path`` (the rest pytest deletes only when a passing run ends). The suite writes gigabytes in
+    all; kept to its end, they fill a small CI disk."""
     made, failed_before = [], request.session.testsfailed
 
     def make(name: str) -> pathlib.Path:
